@@ -1,0 +1,32 @@
+# Two commands set everything up: `make demo` and `make test` build .venv when it is missing.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-$(shell cat requirements.lock pyproject.toml | cksum | cut -d' ' -f1)
+
+.PHONY: demo test bench lock clean
+
+$(STAMP): requirements.lock pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	rm -f $(VENV)/.installed-* && touch $@
+
+demo: $(STAMP)
+	@mkdir -p runs
+	$(VENV)/bin/duel run --red pursuit --blue scripted --scenario training --seed 7 --out runs/demo.rrd
+
+test: $(STAMP)
+	CI=true $(PY) -m pytest
+
+bench: $(STAMP)
+	$(PY) benchmarks/run.py
+
+# Re-pin every transitive dependency after changing pyproject.toml.
+lock:
+	rm -rf /tmp/duel-lock && $(PYTHON) -m venv /tmp/duel-lock
+	/tmp/duel-lock/bin/pip install --quiet -e '.[train,dev]'
+	/tmp/duel-lock/bin/pip freeze --exclude-editable | grep -v '^-e' > requirements.lock
+
+clean:
+	rm -rf $(VENV)

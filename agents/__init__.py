@@ -1,0 +1,1 @@
+"""Learned controllers (the PG-option hierarchy and its baselines) live here."""

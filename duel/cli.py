@@ -1,0 +1,154 @@
+"""The ``duel`` command: run, replay, eval, agents, scenarios.
+
+Errors of the package (:class:`duel.errors.DuelError`) print as one line
+``duel: error: ...`` and exit 2; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from duel import plugins
+from duel.errors import DuelError
+from duel.play import evaluate, play_game
+from duel.record import check_recording, write_recording
+from duel.scenario import known_scenarios, load_scenario
+
+DEMO_HINT = "replay it with: duel replay {path}   (no display? add --web and open the printed address)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except DuelError as err:
+        if args.debug:
+            raise
+        print(f"duel: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("duel: interrupted", file=sys.stderr)
+        return 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.",
+                                     parents=[common])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def game_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--red", required=True, help="red agent: NAME, module:attr or file.py:attr, "
+                       "optionally NAME[key=value,...]")
+        p.add_argument("--blue", required=True, help="blue agent, as --red")
+        p.add_argument("--scenario", default="training", help="scenario name or .toml path (default: training)")
+        p.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    run = sub.add_parser("run", parents=[common], help="play one game")
+    game_args(run)
+    run.add_argument("--out", type=Path, help="write the game as a Rerun recording (.rrd)")
+    run.set_defaults(func=cmd_run)
+
+    replay = sub.add_parser("replay", parents=[common], help="open a recording in the Rerun viewer")
+    replay.add_argument("path", type=Path)
+    replay.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead")
+    replay.set_defaults(func=cmd_replay)
+
+    ev = sub.add_parser("eval", parents=[common], help="red's success rate over many seeded games")
+    game_args(ev)
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    ev.set_defaults(func=cmd_eval)
+
+    sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
+    sub.add_parser("scenarios", parents=[common], help="list the scenarios").set_defaults(func=cmd_scenarios)
+    return parser
+
+
+def cmd_run(args) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.out is not None and not args.out.parent.is_dir():
+        raise DuelError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    result = play_game(plugins.parse_spec(args.red), plugins.parse_spec(args.blue), scenario,
+                       args.seed, record=args.out is not None)
+    summary = result.as_dict()
+    line = (f"{result.winner or 'nobody'} wins: {result.outcome} after {result.steps} steps "
+            f"({result.red} vs {result.blue}, {scenario.name}, seed {args.seed})")
+    if args.out is not None:
+        write_recording(args.out, result.trace, scenario.game_rules(),
+                        f"{result.red} (red) vs {result.blue} (blue) on {scenario.name}, seed {args.seed}", line)
+        summary["recording"] = str(args.out)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(line)
+        if args.out is not None:
+            print(DEMO_HINT.format(path=args.out))
+    return 0
+
+
+def cmd_replay(args) -> int:
+    path = check_recording(args.path)
+    command = [sys.executable, "-m", "rerun_cli", str(path), "--bind", "127.0.0.1"]
+    if args.web:
+        command.append("--serve-web")
+    elif sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise DuelError(f"no display to open the viewer on (DISPLAY is unset); "
+                        f"use: duel replay {path} --web")
+    return subprocess.call(command)
+
+
+def cmd_eval(args) -> int:
+    if args.episodes < 1:
+        raise DuelError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.workers < 1:
+        raise DuelError(f"--workers must be at least 1, got {args.workers}")
+    red, blue = plugins.parse_spec(args.red), plugins.parse_spec(args.blue)
+    scenario = load_scenario(args.scenario)
+    # Load once here so that a bad plug-in fails before any worker starts.
+    plugins.load_agent(red), plugins.load_agent(blue)
+    bar = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.episodes, unit="game", desc=f"{red} vs {blue}", file=sys.stderr)
+    try:
+        result = evaluate(red, blue, scenario, args.episodes, args.seed, args.workers,
+                          progress=(lambda _: bar.update()) if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    if args.json:
+        print(json.dumps(result.as_dict()))
+        return 0
+    low, high = result.ci95
+    print(f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, seed {args.seed}")
+    print(f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
+          f"mean length {result.mean_steps:.0f} steps")
+    for outcome, count in result.outcomes.items():
+        print(f"  {outcome:<15} {count}")
+    return 0
+
+
+def cmd_agents(args) -> int:
+    for name in sorted(plugins.registered()):
+        print(f"{name:<12} {plugins.describe(name)}")
+    return 0
+
+
+def cmd_scenarios(args) -> int:
+    for name in known_scenarios():
+        print(f"{name:<16} {load_scenario(name).description}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

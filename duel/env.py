@@ -1,0 +1,204 @@
+"""The PettingZoo face: one game, red against blue.
+
+### Description
+Two UAVs with identical kinematics (paper eq. 4, Table 2) chase each other in
+3D. Each has a threat cone ahead of it (eq. 5): the opponent is inside when it
+is between ``d_min`` = 1 km and ``d_max`` = 3 km away and less than
+``q_max`` = 20° off the nose. Holding the opponent inside for more than
+``t_max`` = 2 s (the 21st consecutive step of 0.1 s) captures it. The game is
+symmetric: either colour can be any plug-in.
+
+### Agents
+``["red", "blue"]``; both act every step, simultaneously.
+
+### Action space
+``Box(-1, 1, (3,), float32)``, scaled per step and clipped (SPEC §2):
+
+| index | action | per step at ±1 | limits |
+|---|---|---|---|
+| 0 | a_v: speed change | ±10 m/s | v in [40, 200] m/s |
+| 1 | a_theta: pitch change | ±4° | theta in [-60°, 60°] |
+| 2 | a_phi: heading change | ±10° | phi wrapped to (-180°, 180°] |
+
+A NaN, an infinity or a wrong shape raises :class:`duel.errors.ActionError`
+naming the side; it never reaches the state.
+
+### Observation space
+``Box((13,), float32)``, eq. 8 from the observing side's view, SI units:
+
+| index | name | meaning | unit |
+|---|---|---|---|
+| 0–2 | x_m, y_m, z_m | own position (X north, Y up, Z east) | m |
+| 3–5 | x_t, y_t, z_t | opponent position | m |
+| 6 | v | own speed | m/s |
+| 7 | v_t | opponent speed | m/s |
+| 8 | theta | own pitch | rad |
+| 9 | phi | own heading | rad |
+| 10 | d | distance | m |
+| 11 | q_m | opponent's angle off our nose (eq. 2) | rad, [0, pi] |
+| 12 | q_t | our angle off the opponent's nose | rad, [0, pi] |
+
+Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6 meta-policy state
+(:data:`duel.core.META_STATE_INDEX`).
+
+### Rewards
++1 to the winner, −1 to the loser, 0 to both on a draw, at the last step;
+0 otherwise. ``step_reward`` adds a per-step term for training: a function of
+an observation array (..., 13) returning (...), called with both sides'
+observations after every step.
+
+### Starting state
+The scenario's table start (Tables 4–6), every coordinate of both aircraft
+moved by a uniform offset in ±``position_m`` (1000 m in the shipped scenarios)
+at each reset, drawn from the env's seeded generator.
+
+### Episode end (SPEC §4, checked in this order after every step)
+| outcome | when | winner | PettingZoo |
+|---|---|---|---|
+| ``collision`` | d < d_min | none | termination |
+| ``red_ground`` / ``blue_ground`` | that side at Y <= 0 (rule ``ground``) | the other | termination |
+| ``double_ground`` | both at Y <= 0 | none | termination |
+| ``red_capture`` / ``blue_capture`` | capture timer reaches 21 steps | that side | termination |
+| ``mutual_capture`` | both on the same step | none | termination |
+| ``timeout`` | ``max_steps`` steps played (2000) | none | truncation |
+
+### Infos
+``infos[side]`` holds ``outcome`` (None while playing, else the label above),
+``winner`` (``"red"``, ``"blue"`` or None), ``step``, ``red`` and ``blue``
+(dicts of x, y, z, v, theta, phi: the full kinematic state, as from a ground
+command centre) and ``capture_timer`` (``{"red": steps, "blue": steps}``: how
+long each side has held the other in its zone).
+
+### Arguments
+``duel.parallel_env(scenario="training", step_reward=None, **overrides)``;
+``scenario`` is a name, a path or a :class:`duel.scenario.Scenario`;
+``overrides`` as for :func:`duel.scenario.load_scenario` (``max_steps``,
+``position_m``, ``ground``...).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from duel import physics
+from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Game
+from duel.errors import DuelError
+from duel.rules import Outcome
+from duel.scenario import Scenario, load_scenario
+
+StepReward = Callable[[np.ndarray], np.ndarray]
+
+
+class ActionError(DuelError, ValueError):
+    """An action that is not three finite numbers."""
+
+
+def action_space() -> spaces.Box:
+    return spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def observation_space() -> spaces.Box:
+    inf = np.inf
+    low = np.array([-inf] * 6 + [physics.V_MIN] * 2 + [-physics.THETA_MAX, -math.pi, 0.0, 0.0, 0.0])
+    high = np.array([inf] * 6 + [physics.V_MAX] * 2 + [physics.THETA_MAX, math.pi, inf, math.pi, math.pi])
+    return spaces.Box(low.astype(np.float32), high.astype(np.float32), (OBS_SIZE,), np.float32)
+
+
+def check_action(action, side: str) -> tuple[float, float, float]:
+    """Three finite floats from ``action``, or :class:`ActionError` naming ``side``."""
+    try:
+        values = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ActionError(f"{side}: action is not numeric: {action!r}") from None
+    if values.shape != (3,):
+        raise ActionError(f"{side}: action has shape {values.shape}, expected (3,)")
+    if not np.isfinite(values).all():
+        raise ActionError(f"{side}: action is not finite: {values.tolist()}")
+    return tuple(values.tolist())
+
+
+def terminal_rewards(outcome: Outcome) -> tuple[float, float]:
+    """(red, blue) rewards for an outcome: +1 / −1 to winner / loser, else 0."""
+    winner = outcome.winner
+    return (0.0, 0.0) if winner is None else (1.0, -1.0) if winner == "red" else (-1.0, 1.0)
+
+
+class DuelEnv(ParallelEnv):
+    __doc__ = __doc__
+    metadata = {"name": "duel_v0", "render_modes": []}
+
+    def __init__(self, scenario: str | Scenario = "training", step_reward: StepReward | None = None,
+                 **overrides):
+        self.scenario = load_scenario(scenario, **overrides)
+        self.step_reward = step_reward
+        self.render_mode = None
+        self.possible_agents = list(SIDES)
+        self.agents: list[str] = []
+        self._game = Game(self.scenario.game_rules(), self.scenario.max_steps)
+        self._action_space = action_space()
+        self._observation_space = observation_space()
+        self._rng = np.random.default_rng()
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._game.reset(self.scenario.sample_starts(self._rng, 1)[0])
+        self.agents = list(SIDES)
+        return self._observations(), self._infos()
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise DuelError("the game is over: call reset() before step()")
+        for side in SIDES:
+            if side not in actions:
+                raise ActionError(f"{side}: no action given")
+        outcome = self._game.step(check_action(actions["red"], "red"), check_action(actions["blue"], "blue"))
+        observations = self._observations()
+        rewards = terminal_rewards(outcome)
+        if self.step_reward is not None:
+            shaped = self.step_reward(np.stack([observations["red"], observations["blue"]]))
+            rewards = (rewards[0] + float(shaped[0]), rewards[1] + float(shaped[1]))
+        terminated = outcome is not Outcome.NONE and outcome is not Outcome.TIMEOUT
+        truncated = outcome is Outcome.TIMEOUT
+        infos = self._infos()
+        if outcome is not Outcome.NONE:
+            self.agents = []
+        return (observations, dict(zip(SIDES, rewards)), {s: terminated for s in SIDES},
+                {s: truncated for s in SIDES}, infos)
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        red, blue = self._game.observations()
+        return {"red": np.array(red, dtype=np.float32), "blue": np.array(blue, dtype=np.float32)}
+
+    def _infos(self) -> dict[str, dict]:
+        game = self._game
+        shared = {
+            "outcome": game.outcome.label,
+            "winner": game.outcome.winner,
+            "step": game.steps,
+            "red": dict(zip(STATE_FIELDS, game.red)),
+            "blue": dict(zip(STATE_FIELDS, game.blue)),
+            "capture_timer": {"red": game.red_timer, "blue": game.blue_timer},
+        }
+        return {"red": shared, "blue": dict(shared)}
+
+    def state(self) -> np.ndarray:
+        """Both aircraft's full state (2, 6), red first, STATE_FIELDS order."""
+        return np.array([self._game.red, self._game.blue])
+
+
+def parallel_env(scenario: str | Scenario = "training", step_reward: StepReward | None = None,
+                 **overrides) -> DuelEnv:
+    """The PettingZoo ParallelEnv of one duel; see :class:`DuelEnv` for its manual."""
+    return DuelEnv(scenario, step_reward=step_reward, **overrides)

@@ -1,0 +1,157 @@
+"""Playing games between two plug-ins: what ``duel run``, ``duel eval`` and tournaments share.
+
+Every game is named by one integer seed: it fixes the start (through the env's
+generator) and, derived from it, each agent's own seed. :func:`game_seeds`
+derives a run's game seeds from its ``--seed``, so a run repeats exactly
+whatever the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import numpy as np
+
+from duel.core import SIDES
+from duel.env import DuelEnv
+from duel.plugins import AgentSpec, Player, parse_spec
+from duel.rules import OUTCOME_LABELS
+from duel.scenario import Scenario, load_scenario
+
+
+def game_seeds(seed: int, count: int) -> list[int]:
+    """The seeds of games 0..count-1 of a run seeded ``seed`` (prefix-stable)."""
+    return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(count)]
+
+
+def agent_seed(game_seed: int, side: str) -> int:
+    return int(np.random.SeedSequence([game_seed, SIDES.index(side) + 1]).generate_state(1)[0])
+
+
+@dataclass
+class Trace:
+    """Per-step record of one game, for the recorder (step 0 is the start)."""
+
+    state: list = field(default_factory=list)  # (2, 6) per step
+    d: list = field(default_factory=list)
+    q: list = field(default_factory=list)  # (q_m red, q_m blue)
+    timers: list = field(default_factory=list)
+    options: dict = field(default_factory=lambda: {"red": [], "blue": []})
+
+    def add(self, game, players) -> None:
+        self.state.append((game.red, game.blue))
+        self.d.append(game.d)
+        self.q.append((game.q_red, game.q_blue))
+        self.timers.append((game.red_timer, game.blue_timer))
+        for player in players:
+            self.options[player.side].append(player.option)
+
+
+@dataclass
+class GameResult:
+    seed: int
+    red: str
+    blue: str
+    scenario: str
+    outcome: str
+    winner: str | None
+    steps: int
+    trace: Trace | None = None
+
+    def as_dict(self) -> dict:
+        return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
+                "outcome": self.outcome, "winner": self.winner, "steps": self.steps}
+
+
+def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario = "training",
+              seed: int = 0, record: bool = False) -> GameResult:
+    """One whole game. Raises :class:`duel.errors.PluginError` if a plug-in fails."""
+    env = DuelEnv(scenario)
+    players = (Player(red, "red"), Player(blue, "blue"))
+    for player in players:
+        player.reset(agent_seed(seed, player.side))
+    observations, infos = env.reset(seed=seed)
+    trace = Trace() if record else None
+    if trace is not None:
+        trace.add(env._game, players)
+    step = 0
+    while env.agents:
+        step += 1
+        actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
+        observations, _, _, _, infos = env.step(actions)
+        if trace is not None:
+            trace.add(env._game, players)
+    info = infos["red"]
+    return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
+                      info["outcome"], info["winner"], info["step"], trace)
+
+
+def _play_one(job: tuple) -> GameResult:
+    return play_game(*job)
+
+
+def play_many(red: str, blue: str, scenario: str | Scenario, seeds: list[int],
+              workers: int = 1) -> Iterator[GameResult]:
+    """Play one game per seed, in order; with ``workers`` > 1 in that many processes."""
+    red_spec, blue_spec = parse_spec(red) if isinstance(red, str) else red, parse_spec(blue) if isinstance(blue, str) else blue
+    jobs = [(red_spec, blue_spec, scenario, s) for s in seeds]
+    if workers <= 1:
+        yield from map(_play_one, jobs)
+        return
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        yield from pool.map(_play_one, jobs, chunksize=max(1, len(jobs) // (workers * 8)))
+
+
+@dataclass
+class Evaluation:
+    """Red's success over a set of games: captures / games (SPEC §4, paper §4.2)."""
+
+    red: str
+    blue: str
+    scenario: str
+    seed: int
+    episodes: int
+    outcomes: dict[str, int]
+    mean_steps: float
+
+    @property
+    def successes(self) -> int:
+        return self.outcomes["red_capture"]
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        """Wilson score interval at 95% (scipy's binomtest)."""
+        from scipy.stats import binomtest
+
+        interval = binomtest(self.successes, self.episodes).proportion_ci(0.95, method="wilson")
+        return (float(interval.low), float(interval.high))
+
+    def as_dict(self) -> dict:
+        return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
+                "episodes": self.episodes, "success_rate": self.success_rate, "ci95": list(self.ci95),
+                "outcomes": self.outcomes, "mean_steps": self.mean_steps}
+
+
+def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episodes: int = 100,
+             seed: int = 0, workers: int = 1,
+             progress: Callable[[GameResult], None] | None = None) -> Evaluation:
+    """Play ``episodes`` seeded games and count their outcomes."""
+    scenario = load_scenario(scenario)
+    outcomes = dict.fromkeys(OUTCOME_LABELS, 0)
+    total_steps = 0
+    red_name = blue_name = None
+    for result in play_many(red, blue, scenario, game_seeds(seed, episodes), workers):
+        outcomes[result.outcome] += 1
+        total_steps += result.steps
+        red_name, blue_name = result.red, result.blue
+        if progress is not None:
+            progress(result)
+    return Evaluation(red_name, blue_name, scenario.name, seed, episodes, outcomes,
+                      total_steps / episodes if episodes else math.nan)

@@ -1,0 +1,237 @@
+"""Agents as plug-ins: the protocol, loading by name, and the checks at the edge.
+
+An agent is any object with
+
+- ``act(obs, info) -> action``: ``obs`` is the side's eq. 8 13-vector
+  (:data:`duel.core.OBS_FIELDS`), ``info`` the side's info dict of
+  :class:`duel.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
+- optionally ``reset(side, seed)``, called before every game with ``"red"`` or
+  ``"blue"`` and an integer seed for the agent's own randomness;
+- optionally ``act_batch(obs (k, 13), state (k, 2, 6)) -> (k, 3)``, for faces
+  that play many games at once (training on :func:`duel.batch_env`);
+- optionally an ``option`` attribute (a string, or None), which recordings
+  show as the agent's decision timeline.
+
+Agents are named as
+
+- a registered name: an entry point in the group ``duel.agents`` (the shipped
+  opponents register themselves this way, exactly as a third-party package would);
+- ``package.module:attr``;
+- ``path/to/file.py:attr``.
+
+``attr`` is a class or factory called with the keyword parameters, or a ready
+instance. Parameters can be given inline, ``scripted[noise=0.3,turn_deg=25]``,
+their values read as TOML literals (numbers, booleans, ``"strings"``, ``[lists]``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from duel.errors import PluginError
+
+ENTRY_POINT_GROUP = "duel.agents"
+
+
+@runtime_checkable
+class Agent(Protocol):
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """What names an agent: ``target`` (name, module:attr or file.py:attr) and parameters."""
+
+    target: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        if not self.params:
+            return self.target
+        inner = ",".join(f"{k}={_toml_value(v)}" for k, v in self.params.items())
+        return f"{self.target}[{inner}]"
+
+
+_SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.S)
+
+
+def parse_spec(text: str) -> AgentSpec:
+    """``"scripted[noise=0.3]"`` -> ``AgentSpec("scripted", {"noise": 0.3})``."""
+    match = _SPEC.match(text.strip())
+    if not match:
+        raise PluginError(f"{text!r}: not an agent name (expected NAME, module:attr or file.py:attr, "
+                          "optionally followed by [key=value,...])")
+    params: dict[str, Any] = {}
+    for item in _split_params(match["params"] or ""):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise PluginError(f"{text!r}: parameter {item!r} is not key=value")
+        params[key.strip()] = _parse_value(value.strip())
+    return AgentSpec(match["target"].strip(), params)
+
+
+def _split_params(text: str) -> list[str]:
+    """Split on commas that are outside brackets and quotes."""
+    items, depth, quote, start = [], 0, None, 0
+    for i, ch in enumerate(text):
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item for item in (i.strip() for i in items) if item]
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word is a string
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def registered() -> dict[str, str]:
+    """Registered agent names -> their ``module:attr``."""
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def describe(name: str) -> str:
+    """The first line of a registered agent's docstring (for ``duel agents``)."""
+    try:
+        doc = inspect.getdoc(_resolve(name)) or ""
+    except PluginError as err:
+        return f"(cannot load: {err})"
+    return doc.splitlines()[0] if doc else ""
+
+
+def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
+    """A fresh agent instance from a spec (see the module docstring)."""
+    if isinstance(spec, str):
+        spec = parse_spec(spec)
+    merged = {**spec.params, **params}
+    target = _resolve(spec.target)
+    if isinstance(target, type) or (callable(target) and not hasattr(target, "act")):
+        try:
+            agent = target(**merged)
+        except TypeError as err:
+            raise PluginError(f"{spec.target}: bad parameters {merged}: {err}") from None
+        except PluginError:
+            raise
+        except Exception as err:  # noqa: BLE001 - a plug-in's constructor is foreign code
+            raise PluginError(f"{spec.target}: constructor raised {type(err).__name__}: {err}") from None
+    else:
+        if merged:
+            raise PluginError(f"{spec.target}: is an instance, it takes no parameters (got {merged})")
+        agent = target
+    if not callable(getattr(agent, "act", None)):
+        raise PluginError(f"{spec.target}: has no act(obs, info) method")
+    return agent
+
+
+def _resolve(target: str) -> Any:
+    names = registered()
+    if target in names:
+        target = names[target]
+    module_name, sep, attr = target.rpartition(":")
+    if not sep:
+        known = ", ".join(sorted(names)) or "none"
+        raise PluginError(f"unknown agent {target!r}; registered: {known}; "
+                          "or name one as module:attr or path/to/file.py:attr")
+    if module_name.endswith(".py"):
+        module = _import_file(Path(module_name))
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as err:
+            raise PluginError(f"{target}: no module named {err.name!r}") from None
+        except Exception as err:  # noqa: BLE001
+            raise PluginError(f"{target}: importing {module_name} raised {type(err).__name__}: {err}") from None
+    try:
+        return getattr(module, attr)
+    except AttributeError:
+        raise PluginError(f"{target}: module {module_name} has no attribute {attr!r}") from None
+
+
+def _import_file(path: Path):
+    if not path.is_file():
+        raise PluginError(f"{path}: no such file")
+    name = f"duel_plugin_{path.stem}_{abs(hash(str(path.resolve())))}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as err:  # noqa: BLE001
+        del sys.modules[name]
+        raise PluginError(f"{path}: importing it raised {type(err).__name__}: {err}") from None
+    return module
+
+
+class Player:
+    """One side of a game: an agent, its name, and the checks on what it returns."""
+
+    def __init__(self, spec: str | AgentSpec, side: str):
+        self.spec = parse_spec(spec) if isinstance(spec, str) else spec
+        self.name = str(self.spec)
+        self.side = side
+        self.agent = load_agent(self.spec)
+
+    def reset(self, seed: int) -> None:
+        reset = getattr(self.agent, "reset", None)
+        if reset is not None:
+            self._call("reset", reset, self.side, seed)
+
+    @property
+    def option(self) -> str | None:
+        option = getattr(self.agent, "option", None)
+        return None if option is None else str(option)
+
+    def act(self, obs: np.ndarray, info: dict, step: int) -> np.ndarray:
+        action = self._call(f"act at step {step}", self.agent.act, obs, info)
+        try:
+            action = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned "
+                              f"{type(action).__name__}, not numbers") from None
+        if action.shape != (3,):
+            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned shape "
+                              f"{action.shape}, expected (3,)")
+        if not np.isfinite(action).all():
+            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned a "
+                              f"non-finite action {action.tolist()}")
+        return action
+
+    def _call(self, what: str, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as err:  # noqa: BLE001 - a plug-in's code is foreign
+            raise PluginError(f"{self.name} ({self.side}): {what} raised {type(err).__name__}: {err}") from err

@@ -1,0 +1,155 @@
+"""Rerun recordings of games: per-step arrays sent as columns, with a ready blueprint.
+
+A game's :class:`duel.play.Trace` becomes one ``.rrd`` holding
+
+| entity | what | timelines |
+|---|---|---|
+| ``world/red``, ``world/blue`` | the aircraft position (Points3D) | ``step``, ``sim_time`` |
+| ``world/red/cone``, ``world/blue/cone`` | the threat cone (eq. 5) along the velocity | ``step``, ``sim_time`` |
+| ``world/tracks/red``, ``world/tracks/blue`` | the whole flown path | static |
+| ``metrics/distance`` | d, m | ``step``, ``sim_time`` |
+| ``metrics/q_m/red``, ``metrics/q_m/blue`` | each side's off-nose angle q_m, degrees | ``step``, ``sim_time`` |
+| ``metrics/capture_timer/red``, ``.../blue`` | consecutive in-zone steps | ``step``, ``sim_time`` |
+| ``option/red``, ``option/blue`` | the running option of an agent that exposes one | ``step``, ``sim_time`` |
+| ``log/outcome`` | the outcome, winner and step, as a text log line | ``step``, ``sim_time`` |
+
+Everything per step is kept in arrays during the game and sent with one
+``send_columns`` per entity (SPEC notes: tens of thousands of ``log`` calls
+would cost seconds). The file is written beside its destination and moved into
+place only once complete.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import uuid
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from duel.core import SIDES
+from duel.errors import RecordingError
+from duel.physics import DT
+from duel.rules import Rules
+
+COLORS = {"red": (230, 60, 50), "blue": (50, 110, 230)}
+RRD_MAGIC = b"RRF"
+
+
+def blueprint() -> rrb.Blueprint:
+    """3D view beside distance, q_m, capture timers and the option timeline."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="3D tracks"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="metrics/distance", name="distance (m)"),
+                rrb.TimeSeriesView(origin="metrics/q_m", name="q_m (deg)"),
+                rrb.TimeSeriesView(origin="metrics/capture_timer", name="capture timers (steps)"),
+                rrb.StateTimelineView(origin="option", name="option"),
+                rrb.TextLogView(origin="log", name="outcome"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def cone_strips(rules: Rules, segments: int = 24) -> list[np.ndarray]:
+    """A wireframe threat cone along +X: rims at d_min and d_max, and its edges."""
+    angles = np.linspace(0.0, 2.0 * math.pi, segments + 1)
+    strips = []
+    for distance in (rules.d_min, rules.d_max):
+        x, r = distance * math.cos(rules.q_max), distance * math.sin(rules.q_max)
+        strips.append(np.stack([np.full_like(angles, x), r * np.cos(angles), r * np.sin(angles)], axis=1))
+    rim = strips[-1]
+    for i in range(0, segments, segments // 6):
+        strips.append(np.stack([np.zeros(3), rim[i]]))
+    return strips
+
+
+def attitude_quaternions(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) quaternions turning +X onto the velocity direction of eq. 4.
+
+    The rotation is a yaw of -phi about +Y (X north towards Z east) after a
+    pitch of theta about +Z.
+    """
+    s1, c1 = np.sin(-phi / 2.0), np.cos(-phi / 2.0)
+    s2, c2 = np.sin(theta / 2.0), np.cos(theta / 2.0)
+    return np.stack([s1 * s2, s1 * c2, c1 * s2, c1 * c2], axis=-1)
+
+
+def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_line: str) -> Path:
+    """Write one game's trace as an ``.rrd`` at ``path`` (atomically)."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise RecordingError(f"{path}: folder {path.parent} does not exist")
+    state = np.asarray(trace.state)  # (T, 2, 6)
+    steps = np.arange(len(state))
+    times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:
+            rec.save(tmp, default_blueprint=blueprint())
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+            rec.log("description", rr.TextDocument(title), static=True)
+            strips = cone_strips(rules)
+            for i, side in enumerate(SIDES):
+                color = COLORS[side]
+                positions = state[:, i, :3]
+                rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
+                rec.log(f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]),
+                        static=True)
+                rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
+                rec.send_columns(f"world/{side}/cone", times, rr.Transform3D.columns(
+                    translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])))
+                rec.log(f"world/tracks/{side}", rr.LineStrips3D([positions], colors=[color], radii=[10.0]),
+                        static=True)
+                rec.send_columns(f"metrics/q_m/{side}", times,
+                                 rr.Scalars.columns(scalars=np.degrees(np.asarray(trace.q)[:, i])))
+                rec.log(f"metrics/q_m/{side}", rr.SeriesLines(colors=[color], names=[f"{side} q_m"]), static=True)
+                rec.send_columns(f"metrics/capture_timer/{side}", times,
+                                 rr.Scalars.columns(scalars=np.asarray(trace.timers, dtype=np.float64)[:, i]))
+                rec.log(f"metrics/capture_timer/{side}", rr.SeriesLines(colors=[color], names=[f"{side} timer"]),
+                        static=True)
+                _send_options(rec, side, trace.options[side], steps)
+            rec.send_columns("metrics/distance", times, rr.Scalars.columns(scalars=np.asarray(trace.d)))
+            last = int(steps[-1])
+            rec.set_time("step", sequence=last)
+            rec.set_time("sim_time", duration=last * DT)
+            rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _send_options(rec: rr.RecordingStream, side: str, options: list, steps: np.ndarray) -> None:
+    """The option timeline: one state change wherever the running option changes."""
+    if not any(o is not None for o in options):
+        return
+    labels = ["-" if o is None else o for o in options]
+    changes = [0] + [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
+    values = sorted(set(labels))
+    rec.log(f"option/{side}", rr.StateConfiguration(values=values, labels=values), static=True)
+    idx = np.asarray(changes)
+    rec.send_columns(f"option/{side}",
+                     [rr.TimeColumn("step", sequence=steps[idx]), rr.TimeColumn("sim_time", duration=steps[idx] * DT)],
+                     rr.StateChange.columns(state=[labels[i] for i in changes]))
+
+
+def check_recording(path: str | Path) -> Path:
+    """``path`` if it is a readable Rerun file, else :class:`RecordingError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: no such file")
+    with path.open("rb") as f:
+        head = f.read(4)
+    if not head.startswith(RRD_MAGIC):
+        raise RecordingError(f"{path}: not a Rerun recording (.rrd)")
+    return path

@@ -1,0 +1,194 @@
+"""Scenarios: TOML files that fix the starts and the rules (paper Tables 4–6, SPEC §10).
+
+A scenario file looks like this (``scenarios/training.toml``)::
+
+    name = "training"
+    description = "Paper Table 4: the selector's training scene."
+    max_steps = 2000            # optional, default 2000
+
+    [red]
+    position_km = [2.0, 3.5, -3.0]   # X north, Y up, Z east
+    pitch_deg = 2.0
+    yaw_deg = 50.0
+    speed = 70.0                     # m/s
+
+    [blue]
+    position_km = [-3.5, 3.0, 2.0]
+    pitch_deg = 1.0
+    yaw_deg = -40.0
+    speed = 75.0
+
+    [randomize]                 # optional
+    position_m = 1000.0         # uniform +-offset on every coordinate, every reset
+
+    [rules]                     # optional; any field of duel.rules.Rules
+    ground = true
+
+A scenario is named by its file stem (looked up in ``scenarios/``) or by a path.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from duel import physics
+from duel.errors import ScenarioError
+from duel.rules import Rules
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+_STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+Number = float  # strict: 2 and 2.0 pass, "2", true and nan do not
+
+
+class AircraftStart(BaseModel):
+    """One aircraft's start: a row of Tables 4–6."""
+
+    model_config = _STRICT
+    position_km: Annotated[list[Number], Field(min_length=3, max_length=3)]
+    pitch_deg: Annotated[Number, Field(ge=-math.degrees(physics.THETA_MAX), le=math.degrees(physics.THETA_MAX))]
+    yaw_deg: Annotated[Number, Field(gt=-180.0, le=180.0)]
+    speed: Annotated[Number, Field(ge=physics.V_MIN, le=physics.V_MAX)]
+
+    def state(self) -> np.ndarray:
+        """(x, y, z, v, theta, phi) in SI units."""
+        x, y, z = (1000.0 * c for c in self.position_km)
+        return np.array([x, y, z, self.speed, math.radians(self.pitch_deg), math.radians(self.yaw_deg)])
+
+
+class Randomize(BaseModel):
+    model_config = _STRICT
+    position_m: Annotated[Number, Field(ge=0.0)] = 0.0
+
+
+class RulesTable(BaseModel):
+    model_config = _STRICT
+    d_min: Annotated[Number, Field(gt=0.0)] = Rules.d_min
+    d_max: Annotated[Number, Field(gt=0.0)] = Rules.d_max
+    q_max_deg: Annotated[Number, Field(gt=0.0, le=180.0)] = Rules.q_max_deg
+    t_max: Annotated[Number, Field(ge=0.0)] = Rules.t_max
+    ground: bool = Rules.ground
+
+    @model_validator(mode="after")
+    def _zone_not_empty(self):
+        if self.d_max <= self.d_min:
+            raise ValueError(f"d_max ({self.d_max}) must exceed d_min ({self.d_min})")
+        return self
+
+
+class Scenario(BaseModel):
+    """A validated scenario. Build one with :func:`load_scenario`."""
+
+    model_config = _STRICT
+    name: str
+    description: str
+    max_steps: Annotated[int, Field(gt=0)] = 2000
+    red: AircraftStart
+    blue: AircraftStart
+    randomize: Randomize = Randomize()
+    rules: RulesTable = RulesTable()
+
+    @model_validator(mode="after")
+    def _starts_are_playable(self):
+        # Worst case of the randomisation: both aircraft pushed together on every axis.
+        spread = self.randomize.position_m
+        gap = float(np.linalg.norm(self.blue.state()[:3] - self.red.state()[:3])) - 2.0 * math.sqrt(3.0) * spread
+        if gap <= self.rules.d_min:
+            raise ValueError(
+                f"the aircraft can start {gap:.0f} m apart, closer than d_min = {self.rules.d_min:.0f} m "
+                f"(position_m = {spread:.0f} moves each coordinate of both)")
+        if self.rules.ground:
+            for side in ("red", "blue"):
+                low = getattr(self, side).position_km[1] * 1000.0 - spread
+                if low <= 0.0:
+                    raise ValueError(f"{side} can start at height {low:.0f} m, on or below the ground")
+        return self
+
+    def game_rules(self) -> Rules:
+        return Rules(**self.rules.model_dump())
+
+    def nominal_start(self) -> np.ndarray:
+        """The table's exact start, (2, 6)."""
+        return np.stack([self.red.state(), self.blue.state()])
+
+    def sample_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """k randomised starts (k, 2, 6): every coordinate of both aircraft moved by
+        a uniform offset in [-position_m, position_m] (SPEC §10)."""
+        spread = self.randomize.position_m
+        starts = np.repeat(self.nominal_start()[None], k, axis=0)
+        starts[:, :, :3] += rng.uniform(-spread, spread, size=(k, 2, 3))
+        return starts
+
+
+OVERRIDABLE = ("max_steps", "position_m", *RulesTable.model_fields)
+
+
+def known_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(scenario: str | Path | Scenario = "training", **overrides: Any) -> Scenario:
+    """A scenario by name (a stem in ``scenarios/``), by path, or as is, with overrides.
+
+    ``overrides`` may set ``max_steps``, ``position_m`` (the randomisation) and any
+    field of :class:`duel.rules.Rules` (``ground=False``...). Raises
+    :class:`ScenarioError` with one line naming the file and the fault.
+    """
+    unknown = sorted(set(overrides) - set(OVERRIDABLE))
+    if unknown:
+        raise ScenarioError(f"unknown scenario override {unknown[0]!r}; known: {', '.join(OVERRIDABLE)}")
+    if isinstance(scenario, Scenario):
+        data, where = scenario.model_dump(), scenario.name
+    else:
+        path = _find(scenario)
+        where = str(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise ScenarioError(f"{where}: not valid TOML: {err}") from None
+        except OSError as err:
+            raise ScenarioError(f"{where}: cannot read: {err.strerror}") from None
+    for key, value in overrides.items():
+        if key == "max_steps":
+            data["max_steps"] = value
+        elif key == "position_m":
+            data.setdefault("randomize", {})["position_m"] = value
+        else:
+            data.setdefault("rules", {})[key] = value
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(f"{where}: {_first_problem(err)}") from None
+
+
+def _find(scenario: str | Path) -> Path:
+    text = str(scenario)
+    if text.endswith(".toml") or "/" in text or "\\" in text:
+        path = Path(text)
+        if not path.is_file():
+            raise ScenarioError(f"{text}: no such scenario file")
+        return path
+    path = SCENARIO_DIR / f"{text}.toml"
+    if not path.is_file():
+        raise ScenarioError(f"unknown scenario {text!r}; known: {', '.join(known_scenarios())}")
+    return path
+
+
+def _first_problem(err: ValidationError) -> str:
+    problem = err.errors()[0]
+    where = ".".join(str(p) for p in problem["loc"])
+    kind = problem["type"]
+    if kind == "missing":
+        return f"missing key {where!r}"
+    if kind == "extra_forbidden":
+        return f"unknown key {where!r}"
+    message = problem["msg"].removeprefix("Value error, ")
+    if where:
+        return f"{where}: {message} (got {problem.get('input')!r})"
+    return message

@@ -1,0 +1,1 @@
+"""Scripted opponents: one short recipe per file, registered under ``duel.agents``."""
