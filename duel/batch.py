@@ -29,8 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from duel.core import Core
-from duel.env import StepReward
-from duel.rules import BLUE_WINS, RED_WINS, Outcome
+from duel.env import StepReward, terminal_rewards
+from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
 
 
@@ -63,7 +63,7 @@ class BatchEnv:
             raise ValueError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
         outcome = self.core.step(actions).astype(np.int8)
         obs = self.core.observe()
-        rewards = terminal_rewards_batch(outcome)
+        rewards = _TERMINAL_REWARDS[outcome]
         if self.step_reward is not None:
             rewards += self.step_reward(obs)
         truncated = outcome == Outcome.TIMEOUT
@@ -86,10 +86,8 @@ class BatchEnv:
                 "capture_timer": self.core.timers.T.copy()}
 
 
-def terminal_rewards_batch(outcome: np.ndarray) -> np.ndarray:
-    """(n, 2) rewards: +1 / −1 to winner / loser, 0 otherwise (as :func:`duel.env.terminal_rewards`)."""
-    red = np.isin(outcome, RED_WINS).astype(np.float64) - np.isin(outcome, BLUE_WINS)
-    return np.stack([red, -red], axis=1)
+# (red, blue) terminal reward of every outcome code: the table of duel.env.terminal_rewards.
+_TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 
 def batch_env(n: int, scenario: str | Scenario = "training", seed: int | None = None,

@@ -1,9 +1,10 @@
 """The game loop shared by every face: physics -> geometry -> rules, then eq. 8.
 
-:func:`advance_game` is the one sequence of a step, written once for both
-backends. :class:`Core` runs it on numpy arrays for n games at once (the batch
-env, evaluation, training); :class:`Game` runs it on Python floats for a single
-game (the PettingZoo env), where numpy's per-call overhead would dominate.
+A step is :func:`duel.physics.advance` for both aircraft, then :func:`settle`:
+geometry, capture timers and the outcome, written once for both backends.
+:class:`Core` runs it on numpy arrays for n games at once (the batch env,
+training); :class:`Game` runs it on Python floats for one game (the PettingZoo
+env), where numpy's per-call overhead would dominate.
 
 An aircraft state is the 6-tuple (x, y, z, v, theta, phi) of SPEC §2; a start
 is an array (k, 2, 6) of those, red first.
@@ -15,7 +16,7 @@ import numpy as np
 
 from duel.backend import ARRAY, SCALAR
 from duel.geometry import relate
-from duel.physics import advance
+from duel.physics import advance, direction
 from duel.rules import Outcome, Rules, in_zone, judge, tick_timer
 
 SIDES = ("red", "blue")
@@ -27,21 +28,18 @@ META_STATE_INDEX = (0, 1, 2, 6, 8, 9, 10, 11, 12)
 """Where the eq. 6 meta-policy 9-vector sits inside the 13-vector."""
 
 
-def advance_game(red, blue, red_action, blue_action, red_timer, blue_timer, steps, max_steps,
-                 rules: Rules, xp=ARRAY):
-    """One simultaneous step of one game or of many.
+def settle(red, red_dir, blue, blue_dir, red_timer, blue_timer, steps, max_steps, rules: Rules, xp=ARRAY):
+    """Everything after the physics of a step (SPEC §3–§4), for one game or many.
 
-    Both actions are applied before any rule is checked (SPEC §1). Returns
-    ``(red, blue, d, q_red, q_blue, red_timer, blue_timer, steps, outcome)``.
+    Both aircraft have already moved (SPEC §1: both actions apply before any
+    rule). Returns ``(d, q_red, q_blue, red_timer, blue_timer, steps, outcome)``.
     """
-    red = advance(*red, *red_action, xp=xp)
-    blue = advance(*blue, *blue_action, xp=xp)
-    d, q_red, q_blue = relate(red, blue, xp)
+    d, q_red, q_blue = relate(red, red_dir, blue, blue_dir, xp)
     red_timer = tick_timer(red_timer, in_zone(q_red, d, rules, xp))
     blue_timer = tick_timer(blue_timer, in_zone(q_blue, d, rules, xp))
     steps = steps + 1
     outcome = judge(d, red[1], blue[1], red_timer, blue_timer, steps, max_steps, rules, xp)
-    return red, blue, d, q_red, q_blue, red_timer, blue_timer, steps, outcome
+    return d, q_red, q_blue, red_timer, blue_timer, steps, outcome
 
 
 def observation(own, opp, d, q_own, q_opp):
@@ -53,60 +51,57 @@ def observation(own, opp, d, q_own, q_opp):
 class Core:
     """n games x 2 aircraft as numpy arrays; no randomness and no auto-reset.
 
-    ``state`` has shape (2, 6, n): side, state field, game. Faces draw the
-    starts (:meth:`duel.scenario.Scenario.sample_starts`) and decide what a
-    finished game means for them.
+    ``state`` has shape (6, 2, n): state field, side, game, so that one numpy
+    call advances both sides of every game. Faces draw the starts
+    (:meth:`duel.scenario.Scenario.sample_starts`) and decide what a finished
+    game means for them.
     """
 
     def __init__(self, n: int, rules: Rules, max_steps: int):
         self.n = n
         self.rules = rules
         self.max_steps = max_steps
-        self.state = np.zeros((2, 6, n))
+        self.state = np.zeros((6, 2, n))
+        self.direction = np.zeros((3, 2, n))
         self.timers = np.zeros((2, n), dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.d = np.zeros(n)
         self.q = np.zeros((2, n))
-        self._obs64 = np.empty((OBS_SIZE, 2, n))
+        self._obs = np.empty((OBS_SIZE, 2, n))
 
     def reset(self, index, starts: np.ndarray) -> None:
         """Put games ``index`` at ``starts`` (k, 2, 6) with clocks and timers at 0."""
-        self.state[:, :, index] = np.moveaxis(starts, 0, -1)
+        state = starts.transpose(2, 1, 0)  # (6, 2, k)
+        u = np.stack(direction(state[4], state[5]))
+        self.state[:, :, index] = state
+        self.direction[:, :, index] = u
         self.timers[:, index] = 0
         self.steps[index] = 0
-        self._relate()
-
-    def _relate(self) -> None:
-        self.d[:], self.q[0], self.q[1] = relate(tuple(self.state[0]), tuple(self.state[1]))
+        self.d[index], self.q[0, index], self.q[1, index] = relate(state[:, 0], u[:, 0], state[:, 1], u[:, 1])
 
     def step(self, actions: np.ndarray) -> np.ndarray:
-        """Advance every game by one step; ``actions`` (n, 2, 3). Returns outcome codes (n,)."""
-        red, blue, d, q_red, q_blue, red_timer, blue_timer, steps, outcome = advance_game(
-            tuple(self.state[0]), tuple(self.state[1]),
-            (actions[:, 0, 0], actions[:, 0, 1], actions[:, 0, 2]),
-            (actions[:, 1, 0], actions[:, 1, 1], actions[:, 1, 2]),
-            self.timers[0], self.timers[1], self.steps, self.max_steps, self.rules)
-        self.state[0] = red
-        self.state[1] = blue
-        self.d[:] = d
-        self.q[0], self.q[1] = q_red, q_blue
-        self.timers[0], self.timers[1] = red_timer, blue_timer
-        self.steps[:] = steps
+        """Advance every game by one step; ``actions`` (n, 2, 3) float64. Returns outcome codes (n,)."""
+        controls = np.ascontiguousarray(actions.transpose(2, 1, 0))  # (3, 2, n), the state's layout
+        self.state[:], self.direction[:] = advance(*self.state, *controls)
+        s, u = self.state, self.direction
+        self.d[:], self.q[0], self.q[1], self.timers[0], self.timers[1], self.steps[:], outcome = settle(
+            s[:, 0], u[:, 0], s[:, 1], u[:, 1], self.timers[0], self.timers[1], self.steps,
+            self.max_steps, self.rules)
         return outcome
 
     def observe(self) -> np.ndarray:
         """Both sides' eq. 8 observations, (n, 2, 13) float32."""
-        red, blue = tuple(self.state[0]), tuple(self.state[1])
-        buf = self._obs64
-        for i, value in enumerate(observation(red, blue, self.d, self.q[0], self.q[1])):
-            buf[i, 0] = value
-        for i, value in enumerate(observation(blue, red, self.d, self.q[1], self.q[0])):
-            buf[i, 1] = value
-        return buf.transpose(2, 1, 0).astype(np.float32)
+        own, opp = self.state, self.state[:, ::-1]
+        for i, value in enumerate(observation(own, opp, self.d, self.q, self.q[::-1])):
+            self._obs[i] = value
+        return self._obs.transpose(2, 1, 0).astype(np.float32)
 
     def kinematics(self) -> np.ndarray:
         """Full state of both sides, (n, 2, 6) float64 in STATE_FIELDS order."""
-        return np.moveaxis(self.state, -1, 0).copy()
+        return self.state.transpose(2, 1, 0).copy()
+
+
+_OUTCOMES = tuple(Outcome)  # code -> member, faster than Outcome(code) in the per-step loop
 
 
 class Game:
@@ -121,16 +116,19 @@ class Game:
         self.red = tuple(start[0].tolist())
         self.blue = tuple(start[1].tolist())
         self.red_timer = self.blue_timer = self.steps = 0
-        self.d, self.q_red, self.q_blue = relate(self.red, self.blue, SCALAR)
+        self.d, self.q_red, self.q_blue = relate(
+            self.red, direction(self.red[4], self.red[5], SCALAR),
+            self.blue, direction(self.blue[4], self.blue[5], SCALAR), SCALAR)
         self.outcome = Outcome.NONE
 
     def step(self, red_action, blue_action) -> Outcome:
         """Advance by one step; actions are sequences of 3 finite floats."""
-        (self.red, self.blue, self.d, self.q_red, self.q_blue, self.red_timer, self.blue_timer,
-         self.steps, outcome) = advance_game(
-            self.red, self.blue, red_action, blue_action, self.red_timer, self.blue_timer,
-            self.steps, self.max_steps, self.rules, SCALAR)
-        self.outcome = Outcome(outcome)
+        self.red, red_dir = advance(*self.red, *red_action, xp=SCALAR)
+        self.blue, blue_dir = advance(*self.blue, *blue_action, xp=SCALAR)
+        self.d, self.q_red, self.q_blue, self.red_timer, self.blue_timer, self.steps, outcome = settle(
+            self.red, red_dir, self.blue, blue_dir, self.red_timer, self.blue_timer, self.steps,
+            self.max_steps, self.rules, SCALAR)
+        self.outcome = _OUTCOMES[outcome]
         return self.outcome
 
     def observations(self) -> tuple[tuple, tuple]:

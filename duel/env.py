@@ -63,7 +63,7 @@ at each reset, drawn from the env's seeded generator.
 | ``timeout`` | ``max_steps`` steps played (2000) | none | truncation |
 
 ### Infos
-``infos[side]`` holds ``outcome`` (None while playing, else the label above),
+``infos[side]`` (one dict, shared by both sides) holds ``outcome`` (None while playing, else the label above),
 ``winner`` (``"red"``, ``"blue"`` or None), ``step``, ``red`` and ``blue``
 (dicts of x, y, z, v, theta, phi: the full kinematic state, as from a ground
 command centre) and ``capture_timer`` (``{"red": steps, "blue": steps}``: how
@@ -109,8 +109,13 @@ def observation_space() -> spaces.Box:
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), (OBS_SIZE,), np.float32)
 
 
-def check_action(action, side: str) -> tuple[float, float, float]:
+def check_action(action, side: str) -> list[float]:
     """Three finite floats from ``action``, or :class:`ActionError` naming ``side``."""
+    if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind == "f":  # kept cheap
+        values = action.tolist()
+        total = values[0] + values[1] + values[2]
+        if total - total == 0.0:  # nan or +-inf anywhere makes this nan
+            return values
     try:
         values = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
@@ -119,13 +124,16 @@ def check_action(action, side: str) -> tuple[float, float, float]:
         raise ActionError(f"{side}: action has shape {values.shape}, expected (3,)")
     if not np.isfinite(values).all():
         raise ActionError(f"{side}: action is not finite: {values.tolist()}")
-    return tuple(values.tolist())
+    return values.tolist()
 
 
 def terminal_rewards(outcome: Outcome) -> tuple[float, float]:
     """(red, blue) rewards for an outcome: +1 / −1 to winner / loser, else 0."""
-    winner = outcome.winner
-    return (0.0, 0.0) if winner is None else (1.0, -1.0) if winner == "red" else (-1.0, 1.0)
+    return _TERMINAL_REWARDS[outcome]
+
+
+_TERMINAL_REWARDS = tuple(
+    (0.0, 0.0) if o.winner is None else (1.0, -1.0) if o.winner == "red" else (-1.0, 1.0) for o in Outcome)
 
 
 class DuelEnv(ParallelEnv):
@@ -160,22 +168,24 @@ class DuelEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise DuelError("the game is over: call reset() before step()")
-        for side in SIDES:
-            if side not in actions:
-                raise ActionError(f"{side}: no action given")
-        outcome = self._game.step(check_action(actions["red"], "red"), check_action(actions["blue"], "blue"))
+        try:
+            red_action, blue_action = actions["red"], actions["blue"]
+        except KeyError as err:
+            raise ActionError(f"{err.args[0]}: no action given") from None
+        outcome = self._game.step(check_action(red_action, "red"), check_action(blue_action, "blue"))
         observations = self._observations()
-        rewards = terminal_rewards(outcome)
+        red_reward, blue_reward = terminal_rewards(outcome)
         if self.step_reward is not None:
             shaped = self.step_reward(np.stack([observations["red"], observations["blue"]]))
-            rewards = (rewards[0] + float(shaped[0]), rewards[1] + float(shaped[1]))
-        terminated = outcome is not Outcome.NONE and outcome is not Outcome.TIMEOUT
+            red_reward += float(shaped[0])
+            blue_reward += float(shaped[1])
         truncated = outcome is Outcome.TIMEOUT
+        terminated = outcome is not Outcome.NONE and not truncated
         infos = self._infos()
         if outcome is not Outcome.NONE:
             self.agents = []
-        return (observations, dict(zip(SIDES, rewards)), {s: terminated for s in SIDES},
-                {s: truncated for s in SIDES}, infos)
+        return (observations, {"red": red_reward, "blue": blue_reward},
+                {"red": terminated, "blue": terminated}, {"red": truncated, "blue": truncated}, infos)
 
     def _observations(self) -> dict[str, np.ndarray]:
         red, blue = self._game.observations()
@@ -191,7 +201,7 @@ class DuelEnv(ParallelEnv):
             "blue": dict(zip(STATE_FIELDS, game.blue)),
             "capture_timer": {"red": game.red_timer, "blue": game.blue_timer},
         }
-        return {"red": shared, "blue": dict(shared)}
+        return {"red": shared, "blue": shared}
 
     def state(self) -> np.ndarray:
         """Both aircraft's full state (2, 6), red first, STATE_FIELDS order."""

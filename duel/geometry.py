@@ -9,23 +9,23 @@ opponent's own q_m, so one call gives both sides' angles.
 from __future__ import annotations
 
 from duel.backend import ARRAY
-from duel.physics import direction
 
 _TINY = 1e-9  # keeps d > 0 in the q division; d < D_min is a collision anyway
 
 
-def relate(red, blue, xp=ARRAY):
-    """Distance and both off-nose angles for two aircraft states.
+def relate(red, red_dir, blue, blue_dir, xp=ARRAY):
+    """Distance and both off-nose angles of two aircraft.
 
-    ``red`` and ``blue`` are (x, y, z, v, theta, phi) tuples of floats or arrays.
+    ``red`` and ``blue`` are states (x, y, z, ...) and ``*_dir`` their unit
+    velocities (:func:`duel.physics.direction`), floats or arrays.
     Returns ``(d, q_red, q_blue)``: q_red is red's q_m (blue off red's nose),
     q_blue is blue's q_m, which is red's q_t.
     """
     dx, dy, dz = blue[0] - red[0], blue[1] - red[1], blue[2] - red[2]
     d = xp.sqrt(dx * dx + dy * dy + dz * dz)
     inv_d = 1.0 / xp.maximum(d, _TINY)
-    rx, ry, rz = direction(red[4], red[5], xp)
-    bx, by, bz = direction(blue[4], blue[5], xp)
+    rx, ry, rz = red_dir
+    bx, by, bz = blue_dir
     q_red = xp.acos(xp.clip((dx * rx + dy * ry + dz * rz) * inv_d, -1.0, 1.0))
     q_blue = xp.acos(xp.clip(-(dx * bx + dy * by + dz * bz) * inv_d, -1.0, 1.0))
     return d, q_red, q_blue

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from types import SimpleNamespace
 
 from duel.backend import ARRAY
 from duel.physics import DT
@@ -45,6 +46,8 @@ _WINNERS = {
     Outcome.BLUE_CAPTURE: "blue",
     Outcome.RED_GROUND: "blue",
 }
+# Plain-int codes for judge(): np.where is 2.5x slower on IntEnum members.
+_CODES = SimpleNamespace(**{o.name: int(o) for o in Outcome})
 OUTCOME_LABELS = tuple(o.label for o in Outcome if o is not Outcome.NONE)
 RED_WINS = (Outcome.RED_CAPTURE, Outcome.BLUE_GROUND)
 BLUE_WINS = (Outcome.BLUE_CAPTURE, Outcome.RED_GROUND)
@@ -95,12 +98,13 @@ def judge(d, red_y, blue_y, red_timer, blue_timer, steps, max_steps, rules: Rule
     blue_down = (blue_y <= 0.0) & rules.ground
     red_caught = red_timer >= rules.capture_steps
     blue_caught = blue_timer >= rules.capture_steps
-    w = xp.where
-    return w(collision, Outcome.COLLISION,
-           w(red_down & blue_down, Outcome.DOUBLE_GROUND,
-           w(red_down, Outcome.RED_GROUND,
-           w(blue_down, Outcome.BLUE_GROUND,
-           w(red_caught & blue_caught, Outcome.MUTUAL_CAPTURE,
-           w(red_caught, Outcome.RED_CAPTURE,
-           w(blue_caught, Outcome.BLUE_CAPTURE,
-           w(steps >= max_steps, Outcome.TIMEOUT, Outcome.NONE))))))))  # fmt: skip
+    w, o = xp.where, _CODES
+    return w(collision, o.COLLISION,
+           w(red_down & blue_down, o.DOUBLE_GROUND,
+           w(red_down, o.RED_GROUND,
+           w(blue_down, o.BLUE_GROUND,
+           w(red_caught & blue_caught, o.MUTUAL_CAPTURE,
+           w(red_caught, o.RED_CAPTURE,
+           w(blue_caught, o.BLUE_CAPTURE,
+           w(steps >= max_steps, o.TIMEOUT, o.NONE))))))))  # fmt: skip
+
