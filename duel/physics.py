@@ -24,8 +24,9 @@ V_MIN = 40.0
 """Stall floor, m/s (testbed choice, SPEC §2; the paper gives none)."""
 V_MAX = 200.0
 """Speed cap, m/s (Table 2)."""
-THETA_MAX = math.radians(60.0)
-"""Pitch limit, both ways (testbed choice, SPEC §2)."""
+THETA_MAX_DEG = 60.0
+"""Pitch limit, both ways, in degrees (testbed choice, SPEC §2)."""
+THETA_MAX = math.radians(THETA_MAX_DEG)
 
 
 def wrap_angle(phi):

@@ -52,7 +52,7 @@ class AircraftStart(BaseModel):
 
     model_config = _STRICT
     position_km: Annotated[list[Number], Field(min_length=3, max_length=3)]
-    pitch_deg: Annotated[Number, Field(ge=-math.degrees(physics.THETA_MAX), le=math.degrees(physics.THETA_MAX))]
+    pitch_deg: Annotated[Number, Field(ge=-physics.THETA_MAX_DEG, le=physics.THETA_MAX_DEG)]
     yaw_deg: Annotated[Number, Field(gt=-180.0, le=180.0)]
     speed: Annotated[Number, Field(ge=physics.V_MIN, le=physics.V_MAX)]
 

@@ -1,0 +1,198 @@
+"""The PettingZoo env and the batch env: API, determinism, agreement, auto-reset, infos."""
+
+import math
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import duel
+from duel.core import META_STATE_INDEX, OBS_FIELDS
+from duel.env import ActionError
+from tests.conftest import HOLD, aircraft, make_scenario
+
+
+def random_actions(seed, steps, n=None):
+    rng = np.random.default_rng(seed)
+    shape = (steps, 2, 3) if n is None else (steps, n, 2, 3)
+    return rng.uniform(-1, 1, shape).astype(np.float32)
+
+
+def play(env, seed, actions):
+    """Observations of a whole episode under a fixed action sequence."""
+    obs, _ = env.reset(seed=seed)
+    trajectory = [np.stack([obs["red"], obs["blue"]])]
+    outcome = None
+    for a in actions:
+        obs, _, _, _, infos = env.step({"red": a[0], "blue": a[1]})
+        trajectory.append(np.stack([obs["red"], obs["blue"]]))
+        if not env.agents:
+            outcome = infos["red"]["outcome"]
+            break
+    return np.array(trajectory), outcome
+
+
+def test_pettingzoo_parallel_api():
+    parallel_api_test(duel.parallel_env(), num_cycles=300)
+
+
+def test_spaces_are_built_once_and_match_the_spec():
+    env = duel.parallel_env()
+    assert env.possible_agents == ["red", "blue"]
+    assert env.action_space("red") is env.action_space("red")
+    assert env.action_space("red").shape == (3,) and env.action_space("red").dtype == np.float32
+    assert env.observation_space("blue").shape == (13,)
+    assert len(OBS_FIELDS) == 13 and [OBS_FIELDS[i] for i in META_STATE_INDEX] == [
+        "x_m", "y_m", "z_m", "v", "theta", "phi", "d", "q_m", "q_t"]
+
+
+def test_observation_is_eq8_from_each_side():
+    env = duel.parallel_env("training", position_m=0.0)
+    obs, infos = env.reset(seed=0)
+    red, blue = obs["red"], obs["blue"]
+    # Table 4 exactly.
+    assert red[:6] == pytest.approx([2000, 3500, -3000, -3500, 3000, 2000])
+    assert (red[6], red[7], red[8], red[9]) == pytest.approx((70, 75, math.radians(2), math.radians(50)))
+    assert red[10] == pytest.approx(math.dist((2000, 3500, -3000), (-3500, 3000, 2000)))
+    assert blue[:3] == pytest.approx(red[3:6]) and blue[3:6] == pytest.approx(red[:3])
+    assert (blue[11], blue[12]) == pytest.approx((red[12], red[11]))
+    # q_m of eq. 2 by hand for red: SPEC §10 quotes 87.9 degrees.
+    assert math.degrees(red[11]) == pytest.approx(87.9, abs=0.05)
+    assert infos["red"]["red"]["v"] == 70 and infos["red"]["blue"]["phi"] == pytest.approx(math.radians(-40))
+
+
+def test_randomisation_stays_within_position_m():
+    env = duel.parallel_env("training")
+    exact = duel.load_scenario("training").nominal_start()
+    offsets = []
+    for seed in range(50):
+        env.reset(seed=seed)
+        offsets.append(env.state()[:, :3] - exact[:, :3])
+    offsets = np.array(offsets)
+    assert np.abs(offsets).max() <= 1000 and np.abs(offsets).max() > 900
+    assert np.abs(offsets.mean()) < 200
+
+
+def test_whole_episodes_repeat_bit_for_bit_under_a_seed():
+    actions = random_actions(1, 3000)
+    first, outcome_a = play(duel.parallel_env("pursued"), 42, actions)
+    second, outcome_b = play(duel.parallel_env("pursued"), 42, actions)
+    assert len(first) > 50
+    assert np.array_equal(first, second) and outcome_a == outcome_b
+    other, _ = play(duel.parallel_env("pursued"), 43, actions)
+    assert not np.array_equal(first[0], other[0])
+
+
+def test_reset_without_seed_continues_the_generator():
+    env = duel.parallel_env()
+    a, _ = env.reset(seed=5)
+    b, _ = env.reset()
+    c, _ = env.reset(seed=5)
+    assert np.array_equal(a["red"], c["red"]) and not np.array_equal(a["red"], b["red"])
+
+
+def test_batch_env_agrees_step_for_step_with_the_pettingzoo_env():
+    steps = 400
+    actions = random_actions(7, steps)
+    pz, outcome = play(duel.parallel_env("active_capture"), 11, actions)
+    batch = duel.batch_env(1, "active_capture", seed=11)
+    obs, _ = batch.reset()
+    got = [obs[0]]
+    for a in actions[: len(pz) - 1]:
+        obs, _, term, trunc, info = batch.step(a[None])
+        got.append(info["final_obs"][0])
+    assert np.allclose(np.array(got), pz, rtol=1e-6, atol=1e-3)
+    assert duel.Outcome(info["outcome"][0]).label == outcome
+
+
+def test_batch_env_games_match_single_games_with_the_same_starts():
+    n, steps = 8, 300
+    actions = random_actions(3, steps, n)
+    batch = duel.batch_env(n, "training", seed=0, max_steps=steps)
+    batch.reset()
+    starts = batch.core.kinematics()
+    outcomes = np.zeros(n, np.int8)
+    for k in range(steps):
+        _, _, _, _, info = batch.step(actions[k])
+        outcomes = np.where(outcomes == 0, info["outcome"], outcomes)
+    for i in range(n):
+        game = duel.core.Game(batch.scenario.game_rules(), steps)
+        game.reset(starts[i])
+        k = 0
+        while game.outcome == duel.Outcome.NONE:
+            game.step(actions[k, i, 0].tolist(), actions[k, i, 1].tolist())
+            k += 1
+        assert game.outcome == outcomes[i]
+
+
+def test_batch_env_resets_finished_games_and_reports_them():
+    # Head-on at 1010 m: every game collides on step 1.
+    scenario = make_scenario(aircraft(0, 3, 0), aircraft(1.01, 3, 0, yaw_deg=180))
+    env = duel.batch_env(4, scenario, seed=0)
+    obs0, _ = env.reset()
+    obs, rewards, terminated, truncated, info = env.step(np.zeros((4, 2, 3)))
+    assert terminated.all() and not truncated.any()
+    assert (info["outcome"] == duel.Outcome.COLLISION).all()
+    assert np.array_equal(info["episode_steps"], [1, 1, 1, 1])
+    assert (info["final_obs"][:, 0, 10] < 1000).all()  # the final distance
+    assert np.array_equal(obs, obs0)  # reset to the (exact) start
+    assert np.array_equal(rewards, np.zeros((4, 2)))
+
+
+def test_batch_env_timeouts_are_truncations_with_winner_rewards_zero():
+    env = duel.batch_env(3, make_scenario(aircraft(0, 3, 0), aircraft(0, 3, 8), max_steps=4))
+    env.reset(seed=1)
+    for _ in range(3):
+        _, _, terminated, truncated, _ = env.step(np.zeros((3, 2, 3)))
+        assert not terminated.any() and not truncated.any()
+    _, rewards, terminated, truncated, info = env.step(np.zeros((3, 2, 3)))
+    assert truncated.all() and not terminated.any() and not rewards.any()
+
+
+def test_batch_env_rewards_the_capturing_side():
+    env = duel.batch_env(2, make_scenario(aircraft(0, 3, 0), aircraft(2, 3, 0)))
+    env.reset()
+    for _ in range(21):
+        _, rewards, terminated, _, info = env.step(np.zeros((2, 2, 3)))
+    assert terminated.all() and np.array_equal(rewards, [[1, -1], [1, -1]])
+    assert np.array_equal(info["episode_steps"], [21, 21])
+
+
+def test_step_reward_is_added_every_step_on_both_faces():
+    def closeness(obs):
+        return -obs[..., 10] / 1000.0
+
+    env = duel.parallel_env("training", step_reward=closeness, position_m=0.0)
+    obs, _ = env.reset(seed=0)
+    obs, rewards, *_ = env.step({"red": HOLD, "blue": HOLD})
+    assert rewards["red"] == pytest.approx(-obs["red"][10] / 1000.0)
+    batch = duel.batch_env(2, "training", step_reward=closeness, position_m=0.0)
+    batch.reset()
+    b_obs, b_rewards, *_ = batch.step(np.zeros((2, 2, 3)))
+    assert b_rewards == pytest.approx(-b_obs[..., 10] / 1000.0)
+
+
+@pytest.mark.parametrize("bad, message", [
+    (np.array([0.0, np.nan, 0.0], np.float32), "blue: action is not finite"),
+    (np.array([0.0, np.inf, 0.0]), "blue: action is not finite"),
+    (np.zeros(2), r"blue: action has shape \(2,\)"),
+    ("left", "blue: action is not numeric"),
+])
+def test_bad_actions_name_the_side_and_leave_the_state_alone(bad, message):
+    env = duel.parallel_env()
+    env.reset(seed=0)
+    before = env.state().copy()
+    with pytest.raises(ActionError, match=message):
+        env.step({"red": HOLD, "blue": bad})
+    assert np.array_equal(env.state(), before)
+
+
+def test_batch_env_refuses_bad_actions():
+    env = duel.batch_env(2)
+    env.reset(seed=0)
+    bad = np.zeros((2, 2, 3))
+    bad[1, 0, 2] = np.nan
+    with pytest.raises(ValueError, match="game 1, red: action is not finite"):
+        env.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((3, 2, 3)))
