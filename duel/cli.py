@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except DuelError as err:
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         print(f"duel: error: {err}", file=sys.stderr)
         return 2
@@ -39,7 +39,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    # SUPPRESS: a subcommand's default must not undo a --debug given before it.
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks instead of one-line errors")
     parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.",
                                      parents=[common])
     sub = parser.add_subparsers(dest="command", required=True)

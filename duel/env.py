@@ -147,7 +147,7 @@ class DuelEnv(ParallelEnv):
         self.render_mode = None
         self.possible_agents = list(SIDES)
         self.agents: list[str] = []
-        self._game = Game(self.scenario.game_rules(), self.scenario.max_steps)
+        self.game = Game(self.scenario.game_rules(), self.scenario.max_steps)
         self._action_space = action_space()
         self._observation_space = observation_space()
         self._rng = np.random.default_rng()
@@ -161,7 +161,7 @@ class DuelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self._game.reset(self.scenario.sample_starts(self._rng, 1)[0])
+        self.game.reset(self.scenario.sample_starts(self._rng, 1)[0])
         self.agents = list(SIDES)
         return self._observations(), self._infos()
 
@@ -172,7 +172,7 @@ class DuelEnv(ParallelEnv):
             red_action, blue_action = actions["red"], actions["blue"]
         except KeyError as err:
             raise ActionError(f"{err.args[0]}: no action given") from None
-        outcome = self._game.step(check_action(red_action, "red"), check_action(blue_action, "blue"))
+        outcome = self.game.step(check_action(red_action, "red"), check_action(blue_action, "blue"))
         observations = self._observations()
         red_reward, blue_reward = terminal_rewards(outcome)
         if self.step_reward is not None:
@@ -188,11 +188,11 @@ class DuelEnv(ParallelEnv):
                 {"red": terminated, "blue": terminated}, {"red": truncated, "blue": truncated}, infos)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        red, blue = self._game.observations()
+        red, blue = self.game.observations()
         return {"red": np.array(red, dtype=np.float32), "blue": np.array(blue, dtype=np.float32)}
 
     def _infos(self) -> dict[str, dict]:
-        game = self._game
+        game = self.game
         shared = {
             "outcome": game.outcome.label,
             "winner": game.outcome.winner,
@@ -205,7 +205,7 @@ class DuelEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """Both aircraft's full state (2, 6), red first, STATE_FIELDS order."""
-        return np.array([self._game.red, self._game.blue])
+        return np.array([self.game.red, self.game.blue])
 
 
 def parallel_env(scenario: str | Scenario = "training", step_reward: StepReward | None = None,

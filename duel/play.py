@@ -76,14 +76,14 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     observations, infos = env.reset(seed=seed)
     trace = Trace() if record else None
     if trace is not None:
-        trace.add(env._game, players)
+        trace.add(env.game, players)
     step = 0
     while env.agents:
         step += 1
         actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
         observations, _, _, _, infos = env.step(actions)
         if trace is not None:
-            trace.add(env._game, players)
+            trace.add(env.game, players)
     info = infos["red"]
     return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
                       info["outcome"], info["winner"], info["step"], trace)

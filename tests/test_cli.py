@@ -1,0 +1,121 @@
+"""The duel command: outputs, exit codes, one-line errors, nothing half-written."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from duel.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def duel_cmd(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True,
+                          cwd=ROOT, env={**os.environ, **(env or {})}, timeout=120)
+
+
+def test_run_prints_winner_outcome_and_steps(capsys):
+    assert main(["run", "--red", "pursuit", "--blue", "hold", "--scenario", "pursued", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("red wins: red_capture after ") and "seed 3" in out
+
+
+def test_run_json_is_exactly_one_object(capsys):
+    assert main(["run", "--red", "pursuit", "--blue", "scripted", "--seed", "4", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {"outcome", "winner", "steps", "seed"} <= set(result) and result["seed"] == 4
+    # The same game again, through the library: identical.
+    from duel.play import play_game
+    again = play_game("pursuit", "scripted", "training", seed=4)
+    assert (again.outcome, again.steps) == (result["outcome"], result["steps"])
+
+
+def test_eval_json_counts_every_outcome(capsys):
+    args = ["eval", "--red", "pursuit", "--blue", "hold", "--scenario", "pursued", "--episodes", "8", "--json"]
+    assert main(args) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["episodes"] == 8 and sum(result["outcomes"].values()) == 8
+    assert result["success_rate"] == result["outcomes"]["red_capture"] / 8
+    assert result["ci95"][0] <= result["success_rate"] <= result["ci95"][1]
+    assert main(args + ["--workers", "2"]) == 0
+    assert json.loads(capsys.readouterr().out) == result
+
+
+def test_eval_text_report(capsys):
+    assert main(["eval", "--red", "hold", "--blue", "scripted", "--episodes", "3", "--seed", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "red success rate 0.0%" in out and "blue_capture" in out
+
+
+def test_agents_and_scenarios_list_one_line_each(capsys):
+    main(["agents"])
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == ["evade", "hold", "pursuit", "random", "scripted"]
+    main(["scenarios"])
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == ["active_capture", "pursued", "training"]
+    assert "Table 4" in lines[2]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--red", "nosuch", "--blue", "hold"], "unknown agent 'nosuch'"),
+    (["run", "--red", "hold", "--blue", "hold", "--scenario", "trainig"], "unknown scenario 'trainig'; known:"),
+    (["run", "--red", "hold", "--blue", "hold", "--out", "no/such/dir/x.rrd"], "folder no/such/dir does not exist"),
+    (["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"], "--episodes must be at least 1"),
+    (["eval", "--red", "missing.py:X", "--blue", "hold"], "missing.py: no such file"),
+    (["replay", "nothing.rrd"], "nothing.rrd: no such file"),
+    (["replay", "pyproject.toml"], "pyproject.toml: not a Rerun recording"),
+])
+def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message):
+    proc = duel_cmd(*args)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("duel: error: ") and message in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_debug_shows_the_traceback():
+    proc = duel_cmd("--debug", "run", "--red", "nosuch", "--blue", "hold")
+    assert proc.returncode != 0 and "Traceback" in proc.stderr
+
+
+def test_a_plugin_failing_mid_game_leaves_no_recording(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("class Bad:\n    def act(self, obs, info):\n        return [0.0, float('nan'), 0.0]\n")
+    out = tmp_path / "game.rrd"
+    proc = duel_cmd("run", "--red", f"{bad}:Bad", "--blue", "hold", "--out", str(out))
+    assert proc.returncode == 2 and "Bad (red) at step 1: act returned a non-finite action" in proc.stderr
+    assert list(tmp_path.iterdir()) == [bad]
+
+
+def test_replay_runs_the_viewer_on_localhost(tmp_path):
+    rrd = tmp_path / "game.rrd"
+    assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
+    argv_file = tmp_path / "argv.txt"
+    viewer = tmp_path / "viewer.sh"
+    viewer.write_text(f'#!/bin/sh\necho "$@" > {argv_file}\n')
+    viewer.chmod(0o755)
+    proc = duel_cmd("replay", str(rrd), env={"RERUN_CLI_PATH": str(viewer), "DISPLAY": ":99"})
+    assert proc.returncode == 0, proc.stderr
+    assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1"]
+    proc = duel_cmd("replay", str(rrd), "--web", env={"RERUN_CLI_PATH": str(viewer), "DISPLAY": ""})
+    assert proc.returncode == 0, proc.stderr
+    assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1", "--serve-web"]
+
+
+def test_replay_without_a_display_says_so_at_once_and_suggests_web(tmp_path):
+    rrd = tmp_path / "game.rrd"
+    main(["run", "--red", "hold", "--blue", "hold", "--out", str(rrd)])
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "replay", str(rrd)], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=10)
+    assert proc.returncode == 2 and "no display" in proc.stderr and "--web" in proc.stderr
+
+
+def test_example_opponent_from_the_readme_plays(capsys):
+    assert main(["run", "--red", "examples/weave.py:Weave[amplitude_deg=30]", "--blue", "scripted",
+                 "--scenario", "pursued", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["outcome"] == "red_capture"

@@ -1,0 +1,131 @@
+"""Plug-ins: loading by registered name, module:attr and file, parameters, and misbehaviour."""
+
+import numpy as np
+import pytest
+
+import duel
+from duel.errors import PluginError
+from duel.play import evaluate, game_seeds, play_game
+from duel.plugins import AgentSpec, load_agent, parse_spec, registered
+from opponents.scripted import Scripted
+
+BAD_AGENTS = '''
+import numpy as np
+
+class Raises:
+    def act(self, obs, info):
+        if info["step"] >= 5:
+            raise RuntimeError("boom")
+        return np.zeros(3)
+
+class WrongShape:
+    def act(self, obs, info):
+        return np.zeros(2)
+
+class NotFinite:
+    def act(self, obs, info):
+        return np.array([0.0, np.nan if info["step"] >= 3 else 0.0, 0.0])
+
+class NoAct:
+    pass
+
+ready = Raises()
+'''
+
+
+@pytest.fixture
+def bad_file(tmp_path):
+    path = tmp_path / "bad_agents.py"
+    path.write_text(BAD_AGENTS)
+    return path
+
+
+def test_shipped_opponents_are_registered_through_entry_points():
+    assert {"hold", "random", "scripted", "pursuit", "evade"} <= set(registered())
+    assert registered()["scripted"] == "opponents.scripted:Scripted"
+
+
+def test_load_by_name_module_and_file():
+    assert type(load_agent("scripted")) is Scripted
+    assert type(load_agent("opponents.scripted:Scripted")) is Scripted
+    assert type(load_agent("opponents/scripted.py:Scripted")).__name__ == "Scripted"
+    assert type(duel.load_agent("examples/weave.py:Weave")).__name__ == "Weave"
+
+
+def test_inline_parameters_are_toml_literals():
+    spec = parse_spec("scripted[noise=0.25, engage_deg=45, programme=[[10, 80, 0, 5]]]")
+    assert spec == AgentSpec("scripted", {"noise": 0.25, "engage_deg": 45, "programme": [[10, 80, 0, 5]]})
+    agent = load_agent(spec)
+    assert agent.noise == 0.25 and agent.programme == [(10.0, 80.0, 0.0, 5.0)]
+    assert str(spec) == "scripted[noise=0.25,engage_deg=45,programme=[[10,80,0,5]]]"
+    assert parse_spec("evade[name=fast,flag=true]").params == {"name": "fast", "flag": True}
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("nosuch", "unknown agent 'nosuch'; registered: evade, hold, pursuit, random, scripted"),
+    ("opponents.nosuch:X", "no module named 'opponents.nosuch'"),
+    ("opponents.scripted:Nosuch", "module opponents.scripted has no attribute 'Nosuch'"),
+    ("missing/file.py:X", "missing/file.py: no such file"),
+    ("scripted[wings=2]", "bad parameters {'wings': 2}"),
+    ("scripted[noise]", "parameter 'noise' is not key=value"),
+])
+def test_loading_errors_name_the_culprit(spec, message):
+    with pytest.raises(PluginError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        load_agent(spec)
+
+
+def test_objects_without_act_and_instances_with_parameters_are_refused(bad_file):
+    with pytest.raises(PluginError, match="has no act"):
+        load_agent(f"{bad_file}:NoAct")
+    with pytest.raises(PluginError, match="is an instance, it takes no parameters"):
+        load_agent(f"{bad_file}:ready[x=1]")
+    assert load_agent(f"{bad_file}:ready").act(np.zeros(13), {"step": 0}).shape == (3,)
+
+
+@pytest.mark.parametrize("attr, message", [
+    ("Raises", r"Raises \(red\): act at step 6 raised RuntimeError: boom"),
+    ("WrongShape", r"WrongShape \(red\) at step 1: act returned shape \(2,\), expected \(3,\)"),
+    ("NotFinite", r"NotFinite \(red\) at step 4: act returned a non-finite action"),
+])
+def test_misbehaving_act_names_plugin_side_and_step(bad_file, attr, message):
+    with pytest.raises(PluginError, match=message):
+        play_game(f"{bad_file}:{attr}", "hold", "training", seed=0)
+
+
+class SeedSpy:
+    seen: list = []
+
+    def reset(self, side, seed):
+        self.seen.append((side, seed))
+
+    def act(self, obs, info):
+        return np.zeros(3)
+
+
+def test_agents_get_reset_with_side_and_a_per_game_seed():
+    scenario = duel.load_scenario("training", max_steps=3)
+    for _ in range(2):
+        play_game("tests.test_plugins:SeedSpy", "tests.test_plugins:SeedSpy", scenario, seed=9)
+    play_game("tests.test_plugins:SeedSpy", "tests.test_plugins:SeedSpy", scenario, seed=10)
+    sides, seeds = zip(*SeedSpy.seen)
+    assert sides == ("red", "blue") * 3
+    assert seeds[0] != seeds[1] and seeds[:2] == seeds[2:4] and seeds[4] != seeds[0]
+
+
+def test_game_seeds_are_prefix_stable_and_distinct():
+    assert game_seeds(0, 5) == game_seeds(0, 8)[:5]
+    assert len(set(game_seeds(0, 100))) == 100 and game_seeds(1, 3) != game_seeds(0, 3)
+
+
+def test_evaluation_repeats_exactly_whatever_the_workers():
+    one = evaluate("random", "scripted", "training", episodes=6, seed=3, workers=1)
+    two = evaluate("random", "scripted", "training", episodes=6, seed=3, workers=2)
+    assert one.as_dict() == two.as_dict()
+    assert sum(one.outcomes.values()) == 6
+
+
+def test_success_rate_counts_red_captures_with_a_wilson_interval():
+    result = evaluate("pursuit", "hold", duel.load_scenario("pursued"), episodes=10, seed=0)
+    assert result.outcomes["red_capture"] == 10 and result.success_rate == 1.0
+    low, high = result.ci95
+    assert high == 1.0 and low == pytest.approx(0.7225, abs=1e-3)  # Wilson, 10/10
