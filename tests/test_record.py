@@ -1,0 +1,138 @@
+"""Recordings read back with rerun's RrdReader and compared with the game that made them."""
+
+import math
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from rerun.chunk import RrdReader
+
+import duel
+from duel.play import play_game
+from duel.record import attitude_quaternions, write_recording
+from duel.errors import RecordingError
+
+
+class Phased:
+    """Holds course; says it runs option "SC" for 30 steps, then "QP"."""
+
+    def reset(self, side, seed):
+        self.steps = 0
+        self.option = "SC"
+
+    def act(self, obs, info):
+        self.steps += 1
+        self.option = "SC" if self.steps < 30 else "QP"
+        return np.zeros(3)
+
+
+def columns(chunk):
+    """A chunk as {column: python values}; times as integer nanoseconds, wall-clock log_time dropped."""
+    batch = chunk.to_record_batch()
+    out = {}
+    for name, column in zip(batch.schema.names, batch.columns):
+        if name == "log_time":
+            continue
+        if pa.types.is_duration(column.type):
+            column = column.cast(pa.int64())
+        out[name] = column.to_pylist()
+    return out
+
+
+def read(path):
+    """entity -> {column: values in step order} for the recording's temporal data, plus static."""
+    reader = RrdReader(path)
+    temporal, static = {}, {}
+    for chunk in reader.stream(store=reader.recordings()[0]):
+        table = columns(chunk)
+        entity = str(chunk.entity_path)
+        if chunk.is_static:
+            static.setdefault(entity, {}).update(table)
+            continue
+        rows = temporal.setdefault(entity, {})
+        for key, values in table.items():
+            rows.setdefault(key, []).extend(values)
+    for rows in temporal.values():
+        order = np.argsort(rows["step"], kind="stable")
+        for key in rows:
+            rows[key] = [rows[key][i] for i in order]
+    views = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        table = columns(chunk)
+        views.update(v[0] for v in table.get("ViewBlueprint:class_identifier", []) if v)
+    return temporal, static, views
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    scenario = duel.load_scenario("training")
+    result = play_game("tests.test_record:Phased", "scripted", scenario, seed=5, record=True)
+    path = tmp_path_factory.mktemp("rec") / "game.rrd"
+    write_recording(path, result.trace, scenario.game_rules(), "test game", f"outcome {result.outcome}")
+    return result, path, read(path)
+
+
+def test_positions_on_the_step_timeline_match_the_game(recorded):
+    result, _, (temporal, _, _) = recorded
+    state = np.array(result.trace.state)
+    assert len(state) == result.steps + 1
+    for i, side in enumerate(("red", "blue")):
+        rows = temporal[f"/world/{side}"]
+        assert rows["step"] == list(range(result.steps + 1))
+        positions = np.array([p[0] for p in rows["Points3D:positions"]])
+        assert np.allclose(positions, state[:, i, :3], rtol=1e-6, atol=0.5)  # stored as float32
+        sim_time = np.array(rows["sim_time"]) / 1e9
+        assert np.allclose(sim_time, np.arange(result.steps + 1) * 0.1)
+
+
+def test_distance_angles_and_timers_match_the_game(recorded):
+    result, _, (temporal, _, _) = recorded
+    state = np.array(result.trace.state)
+    distance = np.array([v[0] for v in temporal["/metrics/distance"]["Scalars:scalars"]])
+    assert np.allclose(distance, np.linalg.norm(state[:, 1, :3] - state[:, 0, :3], axis=1))
+    q_red = np.array([v[0] for v in temporal["/metrics/q_m/red"]["Scalars:scalars"]])
+    assert np.allclose(q_red, np.degrees(np.array(result.trace.q)[:, 0]))
+    assert 0 <= q_red.min() and q_red.max() <= 180
+    timer = [v[0] for v in temporal["/metrics/capture_timer/blue"]["Scalars:scalars"]]
+    assert timer == [t[1] for t in result.trace.timers]
+    if result.outcome == "blue_capture":
+        assert timer[-1] == 21
+
+
+def test_option_timeline_marks_each_change(recorded):
+    _, _, (temporal, static, _) = recorded
+    rows = temporal["/option/red"]
+    # Step k shows the option that chose the action flown in step k; act call 30 chose "QP".
+    assert rows["step"] == [0, 30] and [s[0] for s in rows["StateChange:state"]] == ["SC", "QP"]
+    assert "/option/blue" not in temporal  # scripted exposes no option
+
+
+def test_outcome_log_line_and_cones(recorded):
+    result, _, (temporal, static, _) = recorded
+    log = temporal["/log/outcome"]
+    assert log["TextLog:text"] == [[f"outcome {result.outcome}"]] and log["step"] == [result.steps]
+    assert "LineStrips3D:strips" in static["/world/red/cone"]
+    assert len(temporal["/world/blue/cone"]["Transform3D:translation"]) == result.steps + 1
+
+
+def test_default_blueprint_shows_3d_series_and_options(recorded):
+    *_, (_, _, views) = recorded
+    assert {"3D", "TimeSeries", "StateTimeline", "TextLog"} <= views
+
+
+def test_cone_attitude_points_along_the_velocity():
+    theta, phi = np.radians([0, 30, -45, 10]), np.radians([0, 90, -120, 179])
+    for q, t, p in zip(attitude_quaternions(theta, phi), theta, phi):
+        x, y, z, w = q
+        # Rotate +X by the quaternion.
+        forward = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+        expected = [math.cos(t) * math.cos(p), math.sin(t), math.cos(t) * math.sin(p)]
+        assert forward == pytest.approx(expected, abs=1e-12)
+
+
+def test_missing_folder_is_refused_and_nothing_is_left(tmp_path):
+    result = play_game("hold", "hold", duel.load_scenario("training", max_steps=5), seed=0, record=True)
+    with pytest.raises(RecordingError, match="does not exist"):
+        write_recording(tmp_path / "no" / "x.rrd", result.trace, duel.Rules(), "t", "o")
+    write_recording(tmp_path / "x.rrd", result.trace, duel.Rules(), "t", "o")
+    assert [p.name for p in tmp_path.iterdir()] == ["x.rrd"]
