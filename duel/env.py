@@ -188,8 +188,8 @@ class DuelEnv(ParallelEnv):
                 {"red": terminated, "blue": terminated}, {"red": truncated, "blue": truncated}, infos)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        red, blue = self.game.observations()
-        return {"red": np.array(red, dtype=np.float32), "blue": np.array(blue, dtype=np.float32)}
+        both = np.array(self.game.observations(), dtype=np.float32)  # one conversion for both sides
+        return {"red": both[0], "blue": both[1]}
 
     def _infos(self) -> dict[str, dict]:
         game = self.game

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterator
 
 import numpy as np
@@ -31,23 +31,30 @@ def agent_seed(game_seed: int, side: str) -> int:
     return int(np.random.SeedSequence([game_seed, SIDES.index(side) + 1]).generate_state(1)[0])
 
 
-@dataclass
 class Trace:
-    """Per-step record of one game, for the recorder (step 0 is the start)."""
+    """Per-step record of one game, for the recorder; row 0 is the start.
 
-    state: list = field(default_factory=list)  # (2, 6) per step
-    d: list = field(default_factory=list)
-    q: list = field(default_factory=list)  # (q_m red, q_m blue)
-    timers: list = field(default_factory=list)
-    options: dict = field(default_factory=lambda: {"red": [], "blue": []})
+    One flat tuple a step keeps the per-step cost to a single append; the
+    recorder turns the rows into arrays once, at the end.
+    """
 
-    def add(self, game, players) -> None:
-        self.state.append((game.red, game.blue))
-        self.d.append(game.d)
-        self.q.append((game.q_red, game.q_blue))
-        self.timers.append((game.red_timer, game.blue_timer))
-        for player in players:
+    COLUMNS = ("red", 6), ("blue", 6), ("d", 1), ("q", 2), ("timers", 2)
+
+    def __init__(self, players):
+        self.rows: list[tuple] = []
+        self._optioned = [p for p in players if p.exposes_option]
+        self.options: dict[str, list] = {p.side: [] for p in self._optioned}
+
+    def add(self, game) -> None:
+        self.rows.append((*game.red, *game.blue, game.d, game.q_red, game.q_blue, game.red_timer, game.blue_timer))
+        for player in self._optioned:
             self.options[player.side].append(player.option)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``state`` (T, 2, 6), ``d`` (T,), ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
+        table = np.array(self.rows)
+        return {"state": table[:, :12].reshape(-1, 2, 6), "d": table[:, 12], "q": table[:, 13:15],
+                "timers": table[:, 15:17].astype(np.int64)}
 
 
 @dataclass
@@ -74,16 +81,16 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     for player in players:
         player.reset(agent_seed(seed, player.side))
     observations, infos = env.reset(seed=seed)
-    trace = Trace() if record else None
+    trace = Trace(players) if record else None
     if trace is not None:
-        trace.add(env.game, players)
+        trace.add(env.game)
     step = 0
     while env.agents:
         step += 1
         actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
         observations, _, _, _, infos = env.step(actions)
         if trace is not None:
-            trace.add(env.game, players)
+            trace.add(env.game)
     info = infos["red"]
     return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
                       info["outcome"], info["winner"], info["step"], trace)

@@ -211,6 +211,10 @@ class Player:
             self._call("reset", reset, self.side, seed)
 
     @property
+    def exposes_option(self) -> bool:
+        return hasattr(self.agent, "option")
+
+    @property
     def option(self) -> str | None:
         option = getattr(self.agent, "option", None)
         return None if option is None else str(option)

@@ -8,8 +8,8 @@ A game's :class:`duel.play.Trace` becomes one ``.rrd`` holding
 | ``world/red/cone``, ``world/blue/cone`` | the threat cone (eq. 5) along the velocity | ``step``, ``sim_time`` |
 | ``world/tracks/red``, ``world/tracks/blue`` | the whole flown path | static |
 | ``metrics/distance`` | d, m | ``step``, ``sim_time`` |
-| ``metrics/q_m/red``, ``metrics/q_m/blue`` | each side's off-nose angle q_m, degrees | ``step``, ``sim_time`` |
-| ``metrics/capture_timer/red``, ``.../blue`` | consecutive in-zone steps | ``step``, ``sim_time`` |
+| ``metrics/q_m`` | each side's off-nose angle q_m, degrees: two series, red then blue | ``step``, ``sim_time`` |
+| ``metrics/capture_timer`` | each side's consecutive in-zone steps: two series, red then blue | ``step``, ``sim_time`` |
 | ``option/red``, ``option/blue`` | the running option of an agent that exposes one | ``step``, ``sim_time`` |
 | ``log/outcome`` | the outcome, winner and step, as a text log line | ``step``, ``sim_time`` |
 
@@ -36,7 +36,7 @@ from duel.errors import RecordingError
 from duel.physics import DT
 from duel.rules import Rules
 
-COLORS = {"red": (230, 60, 50), "blue": (50, 110, 230)}
+COLORS = {"red": 0xE63C32FF, "blue": 0x326EE6FF}  # packed RGBA: rerun converts these fastest
 RRD_MAGIC = b"RRF"
 
 
@@ -87,7 +87,8 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     path = Path(path)
     if not path.parent.is_dir():
         raise RecordingError(f"{path}: folder {path.parent} does not exist")
-    state = np.asarray(trace.state)  # (T, 2, 6)
+    arrays = trace.arrays()
+    state = arrays["state"]
     steps = np.arange(len(state))
     times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -107,17 +108,18 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
                 rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
                 rec.send_columns(f"world/{side}/cone", times, rr.Transform3D.columns(
                     translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])))
-                rec.log(f"world/tracks/{side}", rr.LineStrips3D([positions], colors=[color], radii=[10.0]),
+                rec.log(f"world/tracks/{side}", rr.LineStrips3D([positions.astype(np.float32)], colors=[color], radii=[10.0]),
                         static=True)
-                rec.send_columns(f"metrics/q_m/{side}", times,
-                                 rr.Scalars.columns(scalars=np.degrees(np.asarray(trace.q)[:, i])))
-                rec.log(f"metrics/q_m/{side}", rr.SeriesLines(colors=[color], names=[f"{side} q_m"]), static=True)
-                rec.send_columns(f"metrics/capture_timer/{side}", times,
-                                 rr.Scalars.columns(scalars=np.asarray(trace.timers, dtype=np.float64)[:, i]))
-                rec.log(f"metrics/capture_timer/{side}", rr.SeriesLines(colors=[color], names=[f"{side} timer"]),
-                        static=True)
-                _send_options(rec, side, trace.options[side], steps)
-            rec.send_columns("metrics/distance", times, rr.Scalars.columns(scalars=np.asarray(trace.d)))
+                if side in trace.options:
+                    _send_options(rec, side, trace.options[side], steps)
+            # One entity per metric, one series per side (red first), as one column each.
+            colors = [COLORS[side] for side in SIDES]
+            for entity, values in (("metrics/distance", arrays["d"][:, None]),
+                                   ("metrics/q_m", np.degrees(arrays["q"])),
+                                   ("metrics/capture_timer", arrays["timers"].astype(np.float64))):
+                rec.send_columns(entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values)))
+                if values.shape[1] == 2:
+                    rec.log(entity, rr.SeriesLines(colors=colors, names=list(SIDES)), static=True)
             last = int(steps[-1])
             rec.set_time("step", sequence=last)
             rec.set_time("sim_time", duration=last * DT)
@@ -131,8 +133,6 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
 
 def _send_options(rec: rr.RecordingStream, side: str, options: list, steps: np.ndarray) -> None:
     """The option timeline: one state change wherever the running option changes."""
-    if not any(o is not None for o in options):
-        return
     labels = ["-" if o is None else o for o in options]
     changes = [0] + [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
     values = sorted(set(labels))

@@ -74,7 +74,7 @@ def recorded(tmp_path_factory):
 
 def test_positions_on_the_step_timeline_match_the_game(recorded):
     result, _, (temporal, _, _) = recorded
-    state = np.array(result.trace.state)
+    state = result.trace.arrays()["state"]
     assert len(state) == result.steps + 1
     for i, side in enumerate(("red", "blue")):
         rows = temporal[f"/world/{side}"]
@@ -86,15 +86,17 @@ def test_positions_on_the_step_timeline_match_the_game(recorded):
 
 
 def test_distance_angles_and_timers_match_the_game(recorded):
-    result, _, (temporal, _, _) = recorded
-    state = np.array(result.trace.state)
+    result, _, (temporal, static, _) = recorded
+    arrays = result.trace.arrays()
+    state = arrays["state"]
     distance = np.array([v[0] for v in temporal["/metrics/distance"]["Scalars:scalars"]])
     assert np.allclose(distance, np.linalg.norm(state[:, 1, :3] - state[:, 0, :3], axis=1))
-    q_red = np.array([v[0] for v in temporal["/metrics/q_m/red"]["Scalars:scalars"]])
-    assert np.allclose(q_red, np.degrees(np.array(result.trace.q)[:, 0]))
-    assert 0 <= q_red.min() and q_red.max() <= 180
-    timer = [v[0] for v in temporal["/metrics/capture_timer/blue"]["Scalars:scalars"]]
-    assert timer == [t[1] for t in result.trace.timers]
+    q_m = np.array(temporal["/metrics/q_m"]["Scalars:scalars"])  # (T, 2): red, blue
+    assert np.allclose(q_m, np.degrees(arrays["q"]))
+    assert 0 <= q_m.min() and q_m.max() <= 180
+    assert static["/metrics/q_m"]["SeriesLines:names"] == [["red", "blue"]]
+    timer = [v[1] for v in temporal["/metrics/capture_timer"]["Scalars:scalars"]]
+    assert timer == arrays["timers"][:, 1].tolist()
     if result.outcome == "blue_capture":
         assert timer[-1] == 21
 

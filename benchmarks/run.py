@@ -1,0 +1,101 @@
+"""Every speed figure the README quotes, measured in one run: `make bench`.
+
+Prints medians over repeats (the machines are shared and noisy) and the ratios
+against the targets of the core issue. Not a test: nothing here fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import duel
+from duel.play import play_game
+from duel.record import write_recording
+
+
+def median_rate(run, count: int, repeats: int) -> float:
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        rates.append(count / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def parallel_env_rate(steps: int, repeats: int) -> float:
+    env = duel.parallel_env("training")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 2, 3)).astype(np.float32)
+
+    def run():
+        for a in actions:
+            env.step({"red": a[0], "blue": a[1]})
+            if not env.agents:
+                env.reset()
+
+    return median_rate(run, steps, repeats)
+
+
+def batch_env_rate(n: int, steps: int, repeats: int) -> float:
+    env = duel.batch_env(n, "training", seed=0)
+    env.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (8, n, 2, 3))
+
+    def run():
+        for k in range(steps):
+            env.step(actions[k % 8])
+
+    return median_rate(run, n * steps, repeats)
+
+
+def game_times(repeats: int) -> tuple[float, float, float, int]:
+    """Median wall time of one 2,000-step game without and with recording, and the first recording's."""
+    scenario = duel.load_scenario("active_capture")
+    red, blue, seed = "hold", "scripted", 0
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "game.rrd"
+
+        def recorded():
+            result = play_game(red, blue, scenario, seed, record=True)
+            write_recording(path, result.trace, scenario.game_rules(), "bench", result.outcome)
+            return result
+
+        start = time.perf_counter()
+        steps = recorded().steps
+        first = time.perf_counter() - start
+        plain, with_rec = [], []
+        for _ in range(repeats):  # interleaved, so that load on the machine hits both alike
+            start = time.perf_counter()
+            play_game(red, blue, scenario, seed)
+            plain.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            recorded()
+            with_rec.append(time.perf_counter() - start)
+    return statistics.median(plain), statistics.median(with_rec), first, steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    args = parser.parse_args()
+    r = args.repeats
+    pz = parallel_env_rate(20_000, r)
+    print(f"ParallelEnv (PettingZoo API, random actions): {pz:,.0f} steps/s   target 50,000: {pz / 50_000:.2f}x")
+    for n, steps in ((1, 5_000), (64, 2_000), (1024, 300)):
+        rate = batch_env_rate(n, steps, r)
+        note = f"   target 5,000,000: {rate / 5e6:.2f}x" if n == 1024 else ""
+        print(f"batch_env n={n:<5}: {rate:,.0f} env-steps/s{note}")
+    plain, recorded, first, steps = game_times(r)
+    print(f"{steps}-step game (hold vs scripted, active_capture): {plain * 1000:.0f} ms plain, "
+          f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}   target <= +10%")
+    print(f"  (the first recording in a process also pays rerun's one-off start-up: {first * 1000:.0f} ms)")
+
+
+if __name__ == "__main__":
+    main()
