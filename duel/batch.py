@@ -30,6 +30,7 @@ import numpy as np
 
 from duel.core import Core
 from duel.env import StepReward, terminal_rewards
+from duel.physics import jit
 from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
 
@@ -45,45 +46,54 @@ class BatchEnv:
         self.scenario = load_scenario(scenario, **overrides)
         self.step_reward = step_reward
         self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps)
+        self._starts = self.scenario.starts()
         self._rng = np.random.default_rng(seed)
-        self._all = np.arange(n)
 
     def reset(self, seed: int | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.core.reset(self._all, self.scenario.sample_starts(self._rng, self.n))
-        return self.core.observe(), self._info(np.zeros(self.n, np.int8))
+        self.core.reset(np.arange(self.n), self._starts.sample(self._rng, self.n))
+        return self.core.observe(), self._info()
 
     def step(self, actions: np.ndarray):
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
         if actions.shape != (self.n, 2, 3):
             raise ValueError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
         if not np.isfinite(actions).all():
             game, side = np.argwhere(~np.isfinite(actions).all(axis=2))[0]
             raise ValueError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
-        outcome = self.core.step(actions).astype(np.int8)
-        obs = self.core.observe()
-        rewards = _TERMINAL_REWARDS[outcome]
+        outcome = self.core.step(actions).copy()
+        final_obs = self.core.observe()
+        rewards = np.empty((self.n, 2))
+        terminated = np.empty(self.n, dtype=bool)
+        truncated = np.empty(self.n, dtype=bool)
+        episode_steps = np.empty(self.n, dtype=np.int64)
+        _score(outcome, self.core.steps, _TERMINAL_REWARDS, rewards, terminated, truncated, episode_steps)
         if self.step_reward is not None:
-            rewards += self.step_reward(obs)
-        truncated = outcome == Outcome.TIMEOUT
-        terminated = (outcome != Outcome.NONE) & ~truncated
+            rewards += self.step_reward(final_obs)
+        obs = final_obs
         done = np.flatnonzero(outcome)
-        final_obs = obs
-        episode_steps = np.zeros(self.n, np.int64)
         if done.size:
-            final_obs = obs.copy()
-            episode_steps[done] = self.core.steps[done]
-            self.core.reset(done, self.scenario.sample_starts(self._rng, done.size))
-            obs[done] = self.core.observe()[done]
-        info = self._info(outcome)
-        info["final_obs"] = final_obs
-        info["episode_steps"] = episode_steps
+            self.core.reset(done, self._starts.sample(self._rng, done.size))
+            obs = self.core.observe(final_obs.copy(), rows=done)
+        info = self._info()
+        info.update(outcome=outcome, final_obs=final_obs, episode_steps=episode_steps)
         return obs, rewards, terminated, truncated, info
 
-    def _info(self, outcome: np.ndarray) -> dict:
-        return {"outcome": outcome, "state": self.core.kinematics(),
-                "capture_timer": self.core.timers.T.copy()}
+    def _info(self) -> dict:
+        return {"outcome": self.core.outcome.copy(), "state": self.core.state.copy(),
+                "capture_timer": self.core.timers.copy()}
+
+
+@jit
+def _score(outcome, steps, table, rewards, terminated, truncated, episode_steps):
+    """Rewards, termination and truncation of every game from its outcome code, in one pass."""
+    for i in range(outcome.shape[0]):
+        code = outcome[i]
+        rewards[i, 0], rewards[i, 1] = table[code, 0], table[code, 1]
+        truncated[i] = code == Outcome.TIMEOUT
+        terminated[i] = code != Outcome.NONE and code != Outcome.TIMEOUT
+        episode_steps[i] = steps[i] if code != Outcome.NONE else 0
 
 
 # (red, blue) terminal reward of every outcome code: the table of duel.env.terminal_rewards.

@@ -1,12 +1,12 @@
 """The game loop shared by every face: physics -> geometry -> rules, then eq. 8.
 
-A step is :func:`duel.physics.advance` for both aircraft, then :func:`settle`:
-geometry, capture timers and the outcome, written once for both backends.
-:class:`Core` runs it on numpy arrays for n games at once (the batch env,
-training); :class:`Game` runs it on Python floats for one game (the PettingZoo
-env), where numpy's per-call overhead would dominate.
+:class:`Core` holds n games x 2 aircraft as numpy arrays. Its step is one
+compiled loop over the games that calls, for each, :func:`duel.physics.advance`
+for both aircraft (SPEC §1: both act before any rule is checked), then
+:func:`duel.geometry.relate`, the capture timers and :func:`duel.rules.judge`.
+The PettingZoo env is this core at n = 1, the batch env at any n.
 
-An aircraft state is the 6-tuple (x, y, z, v, theta, phi) of SPEC §2; a start
+An aircraft state is the 6-vector (x, y, z, v, theta, phi) of SPEC §2; a start
 is an array (k, 2, 6) of those, red first.
 """
 
@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from duel.backend import ARRAY, SCALAR
 from duel.geometry import relate
-from duel.physics import advance, direction
-from duel.rules import Outcome, Rules, in_zone, judge, tick_timer
+from numba import njit, prange
+
+from duel.physics import advance, direction, jit
+from duel.rules import Outcome, Rules, in_zone, judge
 
 SIDES = ("red", "blue")
 STATE_FIELDS = ("x", "y", "z", "v", "theta", "phi")
@@ -28,110 +29,109 @@ META_STATE_INDEX = (0, 1, 2, 6, 8, 9, 10, 11, 12)
 """Where the eq. 6 meta-policy 9-vector sits inside the 13-vector."""
 
 
-def settle(red, red_dir, blue, blue_dir, red_timer, blue_timer, steps, max_steps, rules: Rules, xp=ARRAY):
-    """Everything after the physics of a step (SPEC §3–§4), for one game or many.
-
-    Both aircraft have already moved (SPEC §1: both actions apply before any
-    rule). Returns ``(d, q_red, q_blue, red_timer, blue_timer, steps, outcome)``.
-    """
-    d, q_red, q_blue = relate(red, red_dir, blue, blue_dir, xp)
-    red_timer = tick_timer(red_timer, in_zone(q_red, d, rules, xp))
-    blue_timer = tick_timer(blue_timer, in_zone(q_blue, d, rules, xp))
-    steps = steps + 1
-    outcome = judge(d, red[1], blue[1], red_timer, blue_timer, steps, max_steps, rules, xp)
-    return d, q_red, q_blue, red_timer, blue_timer, steps, outcome
+@jit
+def _relate_game(i, state, u, dist, q):
+    r, b, ur, ub = state[i, 0], state[i, 1], u[i, 0], u[i, 1]
+    dist[i], q[i, 0], q[i, 1] = relate(r[0], r[1], r[2], ur[0], ur[1], ur[2], b[0], b[1], b[2], ub[0], ub[1], ub[2])
 
 
-def observation(own, opp, d, q_own, q_opp):
-    """The eq. 8 13-vector from ``own``'s point of view, as a tuple in SPEC §5 order."""
-    return (own[0], own[1], own[2], opp[0], opp[1], opp[2], own[3], opp[3], own[4], own[5],
-            d, q_own, q_opp)
+@jit
+def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+    d_min, d_max, q_max, capture_steps, ground = rules
+    for side in range(2):
+        s, a = state[i, side], actions[i, side]
+        s[0], s[1], s[2], s[3], s[4], s[5], u[i, side, 0], u[i, side, 1], u[i, side, 2] = advance(
+            s[0], s[1], s[2], s[3], s[4], s[5], a[0], a[1], a[2])
+    _relate_game(i, state, u, dist, q)
+    for side in range(2):  # consecutive in-zone steps; any step outside resets to 0
+        timers[i, side] = timers[i, side] + 1 if in_zone(q[i, side], dist[i], d_min, d_max, q_max) else 0
+    steps[i] += 1
+    outcome[i] = judge(dist[i], state[i, 0, 1], state[i, 1, 1], timers[i, 0], timers[i, 1], steps[i],
+                       max_steps, d_min, capture_steps, ground)
+
+
+@jit
+def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+    for i in range(state.shape[0]):
+        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+    for i in prange(state.shape[0]):  # games are independent: the result does not depend on the threads
+        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)
+
+
+PARALLEL_MIN_GAMES = 256
+"""From this many games a step is split over numba's threads (NUMBA_NUM_THREADS); below, thread start-up costs more."""
+
+
+@jit
+def _reset_games(index, starts, state, u, timers, steps, dist, q, outcome):
+    for k in range(index.shape[0]):
+        i = index[k]
+        state[i] = starts[k]
+        for side in range(2):
+            u[i, side, 0], u[i, side, 1], u[i, side, 2] = direction(starts[k, side, 4], starts[k, side, 5])
+        timers[i] = 0
+        steps[i] = 0
+        outcome[i] = 0
+        _relate_game(i, state, u, dist, q)
+
+
+@jit
+def _observe(rows, state, dist, q, out):
+    """Eq. 8 for both sides of games ``rows``, in the OBS_FIELDS order."""
+    for i in rows:
+        for own in range(2):
+            opp = 1 - own
+            o, m, t = out[i, own], state[i, own], state[i, opp]
+            o[0], o[1], o[2] = m[0], m[1], m[2]
+            o[3], o[4], o[5] = t[0], t[1], t[2]
+            o[6], o[7], o[8], o[9] = m[3], t[3], m[4], m[5]
+            o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
 
 
 class Core:
-    """n games x 2 aircraft as numpy arrays; no randomness and no auto-reset.
+    """n games as arrays; no randomness and no auto-reset (the faces decide those).
 
-    ``state`` has shape (6, 2, n): state field, side, game, so that one numpy
-    call advances both sides of every game. Faces draw the starts
-    (:meth:`duel.scenario.Scenario.sample_starts`) and decide what a finished
-    game means for them.
+    ``state`` (n, 2, 6) and ``timers`` (n, 2) are indexed game, side (red = 0);
+    ``outcome`` (n,) holds each game's :class:`duel.rules.Outcome` code after the
+    last step.
     """
 
     def __init__(self, n: int, rules: Rules, max_steps: int):
         self.n = n
         self.rules = rules
         self.max_steps = max_steps
-        self.state = np.zeros((6, 2, n))
-        self.direction = np.zeros((3, 2, n))
-        self.timers = np.zeros((2, n), dtype=np.int64)
+        self.state = np.zeros((n, 2, 6))
+        self.direction = np.zeros((n, 2, 3))
+        self.timers = np.zeros((n, 2), dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.d = np.zeros(n)
-        self.q = np.zeros((2, n))
-        self._obs = np.empty((OBS_SIZE, 2, n))
+        self.q = np.zeros((n, 2))
+        self.outcome = np.zeros(n, dtype=np.int8)
+        self._rules = rules.compiled()
+        self._all = np.arange(n)
+        self._step = _step_parallel if n >= PARALLEL_MIN_GAMES else _step_serial
 
-    def reset(self, index, starts: np.ndarray) -> None:
+    def reset(self, index: np.ndarray, starts: np.ndarray) -> None:
         """Put games ``index`` at ``starts`` (k, 2, 6) with clocks and timers at 0."""
-        state = starts.transpose(2, 1, 0)  # (6, 2, k)
-        u = np.stack(direction(state[4], state[5]))
-        self.state[:, :, index] = state
-        self.direction[:, :, index] = u
-        self.timers[:, index] = 0
-        self.steps[index] = 0
-        self.d[index], self.q[0, index], self.q[1, index] = relate(state[:, 0], u[:, 0], state[:, 1], u[:, 1])
+        _reset_games(np.asarray(index, dtype=np.int64), np.ascontiguousarray(starts, dtype=np.float64),
+                     self.state, self.direction, self.timers, self.steps, self.d, self.q, self.outcome)
 
     def step(self, actions: np.ndarray) -> np.ndarray:
-        """Advance every game by one step; ``actions`` (n, 2, 3) float64. Returns outcome codes (n,)."""
-        controls = np.ascontiguousarray(actions.transpose(2, 1, 0))  # (3, 2, n), the state's layout
-        self.state[:], self.direction[:] = advance(*self.state, *controls)
-        s, u = self.state, self.direction
-        self.d[:], self.q[0], self.q[1], self.timers[0], self.timers[1], self.steps[:], outcome = settle(
-            s[:, 0], u[:, 0], s[:, 1], u[:, 1], self.timers[0], self.timers[1], self.steps,
-            self.max_steps, self.rules)
-        return outcome
-
-    def observe(self) -> np.ndarray:
-        """Both sides' eq. 8 observations, (n, 2, 13) float32."""
-        own, opp = self.state, self.state[:, ::-1]
-        for i, value in enumerate(observation(own, opp, self.d, self.q, self.q[::-1])):
-            self._obs[i] = value
-        return self._obs.transpose(2, 1, 0).astype(np.float32)
-
-    def kinematics(self) -> np.ndarray:
-        """Full state of both sides, (n, 2, 6) float64 in STATE_FIELDS order."""
-        return self.state.transpose(2, 1, 0).copy()
-
-
-_OUTCOMES = tuple(Outcome)  # code -> member, faster than Outcome(code) in the per-step loop
-
-
-class Game:
-    """One game on Python floats: the same rules as :class:`Core`, at n = 1."""
-
-    def __init__(self, rules: Rules, max_steps: int):
-        self.rules = rules
-        self.max_steps = max_steps
-
-    def reset(self, start: np.ndarray) -> None:
-        """Start from ``start`` (2, 6)."""
-        self.red = tuple(start[0].tolist())
-        self.blue = tuple(start[1].tolist())
-        self.red_timer = self.blue_timer = self.steps = 0
-        self.d, self.q_red, self.q_blue = relate(
-            self.red, direction(self.red[4], self.red[5], SCALAR),
-            self.blue, direction(self.blue[4], self.blue[5], SCALAR), SCALAR)
-        self.outcome = Outcome.NONE
-
-    def step(self, red_action, blue_action) -> Outcome:
-        """Advance by one step; actions are sequences of 3 finite floats."""
-        self.red, red_dir = advance(*self.red, *red_action, xp=SCALAR)
-        self.blue, blue_dir = advance(*self.blue, *blue_action, xp=SCALAR)
-        self.d, self.q_red, self.q_blue, self.red_timer, self.blue_timer, self.steps, outcome = settle(
-            self.red, red_dir, self.blue, blue_dir, self.red_timer, self.blue_timer, self.steps,
-            self.max_steps, self.rules, SCALAR)
-        self.outcome = _OUTCOMES[outcome]
+        """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``."""
+        self._step(self.state, self.direction, self.timers, self.steps, self.d, self.q, actions,
+                   self.outcome, self.max_steps, self._rules)
         return self.outcome
 
-    def observations(self) -> tuple[tuple, tuple]:
-        """(red's, blue's) eq. 8 observation tuples."""
-        return (observation(self.red, self.blue, self.d, self.q_red, self.q_blue),
-                observation(self.blue, self.red, self.d, self.q_blue, self.q_red))
+    def observe(self, out: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
+        """Both sides' eq. 8 observations, (n, 2, 13) float32; with ``rows``, only those games are written."""
+        if out is None:
+            out = np.empty((self.n, 2, OBS_SIZE), dtype=np.float32)
+        _observe(self._all if rows is None else rows, self.state, self.d, self.q, out)
+        return out
+
+
+__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS", "Outcome"]

@@ -86,7 +86,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from duel import physics
-from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Game
+from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
 from duel.errors import DuelError
 from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
@@ -147,10 +147,14 @@ class DuelEnv(ParallelEnv):
         self.render_mode = None
         self.possible_agents = list(SIDES)
         self.agents: list[str] = []
-        self.game = Game(self.scenario.game_rules(), self.scenario.max_steps)
+        self.core = Core(1, self.scenario.game_rules(), self.scenario.max_steps)
+        self._starts = self.scenario.starts()
+        self._actions = np.zeros((1, 2, 3))
+        self._obs = np.empty((1, 2, OBS_SIZE), dtype=np.float32)
         self._action_space = action_space()
         self._observation_space = observation_space()
         self._rng = np.random.default_rng()
+        self.outcome = Outcome.NONE
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self._observation_space
@@ -161,7 +165,8 @@ class DuelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.game.reset(self.scenario.sample_starts(self._rng, 1)[0])
+        self.core.reset(_FIRST, self._starts.sample(self._rng, 1))
+        self.outcome = Outcome.NONE
         self.agents = list(SIDES)
         return self._observations(), self._infos()
 
@@ -172,11 +177,13 @@ class DuelEnv(ParallelEnv):
             red_action, blue_action = actions["red"], actions["blue"]
         except KeyError as err:
             raise ActionError(f"{err.args[0]}: no action given") from None
-        outcome = self.game.step(check_action(red_action, "red"), check_action(blue_action, "blue"))
+        self._actions[0, 0] = check_action(red_action, "red")
+        self._actions[0, 1] = check_action(blue_action, "blue")
+        self.outcome = outcome = _OUTCOMES[self.core.step(self._actions)[0]]
         observations = self._observations()
         red_reward, blue_reward = terminal_rewards(outcome)
         if self.step_reward is not None:
-            shaped = self.step_reward(np.stack([observations["red"], observations["blue"]]))
+            shaped = self.step_reward(self._obs[0])
             red_reward += float(shaped[0])
             blue_reward += float(shaped[1])
         truncated = outcome is Outcome.TIMEOUT
@@ -188,24 +195,29 @@ class DuelEnv(ParallelEnv):
                 {"red": terminated, "blue": terminated}, {"red": truncated, "blue": truncated}, infos)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        both = np.array(self.game.observations(), dtype=np.float32)  # one conversion for both sides
-        return {"red": both[0], "blue": both[1]}
+        obs = self.core.observe(self._obs)[0].copy()  # a fresh array each step: callers may keep it
+        return {"red": obs[0], "blue": obs[1]}
 
     def _infos(self) -> dict[str, dict]:
-        game = self.game
+        red, blue = self.core.state[0].tolist()
+        red_timer, blue_timer = self.core.timers[0].tolist()
         shared = {
-            "outcome": game.outcome.label,
-            "winner": game.outcome.winner,
-            "step": game.steps,
-            "red": dict(zip(STATE_FIELDS, game.red)),
-            "blue": dict(zip(STATE_FIELDS, game.blue)),
-            "capture_timer": {"red": game.red_timer, "blue": game.blue_timer},
+            "outcome": self.outcome.label,
+            "winner": self.outcome.winner,
+            "step": int(self.core.steps[0]),
+            "red": dict(zip(STATE_FIELDS, red)),
+            "blue": dict(zip(STATE_FIELDS, blue)),
+            "capture_timer": {"red": red_timer, "blue": blue_timer},
         }
         return {"red": shared, "blue": shared}
 
     def state(self) -> np.ndarray:
         """Both aircraft's full state (2, 6), red first, STATE_FIELDS order."""
-        return np.array([self.game.red, self.game.blue])
+        return self.core.state[0].copy()
+
+
+_FIRST = np.zeros(1, dtype=np.int64)
+_OUTCOMES = tuple(Outcome)  # code -> member, faster than Outcome(code) in the per-step loop
 
 
 def parallel_env(scenario: str | Scenario = "training", step_reward: StepReward | None = None,

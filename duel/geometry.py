@@ -8,24 +8,24 @@ opponent's own q_m, so one call gives both sides' angles.
 
 from __future__ import annotations
 
-from duel.backend import ARRAY
+import math
 
-_TINY = 1e-9  # keeps d > 0 in the q division; d < D_min is a collision anyway
+from duel.physics import clip, jit
+
+_TINY = 1e-9  # keeps the division finite at d = 0; d < D_min is a collision anyway
 
 
-def relate(red, red_dir, blue, blue_dir, xp=ARRAY):
-    """Distance and both off-nose angles of two aircraft.
+@jit
+def relate(rx, ry, rz, rux, ruy, ruz, bx, by, bz, bux, buy, buz):
+    """Distance and both off-nose angles: ``(d, q_red, q_blue)``.
 
-    ``red`` and ``blue`` are states (x, y, z, ...) and ``*_dir`` their unit
-    velocities (:func:`duel.physics.direction`), floats or arrays.
-    Returns ``(d, q_red, q_blue)``: q_red is red's q_m (blue off red's nose),
-    q_blue is blue's q_m, which is red's q_t.
+    ``r*``/``b*`` are red's and blue's positions, ``*u*`` their unit velocities
+    (:func:`duel.physics.direction`). q_red is red's q_m (blue off red's nose);
+    q_blue is blue's q_m, which is red's q_t. The acos argument is clamped to [-1, 1].
     """
-    dx, dy, dz = blue[0] - red[0], blue[1] - red[1], blue[2] - red[2]
-    d = xp.sqrt(dx * dx + dy * dy + dz * dz)
-    inv_d = 1.0 / xp.maximum(d, _TINY)
-    rx, ry, rz = red_dir
-    bx, by, bz = blue_dir
-    q_red = xp.acos(xp.clip((dx * rx + dy * ry + dz * rz) * inv_d, -1.0, 1.0))
-    q_blue = xp.acos(xp.clip(-(dx * bx + dy * by + dz * bz) * inv_d, -1.0, 1.0))
+    dx, dy, dz = bx - rx, by - ry, bz - rz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv_d = 1.0 / max(d, _TINY)
+    q_red = math.acos(clip((dx * rux + dy * ruy + dz * ruz) * inv_d, -1.0, 1.0))
+    q_blue = math.acos(clip(-(dx * bux + dy * buy + dz * buz) * inv_d, -1.0, 1.0))
     return d, q_red, q_blue

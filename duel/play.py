@@ -9,6 +9,7 @@ whatever the number of worker processes.
 from __future__ import annotations
 
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Iterator
@@ -38,15 +39,14 @@ class Trace:
     recorder turns the rows into arrays once, at the end.
     """
 
-    COLUMNS = ("red", 6), ("blue", 6), ("d", 1), ("q", 2), ("timers", 2)
-
     def __init__(self, players):
         self.rows: list[tuple] = []
         self._optioned = [p for p in players if p.exposes_option]
         self.options: dict[str, list] = {p.side: [] for p in self._optioned}
 
-    def add(self, game) -> None:
-        self.rows.append((*game.red, *game.blue, game.d, game.q_red, game.q_blue, game.red_timer, game.blue_timer))
+    def add(self, core) -> None:
+        """Record game 0 of ``core`` as it is now."""
+        self.rows.append((*core.state[0].ravel().tolist(), core.d[0], *core.q[0].tolist(), *core.timers[0].tolist()))
         for player in self._optioned:
             self.options[player.side].append(player.option)
 
@@ -83,14 +83,14 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     observations, infos = env.reset(seed=seed)
     trace = Trace(players) if record else None
     if trace is not None:
-        trace.add(env.game)
+        trace.add(env.core)
     step = 0
     while env.agents:
         step += 1
         actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
         observations, _, _, _, infos = env.step(actions)
         if trace is not None:
-            trace.add(env.game)
+            trace.add(env.core)
     info = infos["red"]
     return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
                       info["outcome"], info["winner"], info["step"], trace)
@@ -108,7 +108,8 @@ def play_many(red: str, blue: str, scenario: str | Scenario, seeds: list[int],
     if workers <= 1:
         yield from map(_play_one, jobs)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # forkserver: workers never inherit numba's or rerun's threads from this process.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver")) as pool:
         yield from pool.map(_play_one, jobs, chunksize=max(1, len(jobs) // (workers * 8)))
 
 

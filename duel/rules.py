@@ -1,8 +1,7 @@
 """Threat zones, capture timers and outcomes: paper eq. 5 and SPEC §4.
 
-Every outcome rule of the game lives here, written once for both backends
-(see :mod:`duel.backend`). After each step the rules are checked in this order:
-collision, ground, capture, timeout.
+Every outcome rule of the game lives here. After each step they are checked in
+this order: collision, ground, capture, timeout (:func:`judge`).
 """
 
 from __future__ import annotations
@@ -10,10 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from types import SimpleNamespace
 
-from duel.backend import ARRAY
-from duel.physics import DT
+from duel.physics import DT, jit
 
 
 class Outcome(IntEnum):
@@ -46,12 +43,7 @@ _WINNERS = {
     Outcome.BLUE_CAPTURE: "blue",
     Outcome.RED_GROUND: "blue",
 }
-# Plain-int codes for judge(): np.where is 2.5x slower on IntEnum members.
-_CODES = SimpleNamespace(**{o.name: int(o) for o in Outcome})
 OUTCOME_LABELS = tuple(o.label for o in Outcome if o is not Outcome.NONE)
-RED_WINS = (Outcome.RED_CAPTURE, Outcome.BLUE_GROUND)
-BLUE_WINS = (Outcome.BLUE_CAPTURE, Outcome.RED_GROUND)
-
 
 @dataclass(frozen=True)
 class Rules:
@@ -80,31 +72,41 @@ class Rules:
         """Consecutive in-zone steps that capture: the first k with k * DT > t_max (21)."""
         return math.floor(self.t_max / DT + 1e-9) + 1
 
-
-def in_zone(q, d, rules: Rules, xp=ARRAY):
-    """Eq. 5 without the timer: the opponent is in our zone (q is our q_m)."""
-    return (q < rules.q_max) & (d > rules.d_min) & (d < rules.d_max)
-
-
-def tick_timer(timer, inside):
-    """Count consecutive in-zone steps; any step outside resets the count to 0."""
-    return (timer + 1) * inside
+    def compiled(self) -> tuple[float, float, float, int, bool]:
+        """The parameters as the compiled core takes them: (d_min, d_max, q_max, capture_steps, ground)."""
+        return (float(self.d_min), float(self.d_max), self.q_max, self.capture_steps, bool(self.ground))
 
 
-def judge(d, red_y, blue_y, red_timer, blue_timer, steps, max_steps, rules: Rules, xp=ARRAY):
-    """The outcome after a step (an :class:`Outcome` code), SPEC §4 in order."""
-    collision = d < rules.d_min
-    red_down = (red_y <= 0.0) & rules.ground
-    blue_down = (blue_y <= 0.0) & rules.ground
-    red_caught = red_timer >= rules.capture_steps
-    blue_caught = blue_timer >= rules.capture_steps
-    w, o = xp.where, _CODES
-    return w(collision, o.COLLISION,
-           w(red_down & blue_down, o.DOUBLE_GROUND,
-           w(red_down, o.RED_GROUND,
-           w(blue_down, o.BLUE_GROUND,
-           w(red_caught & blue_caught, o.MUTUAL_CAPTURE,
-           w(red_caught, o.RED_CAPTURE,
-           w(blue_caught, o.BLUE_CAPTURE,
-           w(steps >= max_steps, o.TIMEOUT, o.NONE))))))))  # fmt: skip
+@jit
+def in_zone(q, d, d_min, d_max, q_max):
+    """Eq. 5 without the timer: the opponent is in our zone (``q`` is our q_m)."""
+    return q < q_max and d_min < d < d_max
 
+
+@jit
+def judge(d, red_y, blue_y, red_timer, blue_timer, steps, max_steps, d_min, capture_steps, ground):
+    """The :class:`Outcome` code after a step, SPEC §4 in order.
+
+    ``*_timer`` count the consecutive steps each side has held the other in its
+    zone; a side captures when its count reaches ``capture_steps``.
+    """
+    if d < d_min:
+        return Outcome.COLLISION
+    red_down = ground and red_y <= 0.0
+    blue_down = ground and blue_y <= 0.0
+    if red_down and blue_down:
+        return Outcome.DOUBLE_GROUND
+    if red_down:
+        return Outcome.RED_GROUND
+    if blue_down:
+        return Outcome.BLUE_GROUND
+    red_caught, blue_caught = red_timer >= capture_steps, blue_timer >= capture_steps
+    if red_caught and blue_caught:
+        return Outcome.MUTUAL_CAPTURE
+    if red_caught:
+        return Outcome.RED_CAPTURE
+    if blue_caught:
+        return Outcome.BLUE_CAPTURE
+    if steps >= max_steps:
+        return Outcome.TIMEOUT
+    return Outcome.NONE

@@ -117,12 +117,27 @@ class Scenario(BaseModel):
         """The table's exact start, (2, 6)."""
         return np.stack([self.red.state(), self.blue.state()])
 
+    def starts(self) -> Starts:
+        """The start distribution, as a plain object the per-step loops can call cheaply."""
+        return Starts(self.nominal_start(), self.randomize.position_m)
+
     def sample_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
-        """k randomised starts (k, 2, 6): every coordinate of both aircraft moved by
-        a uniform offset in [-position_m, position_m] (SPEC §10)."""
-        spread = self.randomize.position_m
-        starts = np.repeat(self.nominal_start()[None], k, axis=0)
-        starts[:, :, :3] += rng.uniform(-spread, spread, size=(k, 2, 3))
+        """k randomised starts (k, 2, 6); see :class:`Starts`."""
+        return self.starts().sample(rng, k)
+
+
+class Starts:
+    """Every coordinate of both aircraft moved by a uniform offset in [-spread, spread] (SPEC §10)."""
+
+    def __init__(self, nominal: np.ndarray, spread: float):
+        self.nominal = nominal
+        self.spread = spread
+
+    def sample(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """k starts (k, 2, 6), drawn from ``rng`` in game order."""
+        starts = np.empty((k, 2, 6))
+        starts[:] = self.nominal
+        starts[:, :, :3] += rng.uniform(-self.spread, self.spread, size=(k, 2, 3))
         return starts
 
 

@@ -7,7 +7,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import duel
-from duel.core import META_STATE_INDEX, OBS_FIELDS
+from duel.core import META_STATE_INDEX, OBS_FIELDS, PARALLEL_MIN_GAMES, Core
 from duel.env import ActionError
 from tests.conftest import HOLD, aircraft, make_scenario
 
@@ -106,23 +106,37 @@ def test_batch_env_agrees_step_for_step_with_the_pettingzoo_env():
 
 
 def test_batch_env_games_match_single_games_with_the_same_starts():
-    n, steps = 8, 300
+    n, steps = 8, 1500
     actions = random_actions(3, steps, n)
-    batch = duel.batch_env(n, "training", seed=0, max_steps=steps)
+    batch = duel.batch_env(n, "active_capture", seed=0, max_steps=steps)
     batch.reset()
-    starts = batch.core.kinematics()
+    starts = batch.core.state.copy()
     outcomes = np.zeros(n, np.int8)
     for k in range(steps):
         _, _, _, _, info = batch.step(actions[k])
         outcomes = np.where(outcomes == 0, info["outcome"], outcomes)
+    assert len(set(outcomes.tolist())) > 1
     for i in range(n):
-        game = duel.core.Game(batch.scenario.game_rules(), steps)
-        game.reset(starts[i])
+        game = Core(1, batch.scenario.game_rules(), steps)
+        game.reset(np.zeros(1, np.int64), starts[i : i + 1])
         k = 0
-        while game.outcome == duel.Outcome.NONE:
-            game.step(actions[k, i, 0].tolist(), actions[k, i, 1].tolist())
+        while game.outcome[0] == duel.Outcome.NONE:
+            game.step(actions[k, i][None].astype(np.float64))
             k += 1
-        assert game.outcome == outcomes[i]
+        assert game.outcome[0] == outcomes[i]
+
+
+def test_parallel_kernel_equals_serial_kernel():
+    n = PARALLEL_MIN_GAMES
+    actions = random_actions(4, 50, n).astype(np.float64)
+    parallel, serial = (duel.batch_env(n, "pursued", seed=2) for _ in range(2))
+    serial.core._step = duel.core._step_serial
+    assert parallel.core._step is duel.core._step_parallel
+    for env in (parallel, serial):
+        env.reset()
+    for a in actions:
+        p, s = parallel.step(a), serial.step(a)
+        assert np.array_equal(p[0], s[0]) and np.array_equal(p[4]["outcome"], s[4]["outcome"])
 
 
 def test_batch_env_resets_finished_games_and_reports_them():

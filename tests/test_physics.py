@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duel import physics
-from duel.backend import ARRAY, SCALAR
 from duel.physics import advance
 
 DEG = math.pi / 180
@@ -16,7 +15,7 @@ DEG = math.pi / 180
 
 def fly(state, action, steps=1):
     for _ in range(steps):
-        state, _ = advance(*state, *action, xp=SCALAR)
+        state = advance(*state, *action)[:6]
     return state
 
 
@@ -89,8 +88,7 @@ actions = st.tuples(*[st.floats(-5, 5)] * 3)
 @settings(max_examples=300, deadline=None)
 @given(states, actions)
 def test_dynamics_properties(state, action):
-    new, (ux, uy, uz) = advance(*state, *action, xp=SCALAR)
-    x, y, z, v, theta, phi = new
+    x, y, z, v, theta, phi, ux, uy, uz = advance(*state, *action)
     assert physics.V_MIN <= v <= physics.V_MAX
     assert -physics.THETA_MAX <= theta <= physics.THETA_MAX
     assert -math.pi < phi <= math.pi
@@ -103,10 +101,8 @@ def test_dynamics_properties(state, action):
     assert ux * ux + uy * uy + uz * uz == pytest.approx(1.0)
 
 
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(states, actions), min_size=1, max_size=20))
-def test_array_backend_matches_scalar_backend(cases):
-    scalar = [advance(*s, *a, xp=SCALAR)[0] for s, a in cases]
-    columns = [np.array(c) for c in zip(*[s + a for s, a in cases])]
-    array = advance(*columns, xp=ARRAY)[0]
-    assert np.allclose(np.array(scalar).T, np.array(array), rtol=1e-12, atol=1e-9)
+@settings(max_examples=200, deadline=None)
+@given(states, actions)
+def test_compiled_kinematics_equal_the_python_source(state, action):
+    # numba compiles advance(); its Python source, run by the interpreter, must give the same numbers.
+    assert advance(*state, *action) == pytest.approx(advance.py_func(*state, *action), rel=1e-15, abs=1e-12)

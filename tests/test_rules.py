@@ -99,9 +99,10 @@ def test_timeout_is_a_truncation_not_a_termination():
     (2000, 50, 50, 20, 20, 1999, Outcome.NONE),
 ])
 def test_rules_are_checked_in_spec_order(d, red_y, blue_y, red_timer, blue_timer, steps, expected):
-    got = judge(np.array([d]), np.array([red_y]), np.array([blue_y]), np.array([red_timer]),
-                np.array([blue_timer]), np.array([steps]), 2000, Rules())
-    assert got[0] == expected
+    rules = Rules()
+    got = judge(float(d), float(red_y), float(blue_y), red_timer, blue_timer, steps, 2000, rules.d_min,
+                rules.capture_steps, rules.ground)
+    assert got == expected and type(got) is Outcome
 
 
 def test_outcome_labels_and_winners():
