@@ -92,6 +92,18 @@ def _observe(rows, state, dist, q, out):
             o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
 
 
+@jit
+def _snapshot(state, dist, q, timers, out):
+    """Game 0 as one flat row: red's and blue's state, d, both q_m, both timers."""
+    out[:12] = state[0].ravel()
+    out[12] = dist[0]
+    out[13], out[14] = q[0, 0], q[0, 1]
+    out[15], out[16] = timers[0, 0], timers[0, 1]
+
+
+SNAPSHOT_SIZE = 17
+
+
 class Core:
     """n games as arrays; no randomness and no auto-reset (the faces decide those).
 
@@ -125,6 +137,10 @@ class Core:
         self._step(self.state, self.direction, self.timers, self.steps, self.d, self.q, actions,
                    self.outcome, self.max_steps, self._rules)
         return self.outcome
+
+    def snapshot(self, out: np.ndarray) -> None:
+        """Write game 0 into ``out`` (17,): the recorder's per-step row (see :class:`duel.play.Trace`)."""
+        _snapshot(self.state, self.d, self.q, self.timers, out)
 
     def observe(self, out: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Both sides' eq. 8 observations, (n, 2, 13) float32; with ``rows``, only those games are written."""

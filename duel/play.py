@@ -16,7 +16,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from duel.core import SIDES
+from duel.core import SIDES, SNAPSHOT_SIZE
 from duel.env import DuelEnv
 from duel.plugins import AgentSpec, Player, parse_spec
 from duel.rules import OUTCOME_LABELS
@@ -35,24 +35,26 @@ def agent_seed(game_seed: int, side: str) -> int:
 class Trace:
     """Per-step record of one game, for the recorder; row 0 is the start.
 
-    One flat tuple a step keeps the per-step cost to a single append; the
-    recorder turns the rows into arrays once, at the end.
+    Rows go straight into a preallocated array (one compiled copy a step), so
+    that recording costs the game almost nothing.
     """
 
-    def __init__(self, players):
-        self.rows: list[tuple] = []
+    def __init__(self, players, capacity: int):
+        self.table = np.empty((capacity, SNAPSHOT_SIZE))
+        self.length = 0
         self._optioned = [p for p in players if p.exposes_option]
         self.options: dict[str, list] = {p.side: [] for p in self._optioned}
 
     def add(self, core) -> None:
         """Record game 0 of ``core`` as it is now."""
-        self.rows.append((*core.state[0].ravel().tolist(), core.d[0], *core.q[0].tolist(), *core.timers[0].tolist()))
+        core.snapshot(self.table[self.length])
+        self.length += 1
         for player in self._optioned:
             self.options[player.side].append(player.option)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """``state`` (T, 2, 6), ``d`` (T,), ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
-        table = np.array(self.rows)
+        table = self.table[: self.length]
         return {"state": table[:, :12].reshape(-1, 2, 6), "d": table[:, 12], "q": table[:, 13:15],
                 "timers": table[:, 15:17].astype(np.int64)}
 
@@ -81,7 +83,7 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     for player in players:
         player.reset(agent_seed(seed, player.side))
     observations, infos = env.reset(seed=seed)
-    trace = Trace(players) if record else None
+    trace = Trace(players, env.scenario.max_steps + 1) if record else None
     if trace is not None:
         trace.add(env.core)
     step = 0
