@@ -14,7 +14,8 @@ $(STAMP): requirements.lock pyproject.toml
 
 demo: $(STAMP)
 	@mkdir -p runs
-	$(VENV)/bin/duel run --red pursuit --blue scripted --scenario training --seed 7 --out runs/demo.rrd
+	$(VENV)/bin/duel run --red pursuit --blue scripted --scenario pursued --seed 7 --out runs/demo.rrd
+	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
 test: $(STAMP)
 	CI=true $(PY) -m pytest

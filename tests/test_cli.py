@@ -119,3 +119,9 @@ def test_example_opponent_from_the_readme_plays(capsys):
     assert main(["run", "--red", "examples/weave.py:Weave[amplitude_deg=30]", "--blue", "scripted",
                  "--scenario", "pursued", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["outcome"] == "red_capture"
+
+
+def test_readme_shows_the_example_opponent_as_it_is_in_the_file():
+    source = (ROOT / "examples" / "weave.py").read_text()
+    code = source[source.index("import math"):]
+    assert code.strip() in (ROOT / "README.md").read_text()
