@@ -18,6 +18,7 @@ is then its new start, and ``info`` keeps what ended:
 | ``episode_steps`` | (n,) | steps played by each game that ended (0 for the others) |
 | ``state`` | (n, 2, 6) | both aircraft's full kinematic state now (x, y, z, v, theta, phi) |
 | ``capture_timer`` | (n, 2) | each side's consecutive in-zone steps now |
+| ``step`` | (n,) | steps played in each game now (0 for a game just reset) |
 
 Starts are drawn in game order from one generator seeded by ``seed``; with the
 same seed and actions a batch env replays exactly, and at n = 1 it plays the same
@@ -82,7 +83,7 @@ class BatchEnv:
 
     def _info(self) -> dict:
         return {"outcome": self.core.outcome.copy(), "state": self.core.state.copy(),
-                "capture_timer": self.core.timers.copy()}
+                "capture_timer": self.core.timers.copy(), "step": self.core.steps.copy()}
 
 
 @jit

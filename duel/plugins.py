@@ -7,8 +7,9 @@ An agent is any object with
   :class:`duel.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
 - optionally ``reset(side, seed)``, called before every game with ``"red"`` or
   ``"blue"`` and an integer seed for the agent's own randomness;
-- optionally ``act_batch(obs (k, 13), state (k, 2, 6)) -> (k, 3)``, for faces
-  that play many games at once (training on :func:`duel.batch_env`);
+- optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play
+  many games at once on :func:`duel.batch_env` (see :class:`BatchPlayer`, which
+  loops agents without it);
 - optionally an ``option`` attribute (a string, or None), which recordings
   show as the agent's decision timeline.
 
@@ -39,6 +40,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from duel.core import STATE_FIELDS
 from duel.errors import PluginError
 
 ENTRY_POINT_GROUP = "duel.agents"
@@ -239,3 +241,65 @@ class Player:
             return fn(*args)
         except Exception as err:  # noqa: BLE001 - a plug-in's code is foreign
             raise PluginError(f"{self.name} ({self.side}): {what} raised {type(err).__name__}: {err}") from err
+
+
+class BatchPlayer:
+    """One side of k games at once (for :func:`duel.batch_env`): the adapter that
+    loops a plug-in without ``act_batch`` over one instance per game.
+
+    An agent with ``act_batch(obs (k, 13), info) -> (k, 3)`` gets one instance for
+    all k games, reset once with ``reset(side, seed)``; ``info`` holds the batch
+    env's ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any
+    other agent gets one instance per game, each reset with its own seed when its
+    game starts, and the per-game info of :class:`duel.env.DuelEnv`.
+    """
+
+    def __init__(self, spec: str | AgentSpec, side: str, k: int):
+        self.spec = parse_spec(spec) if isinstance(spec, str) else spec
+        self.name, self.side, self.k = str(self.spec), side, k
+        first = load_agent(self.spec)
+        self.batched = callable(getattr(first, "act_batch", None))
+        self.agents = [first] if self.batched else [first] + [load_agent(self.spec) for _ in range(k - 1)]
+
+    def reset(self, seeds: list[int], games=None) -> None:
+        """Reset games ``games`` (default: all) with ``seeds``; a batched agent is reset once, with seeds[0]."""
+        games = range(self.k) if games is None else games
+        targets = [(self.agents[0], seeds[0])] if self.batched else [(self.agents[g], s) for g, s in zip(games, seeds)]
+        for agent, seed in targets:
+            reset = getattr(agent, "reset", None)
+            if reset is not None:
+                try:
+                    reset(self.side, int(seed))
+                except Exception as err:  # noqa: BLE001
+                    raise PluginError(f"{self.name} ({self.side}): reset raised {type(err).__name__}: {err}") from err
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
+        if self.batched:
+            try:
+                actions = np.asarray(self.agents[0].act_batch(obs, info), dtype=np.float64)
+            except Exception as err:  # noqa: BLE001
+                raise PluginError(f"{self.name} ({self.side}): act_batch raised {type(err).__name__}: {err}") from err
+        else:
+            actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
+        if actions.shape != (self.k, 3):
+            raise PluginError(f"{self.name} ({self.side}): act_batch returned shape {actions.shape}, "
+                              f"expected {(self.k, 3)}")
+        if not np.isfinite(actions).all():
+            game = int(np.argwhere(~np.isfinite(actions).all(axis=1))[0, 0])
+            raise PluginError(f"{self.name} ({self.side}): non-finite action in game {game}")
+        return actions
+
+    def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
+        red, blue = info["state"][g].tolist()
+        timers = info["capture_timer"][g].tolist()
+        game_info = {"outcome": None, "winner": None, "step": int(info["step"][g]),
+                     "red": dict(zip(STATE_FIELDS, red)), "blue": dict(zip(STATE_FIELDS, blue)),
+                     "capture_timer": {"red": timers[0], "blue": timers[1]}}
+        try:
+            action = np.asarray(self.agents[g].act(obs, game_info), dtype=np.float64)
+        except Exception as err:  # noqa: BLE001
+            raise PluginError(f"{self.name} ({self.side}) in game {g}: act raised {type(err).__name__}: {err}") from err
+        if action.shape != (3,):
+            raise PluginError(f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)")
+        return action

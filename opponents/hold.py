@@ -8,3 +8,6 @@ class Hold:
 
     def act(self, obs, info):
         return np.zeros(3)
+
+    def act_batch(self, obs, info):  # many games at once, for duel.batch_env
+        return np.zeros((len(obs), 3))

@@ -14,3 +14,6 @@ class Random:
 
     def act(self, obs, info):
         return self.rng.uniform(-1.0, 1.0, 3)
+
+    def act_batch(self, obs, info):  # many games at once, for duel.batch_env
+        return self.rng.uniform(-1.0, 1.0, (len(obs), 3))

@@ -129,3 +129,36 @@ def test_success_rate_counts_red_captures_with_a_wilson_interval():
     assert result.outcomes["red_capture"] == 10 and result.success_rate == 1.0
     low, high = result.ci95
     assert high == 1.0 and low == pytest.approx(0.7225, abs=1e-3)  # Wilson, 10/10
+
+
+def test_batch_player_loops_plain_agents_and_matches_single_games():
+    from duel.plugins import BatchPlayer
+
+    k = 3
+    env = duel.batch_env(k, "training", seed=4, position_m=0.0)
+    obs, info = env.reset()
+    blue = BatchPlayer("scripted[noise=0.0]", "blue", k)
+    assert not blue.batched and len(blue.agents) == k
+    blue.reset([11, 12, 13])
+    single = load_agent("scripted[noise=0.0]")
+    single.reset("blue", 11)
+    for _ in range(30):
+        actions = np.zeros((k, 2, 3))
+        actions[:, 1] = blue.act(obs[:, 1], info)
+        expected = single.act(obs[0, 1], {})
+        assert np.allclose(actions[0, 1], expected)
+        obs, _, _, _, info = env.step(actions)
+
+
+def test_batch_player_uses_act_batch_when_offered_and_checks_it(bad_file):
+    from duel.plugins import BatchPlayer
+
+    player = BatchPlayer("random", "red", 5)
+    assert player.batched and len(player.agents) == 1
+    player.reset([1])
+    actions = player.act(np.zeros((5, 13)), {})
+    assert actions.shape == (5, 3) and np.abs(actions).max() <= 1
+    broken = BatchPlayer(f"{bad_file}:WrongShape", "blue", 2)
+    info = {"state": np.zeros((2, 2, 6)), "capture_timer": np.zeros((2, 2), int), "step": np.zeros(2, int)}
+    with pytest.raises(PluginError, match=r"WrongShape \(blue\) in game 0: act returned shape \(2,\)"):
+        broken.act(np.zeros((2, 13)), info)
