@@ -115,8 +115,8 @@ def cmd_eval(args) -> int:
         raise DuelError(f"--workers must be at least 1, got {args.workers}")
     red, blue = plugins.parse_spec(args.red), plugins.parse_spec(args.blue)
     scenario = load_scenario(args.scenario)
-    # Load once here so that a bad plug-in fails before any worker starts.
-    plugins.load_agent(red), plugins.load_agent(blue)
+    for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
+        plugins.load_agent(spec)
     bar = None
     if sys.stderr.isatty():
         from tqdm import tqdm

@@ -87,15 +87,11 @@ from pettingzoo import ParallelEnv
 
 from duel import physics
 from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
-from duel.errors import DuelError
+from duel.errors import ActionError, DuelError
 from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
 
 StepReward = Callable[[np.ndarray], np.ndarray]
-
-
-class ActionError(DuelError, ValueError):
-    """An action that is not three finite numbers."""
 
 
 def action_space() -> spaces.Box:

@@ -15,3 +15,7 @@ class PluginError(DuelError):
 
 class RecordingError(DuelError):
     """A recording that cannot be written or read."""
+
+
+class ActionError(DuelError, ValueError):
+    """An action that is not three finite numbers; the message names the side."""

@@ -105,8 +105,8 @@ def _play_one(job: tuple) -> GameResult:
 def play_many(red: str, blue: str, scenario: str | Scenario, seeds: list[int],
               workers: int = 1) -> Iterator[GameResult]:
     """Play one game per seed, in order; with ``workers`` > 1 in that many processes."""
-    red_spec, blue_spec = parse_spec(red) if isinstance(red, str) else red, parse_spec(blue) if isinstance(blue, str) else blue
-    jobs = [(red_spec, blue_spec, scenario, s) for s in seeds]
+    specs = [parse_spec(s) if isinstance(s, str) else s for s in (red, blue)]
+    jobs = [(*specs, scenario, seed) for seed in seeds]
     if workers <= 1:
         yield from map(_play_one, jobs)
         return

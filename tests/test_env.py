@@ -8,7 +8,7 @@ from pettingzoo.test import parallel_api_test
 
 import duel
 from duel.core import META_STATE_INDEX, OBS_FIELDS, PARALLEL_MIN_GAMES, Core
-from duel.env import ActionError
+from duel.errors import ActionError
 from tests.conftest import HOLD, aircraft, make_scenario
 
 
