@@ -20,12 +20,15 @@ is then its new start, and ``info`` keeps what ended:
 | ``capture_timer`` | (n, 2) | each side's consecutive in-zone steps now |
 | ``step`` | (n,) | steps played in each game now (0 for a game just reset) |
 
-Starts are drawn in game order from one generator seeded by ``seed``; with the
+Starts are drawn in game order from one generator seeded by ``seed``, by the
+scenario (SPEC §10) or by a ``starts(rng, k)`` function of your own; with the
 same seed and actions a batch env replays exactly, and at n = 1 it plays the same
 game as ``DuelEnv.reset(seed)``.
 """
 
 from __future__ import annotations
+
+from typing import Callable
 
 import numpy as np
 
@@ -35,26 +38,29 @@ from duel.physics import jit
 from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
 
+StartSampler = Callable[[np.random.Generator, int], np.ndarray]
+"""(rng, k) -> k starts (k, 2, 6); the default draws the scenario's (SPEC §10)."""
+
 
 class BatchEnv:
     __doc__ = __doc__
 
     def __init__(self, n: int, scenario: str | Scenario = "training", seed: int | None = None,
-                 step_reward: StepReward | None = None, **overrides):
+                 step_reward: StepReward | None = None, starts: StartSampler | None = None, **overrides):
         if n < 1:
             raise ValueError(f"n must be at least 1, got {n}")
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
         self.step_reward = step_reward
         self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps)
-        self._starts = self.scenario.starts()
+        self._sample = starts if starts is not None else self.scenario.starts().sample
         self._rng = np.random.default_rng(seed)
 
     def reset(self, seed: int | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.core.reset(np.arange(self.n), self._starts.sample(self._rng, self.n))
-        return self.core.observe(), self._info()
+        self.core.reset(np.arange(self.n), self._sample(self._rng, self.n))
+        return self.core.observe(), self.state_info()
 
     def step(self, actions: np.ndarray):
         actions = np.ascontiguousarray(actions, dtype=np.float64)
@@ -75,13 +81,20 @@ class BatchEnv:
         obs = final_obs
         done = np.flatnonzero(outcome)
         if done.size:
-            self.core.reset(done, self._starts.sample(self._rng, done.size))
+            self.core.reset(done, self._sample(self._rng, done.size))
             obs = self.core.observe(final_obs.copy(), rows=done)
-        info = self._info()
+        info = self.state_info()
         info.update(outcome=outcome, final_obs=final_obs, episode_steps=episode_steps)
         return obs, rewards, terminated, truncated, info
 
-    def _info(self) -> dict:
+    def restart(self, index: np.ndarray) -> np.ndarray:
+        """End games ``index`` now and start them afresh; returns the new obs (n, 2, 13)."""
+        index = np.asarray(index, dtype=np.int64)
+        self.core.reset(index, self._sample(self._rng, index.size))
+        return self.core.observe()
+
+    def state_info(self) -> dict:
+        """``state``, ``capture_timer``, ``step`` and ``outcome`` of every game now (see the table above)."""
         return {"outcome": self.core.outcome.copy(), "state": self.core.state.copy(),
                 "capture_timer": self.core.timers.copy(), "step": self.core.steps.copy()}
 
@@ -102,6 +115,6 @@ _TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 
 def batch_env(n: int, scenario: str | Scenario = "training", seed: int | None = None,
-              step_reward: StepReward | None = None, **overrides) -> BatchEnv:
+              step_reward: StepReward | None = None, starts: StartSampler | None = None, **overrides) -> BatchEnv:
     """n games at once; see :class:`BatchEnv`."""
-    return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, **overrides)
+    return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, starts=starts, **overrides)

@@ -1,0 +1,278 @@
+"""Training grounds for one option: red learns it against a plug-in opponent (blue).
+
+:class:`OptionGames` plays n option episodes at once on :func:`duel.batch_env`.
+Two faces sit on it:
+
+- :class:`OptionEnv`, a gymnasium env (one episode), registered as
+  ``gymnasium.make("duel/Option-QP-v0")`` (and AG, QE, SC);
+- :class:`OptionVecEnv`, a Stable-Baselines3 ``VecEnv`` over many games, which
+  is what training uses.
+
+| | |
+|---|---|
+| observation | the eq. 6 9-vector [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t], physical units (agents normalise) |
+| action | ``Box(-1, 1, (3,))``, as in the game |
+| reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set |
+| start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
+| termination | the option's success or failure, or the game ending (capture, collision, ground) |
+| truncation | 500 steps (:data:`agents.options.OPTION_STEPS`) |
+| info | ``success`` and ``failure`` of the option at the episode's end, ``outcome`` of the game |
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+import duel
+from agents.options import NAMES, OPTION_STEPS, Option, get_option
+from duel.core import META_STATE_INDEX, OBS_SIZE, Core
+from duel.physics import THETA_MAX, V_MAX, V_MIN
+from duel.plugins import BatchPlayer
+from duel.play import agent_seed
+from duel.rules import Outcome
+
+META = np.array(META_STATE_INDEX)
+PAPER_SCENARIOS = ("training", "active_capture", "pursued")
+PAPER_SHARE = 0.3
+"""Share of start candidates taken from the paper's scenarios; the rest is random geometry."""
+
+
+def observation_space() -> gym.spaces.Box:
+    inf = np.inf
+    low = np.array([-inf, -inf, -inf, V_MIN, -THETA_MAX, -math.pi, 0.0, 0.0, 0.0], dtype=np.float32)
+    high = np.array([inf, inf, inf, V_MAX, THETA_MAX, math.pi, inf, math.pi, math.pi], dtype=np.float32)
+    return gym.spaces.Box(low, high, dtype=np.float32)
+
+
+def action_space() -> gym.spaces.Box:
+    return gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def _cone_vector(axis: np.ndarray, angle: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Unit vectors at ``angle`` from the unit vectors ``axis`` (k, 3), around it at random."""
+    helper = np.where(np.abs(axis[:, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    p1 = np.cross(axis, helper)
+    p1 /= np.linalg.norm(p1, axis=1, keepdims=True)
+    p2 = np.cross(axis, p1)
+    roll = rng.uniform(0.0, 2.0 * math.pi, (len(axis), 1))
+    angle = angle[:, None]
+    return np.cos(angle) * axis + np.sin(angle) * (np.cos(roll) * p1 + np.sin(roll) * p2)
+
+
+def _unit(theta, phi):
+    return np.stack([np.cos(theta) * np.cos(phi), np.sin(theta), np.cos(theta) * np.sin(phi)], axis=1)
+
+
+def random_geometry(rng: np.random.Generator, k: int) -> np.ndarray:
+    """k starts (k, 2, 6) spread over every relative geometry, biased towards the threat cones."""
+    def off_nose(size):  # half near the 20 deg cone, half anywhere
+        return np.where(rng.random(size) < 0.5, rng.uniform(0, math.radians(30), size), rng.uniform(0, math.pi, size))
+
+    starts = np.zeros((k, 2, 6))
+    red_pos = np.stack([np.zeros(k), rng.uniform(2500, 8000, k), np.zeros(k)], axis=1)
+    red_theta, red_phi = rng.uniform(-0.2, 0.2, k), rng.uniform(-math.pi, math.pi, k)
+    d = np.where(rng.random(k) < 0.6, rng.uniform(1200, 3200, k), rng.uniform(1200, 7000, k))
+    line = _cone_vector(_unit(red_theta, red_phi), off_nose(k), rng)  # red -> blue
+    blue_pos = red_pos + d[:, None] * line
+    blue_dir = _cone_vector(-line, off_nose(k), rng)  # blue's velocity, q_t off the line to red
+    blue_theta = np.arcsin(np.clip(blue_dir[:, 1], -1, 1))
+    blue_phi = np.arctan2(blue_dir[:, 2], blue_dir[:, 0])
+    starts[:, 0, :3], starts[:, 1, :3] = red_pos, blue_pos
+    starts[:, 0, 3], starts[:, 1, 3] = rng.uniform(70, 200, k), rng.uniform(70, 200, k)
+    starts[:, 0, 4], starts[:, 0, 5] = red_theta, red_phi
+    starts[:, 1, 4], starts[:, 1, 5] = np.clip(blue_theta, -THETA_MAX, THETA_MAX), blue_phi
+    return starts
+
+
+class SituationStarts:
+    """Starts (k, 2, 6) in one option's situation, by rejection from mixed candidates."""
+
+    def __init__(self, option: Option, paper_share: float = PAPER_SHARE):
+        self.option = option
+        self.paper_share = paper_share
+        self.paper = [duel.load_scenario(name).starts() for name in PAPER_SCENARIOS]
+
+    def __call__(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        kept: list[np.ndarray] = []
+        have = 0
+        while have < k:
+            m = max(64, 4 * (k - have))
+            from_paper = rng.random(m) < self.paper_share
+            candidates = random_geometry(rng, m)
+            for i in np.flatnonzero(from_paper):
+                candidates[i] = self.paper[rng.integers(len(self.paper))].sample(rng, 1)[0]
+            fits = self.option.applies(_observe_red(candidates)) & (candidates[:, :, 1] > 500).all(axis=1)
+            fits &= np.linalg.norm(candidates[:, 1, :3] - candidates[:, 0, :3], axis=1) > 1100
+            kept.append(candidates[fits])
+            have += int(fits.sum())
+        return np.concatenate(kept)[:k]
+
+
+def _observe_red(starts: np.ndarray) -> np.ndarray:
+    core = Core(len(starts), duel.Rules(), OPTION_STEPS)
+    core.reset(np.arange(len(starts)), starts)
+    return core.observe()[:, 0]
+
+
+class OptionGames:
+    """n option episodes at once; red's actions in, option rewards and ends out."""
+
+    def __init__(self, option: str | Option, n: int, opponent: str = "scripted", reward_set: str = "corrected",
+                 seed: int | None = None):
+        self.option = get_option(option) if isinstance(option, str) else option
+        if reward_set not in self.option.rewards:
+            raise ValueError(f"unknown reward set {reward_set!r}; known: {', '.join(self.option.rewards)}")
+        self.reward_set = reward_set
+        self.n = n
+        self.opponent = opponent
+        self.env = duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
+                                  max_steps=OPTION_STEPS)
+        self.blue = BatchPlayer(opponent, "blue", n)
+        self.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
+        self._seed = 0 if seed is None else int(seed)
+        self._episodes = 0
+
+    def _next_seeds(self, count: int) -> list[int]:
+        seeds = [agent_seed(self._seed, "blue") + self._episodes + i for i in range(count)]
+        self._episodes += count
+        return seeds
+
+    def reset(self) -> np.ndarray:
+        """Every game afresh; red's 9-vectors (n, 9)."""
+        self.obs, self.info = self.env.reset(seed=self._seed)
+        self.blue.reset(self._next_seeds(self.n))
+        return self.red_obs(self.obs)
+
+    @staticmethod
+    def red_obs(obs13: np.ndarray) -> np.ndarray:
+        return obs13[:, 0, META].astype(np.float32)
+
+    def step(self, red_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Returns (obs (n, 9), rewards, terminated, truncated, ends); finished episodes restart.
+
+        ``ends`` holds, per game, ``final_obs`` (n, 9) and the bool arrays
+        ``success``, ``failure``, and ``outcome`` codes of the step.
+        """
+        actions = np.empty((self.n, 2, 3))
+        actions[:, 0] = red_actions
+        actions[:, 1] = self.blue.act(self.obs[:, 1], self.info)
+        obs, _, game_over, timeout, info = self.env.step(actions)
+        final = info["final_obs"][:, 0]
+        outcome = info["outcome"]
+        captured = outcome == Outcome.RED_CAPTURE
+        success = self.option.success(final, captured)
+        lost = game_over & ~captured
+        failure = (self.option.failure(final) | lost) & ~success
+        terminated = success | failure | game_over
+        truncated = timeout & ~terminated
+        rewards = self.option.reward(self.reward_set, final, success, failure)
+        ended = np.flatnonzero(terminated | truncated)
+        if ended.size:
+            still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not
+            if still_running.size:
+                obs = self.env.restart(still_running)
+                info.update(self.env.state_info())
+            self.blue.reset(self._next_seeds(ended.size), games=ended)
+        self.obs, self.info = obs, info
+        ends = {"final_obs": final[:, META].astype(np.float32), "success": success, "failure": failure,
+                "outcome": outcome}
+        return self.red_obs(obs), rewards.astype(np.float32), terminated, truncated, ends
+
+
+class OptionEnv(gym.Env):
+    """One option episode at a time, as a gymnasium env (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, option: str = "QP", opponent: str = "scripted", reward_set: str = "corrected"):
+        self.games = OptionGames(option, 1, opponent, reward_set)
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        self._obs = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._obs is None:
+            self.games.seed(seed if seed is not None else int(self.np_random.integers(2**31)))
+            self._obs = self.games.reset()
+        return self._obs[0], {}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, ends = self.games.step(np.asarray(action, dtype=np.float64)[None])
+        self._obs = obs  # the next episode's start, should reset() be called without a seed
+        info = {"success": bool(ends["success"][0]), "failure": bool(ends["failure"][0]),
+                "outcome": Outcome(int(ends["outcome"][0])).label}
+        return ends["final_obs"][0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+
+for _name in NAMES:
+    gym.register(f"duel/Option-{_name}-v0", entry_point=OptionEnv, kwargs={"option": _name})
+
+
+class OptionVecEnv(VecEnv):
+    """Many option episodes for Stable-Baselines3, on one batch env.
+
+    Finished episodes restart at once (SB3's convention): their last observation
+    is in ``infos[i]["terminal_observation"]``, and a truncation (500 steps) sets
+    ``infos[i]["TimeLimit.truncated"]`` so that SAC bootstraps through it.
+    ``seed(s)`` takes effect at the next ``reset()``.
+    """
+
+    def __init__(self, option: str | Option, n_envs: int, opponent: str = "scripted",
+                 reward_set: str = "corrected", seed: int | None = None):
+        self.games = OptionGames(option, n_envs, opponent, reward_set, seed)
+        super().__init__(n_envs, observation_space(), action_space())
+        self._actions = None
+        self._pending_seed = seed
+
+    def seed(self, seed: int | None = None):
+        self._pending_seed = seed
+        return [seed] * self.num_envs
+
+    def reset(self) -> np.ndarray:
+        if self._pending_seed is not None:
+            self.games.seed(self._pending_seed)
+            self._pending_seed = None
+        return self.games.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float64)
+
+    def step_wait(self):
+        obs, rewards, terminated, truncated, ends = self.games.step(self._actions)
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            infos[i] = {"terminal_observation": ends["final_obs"][i], "TimeLimit.truncated": bool(truncated[i]),
+                        "success": bool(ends["success"][i]), "is_success": bool(ends["success"][i])}
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+__all__ = ["OBS_SIZE", "OptionEnv", "OptionGames", "OptionVecEnv", "SituationStarts", "random_geometry"]

@@ -1,0 +1,192 @@
+"""The four PG-option meta-policies as data: situation, rewards and termination (paper §3.1, Table 1; SPEC §6–§7).
+
+Everything here works on arrays of the eq. 8 observation (..., 13) from the
+learning side's view, so the same definitions serve one game or thousands.
+Angles are radians in the observation and degrees inside the reward terms, as
+the paper writes them.
+
+Situations (SPEC §6). "In our zone": the opponent is inside our threat cone
+(q_m < q_max and D_min < d < D_max); "in its zone": we are inside the
+opponent's (q_t < q_max, same distances). We have the advantage when q_m < q_t.
+
+| option | situation | task (its score) | success | failure |
+|---|---|---|---|---|
+| AG advantage game | both in each other's zone | leave the mutual zone | out of its zone with d <= D_max + 1 km | still in its zone after 500 steps |
+| QE quick escape | in its zone, it not in ours | escape | out of its zone | 500 steps |
+| SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps |
+| QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps |
+
+Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
+
+- ``paper``: the paper's formulas verbatim, sign quirks included (QE rewards
+  R_tq terms positively although escaping means raising q_t; SC's R_d3 grows
+  without bound with distance).
+- ``corrected``: the same terms with the signs the tasks need, the distance
+  reward capped, and a bonus of +5 on the option's success, -5 on its failure
+  or on losing the game. See :func:`corrected_reward` for each change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from duel.rules import Rules
+
+RULES = Rules()
+Q_MAX_DEG = RULES.q_max_deg
+D_MIN, D_MAX = RULES.d_min, RULES.d_max
+OPTION_STEPS = 500
+"""Steps after which an option fails (Table 1) and its training episode is truncated."""
+NAMES = ("AG", "QE", "SC", "QP")
+D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
+
+
+def terms(obs: np.ndarray) -> dict[str, np.ndarray]:
+    """The reward terms of paper §3.1 (SPEC §6), from the learner's observation."""
+    d = obs[..., D].astype(np.float64)
+    q_m, q_t = np.degrees(obs[..., Q_M]), np.degrees(obs[..., Q_T])
+    in_range = (D_MIN < d) & (d < D_MAX)
+    return {
+        "R_mq1": -q_m / 180.0,
+        "R_mq2": (q_m < Q_MAX_DEG).astype(np.float64),
+        "R_tq1": -q_t / 180.0,
+        "R_tq2": (q_t < Q_MAX_DEG).astype(np.float64),
+        "R_d1": in_range.astype(np.float64),
+        "R_d2": np.where(in_range, 0.0, -3.0),
+        "R_d3": d / D_MAX,
+    }
+
+
+def zones(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(opponent in our zone, we in its zone), eq. 5 without the timers."""
+    d = obs[..., D]
+    in_range = (D_MIN < d) & (d < D_MAX)
+    q_max = math.radians(Q_MAX_DEG)
+    return (obs[..., Q_M] < q_max) & in_range, (obs[..., Q_T] < q_max) & in_range
+
+
+def situation(obs: np.ndarray) -> np.ndarray:
+    """Which option's situation each observation is in: an index into :data:`NAMES`."""
+    ours, theirs = zones(obs)
+    advantage = obs[..., Q_M] < obs[..., Q_T]
+    return np.select([ours & theirs, theirs, ~ours & ~advantage], [0, 1, 2], default=3)
+
+
+# --- paper reward set (SPEC §6, verbatim) -------------------------------------------------
+
+def _paper_ag(t):
+    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"]) + 0.2 * (t["R_d1"] + t["R_d2"] + t["R_d3"] / 5)
+
+
+def _paper_qe(t):
+    return 0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * (t["R_d1"] + t["R_d3"] / 5)
+
+
+def _paper_sc(t):
+    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * t["R_d3"]
+
+
+def _paper_qp(t):
+    return 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5)
+
+
+# --- corrected reward set -----------------------------------------------------------------
+
+def _corrected_ag(t):
+    # AG's paper form already rewards raising q_t; its R_d3/5 term paid for drifting away,
+    # now capped at D_max so the option keeps the opponent close while it slips off its nose.
+    return (0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"])
+            + 0.2 * (t["R_d1"] + t["R_d2"] + np.minimum(t["R_d3"], 1.0) / 5))
+
+
+def _corrected_qe(t):
+    # Escaping means raising q_t and leaving the zone's range: both QE terms flip sign.
+    return -0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * t["R_d1"] + 0.1 * np.minimum(t["R_d3"], 2.0)
+
+
+def _corrected_sc(t):
+    # The distance term is capped: past D_max running away no longer pays.
+    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * np.minimum(t["R_d3"], 1.0)
+
+
+def _corrected_qp(t):
+    # Pursuit must not fly into the opponent's cone on the way: its cone costs what ours pays.
+    return 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5) - 0.5 * t["R_tq2"]
+
+
+TERMINAL_BONUS = 5.0
+"""corrected: + on the option's success, - on its failure or on losing the game."""
+
+
+@dataclass(frozen=True)
+class Option:
+    """One meta-policy: when it applies, what it is paid, and when it ends."""
+
+    name: str
+    title: str
+    task: str
+    rewards: dict[str, Callable[[dict], np.ndarray]]
+    success: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    """(obs after the step, red captured on this step) -> bool array."""
+    failure: Callable[[np.ndarray], np.ndarray]
+    """obs after the step -> bool array. Every option also ends after 500 steps (OPTION_STEPS)."""
+
+    @property
+    def index(self) -> int:
+        return NAMES.index(self.name)
+
+    def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray) -> np.ndarray:
+        """The per-step reward of ``reward_set``; ``failure`` includes losing the game."""
+        reward = self.rewards[reward_set](terms(obs))
+        if reward_set == "corrected":
+            reward = reward + TERMINAL_BONUS * (success.astype(np.float64) - failure)
+        return reward
+
+    def applies(self, obs: np.ndarray) -> np.ndarray:
+        """Whether each observation is in this option's situation."""
+        return situation(obs) == self.index
+
+
+def _out_of_its_zone(obs, _captured):
+    return ~zones(obs)[1]
+
+
+def _in_its_zone(obs):
+    return zones(obs)[1]
+
+
+def _never(obs):
+    return np.zeros(obs.shape[:-1], dtype=bool)
+
+
+AG = Option(
+    "AG", "advantage game", "leaves the mutual threat zone",
+    {"paper": _paper_ag, "corrected": _corrected_ag},
+    success=lambda obs, _captured: ~zones(obs)[1] & (obs[..., D] <= D_MAX + 1000.0),
+    failure=_never)
+QE = Option(
+    "QE", "quick escape", "escapes the opponent's zone",
+    {"paper": _paper_qe, "corrected": _corrected_qe},
+    success=_out_of_its_zone, failure=_never)
+SC = Option(
+    "SC", "situation change", "reaches an advantage (QP's situation)",
+    {"paper": _paper_sc, "corrected": _corrected_sc},
+    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone)
+QP = Option(
+    "QP", "quick pursuit", "captures",
+    {"paper": _paper_qp, "corrected": _corrected_qp},
+    success=lambda obs, captured: captured, failure=_in_its_zone)
+
+OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
+REWARD_SETS = ("paper", "corrected")
+
+
+def get_option(name: str) -> Option:
+    try:
+        return OPTIONS[name.upper()]
+    except KeyError:
+        raise ValueError(f"unknown option {name!r}; known: {', '.join(NAMES)}") from None

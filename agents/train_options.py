@@ -1,0 +1,243 @@
+"""Train one option policy with SAC: ``duel train option QP --preset fast --seed 0 --out DIR``.
+
+Read it top to bottom: the presets, the task score that evaluation reports, then
+:func:`train`, a loop of SB3 ``learn`` chunks with evaluation, TensorBoard and
+checkpoints between them.
+
+Presets (SPEC §9, paper Table 3):
+
+- ``paper``: Table 3 as is: one env, batch 64, one gradient step per env step,
+  lr 3e-4, replay 100,000, gamma 0.99, tau 0.005, target entropy -3, initial
+  entropy coefficient 1, two hidden layers of 256 ReLU.
+- ``fast``: the same network and SAC constants, but 32 games per env step,
+  batches of 256 and 4 gradient steps per 32 env steps (a replay ratio of 1/8),
+  with lr 1e-3: far more experience per gradient step, and gradient steps are
+  what costs on a CPU (50-100 a second here, whatever the env).
+
+Output folder: ``last.zip`` (model + replay buffer ``last_buffer.pkl``, for
+``--resume``), ``best.zip`` (best evaluation so far), ``provenance.json`` and
+``tb/`` (TensorBoard). Every file is written beside its name and moved into
+place, so a crash never leaves a torn file; Ctrl-C saves and exits.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.logger import configure
+
+from agents.features import MetaStateScaler
+from agents.option_env import META, OptionGames, OptionVecEnv
+from agents.options import NAMES, REWARD_SETS, get_option
+from duel.errors import DuelError
+from duel.plugins import BatchPlayer
+
+
+@dataclass(frozen=True)
+class Preset:
+    n_envs: int
+    batch_size: int
+    train_freq: int  # env steps (per env) between updates
+    gradient_steps: int
+    learning_rate: float
+    buffer_size: int = 100_000
+    learning_starts: int = 1_000
+    gamma: float = 0.99
+    tau: float = 0.005
+    target_entropy: float = -3.0
+    ent_coef: str = "auto_1.0"
+    net_arch: tuple[int, ...] = (256, 256)
+    total_steps: int = 200_000  # env steps, all games together
+    eval_every: int = 20_000
+    eval_episodes: int = 100
+
+
+PRESETS = {
+    "paper": Preset(n_envs=1, batch_size=64, train_freq=1, gradient_steps=1, learning_rate=3e-4),
+    "fast": Preset(n_envs=32, batch_size=256, train_freq=1, gradient_steps=4, learning_rate=1e-3,
+                   total_steps=300_000, eval_every=30_000),
+}
+EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
+
+
+Policy = Callable[[np.ndarray, dict], np.ndarray]
+"""(red's 13-vector obs (n, 13), batch info) -> actions (n, 3)."""
+
+
+def sac_policy(model: SAC) -> Policy:
+    actor = model.policy.actor
+
+    def act(obs13: np.ndarray, info: dict) -> np.ndarray:
+        with torch.no_grad():
+            return actor(torch.as_tensor(obs13[:, META], dtype=torch.float32), deterministic=True).numpy()
+
+    return act
+
+
+def plugin_policy(spec: str, n: int, seed: int) -> Policy:
+    player = BatchPlayer(spec, "red", n)
+    player.reset([seed + i for i in range(n)])
+    return player.act
+
+
+def task_score(option: str, policy: Policy | str, episodes: int = 200, seed: int = EVAL_SEED,
+               opponent: str = "scripted") -> dict:
+    """The option's task success over ``episodes`` seeded starts in its own situation.
+
+    ``policy`` is a :data:`Policy` or a plug-in name (the baselines). Every
+    policy evaluated with the same seed meets the same starts and opponents.
+    Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``.
+    """
+    from scipy.stats import binomtest
+
+    games = OptionGames(option, episodes, opponent, "paper", seed=seed)
+    if isinstance(policy, str):
+        policy = plugin_policy(policy, episodes, seed)
+    games.reset()
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    while not done.all():
+        actions = policy(games.obs[:, 0], games.info)
+        _, _, terminated, truncated, ends = games.step(actions)
+        first = (terminated | truncated) & ~done
+        success[first] = ends["success"][first]
+        done |= first
+    ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
+    return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
+            "episodes": episodes, "successes": int(success.sum())}
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary name in the same folder, then move into place."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _save(model: SAC, out: Path, name: str) -> None:
+    _atomic(out / f"{name}.zip", lambda p: model.save(str(p)))
+    if name == "last":
+        _atomic(out / "last_buffer.pkl", lambda p: model.save_replay_buffer(str(p)))
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "runs/option",
+          resume: bool = False, reward_set: str = "corrected", opponent: str = "scripted",
+          total_steps: int | None = None, progress: bool = True) -> dict:
+    """Train ``option`` with SAC; returns the provenance written beside the checkpoints."""
+    option = get_option(option).name
+    if preset not in PRESETS:
+        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    if reward_set not in REWARD_SETS:
+        raise DuelError(f"unknown reward set {reward_set!r}; known: {', '.join(REWARD_SETS)}")
+    config = PRESETS[preset] if total_steps is None else replace(PRESETS[preset], total_steps=total_steps)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(seed)
+    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed)
+
+    if resume:
+        if not (out / "last.zip").is_file():
+            raise DuelError(f"{out}/last.zip: nothing to resume from")
+        model = load_checkpoint(out / "last.zip", env=env)
+        model.load_replay_buffer(str(out / "last_buffer.pkl"))
+        history = json.loads((out / "provenance.json").read_text())
+    else:
+        model = SAC(
+            "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+            learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+            gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
+            ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
+            policy_kwargs={"features_extractor_class": MetaStateScaler, "net_arch": list(config.net_arch)})
+        history = {"evaluations": [], "wall_time_s": 0.0, "best": None}
+    model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
+
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.total_steps, initial=model.num_timesteps, unit="step", desc=f"SAC {option}")
+    started = time.perf_counter() - history["wall_time_s"]
+    interrupted = False
+    try:
+        while model.num_timesteps < config.total_steps:
+            chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
+            before = model.num_timesteps
+            model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None)
+            if bar is not None:
+                bar.update(model.num_timesteps - before)
+            score = task_score(option, sac_policy(model), config.eval_episodes)
+            history["evaluations"].append({"env_steps": model.num_timesteps,
+                                           "wall_time_s": round(time.perf_counter() - started, 1), **score})
+            model.logger.record("eval/task_success", score["success_rate"])
+            model.logger.dump(model.num_timesteps)
+            if history["best"] is None or score["success_rate"] >= history["best"]["success_rate"]:
+                history["best"] = history["evaluations"][-1]
+                _save(model, out, "best")
+            _save(model, out, "last")
+            history["wall_time_s"] = round(time.perf_counter() - started, 1)
+            _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history)
+            if bar is None and progress:
+                print(f"[{option}] {model.num_timesteps} steps, task success {score['success_rate']:.2f}, "
+                      f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+        _save(model, out, "last")
+        history["wall_time_s"] = round(time.perf_counter() - started, 1)
+        _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history)
+    finally:
+        if bar is not None:
+            bar.close()
+    if interrupted:
+        raise KeyboardInterrupt
+    return json.loads((out / "provenance.json").read_text())
+
+
+def _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history) -> None:
+    record = {
+        "command": shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
+                               "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
+                               "--steps", str(config.total_steps)]),
+        "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
+        "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
+        "git_commit": _git_commit(), **history,
+        "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),
+        "checkpoint": "best.zip: the evaluation with the highest task success",
+    }
+    _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+
+
+def load_checkpoint(path: str | Path, env=None) -> SAC:
+    """A saved option model, or :class:`DuelError` naming the file and what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise DuelError(f"{path}: no such checkpoint")
+    try:
+        model = SAC.load(str(path), env=env, device="cpu")
+    except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean a bad file
+        raise DuelError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
+    if model.observation_space.shape != (9,) or model.action_space.shape != (3,):
+        raise DuelError(f"{path}: observation {model.observation_space.shape} / action "
+                        f"{model.action_space.shape} do not match the option's (9,) / (3,)")
+    return model
+
+
+__all__ = ["NAMES", "PRESETS", "Preset", "load_checkpoint", "task_score", "train"]
