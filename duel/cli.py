@@ -11,6 +11,7 @@ import json
 import os
 import subprocess
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from duel import plugins
@@ -33,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"duel: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("duel: interrupted", file=sys.stderr)
+        print("duel: interrupted (anything finished was saved)", file=sys.stderr)
         return 130
 
 
@@ -72,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
     sub.add_parser("scenarios", parents=[common], help="list the scenarios").set_defaults(func=cmd_scenarios)
+    # Commands of installed packages (training lives in agents/), as plug-ins like the agents.
+    for entry in entry_points(group="duel.commands"):
+        entry.load()(sub, common)
     return parser
 
 

@@ -1,0 +1,41 @@
+"""``duel train ...``: the training commands, plugged into the duel CLI through the
+``duel.commands`` entry-point group (duel/ itself never imports agents/)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from agents.options import NAMES, REWARD_SETS
+
+
+def register(subparsers, common: argparse.ArgumentParser) -> None:
+    train = subparsers.add_parser("train", parents=[common], help="train the learned controllers")
+    what = train.add_subparsers(dest="what", required=True)
+    option = what.add_parser("option", parents=[common], help="one option policy with SAC")
+    option.add_argument("option", type=str.upper, choices=NAMES)
+    option.add_argument("--preset", default="fast", help="paper (Table 3) or fast (default)")
+    option.add_argument("--seed", type=int, default=0)
+    option.add_argument("--out", required=True, help="folder for checkpoints, provenance and TensorBoard logs")
+    option.add_argument("--reward-set", default="corrected", choices=REWARD_SETS)
+    option.add_argument("--opponent", default="scripted", help="blue plug-in to train against (default: scripted)")
+    option.add_argument("--steps", type=int, help="env steps in all (default: the preset's)")
+    option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
+    option.set_defaults(func=cmd_train_option)
+
+
+def cmd_train_option(args) -> int:
+    from agents.train_options import train
+
+    provenance = train(args.option, args.preset, args.seed, args.out, resume=args.resume,
+                       reward_set=args.reward_set, opponent=args.opponent, total_steps=args.steps)
+    best = provenance["best"]
+    print(json.dumps({"option": args.option, "env_steps": provenance["env_steps"],
+                      "wall_time_s": provenance["wall_time_s"], "best_task_success": best["success_rate"],
+                      "best_at_env_steps": best["env_steps"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit("use: duel train option ...")
