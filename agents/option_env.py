@@ -228,6 +228,7 @@ class OptionVecEnv(VecEnv):
     def __init__(self, option: str | Option, n_envs: int, opponent: str = "scripted",
                  reward_set: str = "corrected", seed: int | None = None):
         self.games = OptionGames(option, n_envs, opponent, reward_set, seed)
+        self.render_mode = None
         super().__init__(n_envs, observation_space(), action_space())
         self._actions = None
         self._pending_seed = seed

@@ -72,8 +72,8 @@ def zones(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def situation(obs: np.ndarray) -> np.ndarray:
     """Which option's situation each observation is in: an index into :data:`NAMES`."""
     ours, theirs = zones(obs)
-    advantage = obs[..., Q_M] < obs[..., Q_T]
-    return np.select([ours & theirs, theirs, ~ours & ~advantage], [0, 1, 2], default=3)
+    its_advantage = obs[..., Q_T] < obs[..., Q_M]  # a tie is nobody's: it goes to QP
+    return np.select([ours & theirs, theirs, ~ours & its_advantage], [0, 1, 2], default=3)
 
 
 # --- paper reward set (SPEC §6, verbatim) -------------------------------------------------

@@ -38,6 +38,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
 from agents.features import MetaStateScaler
+from agents.option_agent import load_checkpoint
 from agents.option_env import META, OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, get_option
 from duel.errors import DuelError
@@ -225,19 +226,4 @@ def _write_provenance(out, option, preset, config, seed, reward_set, opponent, m
     _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
 
-def load_checkpoint(path: str | Path, env=None) -> SAC:
-    """A saved option model, or :class:`DuelError` naming the file and what is wrong with it."""
-    path = Path(path)
-    if not path.is_file():
-        raise DuelError(f"{path}: no such checkpoint")
-    try:
-        model = SAC.load(str(path), env=env, device="cpu")
-    except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean a bad file
-        raise DuelError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
-    if model.observation_space.shape != (9,) or model.action_space.shape != (3,):
-        raise DuelError(f"{path}: observation {model.observation_space.shape} / action "
-                        f"{model.action_space.shape} do not match the option's (9,) / (3,)")
-    return model
-
-
-__all__ = ["NAMES", "PRESETS", "Preset", "load_checkpoint", "task_score", "train"]
+__all__ = ["NAMES", "PRESETS", "Preset", "task_score", "train"]

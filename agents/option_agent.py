@@ -1,0 +1,90 @@
+"""The option plug-ins ``option-AG``, ``option-QE``, ``option-SC``, ``option-QP``:
+one learned option flown for the whole game.
+
+``duel run --red option-QP --blue scripted`` loads the shipped checkpoint
+(``agents/checkpoints/QP/best.zip``); ``option-QP[checkpoint=path/to/best.zip]``
+loads another. The agent's ``option`` attribute names the option, so every
+recorded game shows it on the option timeline.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+
+from agents.option_env import META
+from duel.errors import PluginError
+
+CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+
+
+def default_checkpoint(option: str) -> Path:
+    return CHECKPOINTS / option / "best.zip"
+
+
+def load_checkpoint(path: str | Path, env=None) -> SAC:
+    """A saved option model, or one line naming the file and what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise PluginError(f"{path}: no such checkpoint")
+    try:
+        model = SAC.load(str(path), env=env, device="cpu")
+    except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
+        raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
+    if model.observation_space.shape != (9,) or model.action_space.shape != (3,):
+        raise PluginError(f"{path}: observation shape {model.observation_space.shape} and action shape "
+                          f"{model.action_space.shape} do not match an option's (9,) and (3,)")
+    return model
+
+
+@lru_cache(maxsize=16)
+def _actor(path: str):
+    actor = load_checkpoint(path).policy.actor
+    actor.eval()
+    return actor
+
+
+class OptionAgent:
+    """Flies one learned option for the whole game (a base: use OptionAG ... OptionQP)."""
+
+    option: str = ""
+
+    def __init__(self, checkpoint: str | None = None):
+        self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
+        self.actor = _actor(self.checkpoint)
+
+    def act(self, obs, info):
+        return self.act_batch(np.asarray(obs)[None], info)[0]
+
+    def act_batch(self, obs, info):
+        with torch.no_grad():
+            state = torch.as_tensor(np.asarray(obs)[:, META], dtype=torch.float32)
+            return self.actor(state, deterministic=True).numpy().astype(np.float64)
+
+
+class OptionAG(OptionAgent):
+    """The AG option (advantage game: slip out of a mutual threat zone), learned with SAC."""
+
+    option = "AG"
+
+
+class OptionQE(OptionAgent):
+    """The QE option (quick escape from the opponent's threat zone), learned with SAC."""
+
+    option = "QE"
+
+
+class OptionSC(OptionAgent):
+    """The SC option (situation change: turn a disadvantage around), learned with SAC."""
+
+    option = "SC"
+
+
+class OptionQP(OptionAgent):
+    """The QP option (quick pursuit to a capture), learned with SAC."""
+
+    option = "QP"

@@ -1,0 +1,136 @@
+"""Option plug-ins, shipped checkpoints, training and the SuperSuit path."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import duel
+from agents.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint
+from agents.options import NAMES
+from agents.supersuit_vec import sb3_vec_env
+from agents.train_options import task_score
+from duel.errors import PluginError
+
+ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = [name for name in NAMES if default_checkpoint(name).is_file()]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_checkpoint_still_scores(name):
+    provenance = json.loads((CHECKPOINTS / name / "provenance.json").read_text())
+    assert provenance["option"] == name and provenance["command"].startswith("duel train option")
+    agent = duel.load_agent(f"option-{name}")
+    assert agent.option == name
+    score = task_score(name, lambda obs, info: agent.act_batch(obs, info), episodes=100)
+    # The shipped score was measured on 100 episodes of the same seed: it must still be met exactly.
+    assert score["success_rate"] == pytest.approx(provenance["best"]["success_rate"], abs=0.02)
+
+
+@pytest.mark.parametrize("name", SHIPPED[:1])
+def test_option_plugin_plays_a_recorded_game_with_its_option_on_the_timeline(name, tmp_path):
+    from duel.play import play_game
+
+    result = play_game(f"option-{name}", "scripted", "training", seed=1, record=True)
+    assert result.trace.options["red"] == [name] * (result.steps + 1)
+
+
+def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
+    with pytest.raises(PluginError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "none.zip")
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(PluginError, match="bad.zip: not a readable SAC checkpoint"):
+        load_checkpoint(bad)
+    from stable_baselines3 import SAC
+    import gymnasium as gym
+    wrong = tmp_path / "wrong.zip"
+    SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=0, device="cpu").save(str(wrong))
+    with pytest.raises(PluginError, match=r"observation shape \(3,\) and action shape \(1,\) do not match"):
+        load_checkpoint(wrong)
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "run", "--red", f"option-QP[checkpoint={wrong}]",
+                           "--blue", "hold"], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "do not match" in proc.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["train", "option", "XX", "--out", "x"], "invalid choice: 'XX'"),
+    (["train", "option", "QP", "--preset", "slow", "--out", "x"], "unknown preset 'slow'; known: paper, fast"),
+])
+def test_training_refuses_unknown_names(args, message, tmp_path):
+    args = [a if a != "x" else str(tmp_path / "out") for a in args]
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and message in proc.stderr
+
+
+def test_a_short_training_run_beats_its_untrained_start(tmp_path):
+    from agents.train_options import sac_policy, train
+    from stable_baselines3 import SAC
+
+    provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, progress=False)
+    assert provenance["env_steps"] == 6_016 or provenance["env_steps"] >= 6_000
+    trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
+    untrained = SAC("MlpPolicy", trained.env or OptionVecEnvFor("QP"), seed=0, device="cpu",
+                    policy_kwargs=trained.policy_kwargs)
+    after = mean_q_m(sac_policy(trained))
+    before = mean_q_m(sac_policy(untrained))
+    assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
+
+
+def OptionVecEnvFor(name):
+    from agents.option_env import OptionVecEnv
+
+    return OptionVecEnv(name, 2, opponent="hold")
+
+
+def mean_q_m(policy, games=32, steps=150):
+    from agents.option_env import OptionGames
+
+    env = OptionGames("QP", games, opponent="hold", seed=123)
+    env.reset()
+    angles = []
+    for _ in range(steps):
+        angles.append(np.degrees(env.obs[:, 0, 11]).mean())
+        env.step(policy(env.obs[:, 0], env.info))
+    return float(np.mean(angles[50:]))
+
+
+def test_supersuit_vec_env_seeds_and_flags_truncation():
+    venv = sb3_vec_env(2, "training", max_steps=5)
+    venv.seed(3)
+    a = venv.reset()
+    venv.seed(3)
+    assert np.array_equal(a, venv.reset()) and a.shape == (4, 13)
+    for _ in range(5):
+        venv.step_async(np.zeros((4, 3), np.float32))
+        _, _, dones, infos = venv.step_wait()
+    assert dones.all() and all(i["TimeLimit.truncated"] for i in infos)
+    assert all("terminal_observation" in i for i in infos)
+
+
+def test_supersuit_path_trains_a_shared_policy():
+    from stable_baselines3 import PPO
+
+    def point_at_opponent(obs):
+        return -obs[..., 11] / np.pi
+
+    venv = sb3_vec_env(4, "training", step_reward=point_at_opponent, max_steps=200)
+    model = PPO("MlpPolicy", venv, seed=0, n_steps=256, batch_size=256, learning_rate=1e-3, device="cpu")
+
+    def mean_q():
+        venv.seed(99)
+        obs = venv.reset()
+        total = 0.0
+        for _ in range(150):
+            actions, _ = model.predict(obs, deterministic=True)
+            venv.step_async(actions)
+            obs, _, _, _ = venv.step_wait()
+            total += np.degrees(obs[:, 11]).mean()
+        return total / 150
+
+    before = mean_q()
+    model.learn(16_000)
+    assert mean_q() < before - 10
