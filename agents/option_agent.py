@@ -16,7 +16,6 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
-from agents.option_env import META
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -35,9 +34,9 @@ def load_checkpoint(path: str | Path, env=None) -> SAC:
         model = SAC.load(str(path), env=env, device="cpu")
     except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
         raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
-    if model.observation_space.shape != (9,) or model.action_space.shape != (3,):
+    if model.observation_space.shape != (13,) or model.action_space.shape != (3,):
         raise PluginError(f"{path}: observation shape {model.observation_space.shape} and action shape "
-                          f"{model.action_space.shape} do not match an option's (9,) and (3,)")
+                          f"{model.action_space.shape} do not match an option's (13,) and (3,)")
     return model
 
 
@@ -62,8 +61,8 @@ class OptionAgent:
 
     def act_batch(self, obs, info):
         with torch.no_grad():
-            state = torch.as_tensor(np.asarray(obs)[:, META], dtype=torch.float32)
-            return self.actor(state, deterministic=True).numpy().astype(np.float64)
+            return self.actor(torch.as_tensor(np.asarray(obs), dtype=torch.float32),
+                              deterministic=True).numpy().astype(np.float64)
 
 
 class OptionAG(OptionAgent):

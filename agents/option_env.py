@@ -10,7 +10,7 @@ Two faces sit on it:
 
 | | |
 |---|---|
-| observation | the eq. 6 9-vector [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t], physical units (agents normalise) |
+| observation | red's eq. 8 13-vector, physical units; the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, or the same read in red's own frame) |
 | action | ``Box(-1, 1, (3,))``, as in the game |
 | reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
@@ -29,9 +29,10 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
+import duel.env
 from agents.options import NAMES, OPTION_STEPS, Option, get_option
 from duel.core import META_STATE_INDEX, OBS_SIZE, Core
-from duel.physics import THETA_MAX, V_MAX, V_MIN
+from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
 from duel.play import agent_seed
 from duel.rules import Outcome
@@ -43,10 +44,7 @@ PAPER_SHARE = 0.3
 
 
 def observation_space() -> gym.spaces.Box:
-    inf = np.inf
-    low = np.array([-inf, -inf, -inf, V_MIN, -THETA_MAX, -math.pi, 0.0, 0.0, 0.0], dtype=np.float32)
-    high = np.array([inf, inf, inf, V_MAX, THETA_MAX, math.pi, inf, math.pi, math.pi], dtype=np.float32)
-    return gym.spaces.Box(low, high, dtype=np.float32)
+    return duel.env.observation_space()
 
 
 def action_space() -> gym.spaces.Box:
@@ -145,19 +143,19 @@ class OptionGames:
         return seeds
 
     def reset(self) -> np.ndarray:
-        """Every game afresh; red's 9-vectors (n, 9)."""
+        """Every game afresh; red's observations (n, 13)."""
         self.obs, self.info = self.env.reset(seed=self._seed)
         self.blue.reset(self._next_seeds(self.n))
         return self.red_obs(self.obs)
 
     @staticmethod
-    def red_obs(obs13: np.ndarray) -> np.ndarray:
-        return obs13[:, 0, META].astype(np.float32)
+    def red_obs(obs: np.ndarray) -> np.ndarray:
+        return obs[:, 0].copy()
 
     def step(self, red_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Returns (obs (n, 9), rewards, terminated, truncated, ends); finished episodes restart.
+        """Returns (obs (n, 13), rewards, terminated, truncated, ends); finished episodes restart.
 
-        ``ends`` holds, per game, ``final_obs`` (n, 9) and the bool arrays
+        ``ends`` holds, per game, ``final_obs`` (n, 13) and the bool arrays
         ``success``, ``failure``, and ``outcome`` codes of the step.
         """
         actions = np.empty((self.n, 2, 3))
@@ -181,7 +179,7 @@ class OptionGames:
                 info.update(self.env.state_info())
             self.blue.reset(self._next_seeds(ended.size), games=ended)
         self.obs, self.info = obs, info
-        ends = {"final_obs": final[:, META].astype(np.float32), "success": success, "failure": failure,
+        ends = {"final_obs": final.copy(), "success": success, "failure": failure,
                 "outcome": outcome}
         return self.red_obs(obs), rewards.astype(np.float32), terminated, truncated, ends
 

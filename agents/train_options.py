@@ -37,9 +37,9 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
-from agents.features import MetaStateScaler
+from agents.features import OptionFeatures
 from agents.option_agent import load_checkpoint
-from agents.option_env import META, OptionGames, OptionVecEnv
+from agents.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, get_option
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
@@ -59,6 +59,7 @@ class Preset:
     target_entropy: float = -3.0
     ent_coef: str = "auto_1.0"
     net_arch: tuple[int, ...] = (256, 256)
+    state: str = "relative"  # what the policy reads from the observation: agents.features
     total_steps: int = 200_000  # env steps, all games together
     eval_every: int = 20_000
     eval_episodes: int = 100
@@ -81,7 +82,7 @@ def sac_policy(model: SAC) -> Policy:
 
     def act(obs13: np.ndarray, info: dict) -> np.ndarray:
         with torch.no_grad():
-            return actor(torch.as_tensor(obs13[:, META], dtype=torch.float32), deterministic=True).numpy()
+            return actor(torch.as_tensor(obs13, dtype=torch.float32), deterministic=True).numpy()
 
     return act
 
@@ -167,7 +168,8 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
             learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
             gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
             ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
-            policy_kwargs={"features_extractor_class": MetaStateScaler, "net_arch": list(config.net_arch)})
+            policy_kwargs={"features_extractor_class": OptionFeatures,
+                           "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
         history = {"evaluations": [], "wall_time_s": 0.0, "best": None}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 

@@ -95,7 +95,7 @@ def test_gymnasium_registration_and_sb3_check_env(name):
     check_env(env.unwrapped)
     obs, _ = env.reset(seed=3)
     again, _ = env.reset(seed=3)
-    assert obs.shape == (9,) and np.array_equal(obs, again)
+    assert obs.shape == (13,) and np.array_equal(obs, again)
 
 
 def put(games, red, blue):
@@ -115,7 +115,7 @@ def test_gym_env_ends_on_the_option_termination_with_its_verdict():
         if terminated or truncated:
             break
     assert terminated and info == {"success": True, "failure": False, "outcome": None} and step < 21
-    assert math.degrees(obs[8]) > 20  # q_t: out of its cone
+    assert math.degrees(obs[12]) > 20  # q_t: out of its cone
 
     env.reset(seed=0)
     put(env.games, [0, 3000, 0, 100, 0, 0], [-2000, 3000, 0, 100, 0, 0])  # dead astern: no escape in 2 s
@@ -149,6 +149,6 @@ def test_vec_env_is_seeded_and_flags_truncations_with_final_observations():
     assert step == 499 and dones.all()
     assert all(info["TimeLimit.truncated"] for info in infos)
     final = infos[0]["terminal_observation"]
-    assert final.shape == (9,) and final[6] == pytest.approx(5000, abs=1)  # still 5 km apart
+    assert final.shape == (13,) and final[10] == pytest.approx(5000, abs=1)  # still 5 km apart
     assert not np.array_equal(final, obs[0])  # the game restarted
 
