@@ -28,6 +28,7 @@ lock:
 	rm -rf /tmp/duel-lock && $(PYTHON) -m venv /tmp/duel-lock
 	/tmp/duel-lock/bin/pip install --quiet -e '.[train,dev]'
 	/tmp/duel-lock/bin/pip freeze --exclude-editable | grep -v '^-e' > requirements.lock
+	rm -rf *.egg-info  # a stale one beside the sources would shadow the venv's entry points
 
 clean:
 	rm -rf $(VENV)

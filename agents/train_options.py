@@ -143,14 +143,18 @@ def _git_commit() -> str:
 
 def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "runs/option",
           resume: bool = False, reward_set: str = "corrected", opponent: str = "scripted",
-          total_steps: int | None = None, progress: bool = True) -> dict:
+          total_steps: int | None = None, eval_every: int | None = None, progress: bool = True) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints."""
     option = get_option(option).name
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     if reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {reward_set!r}; known: {', '.join(REWARD_SETS)}")
-    config = PRESETS[preset] if total_steps is None else replace(PRESETS[preset], total_steps=total_steps)
+    config = PRESETS[preset]
+    if total_steps is not None:
+        config = replace(config, total_steps=total_steps)
+    if eval_every is not None:
+        config = replace(config, eval_every=eval_every)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+
+# One torch thread: the suite's short trainings then never oversubscribe the two cores.
+torch.set_num_threads(1)
 
 from duel.scenario import Scenario
 

@@ -54,7 +54,8 @@ def test_eval_text_report(capsys):
 def test_agents_and_scenarios_list_one_line_each(capsys):
     main(["agents"])
     lines = capsys.readouterr().out.splitlines()
-    assert [line.split()[0] for line in lines] == ["evade", "hold", "pursuit", "random", "scripted"]
+    assert [line.split()[0] for line in lines] == [
+        "evade", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pursuit", "random", "scripted"]
     main(["scenarios"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == ["active_capture", "pursued", "training"]

@@ -66,24 +66,42 @@ def test_training_refuses_unknown_names(args, message, tmp_path):
     assert proc.returncode == 2 and message in proc.stderr
 
 
-def test_a_short_training_run_beats_its_untrained_start(tmp_path):
-    from agents.train_options import sac_policy, train
+def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from stable_baselines3 import SAC
 
-    provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, progress=False)
-    assert provenance["env_steps"] == 6_016 or provenance["env_steps"] >= 6_000
+    from agents.option_env import OptionVecEnv
+    from agents.train_options import sac_policy, train
+
+    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, progress=False)
+    provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True,
+                       progress=False)
+    assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
+    assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
+    assert len(provenance["evaluations"]) == 2
     trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
-    untrained = SAC("MlpPolicy", trained.env or OptionVecEnvFor("QP"), seed=0, device="cpu",
+    untrained = SAC("MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu",
                     policy_kwargs=trained.policy_kwargs)
-    after = mean_q_m(sac_policy(trained))
-    before = mean_q_m(sac_policy(untrained))
+    after, before = mean_q_m(sac_policy(trained)), mean_q_m(sac_policy(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
 
 
-def OptionVecEnvFor(name):
-    from agents.option_env import OptionVecEnv
+def test_ctrl_c_saves_and_exits(tmp_path):
+    import signal
+    import time
 
-    return OptionVecEnv(name, 2, opponent="hold")
+    proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "train", "option", "QE", "--out", str(tmp_path),
+                             "--steps", "200000", "--eval-every", "1500"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (tmp_path / "provenance.json").exists() and time.time() < deadline:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    provenance = json.loads((tmp_path / "provenance.json").read_text())
+    saved = load_checkpoint(tmp_path / "last.zip")
+    assert saved.num_timesteps == provenance["env_steps"] >= 1500
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def mean_q_m(policy, games=32, steps=150):
