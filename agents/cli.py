@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from agents.options import NAMES, REWARD_SETS
+from agents.options import NAMES, REWARD_SETS, STATES
 
 
 def register(subparsers, common: argparse.ArgumentParser) -> None:
@@ -22,6 +22,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument("--opponent", default="scripted", help="blue plug-in to train against (default: scripted)")
     option.add_argument("--steps", type=int, help="env steps in all (default: the preset's)")
     option.add_argument("--eval-every", type=int, help="env steps between evaluations and checkpoints")
+    option.add_argument("--state", choices=STATES, help="what the policy reads: relative (default) or eq6 (the paper's)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
     option.set_defaults(func=cmd_train_option)
 
@@ -31,7 +32,7 @@ def cmd_train_option(args) -> int:
 
     provenance = train(args.option, args.preset, args.seed, args.out, resume=args.resume,
                        reward_set=args.reward_set, opponent=args.opponent, total_steps=args.steps,
-                       eval_every=args.eval_every)
+                       eval_every=args.eval_every, state=args.state)
     best = provenance["best"]
     print(json.dumps({"option": args.option, "env_steps": provenance["env_steps"],
                       "wall_time_s": provenance["wall_time_s"], "best_task_success": best["success_rate"],

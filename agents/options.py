@@ -42,6 +42,8 @@ D_MIN, D_MAX = RULES.d_min, RULES.d_max
 OPTION_STEPS = 500
 """Steps after which an option fails (Table 1) and its training episode is truncated."""
 NAMES = ("AG", "QE", "SC", "QP")
+STATES = ("relative", "eq6")
+"""What an option's network reads from the observation (agents.features)."""
 D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
 

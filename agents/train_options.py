@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -143,7 +144,8 @@ def _git_commit() -> str:
 
 def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "runs/option",
           resume: bool = False, reward_set: str = "corrected", opponent: str = "scripted",
-          total_steps: int | None = None, eval_every: int | None = None, progress: bool = True) -> dict:
+          total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
+          progress: bool = True) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints."""
     option = get_option(option).name
     if preset not in PRESETS:
@@ -155,6 +157,8 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         config = replace(config, total_steps=total_steps)
     if eval_every is not None:
         config = replace(config, eval_every=eval_every)
+    if state is not None:
+        config = replace(config, state=state)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
@@ -184,6 +188,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         bar = tqdm(total=config.total_steps, initial=model.num_timesteps, unit="step", desc=f"SAC {option}")
     started = time.perf_counter() - history["wall_time_s"]
     interrupted = False
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)  # a cluster's kill saves like Ctrl-C
     try:
         while model.num_timesteps < config.total_steps:
             chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
@@ -211,6 +216,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         history["wall_time_s"] = round(time.perf_counter() - started, 1)
         _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history)
     finally:
+        signal.signal(signal.SIGTERM, previous_term)
         if bar is not None:
             bar.close()
     if interrupted:
@@ -218,11 +224,16 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
     return json.loads((out / "provenance.json").read_text())
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history) -> None:
     record = {
         "command": shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
                                "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
-                               "--steps", str(config.total_steps)]),
+                               "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
+                               "--state", config.state]),
         "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
         "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
         "git_commit": _git_commit(), **history,
