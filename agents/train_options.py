@@ -169,7 +169,8 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
             raise DuelError(f"{out}/last.zip: nothing to resume from")
         model = load_checkpoint(out / "last.zip", env=env)
         model.load_replay_buffer(str(out / "last_buffer.pkl"))
-        history = json.loads((out / "provenance.json").read_text())
+        previous = json.loads((out / "provenance.json").read_text())
+        history = {key: previous[key] for key in ("evaluations", "wall_time_s", "best")}
     else:
         model = SAC(
             "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,

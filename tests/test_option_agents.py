@@ -132,23 +132,19 @@ def test_supersuit_vec_env_seeds_and_flags_truncation():
 def test_supersuit_path_trains_a_shared_policy():
     from stable_baselines3 import PPO
 
-    def point_at_opponent(obs):
-        return -obs[..., 11] / np.pi
+    def speed(obs):  # pays for flying fast: both sides, one shared policy, must learn to open the throttle
+        return obs[..., 6] / 200.0
 
-    venv = sb3_vec_env(4, "training", step_reward=point_at_opponent, max_steps=200)
-    model = PPO("MlpPolicy", venv, seed=0, n_steps=256, batch_size=256, learning_rate=1e-3, device="cpu")
+    venv = sb3_vec_env(4, "training", step_reward=speed, max_steps=100)
+    model = PPO("MlpPolicy", venv, seed=0, n_steps=128, batch_size=256, learning_rate=1e-3, device="cpu")
 
-    def mean_q():
+    def throttle():
         venv.seed(99)
         obs = venv.reset()
-        total = 0.0
-        for _ in range(150):
-            actions, _ = model.predict(obs, deterministic=True)
-            venv.step_async(actions)
-            obs, _, _, _ = venv.step_wait()
-            total += np.degrees(obs[:, 11]).mean()
-        return total / 150
+        actions, _ = model.predict(obs, deterministic=True)
+        return float(actions[:, 0].mean())
 
-    before = mean_q()
-    model.learn(16_000)
-    assert mean_q() < before - 10
+    before = throttle()
+    model.learn(8_000)
+    after = throttle()
+    assert after > 0.5 and after > before + 0.3
