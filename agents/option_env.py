@@ -31,13 +31,12 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 import duel
 import duel.env
 from agents.options import NAMES, OPTION_STEPS, Option, get_option
-from duel.core import META_STATE_INDEX, OBS_SIZE, Core
+from duel.core import Core
 from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
 from duel.play import agent_seed
 from duel.rules import Outcome
 
-META = np.array(META_STATE_INDEX)
 PAPER_SCENARIOS = ("training", "active_capture", "pursued")
 PAPER_SHARE = 0.3
 """Share of start candidates taken from the paper's scenarios; the rest is random geometry."""
@@ -274,4 +273,4 @@ class OptionVecEnv(VecEnv):
         return [indices] if isinstance(indices, int) else list(indices)
 
 
-__all__ = ["OBS_SIZE", "OptionEnv", "OptionGames", "OptionVecEnv", "SituationStarts", "random_geometry"]
+__all__ = ["OptionEnv", "OptionGames", "OptionVecEnv", "SituationStarts", "random_geometry"]

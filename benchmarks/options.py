@@ -40,7 +40,7 @@ def main() -> None:
             print(f"| {name} | {OPTIONS[name].task} | (no checkpoint) | | |")
             continue
         agent = duel.load_agent(f"option-{name}")
-        scores = {"option": task_score(name, lambda obs, info: agent.act_batch(obs, info), args.episodes),
+        scores = {"option": task_score(name, agent.act_batch, args.episodes),
                   "random": task_score(name, "random", args.episodes),
                   BEST_SCRIPTED[name]: task_score(name, BEST_SCRIPTED[name], args.episodes)}
         results[name] = scores

@@ -150,4 +150,4 @@ class Core:
         return out
 
 
-__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS", "Outcome"]
+__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS"]

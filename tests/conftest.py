@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from duel.scenario import Scenario
+
 # One torch thread: the suite's short trainings then never oversubscribe the two cores.
 torch.set_num_threads(1)
-
-from duel.scenario import Scenario
 
 
 def aircraft(x_km, y_km, z_km, speed=100.0, pitch_deg=0.0, yaw_deg=0.0) -> dict:

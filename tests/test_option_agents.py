@@ -25,7 +25,7 @@ def test_shipped_checkpoint_still_scores(name):
     assert provenance["option"] == name and provenance["command"].startswith("duel train option")
     agent = duel.load_agent(f"option-{name}")
     assert agent.option == name
-    score = task_score(name, lambda obs, info: agent.act_batch(obs, info), episodes=100)
+    score = task_score(name, agent.act_batch, episodes=100)
     # The shipped score was measured on 100 episodes of the same seed: it must still be met exactly.
     assert score["success_rate"] == pytest.approx(provenance["best"]["success_rate"], abs=0.02)
 

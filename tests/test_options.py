@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.env_checker import check_env
 
-from agents.option_env import OptionEnv, OptionGames, OptionVecEnv, SituationStarts, _observe_red
+from agents.option_env import OptionEnv, OptionVecEnv, SituationStarts, _observe_red
 from agents.options import NAMES, OPTIONS, get_option, situation, terms
 
 
