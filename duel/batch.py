@@ -60,7 +60,7 @@ class BatchEnv:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         self.core.reset(np.arange(self.n), self._sample(self._rng, self.n))
-        return self.core.observe(), self.state_info()
+        return self.core.observe(), {"outcome": self.core.outcome.copy(), **self.state_info()}
 
     def step(self, actions: np.ndarray):
         actions = np.ascontiguousarray(actions, dtype=np.float64)
@@ -94,8 +94,8 @@ class BatchEnv:
         return self.core.observe()
 
     def state_info(self) -> dict:
-        """``state``, ``capture_timer``, ``step`` and ``outcome`` of every game now (see the table above)."""
-        return {"outcome": self.core.outcome.copy(), "state": self.core.state.copy(),
+        """``state``, ``capture_timer`` and ``step`` of every game now (see the table above)."""
+        return {"state": self.core.state.copy(),
                 "capture_timer": self.core.timers.copy(), "step": self.core.steps.copy()}
 
 

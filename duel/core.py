@@ -18,7 +18,7 @@ from duel.geometry import relate
 from numba import njit, prange
 
 from duel.physics import advance, direction, jit
-from duel.rules import Outcome, Rules, in_zone, judge
+from duel.rules import Rules, in_zone, judge
 
 SIDES = ("red", "blue")
 STATE_FIELDS = ("x", "y", "z", "v", "theta", "phi")
@@ -104,6 +104,13 @@ def _snapshot(state, dist, q, timers, out):
 SNAPSHOT_SIZE = 17
 
 
+def split_snapshots(table: np.ndarray) -> dict[str, np.ndarray]:
+    """Rows written by :meth:`Core.snapshot` (T, 17) as ``state`` (T, 2, 6), ``d`` (T,),
+    ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
+    return {"state": table[:, :12].reshape(-1, 2, 6), "d": table[:, 12], "q": table[:, 13:15],
+            "timers": table[:, 15:17].astype(np.int64)}
+
+
 class Core:
     """n games as arrays; no randomness and no auto-reset (the faces decide those).
 
@@ -150,4 +157,4 @@ class Core:
         return out
 
 
-__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS"]
+__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS", "split_snapshots"]

@@ -123,6 +123,20 @@ def check_action(action, side: str) -> list[float]:
     return values.tolist()
 
 
+def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE) -> dict:
+    """The per-side info dict of one game (see "Infos" above) from its state (2, 6) and timers (2,)."""
+    red, blue = state.tolist()
+    red_timer, blue_timer = timers.tolist()
+    return {
+        "outcome": outcome.label,
+        "winner": outcome.winner,
+        "step": step,
+        "red": dict(zip(STATE_FIELDS, red)),
+        "blue": dict(zip(STATE_FIELDS, blue)),
+        "capture_timer": {"red": red_timer, "blue": blue_timer},
+    }
+
+
 def terminal_rewards(outcome: Outcome) -> tuple[float, float]:
     """(red, blue) rewards for an outcome: +1 / −1 to winner / loser, else 0."""
     return _TERMINAL_REWARDS[outcome]
@@ -195,16 +209,7 @@ class DuelEnv(ParallelEnv):
         return {"red": obs[0], "blue": obs[1]}
 
     def _infos(self) -> dict[str, dict]:
-        red, blue = self.core.state[0].tolist()
-        red_timer, blue_timer = self.core.timers[0].tolist()
-        shared = {
-            "outcome": self.outcome.label,
-            "winner": self.outcome.winner,
-            "step": int(self.core.steps[0]),
-            "red": dict(zip(STATE_FIELDS, red)),
-            "blue": dict(zip(STATE_FIELDS, blue)),
-            "capture_timer": {"red": red_timer, "blue": blue_timer},
-        }
+        shared = game_info(self.core.state[0], self.core.timers[0], int(self.core.steps[0]), self.outcome)
         return {"red": shared, "blue": shared}
 
     def state(self) -> np.ndarray:

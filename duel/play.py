@@ -16,7 +16,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from duel.core import SIDES, SNAPSHOT_SIZE
+from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.env import DuelEnv
 from duel.plugins import AgentSpec, Player, parse_spec
 from duel.rules import OUTCOME_LABELS
@@ -53,10 +53,8 @@ class Trace:
             self.options[player.side].append(player.option)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """``state`` (T, 2, 6), ``d`` (T,), ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
-        table = self.table[: self.length]
-        return {"state": table[:, :12].reshape(-1, 2, 6), "d": table[:, 12], "q": table[:, 13:15],
-                "timers": table[:, 15:17].astype(np.int64)}
+        """The recorded steps, split as :func:`duel.core.split_snapshots` says."""
+        return split_snapshots(self.table[: self.length])
 
 
 @dataclass

@@ -40,7 +40,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from duel.core import STATE_FIELDS
+from duel.env import game_info
 from duel.errors import PluginError
 
 ENTRY_POINT_GROUP = "duel.agents"
@@ -210,7 +210,7 @@ class Player:
     def reset(self, seed: int) -> None:
         reset = getattr(self.agent, "reset", None)
         if reset is not None:
-            self._call("reset", reset, self.side, seed)
+            _guarded(f"{self.name} ({self.side})", "reset", reset, self.side, seed)
 
     @property
     def exposes_option(self) -> bool:
@@ -222,7 +222,7 @@ class Player:
         return None if option is None else str(option)
 
     def act(self, obs: np.ndarray, info: dict, step: int) -> np.ndarray:
-        action = self._call(f"act at step {step}", self.agent.act, obs, info)
+        action = _guarded(f"{self.name} ({self.side})", f"act at step {step}", self.agent.act, obs, info)
         try:
             action = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
@@ -236,11 +236,13 @@ class Player:
                               f"non-finite action {action.tolist()}")
         return action
 
-    def _call(self, what: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as err:  # noqa: BLE001 - a plug-in's code is foreign
-            raise PluginError(f"{self.name} ({self.side}): {what} raised {type(err).__name__}: {err}") from err
+
+def _guarded(who: str, what: str, fn, *args):
+    """Call a plug-in's ``fn``; anything it raises becomes one PluginError line naming ``who``."""
+    try:
+        return fn(*args)
+    except Exception as err:  # noqa: BLE001 - a plug-in's code is foreign
+        raise PluginError(f"{who}: {what} raised {type(err).__name__}: {err}") from err
 
 
 class BatchPlayer:
@@ -268,18 +270,13 @@ class BatchPlayer:
         for agent, seed in targets:
             reset = getattr(agent, "reset", None)
             if reset is not None:
-                try:
-                    reset(self.side, int(seed))
-                except Exception as err:  # noqa: BLE001
-                    raise PluginError(f"{self.name} ({self.side}): reset raised {type(err).__name__}: {err}") from err
+                _guarded(f"{self.name} ({self.side})", "reset", reset, self.side, int(seed))
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
         if self.batched:
-            try:
-                actions = np.asarray(self.agents[0].act_batch(obs, info), dtype=np.float64)
-            except Exception as err:  # noqa: BLE001
-                raise PluginError(f"{self.name} ({self.side}): act_batch raised {type(err).__name__}: {err}") from err
+            actions = np.asarray(_guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch,
+                                          obs, info), dtype=np.float64)
         else:
             actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
         if actions.shape != (self.k, 3):
@@ -291,15 +288,9 @@ class BatchPlayer:
         return actions
 
     def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
-        red, blue = info["state"][g].tolist()
-        timers = info["capture_timer"][g].tolist()
-        game_info = {"outcome": None, "winner": None, "step": int(info["step"][g]),
-                     "red": dict(zip(STATE_FIELDS, red)), "blue": dict(zip(STATE_FIELDS, blue)),
-                     "capture_timer": {"red": timers[0], "blue": timers[1]}}
-        try:
-            action = np.asarray(self.agents[g].act(obs, game_info), dtype=np.float64)
-        except Exception as err:  # noqa: BLE001
-            raise PluginError(f"{self.name} ({self.side}) in game {g}: act raised {type(err).__name__}: {err}") from err
+        one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]))
+        action = np.asarray(_guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one),
+                            dtype=np.float64)
         if action.shape != (3,):
             raise PluginError(f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)")
         return action
