@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
+from agents.options import Controller, load_prior, with_prior
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -40,11 +41,28 @@ def load_checkpoint(path: str | Path, env=None) -> SAC:
     return model
 
 
+class OptionPolicy:
+    """A trained option as a batched controller: its SAC actor's mean action on its prior's.
+
+    The prior the model was trained on is saved in the checkpoint (the model's
+    ``option_prior`` attribute, None for none).
+    """
+
+    def __init__(self, model: SAC):
+        self.actor = model.policy.actor
+        self.prior_name: str | None = getattr(model, "option_prior", None)
+        self.prior: Controller | None = load_prior(self.prior_name)
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        obs = np.asarray(obs)
+        with torch.no_grad():
+            own = self.actor(torch.as_tensor(obs, dtype=torch.float32), deterministic=True).numpy()
+        return with_prior(self.prior, obs, info, own.astype(np.float64))
+
+
 @lru_cache(maxsize=16)
-def _actor(path: str):
-    actor = load_checkpoint(path).policy.actor
-    actor.eval()
-    return actor
+def _policy(path: str) -> OptionPolicy:
+    return OptionPolicy(load_checkpoint(path))
 
 
 class OptionAgent:
@@ -54,15 +72,13 @@ class OptionAgent:
 
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
-        self.actor = _actor(self.checkpoint)
+        self.policy = _policy(self.checkpoint)
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]
 
     def act_batch(self, obs, info):
-        with torch.no_grad():
-            return self.actor(torch.as_tensor(np.asarray(obs), dtype=torch.float32),
-                              deterministic=True).numpy().astype(np.float64)
+        return self.policy(obs, info)
 
 
 class OptionAG(OptionAgent):

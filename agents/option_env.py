@@ -11,7 +11,7 @@ Two faces sit on it:
 | | |
 |---|---|
 | observation | red's eq. 8 13-vector, physical units; the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, or the same read in red's own frame) |
-| action | ``Box(-1, 1, (3,))``, as in the game |
+| action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus this one, clipped (:func:`agents.options.with_prior`) |
 | reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
 | termination | the option's success or failure, or the game ending (capture, collision, ground) |
@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
 import duel.env
-from agents.options import NAMES, OPTION_STEPS, Option, get_option
+from agents.options import NAMES, OPTION_STEPS, Option, get_option, load_prior, with_prior
 from duel.core import Core
 from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
@@ -117,11 +117,16 @@ def _observe_red(starts: np.ndarray) -> np.ndarray:
 
 
 class OptionGames:
-    """n option episodes at once; red's actions in, option rewards and ends out."""
+    """n option episodes at once; red's actions in, option rewards and ends out.
+
+    With a ``prior`` (a plug-in name), red's actions are corrections added to
+    the prior's; without one (the default) they are flown as they are.
+    """
 
     def __init__(self, option: str | Option, n: int, opponent: str = "scripted", reward_set: str = "corrected",
-                 seed: int | None = None):
+                 seed: int | None = None, prior: str | None = None):
         self.option = get_option(option) if isinstance(option, str) else option
+        self.prior = load_prior(prior)
         if reward_set not in self.option.rewards:
             raise ValueError(f"unknown reward set {reward_set!r}; known: {', '.join(self.option.rewards)}")
         self.reward_set = reward_set
@@ -158,7 +163,7 @@ class OptionGames:
         ``success``, ``failure``, and ``outcome`` codes of the step.
         """
         actions = np.empty((self.n, 2, 3))
-        actions[:, 0] = red_actions
+        actions[:, 0] = with_prior(self.prior, self.obs[:, 0], self.info, red_actions)
         actions[:, 1] = self.blue.act(self.obs[:, 1], self.info)
         obs, _, game_over, timeout, info = self.env.step(actions)
         final = info["final_obs"][:, 0]
@@ -188,8 +193,9 @@ class OptionEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, option: str = "QP", opponent: str = "scripted", reward_set: str = "corrected"):
-        self.games = OptionGames(option, 1, opponent, reward_set)
+    def __init__(self, option: str = "QP", opponent: str = "scripted", reward_set: str = "corrected",
+                 prior: str | None = None):
+        self.games = OptionGames(option, 1, opponent, reward_set, prior=prior)
         self.observation_space = observation_space()
         self.action_space = action_space()
         self._obs = None
@@ -209,8 +215,9 @@ class OptionEnv(gym.Env):
         return ends["final_obs"][0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
-for _name in NAMES:
-    gym.register(f"duel/Option-{_name}-v0", entry_point=OptionEnv, kwargs={"option": _name})
+for _name in NAMES:  # as training sees them: SC and QP on their pursuit prior
+    gym.register(f"duel/Option-{_name}-v0", entry_point=OptionEnv,
+                 kwargs={"option": _name, "prior": get_option(_name).prior})
 
 
 class OptionVecEnv(VecEnv):
@@ -223,8 +230,8 @@ class OptionVecEnv(VecEnv):
     """
 
     def __init__(self, option: str | Option, n_envs: int, opponent: str = "scripted",
-                 reward_set: str = "corrected", seed: int | None = None):
-        self.games = OptionGames(option, n_envs, opponent, reward_set, seed)
+                 reward_set: str = "corrected", seed: int | None = None, prior: str | None = None):
+        self.games = OptionGames(option, n_envs, opponent, reward_set, seed, prior)
         self.render_mode = None
         super().__init__(n_envs, observation_space(), action_space())
         self._actions = None

@@ -9,12 +9,19 @@ Situations (SPEC §6). "In our zone": the opponent is inside our threat cone
 (q_m < q_max and D_min < d < D_max); "in its zone": we are inside the
 opponent's (q_t < q_max, same distances). We have the advantage when q_m < q_t.
 
-| option | situation | task (its score) | success | failure |
-|---|---|---|---|---|
-| AG advantage game | both in each other's zone | leave the mutual zone | out of its zone with d <= D_max + 1 km | still in its zone after 500 steps |
-| QE quick escape | in its zone, it not in ours | escape | out of its zone | 500 steps |
-| SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps |
-| QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps |
+| option | situation | task (its score) | success | failure | prior |
+|---|---|---|---|---|---|
+| AG advantage game | both in each other's zone | leave the mutual zone | out of its zone with d <= D_max + 1 km | still in its zone after 500 steps | none |
+| QE quick escape | in its zone, it not in ours | escape | out of its zone | 500 steps | none |
+| SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps | pursuit |
+| QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps | pursuit |
+
+Prior: the policy's action is added to a scripted controller's (``pursuit``)
+and the sum clipped to [-1, 1], so SAC learns a correction to pure pursuit
+rather than flying from nothing (residual RL). Pure pursuit already does SC's
+and QP's tasks well (it is their scripted baseline) but flies into mutual
+captures; AG and QE have no scripted controller worth starting from (``evade``
+scores below random on both), so they learn from scratch.
 
 Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
 
@@ -34,6 +41,8 @@ from typing import Callable
 
 import numpy as np
 
+from duel.errors import PluginError
+from duel.plugins import load_agent
 from duel.rules import Rules
 
 RULES = Rules()
@@ -136,6 +145,8 @@ class Option:
     """(obs after the step, red captured on this step) -> bool array."""
     failure: Callable[[np.ndarray], np.ndarray]
     """obs after the step -> bool array. Every option also ends after 500 steps (OPTION_STEPS)."""
+    prior: str | None = None
+    """A plug-in with ``act_batch`` whose action the policy's is added to, or None."""
 
     @property
     def index(self) -> int:
@@ -177,14 +188,35 @@ QE = Option(
 SC = Option(
     "SC", "situation change", "reaches an advantage (QP's situation)",
     {"paper": _paper_sc, "corrected": _corrected_sc},
-    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone)
+    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone, prior="pursuit")
 QP = Option(
     "QP", "quick pursuit", "captures",
     {"paper": _paper_qp, "corrected": _corrected_qp},
-    success=lambda obs, captured: captured, failure=_in_its_zone)
+    success=lambda obs, captured: captured, failure=_in_its_zone, prior="pursuit")
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 REWARD_SETS = ("paper", "corrected")
+
+
+Controller = Callable[[np.ndarray, dict], np.ndarray]
+"""A batched controller: (observations (n, 13), batch info) -> actions (n, 3)."""
+
+
+def load_prior(name: str | None) -> Controller | None:
+    """The ``act_batch`` of the prior plug-in ``name`` (None for none)."""
+    if name is None:
+        return None
+    act_batch = getattr(load_agent(name), "act_batch", None)
+    if not callable(act_batch):
+        raise PluginError(f"prior {name!r}: a prior must have act_batch(obs, info), this plug-in has only act")
+    return act_batch
+
+
+def with_prior(prior: Controller | None, obs: np.ndarray, info: dict, actions: np.ndarray) -> np.ndarray:
+    """The actions flown: the policy's ``actions`` added to the prior's, clipped to [-1, 1]."""
+    if prior is None:
+        return actions
+    return np.clip(prior(obs, info) + actions, -1.0, 1.0)
 
 
 def get_option(name: str) -> Option:

@@ -39,9 +39,9 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
 from agents.features import OptionFeatures
-from agents.option_agent import load_checkpoint
+from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.option_env import OptionGames, OptionVecEnv
-from agents.options import NAMES, REWARD_SETS, get_option
+from agents.options import NAMES, REWARD_SETS, Controller, get_option
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 
@@ -74,31 +74,18 @@ PRESETS = {
 EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
 
 
-Policy = Callable[[np.ndarray, dict], np.ndarray]
-"""(red's 13-vector obs (n, 13), batch info) -> actions (n, 3)."""
-
-
-def sac_policy(model: SAC) -> Policy:
-    actor = model.policy.actor
-
-    def act(obs13: np.ndarray, info: dict) -> np.ndarray:
-        with torch.no_grad():
-            return actor(torch.as_tensor(obs13, dtype=torch.float32), deterministic=True).numpy()
-
-    return act
-
-
-def plugin_policy(spec: str, n: int, seed: int) -> Policy:
+def plugin_policy(spec: str, n: int, seed: int) -> Controller:
     player = BatchPlayer(spec, "red", n)
     player.reset([seed + i for i in range(n)])
     return player.act
 
 
-def task_score(option: str, policy: Policy | str, episodes: int = 200, seed: int = EVAL_SEED,
+def task_score(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
                opponent: str = "scripted") -> dict:
     """The option's task success over ``episodes`` seeded starts in its own situation.
 
-    ``policy`` is a :data:`Policy` or a plug-in name (the baselines). Every
+    ``policy`` is a batched controller (an :class:`~agents.option_agent.OptionPolicy`)
+    or a plug-in name (the baselines): either flies the actions it returns. Every
     policy evaluated with the same seed meets the same starts and opponents.
     Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``.
     """
@@ -145,8 +132,13 @@ def _git_commit() -> str:
 def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "runs/option",
           resume: bool = False, reward_set: str = "corrected", opponent: str = "scripted",
           total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
-          progress: bool = True) -> dict:
-    """Train ``option`` with SAC; returns the provenance written beside the checkpoints."""
+          prior: str | None = None, progress: bool = True) -> dict:
+    """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
+
+    ``prior``: the plug-in the policy corrects, ``"none"`` for none; by default
+    the option's own (:attr:`agents.options.Option.prior`). A resumed run keeps
+    the prior its checkpoint was trained on.
+    """
     option = get_option(option).name
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
@@ -162,11 +154,17 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
-    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed)
-
     if resume:
         if not (out / "last.zip").is_file():
             raise DuelError(f"{out}/last.zip: nothing to resume from")
+        prior = json.loads((out / "provenance.json").read_text())["prior"]
+    elif prior is None:
+        prior = get_option(option).prior
+    elif prior == "none":
+        prior = None
+    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior)
+
+    if resume:
         model = load_checkpoint(out / "last.zip", env=env)
         model.load_replay_buffer(str(out / "last_buffer.pkl"))
         previous = json.loads((out / "provenance.json").read_text())
@@ -179,6 +177,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
             ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
             policy_kwargs={"features_extractor_class": OptionFeatures,
                            "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
+        model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
         history = {"evaluations": [], "wall_time_s": 0.0, "best": None}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 
@@ -197,7 +196,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
             model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None)
             if bar is not None:
                 bar.update(model.num_timesteps - before)
-            score = task_score(option, sac_policy(model), config.eval_episodes)
+            score = task_score(option, OptionPolicy(model), config.eval_episodes)
             history["evaluations"].append({"env_steps": model.num_timesteps,
                                            "wall_time_s": round(time.perf_counter() - started, 1), **score})
             model.logger.record("eval/task_success", score["success_rate"])
@@ -207,7 +206,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
                 _save(model, out, "best")
             _save(model, out, "last")
             history["wall_time_s"] = round(time.perf_counter() - started, 1)
-            _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history)
+            _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history)
             if bar is None and progress:
                 print(f"[{option}] {model.num_timesteps} steps, task success {score['success_rate']:.2f}, "
                       f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
@@ -215,7 +214,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         interrupted = True
         _save(model, out, "last")
         history["wall_time_s"] = round(time.perf_counter() - started, 1)
-        _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history)
+        _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history)
     finally:
         signal.signal(signal.SIGTERM, previous_term)
         if bar is not None:
@@ -229,13 +228,14 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _write_provenance(out, option, preset, config, seed, reward_set, opponent, model, history) -> None:
+def _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history) -> None:
     record = {
         "command": shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
                                "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
                                "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
-                               "--state", config.state]),
+                               "--state", config.state, "--prior", prior or "none"]),
         "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
+        "prior": prior,
         "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
         "git_commit": _git_commit(), **history,
         "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),

@@ -14,6 +14,8 @@ class Pursuit:
         self.sprint_mps = sprint_mps  # outside it, fly this fast
 
     def act(self, obs, info):
-        a_theta, a_phi = aim_at(obs, obs[X_T], obs[Y_T], obs[Z_T])
-        target_v = obs[V_T] if obs[D] < self.close_m else self.sprint_mps
-        return np.array([speed_control(obs[V], target_v), a_theta, a_phi])
+        a_theta, a_phi = aim_at(obs, obs[..., X_T], obs[..., Y_T], obs[..., Z_T])
+        target_v = np.where(obs[..., D] < self.close_m, obs[..., V_T], self.sprint_mps)
+        return np.stack([speed_control(obs[..., V], target_v), a_theta, a_phi], axis=-1)
+
+    act_batch = act  # every step of it works on a batch of observations too

@@ -24,7 +24,7 @@ def test_shipped_checkpoint_still_scores(name):
     provenance = json.loads((CHECKPOINTS / name / "provenance.json").read_text())
     assert provenance["option"] == name and provenance["command"].startswith("duel train option")
     agent = duel.load_agent(f"option-{name}")
-    assert agent.option == name
+    assert agent.option == name and agent.policy.prior_name == provenance.get("prior")
     score = task_score(name, agent.act_batch, episodes=100)
     # The shipped score was measured on 100 episodes of the same seed: it must still be met exactly.
     assert score["success_rate"] == pytest.approx(provenance["best"]["success_rate"], abs=0.02)
@@ -70,9 +70,12 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from stable_baselines3 import SAC
 
     from agents.option_env import OptionVecEnv
-    from agents.train_options import sac_policy, train
+    from agents.option_agent import OptionPolicy
+    from agents.train_options import train
 
-    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, progress=False)
+    # Without its pursuit prior, so that what is measured is what SAC learned.
+    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, prior="none",
+                  progress=False)
     provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True,
                        progress=False)
     assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
@@ -81,7 +84,8 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
     untrained = SAC("MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu",
                     policy_kwargs=trained.policy_kwargs)
-    after, before = mean_q_m(sac_policy(trained)), mean_q_m(sac_policy(untrained))
+    assert provenance["prior"] is None and "--prior none" in provenance["command"]
+    after, before = mean_q_m(OptionPolicy(trained)), mean_q_m(OptionPolicy(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
 
 

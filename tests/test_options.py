@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from stable_baselines3.common.env_checker import check_env
 
-from agents.option_env import OptionEnv, OptionVecEnv, SituationStarts, _observe_red
-from agents.options import NAMES, OPTIONS, get_option, situation, terms
+import duel
+from agents.option_env import OptionEnv, OptionGames, OptionVecEnv, SituationStarts, _observe_red
+from agents.options import NAMES, OPTIONS, get_option, load_prior, situation, terms, with_prior
+from duel.errors import PluginError
 
 
 def obs13(q_m_deg, q_t_deg, d):
@@ -152,3 +154,21 @@ def test_vec_env_is_seeded_and_flags_truncations_with_final_observations():
     assert final.shape == (13,) and final[10] == pytest.approx(5000, abs=1)  # still 5 km apart
     assert not np.array_equal(final, obs[0])  # the game restarted
 
+
+
+def test_a_zero_correction_on_the_pursuit_prior_flies_pursuit_exactly():
+    on_prior = OptionGames("QP", 8, opponent="scripted", seed=4, prior="pursuit")
+    plain = OptionGames("QP", 8, opponent="scripted", seed=4)
+    on_prior.reset(), plain.reset()
+    pursuit = duel.load_agent("pursuit")
+    for _ in range(200):
+        a = on_prior.step(np.zeros((8, 3)))
+        b = plain.step(pursuit.act_batch(plain.obs[:, 0], plain.info))
+        for x, y in zip(a[:4], b[:4]):
+            assert np.array_equal(x, y)
+
+
+def test_a_prior_must_act_on_batches():
+    with pytest.raises(PluginError, match="prior 'evade': a prior must have act_batch"):
+        load_prior("evade")
+    assert np.array_equal(with_prior(None, np.zeros((2, 13)), {}, np.full((2, 3), 0.5)), np.full((2, 3), 0.5))
