@@ -174,7 +174,7 @@ class OptionGames:
         failure = (self.option.failure(final) | lost) & ~success
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
-        rewards = self.option.reward(self.reward_set, final, success, failure)
+        rewards = self.option.reward(self.reward_set, final, success | captured, failure)  # a win pays as success
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not

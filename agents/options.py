@@ -29,8 +29,10 @@ Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
   R_tq terms positively although escaping means raising q_t; SC's R_d3 grows
   without bound with distance).
 - ``corrected``: the same terms with the signs the tasks need, the distance
-  reward capped, and a bonus of +5 on the option's success, -5 on its failure
-  or on losing the game. See :func:`corrected_reward` for each change.
+  reward capped, and terminal values that make reaching the goal pay more than
+  any way of flying on, and failing (or losing the game) cost more
+  (:meth:`Option.terminal_values`). The per-step terms alone are positive near
+  the goal, so without them a policy learns to hover there.
 """
 
 from __future__ import annotations
@@ -129,8 +131,24 @@ def _corrected_qp(t):
     return 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5) - 0.5 * t["R_tq2"]
 
 
-TERMINAL_BONUS = 5.0
-"""corrected: + on the option's success, - on its failure or on losing the game."""
+GAMMA = 0.99
+"""The discount the options are trained with (Table 3)."""
+TERMINAL_MARGIN = 5.0
+
+
+def reward_bounds(per_step: Callable[[dict], np.ndarray]) -> tuple[float, float]:
+    """(lowest, highest) per-step reward over every observation.
+
+    The terms are monotone in q_m, q_t and d between the zone's edges, so the
+    extremes lie on a grid of those edges and the ends of each range.
+    """
+    eps = 1e-6
+    q = np.radians([0.0, Q_MAX_DEG - eps, Q_MAX_DEG, 180.0])
+    d = np.array([0.0, D_MIN, D_MIN + eps, D_MAX - eps, D_MAX, 2 * D_MAX, 1e9])
+    grid = np.zeros((len(q), len(q), len(d), 13))
+    grid[..., 11], grid[..., 12], grid[..., 10] = np.meshgrid(q, q, d, indexing="ij")
+    values = per_step(terms(grid))
+    return float(values.min()), float(values.max())
 
 
 @dataclass(frozen=True)
@@ -152,11 +170,27 @@ class Option:
     def index(self) -> int:
         return NAMES.index(self.name)
 
+    def terminal_values(self, reward_set: str) -> tuple[float, float]:
+        """corrected: what ending pays, (on failure, on success).
+
+        Success pays more than flying on at the best per-step reward for ever
+        (r_max / (1 - gamma)), failure less than the worst for ever: otherwise a
+        policy earns more by hovering near its goal than by reaching it (or by
+        crashing early than by flying on).
+        """
+        low, high = reward_bounds(self.rewards[reward_set])
+        return low / (1 - GAMMA) - TERMINAL_MARGIN, high / (1 - GAMMA) + TERMINAL_MARGIN
+
     def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray) -> np.ndarray:
-        """The per-step reward of ``reward_set``; ``failure`` includes losing the game."""
+        """The per-step reward of ``reward_set``.
+
+        ``success`` includes winning the game, ``failure`` losing it; the
+        ``corrected`` set adds :meth:`terminal_values` on those steps.
+        """
         reward = self.rewards[reward_set](terms(obs))
         if reward_set == "corrected":
-            reward = reward + TERMINAL_BONUS * (success.astype(np.float64) - failure)
+            on_failure, on_success = self.terminal_values(reward_set)
+            reward = reward + np.where(success, on_success, np.where(failure, on_failure, 0.0))
         return reward
 
     def applies(self, obs: np.ndarray) -> np.ndarray:

@@ -72,6 +72,7 @@ PRESETS = {
                    total_steps=300_000, eval_every=30_000),
 }
 EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
+QUICK_STEPS = 5
 
 
 def plugin_policy(spec: str, n: int, seed: int) -> Controller:
@@ -87,7 +88,10 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
     ``policy`` is a batched controller (an :class:`~agents.option_agent.OptionPolicy`)
     or a plug-in name (the baselines): either flies the actions it returns. Every
     policy evaluated with the same seed meets the same starts and opponents.
-    Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``.
+    Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``,
+    and ``quick_failures``: the episodes (indices) that failed within
+    :data:`QUICK_STEPS` steps, too soon for any policy to have changed them
+    (an opponent turns its nose 10 degrees a step).
     """
     from scipy.stats import binomtest
 
@@ -97,15 +101,20 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
     games.reset()
     done = np.zeros(episodes, dtype=bool)
     success = np.zeros(episodes, dtype=bool)
+    quick = np.zeros(episodes, dtype=bool)
+    step = 0
     while not done.all():
         actions = policy(games.obs[:, 0], games.info)
         _, _, terminated, truncated, ends = games.step(actions)
+        step += 1
         first = (terminated | truncated) & ~done
         success[first] = ends["success"][first]
+        quick[first] = ends["failure"][first] & (step <= QUICK_STEPS)
         done |= first
     ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
     return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
-            "episodes": episodes, "successes": int(success.sum())}
+            "episodes": episodes, "successes": int(success.sum()),
+            "quick_failures": np.flatnonzero(quick).tolist()}
 
 
 def _atomic(path: Path, write: Callable[[Path], None]) -> None:

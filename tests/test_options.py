@@ -55,8 +55,12 @@ def test_corrected_rewards_fix_the_signs_and_pay_the_ends():
     assert qe.reward("paper", obs13(90, 90, 2500), no, no) < qe.reward("paper", obs13(90, 10, 2500), no, no)
     qp = OPTIONS["QP"]
     base = qp.reward("corrected", obs13(10, 90, 2000), no, no)
-    assert qp.reward("corrected", obs13(10, 90, 2000), yes, no) == pytest.approx(base + 5)
-    assert qp.reward("corrected", obs13(10, 90, 2000), no, yes) == pytest.approx(base - 5)
+    # By hand: the best QP step pays 0.5 (1 + 0) + 0.5 (1 + 0) = 1 (q_m = 0, in range, off its nose), the
+    # worst 0.5 (-1 + 0) + 0.5 (0 - 3/5) - 0.5 = -1.3; success and failure bound what flying on could earn.
+    assert qp.terminal_values("corrected") == pytest.approx((-1.3 / 0.01 - 5, 1.0 / 0.01 + 5))
+    assert qp.reward("corrected", obs13(10, 90, 2000), yes, no) == pytest.approx(base + 105)
+    assert qp.reward("corrected", obs13(10, 90, 2000), no, yes) == pytest.approx(base - 135)
+    assert qp.reward("paper", obs13(10, 90, 2000), yes, no) == qp.reward("paper", obs13(10, 90, 2000), no, no)
 
 
 def test_terminations():
@@ -172,3 +176,14 @@ def test_a_prior_must_act_on_batches():
     with pytest.raises(PluginError, match="prior 'evade': a prior must have act_batch"):
         load_prior("evade")
     assert np.array_equal(with_prior(None, np.zeros((2, 13)), {}, np.full((2, 3), 0.5)), np.full((2, 3), 0.5))
+
+
+def test_task_score_names_the_episodes_lost_at_once():
+    from agents.train_options import task_score
+
+    pursuit, holding = task_score("SC", "pursuit", episodes=60), task_score("SC", "hold", episodes=60)
+    assert len(pursuit["quick_failures"]) <= 60 - pursuit["successes"]
+    # An opponent that starts 20-30 degrees off our nose turns onto us in a step or two, whatever we do:
+    # most episodes lost at once by pursuit are lost at once by holding still too.
+    common = set(pursuit["quick_failures"]) & set(holding["quick_failures"])
+    assert pursuit["quick_failures"] and len(common) >= 0.8 * len(pursuit["quick_failures"])
