@@ -12,9 +12,11 @@ $(STAMP): requirements.lock pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	rm -f $(VENV)/.installed-* && touch $@
 
+# A short round robin of the shipped agents on the paper's three scenarios; records the game worth watching.
+DEMO_AGENTS := option-QP,pursuit,scripted,evade,random
 demo: $(STAMP)
 	@mkdir -p runs
-	$(VENV)/bin/duel run --red pursuit --blue scripted --scenario pursued --seed 7 --out runs/demo.rrd
+	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight
 	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
 test: $(STAMP)
@@ -26,7 +28,7 @@ bench: $(STAMP)
 # Re-pin every transitive dependency after changing pyproject.toml.
 lock:
 	rm -rf /tmp/duel-lock && $(PYTHON) -m venv /tmp/duel-lock
-	/tmp/duel-lock/bin/pip install --quiet -e '.[train,dev]'
+	/tmp/duel-lock/bin/pip install --quiet -e '.[train,ray,dev]'
 	/tmp/duel-lock/bin/pip freeze --exclude-editable | grep -v '^-e' > requirements.lock
 	rm -rf *.egg-info  # a stale one beside the sources would shadow the venv's entry points
 

@@ -178,6 +178,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         model.load_replay_buffer(str(out / "last_buffer.pkl"))
         previous = json.loads((out / "provenance.json").read_text())
         history = {key: previous[key] for key in ("evaluations", "wall_time_s", "best")}
+        history["resumed_at_env_steps"] = previous.get("resumed_at_env_steps", []) + [model.num_timesteps]
     else:
         model = SAC(
             "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
@@ -187,7 +188,7 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
             policy_kwargs={"features_extractor_class": OptionFeatures,
                            "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
         model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
-        history = {"evaluations": [], "wall_time_s": 0.0, "best": None}
+        history = {"evaluations": [], "wall_time_s": 0.0, "best": None, "resumed_at_env_steps": []}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 
     bar = None
@@ -249,6 +250,7 @@ def _write_provenance(out, option, preset, config, seed, reward_set, opponent, p
         "git_commit": _git_commit(), **history,
         "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),
         "checkpoint": "best.zip: the evaluation with the highest task success",
+        "resumed": "the same command with --resume went on from each of resumed_at_env_steps",
     }
     _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 

@@ -71,6 +71,29 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
     ev.set_defaults(func=cmd_eval)
 
+    tour = sub.add_parser("tournament", parents=[common], help="colour-swapped round robin between plug-ins")
+    tour.add_argument("--agents", required=True, type=split_agents,
+                      help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade")
+    tour.add_argument("--scenarios", default="training,active_capture,pursued", type=split_agents,
+                      help="comma-separated scenarios (default: the paper's three)")
+    tour.add_argument("--games", type=int, default=10, help="seeded starts per pair and scenario, each played "
+                      "twice with the colours swapped (default: 10)")
+    tour.add_argument("--seed", type=int, default=0)
+    tour.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    tour.add_argument("--out", type=Path, required=True, help="folder for results.jsonl and standings.json")
+    tour.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
+    tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
+    tour.add_argument("--highlight", action="store_true",
+                      help="record the game most worth watching (the longest upset) as OUT/highlight.rrd")
+    tour.add_argument("--backend", default="local", help="local (default) or ray")
+    tour.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    tour.set_defaults(func=cmd_tournament)
+
+    stand = sub.add_parser("standings", parents=[common], help="print a tournament's standings")
+    stand.add_argument("out", type=Path, help="the tournament's folder")
+    stand.add_argument("--markdown", action="store_true", help="as Markdown tables")
+    stand.set_defaults(func=cmd_standings)
+
     sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
     sub.add_parser("scenarios", parents=[common], help="list the scenarios").set_defaults(func=cmd_scenarios)
     # Commands of installed packages (training lives in agents/), as plug-ins like the agents.
@@ -142,6 +165,102 @@ def cmd_eval(args) -> int:
     for outcome, count in result.outcomes.items():
         print(f"  {outcome:<15} {count}")
     return 0
+
+
+def split_agents(text: str) -> list[str]:
+    """Split on the commas that are not inside an agent's [parameters]."""
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parts.append(current.strip())
+            current = ""
+        else:
+            current += char
+    parts.append(current.strip())
+    return [p for p in parts if p]
+
+
+def cmd_tournament(args) -> int:
+    from duel.tournament import Tournament, run
+
+    tournament = Tournament(tuple(args.agents), tuple(args.scenarios), args.games, args.seed, args.time_limit)
+    report = _TournamentProgress(len(tournament.schedule()))
+    try:
+        results = run(tournament, args.out, args.workers, args.backend, args.address, args.record, report)
+    finally:
+        report.close()
+    print(_write_standings(args.out, list(tournament.agents), results))
+    if args.highlight:
+        from duel.tournament import highlight, record_game
+
+        elo = {s["agent"]: s["elo"] for s in json.loads((args.out / "standings.json").read_text())}
+        game = highlight(results, elo)
+        if game is not None:
+            path = record_game(game, args.out / "highlight.rrd")
+            print(f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
+                  f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
+                  f"after {game['steps']} steps")
+            print(DEMO_HINT.format(path=path))
+    return 0
+
+
+def cmd_standings(args) -> int:
+    from duel.tournament import CONFIG, read_results
+
+    results = read_results(args.out)
+    config = args.out / CONFIG
+    agents = json.loads(config.read_text())["agents"] if config.is_file() else None
+    if not results:
+        raise DuelError(f"{args.out}: no games played yet")
+    print(_write_standings(args.out, agents, results, args.markdown))
+    return 0
+
+
+def _write_standings(out: Path, agents, results: list[dict], markdown: bool = False) -> str:
+    from duel.standings import format_table, standings
+
+    table = standings(results, agents)
+    tmp = out / ".standings.json.tmp"
+    tmp.write_text(json.dumps([s.as_dict() for s in table], indent=2) + "\n")
+    os.replace(tmp, out / "standings.json")
+    return f"{len(results)} games\n" + format_table(table, results, markdown)
+
+
+class _TournamentProgress:
+    """A live bar on a terminal (games, games/s, leader); a plain line per tenth of the games otherwise."""
+
+    def __init__(self, total: int):
+        self.total, self.points, self.games = total, {}, {}
+        self.started, self.played = None, 0
+        self.bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="game", desc="tournament", file=sys.stderr)
+
+    def __call__(self, line: dict, done: int, total: int) -> None:
+        import time
+
+        self.started = self.started or time.perf_counter()
+        self.played += 1
+        for side in ("red", "blue"):
+            agent = line[side]
+            won = 1.0 if line["winner"] == side else 0.5 if line["winner"] is None else 0.0
+            self.points[agent] = self.points.get(agent, 0.0) + won
+            self.games[agent] = self.games.get(agent, 0) + 1
+        leader = max(self.points, key=lambda a: self.points[a] / self.games[a])
+        lead = f"{leader} {self.points[leader] / self.games[leader]:.0%}"
+        rate = self.played / max(time.perf_counter() - self.started, 1e-9)
+        if self.bar is not None:
+            self.bar.n = done
+            self.bar.set_postfix_str(f"{rate:.1f} games/s, leader {lead}")
+        elif done == total or done % max(1, total // 10) == 0:
+            print(f"tournament: {done}/{total} games, {rate:.1f} games/s, leader {lead}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def cmd_agents(args) -> int:

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import signal
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
@@ -18,6 +22,7 @@ import numpy as np
 
 from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.env import DuelEnv
+from duel.errors import PluginError
 from duel.plugins import AgentSpec, Player, parse_spec
 from duel.rules import OUTCOME_LABELS
 from duel.scenario import Scenario, load_scenario
@@ -64,33 +69,117 @@ class GameResult:
     blue: str
     scenario: str
     outcome: str
+    """An outcome label (SPEC §4), or ``"forfeit"`` when a refereed side failed."""
     winner: str | None
     steps: int
     trace: Trace | None = None
+    error: str | None = None
+    """Why the loser forfeited; None otherwise."""
 
     def as_dict(self) -> dict:
         return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
-                "outcome": self.outcome, "winner": self.winner, "steps": self.steps}
+                "outcome": self.outcome, "winner": self.winner, "steps": self.steps, "error": self.error}
+
+
+class Forfeit(Exception):
+    def __init__(self, side: str, reason: str):
+        super().__init__(reason)
+        self.side = side
+
+
+class _OverTime(BaseException):  # not an Exception: a plug-in's own ``except Exception`` must not swallow it
+    pass
+
+
+class Referee:
+    """Turns a side's faults into a forfeit of the game instead of an error.
+
+    A fault is an ``act`` or ``reset`` that raises, an action of the wrong shape
+    or not finite, or a decision (one ``act``) taking longer than
+    ``time_limit_s``; a decision still running at the limit is interrupted
+    (SIGALRM, in a process's main thread). ``acting`` and ``since``, when given
+    (shared values), tell a supervising process which side is deciding and since
+    when, so that it can blame a side for a worker that dies or hangs.
+    """
+
+    def __init__(self, time_limit_s: float = 1.0, acting=None, since=None):
+        self.time_limit_s = time_limit_s
+        self.acting, self.since = acting, since
+
+    @contextmanager
+    def turn(self, player: Player, step: int | None):
+        """One call of the player's; ``step`` given: a decision, under the time limit."""
+        timed = step is not None
+        if self.acting is not None:
+            self.since.value = time.time()
+            self.acting.value = SIDES.index(player.side)
+        alarm = timed and threading.current_thread() is threading.main_thread()
+        if alarm:
+            previous = signal.signal(signal.SIGALRM, _over_time)
+            signal.setitimer(signal.ITIMER_REAL, self.time_limit_s)
+        try:
+            yield
+        except PluginError as err:
+            raise Forfeit(player.side, str(err)) from None
+        except _OverTime:
+            raise Forfeit(player.side, self._over(player, step)) from None
+        finally:
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+                signal.signal(signal.SIGALRM, previous)
+            if self.acting is not None:
+                self.acting.value = -1
+
+    def reset(self, player: Player, seed: int) -> None:
+        with self.turn(player, None):  # untimed: resetting may load a checkpoint
+            player.reset(seed)
+
+    def act(self, player: Player, obs, info, step: int):
+        started = time.perf_counter()
+        with self.turn(player, step):
+            action = player.act(obs, info, step)
+        if time.perf_counter() - started > self.time_limit_s:
+            raise Forfeit(player.side, self._over(player, step))
+        return action
+
+    def _over(self, player: Player, step: int) -> str:
+        return f"{player.name} ({player.side}) at step {step}: act exceeded the {self.time_limit_s:g} s decision time limit"
+
+
+def _over_time(signum, frame):
+    raise _OverTime
 
 
 def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario = "training",
-              seed: int = 0, record: bool = False) -> GameResult:
-    """One whole game. Raises :class:`duel.errors.PluginError` if a plug-in fails."""
+              seed: int = 0, record: bool = False, referee: Referee | None = None) -> GameResult:
+    """One whole game. Raises :class:`duel.errors.PluginError` if a plug-in fails,
+    unless a ``referee`` makes the failing side forfeit (outcome ``"forfeit"``)."""
     env = DuelEnv(scenario)
     players = (Player(red, "red"), Player(blue, "blue"))
-    for player in players:
-        player.reset(agent_seed(seed, player.side))
-    observations, infos = env.reset(seed=seed)
     trace = Trace(players, env.scenario.max_steps + 1) if record else None
-    if trace is not None:
-        trace.add(env.core)
     step = 0
-    while env.agents:
-        step += 1
-        actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
-        observations, _, _, _, infos = env.step(actions)
+    try:
+        for player in players:
+            if referee is None:
+                player.reset(agent_seed(seed, player.side))
+            else:
+                referee.reset(player, agent_seed(seed, player.side))
+        observations, infos = env.reset(seed=seed)
         if trace is not None:
             trace.add(env.core)
+        while env.agents:
+            step += 1
+            if referee is None:
+                actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
+            else:
+                actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}
+            observations, _, _, _, infos = env.step(actions)
+            if trace is not None:
+                trace.add(env.core)
+    except Forfeit as forfeit:
+        winner = "blue" if forfeit.side == "red" else "red"
+        return GameResult(seed, players[0].name, players[1].name, env.scenario.name, "forfeit", winner, step,
+                          trace, error=str(forfeit))
     info = infos["red"]
     return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
                       info["outcome"], info["winner"], info["step"], trace)

@@ -80,7 +80,7 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
                        progress=False)
     assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
     assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
-    assert len(provenance["evaluations"]) == 2
+    assert len(provenance["evaluations"]) == 2 and provenance["resumed_at_env_steps"] == [first["env_steps"]]
     trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
     untrained = SAC("MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu",
                     policy_kwargs=trained.policy_kwargs)

@@ -1,0 +1,352 @@
+"""Red-vs-blue tournaments: a colour-swapped round robin over plug-ins, played in worker processes.
+
+Every unordered pair of agents plays, on every scenario, the same ``games``
+seeded starts, each twice with the colours swapped (the scenarios are not
+symmetric, so this is what makes a pair fair). Game seeds derive from the
+tournament's seed alone, so the results are the same whatever the number of
+workers or backend.
+
+Each finished game is appended at once to ``DIR/results.jsonl`` (one JSON line:
+``red``, ``blue``, ``scenario``, ``seed``, ``outcome``, ``winner``, ``steps``,
+``error``). Running the same tournament into the same folder plays only the
+games still missing; another tournament's folder is refused.
+
+Faults are the game's, not the tournament's: a side whose ``act`` raises,
+returns a wrong shape or a non-finite action, or takes longer than the decision
+time limit forfeits that game (``outcome: "forfeit"``, the other side wins, the
+error kept). A worker that dies or hangs forfeits its game for the side that
+was deciding, and is replaced.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import time
+from collections import deque
+from dataclasses import asdict, dataclass
+from itertools import combinations
+from multiprocessing.connection import wait
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from duel.core import SIDES
+from duel.errors import DuelError
+from duel.play import GameResult, Referee, game_seeds, play_game
+from duel.plugins import load_agent, parse_spec
+from duel.scenario import load_scenario
+
+RESULTS = "results.jsonl"
+CONFIG = "tournament.json"
+HANG_GRACE_S = 5.0
+"""A worker whose side has been deciding for the time limit plus this long is killed."""
+
+
+@dataclass(frozen=True)
+class Game:
+    """One scheduled game; its key names it in the results file."""
+
+    red: str
+    blue: str
+    scenario: str
+    seed: int
+
+    @property
+    def key(self) -> tuple:
+        return (self.red, self.blue, self.scenario, self.seed)
+
+
+@dataclass(frozen=True)
+class Tournament:
+    agents: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    games: int
+    """Seeded starts per pair and scenario; each is played twice, colours swapped."""
+    seed: int = 0
+    time_limit_s: float = 1.0
+
+    def __post_init__(self):
+        if len(self.agents) < 2:
+            raise DuelError("--agents: a tournament needs at least two agents")
+        if len(set(self.agents)) != len(self.agents):
+            raise DuelError(f"--agents: {', '.join(a for a in self.agents if self.agents.count(a) > 1)} listed twice")
+        if not self.scenarios:
+            raise DuelError("--scenarios: name at least one scenario")
+        if self.games < 1:
+            raise DuelError(f"--games {self.games}: must be at least 1")
+        if not self.time_limit_s > 0:
+            raise DuelError(f"--time-limit {self.time_limit_s}: must be positive")
+
+    def schedule(self) -> list[Game]:
+        seeds = game_seeds(self.seed, self.games)
+        return [Game(red, blue, scenario, seed)
+                for scenario in self.scenarios
+                for a, b in combinations(self.agents, 2)
+                for seed in seeds
+                for red, blue in ((a, b), (b, a))]
+
+    def check(self) -> None:
+        """Every agent loads and every scenario exists, before any game starts."""
+        for scenario in self.scenarios:
+            load_scenario(scenario)
+        for agent in self.agents:
+            load_agent(parse_spec(agent))
+
+    def identity(self) -> dict:
+        """What a results folder must match to be resumed (the number of games may grow)."""
+        return {key: value for key, value in asdict(self).items() if key != "games"}
+
+
+def _same(recorded: dict, tournament: Tournament) -> bool:
+    identity = tournament.identity()
+    return {key: recorded.get(key) for key in identity} == json.loads(json.dumps(identity))
+
+
+def open_results(out: Path, tournament: Tournament) -> set[tuple]:
+    """Prepare ``out`` for ``tournament``; returns the keys of the games already played.
+
+    A line torn by a kill mid-write is cut off, so that appending goes on cleanly.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    config = out / CONFIG
+    if config.is_file():
+        recorded = json.loads(config.read_text())
+        if not _same(recorded, tournament):
+            raise DuelError(f"{out} holds another tournament (agents {', '.join(recorded.get('agents', []))}, "
+                            f"scenarios {', '.join(recorded.get('scenarios', []))}, seed {recorded.get('seed')}, "
+                            f"time limit {recorded.get('time_limit_s')} s): use another --out")
+    elif (out / RESULTS).exists():
+        raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
+    tmp = config.with_name(f".{CONFIG}.tmp")
+    tmp.write_text(json.dumps(asdict(tournament), indent=2) + "\n")
+    os.replace(tmp, config)
+    results = out / RESULTS
+    done = set()
+    if results.exists():
+        good = 0
+        with results.open("rb") as lines:
+            for line in lines:
+                if not line.endswith(b"\n"):
+                    break
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError:
+                    break
+                done.add((record["red"], record["blue"], record["scenario"], record["seed"]))
+                good += len(line)
+        if good != results.stat().st_size:
+            with results.open("r+b") as file:
+                file.truncate(good)
+    return done
+
+
+def read_results(out: Path) -> list[dict]:
+    path = Path(out) / RESULTS
+    if not path.is_file():
+        raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            break  # a torn last line: the next run cuts it off
+    return records
+
+
+# --- playing ------------------------------------------------------------------------------
+
+def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None,
+                  since=None) -> dict:
+    """One game under a :class:`~duel.play.Referee`; its results line (and its recording)."""
+    result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
+                       referee=Referee(time_limit_s, acting, since))
+    line = result.as_dict()
+    if record_dir is not None:
+        line["recording"] = str(_record(result, record_dir))
+    return line
+
+
+def _record(result: GameResult, record_dir: Path) -> Path:
+    return _write(result, record_dir / f"{_slug(result.red)}-vs-{_slug(result.blue)}-{result.scenario}-{result.seed}.rrd")
+
+
+def _write(result: GameResult, path: Path) -> Path:
+    from duel.record import write_recording
+
+    return write_recording(path, result.trace, load_scenario(result.scenario).game_rules(),
+                           f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, seed {result.seed}",
+                           f"{result.winner or 'nobody'} wins: {result.outcome} after {result.steps} steps")
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+
+
+def _serve(conn, acting, since, time_limit_s: float, record_dir: Path | None) -> None:
+    """A worker: play the games it is sent until it is sent None."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    while (game := conn.recv()) is not None:
+        conn.send(play_refereed(game, time_limit_s, record_dir, acting, since))
+
+
+class _Worker:
+    def __init__(self, context, time_limit_s: float, record_dir: Path | None):
+        self.conn, child = context.Pipe()
+        self.acting = context.Value("b", -1, lock=False)
+        self.since = context.Value("d", 0.0, lock=False)
+        self.process = context.Process(target=_serve, daemon=True,
+                                       args=(child, self.acting, self.since, time_limit_s, record_dir))
+        self.process.start()
+        child.close()
+        self.game: Game | None = None
+
+    def give(self, game: Game) -> None:
+        self.game = game
+        self.conn.send(game)
+
+    def blame(self, why: str) -> dict:
+        """The results line of a game its worker lost: the side that was deciding forfeits."""
+        game, side = self.game, SIDES[self.acting.value] if self.acting.value >= 0 else None
+        self.game = None
+        winner = None if side is None else ("blue" if side == "red" else "red")
+        culprit = f"{getattr(game, side)} ({side})" if side else "the worker, between decisions"
+        return {**asdict(game), "outcome": "forfeit", "winner": winner, "steps": None,
+                "error": f"{culprit}: {why}"}
+
+    def stop(self, kill: bool = False) -> None:
+        if kill:
+            self.process.kill()
+        else:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+        self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+
+
+def play_local(games: list[Game], time_limit_s: float, workers: int,
+               record_dir: Path | None = None) -> Iterator[dict]:
+    """Results lines of ``games``, as they finish, from ``workers`` processes that get replaced if they die."""
+    # forkserver: workers never inherit numba's or rerun's threads from this process.
+    context = multiprocessing.get_context("forkserver")
+    queue = deque(games)
+    pool = [_Worker(context, time_limit_s, record_dir) for _ in range(min(workers, len(games)))]
+    try:
+        for worker in pool:
+            worker.give(queue.popleft())
+        while any(w.game is not None for w in pool):
+            busy = [w for w in pool if w.game is not None]
+            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.5)
+            for i, worker in enumerate(pool):
+                if worker.game is None:
+                    continue
+                if worker.conn in ready or worker.conn.poll():
+                    try:
+                        line = worker.conn.recv()
+                        worker.game = None
+                    except (EOFError, OSError):
+                        line = None
+                    if line is not None:
+                        yield line
+                        if queue:
+                            worker.give(queue.popleft())
+                        continue
+                hung = (worker.acting.value >= 0
+                        and time.time() - worker.since.value > time_limit_s + HANG_GRACE_S)
+                if not worker.process.is_alive() or hung:
+                    why = (f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed" if hung
+                           else f"its worker died (exit code {worker.process.exitcode})")
+                    worker.stop(kill=True)
+                    yield worker.blame(why)
+                    pool[i] = _Worker(context, time_limit_s, record_dir)
+                    if queue:
+                        pool[i].give(queue.popleft())
+    finally:
+        for worker in pool:
+            worker.stop(kill=worker.game is not None)
+
+
+def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
+             record_dir: Path | None = None) -> Iterator[dict]:
+    """Results lines of ``games`` as they finish, each game a Ray task (``pip install .[ray]``)."""
+    try:
+        import ray
+    except ImportError:
+        raise DuelError("--backend ray: Ray is not installed (pip install 'duel[ray]')") from None
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(max_retries=0)(play_refereed)
+    pending = {task.remote(game, time_limit_s, record_dir): game for game in games}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            game = pending.pop(ref)
+            try:
+                yield ray.get(ref)
+            except ray.exceptions.RayError as err:  # the worker died: nobody to blame for sure
+                yield {**asdict(game), "outcome": "forfeit", "winner": None, "steps": None,
+                       "error": f"its Ray worker failed ({type(err).__name__})"}
+
+
+def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str = "local",
+        address: str | None = None, record: bool = False,
+        progress: Callable[[dict, int, int], None] | None = None) -> list[dict]:
+    """Play the games of ``tournament`` still missing from ``out``; returns every results line.
+
+    ``progress(line, done, total)`` is called after each game is written.
+    """
+    out = Path(out)
+    if backend not in ("local", "ray"):
+        raise DuelError(f"--backend {backend!r}: known backends are local and ray")
+    if workers < 1:
+        raise DuelError(f"--workers {workers}: must be at least 1")
+    tournament.check()
+    done = open_results(out, tournament)
+    schedule = tournament.schedule()
+    missing = [game for game in schedule if game.key not in done]
+    record_dir = None
+    if record:
+        record_dir = out / "games"
+        record_dir.mkdir(exist_ok=True)
+    if backend == "ray":
+        lines: Iterable[dict] = play_ray(missing, tournament.time_limit_s, address, record_dir)
+    else:
+        lines = play_local(missing, tournament.time_limit_s, workers, record_dir)
+    finished = len(schedule) - len(missing)
+    with (out / RESULTS).open("a") as results:
+        for line in lines:
+            results.write(json.dumps(line) + "\n")
+            results.flush()
+            os.fsync(results.fileno())
+            finished += 1
+            if progress is not None:
+                progress(line, finished, len(schedule))
+    keys = {game.key for game in schedule}
+    return [r for r in read_results(out) if (r["red"], r["blue"], r["scenario"], r["seed"]) in keys]
+
+
+def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
+    """The game most worth watching: the longest upset (a win by the lower-rated side),
+    else the longest decisive game, else the longest game."""
+    def upset(r):
+        return r["winner"] is not None and r["outcome"] != "forfeit" and \
+            elo[r[r["winner"]]] < elo[r["blue" if r["winner"] == "red" else "red"]]
+    for pool in ([r for r in results if upset(r)],
+                 [r for r in results if r["winner"] is not None and r["outcome"] != "forfeit"],
+                 [r for r in results if r["outcome"] != "forfeit"]):
+        if pool:
+            return max(pool, key=lambda r: r["steps"])
+    return None
+
+
+def record_game(line: dict, path: Path) -> Path:
+    """Play a results line's game again, recorded (the same seed gives the same game)."""
+    return _write(play_game(line["red"], line["blue"], line["scenario"], line["seed"], record=True), Path(path))
+
+
+__all__ = ["Game", "Tournament", "open_results", "play_local", "play_ray", "play_refereed", "read_results", "run"]

@@ -1,0 +1,61 @@
+"""Plug-ins that misbehave on purpose, for the tournament's fault isolation tests."""
+
+import os
+import signal
+import time
+
+import numpy as np
+
+
+class Faulty:
+    """Flies straight, then at step ``at`` commits its fault."""
+
+    def __init__(self, at: int = 3):
+        self.at, self.step = at, 0
+
+    def act(self, obs, info):
+        self.step += 1
+        if self.step >= self.at:
+            return self.fault()
+        return np.zeros(3)
+
+
+class Raises(Faulty):
+    def fault(self):
+        raise RuntimeError("boom")
+
+
+class NaN(Faulty):
+    def fault(self):
+        return np.array([0.0, np.nan, 0.0])
+
+
+class WrongShape(Faulty):
+    def fault(self):
+        return np.zeros(2)
+
+
+class Slow(Faulty):
+    def fault(self):
+        time.sleep(3.0)  # interrupted at the decision time limit
+        return np.zeros(3)
+
+
+class Swallows(Faulty):
+    def fault(self):
+        try:
+            time.sleep(3.0)
+        except Exception:  # a plug-in's own blanket handler must not hide the time limit
+            pass
+        return np.zeros(3)
+
+
+class Hangs(Faulty):
+    def fault(self):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})  # deaf to the alarm: only a kill stops it
+        time.sleep(60.0)
+
+
+class Dies(Faulty):
+    def fault(self):
+        os._exit(3)

@@ -1,0 +1,124 @@
+"""Tournaments: schedule, results that survive, fault isolation, standings and the Ray backend."""
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from duel.errors import DuelError
+from duel.standings import bradley_terry_elo, standings, win_matrix
+from duel.tournament import RESULTS, Tournament, run
+
+ROOT = Path(__file__).resolve().parent.parent
+FAULTY = Path(__file__).resolve().parent / "plugins" / "faulty.py"
+SMALL = Tournament(("hold", "pursuit", "random"), ("pursued",), games=2, seed=5)
+
+
+def keyed(results):
+    return sorted(json.dumps(r, sort_keys=True) for r in results)
+
+
+def test_every_pair_plays_every_start_twice_with_colours_swapped(tmp_path):
+    results = run(SMALL, tmp_path, workers=2)
+    assert len(results) == 3 * 2 * 2
+    starts = Counter((frozenset((r["red"], r["blue"])), r["seed"]) for r in results)
+    assert set(starts.values()) == {2} and len(starts) == 6
+    assert all(Counter(r["red"] for r in results)[a] == Counter(r["blue"] for r in results)[a] == 4
+               for a in SMALL.agents)
+    assert {tuple(sorted(r)) for r in results} == {tuple(sorted(
+        ["red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error"]))}
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+    assert keyed(run(SMALL, tmp_path / "one", workers=1)) == keyed(run(SMALL, tmp_path / "two", workers=2))
+
+
+def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
+    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "pursuit,scripted,evade",
+               "--scenarios", "training", "--games", "8", "--seed", "1", "--workers", "2", "--out", str(tmp_path)]
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = tmp_path / RESULTS
+    deadline = time.time() + 120
+    while (not results.exists() or results.read_text().count("\n") < 5) and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)  # no chance to tidy up: the worst case
+    proc.wait()
+    played = results.read_text().count("\n")
+    assert 5 <= played < 48
+    with results.open("a") as file:
+        file.write('{"red": "pursuit", "blu')  # a line torn by the kill
+    finished = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    assert finished.returncode == 0, finished.stderr
+    lines = [json.loads(line) for line in results.read_text().splitlines()]
+    assert len(lines) == 48 and len({(r["red"], r["blue"], r["seed"]) for r in lines}) == 48
+    clean = run(Tournament(("pursuit", "scripted", "evade"), ("training",), 8, seed=1), tmp_path / "clean", 2)
+    assert keyed(lines) == keyed(clean)
+    standing = json.loads((tmp_path / "standings.json").read_text())
+    assert {s["agent"] for s in standing} == {"pursuit", "scripted", "evade"}
+    assert all({"wins", "draws", "losses", "elo", "elo_ci95"} <= set(s) for s in standing)
+
+
+def test_a_folder_of_another_tournament_is_refused(tmp_path):
+    run(SMALL, tmp_path)
+    other = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios", "pursued",
+             "--games", "2", "--seed", "5", "--out", str(tmp_path)]
+    proc = subprocess.run(other, cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "holds another tournament (agents hold, pursuit, random" in proc.stderr
+    with pytest.raises(DuelError, match="seed 5"):
+        run(Tournament(SMALL.agents, SMALL.scenarios, 2, seed=6), tmp_path)
+    assert len(run(Tournament(SMALL.agents, SMALL.scenarios, 3, seed=5), tmp_path)) == 18  # more games: fine
+
+
+@pytest.mark.parametrize("fault, error", [
+    ("Raises", "act at step 3 raised RuntimeError: boom"),
+    ("NaN", "non-finite action"),
+    ("WrongShape", "act returned shape (2,), expected (3,)"),
+    ("Slow", "at step 3: act exceeded the 0.3 s decision time limit"),
+    ("Swallows", "at step 3: act exceeded the 0.3 s decision time limit"),
+    ("Hangs", "unresponsive past the 0.3 s decision time limit, worker killed"),
+    ("Dies", "its worker died (exit code 3)"),
+])
+def test_a_faulty_plugin_forfeits_its_games_and_the_tournament_goes_on(fault, error, tmp_path):
+    faulty = f"{FAULTY}:{fault}"
+    tournament = Tournament((faulty, "hold", "pursuit"), ("training",), games=1, seed=2, time_limit_s=0.3)
+    results = run(tournament, tmp_path, workers=2)
+    assert len(results) == 6
+    for r in results:
+        if faulty in (r["red"], r["blue"]):
+            side = "red" if r["red"] == faulty else "blue"
+            assert r["outcome"] == "forfeit" and r["winner"] == ("blue" if side == "red" else "red")
+            assert error in r["error"] and f"({side})" in r["error"]
+        else:
+            assert r["outcome"] != "forfeit" and r["error"] is None
+    forfeits = {s.agent: s.outcomes["forfeits_lost"] for s in standings(results)}
+    assert forfeits == {faulty: 4, "hold": 0, "pursuit": 0}
+
+
+def test_elo_of_a_small_case_by_hand():
+    # A beats B 3 times in 4: Bradley-Terry gives P(A beats B) = 3/4, so the gap is 400 log10(3) = 190.8 Elo
+    # (a little less for the regularisation); a draw counts half a win each way.
+    games = [{"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture"}] * 3 + [
+        {"red": "A", "blue": "B", "winner": "blue", "outcome": "blue_capture"}]
+    elo = bradley_terry_elo(win_matrix(games, ["A", "B"]))
+    assert elo[0] - elo[1] == pytest.approx(400 * math.log10(3), abs=3) and elo.sum() == pytest.approx(0)
+    drawn = [{"red": "A", "blue": "B", "winner": None, "outcome": "timeout"}] * 2
+    assert win_matrix(drawn, ["A", "B"]).tolist() == [[0, 1], [1, 0]]
+    table = standings(games + drawn, ["A", "B"])
+    assert [s.agent for s in table] == ["A", "B"] and table[0].wins == 3 and table[0].draws == 2
+    assert table[0].score == pytest.approx(4 / 6)
+    low, high = table[0].elo_ci95
+    assert low < table[0].elo < high
+
+
+def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
+    pytest.importorskip("ray")
+    local = run(SMALL, tmp_path / "local", workers=2)
+    remote = run(SMALL, tmp_path / "ray", backend="ray")
+    assert keyed(local) == keyed(remote)
