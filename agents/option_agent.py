@@ -61,7 +61,8 @@ class OptionPolicy:
 
 
 @lru_cache(maxsize=16)
-def _policy(path: str) -> OptionPolicy:
+def load_policy(path: str) -> OptionPolicy:
+    """The option policy of a checkpoint, loaded once per process."""
     return OptionPolicy(load_checkpoint(path))
 
 
@@ -72,7 +73,7 @@ class OptionAgent:
 
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
-        self.policy = _policy(self.checkpoint)
+        self.policy = load_policy(self.checkpoint)
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]

@@ -138,17 +138,35 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "runs/option",
-          resume: bool = False, reward_set: str = "corrected", opponent: str = "scripted",
+def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path = "runs/option",
+          resume: bool = False, reward_set: str | None = None, opponent: str | None = None,
           total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
           prior: str | None = None, progress: bool = True) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
-    ``prior``: the plug-in the policy corrects, ``"none"`` for none; by default
-    the option's own (:attr:`agents.options.Option.prior`). A resumed run keeps
-    the prior its checkpoint was trained on.
+    ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected``
+    and ``scripted``. ``prior``: the plug-in the policy corrects, ``"none"`` for
+    none; by default the option's own (:attr:`agents.options.Option.prior`).
+    A resumed run goes on with the settings it was started with (giving
+    other ones is refused).
     """
     option = get_option(option).name
+    out = Path(out)
+    chosen = {"preset": preset, "reward_set": reward_set, "opponent": opponent, "prior": prior}
+    if resume:
+        if not (out / "last.zip").is_file():
+            raise DuelError(f"{out}/last.zip: nothing to resume from")
+        recorded = json.loads((out / "provenance.json").read_text())
+        for key, value in chosen.items():
+            if value is not None and value != (recorded[key] or "none"):
+                flag = "--" + key.replace("_", "-")
+                raise DuelError(f"{out} was trained with {flag} {recorded[key] or 'none'}; --resume goes on with "
+                                f"the same settings (leave out {flag})")
+        preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
+        state = state or recorded["config"]["state"]
+    else:
+        preset, reward_set, opponent = preset or "fast", reward_set or "corrected", opponent or "scripted"
+        prior = get_option(option).prior if prior is None else None if prior == "none" else prior
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     if reward_set not in REWARD_SETS:
@@ -160,17 +178,8 @@ def train(option: str, preset: str = "fast", seed: int = 0, out: str | Path = "r
         config = replace(config, eval_every=eval_every)
     if state is not None:
         config = replace(config, state=state)
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
-    if resume:
-        if not (out / "last.zip").is_file():
-            raise DuelError(f"{out}/last.zip: nothing to resume from")
-        prior = json.loads((out / "provenance.json").read_text())["prior"]
-    elif prior is None:
-        prior = get_option(option).prior
-    elif prior == "none":
-        prior = None
     env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior)
 
     if resume:

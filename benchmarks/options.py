@@ -7,13 +7,14 @@ seeded starts and opponents shared by every policy), against random actions and 
 scripted opponent for that task (pursuit for QP and SC, evade for QE and AG); and the
 ceiling no policy can pass: the share of episodes not lost by all three within
 0.5 s of the start. Then option-QP against pursuit as red in whole
-training-scenario games against scripted.
+training-scenario games against scripted. Writes benchmarks/results/options.json.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import duel
 from agents.option_agent import default_checkpoint
@@ -21,6 +22,7 @@ from agents.options import NAMES, OPTIONS
 from agents.train_options import task_score
 from duel.play import evaluate
 
+RESULTS = Path(__file__).resolve().parent / "results" / "options.json"
 BEST_SCRIPTED = {"QP": "pursuit", "SC": "pursuit", "QE": "evade", "AG": "evade"}
 
 
@@ -59,7 +61,7 @@ def main() -> None:
             low, high = result.ci95
             print(f"{red} (red) vs scripted, training, {args.games} games: captures {result.success_rate:.1%} "
                   f"[{low:.1%}, {high:.1%}]  {dict((k, v) for k, v in result.outcomes.items() if v)}")
-    print(json.dumps(results))
+    RESULTS.write_text(json.dumps(results, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     tour.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
     tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
     tour.add_argument("--highlight", action="store_true",
-                      help="record the game most worth watching (the longest upset) as OUT/highlight.rrd")
+                      help="record the game most worth watching (the longest capture by the lower-rated side) as OUT/highlight.rrd")
     tour.add_argument("--backend", default="local", help="local (default) or ray")
     tour.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     tour.set_defaults(func=cmd_tournament)

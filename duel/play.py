@@ -156,7 +156,7 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     unless a ``referee`` makes the failing side forfeit (outcome ``"forfeit"``)."""
     env = DuelEnv(scenario)
     players = (Player(red, "red"), Player(blue, "blue"))
-    trace = Trace(players, env.scenario.max_steps + 1) if record else None
+    trace = None
     step = 0
     try:
         for player in players:
@@ -165,7 +165,8 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
             else:
                 referee.reset(player, agent_seed(seed, player.side))
         observations, infos = env.reset(seed=seed)
-        if trace is not None:
+        if record:  # after reset: an agent may name its option only then
+            trace = Trace(players, env.scenario.max_steps + 1)
             trace.add(env.core)
         while env.agents:
             step += 1

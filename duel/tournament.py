@@ -163,7 +163,7 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
     result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
                        referee=Referee(time_limit_s, acting, since))
     line = result.as_dict()
-    if record_dir is not None:
+    if record_dir is not None and result.trace is not None:  # a forfeit in reset leaves nothing to show
         line["recording"] = str(_record(result, record_dir))
     return line
 
@@ -331,13 +331,16 @@ def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str 
 
 
 def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
-    """The game most worth watching: the longest upset (a win by the lower-rated side),
-    else the longest decisive game, else the longest game."""
+    """The game most worth watching: the longest capture by the lower-rated side (an upset),
+    else the longest capture, else the longest game that did not end in a forfeit."""
+    def capture(r):
+        return r["outcome"] in ("red_capture", "blue_capture")
+
     def upset(r):
-        return r["winner"] is not None and r["outcome"] != "forfeit" and \
-            elo[r[r["winner"]]] < elo[r["blue" if r["winner"] == "red" else "red"]]
-    for pool in ([r for r in results if upset(r)],
-                 [r for r in results if r["winner"] is not None and r["outcome"] != "forfeit"],
+        loser = "blue" if r["winner"] == "red" else "red"
+        return capture(r) and elo[r[r["winner"]]] < elo[r[loser]]
+
+    for pool in ([r for r in results if upset(r)], [r for r in results if capture(r)],
                  [r for r in results if r["outcome"] != "forfeit"]):
         if pool:
             return max(pool, key=lambda r: r["steps"])

@@ -74,7 +74,7 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from agents.train_options import train
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
-    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, prior="none",
+    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, prior="none", reward_set="paper",
                   progress=False)
     provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True,
                        progress=False)
@@ -85,6 +85,10 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     untrained = SAC("MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu",
                     policy_kwargs=trained.policy_kwargs)
     assert provenance["prior"] is None and "--prior none" in provenance["command"]
+    assert provenance["reward_set"] == "paper"  # the resume went on with the run's own settings
+    from duel.errors import DuelError
+    with pytest.raises(DuelError, match="was trained with --reward-set paper; --resume goes on with the same"):
+        train("QP", out=tmp_path, total_steps=9_000, resume=True, reward_set="corrected", progress=False)
     after, before = mean_q_m(OptionPolicy(trained)), mean_q_m(OptionPolicy(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
 
@@ -152,3 +156,30 @@ def test_supersuit_path_trains_a_shared_policy():
     model.learn(8_000)
     after = throttle()
     assert after > 0.5 and after > before + 0.3
+
+
+def test_rule_option_switches_only_when_the_running_option_ends():
+    from agents.hierarchy import RuleOption
+    from agents.options import NAMES, situation
+
+    agent = duel.load_agent("rule_option")
+    assert isinstance(agent, RuleOption)
+    env = duel.parallel_env("training")
+    blue = duel.load_agent("scripted")
+    held_on, switches = 0, 0
+    for seed in range(3):
+        obs, infos = env.reset(seed=seed)
+        agent.reset("red", seed)
+        blue.reset("blue", seed)
+        previous = None
+        while env.agents:
+            was_ending = agent.ended(obs["red"])
+            action = agent.act(obs["red"], infos["red"])
+            if agent.option != previous:
+                switches += 1
+                assert was_ending and agent.option == NAMES[int(situation(obs["red"]))]
+            elif NAMES[int(situation(obs["red"]))] != agent.option:
+                held_on += 1  # another situation, but the running option has not ended: no switch
+            previous = agent.option
+            obs, _, _, _, infos = env.step({"red": action, "blue": blue.act(obs["blue"], infos["blue"])})
+    assert switches >= 3 and held_on > 0

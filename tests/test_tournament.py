@@ -122,3 +122,25 @@ def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
     local = run(SMALL, tmp_path / "local", workers=2)
     remote = run(SMALL, tmp_path / "ray", backend="ray")
     assert keyed(local) == keyed(remote)
+
+
+def test_the_highlight_is_the_longest_upset_capture():
+    from duel.tournament import highlight
+
+    games = [{"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture", "steps": 100},
+             {"red": "B", "blue": "A", "winner": "red", "outcome": "red_capture", "steps": 50},
+             {"red": "B", "blue": "A", "winner": "blue", "outcome": "red_ground", "steps": 900}]
+    assert highlight(games, {"A": 100.0, "B": -100.0})["steps"] == 50  # B over A: the upset
+    assert highlight(games[:1], {"A": 100.0, "B": -100.0})["steps"] == 100
+
+
+def test_record_writes_every_game_and_highlight_replays_one(tmp_path):
+    from duel.record import check_recording
+
+    tournament = Tournament(("hold", "pursuit"), ("pursued",), games=1, seed=3)
+    results = run(tournament, tmp_path, workers=2, record=True)
+    assert len(results) == 2 and all(check_recording(Path(r["recording"])) for r in results)
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios",
+                           "pursued", "--games", "1", "--seed", "3", "--out", str(tmp_path), "--highlight"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0 and "duel replay" in proc.stdout and check_recording(tmp_path / "highlight.rrd")
