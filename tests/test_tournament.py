@@ -144,3 +144,26 @@ def test_record_writes_every_game_and_highlight_replays_one(tmp_path):
                            "pursued", "--games", "1", "--seed", "3", "--out", str(tmp_path), "--highlight"],
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0 and "duel replay" in proc.stdout and check_recording(tmp_path / "highlight.rrd")
+
+
+def test_the_command_reports_progress_in_plain_lines_and_prints_the_standings(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit[close_m=1500.0]",
+                           "--scenarios", "pursued", "--games", "1", "--out", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "tournament: 2/2 games" in proc.stderr and "leader pursuit[close_m=1500.0]" in proc.stderr
+    assert proc.stdout.startswith("2 games") and "score of row vs column" in proc.stdout
+    again = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--markdown"],
+                           cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 0 and "| 1 | pursuit[close_m=1500.0] | 2 |" in again.stdout
+
+
+def test_agent_lists_split_outside_brackets_only():
+    from duel.cli import split_agents
+
+    assert split_agents("scripted[noise=0.2,engage_deg=20.0], hold,pursuit") == [
+        "scripted[noise=0.2,engage_deg=20.0]", "hold", "pursuit"]
+    with pytest.raises(DuelError, match="at least two agents"):
+        Tournament(("hold",), ("pursued",), 1)
+    with pytest.raises(DuelError, match="hold listed twice"):
+        Tournament(("hold", "hold"), ("pursued",), 1)
