@@ -98,8 +98,10 @@ class Referee:
     or not finite, or a decision (one ``act``) taking longer than
     ``time_limit_s``; a decision still running at the limit is interrupted
     (SIGALRM, in a process's main thread). ``acting`` and ``since``, when given
-    (shared values), tell a supervising process which side is deciding and since
-    when, so that it can blame a side for a worker that dies or hangs.
+    (shared values), tell a supervising process which side is being called and
+    since when (``acting``: the side's index in a decision, the index + 2 in an
+    untimed reset, -1 between calls), so that it can blame a side for a worker
+    that dies or hangs.
     """
 
     def __init__(self, time_limit_s: float = 1.0, acting=None, since=None):
@@ -112,7 +114,7 @@ class Referee:
         timed = step is not None
         if self.acting is not None:
             self.since.value = time.time()
-            self.acting.value = SIDES.index(player.side)
+            self.acting.value = SIDES.index(player.side) + (0 if timed else 2)
         alarm = timed and threading.current_thread() is threading.main_thread()
         if alarm:
             previous = signal.signal(signal.SIGALRM, _over_time)

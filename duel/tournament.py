@@ -42,6 +42,8 @@ RESULTS = "results.jsonl"
 CONFIG = "tournament.json"
 HANG_GRACE_S = 5.0
 """A worker whose side has been deciding for the time limit plus this long is killed."""
+RESET_LIMIT_S = 120.0
+"""A worker whose side has been in ``reset`` this long (untimed: it may load a checkpoint) is killed."""
 
 
 @dataclass(frozen=True)
@@ -208,7 +210,7 @@ class _Worker:
 
     def blame(self, why: str) -> dict:
         """The results line of a game its worker lost: the side that was deciding forfeits."""
-        game, side = self.game, SIDES[self.acting.value] if self.acting.value >= 0 else None
+        game, side = self.game, SIDES[self.acting.value % 2] if self.acting.value >= 0 else None
         self.game = None
         winner = None if side is None else ("blue" if side == "red" else "red")
         culprit = f"{getattr(game, side)} ({side})" if side else "the worker, between decisions"
@@ -256,11 +258,13 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
                         if queue:
                             worker.give(queue.popleft())
                         continue
-                hung = (worker.acting.value >= 0
-                        and time.time() - worker.since.value > time_limit_s + HANG_GRACE_S)
+                calling = worker.acting.value
+                hung = calling >= 0 and time.time() - worker.since.value > (
+                    time_limit_s + HANG_GRACE_S if calling < 2 else RESET_LIMIT_S)
                 if not worker.process.is_alive() or hung:
-                    why = (f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed" if hung
-                           else f"its worker died (exit code {worker.process.exitcode})")
+                    why = (f"its worker died (exit code {worker.process.exitcode})" if not hung
+                           else f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed"
+                           if calling < 2 else f"reset ran past {RESET_LIMIT_S:g} s, worker killed")
                     worker.stop(kill=True)
                     yield worker.blame(why)
                     pool[i] = _Worker(context, time_limit_s, record_dir)

@@ -167,3 +167,10 @@ def test_agent_lists_split_outside_brackets_only():
         Tournament(("hold",), ("pursued",), 1)
     with pytest.raises(DuelError, match="hold listed twice"):
         Tournament(("hold", "hold"), ("pursued",), 1)
+
+
+def test_a_slow_reset_is_not_a_fault(tmp_path):
+    slow = f"{FAULTY}:SlowReset"
+    results = run(Tournament((slow, "hold"), ("pursued",), games=1, seed=2, time_limit_s=0.3),
+                  tmp_path, workers=2)
+    assert len(results) == 2 and all(r["outcome"] != "forfeit" for r in results)

@@ -59,3 +59,13 @@ class Hangs(Faulty):
 class Dies(Faulty):
     def fault(self):
         os._exit(3)
+
+
+class SlowReset:
+    """Takes longer to reset than a decision may take, as loading a checkpoint can: not a fault."""
+
+    def reset(self, side, seed):
+        time.sleep(5.6)
+
+    def act(self, obs, info):
+        return np.zeros(3)
