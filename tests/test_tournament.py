@@ -122,6 +122,10 @@ def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
     local = run(SMALL, tmp_path / "local", workers=2)
     remote = run(SMALL, tmp_path / "ray", backend="ray")
     assert keyed(local) == keyed(remote)
+    slow = Tournament((f"{FAULTY}:Slow", "hold"), ("pursued",), games=1, seed=2, time_limit_s=0.3)
+    refereed = run(slow, tmp_path / "slow", backend="ray")  # the referee works inside Ray tasks too
+    assert [r["outcome"] for r in refereed] == ["forfeit", "forfeit"]
+    assert all("act exceeded the 0.3 s decision time limit" in r["error"] for r in refereed)
 
 
 def test_the_highlight_is_the_longest_upset_capture():
