@@ -111,6 +111,8 @@ def open_results(out: Path, tournament: Tournament) -> set[tuple]:
 
     A line torn by a kill mid-write is cut off, so that appending goes on cleanly.
     """
+    if out.exists() and not out.is_dir():
+        raise DuelError(f"--out {out}: is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     config = out / CONFIG
     if config.is_file():

@@ -74,6 +74,8 @@ def test_a_folder_of_another_tournament_is_refused(tmp_path):
     with pytest.raises(DuelError, match="seed 5"):
         run(Tournament(SMALL.agents, SMALL.scenarios, 2, seed=6), tmp_path)
     assert len(run(Tournament(SMALL.agents, SMALL.scenarios, 3, seed=5), tmp_path)) == 18  # more games: fine
+    with pytest.raises(DuelError, match="is a file, not a folder"):
+        run(SMALL, tmp_path / RESULTS)
 
 
 @pytest.mark.parametrize("fault, error", [
