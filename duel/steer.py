@@ -3,10 +3,14 @@
 Controls are per-step rates (SPEC §2), so "fly heading h" is a proportional
 command on the heading error, saturated at one step's worth of turn. Every
 helper takes one observation (13,) or a batch (n, 13) alike: index it as
-``obs[..., X_T]`` and an agent's ``act`` serves as its ``act_batch``.
+``obs[..., X_T]`` and an agent's ``act`` can serve as its ``act_batch``. One
+observation's numbers go through plain float maths, which is several times
+faster than numpy on single values.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -16,28 +20,36 @@ X_M, Y_M, Z_M, X_T, Y_T, Z_T, V, V_T, THETA, PHI, D, Q_M, Q_T = range(13)
 """Indices into the eq. 8 observation (SPEC §5)."""
 
 
+def _clip(x, low: float, high: float):
+    if isinstance(x, np.ndarray):
+        return np.clip(x, low, high)
+    return low if x < low else high if x > high else x
+
+
 def _wrap(angle):
-    return np.pi - (np.pi - angle) % (2.0 * np.pi)
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
 def heading_control(phi, target_phi):
     """a_phi that turns from heading phi towards target_phi, the short way round."""
-    return np.clip(_wrap(target_phi - phi) / DPHI, -1.0, 1.0)
+    return _clip(_wrap(target_phi - phi) / DPHI, -1.0, 1.0)
 
 
 def pitch_control(theta, target_theta):
     """a_theta that brings pitch theta to target_theta (held inside the pitch limits)."""
-    return np.clip((np.clip(target_theta, -THETA_MAX, THETA_MAX) - theta) / DTHETA, -1.0, 1.0)
+    return _clip((_clip(target_theta, -THETA_MAX, THETA_MAX) - theta) / DTHETA, -1.0, 1.0)
 
 
 def speed_control(v, target_v):
     """a_v that brings speed v to target_v."""
-    return np.clip((target_v - v) / DV, -1.0, 1.0)
+    return _clip((target_v - v) / DV, -1.0, 1.0)
 
 
 def aim_at(obs, x, y, z):
     """(a_theta, a_phi) that point our velocity at the point (x, y, z)."""
     dx, dy, dz = x - obs[..., X_M], y - obs[..., Y_M], z - obs[..., Z_M]
-    heading = np.arctan2(dz, dx)
-    elevation = np.arctan2(dy, np.hypot(dx, dz))
+    if isinstance(dx, np.ndarray):
+        heading, elevation = np.arctan2(dz, dx), np.arctan2(dy, np.hypot(dx, dz))
+    else:
+        heading, elevation = math.atan2(dz, dx), math.atan2(dy, math.hypot(dx, dz))
     return pitch_control(obs[..., THETA], elevation), heading_control(obs[..., PHI], heading)
