@@ -11,6 +11,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -240,8 +241,6 @@ class _TournamentProgress:
             self.bar = tqdm(total=total, unit="game", desc="tournament", file=sys.stderr)
 
     def __call__(self, line: dict, done: int, total: int) -> None:
-        import time
-
         self.started = self.started or time.perf_counter()
         self.played += 1
         for side in ("red", "blue"):
