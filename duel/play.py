@@ -14,7 +14,7 @@ import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
@@ -97,49 +97,62 @@ class Referee:
     A fault is an ``act`` or ``reset`` that raises, an action of the wrong shape
     or not finite, or a decision (one ``act``) taking longer than
     ``time_limit_s``; a decision still running at the limit is interrupted
-    (SIGALRM, in a process's main thread). ``acting`` and ``since``, when given
-    (shared values), tell a supervising process which side is being called and
-    since when (``acting``: the side's index in a decision, the index + 2 in an
-    untimed reset, -1 between calls), so that it can blame a side for a worker
-    that dies or hangs.
+    (SIGALRM, when the game runs in a process's main thread; the handler is
+    installed for the game, ``with referee:``). ``acting`` and ``since``, when
+    given (shared values), tell a supervising process which side is being
+    called and since when (``acting``: the side's index in a decision, the
+    index + 2 in an untimed reset, -1 between calls), so that it can blame a
+    side for a worker that dies or hangs.
     """
 
     def __init__(self, time_limit_s: float = 1.0, acting=None, since=None):
         self.time_limit_s = time_limit_s
         self.acting, self.since = acting, since
+        self._alarm = False
 
-    @contextmanager
-    def turn(self, player: Player, step: int | None):
-        """One call of the player's; ``step`` given: a decision, under the time limit."""
-        timed = step is not None
+    def __enter__(self):
+        self._alarm = threading.current_thread() is threading.main_thread()
+        if self._alarm:
+            self._previous = signal.signal(signal.SIGALRM, _over_time)
+        return self
+
+    def __exit__(self, *exc):
+        if self._alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            signal.signal(signal.SIGALRM, self._previous)
+            self._alarm = False
+
+    def _calling(self, player: Player | None, untimed: bool = False) -> None:
         if self.acting is not None:
-            self.since.value = time.time()
-            self.acting.value = SIDES.index(player.side) + (0 if timed else 2)
-        alarm = timed and threading.current_thread() is threading.main_thread()
-        if alarm:
-            previous = signal.signal(signal.SIGALRM, _over_time)
-            signal.setitimer(signal.ITIMER_REAL, self.time_limit_s)
+            if player is not None:
+                self.since.value = time.time()
+            self.acting.value = -1 if player is None else SIDES.index(player.side) + (2 if untimed else 0)
+
+    def reset(self, player: Player, seed: int) -> None:
+        self._calling(player, untimed=True)  # untimed: resetting may load a checkpoint
         try:
-            yield
+            player.reset(seed)
+        except PluginError as err:
+            raise Forfeit(player.side, str(err)) from None
+        finally:
+            self._calling(None)
+
+    def act(self, player: Player, obs, info, step: int):
+        self._calling(player)
+        started = time.perf_counter()
+        try:
+            try:
+                if self._alarm:
+                    signal.setitimer(signal.ITIMER_REAL, self.time_limit_s)
+                action = player.act(obs, info, step)
+            finally:  # inside the outer try: an alarm that fires here is still caught
+                if self._alarm:
+                    signal.setitimer(signal.ITIMER_REAL, 0.0)
+                self._calling(None)
         except PluginError as err:
             raise Forfeit(player.side, str(err)) from None
         except _OverTime:
             raise Forfeit(player.side, self._over(player, step)) from None
-        finally:
-            if alarm:
-                signal.setitimer(signal.ITIMER_REAL, 0.0)
-                signal.signal(signal.SIGALRM, previous)
-            if self.acting is not None:
-                self.acting.value = -1
-
-    def reset(self, player: Player, seed: int) -> None:
-        with self.turn(player, None):  # untimed: resetting may load a checkpoint
-            player.reset(seed)
-
-    def act(self, player: Player, obs, info, step: int):
-        started = time.perf_counter()
-        with self.turn(player, step):
-            action = player.act(obs, info, step)
         if time.perf_counter() - started > self.time_limit_s:
             raise Forfeit(player.side, self._over(player, step))
         return action
@@ -161,24 +174,25 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     trace = None
     step = 0
     try:
-        for player in players:
-            if referee is None:
-                player.reset(agent_seed(seed, player.side))
-            else:
-                referee.reset(player, agent_seed(seed, player.side))
-        observations, infos = env.reset(seed=seed)
-        if record:  # after reset: an agent may name its option only then
-            trace = Trace(players, env.scenario.max_steps + 1)
-            trace.add(env.core)
-        while env.agents:
-            step += 1
-            if referee is None:
-                actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
-            else:
-                actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}
-            observations, _, _, _, infos = env.step(actions)
-            if trace is not None:
+        with referee if referee is not None else nullcontext():
+            for player in players:
+                if referee is None:
+                    player.reset(agent_seed(seed, player.side))
+                else:
+                    referee.reset(player, agent_seed(seed, player.side))
+            observations, infos = env.reset(seed=seed)
+            if record:  # after reset: an agent may name its option only then
+                trace = Trace(players, env.scenario.max_steps + 1)
                 trace.add(env.core)
+            while env.agents:
+                step += 1
+                if referee is None:
+                    actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
+                else:
+                    actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}
+                observations, _, _, _, infos = env.step(actions)
+                if trace is not None:
+                    trace.add(env.core)
     except Forfeit as forfeit:
         winner = "blue" if forfeit.side == "red" else "red"
         return GameResult(seed, players[0].name, players[1].name, env.scenario.name, "forfeit", winner, step,
