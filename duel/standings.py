@@ -11,6 +11,7 @@ refitting on games resampled with replacement.
 
 from __future__ import annotations
 
+import json
 import math
 from collections import Counter
 from dataclasses import asdict, dataclass
@@ -81,6 +82,8 @@ def standings(results: list[dict], agents: list[str] | None = None, seed: int = 
     """Every agent's standing, best Elo first."""
     if agents is None:
         agents = sorted({r["red"] for r in results} | {r["blue"] for r in results})
+    # Games finish in an order that depends on the workers: resample them in a fixed one.
+    results = sorted(results, key=lambda r: json.dumps(r, sort_keys=True))
     elo = bradley_terry_elo(win_matrix(results, agents))
     rng = np.random.default_rng(seed)
     samples = np.array([bradley_terry_elo(win_matrix(results, agents, rng.integers(len(results), size=len(results))))

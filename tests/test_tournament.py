@@ -36,7 +36,9 @@ def test_every_pair_plays_every_start_twice_with_colours_swapped(tmp_path):
 
 
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
-    assert keyed(run(SMALL, tmp_path / "one", workers=1)) == keyed(run(SMALL, tmp_path / "two", workers=2))
+    one, two = run(SMALL, tmp_path / "one", workers=1), run(SMALL, tmp_path / "two", workers=2)
+    assert keyed(one) == keyed(two)
+    assert [s.as_dict() for s in standings(one)] == [s.as_dict() for s in standings(two[::-1])]  # intervals too
 
 
 def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
