@@ -11,13 +11,11 @@ largest off-nose angle to red while red is within capture range.
 from __future__ import annotations
 
 import argparse
-import math
+
+import numpy as np
 
 import duel
-from duel.play import agent_seed
-from duel.plugins import Player
-
-D, Q_M = 10, 11
+from duel.play import play_game
 
 
 def main() -> None:
@@ -29,25 +27,16 @@ def main() -> None:
     print("| red | games | steps | red-only zone steps | blue's largest q_m in range (deg) |")
     print("|---|---|---|---|---|")
     for red in args.reds.split(","):
-        env = duel.parallel_env("training")
         steps = only_red = 0
         worst = 0.0
         for seed in range(args.games):
-            players = (Player(red, "red"), Player("scripted", "blue"))
-            for player in players:
-                player.reset(agent_seed(seed, player.side))
-            obs, infos = env.reset(seed=seed)
-            step = 0
-            while env.agents:
-                step += 1
-                obs, _, _, _, infos = env.step({p.side: p.act(obs[p.side], infos[p.side], step) for p in players})
-                in_range = rules.d_min < obs["red"][D] < rules.d_max
-                red_zone = in_range and obs["red"][Q_M] < rules.q_max
-                blue_zone = in_range and obs["blue"][Q_M] < rules.q_max
-                steps += 1
-                only_red += red_zone and not blue_zone
-                if in_range:
-                    worst = max(worst, math.degrees(obs["blue"][Q_M]))
+            game = play_game(red, "scripted", "training", seed, record=True).trace.arrays()
+            d, q = game["d"][1:], game["q"][1:]  # after each step; row 0 is the start
+            in_range = (rules.d_min < d) & (d < rules.d_max)
+            red_zone, blue_zone = in_range & (q[:, 0] < rules.q_max), in_range & (q[:, 1] < rules.q_max)
+            steps += len(d)
+            only_red += int((red_zone & ~blue_zone).sum())
+            worst = max(worst, float(np.degrees(q[in_range, 1]).max(initial=0.0)))
         print(f"| {red} | {args.games} | {steps} | {only_red} | {worst:.1f} |", flush=True)
 
 

@@ -110,11 +110,9 @@ def cmd_run(args) -> int:
     result = play_game(plugins.parse_spec(args.red), plugins.parse_spec(args.blue), scenario,
                        args.seed, record=args.out is not None)
     summary = result.as_dict()
-    line = (f"{result.winner or 'nobody'} wins: {result.outcome} after {result.steps} steps "
-            f"({result.red} vs {result.blue}, {scenario.name}, seed {args.seed})")
+    line = f"{result.summary} ({result.red} vs {result.blue}, {result.scenario}, seed {result.seed})"
     if args.out is not None:
-        write_recording(args.out, result.trace, scenario.game_rules(),
-                        f"{result.red} (red) vs {result.blue} (blue) on {scenario.name}, seed {args.seed}", line)
+        write_recording(args.out, result.trace, scenario.game_rules(), result.title, line)
         summary["recording"] = str(args.out)
     if args.json:
         print(json.dumps(summary))

@@ -14,7 +14,6 @@ import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
@@ -75,6 +74,16 @@ class GameResult:
     trace: Trace | None = None
     error: str | None = None
     """Why the loser forfeited; None otherwise."""
+
+    @property
+    def title(self) -> str:
+        """Who played where: the recording's title."""
+        return f"{self.red} (red) vs {self.blue} (blue) on {self.scenario}, seed {self.seed}"
+
+    @property
+    def summary(self) -> str:
+        """How it ended, in one line."""
+        return f"{self.winner or 'nobody'} wins: {self.outcome} after {self.steps} steps"
 
     def as_dict(self) -> dict:
         return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
@@ -165,6 +174,22 @@ def _over_time(signum, frame):
     raise _OverTime
 
 
+class _Unrefereed:
+    """What play_game does without a referee: call the players, let their errors raise."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+    def reset(self, player: Player, seed: int) -> None:
+        player.reset(seed)
+
+    def act(self, player: Player, obs, info, step: int):
+        return player.act(obs, info, step)
+
+
 def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario = "training",
               seed: int = 0, record: bool = False, referee: Referee | None = None) -> GameResult:
     """One whole game. Raises :class:`duel.errors.PluginError` if a plug-in fails,
@@ -173,23 +198,18 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     players = (Player(red, "red"), Player(blue, "blue"))
     trace = None
     step = 0
+    referee = referee if referee is not None else _Unrefereed()
     try:
-        with referee if referee is not None else nullcontext():
+        with referee:
             for player in players:
-                if referee is None:
-                    player.reset(agent_seed(seed, player.side))
-                else:
-                    referee.reset(player, agent_seed(seed, player.side))
+                referee.reset(player, agent_seed(seed, player.side))
             observations, infos = env.reset(seed=seed)
             if record:  # after reset: an agent may name its option only then
                 trace = Trace(players, env.scenario.max_steps + 1)
                 trace.add(env.core)
             while env.agents:
                 step += 1
-                if referee is None:
-                    actions = {p.side: p.act(observations[p.side], infos[p.side], step) for p in players}
-                else:
-                    actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}
+                actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}
                 observations, _, _, _, infos = env.step(actions)
                 if trace is not None:
                     trace.add(env.core)

@@ -127,36 +127,35 @@ def open_results(out: Path, tournament: Tournament) -> set[tuple]:
     tmp.write_text(json.dumps(asdict(tournament), indent=2) + "\n")
     os.replace(tmp, config)
     results = out / RESULTS
-    done = set()
-    if results.exists():
-        good = 0
-        with results.open("rb") as lines:
-            for line in lines:
-                if not line.endswith(b"\n"):
-                    break
-                try:
-                    record = json.loads(line)
-                except json.JSONDecodeError:
-                    break
-                done.add((record["red"], record["blue"], record["scenario"], record["seed"]))
-                good += len(line)
-        if good != results.stat().st_size:
-            with results.open("r+b") as file:
-                file.truncate(good)
-    return done
+    if not results.exists():
+        return set()
+    records, whole = _parse(results)
+    if whole != results.stat().st_size:
+        with results.open("r+b") as file:
+            file.truncate(whole)
+    return {(r["red"], r["blue"], r["scenario"], r["seed"]) for r in records}
 
 
 def read_results(out: Path) -> list[dict]:
     path = Path(out) / RESULTS
     if not path.is_file():
         raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
-    records = []
-    for line in path.read_text().splitlines():
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            break  # a torn last line: the next run cuts it off
-    return records
+    return _parse(path)[0]
+
+
+def _parse(path: Path) -> tuple[list[dict], int]:
+    """The records of a results file up to a torn line (a kill mid-write), and the bytes they fill."""
+    records, whole = [], 0
+    with path.open("rb") as lines:
+        for line in lines:
+            if not line.endswith(b"\n"):
+                break
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+            whole += len(line)
+    return records, whole
 
 
 # --- playing ------------------------------------------------------------------------------
@@ -179,9 +178,8 @@ def _record(result: GameResult, record_dir: Path) -> Path:
 def _write(result: GameResult, path: Path) -> Path:
     from duel.record import write_recording
 
-    return write_recording(path, result.trace, load_scenario(result.scenario).game_rules(),
-                           f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, seed {result.seed}",
-                           f"{result.winner or 'nobody'} wins: {result.outcome} after {result.steps} steps")
+    return write_recording(path, result.trace, load_scenario(result.scenario).game_rules(), result.title,
+                           result.summary)
 
 
 def _slug(name: str) -> str:
