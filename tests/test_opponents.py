@@ -87,3 +87,12 @@ def test_scripted_noise_depends_on_the_seed():
     a = fly("hold", "scripted", scenario, 50, seed=0)
     b = fly("hold", "scripted", scenario, 50, seed=1)
     assert not np.array_equal(a[:, 1], b[:, 1])
+
+
+def test_scripted_ignores_an_enemy_on_its_nose_beyond_its_engagement_range():
+    # Red 5 km dead ahead but 20 deg to the side of blue's heading: out of reach, so blue flies its programme.
+    scenario = make_scenario(aircraft(0, 3, 0), aircraft(0, 3, 5, yaw_deg=-70), max_steps=100)
+    far = fly("hold", "scripted[noise=0.0,programme=[[100, 80, 0, 0]]]", scenario, 30)
+    assert np.degrees(far[:, 1, 9]) == pytest.approx(-70)
+    near = fly("hold", "scripted[noise=0.0,programme=[[100, 80, 0, 0]],engage_range=inf]", scenario, 30)
+    assert np.degrees(near[-1, 1, 11]) < 3
