@@ -1,4 +1,5 @@
-"""What an option policy sees: the env's eq. 8 13-vector, turned into features inside the network.
+"""What an option policy sees: the eq. 8 13-vector and the opponent's pitch and heading
+(:data:`agents.options.OBS_SIZE`), turned into features inside the network.
 
 The envs hand out physical units (SPEC §5); this first layer of every option
 policy makes features of order one. Being part of the network, it is saved with
@@ -12,6 +13,10 @@ the checkpoint and applies unchanged wherever the policy is loaded. Two states:
   (ahead, above, to the right, over 3 km), d, q_m, q_t, both speeds, our
   height, pitch and heading. It is the same observation, only read in the
   frame the controls act in.
+- ``heading``: ``relative`` plus the opponent's flight direction in our own
+  frame (ahead, above, to the right), from its pitch and heading. With it a
+  policy can tell which side of the opponent's nose it is on, and so which way
+  round to come at its tail.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from agents.options import STATES
+from agents.options import OBS_SIZE, STATES
 from duel.core import META_STATE_INDEX
 # eq. 6 order: [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t]
 _CENTER = torch.tensor([0.0, 5000.0, 0.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2])
@@ -30,14 +35,17 @@ _SCALE = torch.tensor([10000.0, 5000.0, 10000.0, 80.0, 1.0, 1.0, 3000.0, math.pi
 
 
 class OptionFeatures(BaseFeaturesExtractor):
-    """The 13-vector in; 10 (eq6) or 12 (relative) features of order one out."""
+    """The 15-vector in; 10 (eq6), 12 (relative) or 15 (heading) features of order one out."""
 
     def __init__(self, observation_space: gym.spaces.Box, state: str = "relative"):
-        if observation_space.shape != (13,):
-            raise ValueError(f"expected the 13-vector of eq. 8, got an observation of shape {observation_space.shape}")
         if state not in STATES:
             raise ValueError(f"unknown option state {state!r}; known: {', '.join(STATES)}")
-        super().__init__(observation_space, 10 if state == "eq6" else 12)
+        # eq6 and relative read only the 13-vector: checkpoints from before the attitude was added have just that
+        if observation_space.shape not in ((OBS_SIZE,), (13,)) or (state == "heading" and
+                                                                    observation_space.shape != (OBS_SIZE,)):
+            raise ValueError(f"expected an option observation of shape ({OBS_SIZE},), "
+                             f"got {observation_space.shape}")
+        super().__init__(observation_space, {"eq6": 10, "relative": 12, "heading": 15}[state])
         self.state = state
         self.register_buffer("meta", torch.tensor(META_STATE_INDEX))
         self.register_buffer("center", _CENTER.clone())
@@ -53,11 +61,17 @@ class OptionFeatures(BaseFeaturesExtractor):
         forward = (ct * cp, st, ct * sp)  # the velocity direction of eq. 4
         right = (-sp, torch.zeros_like(sp), cp)  # horizontal, 90 degrees clockwise of the heading
         up = (-st * cp, ct, -st * sp)
-        def dot(axis):
-            return (rel[..., 0:1] * axis[0] + rel[..., 1:2] * axis[1] + rel[..., 2:3] * axis[2]) / 3000.0
-        return torch.cat([
-            dot(forward), dot(up), dot(right),
+        def dot(vector, axis):
+            return vector[..., 0:1] * axis[0] + vector[..., 1:2] * axis[1] + vector[..., 2:3] * axis[2]
+        features = [
+            dot(rel, forward) / 3000.0, dot(rel, up) / 3000.0, dot(rel, right) / 3000.0,
             obs[..., 10:11] / 3000.0 - 1.0, obs[..., 11:13] / (math.pi / 2) - 1.0,
             (obs[..., 6:8] - 120.0) / 80.0, (obs[..., 1:2] - 5000.0) / 5000.0,
             theta, cp, sp,
-        ], dim=-1)
+        ]
+        if self.state == "heading":
+            their_theta, their_phi = obs[..., 13:14], obs[..., 14:15]
+            flight = torch.cat([torch.cos(their_theta) * torch.cos(their_phi), torch.sin(their_theta),
+                                torch.cos(their_theta) * torch.sin(their_phi)], dim=-1)
+            features += [dot(flight, forward), dot(flight, up), dot(flight, right)]
+        return torch.cat(features, dim=-1)

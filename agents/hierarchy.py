@@ -32,6 +32,7 @@ class Hierarchy:
     def reset(self, side, seed) -> None:
         self.running: int | None = None
         self.steps = 0
+        self.side = 1 if side == "blue" else 0
 
     @property
     def option(self) -> str | None:
@@ -49,7 +50,7 @@ class Hierarchy:
         if self.ended(obs):
             self.running, self.steps = int(self.choose(obs)), 0
         self.steps += 1
-        return self.policies[self.running](obs[None], info)[0]
+        return self.policies[self.running](obs[None], info, self.side)[0]
 
 
 class RuleOption(Hierarchy):

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
-from agents.options import Controller, load_prior, with_prior
+from agents.options import OBS_SIZE, Controller, load_prior, option_observation, with_prior
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -35,28 +35,35 @@ def load_checkpoint(path: str | Path, env=None) -> SAC:
         model = SAC.load(str(path), env=env, device="cpu")
     except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
         raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
-    if model.observation_space.shape != (13,) or model.action_space.shape != (3,):
+    if model.observation_space.shape not in OBSERVATION_SHAPES or model.action_space.shape != (3,):
         raise PluginError(f"{path}: observation shape {model.observation_space.shape} and action shape "
-                          f"{model.action_space.shape} do not match an option's (13,) and (3,)")
+                          f"{model.action_space.shape} do not match an option's ({OBS_SIZE},) and (3,)")
     return model
+
+
+OBSERVATION_SHAPES = ((OBS_SIZE,), (13,))
+"""(13,): checkpoints from before the opponent's attitude was added; their states read only those 13."""
 
 
 class OptionPolicy:
     """A trained option as a batched controller: its SAC actor's mean action on its prior's.
 
     The prior the model was trained on is saved in the checkpoint (the model's
-    ``option_prior`` attribute, None for none).
+    ``option_prior`` attribute, None for none). Called with observations
+    (k, 13), the info of their games (batch or single) and our side (0 red, 1 blue).
     """
 
     def __init__(self, model: SAC):
         self.actor = model.policy.actor
+        self.reads = model.observation_space.shape[0]
         self.prior_name: str | None = getattr(model, "option_prior", None)
         self.prior: Controller | None = load_prior(self.prior_name)
 
-    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+    def __call__(self, obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray:
         obs = np.asarray(obs)
+        seen = option_observation(obs, info, side)[:, :self.reads]
         with torch.no_grad():
-            own = self.actor(torch.as_tensor(obs, dtype=torch.float32), deterministic=True).numpy()
+            own = self.actor(torch.as_tensor(seen), deterministic=True).numpy()
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
@@ -74,12 +81,16 @@ class OptionAgent:
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
         self.policy = load_policy(self.checkpoint)
+        self.side = 0
+
+    def reset(self, side, seed):
+        self.side = 1 if side == "blue" else 0
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]
 
     def act_batch(self, obs, info):
-        return self.policy(obs, info)
+        return self.policy(obs, info, self.side)
 
 
 class OptionAG(OptionAgent):

@@ -10,8 +10,8 @@ Two faces sit on it:
 
 | | |
 |---|---|
-| observation | red's eq. 8 13-vector, physical units; the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, or the same read in red's own frame) |
-| action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus this one, clipped (:func:`agents.options.with_prior`) |
+| observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
+| action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus twice this one, clipped (:func:`agents.options.with_prior`) |
 | reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
 | termination | the option's success or failure, or the game ending (capture, collision, ground) |
@@ -30,7 +30,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
 import duel.env
-from agents.options import NAMES, OPTION_STEPS, Option, get_option, load_prior, with_prior
+from agents.options import (NAMES, OBS_SIZE, OPTION_STEPS, Option, get_option, load_prior, option_observation,
+                             with_prior)
 from duel.core import Core
 from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
@@ -43,7 +44,11 @@ PAPER_SHARE = 0.3
 
 
 def observation_space() -> gym.spaces.Box:
-    return duel.env.observation_space()
+    """The eq. 8 space, then the opponent's pitch and heading."""
+    game = duel.env.observation_space()
+    low = np.concatenate([game.low, [-THETA_MAX, -math.pi]]).astype(np.float32)
+    high = np.concatenate([game.high, [THETA_MAX, math.pi]]).astype(np.float32)
+    return gym.spaces.Box(low, high, (OBS_SIZE,), np.float32)
 
 
 def action_space() -> gym.spaces.Box:
@@ -147,19 +152,15 @@ class OptionGames:
         return seeds
 
     def reset(self) -> np.ndarray:
-        """Every game afresh; red's observations (n, 13)."""
+        """Every game afresh; red's option observations (n, 15)."""
         self.obs, self.info = self.env.reset(seed=self._seed)
         self.blue.reset(self._next_seeds(self.n))
-        return self.red_obs(self.obs)
-
-    @staticmethod
-    def red_obs(obs: np.ndarray) -> np.ndarray:
-        return obs[:, 0].copy()
+        return option_observation(self.obs[:, 0], self.info)
 
     def step(self, red_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Returns (obs (n, 13), rewards, terminated, truncated, ends); finished episodes restart.
+        """Returns (obs (n, 15), rewards, terminated, truncated, ends); finished episodes restart.
 
-        ``ends`` holds, per game, ``final_obs`` (n, 13) and the bool arrays
+        ``ends`` holds, per game, ``final_obs`` (n, 15) and the bool arrays
         ``success``, ``failure``, and ``outcome`` codes of the step.
         """
         actions = np.empty((self.n, 2, 3))
@@ -183,9 +184,9 @@ class OptionGames:
                 info.update(self.env.state_info())
             self.blue.reset(self._next_seeds(ended.size), games=ended)
         self.obs, self.info = obs, info
-        ends = {"final_obs": final.copy(), "success": success, "failure": failure,
-                "outcome": outcome}
-        return self.red_obs(obs), rewards.astype(np.float32), terminated, truncated, ends
+        ends = {"final_obs": option_observation(final, {"state": info["final_state"]}),
+                "success": success, "failure": failure, "outcome": outcome}
+        return option_observation(obs[:, 0], info), rewards.astype(np.float32), terminated, truncated, ends
 
 
 class OptionEnv(gym.Env):

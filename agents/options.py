@@ -16,9 +16,12 @@ opponent's (q_t < q_max, same distances). We have the advantage when q_m < q_t.
 | SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps | pursuit |
 | QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps | pursuit |
 
-Prior: the policy's action is added to a scripted controller's (``pursuit``)
-and the sum clipped to [-1, 1], so SAC learns a correction to pure pursuit
-rather than flying from nothing (residual RL). Pure pursuit already does SC's
+Prior: twice the policy's action is added to a scripted controller's
+(``pursuit``) and the sum clipped to [-1, 1], so SAC learns a correction to
+pure pursuit rather than flying from nothing (residual RL). Twice, so that a
+correction can undo a full-rate turn of the prior and turn the other way at
+full rate: pursuit's turns are mostly saturated, and a correction of reach 1
+could only ever slow them. Pure pursuit already does SC's
 and QP's tasks well (it is their scripted baseline) but flies into mutual
 captures; AG and QE have no scripted controller worth starting from (``evade``
 scores below random on both), so they learn from scratch.
@@ -53,7 +56,28 @@ D_MIN, D_MAX = RULES.d_min, RULES.d_max
 OPTION_STEPS = 500
 """Steps after which an option fails (Table 1) and its training episode is truncated."""
 NAMES = ("AG", "QE", "SC", "QP")
-STATES = ("relative", "eq6")
+STATES = ("relative", "eq6", "heading")
+OBS_SIZE = 15
+"""What an option policy is given: the eq. 8 13-vector, then the opponent's pitch and heading.
+
+The two angles come from the per-side info (SPEC §5: the full state of both
+sides, as a ground command centre sees it). The eq. 8 vector gives how far we
+are off the opponent's nose (q_t) but not which way it is flying, so without
+them no policy can tell which side of the opponent to come round.
+"""
+
+
+def opponent_attitude(info: dict, side: int) -> np.ndarray:
+    """The opponent's (pitch, heading) (k, 2), from a batch info (``state``) or one game's info."""
+    if "state" in info:
+        return info["state"][:, 1 - side, 4:6]
+    other = info[("blue", "red")[side]]
+    return np.array([[other["theta"], other["phi"]]])
+
+
+def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray:
+    """Observations (k, 13) and the info of their games -> what an option policy reads (k, 15)."""
+    return np.concatenate([obs, opponent_attitude(info, side)], axis=-1).astype(np.float32)
 """What an option's network reads from the observation (agents.features)."""
 D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
@@ -246,11 +270,15 @@ def load_prior(name: str | None) -> Controller | None:
     return act_batch
 
 
+PRIOR_REACH = 2.0
+"""A correction in [-1, 1] moves the prior's action by up to this much (see the module docstring)."""
+
+
 def with_prior(prior: Controller | None, obs: np.ndarray, info: dict, actions: np.ndarray) -> np.ndarray:
-    """The actions flown: the policy's ``actions`` added to the prior's, clipped to [-1, 1]."""
+    """The actions flown: the policy's ``actions`` times PRIOR_REACH added to the prior's, clipped to [-1, 1]."""
     if prior is None:
         return actions
-    return np.clip(prior(obs, info) + actions, -1.0, 1.0)
+    return np.clip(prior(obs, info) + PRIOR_REACH * actions, -1.0, 1.0)
 
 
 def get_option(name: str) -> Option:

@@ -15,6 +15,7 @@ is then its new start, and ``info`` keeps what ended:
 |---|---|---|
 | ``outcome`` | (n,) int8 | :class:`duel.rules.Outcome` code of the step just played (0 = still playing) |
 | ``final_obs`` | (n, 2, 13) | the last observation of each game that ended (rows of others: their current obs) |
+| ``final_state`` | (n, 2, 6) | the kinematic state that goes with ``final_obs`` |
 | ``episode_steps`` | (n,) | steps played by each game that ended (0 for the others) |
 | ``state`` | (n, 2, 6) | both aircraft's full kinematic state now (x, y, z, v, theta, phi) |
 | ``capture_timer`` | (n, 2) | each side's consecutive in-zone steps now |
@@ -79,12 +80,13 @@ class BatchEnv:
         if self.step_reward is not None:
             rewards += self.step_reward(final_obs)
         obs = final_obs
+        final_state = self.core.state.copy()
         done = np.flatnonzero(outcome)
         if done.size:
             self.core.reset(done, self._sample(self._rng, done.size))
             obs = self.core.observe(final_obs.copy(), rows=done)
         info = self.state_info()
-        info.update(outcome=outcome, final_obs=final_obs, episode_steps=episode_steps)
+        info.update(outcome=outcome, final_obs=final_obs, final_state=final_state, episode_steps=episode_steps)
         return obs, rewards, terminated, truncated, info
 
     def restart(self, index: np.ndarray) -> np.ndarray:

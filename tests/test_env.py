@@ -149,6 +149,8 @@ def test_batch_env_resets_finished_games_and_reports_them():
     assert (info["outcome"] == duel.Outcome.COLLISION).all()
     assert np.array_equal(info["episode_steps"], [1, 1, 1, 1])
     assert (info["final_obs"][:, 0, 10] < 1000).all()  # the final distance
+    assert np.allclose(info["final_state"][:, 0, 0], 10.0)  # red has flown one step at 100 m/s
+    assert (info["state"][:, 0, 0] == 0).all()  # ...while the state is the new start's
     assert np.array_equal(obs, obs0)  # reset to the (exact) start
     assert np.array_equal(rewards, np.zeros((4, 2)))
 

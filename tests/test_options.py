@@ -101,7 +101,9 @@ def test_gymnasium_registration_and_sb3_check_env(name):
     check_env(env.unwrapped)
     obs, _ = env.reset(seed=3)
     again, _ = env.reset(seed=3)
-    assert obs.shape == (13,) and np.array_equal(obs, again)
+    assert obs.shape == (15,) and np.array_equal(obs, again)
+    blue = env.unwrapped.games.info["state"][0, 1]
+    assert np.array_equal(obs[13:], blue[4:6].astype(np.float32))  # blue's pitch and heading
 
 
 def put(games, red, blue):
@@ -144,6 +146,7 @@ def test_vec_env_is_seeded_and_flags_truncations_with_final_observations():
     starts[:, 0, :3] = [0, 3000, 0]
     starts[:, 1, :3] = [-5000, 3000, 0]
     starts[:, :, 3] = 100.0
+    starts[:, 1, 4] = 0.01  # blue climbs a little: its pitch is in the option's observation
     env.games.env.core.reset(np.arange(2), starts)
     env.games.obs = env.games.env.core.observe()
     env.games.info = env.games.env.state_info()
@@ -155,7 +158,8 @@ def test_vec_env_is_seeded_and_flags_truncations_with_final_observations():
     assert step == 499 and dones.all()
     assert all(info["TimeLimit.truncated"] for info in infos)
     final = infos[0]["terminal_observation"]
-    assert final.shape == (13,) and final[10] == pytest.approx(5000, abs=1)  # still 5 km apart
+    assert final.shape == (15,) and final[10] == pytest.approx(5000, abs=1)  # still 5 km apart
+    assert final[13] == pytest.approx(0.01) and final[14] == 0.0  # blue's attitude at the end, not the restart's
     assert not np.array_equal(final, obs[0])  # the game restarted
 
 
@@ -178,6 +182,14 @@ def test_a_prior_must_act_on_batches():
     assert np.array_equal(with_prior(None, np.zeros((2, 13)), {}, np.full((2, 3), 0.5)), np.full((2, 3), 0.5))
 
 
+def test_a_correction_can_turn_a_prior_at_full_rate_the_other_way():
+    def turning_right(obs, info):
+        return np.tile([0.0, 0.0, 1.0], (len(obs), 1))
+
+    flown = with_prior(turning_right, np.zeros((3, 13)), {}, np.array([[0, 0, -1.0], [0, 0, -0.5], [0, 0, 0.5]]))
+    assert flown[:, 2].tolist() == [-1.0, 0.0, 1.0]
+
+
 def test_task_score_names_the_episodes_lost_at_once():
     from agents.train_options import task_score
 
@@ -187,3 +199,29 @@ def test_task_score_names_the_episodes_lost_at_once():
     # most episodes lost at once by pursuit are lost at once by holding still too.
     common = set(pursuit["quick_failures"]) & set(holding["quick_failures"])
     assert pursuit["quick_failures"] and len(common) >= 0.8 * len(pursuit["quick_failures"])
+
+
+def test_an_option_reads_the_opponents_attitude_from_either_kind_of_info():
+    from agents.options import option_observation
+
+    obs = np.zeros((1, 13))
+    one_game = {"red": {"theta": 0.1, "phi": 0.2}, "blue": {"theta": 0.3, "phi": 0.4}}
+    assert option_observation(obs, one_game, side=0)[0, 13:] == pytest.approx([0.3, 0.4])  # red sees blue
+    assert option_observation(obs, one_game, side=1)[0, 13:] == pytest.approx([0.1, 0.2])  # blue sees red
+    batch = {"state": np.array([[[0, 0, 0, 100, 0.1, 0.2], [0, 0, 0, 100, 0.3, 0.4]]])}
+    assert option_observation(obs, batch, side=0)[0, 13:] == pytest.approx([0.3, 0.4])
+
+
+def test_heading_features_give_the_opponents_flight_direction_in_our_frame():
+    import torch
+
+    from agents.features import OptionFeatures
+    from agents.option_env import observation_space
+
+    obs = torch.zeros(1, 15)
+    obs[0, 9] = math.radians(90.0)  # we fly east
+    obs[0, 14] = math.radians(180.0)  # it flies south: to our right
+    relative = OptionFeatures(observation_space(), "relative")(obs)
+    heading = OptionFeatures(observation_space(), "heading")(obs)
+    assert torch.equal(heading[0, :12], relative[0])
+    assert heading[0, 12:].tolist() == pytest.approx([0.0, 0.0, 1.0], abs=1e-6)  # ahead, above, right
