@@ -22,7 +22,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument("--opponent", help="blue plug-in to train against (default: scripted)")
     option.add_argument("--steps", type=int, help="env steps in all (default: the preset's)")
     option.add_argument("--eval-every", type=int, help="env steps between evaluations and checkpoints")
-    option.add_argument("--state", choices=STATES, help="what the policy reads: relative (default) or eq6 (the paper's)")
+    option.add_argument("--state", choices=STATES, help="what the policy reads: heading (default), relative, or eq6 (the paper's)")
     option.add_argument("--prior", help="plug-in whose actions the policy corrects, or none "
                         "(default: the option's own, pursuit for SC and QP)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")

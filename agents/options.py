@@ -14,7 +14,7 @@ opponent's (q_t < q_max, same distances). We have the advantage when q_m < q_t.
 | AG advantage game | both in each other's zone | leave the mutual zone | out of its zone with d <= D_max + 1 km | still in its zone after 500 steps | none |
 | QE quick escape | in its zone, it not in ours | escape | out of its zone | 500 steps | none |
 | SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps | pursuit |
-| QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps | pursuit |
+| QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps | none |
 
 Prior: twice the policy's action is added to a scripted controller's
 (``pursuit``) and the sum clipped to [-1, 1], so SAC learns a correction to
@@ -250,7 +250,7 @@ SC = Option(
 QP = Option(
     "QP", "quick pursuit", "captures",
     {"paper": _paper_qp, "corrected": _corrected_qp},
-    success=lambda obs, captured: captured, failure=_in_its_zone, prior="pursuit")
+    success=lambda obs, captured: captured, failure=_in_its_zone)
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 REWARD_SETS = ("paper", "corrected")

@@ -60,7 +60,7 @@ class Preset:
     target_entropy: float = -3.0
     ent_coef: str = "auto_1.0"
     net_arch: tuple[int, ...] = (256, 256)
-    state: str = "relative"  # what the policy reads from the observation: agents.features
+    state: str = "heading"  # what the policy reads from the observation: agents.features
     total_steps: int = 200_000  # env steps, all games together
     eval_every: int = 20_000
     eval_episodes: int = 100
