@@ -216,7 +216,7 @@ class OptionEnv(gym.Env):
         return ends["final_obs"][0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
-for _name in NAMES:  # as training sees them: SC and QP on their pursuit prior
+for _name in NAMES:  # as training sees them, on the option's prior (none for the shipped options)
     gym.register(f"duel/Option-{_name}-v0", entry_point=OptionEnv,
                  kwargs={"option": _name, "prior": get_option(_name).prior})
 

@@ -13,7 +13,7 @@ opponent's (q_t < q_max, same distances). We have the advantage when q_m < q_t.
 |---|---|---|---|---|---|
 | AG advantage game | both in each other's zone | leave the mutual zone | out of its zone with d <= D_max + 1 km | still in its zone after 500 steps | none |
 | QE quick escape | in its zone, it not in ours | escape | out of its zone | 500 steps | none |
-| SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps | pursuit |
+| SC situation change | neither in a zone, it has the advantage | reach an advantage | the situation is QP's | we enter its zone; 500 steps | none |
 | QP quick pursuit | not in its zone, we have the advantage (or it is in ours) | capture | capture | we enter its zone; 500 steps | none |
 
 Prior: twice the policy's action is added to a scripted controller's
@@ -21,10 +21,10 @@ Prior: twice the policy's action is added to a scripted controller's
 pure pursuit rather than flying from nothing (residual RL). Twice, so that a
 correction can undo a full-rate turn of the prior and turn the other way at
 full rate: pursuit's turns are mostly saturated, and a correction of reach 1
-could only ever slow them. Pure pursuit already does SC's
-and QP's tasks well (it is their scripted baseline) but flies into mutual
-captures; AG and QE have no scripted controller worth starting from (``evade``
-scores below random on both), so they learn from scratch.
+could only ever slow them. No shipped option uses one (``--prior pursuit``
+to train one that does): on QP, SAC from scratch reading the opponent's
+heading learned to come round to the opponent's tail and beat pure pursuit,
+where every correction to pursuit stayed at pursuit's level (README, "Options").
 
 Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
 
@@ -246,7 +246,7 @@ QE = Option(
 SC = Option(
     "SC", "situation change", "reaches an advantage (QP's situation)",
     {"paper": _paper_sc, "corrected": _corrected_sc},
-    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone, prior="pursuit")
+    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone)
 QP = Option(
     "QP", "quick pursuit", "captures",
     {"paper": _paper_qp, "corrected": _corrected_qp},
