@@ -183,3 +183,12 @@ def test_rule_option_switches_only_when_the_running_option_ends():
             previous = agent.option
             obs, _, _, _, infos = env.step({"red": action, "blue": blue.act(obs["blue"], infos["blue"])})
     assert switches >= 3 and held_on > 0
+
+
+def test_shipped_qp_out_captures_pursuit_in_the_training_scene():
+    from duel.play import evaluate
+
+    # The first 20 of benchmarks/options.py's 200 games (there: 90.5% against 42.5%).
+    qp = evaluate("option-QP", "scripted", "training", episodes=20, seed=0, workers=1)
+    pursuit = evaluate("pursuit", "scripted", "training", episodes=20, seed=0, workers=1)
+    assert qp.success_rate >= 0.75 and qp.success_rate >= pursuit.success_rate + 0.25
