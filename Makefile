@@ -15,7 +15,7 @@ $(STAMP): requirements.lock pyproject.toml
 # A short round robin of the shipped agents on the paper's three scenarios; records the game worth watching.
 DEMO_AGENTS := option-QP,pursuit,scripted,evade,random
 demo: $(STAMP)
-	@mkdir -p runs
+	@mkdir -p runs && rm -rf runs/demo  # a fresh run: a kept folder would resume games played by older code
 	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight
 	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
