@@ -80,12 +80,15 @@ class BatchEnv:
         if self.step_reward is not None:
             rewards += self.step_reward(final_obs)
         obs = final_obs
-        final_state = self.core.state.copy()
         done = np.flatnonzero(outcome)
+        final_state = None
         if done.size:
+            final_state = self.core.state.copy()
             self.core.reset(done, self._sample(self._rng, done.size))
             obs = self.core.observe(final_obs.copy(), rows=done)
         info = self.state_info()
+        if final_state is None:  # nothing restarted: the state now is the final one (state_info copied it)
+            final_state = info["state"]
         info.update(outcome=outcome, final_obs=final_obs, final_state=final_state, episode_steps=episode_steps)
         return obs, rewards, terminated, truncated, info
 
