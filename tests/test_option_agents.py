@@ -192,3 +192,13 @@ def test_shipped_qp_out_captures_pursuit_in_the_training_scene():
     qp = evaluate("option-QP", "scripted", "training", episodes=20, seed=0, workers=1)
     pursuit = evaluate("pursuit", "scripted", "training", episodes=20, seed=0, workers=1)
     assert qp.success_rate >= 0.75 and qp.success_rate >= pursuit.success_rate + 0.25
+
+
+def test_an_option_flying_blue_reads_reds_attitude():
+    agent = duel.load_agent("option-QP")
+    agent.reset("blue", 0)
+    obs = np.array([0, 3000, 0, 2500, 3000, 500, 120, 120, 0, 0.2, 2550, 0.2, 2.0])
+    info = {"red": {"theta": 0.0, "phi": 3.0}, "blue": {"theta": 0.0, "phi": 0.2}}
+    act = agent.act(obs, info)
+    assert np.array_equal(act, agent.act(obs, {**info, "blue": {"theta": 0.3, "phi": -1.0}}))  # its own: unread
+    assert not np.array_equal(act, agent.act(obs, {**info, "red": {"theta": 0.0, "phi": -1.0}}))
