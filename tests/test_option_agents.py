@@ -97,9 +97,12 @@ def test_ctrl_c_saves_and_exits(tmp_path):
     import signal
     import time
 
+    # A suite started in the background inherits SIGINT ignored, and Python then keeps ignoring it:
+    # give the trainer the disposition a terminal's Ctrl-C meets.
     proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "train", "option", "QE", "--out", str(tmp_path),
                              "--steps", "200000", "--eval-every", "1500"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while not (tmp_path / "provenance.json").exists() and time.time() < deadline:
         time.sleep(0.5)
