@@ -3,7 +3,7 @@
 
 The envs hand out physical units (SPEC §5); this first layer of every option
 policy makes features of order one. Being part of the network, it is saved with
-the checkpoint and applies unchanged wherever the policy is loaded. Two states:
+the checkpoint and applies unchanged wherever the policy is loaded. Three states:
 
 - ``eq6``: the paper's meta-policy state, the 9-vector of eq. 6
   [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t], scaled (phi as cos, sin).
@@ -41,8 +41,7 @@ class OptionFeatures(BaseFeaturesExtractor):
         if state not in STATES:
             raise ValueError(f"unknown option state {state!r}; known: {', '.join(STATES)}")
         # eq6 and relative read only the 13-vector: checkpoints from before the attitude was added have just that
-        if observation_space.shape not in ((OBS_SIZE,), (13,)) or (state == "heading" and
-                                                                    observation_space.shape != (OBS_SIZE,)):
+        if observation_space.shape not in ([(OBS_SIZE,)] if state == "heading" else [(OBS_SIZE,), (13,)]):
             raise ValueError(f"expected an option observation of shape ({OBS_SIZE},), "
                              f"got {observation_space.shape}")
         super().__init__(observation_space, {"eq6": 10, "relative": 12, "heading": 15}[state])
