@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_policy
-from agents.options import NAMES, OPTION_STEPS, OPTIONS, situation
+from agents.options import NAMES, OPTION_STEPS, OPTIONS, side_index, situation
 
 Chooser = Callable[[np.ndarray], int]
 """The eq. 8 13-vector -> the index (into NAMES) of the option to run next."""
@@ -32,7 +32,7 @@ class Hierarchy:
     def reset(self, side, seed) -> None:
         self.running: int | None = None
         self.steps = 0
-        self.side = 1 if side == "blue" else 0
+        self.side = side_index(side)
 
     @property
     def option(self) -> str | None:

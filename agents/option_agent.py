@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
-from agents.options import OBS_SIZE, Controller, load_prior, option_observation, with_prior
+from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -84,7 +84,7 @@ class OptionAgent:
         self.side = 0
 
     def reset(self, side, seed):
-        self.side = 1 if side == "blue" else 0
+        self.side = side_index(side)
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]

@@ -46,6 +46,7 @@ from typing import Callable
 
 import numpy as np
 
+from duel.core import SIDES
 from duel.errors import PluginError
 from duel.plugins import load_agent
 from duel.rules import Rules
@@ -67,11 +68,16 @@ them no policy can tell which side of the opponent to come round.
 """
 
 
+def side_index(side: str | None) -> int:
+    """0 for red (and before any reset), 1 for blue: an agent's ``reset(side, ...)`` as an index."""
+    return SIDES.index(side) if side else 0
+
+
 def opponent_attitude(info: dict, side: int) -> np.ndarray:
     """The opponent's (pitch, heading) (k, 2), from a batch info (``state``) or one game's info."""
     if "state" in info:
         return info["state"][:, 1 - side, 4:6]
-    other = info[("blue", "red")[side]]
+    other = info[SIDES[1 - side]]
     return np.array([[other["theta"], other["phi"]]])
 
 
