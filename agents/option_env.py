@@ -12,7 +12,7 @@ Two faces sit on it:
 |---|---|
 | observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
 | action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus twice this one, clipped (:func:`agents.options.with_prior`) |
-| reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set |
+| reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set; ``corrected`` sizes its terminal values for the discount ``gamma`` the learner uses |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
 | termination | the option's success or failure, or the game ending (capture, collision, ground) |
 | truncation | 500 steps (:data:`agents.options.OPTION_STEPS`) |
@@ -30,8 +30,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
 import duel.env
-from agents.options import (NAMES, OBS_SIZE, OPTION_STEPS, Option, get_option, load_prior, option_observation,
-                             with_prior)
+from agents.options import (GAMMA, NAMES, OBS_SIZE, OPTION_STEPS, Option, get_option, load_prior,
+                             option_observation, with_prior)
 from duel.core import Core
 from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
@@ -129,8 +129,9 @@ class OptionGames:
     """
 
     def __init__(self, option: str | Option, n: int, opponent: str = "scripted", reward_set: str = "corrected",
-                 seed: int | None = None, prior: str | None = None):
+                 seed: int | None = None, prior: str | None = None, gamma: float = GAMMA):
         self.option = get_option(option) if isinstance(option, str) else option
+        self.gamma = gamma
         self.prior = load_prior(prior)
         if reward_set not in self.option.rewards:
             raise ValueError(f"unknown reward set {reward_set!r}; known: {', '.join(self.option.rewards)}")
@@ -175,7 +176,8 @@ class OptionGames:
         failure = (self.option.failure(final) | lost) & ~success
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
-        rewards = self.option.reward(self.reward_set, final, success | captured, failure)  # a win pays as success
+        rewards = self.option.reward(self.reward_set, final, success | captured, failure,  # a win pays as success
+                                     self.gamma)
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not
@@ -195,8 +197,8 @@ class OptionEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, option: str = "QP", opponent: str = "scripted", reward_set: str = "corrected",
-                 prior: str | None = None):
-        self.games = OptionGames(option, 1, opponent, reward_set, prior=prior)
+                 prior: str | None = None, gamma: float = GAMMA):
+        self.games = OptionGames(option, 1, opponent, reward_set, prior=prior, gamma=gamma)
         self.observation_space = observation_space()
         self.action_space = action_space()
         self._obs = None
@@ -231,8 +233,9 @@ class OptionVecEnv(VecEnv):
     """
 
     def __init__(self, option: str | Option, n_envs: int, opponent: str = "scripted",
-                 reward_set: str = "corrected", seed: int | None = None, prior: str | None = None):
-        self.games = OptionGames(option, n_envs, opponent, reward_set, seed, prior)
+                 reward_set: str = "corrected", seed: int | None = None, prior: str | None = None,
+                 gamma: float = GAMMA):
+        self.games = OptionGames(option, n_envs, opponent, reward_set, seed, prior, gamma)
         self.render_mode = None
         super().__init__(n_envs, observation_space(), action_space())
         self._actions = None

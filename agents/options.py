@@ -162,7 +162,7 @@ def _corrected_qp(t):
 
 
 GAMMA = 0.99
-"""The discount the options are trained with (Table 3)."""
+"""The paper's discount (Table 3); a preset may train with another (``Preset.gamma``)."""
 TERMINAL_MARGIN = 5.0
 
 
@@ -200,7 +200,7 @@ class Option:
     def index(self) -> int:
         return NAMES.index(self.name)
 
-    def terminal_values(self, reward_set: str) -> tuple[float, float]:
+    def terminal_values(self, reward_set: str, gamma: float = GAMMA) -> tuple[float, float]:
         """corrected: what ending pays, (on failure, on success).
 
         Success pays more than flying on at the best per-step reward for ever
@@ -209,17 +209,19 @@ class Option:
         crashing early than by flying on).
         """
         low, high = reward_bounds(self.rewards[reward_set])
-        return low / (1 - GAMMA) - TERMINAL_MARGIN, high / (1 - GAMMA) + TERMINAL_MARGIN
+        return low / (1 - gamma) - TERMINAL_MARGIN, high / (1 - gamma) + TERMINAL_MARGIN
 
-    def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray) -> np.ndarray:
+    def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray,
+               gamma: float = GAMMA) -> np.ndarray:
         """The per-step reward of ``reward_set``.
 
         ``success`` includes winning the game, ``failure`` losing it; the
-        ``corrected`` set adds :meth:`terminal_values` on those steps.
+        ``corrected`` set adds :meth:`terminal_values` (for the discount
+        ``gamma`` the policy is trained with) on those steps.
         """
         reward = self.rewards[reward_set](terms(obs))
         if reward_set == "corrected":
-            on_failure, on_success = self.terminal_values(reward_set)
+            on_failure, on_success = self.terminal_values(reward_set, gamma)
             reward = reward + np.where(success, on_success, np.where(failure, on_failure, 0.0))
         return reward
 

@@ -64,6 +64,8 @@ class Preset:
     total_steps: int = 200_000  # env steps, all games together
     eval_every: int = 20_000
     eval_episodes: int = 100
+    demo_steps: int = 0  # env steps flown by ``demonstrator`` into the replay buffer before SAC starts
+    demonstrator: str = "pursuit"
 
 
 PRESETS = {
@@ -115,6 +117,29 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
     return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
             "episodes": episodes, "successes": int(success.sum()),
             "quick_failures": np.flatnonzero(quick).tolist()}
+
+
+def demonstrate(model: SAC, env: OptionVecEnv, demonstrator: str, steps: int, seed: int) -> None:
+    """Put ``steps`` env steps flown by the plug-in ``demonstrator`` into SAC's replay buffer.
+
+    SAC learns off-policy, so it learns from these as from its own; its
+    critic starts knowing where the demonstrator's flying leads (SAC from
+    demonstrations). They are stored as SB3 stores its own: the final
+    observation of an ended episode as the next one, truncations flagged.
+    The demonstrator plays other starts than training (seed + 1).
+    """
+    flyer = plugin_policy(demonstrator, env.num_envs, seed)
+    env.seed(seed + 1)
+    obs = env.reset()
+    for _ in range(steps // env.num_envs):
+        actions = flyer(env.games.obs[:, 0], env.games.info)
+        next_obs, rewards, dones, infos = env.step(actions)
+        stored = next_obs.copy()
+        for i in np.flatnonzero(dones):
+            stored[i] = infos[i]["terminal_observation"]
+        model.replay_buffer.add(obs, stored, actions, rewards, dones, infos)
+        obs = next_obs
+    env.seed(seed)  # training then starts from the seed's own starts
 
 
 def _atomic(path: Path, write: Callable[[Path], None]) -> None:
@@ -180,7 +205,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         config = replace(config, state=state)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
-    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior)
+    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
 
     if resume:
         model = load_checkpoint(out / "last.zip", env=env)
@@ -197,6 +222,11 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             policy_kwargs={"features_extractor_class": OptionFeatures,
                            "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
         model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
+        if config.demo_steps:
+            if prior is not None:
+                raise DuelError("demonstrations are actions to fly, a policy with a prior learns corrections: "
+                                "use --prior none with a preset that has demo_steps")
+            demonstrate(model, env, config.demonstrator, config.demo_steps, seed)
         history = {"evaluations": [], "wall_time_s": 0.0, "best": None, "resumed_at_env_steps": []}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 
@@ -215,7 +245,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None)
             if bar is not None:
                 bar.update(model.num_timesteps - before)
-            score = task_score(option, OptionPolicy(model), config.eval_episodes)
+            score = task_score(option, OptionPolicy(model), config.eval_episodes, opponent=opponent)
             history["evaluations"].append({"env_steps": model.num_timesteps,
                                            "wall_time_s": round(time.perf_counter() - started, 1), **score})
             model.logger.record("eval/task_success", score["success_rate"])

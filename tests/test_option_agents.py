@@ -205,3 +205,40 @@ def test_an_option_flying_blue_reads_reds_attitude():
     act = agent.act(obs, info)
     assert np.array_equal(act, agent.act(obs, {**info, "blue": {"theta": 0.3, "phi": -1.0}}))  # its own: unread
     assert not np.array_equal(act, agent.act(obs, {**info, "red": {"theta": 0.0, "phi": -1.0}}))
+
+
+def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
+    from stable_baselines3 import SAC
+
+    from agents.option_env import OptionVecEnv
+    from agents.train_options import demonstrate
+
+    env = OptionVecEnv("QP", 8, seed=3)
+    model = SAC("MlpPolicy", env, buffer_size=1000, seed=0, device="cpu")
+    demonstrate(model, env, "pursuit", steps=8 * 40, seed=3)
+    buffer = model.replay_buffer
+    assert buffer.pos == 40  # one row per env step, all eight games in it
+    # The actions stored are pursuit's on the observations stored (pursuit reads only the 13-vector).
+    flown = duel.load_agent("pursuit").act_batch(buffer.observations[:40, :, :13].reshape(-1, 13), {})
+    np.testing.assert_allclose(buffer.actions[:40].reshape(-1, 3), flown, atol=1e-6)
+    ended = buffer.dones[:40].astype(bool)
+    assert ended.any()  # some QP episodes end in 40 steps: their next observation is the final one, not a restart
+    starts = buffer.observations[1:40][ended[:-1]]
+    assert not np.allclose(buffer.next_observations[:39][ended[:-1]], starts)
+    assert model.num_timesteps == 0  # demonstrations are not SAC's own env steps
+
+
+def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, monkeypatch):
+    import agents.train_options as training
+
+    met = []
+    real_task_score = training.task_score
+
+    def recording_task_score(option, policy, episodes=200, seed=training.EVAL_SEED, opponent="scripted"):
+        met.append(opponent)
+        return real_task_score(option, policy, 8, seed, opponent)
+
+    monkeypatch.setattr(training, "task_score", recording_task_score)
+    provenance = training.train("SC", seed=0, out=tmp_path, total_steps=64, eval_every=64, opponent="hold",
+                                progress=False)
+    assert met == ["hold"] and provenance["opponent"] == "hold"

@@ -60,6 +60,9 @@ def test_corrected_rewards_fix_the_signs_and_pay_the_ends():
     assert qp.terminal_values("corrected") == pytest.approx((-1.3 / 0.01 - 5, 1.0 / 0.01 + 5))
     assert qp.reward("corrected", obs13(10, 90, 2000), yes, no) == pytest.approx(base + 105)
     assert qp.reward("corrected", obs13(10, 90, 2000), no, yes) == pytest.approx(base - 135)
+    # A longer horizon raises the stakes with it, so that reaching the goal still pays more than hovering.
+    assert qp.terminal_values("corrected", gamma=0.995) == pytest.approx((-1.3 / 0.005 - 5, 1.0 / 0.005 + 5))
+    assert qp.reward("corrected", obs13(10, 90, 2000), yes, no, gamma=0.995) == pytest.approx(base + 205)
     assert qp.reward("paper", obs13(10, 90, 2000), yes, no) == qp.reward("paper", obs13(10, 90, 2000), no, no)
 
 
