@@ -23,8 +23,10 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument("--steps", type=int, help="env steps in all (default: the preset's)")
     option.add_argument("--eval-every", type=int, help="env steps between evaluations and checkpoints")
     option.add_argument("--state", choices=STATES, help="what the policy reads: heading (default), relative, or eq6 (the paper's)")
-    option.add_argument("--prior", help="plug-in whose actions the policy corrects, or none "
-                        "(default: the option's own, pursuit for SC and QP)")
+    option.add_argument("--prior", help="plug-in whose actions the policy corrects, or none (the default)")
+    option.add_argument("--demo-steps", type=int, help="env steps flown by the demonstrator into SAC's replay "
+                        "buffer before training (default 0)")
+    option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
     option.set_defaults(func=cmd_train_option)
 
@@ -34,7 +36,8 @@ def cmd_train_option(args) -> int:
 
     provenance = train(args.option, args.preset, args.seed, args.out, resume=args.resume,
                        reward_set=args.reward_set, opponent=args.opponent, total_steps=args.steps,
-                       eval_every=args.eval_every, state=args.state, prior=args.prior)
+                       eval_every=args.eval_every, state=args.state, prior=args.prior,
+                       demo_steps=args.demo_steps, demonstrator=args.demonstrator)
     best = provenance["best"]
     print(json.dumps({"option": args.option, "env_steps": provenance["env_steps"],
                       "wall_time_s": provenance["wall_time_s"], "best_task_success": best["success_rate"],

@@ -119,8 +119,8 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
             "quick_failures": np.flatnonzero(quick).tolist()}
 
 
-def demonstrate(model: SAC, env: OptionVecEnv, demonstrator: str, steps: int, seed: int) -> None:
-    """Put ``steps`` env steps flown by the plug-in ``demonstrator`` into SAC's replay buffer.
+def demonstrate(model: SAC, env: OptionVecEnv, flyer: Controller, steps: int, seed: int) -> None:
+    """Put ``steps`` env steps flown by ``flyer`` (a demonstrator, batched) into SAC's replay buffer.
 
     SAC learns off-policy, so it learns from these as from its own; its
     critic starts knowing where the demonstrator's flying leads (SAC from
@@ -128,7 +128,6 @@ def demonstrate(model: SAC, env: OptionVecEnv, demonstrator: str, steps: int, se
     observation of an ended episode as the next one, truncations flagged.
     The demonstrator plays other starts than training (seed + 1).
     """
-    flyer = plugin_policy(demonstrator, env.num_envs, seed)
     env.seed(seed + 1)
     obs = env.reset()
     for _ in range(steps // env.num_envs):
@@ -166,18 +165,24 @@ def _git_commit() -> str:
 def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path = "runs/option",
           resume: bool = False, reward_set: str | None = None, opponent: str | None = None,
           total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
-          prior: str | None = None, progress: bool = True) -> dict:
+          prior: str | None = None, demo_steps: int | None = None, demonstrator: str | None = None,
+          progress: bool = True) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
     ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected``
     and ``scripted``. ``prior``: the plug-in the policy corrects, ``"none"`` for
     none; by default the option's own (:attr:`agents.options.Option.prior`).
+    ``demo_steps``, ``demonstrator``: env steps the plug-in flies into the
+    replay buffer before SAC starts (:func:`demonstrate`); by default the preset's.
     A resumed run goes on with the settings it was started with (giving
     other ones is refused).
     """
     option = get_option(option).name
     out = Path(out)
     chosen = {"preset": preset, "reward_set": reward_set, "opponent": opponent, "prior": prior}
+    if resume and (demo_steps or demonstrator):
+        raise DuelError(f"{out}: demonstrations fill the replay buffer before training starts; "
+                        "--resume goes on without them (leave out --demo-steps and --demonstrator)")
     if resume:
         if not (out / "last.zip").is_file():
             raise DuelError(f"{out}/last.zip: nothing to resume from")
@@ -189,6 +194,8 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
                                 f"the same settings (leave out {flag})")
         preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
         state = state or recorded["config"]["state"]
+        # The command in the provenance stays the one that started the run.
+        demo_steps, demonstrator = recorded["config"].get("demo_steps", 0), recorded["config"].get("demonstrator")
     else:
         preset, reward_set, opponent = preset or "fast", reward_set or "corrected", opponent or "scripted"
         prior = get_option(option).prior if prior is None else None if prior == "none" else prior
@@ -203,6 +210,14 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         config = replace(config, eval_every=eval_every)
     if state is not None:
         config = replace(config, state=state)
+    if demo_steps is not None:
+        config = replace(config, demo_steps=demo_steps)
+    if demonstrator is not None:
+        config = replace(config, demonstrator=demonstrator)
+    if config.demo_steps and prior is not None:
+        raise DuelError(f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
+                        "on a prior learns corrections to it (pass --prior none)")
+    demonstrator_flies = plugin_policy(config.demonstrator, config.n_envs, seed) if config.demo_steps else None
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
@@ -222,12 +237,11 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             policy_kwargs={"features_extractor_class": OptionFeatures,
                            "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
         model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
+        demonstrating = time.perf_counter()
         if config.demo_steps:
-            if prior is not None:
-                raise DuelError("demonstrations are actions to fly, a policy with a prior learns corrections: "
-                                "use --prior none with a preset that has demo_steps")
-            demonstrate(model, env, config.demonstrator, config.demo_steps, seed)
-        history = {"evaluations": [], "wall_time_s": 0.0, "best": None, "resumed_at_env_steps": []}
+            demonstrate(model, env, demonstrator_flies, config.demo_steps, seed)
+        history = {"evaluations": [], "wall_time_s": round(time.perf_counter() - demonstrating, 1), "best": None,
+                   "resumed_at_env_steps": []}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 
     bar = None
@@ -282,7 +296,9 @@ def _write_provenance(out, option, preset, config, seed, reward_set, opponent, p
         "command": shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
                                "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
                                "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
-                               "--state", config.state, "--prior", prior or "none"]),
+                               "--state", config.state, "--prior", prior or "none"]
+                              + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
+                                 if config.demo_steps else [])),
         "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
         "prior": prior,
         "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),

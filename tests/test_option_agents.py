@@ -59,11 +59,14 @@ def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["train", "option", "XX", "--out", "x"], "invalid choice: 'XX'"),
     (["train", "option", "QP", "--preset", "slow", "--out", "x"], "unknown preset 'slow'; known: paper, fast"),
+    (["train", "option", "QP", "--demo-steps", "64", "--prior", "pursuit", "--out", "x"],
+     "--demo-steps with --prior pursuit: demonstrations are actions to fly"),
+    (["train", "option", "QP", "--demo-steps", "64", "--demonstrator", "nosuch", "--out", "x"], "nosuch"),
 ])
 def test_training_refuses_unknown_names(args, message, tmp_path):
     args = [a if a != "x" else str(tmp_path / "out") for a in args]
     proc = subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 2 and message in proc.stderr
+    assert proc.returncode == 2 and message in proc.stderr and not (tmp_path / "out").exists()
 
 
 def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
@@ -211,11 +214,11 @@ def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
     from stable_baselines3 import SAC
 
     from agents.option_env import OptionVecEnv
-    from agents.train_options import demonstrate
+    from agents.train_options import demonstrate, plugin_policy
 
     env = OptionVecEnv("QP", 8, seed=3)
     model = SAC("MlpPolicy", env, buffer_size=1000, seed=0, device="cpu")
-    demonstrate(model, env, "pursuit", steps=8 * 40, seed=3)
+    demonstrate(model, env, plugin_policy("pursuit", 8, 3), steps=8 * 40, seed=3)
     buffer = model.replay_buffer
     assert buffer.pos == 40  # one row per env step, all eight games in it
     # The actions stored are pursuit's on the observations stored (pursuit reads only the 13-vector).
@@ -242,3 +245,18 @@ def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, mon
     provenance = training.train("SC", seed=0, out=tmp_path, total_steps=64, eval_every=64, opponent="hold",
                                 progress=False)
     assert met == ["hold"] and provenance["opponent"] == "hold"
+
+
+def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_path):
+    from agents.train_options import train
+    from duel.errors import DuelError
+
+    provenance = train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, demo_steps=64, progress=False)
+    assert provenance["command"].endswith("--demo-steps 64 --demonstrator pursuit")
+    saved = load_checkpoint(tmp_path / "last.zip")
+    saved.load_replay_buffer(str(tmp_path / "last_buffer.pkl"))
+    assert saved.replay_buffer.pos == 2 + 2  # rows of 32 games: two demonstrated, then SAC's own two
+    with pytest.raises(DuelError, match="--resume goes on without them"):
+        train("QP", out=tmp_path, total_steps=128, resume=True, demo_steps=64, progress=False)
+    resumed = train("QP", out=tmp_path, total_steps=128, eval_every=64, resume=True, progress=False)
+    assert resumed["command"] == provenance["command"].replace("--steps 64", "--steps 128")
