@@ -1,0 +1,99 @@
+"""Where option-QP and pursuit each win QP's task: success by the start's geometry.
+
+    .venv/bin/python benchmarks/qp_task.py [--episodes 1000] [--seeds 10000,20000] [--checkpoint PATH]
+
+The same seeded starts and opponents (scripted) for both, one set per seed
+(10000 is the set agents.train_options.task_score and the README's table use).
+Per set: success rates with 95% Wilson intervals; then, over every set
+together, success by how far red starts off blue's nose (q_t at the start:
+below 30 degrees is head-on, above 90 a tail chase), leaving out the starts
+both lose within 0.5 s, and how each one's later failures end.
+Writes benchmarks/results/qp_task.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import binomtest
+
+from agents.option_agent import OptionPolicy, default_checkpoint, load_checkpoint
+from agents.option_env import OptionGames
+from agents.options import Q_T
+from agents.train_options import QUICK_STEPS, plugin_policy
+from duel.rules import Outcome
+
+RESULTS = Path(__file__).resolve().parent / "results" / "qp_task.json"
+ASPECT_BINS = (0, 30, 60, 90, 180)  # q_t at the start, degrees
+
+
+def play(policy, episodes: int, seed: int) -> dict[str, np.ndarray]:
+    """QP episodes from task_score's starts: q_t at the start, success, end step and game outcome."""
+    games = OptionGames("QP", episodes, "scripted", "paper", seed=seed)
+    games.reset()
+    start_q_t = np.degrees(games.obs[:, 0, Q_T])
+    done, success = np.zeros(episodes, dtype=bool), np.zeros(episodes, dtype=bool)
+    steps, outcome = np.zeros(episodes, dtype=int), np.zeros(episodes, dtype=int)
+    step = 0
+    while not done.all():
+        _, _, terminated, truncated, ends = games.step(policy(games.obs[:, 0], games.info))
+        step += 1
+        first = (terminated | truncated) & ~done
+        success[first], outcome[first], steps[first] = ends["success"][first], ends["outcome"][first], step
+        done |= first
+    return {"start_q_t": start_q_t, "success": success, "steps": steps, "outcome": outcome}
+
+
+def rate(success: np.ndarray) -> dict:
+    ci = binomtest(int(success.sum()), len(success)).proportion_ci(0.95, method="wilson")
+    return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
+            "successes": int(success.sum()), "episodes": len(success)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--seeds", default="10000,20000")
+    parser.add_argument("--checkpoint", default=str(default_checkpoint("QP")))
+    args = parser.parse_args()
+    option = OptionPolicy(load_checkpoint(args.checkpoint))
+    runs: dict[str, list[dict]] = {"option-QP": [], "pursuit": []}
+    results: dict = {"checkpoint": args.checkpoint, "episodes": args.episodes, "sets": {}}
+    for seed in map(int, args.seeds.split(",")):
+        played = {"option-QP": play(option, args.episodes, seed),
+                  "pursuit": play(plugin_policy("pursuit", args.episodes, seed), args.episodes, seed)}
+        results["sets"][seed] = {name: rate(run["success"]) for name, run in played.items()}
+        for name, run in played.items():
+            runs[name].append(run)
+            score = results["sets"][seed][name]
+            print(f"seed {seed}: {name:9s} {score['success_rate']:.1%} "
+                  f"[{score['ci95'][0]:.1%}, {score['ci95'][1]:.1%}]")
+    merged = {name: {key: np.concatenate([run[key] for run in sets]) for key in sets[0]}
+              for name, sets in runs.items()}
+    lost_at_once = np.logical_and.reduce([~run["success"] & (run["steps"] <= QUICK_STEPS)
+                                          for run in merged.values()])
+    start_q_t = merged["pursuit"]["start_q_t"]
+    print(f"\nboth lost within 0.5 s: {lost_at_once.sum()} of {len(lost_at_once)}")
+    print("| q_t at the start | starts | option-QP | pursuit |\n|---|---|---|---|")
+    results["by_start_q_t"] = []
+    for low, high in zip(ASPECT_BINS, ASPECT_BINS[1:]):
+        chosen = (start_q_t >= low) & (start_q_t < high) & ~lost_at_once
+        row = {"q_t_deg": [low, high], "starts": int(chosen.sum()),
+               **{name: float(run["success"][chosen].mean()) for name, run in merged.items()}}
+        results["by_start_q_t"].append(row)
+        print(f"| {low}-{high} deg | {row['starts']} | {row['option-QP']:.1%} | {row['pursuit']:.1%} |")
+    results["later_failures"] = {}
+    for name, run in merged.items():
+        later = ~run["success"] & ~lost_at_once
+        ends = {Outcome(code).label if code else "entered its zone": int(count)
+                for code, count in zip(*np.unique(run["outcome"][later], return_counts=True))}
+        results["later_failures"][name] = ends
+        print(f"{name} later failures: {ends}")
+    RESULTS.write_text(json.dumps(results, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
