@@ -1,6 +1,6 @@
 """Where option-QP and pursuit each win QP's task: success by the start's geometry.
 
-    .venv/bin/python benchmarks/qp_task.py [--episodes 1000] [--seeds 10000,20000] [--checkpoint PATH]
+    .venv/bin/python benchmarks/qp_task.py [--episodes 1000] [--seeds 10000,20000] [--checkpoint PATH] [--results NAME]
 
 The same seeded starts and opponents (scripted) for both, one set per seed
 (10000 is the set agents.train_options.task_score and the README's table use).
@@ -8,7 +8,7 @@ Per set: success rates with 95% Wilson intervals; then, over every set
 together, success by how far red starts off blue's nose (q_t at the start:
 below 30 degrees is head-on, above 90 a tail chase), leaving out the starts
 both lose within 0.5 s, and how each one's later failures end.
-Writes benchmarks/results/qp_task.json.
+Writes benchmarks/results/qp_task.json (or --results).
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seeds", default="10000,20000")
     parser.add_argument("--checkpoint", default=str(default_checkpoint("QP")))
+    parser.add_argument("--results", default=RESULTS.name, help="file name in benchmarks/results/")
     args = parser.parse_args()
     option = OptionPolicy(load_checkpoint(args.checkpoint))
     runs: dict[str, list[dict]] = {"option-QP": [], "pursuit": []}
@@ -92,7 +93,7 @@ def main() -> None:
                 for code, count in zip(*np.unique(run["outcome"][later], return_counts=True))}
         results["later_failures"][name] = ends
         print(f"{name} later failures: {ends}")
-    RESULTS.write_text(json.dumps(results, indent=1) + "\n")
+    (RESULTS.parent / args.results).write_text(json.dumps(results, indent=1) + "\n")
 
 
 if __name__ == "__main__":
