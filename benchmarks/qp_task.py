@@ -4,7 +4,8 @@
 
 The same seeded starts and opponents (scripted) for both, one set per seed
 (10000 is the set agents.train_options.task_score and the README's table use).
-Per set: success rates with 95% Wilson intervals; then, over every set
+Per set: success rates with 95% Wilson intervals, and the starts only one of
+the two wins (the paired test of McNemar on them); then, over every set
 together, success by how far red starts off blue's nose (q_t at the start:
 below 30 degrees is head-on, above 90 a tail chase), leaving out the starts
 both lose within 0.5 s, and how each one's later failures end.
@@ -67,11 +68,19 @@ def main() -> None:
         played = {"option-QP": play(option, args.episodes, seed),
                   "pursuit": play(plugin_policy("pursuit", args.episodes, seed), args.episodes, seed)}
         results["sets"][seed] = {name: rate(run["success"]) for name, run in played.items()}
+        # Paired on the same starts: only the starts one wins and the other loses tell them apart (McNemar).
+        only_option = int((played["option-QP"]["success"] & ~played["pursuit"]["success"]).sum())
+        only_pursuit = int((played["pursuit"]["success"] & ~played["option-QP"]["success"]).sum())
+        p_value = binomtest(only_option, only_option + only_pursuit).pvalue if only_option + only_pursuit else 1.0
+        results["sets"][seed]["won_by_one_only"] = {"option-QP": only_option, "pursuit": only_pursuit,
+                                                    "mcnemar_p": float(p_value)}
         for name, run in played.items():
             runs[name].append(run)
             score = results["sets"][seed][name]
             print(f"seed {seed}: {name:9s} {score['success_rate']:.1%} "
                   f"[{score['ci95'][0]:.1%}, {score['ci95'][1]:.1%}]")
+        print(f"seed {seed}: won by option-QP only {only_option}, by pursuit only {only_pursuit} "
+              f"(McNemar p = {p_value:.3f})")
     merged = {name: {key: np.concatenate([run[key] for run in sets]) for key in sets[0]}
               for name, sets in runs.items()}
     lost_at_once = np.logical_and.reduce([~run["success"] & (run["steps"] <= QUICK_STEPS)
