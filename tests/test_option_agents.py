@@ -200,6 +200,14 @@ def test_shipped_qp_out_captures_pursuit_in_the_training_scene():
     assert qp.success_rate >= 0.75 and qp.success_rate >= pursuit.success_rate + 0.25
 
 
+def test_shipped_qp_captures_more_of_its_task_than_pursuit():
+    # The first start set of benchmarks/qp_task.py (there: 730 against 701, 62 starts won by QP alone, 33 by
+    # pursuit alone, McNemar p = 0.004); the margin asked here leaves room for another machine's rounding.
+    qp = task_score("QP", duel.load_agent("option-QP").act_batch, episodes=1000)
+    pursuit = task_score("QP", "pursuit", episodes=1000)
+    assert qp["successes"] >= pursuit["successes"] + 15
+
+
 def test_an_option_flying_blue_reads_reds_attitude():
     agent = duel.load_agent("option-QP")
     agent.reset("blue", 0)
