@@ -228,6 +228,9 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         previous = json.loads((out / "provenance.json").read_text())
         history = {key: previous[key] for key in ("evaluations", "wall_time_s", "best")}
         history["resumed_at_env_steps"] = previous.get("resumed_at_env_steps", []) + [model.num_timesteps]
+        history["commands"] = previous.get("commands", [previous["command"]]) + [shlex.join([
+            "duel", "train", "option", option, "--out", str(out), "--steps", str(config.total_steps),
+            "--eval-every", str(config.eval_every), "--resume"])]
     else:
         model = SAC(
             "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
@@ -241,7 +244,8 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         if config.demo_steps:
             demonstrate(model, env, demonstrator_flies, config.demo_steps, seed)
         history = {"evaluations": [], "wall_time_s": round(time.perf_counter() - demonstrating, 1), "best": None,
-                   "resumed_at_env_steps": []}
+                   "resumed_at_env_steps": [], "commands": [_command(option, preset, config, seed, out, reward_set,
+                                                                      opponent, prior)]}
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
 
     bar = None
@@ -291,21 +295,26 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> str:
+    """The command line that starts this run, every setting spelled out."""
+    return shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
+                       "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
+                       "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
+                       "--state", config.state, "--prior", prior or "none"]
+                      + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
+                         if config.demo_steps else []))
+
+
 def _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history) -> None:
     record = {
-        "command": shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
-                               "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
-                               "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
-                               "--state", config.state, "--prior", prior or "none"]
-                              + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
-                                 if config.demo_steps else [])),
+        "command": history["commands"][0],
         "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
         "prior": prior,
         "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
         "git_commit": _git_commit(), **history,
         "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),
         "checkpoint": "best.zip: the evaluation with the highest task success",
-        "resumed": "the same command with --resume went on from each of resumed_at_env_steps",
+        "resumed": "commands: the run's start, then each --resume, which went on from resumed_at_env_steps",
     }
     _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 

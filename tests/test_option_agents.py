@@ -266,5 +266,7 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
     assert saved.replay_buffer.pos == 2 + 2  # rows of 32 games: two demonstrated, then SAC's own two
     with pytest.raises(DuelError, match="--resume goes on without them"):
         train("QP", out=tmp_path, total_steps=128, resume=True, demo_steps=64, progress=False)
-    resumed = train("QP", out=tmp_path, total_steps=128, eval_every=64, resume=True, progress=False)
-    assert resumed["command"] == provenance["command"].replace("--steps 64", "--steps 128")
+    resumed = train("QP", out=tmp_path, total_steps=128, eval_every=32, resume=True, progress=False)
+    # Every invocation, as it was given: the start keeps its own --steps and --eval-every.
+    assert resumed["command"] == provenance["command"] and resumed["commands"] == [
+        provenance["command"], f"duel train option QP --out {tmp_path} --steps 128 --eval-every 32 --resume"]
