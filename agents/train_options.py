@@ -194,7 +194,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
                                 f"the same settings (leave out {flag})")
         preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
         state = state or recorded["config"]["state"]
-        # The command in the provenance stays the one that started the run.
+        # The config keeps the demonstrations flown at the run's start.
         demo_steps, demonstrator = recorded["config"].get("demo_steps", 0), recorded["config"].get("demonstrator")
     else:
         preset, reward_set, opponent = preset or "fast", reward_set or "corrected", opponent or "scripted"
@@ -217,7 +217,8 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
     if config.demo_steps and prior is not None:
         raise DuelError(f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
                         "on a prior learns corrections to it (pass --prior none)")
-    demonstrator_flies = plugin_policy(config.demonstrator, config.n_envs, seed) if config.demo_steps else None
+    demonstrator_flies = (plugin_policy(config.demonstrator, config.n_envs, seed)
+                          if config.demo_steps and not resume else None)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)
     env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
