@@ -83,13 +83,40 @@ def plugin_policy(spec: str, n: int, seed: int) -> Controller:
     return player.act
 
 
-def task_score(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
-               opponent: str = "scripted") -> dict:
-    """The option's task success over ``episodes`` seeded starts in its own situation.
+def play_task(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
+              opponent: str = "scripted") -> dict[str, np.ndarray]:
+    """Fly ``episodes`` seeded starts of the option's task once each; per episode, how it went.
 
     ``policy`` is a batched controller (an :class:`~agents.option_agent.OptionPolicy`)
     or a plug-in name (the baselines): either flies the actions it returns. Every
-    policy evaluated with the same seed meets the same starts and opponents.
+    policy played with the same seed meets the same starts and opponents.
+    Returns arrays over the episodes: ``start_obs`` (the option observation at
+    the start), ``success``, ``failure``, ``steps`` (when it ended) and the
+    game's ``outcome`` code on that step.
+    """
+    games = OptionGames(option, episodes, opponent, "paper", seed=seed)
+    if isinstance(policy, str):
+        policy = plugin_policy(policy, episodes, seed)
+    start_obs = games.reset()
+    done = np.zeros(episodes, dtype=bool)
+    played = {"success": np.zeros(episodes, dtype=bool), "failure": np.zeros(episodes, dtype=bool),
+              "steps": np.zeros(episodes, dtype=int), "outcome": np.zeros(episodes, dtype=int)}
+    step = 0
+    while not done.all():
+        _, _, terminated, truncated, ends = games.step(policy(games.obs[:, 0], games.info))
+        step += 1
+        first = (terminated | truncated) & ~done
+        for key in ("success", "failure", "outcome"):
+            played[key][first] = ends[key][first]
+        played["steps"][first] = step
+        done |= first
+    return {"start_obs": start_obs, **played}
+
+
+def task_score(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
+               opponent: str = "scripted") -> dict:
+    """The option's task success over ``episodes`` seeded starts in its own situation (:func:`play_task`).
+
     Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``,
     and ``quick_failures``: the episodes (indices) that failed within
     :data:`QUICK_STEPS` steps, too soon for any policy to have changed them
@@ -97,22 +124,9 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
     """
     from scipy.stats import binomtest
 
-    games = OptionGames(option, episodes, opponent, "paper", seed=seed)
-    if isinstance(policy, str):
-        policy = plugin_policy(policy, episodes, seed)
-    games.reset()
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    quick = np.zeros(episodes, dtype=bool)
-    step = 0
-    while not done.all():
-        actions = policy(games.obs[:, 0], games.info)
-        _, _, terminated, truncated, ends = games.step(actions)
-        step += 1
-        first = (terminated | truncated) & ~done
-        success[first] = ends["success"][first]
-        quick[first] = ends["failure"][first] & (step <= QUICK_STEPS)
-        done |= first
+    played = play_task(option, policy, episodes, seed, opponent)
+    success = played["success"]
+    quick = played["failure"] & (played["steps"] <= QUICK_STEPS)
     ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
     return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
             "episodes": episodes, "successes": int(success.sum()),
@@ -320,4 +334,4 @@ def _write_provenance(out, option, preset, config, seed, reward_set, opponent, p
     _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
 
-__all__ = ["NAMES", "PRESETS", "Preset", "task_score", "train"]
+__all__ = ["NAMES", "PRESETS", "Preset", "play_task", "task_score", "train"]

@@ -22,30 +22,12 @@ import numpy as np
 from scipy.stats import binomtest
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_checkpoint
-from agents.option_env import OptionGames
 from agents.options import Q_T
-from agents.train_options import QUICK_STEPS, plugin_policy
+from agents.train_options import QUICK_STEPS, play_task
 from duel.rules import Outcome
 
 RESULTS = Path(__file__).resolve().parent / "results" / "qp_task.json"
 ASPECT_BINS = (0, 30, 60, 90, 180)  # q_t at the start, degrees
-
-
-def play(policy, episodes: int, seed: int) -> dict[str, np.ndarray]:
-    """QP episodes from task_score's starts: q_t at the start, success, end step and game outcome."""
-    games = OptionGames("QP", episodes, "scripted", "paper", seed=seed)
-    games.reset()
-    start_q_t = np.degrees(games.obs[:, 0, Q_T])
-    done, success = np.zeros(episodes, dtype=bool), np.zeros(episodes, dtype=bool)
-    steps, outcome = np.zeros(episodes, dtype=int), np.zeros(episodes, dtype=int)
-    step = 0
-    while not done.all():
-        _, _, terminated, truncated, ends = games.step(policy(games.obs[:, 0], games.info))
-        step += 1
-        first = (terminated | truncated) & ~done
-        success[first], outcome[first], steps[first] = ends["success"][first], ends["outcome"][first], step
-        done |= first
-    return {"start_q_t": start_q_t, "success": success, "steps": steps, "outcome": outcome}
 
 
 def rate(success: np.ndarray) -> dict:
@@ -65,8 +47,8 @@ def main() -> None:
     runs: dict[str, list[dict]] = {"option-QP": [], "pursuit": []}
     results: dict = {"checkpoint": args.checkpoint, "episodes": args.episodes, "sets": {}}
     for seed in map(int, args.seeds.split(",")):
-        played = {"option-QP": play(option, args.episodes, seed),
-                  "pursuit": play(plugin_policy("pursuit", args.episodes, seed), args.episodes, seed)}
+        played = {name: play_task("QP", policy, args.episodes, seed)
+                  for name, policy in (("option-QP", option), ("pursuit", "pursuit"))}
         results["sets"][seed] = {name: rate(run["success"]) for name, run in played.items()}
         # Paired on the same starts: only the starts one wins and the other loses tell them apart (McNemar).
         only_option = int((played["option-QP"]["success"] & ~played["pursuit"]["success"]).sum())
@@ -85,7 +67,7 @@ def main() -> None:
               for name, sets in runs.items()}
     lost_at_once = np.logical_and.reduce([~run["success"] & (run["steps"] <= QUICK_STEPS)
                                           for run in merged.values()])
-    start_q_t = merged["pursuit"]["start_q_t"]
+    start_q_t = np.degrees(merged["pursuit"]["start_obs"][:, Q_T])
     print(f"\nboth lost within 0.5 s: {lost_at_once.sum()} of {len(lost_at_once)}")
     print("| q_t at the start | starts | option-QP | pursuit |\n|---|---|---|---|")
     results["by_start_q_t"] = []
