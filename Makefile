@@ -29,7 +29,7 @@ bench: $(STAMP)
 lock:
 	rm -rf /tmp/duel-lock && $(PYTHON) -m venv /tmp/duel-lock
 	/tmp/duel-lock/bin/pip install --quiet -e '.[train,ray,dev]'
-	/tmp/duel-lock/bin/pip freeze --exclude-editable | grep -v '^-e' > requirements.lock
+	/tmp/duel-lock/bin/pip freeze --exclude-editable | grep -v '^-e' | sed 's/+[a-z0-9.]*$$//' > requirements.lock  # no local labels: PyPI serves none
 	rm -rf *.egg-info  # a stale one beside the sources would shadow the venv's entry points
 
 clean:

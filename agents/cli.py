@@ -30,6 +30,39 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
     option.set_defaults(func=cmd_train_option)
 
+    from agents.config import add_flags
+    from agents.train_selector import PRESETS as SELECTOR_PRESETS, SelectorConfig
+
+    selector = what.add_parser("selector", parents=[common], help="the PG-option selector by policy gradient "
+                               "(over trained options)")
+    selector.add_argument("--preset", help=f"{' or '.join(SELECTOR_PRESETS)} (default: fast); "
+                          "every setting below defaults to the preset's")
+    selector.add_argument("--seed", type=int, default=0)
+    selector.add_argument("--out", required=True, help="folder for the selector, provenance, curve and TensorBoard")
+    selector.add_argument("--options", help="folder holding AG/best.zip ... QP/best.zip (default: the shipped options)")
+    selector.add_argument("--resume", action="store_true", help="go on from OUT/last")
+    add_flags(selector, SelectorConfig)
+    selector.set_defaults(func=cmd_train_selector)
+
+    from agents.train_egreedy import EGreedyConfig
+
+    egreedy = what.add_parser("egreedy", parents=[common], help="the epsilon-greedy option baseline "
+                              "(SMDP Q-learning over trained options)")
+    egreedy.add_argument("--preset", help="fast (the default); every setting below defaults to the preset's")
+    egreedy.add_argument("--seed", type=int, default=0)
+    egreedy.add_argument("--out", required=True, help="folder for the Q-network, provenance and TensorBoard")
+    egreedy.add_argument("--options", help="folder holding AG/best.zip ... QP/best.zip (default: the shipped options)")
+    add_flags(egreedy, EGreedyConfig)
+    egreedy.set_defaults(func=cmd_train_egreedy)
+
+    pipeline = what.add_parser("pg-option", parents=[common], help="the whole PG-option pipeline from nothing: "
+                               "the four options with SAC, then the selector")
+    pipeline.add_argument("--preset", default="fast", help="fast (default) or paper, for every stage")
+    pipeline.add_argument("--seed", type=int, default=0)
+    pipeline.add_argument("--out", required=True, help="folder: OUT/AG ... OUT/QP, then the selector in OUT/selector")
+    pipeline.add_argument("--resume", action="store_true", help="go on with the run in OUT")
+    pipeline.set_defaults(func=cmd_train_pg_option)
+
 
 def cmd_train_option(args) -> int:
     from agents.train_options import train
@@ -42,6 +75,38 @@ def cmd_train_option(args) -> int:
     print(json.dumps({"option": args.option, "env_steps": provenance["env_steps"],
                       "wall_time_s": provenance["wall_time_s"], "best_task_success": best["success_rate"],
                       "best_at_env_steps": best["env_steps"]}))
+    return 0
+
+
+def cmd_train_selector(args) -> int:
+    from agents.config import overrides
+    from agents.train_selector import SelectorConfig, train
+
+    provenance = train(args.preset, args.seed, args.out, resume=args.resume, options=args.options,
+                       **overrides(args, SelectorConfig))
+    best = provenance["best"]
+    print(json.dumps({"episodes": provenance["episodes"], "env_steps": provenance["env_steps"],
+                      "wall_time_s": provenance["wall_time_s"], "best_success": best["success_rate"],
+                      "best_at_episodes": best["episodes"]}))
+    return 0
+
+
+def cmd_train_egreedy(args) -> int:
+    from agents.config import overrides
+    from agents.train_egreedy import EGreedyConfig, train
+
+    provenance = train(args.preset, args.seed, args.out, options=args.options, **overrides(args, EGreedyConfig))
+    best = provenance["best"]
+    print(json.dumps({"episodes": provenance["episodes"], "env_steps": provenance["env_steps"],
+                      "wall_time_s": provenance["wall_time_s"], "best_success": best["success_rate"],
+                      "best_at_episodes": best["episodes"]}))
+    return 0
+
+
+def cmd_train_pg_option(args) -> int:
+    from agents.pipeline import run_pipeline
+
+    print(json.dumps(run_pipeline(args.preset, args.seed, args.out, resume=args.resume)))
     return 0
 
 

@@ -1,10 +1,22 @@
-"""Options flown one at a time, as the PG-option upper layer flies them (SPEC §7–§8).
+"""Options flown one at a time per game, as the PG-option upper layer flies them (paper §3.2, Table 1).
 
-:class:`Hierarchy` runs one option until it succeeds, fails or has run 500
-steps, checked every step (the paper's "delay selection"), and only then asks
-its chooser for the next one. The chooser sees the eq. 8 13-vector. The
-``rule_option`` plug-in is the hierarchy with the expert rules as chooser: the
-option whose situation we are in (SPEC §6).
+:class:`Hierarchy` plays any number of games at once. Each game runs one
+option until it succeeds, fails or has run 500 steps, checked every step (the
+paper's "delay selection", :func:`agents.options.option_ends`), and only then
+asks its chooser for the next one. Its per-game state is two arrays,
+``running`` (the option's index, -1 before the first choice) and ``steps``
+(how long it has run), so one game restarting never touches another's.
+
+A chooser is any function ``(seen (k, 15), info) -> (k,)`` option indices: it
+gets the option observation of the k games that must choose now (the eq. 8
+13-vector, then the opponent's pitch and heading, built once per step and
+handed to the options too) and their rows of the info. Three ship:
+
+| plug-in | chooser |
+|---|---|
+| ``rule_option`` | the expert rules: the option whose situation we are in |
+| ``pg_option`` | the policy-gradient selector (:mod:`agents.selector`) |
+| ``egreedy_option`` | SMDP Q-learning over options, greedy at play time |
 """
 
 from __future__ import annotations
@@ -14,47 +26,97 @@ from typing import Callable
 import numpy as np
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_policy
-from agents.options import NAMES, OPTION_STEPS, OPTIONS, side_index, situation
+from agents.options import NAMES, OBS_SIZE, OPTION_STEPS, option_ends, option_observation, side_index, situation
 
-Chooser = Callable[[np.ndarray], int]
-"""The eq. 8 13-vector -> the index (into NAMES) of the option to run next."""
+Chooser = Callable[[np.ndarray, dict], np.ndarray]
+"""(option observations (k, 15), the info of those k games) -> option indices (k,) into NAMES."""
+
+
+def take_info(info: dict, rows: np.ndarray) -> dict:
+    """The info of games ``rows`` only: a batch info's per-game arrays are sliced, a single game's is kept."""
+    if "state" not in info:
+        return info
+    return {key: value[rows] if isinstance(value, np.ndarray) and value.ndim and len(value) == len(info["state"])
+            else value for key, value in info.items()}
+
+
+class OptionSet:
+    """The four trained options as one batched controller: every game flies the option it runs."""
+
+    def __init__(self, checkpoints: dict[str, str] | None = None):
+        checkpoints = checkpoints or {}
+        self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in NAMES]
+        self.policies: list[OptionPolicy] = [load_policy(path) for path in self.paths]
+
+    def fly(self, running: np.ndarray, seen: np.ndarray, obs: np.ndarray, info: dict) -> np.ndarray:
+        """Actions (k, 3): game i flies option ``running[i]`` on its option observation ``seen[i]``."""
+        actions = np.empty((len(running), 3))
+        for index, policy in enumerate(self.policies):
+            rows = np.flatnonzero(running == index)
+            if rows.size:
+                actions[rows] = policy.fly(seen[rows], obs[rows], take_info(info, rows))
+        return actions
 
 
 class Hierarchy:
-    """One option at a time; the agent's ``option`` names the one running (for the recorder)."""
+    """One option at a time per game; ``option`` names game 0's running option (for the recorder).
 
-    def __init__(self, choose: Chooser, checkpoints: dict[str, str] | None = None):
-        checkpoints = checkpoints or {}
+    After each :meth:`act_batch`, ``seen`` holds the option observations it
+    built and ``decided`` the games that chose an option on that call (what the
+    selector's training records).
+    """
+
+    def __init__(self, choose: Chooser, checkpoints: dict[str, str] | None = None,
+                 options: OptionSet | None = None):
         self.choose = choose
-        self.policies: list[OptionPolicy] = [load_policy(str(checkpoints.get(n) or default_checkpoint(n))) for n in NAMES]
+        self.options = options or OptionSet(checkpoints)
         self.reset(None, None)
 
     def reset(self, side, seed) -> None:
-        self.running: int | None = None
-        self.steps = 0
         self.side = side_index(side)
+        self.running = np.full(0, -1)
+        self.steps = np.zeros(0, dtype=np.int64)
+        self.decided = np.zeros(0, dtype=np.int64)
+        self.seen = np.zeros((0, OBS_SIZE), dtype=np.float32)
+
+    def reset_games(self, games: np.ndarray, seeds) -> None:
+        """Games ``games`` restart: they choose afresh at their next step."""
+        if len(self.running):
+            self.running[games] = -1
+            self.steps[games] = 0
 
     @property
     def option(self) -> str | None:
-        return None if self.running is None else NAMES[self.running]
+        return None if not len(self.running) or self.running[0] < 0 else NAMES[self.running[0]]
 
-    def ended(self, obs: np.ndarray) -> bool:
-        """Whether the running option has terminated (SPEC §7) at this observation."""
-        if self.running is None or self.steps >= OPTION_STEPS:
-            return True
-        option, batch = OPTIONS[NAMES[self.running]], obs[None]
-        return bool(option.success(batch, np.zeros(1, dtype=bool))[0] or option.failure(batch)[0])
+    def ended(self, seen: np.ndarray) -> np.ndarray:
+        """Whether each game's running option has terminated at these observations (Table 1)."""
+        success, failure = option_ends(self.running, seen, np.zeros(len(seen), dtype=bool))
+        return (self.running < 0) | success | failure | (self.steps >= OPTION_STEPS)
+
+    def act_batch(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        obs = np.asarray(obs)
+        if len(self.running) != len(obs):  # the first step of a new batch of games
+            self.running, self.steps = np.full(len(obs), -1), np.zeros(len(obs), dtype=np.int64)
+        self.seen = seen = option_observation(obs, info, self.side)
+        self.decided = np.flatnonzero(self.ended(seen))
+        if self.decided.size:
+            self.running[self.decided] = self.choose(seen[self.decided], take_info(info, self.decided))
+            self.steps[self.decided] = 0
+        self.steps += 1
+        return self.options.fly(self.running, seen, obs, info)
 
     def act(self, obs, info):
-        obs = np.asarray(obs)
-        if self.ended(obs):
-            self.running, self.steps = int(self.choose(obs)), 0
-        self.steps += 1
-        return self.policies[self.running](obs[None], info, self.side)[0]
+        return self.act_batch(np.asarray(obs)[None], info)[0]
+
+
+def rule_chooser(seen: np.ndarray, info: dict) -> np.ndarray:
+    """The expert rules: the option whose situation each game is in (paper §3.1)."""
+    return situation(seen)
 
 
 class RuleOption(Hierarchy):
-    """The expert rules alone: each new option is the one whose situation we are in (SPEC §6)."""
+    """The expert rules alone: each new option is the one whose situation we are in."""
 
     def __init__(self, **checkpoints: str):
-        super().__init__(lambda obs: int(situation(obs)), checkpoints)
+        super().__init__(rule_chooser, checkpoints)

@@ -61,9 +61,13 @@ class OptionPolicy:
 
     def __call__(self, obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray:
         obs = np.asarray(obs)
-        seen = option_observation(obs, info, side)[:, :self.reads]
+        return self.fly(option_observation(obs, info, side), obs, info)
+
+    def fly(self, seen: np.ndarray, obs: np.ndarray, info: dict) -> np.ndarray:
+        """Actions (k, 3) from option observations ``seen`` (k, 15) already built; ``obs`` and
+        ``info`` (the eq. 8 rows and their games' info) serve only a prior."""
         with torch.no_grad():
-            own = self.actor(torch.as_tensor(seen), deterministic=True).numpy()
+            own = self.actor(torch.as_tensor(seen[:, :self.reads]), deterministic=True).numpy()
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 import duel
 import duel.env
 from agents.options import (GAMMA, NAMES, OBS_SIZE, OPTION_STEPS, Option, get_option, load_prior,
-                             option_observation, with_prior)
+                             option_ends, option_observation, with_prior)
 from duel.core import Core
 from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
@@ -141,6 +141,7 @@ class OptionGames:
         self.env = duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
                                   max_steps=OPTION_STEPS)
         self.blue = BatchPlayer(opponent, "blue", n)
+        self._running = np.full(n, self.option.index)
         self.seed(seed)
 
     def seed(self, seed: int | None) -> None:
@@ -171,9 +172,8 @@ class OptionGames:
         final = info["final_obs"][:, 0]
         outcome = info["outcome"]
         captured = outcome == Outcome.RED_CAPTURE
-        success = self.option.success(final, captured)
-        lost = game_over & ~captured
-        failure = (self.option.failure(final) | lost) & ~success
+        success, failure = option_ends(self._running, final, captured)
+        failure = (failure | (game_over & ~captured)) & ~success  # losing the game fails the option
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
         rewards = self.option.reward(self.reward_set, final, success | captured, failure,  # a win pays as success

@@ -40,7 +40,6 @@ Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -49,7 +48,7 @@ import numpy as np
 from duel.core import SIDES
 from duel.errors import PluginError
 from duel.plugins import load_agent
-from duel.rules import Rules
+from duel.rules import Rules, zone_mask
 
 RULES = Rules()
 Q_MAX_DEG = RULES.q_max_deg
@@ -106,10 +105,7 @@ def terms(obs: np.ndarray) -> dict[str, np.ndarray]:
 
 def zones(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(opponent in our zone, we in its zone), eq. 5 without the timers."""
-    d = obs[..., D]
-    in_range = (D_MIN < d) & (d < D_MAX)
-    q_max = math.radians(Q_MAX_DEG)
-    return (obs[..., Q_M] < q_max) & in_range, (obs[..., Q_T] < q_max) & in_range
+    return zone_mask(obs[..., Q_M], obs[..., D], RULES), zone_mask(obs[..., Q_T], obs[..., D], RULES)
 
 
 def situation(obs: np.ndarray) -> np.ndarray:
@@ -262,6 +258,28 @@ QP = Option(
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 REWARD_SETS = ("paper", "corrected")
+
+
+def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Table 1 (SPEC §7) for games that each run their own option: (success, failure), bool (k,).
+
+    ``running`` (k,) is each game's option (an index into :data:`NAMES`; -1 for
+    none, which neither succeeds nor fails), ``obs`` (k, 13 or more) the
+    observation after the step, ``captured`` (k,) whether we captured on it.
+    A success on the same step as a failure counts as a success. The 500-step
+    limit (:data:`OPTION_STEPS`) is the caller's: a truncation for an option's
+    training, a failure for the hierarchy. The hierarchy, the selector's
+    training and the option envs all end options here.
+    """
+    running = np.asarray(running)
+    success = np.zeros(running.shape, dtype=bool)
+    failure = np.zeros(running.shape, dtype=bool)
+    for index, option in enumerate(OPTIONS.values()):
+        rows = running == index
+        if rows.any():
+            success[rows] = option.success(obs[rows], captured[rows])
+            failure[rows] = option.failure(obs[rows])
+    return success, failure & ~success
 
 
 Controller = Callable[[np.ndarray, dict], np.ndarray]

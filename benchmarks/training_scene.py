@@ -18,6 +18,7 @@ import numpy as np
 
 import duel
 from duel.play import play_game
+from duel.rules import zone_mask
 from duel.cli import split_agents
 
 
@@ -40,7 +41,7 @@ def main() -> None:
             game = result.trace.arrays()
             d, q = game["d"][1:], game["q"][1:]  # after each step; row 0 is the start
             in_range = (rules.d_min < d) & (d < rules.d_max)
-            red_zone, blue_zone = in_range & (q[:, 0] < rules.q_max), in_range & (q[:, 1] < rules.q_max)
+            red_zone, blue_zone = zone_mask(q[:, 0], d, rules), zone_mask(q[:, 1], d, rules)
             steps += len(d)
             only_red += int((red_zone & ~blue_zone).sum())
             worst = max(worst, float(np.degrees(q[in_range, 1]).max(initial=0.0)))

@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     game_args(ev)
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    ev.add_argument("--batch", type=int, default=0, help="play this many games at once in one process "
+                    "(the same games; fastest for agents with act_batch; default: 0, one by one)")
     ev.set_defaults(func=cmd_eval)
 
     tour = sub.add_parser("tournament", parents=[common], help="colour-swapped round robin between plug-ins")
@@ -139,6 +141,8 @@ def cmd_eval(args) -> int:
         raise DuelError(f"--episodes must be at least 1, got {args.episodes}")
     if args.workers < 1:
         raise DuelError(f"--workers must be at least 1, got {args.workers}")
+    if args.batch < 0:
+        raise DuelError(f"--batch must be 0 or more, got {args.batch}")
     red, blue = plugins.parse_spec(args.red), plugins.parse_spec(args.blue)
     scenario = load_scenario(args.scenario)
     for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
@@ -150,7 +154,7 @@ def cmd_eval(args) -> int:
         bar = tqdm(total=args.episodes, unit="game", desc=f"{red} vs {blue}", file=sys.stderr)
     try:
         result = evaluate(red, blue, scenario, args.episodes, args.seed, args.workers,
-                          progress=(lambda _: bar.update()) if bar else None)
+                          progress=(lambda _: bar.update()) if bar else None, batch=args.batch)
     finally:
         if bar is not None:
             bar.close()

@@ -23,7 +23,7 @@ from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.env import DuelEnv
 from duel.errors import PluginError
 from duel.plugins import AgentSpec, Player, parse_spec
-from duel.rules import OUTCOME_LABELS
+from duel.rules import OUTCOME_LABELS, Outcome
 from duel.scenario import Scenario, load_scenario
 
 
@@ -239,6 +239,65 @@ def play_many(red: str, blue: str, scenario: str | Scenario, seeds: list[int],
         yield from pool.map(_play_one, jobs, chunksize=max(1, len(jobs) // (workers * 8)))
 
 
+def play_batch(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int],
+               parallel: int = 64) -> Iterator[GameResult]:
+    """The games of :func:`play_many`, up to ``parallel`` at once on :func:`duel.batch_env`; results in seed order.
+
+    Every game has the start and agent seeds :func:`play_game` gives it, so a
+    deterministic agent plays the same game either way (an agent with
+    ``act_batch`` draws any randomness from the one generator of its single
+    instance). Plug-in faults raise :class:`duel.errors.PluginError`; nothing
+    is refereed and nothing is recorded.
+    """
+    from duel.batch import BatchEnv
+    from duel.plugins import BatchPlayer
+
+    scenario = load_scenario(scenario)
+    starts = scenario.starts()
+    waiting = iter(range(len(seeds)))
+    assigned: list[int | None] = []  # the game given each start the env asked for, in order
+
+    def next_starts(_rng, k: int) -> np.ndarray:
+        out = np.repeat(starts.nominal[None], k, axis=0)
+        for j in range(k):
+            game = next(waiting, None)
+            assigned.append(game)
+            if game is not None:
+                out[j] = starts.sample(np.random.default_rng(seeds[game]), 1)[0]
+        return out
+
+    n = max(1, min(parallel, len(seeds)))
+    env = BatchEnv(n, scenario, starts=next_starts)
+    players = [BatchPlayer(spec, side, n) for spec, side in zip((red, blue), SIDES)]
+    obs, info = env.reset()
+    slot_game = list(assigned)
+    for player in players:
+        player.reset([agent_seed(seeds[g], player.side) if g is not None else 0 for g in slot_game])
+    finished: dict[int, GameResult] = {}
+    emitted, actions = 0, np.zeros((n, 2, 3))
+    while emitted < len(seeds):
+        actions[:, 0] = players[0].act(obs[:, 0], info)
+        actions[:, 1] = players[1].act(obs[:, 1], info)
+        asked = len(assigned)
+        obs, _, _, _, info = env.step(actions)
+        done = np.flatnonzero(info["outcome"])
+        for slot, game in zip(done, assigned[asked:]):
+            ended = slot_game[slot]
+            if ended is not None:
+                outcome = Outcome(int(info["outcome"][slot]))
+                finished[ended] = GameResult(seeds[ended], players[0].name, players[1].name, scenario.name,
+                                             outcome.label, outcome.winner, int(info["episode_steps"][slot]))
+            slot_game[slot] = game
+        restarted = [(slot, slot_game[slot]) for slot in done if slot_game[slot] is not None]
+        if restarted:
+            for player in players:
+                player.reset([agent_seed(seeds[g], player.side) for _, g in restarted],
+                             games=[slot for slot, _ in restarted])
+        while emitted in finished:
+            yield finished.pop(emitted)
+            emitted += 1
+
+
 @dataclass
 class Evaluation:
     """Red's success over a set of games: captures / games (SPEC §4, paper §4.2)."""
@@ -275,13 +334,17 @@ class Evaluation:
 
 def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episodes: int = 100,
              seed: int = 0, workers: int = 1,
-             progress: Callable[[GameResult], None] | None = None) -> Evaluation:
-    """Play ``episodes`` seeded games and count their outcomes."""
+             progress: Callable[[GameResult], None] | None = None, batch: int = 0) -> Evaluation:
+    """Play ``episodes`` seeded games and count their outcomes; with ``batch`` > 0, that many
+    at once in this process (:func:`play_batch`) instead of one by one in ``workers``."""
     scenario = load_scenario(scenario)
     outcomes = dict.fromkeys(OUTCOME_LABELS, 0)
     total_steps = 0
     red_name = blue_name = None
-    for result in play_many(red, blue, scenario, game_seeds(seed, episodes), workers):
+    seeds = game_seeds(seed, episodes)
+    games = play_batch(red, blue, scenario, seeds, batch) if batch > 0 else play_many(red, blue, scenario, seeds,
+                                                                                        workers)
+    for result in games:
         outcomes[result.outcome] += 1
         total_steps += result.steps
         red_name, blue_name = result.red, result.blue

@@ -9,7 +9,9 @@ An agent is any object with
   ``"blue"`` and an integer seed for the agent's own randomness;
 - optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play
   many games at once on :func:`duel.batch_env` (see :class:`BatchPlayer`, which
-  loops agents without it);
+  loops agents without it), and with it ``reset_games(games, seeds)``, called
+  when some of those games restart (an agent that keeps state per game, such as
+  the running option of a hierarchy, clears those games' rows);
 - optionally an ``option`` attribute (a string, or None), which recordings
   show as the agent's decision timeline.
 
@@ -250,10 +252,12 @@ class BatchPlayer:
     loops a plug-in without ``act_batch`` over one instance per game.
 
     An agent with ``act_batch(obs (k, 13), info) -> (k, 3)`` gets one instance for
-    all k games, reset once with ``reset(side, seed)``; ``info`` holds the batch
-    env's ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any
-    other agent gets one instance per game, each reset with its own seed when its
-    game starts, and the per-game info of :class:`duel.env.DuelEnv`.
+    all k games, reset with ``reset(side, seed)`` when they all start and, if it
+    has ``reset_games(games, seeds)``, told which games restart later (one
+    game's end never resets the others); ``info`` holds the batch env's
+    ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any other
+    agent gets one instance per game, each reset with its own seed when its game
+    starts, and the per-game info of :class:`duel.env.DuelEnv`.
     """
 
     def __init__(self, spec: str | AgentSpec, side: str, k: int):
@@ -264,13 +268,24 @@ class BatchPlayer:
         self.agents = [first] if self.batched else [first] + [load_agent(self.spec) for _ in range(k - 1)]
 
     def reset(self, seeds: list[int], games=None) -> None:
-        """Reset games ``games`` (default: all) with ``seeds``; a batched agent is reset once, with seeds[0]."""
+        """Reset games ``games`` (default: all) with ``seeds``.
+
+        A batched agent is reset once, with seeds[0], when all games start; when
+        only some restart, its ``reset_games`` (if any) is told which.
+        """
+        who = f"{self.name} ({self.side})"
+        if self.batched and games is not None:
+            reset_games = getattr(self.agents[0], "reset_games", None)
+            if reset_games is not None:
+                _guarded(who, "reset_games", reset_games, np.asarray(games, dtype=np.int64),
+                         [int(s) for s in seeds])
+            return
         games = range(self.k) if games is None else games
         targets = [(self.agents[0], seeds[0])] if self.batched else [(self.agents[g], s) for g, s in zip(games, seeds)]
         for agent, seed in targets:
             reset = getattr(agent, "reset", None)
             if reset is not None:
-                _guarded(f"{self.name} ({self.side})", "reset", reset, self.side, int(seed))
+                _guarded(who, "reset", reset, self.side, int(seed))
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""

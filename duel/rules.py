@@ -77,10 +77,19 @@ class Rules:
         return (float(self.d_min), float(self.d_max), self.q_max, self.capture_steps, bool(self.ground))
 
 
+DEFAULT_RULES = Rules()
+
+
 @jit
 def in_zone(q, d, d_min, d_max, q_max):
     """Eq. 5 without the timer: the opponent is in our zone (``q`` is our q_m)."""
     return q < q_max and d_min < d < d_max
+
+
+def zone_mask(q, d, rules: Rules | None = None):
+    """:func:`in_zone` on arrays of any shape: ``q`` our q_m (rad), ``d`` the distance (m)."""
+    rules = rules or DEFAULT_RULES
+    return (q < rules.q_max) & (rules.d_min < d) & (d < rules.d_max)
 
 
 @jit

@@ -55,7 +55,8 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     main(["agents"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "evade", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pursuit", "random", "rule_option", "scripted"]
+        "egreedy_option", "evade", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option", "pursuit",
+        "random", "rule_option", "scripted"]
     main(["scenarios"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == ["active_capture", "pursued", "training"]

@@ -166,7 +166,7 @@ def test_supersuit_path_trains_a_shared_policy():
 
 def test_rule_option_switches_only_when_the_running_option_ends():
     from agents.hierarchy import RuleOption
-    from agents.options import NAMES, situation
+    from agents.options import NAMES, option_observation, situation
 
     agent = duel.load_agent("rule_option")
     assert isinstance(agent, RuleOption)
@@ -179,7 +179,8 @@ def test_rule_option_switches_only_when_the_running_option_ends():
         blue.reset("blue", seed)
         previous = None
         while env.agents:
-            was_ending = agent.ended(obs["red"])
+            seen = option_observation(obs["red"][None], infos["red"])
+            was_ending = agent.option is None or bool(agent.ended(seen)[0])
             action = agent.act(obs["red"], infos["red"])
             if agent.option != previous:
                 switches += 1

@@ -1,0 +1,117 @@
+"""The whole PG-option pipeline from nothing: ``duel train pg-option --preset fast --seed 0 --out DIR``.
+
+Stage 1 trains the four options with SAC (:mod:`agents.train_options`), two at
+a time, one per core, each with the settings the shipped option was trained
+with; stage 2 trains the selector on them (:mod:`agents.train_selector`).
+
+| folder | what |
+|---|---|
+| ``DIR/AG`` ... ``DIR/QP`` | each option's checkpoints and provenance |
+| ``DIR/selector`` | the selector (``pg_option[checkpoint=DIR/selector]`` flies it) |
+| ``DIR/provenance.json`` | every stage's command in order, with its wall time |
+
+Run the same command again with ``--resume`` to go on after an interruption:
+finished stages are kept, an option stage that saved a checkpoint resumes from
+it, and the others start.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+from agents.options import NAMES
+from agents.train_options import _atomic, _git_commit
+from duel.errors import DuelError
+
+OPTION_STAGES: dict[str, dict[str, dict]] = {
+    "fast": {
+        "AG": {"state": "relative", "total_steps": 180_000, "eval_every": 15_000},
+        "QE": {"state": "relative", "total_steps": 180_000, "eval_every": 15_000},
+        "SC": {"state": "heading", "total_steps": 90_000, "eval_every": 15_000},
+        "QP": {"state": "heading", "total_steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
+    },
+    "paper": {name: {} for name in NAMES},
+}
+"""Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
+WORKERS = 2
+
+
+def _option_done(folder: Path, total_steps: int | None) -> bool:
+    try:
+        record = json.loads((folder / "provenance.json").read_text())
+    except (FileNotFoundError, ValueError):
+        return False
+    return (folder / "best.zip").is_file() and record["env_steps"] >= (total_steps or record["config"]["total_steps"])
+
+
+def _train_option(job: tuple) -> dict:
+    name, preset, seed, folder, settings = job
+    import torch
+
+    from agents.train_options import train
+
+    torch.set_num_threads(1)  # one core per option: the two run side by side
+    resume = (Path(folder) / "last.zip").is_file()
+    started = time.perf_counter()
+    if resume:
+        provenance = train(name, seed=seed, out=folder, resume=True, total_steps=settings.get("total_steps"),
+                           eval_every=settings.get("eval_every"), progress=False)
+    else:
+        provenance = train(name, preset, seed, folder, progress=False, **settings)
+    return {"stage": name, "commands": provenance["commands"], "wall_time_s": round(time.perf_counter() - started, 1),
+            "best_task_success": provenance["best"]["success_rate"]}
+
+
+def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg_option",
+                 resume: bool = False) -> dict:
+    """Train the options, then the selector; returns the pipeline's provenance."""
+    from agents.train_selector import PRESETS as SELECTOR_PRESETS
+    from agents.train_selector import train as train_selector
+
+    if preset not in OPTION_STAGES or preset not in SELECTOR_PRESETS:
+        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(OPTION_STAGES)}")
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise DuelError(f"{out} is not empty: pass --resume to go on with the run in it, or name a new folder")
+    out.mkdir(parents=True, exist_ok=True)
+    record_path = out / "provenance.json"
+    record = json.loads(record_path.read_text()) if record_path.is_file() else {
+        "command": shlex.join(["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]),
+        "preset": preset, "seed": seed, "stages": [], "wall_time_s": 0.0}
+    if record["preset"] != preset or record["seed"] != seed:
+        raise DuelError(f"{out} holds a run with --preset {record['preset']} --seed {record['seed']}; "
+                        "--resume goes on with the same")
+    started = time.perf_counter() - record["wall_time_s"]
+
+    def write() -> None:
+        record["wall_time_s"] = round(time.perf_counter() - started, 1)
+        record["git_commit"] = _git_commit()
+        _atomic(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+
+    stages = OPTION_STAGES[preset]
+    jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
+            if not _option_done(out / name, settings.get("total_steps"))]
+    if jobs:
+        with ProcessPoolExecutor(WORKERS, mp_context=get_context("forkserver")) as pool:
+            for result in pool.map(_train_option, jobs):
+                record["stages"].append(result)
+                write()
+    selector = out / "selector"
+    config = SELECTOR_PRESETS[preset]
+    done = (selector / "provenance.json").is_file() and json.loads(
+        (selector / "provenance.json").read_text())["episodes"] >= config.episodes
+    if not done:
+        began = time.perf_counter()
+        resuming = (selector / "last" / "state.pt").is_file()
+        provenance = (train_selector(seed=seed, out=selector, resume=True, progress=False) if resuming else
+                      train_selector(preset, seed, selector, options=str(out), progress=False))
+        record["stages"].append({"stage": "selector", "commands": provenance["commands"],
+                                 "wall_time_s": round(time.perf_counter() - began, 1),
+                                 "best_success": provenance["best"]["success_rate"]})
+    write()
+    return record

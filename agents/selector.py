@@ -1,0 +1,178 @@
+"""The policy selector of PG-option (paper §3.2, eq. 8-15) and the ``pg_option`` plug-in.
+
+The selector is a small torch network: the option observation (the eq. 8
+13-vector and the opponent's pitch and heading, as the options read it) goes
+through the options' own feature layer (:mod:`agents.features`) and two hidden
+layers to four logits, a softmax over AG, QE, SC, QP. It is asked only when
+the running option has terminated (:class:`agents.hierarchy.Hierarchy`).
+
+| | |
+|---|---|
+| input | option observation (15,), physical units; features of order one inside the network |
+| output | logits (4,) over :data:`agents.options.NAMES`; play takes the most probable, training samples |
+| checkpoint | a folder: ``selector.pt`` (the weights, a plain tensor dict) and ``selector.json`` (layout, options) |
+
+``selector.json`` names the four option checkpoints the selector was trained
+with and their SHA-256, so that a selector is never flown on options it did not
+learn to choose between.
+
+Plug-in: ``pg_option`` flies the shipped selector (``agents/checkpoints/selector``)
+on the shipped options; ``pg_option[checkpoint=DIR]`` another selector folder,
+with the options it names.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from agents.features import OptionFeatures
+from agents.hierarchy import Hierarchy
+from agents.option_agent import CHECKPOINTS
+from agents.options import NAMES, OBS_SIZE
+from duel.errors import PluginError
+
+DEFAULT_SELECTOR = CHECKPOINTS / "selector"
+LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
+"""What a selector reads; a checkpoint that says otherwise is refused."""
+
+
+class SelectorNet(nn.Module):
+    """Option observation (k, 15) -> logits (k, 4)."""
+
+    def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading"):
+        super().__init__()
+        from agents.option_env import observation_space
+
+        self.features = OptionFeatures(observation_space(), state)
+        layers, width = [], self.features.features_dim
+        for size in hidden:
+            layers += [nn.Linear(width, size), nn.Tanh()]
+            width = size
+        layers.append(nn.Linear(width, len(NAMES)))
+        self.body = nn.Sequential(*layers)
+        self.hidden, self.state = tuple(hidden), state
+
+    def forward(self, seen: torch.Tensor) -> torch.Tensor:
+        return self.body(self.features(seen))
+
+
+def file_digest(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
+                  kind: str = "policy") -> None:
+    """Write ``selector.pt`` and ``selector.json`` into ``folder``, each through a temporary name.
+
+    ``option_paths`` are stored relative to ``folder`` when they lie beside it,
+    so a folder of options and selector can be moved as a whole.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    options = {}
+    for name, path in zip(NAMES, option_paths):
+        path = Path(path).resolve()
+        try:
+            shown = os.path.relpath(path, folder.resolve())
+        except ValueError:
+            shown = str(path)
+        options[name] = {"path": shown, "sha256": file_digest(path)}
+    meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(NAMES), "state": net.state,
+            "hidden": list(net.hidden), "options": options, **(extra or {})}
+    _atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
+    _atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+
+
+KINDS = {"policy": "a policy-gradient selector (duel train selector)",
+         "q_values": "an option Q-network (duel train egreedy)"}
+
+
+def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet, list[str]]:
+    """(the network, the paths of its four options), or one line naming what does not fit.
+
+    ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the
+    ε-greedy baseline's option values); a folder of the other kind is refused.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PluginError(f"{folder}: no such selector folder")
+    try:
+        meta = json.loads((folder / "selector.json").read_text())
+    except FileNotFoundError:
+        raise PluginError(f"{folder}: no selector.json (not a selector folder)") from None
+    except (ValueError, UnicodeDecodeError) as err:
+        raise PluginError(f"{folder}/selector.json: not JSON ({err})") from None
+    if not isinstance(meta, dict) or meta.get("layout") != LAYOUT or meta.get("obs_size") != OBS_SIZE:
+        got = meta.get("layout") if isinstance(meta, dict) else meta
+        raise PluginError(f"{folder}: the selector reads {got!r}, this version feeds {LAYOUT!r}")
+    if meta.get("kind") != kind:
+        raise PluginError(f"{folder}: holds {KINDS.get(meta.get('kind'), repr(meta.get('kind')))}, "
+                          f"not {KINDS[kind]}")
+    if meta.get("names") != list(NAMES):
+        raise PluginError(f"{folder}: the selector chooses between {meta.get('names')}, this version's options "
+                          f"are {list(NAMES)}")
+    paths = []
+    for name in NAMES:
+        entry = meta["options"][name]
+        path = Path(entry["path"]) if Path(entry["path"]).is_absolute() else folder / entry["path"]
+        if not path.is_file():
+            raise PluginError(f"{folder}: its option {name} ({path}) is missing")
+        if file_digest(path) != entry["sha256"]:
+            raise PluginError(f"{folder}: option {name} at {path} is not the one the selector was trained with "
+                              "(its SHA-256 differs); retrain the selector on these options")
+        paths.append(str(path))
+    net = SelectorNet(tuple(meta["hidden"]), meta["state"])
+    try:
+        weights = torch.load(folder / "selector.pt", map_location="cpu", weights_only=True)
+        net.load_state_dict(weights)
+    except FileNotFoundError:
+        raise PluginError(f"{folder}: no selector.pt") from None
+    except Exception as err:  # noqa: BLE001 - zip, pickle and shape errors alike mean an unusable file
+        raise PluginError(f"{folder}/selector.pt: not this selector's weights ({type(err).__name__}: {err})") from None
+    net.eval()
+    return net, paths
+
+
+class GreedyChooser:
+    """Play: the option with the highest output (the selector's most probable, or the highest Q-value)."""
+
+    def __init__(self, net: SelectorNet):
+        self.net = net
+
+    def __call__(self, seen: np.ndarray, info: dict) -> np.ndarray:
+        with torch.no_grad():
+            return self.net(torch.as_tensor(seen)).argmax(dim=-1).numpy()
+
+
+class PGOption(Hierarchy):
+    """PG-option: the policy-gradient selector choosing between the four learned options."""
+
+    def __init__(self, checkpoint: str | None = None):
+        net, paths = load_selector(checkpoint or DEFAULT_SELECTOR)
+        super().__init__(GreedyChooser(net), dict(zip(NAMES, paths)))
+        self.selector = net
+
+
+DEFAULT_EGREEDY = CHECKPOINTS / "egreedy"
+
+
+class EGreedyOption(Hierarchy):
+    """The traditional option method: SMDP Q-learning over the four options, the highest value chosen."""
+
+    def __init__(self, checkpoint: str | None = None):
+        net, paths = load_selector(checkpoint or DEFAULT_EGREEDY, kind="q_values")
+        super().__init__(GreedyChooser(net), dict(zip(NAMES, paths)))
+        self.q_values = net

@@ -1,0 +1,128 @@
+"""The semi-Markov view of whole games that an option chooser learns from (paper §3.2).
+
+:class:`ChooserGames` plays n games at once on :func:`duel.batch_env`: red is
+the hierarchy (:class:`agents.hierarchy.Hierarchy`, the four options batched
+in torch) with the chooser being trained, blue a plug-in or a mix of them.
+Each :meth:`ChooserGames.step` reports the decision points (the option
+observation, the option chosen, the game's clock) and the games that ended,
+with their eq. 9 return:
+
+| event | fields |
+|---|---|
+| decisions | ``decided`` (games), ``seen`` (k, 15), ``chosen`` (k,), ``clock`` (k,) steps since the game's start |
+| ends | ``ended`` (games), ``success`` (red captured), ``returns`` (eq. 9), ``steps`` (the game's length) |
+
+Eq. 9: R = r(tau) / total_steps on a capture, -3 otherwise, where r(tau) sums
+the per-step rewards (the ``reward_set``'s) of the options that ran. Finished
+games restart at once, from the batch env's next start; episode number e
+(counting from ``first_episode``, in the order games start) gets blue's seed from e.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import duel
+from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
+from agents.options import NAMES, OPTIONS, terms
+from duel.play import agent_seed
+from duel.plugins import BatchPlayer
+from duel.rules import Outcome
+
+FAILURE_RETURN = -3.0
+"""Eq. 9: the return of every decision of an episode that did not capture."""
+
+
+def episode_return(success: np.ndarray, reward_sum: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Eq. 9 per game: r(tau)/total_steps on a capture, -3 otherwise."""
+    return np.where(success, reward_sum / np.maximum(steps, 1), FAILURE_RETURN)
+
+
+def step_rewards(running: np.ndarray, obs: np.ndarray, reward_set: str) -> np.ndarray:
+    """Each game's running option's per-step reward (paper §3.1) at ``obs`` (k, 13+); 0 with no option."""
+    rewards = np.zeros(len(running))
+    for index, option in enumerate(OPTIONS.values()):
+        rows = running == index
+        if rows.any():
+            rewards[rows] = option.rewards[reward_set](terms(obs[rows]))
+    return rewards
+
+
+class Opponents:
+    """Blue for n games: the plug-ins of a mix, game g flown by plug-in g mod len(mix)."""
+
+    def __init__(self, specs: list[str], n: int):
+        self.groups = [np.arange(j, n, len(specs)) for j in range(len(specs))]
+        self.players = [BatchPlayer(spec, "blue", len(rows)) for rows, spec in zip(self.groups, specs)]
+
+    def reset(self, seeds: np.ndarray, games: np.ndarray | None = None) -> None:
+        for rows, player in zip(self.groups, self.players):
+            if games is None:
+                player.reset([int(s) for s in seeds[rows]])
+                continue
+            local = np.flatnonzero(np.isin(rows, games))
+            if local.size:
+                player.reset([int(s) for s in seeds[rows[local]]], games=local)
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        actions = np.empty((len(obs), 3))
+        for rows, player in zip(self.groups, self.players):
+            actions[rows] = player.act(obs[rows], take_info(info, rows))
+        return actions
+
+
+@dataclass
+class Events:
+    decided: np.ndarray
+    seen: np.ndarray
+    chosen: np.ndarray
+    clock: np.ndarray
+    ended: np.ndarray
+    success: np.ndarray
+    returns: np.ndarray
+    steps: np.ndarray
+
+
+class ChooserGames:
+    """n whole games of red's hierarchy, choosing with ``chooser``, against ``opponents`` (see the module doc)."""
+
+    def __init__(self, chooser: Chooser, option_paths: list[str], opponents: list[str], n: int,
+                 scenario: str = "training", seed: int = 0, reward_set: str = "paper", first_episode: int = 0):
+        self.n, self.seed, self.reward_set = n, seed, reward_set
+        self.env = duel.batch_env(n, scenario, seed=seed)
+        self.red = Hierarchy(chooser, options=OptionSet(dict(zip(NAMES, option_paths))))
+        self.blue = Opponents(opponents, n)
+        self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing
+        self.next_episode = first_episode + n
+        self.obs, self.info = self.env.reset()
+        self.red.reset("red", seed)
+        self.blue.reset(self._blue_seeds())
+        self.reward_sum = np.zeros(n)
+        self.clock = np.zeros(n, dtype=np.int64)
+        self._actions = np.zeros((n, 2, 3))
+
+    def _blue_seeds(self) -> np.ndarray:
+        return np.array([agent_seed(self.seed * 1_000_003 + int(e), "blue") for e in self.episode])
+
+    def step(self) -> Events:
+        self._actions[:, 0] = self.red.act_batch(self.obs[:, 0], self.info)
+        decided = self.red.decided
+        decisions = (decided, self.red.seen[decided], self.red.running[decided].copy(), self.clock[decided].copy())
+        self._actions[:, 1] = self.blue.act(self.obs[:, 1], self.info)
+        self.obs, _, _, _, self.info = self.env.step(self._actions)
+        self.clock += 1
+        self.reward_sum += step_rewards(self.red.running, self.info["final_obs"][:, 0], self.reward_set)
+        ended = np.flatnonzero(self.info["outcome"])
+        success = self.info["outcome"][ended] == Outcome.RED_CAPTURE
+        steps = self.info["episode_steps"][ended]
+        returns = episode_return(success, self.reward_sum[ended], steps)
+        if ended.size:
+            self.reward_sum[ended] = 0.0
+            self.clock[ended] = 0
+            self.red.reset_games(ended, None)
+            self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
+            self.next_episode += ended.size
+            self.blue.reset(self._blue_seeds(), games=ended)
+        return Events(*decisions, ended, success, returns, steps)

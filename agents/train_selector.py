@@ -1,0 +1,329 @@
+"""Train the PG-option selector by policy gradient: ``duel train selector --preset fast --seed 0 --out DIR``.
+
+Read it top to bottom: the settings (one dataclass, two presets), the return
+of an episode (eq. 9), the loss (eq. 15), then :func:`train`, one loop over
+batched game steps.
+
+Many games are played at once on :func:`duel.batch_env`; red is the
+hierarchy (:class:`agents.hierarchy.Hierarchy`) with the four trained options
+evaluated batched in torch, its chooser sampling the selector's softmax. Each
+game records its decisions (the option observation at the moment and the
+option chosen); when it ends, every decision of the episode gets the
+episode's return (eq. 9):
+
+    R = r(tau) / total_steps   if red captured (success)
+    R = -3                     otherwise (captured, crashed, collided, timed out)
+
+where r(tau) sums the per-step rewards of the options that ran (the
+``reward_set``'s). The update is REINFORCE (eq. 15), gradient ascent on
+sum_i log pi(g_i | s_i) (R - b) over the decisions of a batch of episodes:
+
+- ``paper``: one episode per update, no baseline (b = 0), no entropy bonus;
+- ``fast``: 64 episodes per update, b = the mean return of recent episodes,
+  an entropy bonus, and opponents mixed from ``scripted``, ``pursuit``, ``evade``.
+
+Output folder: ``selector.pt`` + ``selector.json`` (the best greedy
+evaluation so far: ``pg_option[checkpoint=DIR]`` flies it), ``last/`` (the
+latest weights and optimiser, for ``--resume``), ``provenance.json``,
+``curve.png`` (the success rate every 50 episodes beside the paper's Figure 8)
+and ``tb/`` (TensorBoard). Every file is written beside its name and moved
+into place; Ctrl-C and SIGTERM save and exit.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import duel
+from agents.config import as_flags, setting
+from agents.option_agent import default_checkpoint
+from agents.options import NAMES, REWARD_SETS
+from agents.selector import SelectorNet, save_selector
+from agents.selector_env import ChooserGames
+from agents.train_options import _atomic, _git_commit, _raise_interrupt
+from duel.errors import DuelError, PluginError
+from duel.play import evaluate
+from duel.plugins import load_agent, parse_spec
+
+CURVE_EVERY = 50
+"""Episodes per point of the success curve (the paper's Figure 8)."""
+PAPER_CURVE = (7200, 0.82)
+"""Figure 8: the paper's selector settles at about 82% after about 7,200 episodes."""
+EVAL_SEED = 10_000
+"""Evaluation games are seeded from here: never a training start (those come from the run's own generator)."""
+
+
+@dataclass(frozen=True)
+class SelectorConfig:
+    episodes: int = setting(10_000, "training episodes (the paper's rounds), all games together")
+    games: int = setting(64, "games played at once")
+    batch_episodes: int = setting(1, "episodes per gradient step")
+    learning_rate: float = setting(1e-3, "Adam's step size")
+    baseline: bool = setting(False, "subtract the mean return of the last 1,000 episodes from each return")
+    entropy_coef: float = setting(0.0, "weight of the selector's entropy in the loss")
+    hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
+    reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
+    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn)")
+    scenario: str = setting("training", "the scenario the games start from")
+    eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
+    eval_games: int = setting(200, "games per opponent in each evaluation")
+
+
+PRESETS = {
+    "paper": SelectorConfig(),
+    "fast": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
+                           entropy_coef=0.01, opponent="scripted,pursuit,evade", eval_every=640),
+}
+
+
+def reinforce_loss(net: SelectorNet, seen: torch.Tensor, chosen: torch.Tensor, advantage: torch.Tensor,
+                   episodes: int, entropy_coef: float) -> tuple[torch.Tensor, float]:
+    """Eq. 15 as a loss: -(1/episodes) sum_i log pi(g_i|s_i) A_i - c * mean entropy; and the entropy."""
+    log_probs = torch.log_softmax(net(seen), dim=-1)
+    chosen_log_prob = log_probs.gather(1, chosen[:, None])[:, 0]
+    entropy = -(log_probs.exp() * log_probs).sum(dim=-1).mean()
+    return -(chosen_log_prob * advantage).sum() / episodes - entropy_coef * entropy, float(entropy.detach())
+
+
+class SampledChooser:
+    """Training: sample each new option from the selector's softmax, with its own generator."""
+
+    def __init__(self, net: SelectorNet, generator: torch.Generator):
+        self.net, self.generator = net, generator
+
+    def __call__(self, seen: np.ndarray, info: dict) -> np.ndarray:
+        with torch.no_grad():
+            probs = torch.softmax(self.net(torch.as_tensor(seen)), dim=-1)
+        return torch.multinomial(probs, 1, generator=self.generator)[:, 0].numpy()
+
+
+def split_opponents(text: str) -> list[str]:
+    """A comma-separated mix -> plug-in specs, each loaded once here so a bad one fails before training."""
+    from duel.cli import split_agents
+
+    specs = split_agents(text)
+    for spec in specs:
+        load_agent(parse_spec(spec))
+    return specs
+
+
+def option_paths(options: str | Path | None) -> list[str]:
+    """The four option checkpoints: ``options/XX/best.zip`` for a folder, the shipped ones by default."""
+    if options is None:
+        return [str(default_checkpoint(name)) for name in NAMES]
+    paths = [Path(options) / name / "best.zip" for name in NAMES]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise DuelError(f"{options}: no option checkpoints at {', '.join(missing)}")
+    return [str(p) for p in paths]
+
+
+def greedy_score(folder: Path, opponents: list[str], scenario: str, games: int, plugin: str = "pg_option") -> dict:
+    """The chooser in ``folder`` flown greedily by ``plugin``: red's success over ``games`` seeded games per opponent."""
+    per_opponent = {}
+    for spec in opponents:
+        result = evaluate(f"{plugin}[checkpoint={json.dumps(str(folder))}]", spec, scenario, games,
+                          seed=EVAL_SEED, batch=min(games, 100))
+        per_opponent[spec] = {"success_rate": result.success_rate, "outcomes": result.outcomes}
+    mean = float(np.mean([v["success_rate"] for v in per_opponent.values()]))
+    return {"success_rate": mean, "per_opponent": per_opponent, "games": games, "seed": EVAL_SEED}
+
+
+def plot_curve(curve: list[dict], path: Path, title: str) -> None:
+    """The success rate every 50 episodes, and the paper's Figure 8 level, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    ax.plot([p["episodes"] for p in curve], [p["success_rate"] for p in curve], lw=1.2, label="this run")
+    episodes, level = PAPER_CURVE
+    ax.axhline(level, color="grey", ls="--", lw=1)
+    ax.plot([episodes], [level], "o", color="black", label=f"paper, Figure 8: about {level:.0%} "
+            f"after about {episodes:,} episodes")
+    ax.set(xlabel="training episodes", ylabel=f"success rate (per {CURVE_EVERY} episodes)", ylim=(0, 1.02),
+           title=title)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    _atomic(path, lambda p: fig.savefig(p, format="png"))
+    plt.close(fig)
+
+
+def _command(preset: str, config: SelectorConfig, seed: int, out: Path, options: str | None) -> str:
+    return shlex.join(["duel", "train", "selector", "--preset", preset, "--seed", str(seed), "--out", str(out)]
+                      + (["--options", str(options)] if options else []) + as_flags(config))
+
+
+def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConfig, dict | None, str | None]:
+    """The preset and settings a run goes on with (a resumed one: its own), checked before anything is written."""
+    if resume:
+        try:
+            previous = json.loads((out / "provenance.json").read_text())
+            state_file = out / "last" / "state.pt"
+            if not state_file.is_file():
+                raise FileNotFoundError(state_file)
+        except (FileNotFoundError, ValueError):
+            raise DuelError(f"{out}: nothing to resume from (no provenance.json and last/state.pt)") from None
+        given = {k: v for k, v in overrides.items() if k not in ("episodes", "eval_every")}
+        if preset is not None or given or options is not None:
+            raise DuelError(f"{out}: --resume goes on with the run's own settings; give only --episodes "
+                            "or --eval-every")
+        config = replace(SelectorConfig(**{**previous["config"], "hidden": tuple(previous["config"]["hidden"])}),
+                         **overrides)
+        return previous["preset"], config, previous, previous.get("options")
+    preset = preset or "fast"
+    if preset not in PRESETS:
+        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    config = replace(PRESETS[preset], **overrides)
+    if config.reward_set not in REWARD_SETS:
+        raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
+    for name in ("episodes", "games", "batch_episodes", "eval_every", "eval_games"):
+        if getattr(config, name) < 1:
+            raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
+    return preset, config, None, options
+
+
+def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/selector", resume: bool = False,
+          options: str | None = None, progress: bool = True, **overrides) -> dict:
+    """Train a selector; returns the provenance written beside it. ``overrides``: SelectorConfig fields."""
+    out = Path(out)
+    preset, config, previous, options = _resolve(preset, overrides, out, resume, options)
+    try:
+        opponents = split_opponents(config.opponent)
+        duel.load_scenario(config.scenario)
+    except PluginError as err:
+        raise DuelError(f"--opponent: {err}") from None
+    paths = option_paths(options)
+    torch.manual_seed(seed)
+    net = SelectorNet(config.hidden)
+    optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    done_episodes, env_steps, recent = 0, 0, []
+    history = {"curve": [], "evaluations": [], "best": None, "wall_time_s": 0.0,
+               "commands": [_command(preset, config, seed, out, options)]}
+    if previous is not None:
+        state = torch.load(out / "last" / "state.pt", weights_only=True)
+        net.load_state_dict(state["net"])
+        optimiser.load_state_dict(state["optimiser"])
+        generator.set_state(state["generator"])
+        done_episodes, env_steps, recent = int(state["episodes"]), int(state["env_steps"]), state["recent"].tolist()
+        history = {key: previous[key] for key in ("curve", "evaluations", "best", "wall_time_s")}
+        history["commands"] = previous["commands"] + [shlex.join(
+            ["duel", "train", "selector", "--out", str(out), "--resume", "--episodes", str(config.episodes),
+             "--eval-every", str(config.eval_every)])]
+    out.mkdir(parents=True, exist_ok=True)
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out / "tb"), purge_step=done_episodes)
+    # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
+    games = ChooserGames(SampledChooser(net, generator), paths, opponents, config.games, config.scenario,
+                         seed=seed + 7919 * done_episodes, reward_set=config.reward_set, first_episode=done_episodes)
+    decisions: list[list] = [[] for _ in range(config.games)]
+    batch: list[tuple[list, float]] = []
+    window: list[bool] = []
+
+    def save(folder: Path, with_state: bool) -> None:
+        save_selector(net, folder, paths, {"trained_episodes": done_episodes})
+        if with_state:
+            state = {"net": net.state_dict(), "optimiser": optimiser.state_dict(), "generator": generator.get_state(),
+                     "episodes": done_episodes, "env_steps": env_steps, "recent": torch.tensor(recent[-1000:])}
+            _atomic(folder / "state.pt", lambda p: torch.save(state, p))
+
+    def write_provenance() -> None:
+        record = {
+            "command": history["commands"][0], "preset": preset, "seed": seed, "options": options,
+            "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
+            "env_steps": env_steps, "git_commit": _git_commit(), **history,
+            "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),
+            "checkpoint": "selector.pt: the evaluation with the highest mean greedy success over the opponents",
+        }
+        _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+        if history["curve"]:
+            plot_curve(history["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
+
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.episodes, initial=done_episodes, unit="episode", desc="selector")
+    started = time.perf_counter() - history["wall_time_s"]
+    interrupted = False
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        while done_episodes < config.episodes:
+            events = games.step()
+            env_steps += config.games
+            for g, seen, chosen in zip(events.decided, events.seen, events.chosen):
+                decisions[g].append((seen, int(chosen)))
+            if not events.ended.size:
+                continue
+            for g, won, value in zip(events.ended, events.success, events.returns):
+                batch.append((decisions[g], float(value)))
+                decisions[g] = []
+                window.append(bool(won))
+                recent.append(float(value))
+            before = done_episodes
+            done_episodes += events.ended.size
+            if bar is not None:
+                bar.update(events.ended.size)
+            while len(window) >= CURVE_EVERY:
+                counted = len(history["curve"]) * CURVE_EVERY + CURVE_EVERY
+                point = {"episodes": counted, "success_rate": float(np.mean(window[:CURVE_EVERY]))}
+                history["curve"].append(point)
+                writer.add_scalar("train/success_rate", point["success_rate"], counted)
+                window = window[CURVE_EVERY:]
+            if len(batch) >= config.batch_episodes:
+                baseline = float(np.mean(recent[-1000:])) if config.baseline else 0.0
+                seen = torch.as_tensor(np.array([s for episode, _ in batch for s, _ in episode]))
+                chosen = torch.as_tensor([c for episode, _ in batch for _, c in episode])
+                advantage = torch.as_tensor([value - baseline for episode, value in batch for _ in episode],
+                                            dtype=torch.float32)
+                loss, entropy = reinforce_loss(net, seen, chosen, advantage, len(batch), config.entropy_coef)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                writer.add_scalar("train/entropy", entropy, done_episodes)
+                writer.add_scalar("train/mean_return", float(np.mean([v for _, v in batch])), done_episodes)
+                batch = []
+            if done_episodes // config.eval_every > before // config.eval_every or done_episodes >= config.episodes:
+                history["wall_time_s"] = round(time.perf_counter() - started, 1)
+                save(out / "last", with_state=True)
+                score = greedy_score(out / "last", opponents, config.scenario, config.eval_games)
+                history["evaluations"].append({"episodes": done_episodes, "env_steps": env_steps,
+                                               "wall_time_s": history["wall_time_s"], **score})
+                writer.add_scalar("eval/success_rate", score["success_rate"], done_episodes)
+                if history["best"] is None or score["success_rate"] >= history["best"]["success_rate"]:
+                    history["best"] = history["evaluations"][-1]
+                    save(out, with_state=False)
+                history["wall_time_s"] = round(time.perf_counter() - started, 1)
+                write_provenance()
+                if bar is None and progress:
+                    print(f"[selector] {done_episodes} episodes, greedy success {score['success_rate']:.3f}, "
+                          f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+        history["wall_time_s"] = round(time.perf_counter() - started, 1)
+        save(out / "last", with_state=True)
+        write_provenance()
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+        writer.close()
+        if bar is not None:
+            bar.close()
+    if interrupted:
+        raise KeyboardInterrupt
+    return json.loads((out / "provenance.json").read_text())
+
+
+__all__ = ["PRESETS", "SelectorConfig", "reinforce_loss", "train"]
