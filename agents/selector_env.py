@@ -10,10 +10,13 @@ with their eq. 9 return:
 | event | fields |
 |---|---|
 | decisions | ``decided`` (games), ``seen`` (k, 15), ``chosen`` (k,), ``clock`` (k,) steps since the game's start |
-| ends | ``ended`` (games), ``success`` (red captured), ``returns`` (eq. 9), ``steps`` (the game's length) |
+| ends | ``ended`` (games), ``success`` (red captured), ``draw`` (nobody won), ``returns`` (eq. 9), ``steps`` (the game's length) |
 
 Eq. 9: R = r(tau) / total_steps on a capture, -3 otherwise, where r(tau) sums
-the per-step rewards (the ``reward_set``'s) of the options that ran. Finished
+the per-step rewards (the ``reward_set``'s) of the options that ran. With a
+``draw_return`` a game nobody won (timeout, mutual capture, collision) returns
+that instead of -3, so that a chooser can tell holding an opponent it cannot
+beat to a draw from losing to it. Finished
 games restart at once, from the batch env's next start; episode number e
 (counting from ``first_episode``, in the order games start) gets blue's seed from e.
 """
@@ -33,11 +36,16 @@ from duel.rules import Outcome
 
 FAILURE_RETURN = -3.0
 """Eq. 9: the return of every decision of an episode that did not capture."""
+DRAWS = [int(o) for o in Outcome if o is not Outcome.NONE and o.winner is None]
+"""Outcome codes of games nobody won."""
 
 
-def episode_return(success: np.ndarray, reward_sum: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """Eq. 9 per game: r(tau)/total_steps on a capture, -3 otherwise."""
-    return np.where(success, reward_sum / np.maximum(steps, 1), FAILURE_RETURN)
+def episode_return(success: np.ndarray, reward_sum: np.ndarray, steps: np.ndarray, draw: np.ndarray | None = None,
+                   draw_return: float = FAILURE_RETURN) -> np.ndarray:
+    """Eq. 9 per game: r(tau)/total_steps on a capture, -3 otherwise; ``draw_return`` for the games
+    in ``draw`` (no winner), which eq. 9 counts as failures (its default)."""
+    failed = np.where(draw, draw_return, FAILURE_RETURN) if draw is not None else FAILURE_RETURN
+    return np.where(success, reward_sum / np.maximum(steps, 1), failed)
 
 
 def step_rewards(running: np.ndarray, obs: np.ndarray, reward_set: str) -> np.ndarray:
@@ -81,6 +89,7 @@ class Events:
     clock: np.ndarray
     ended: np.ndarray
     success: np.ndarray
+    draw: np.ndarray
     returns: np.ndarray
     steps: np.ndarray
 
@@ -89,8 +98,9 @@ class ChooserGames:
     """n whole games of red's hierarchy, choosing with ``chooser``, against ``opponents`` (see the module doc)."""
 
     def __init__(self, chooser: Chooser, option_paths: list[str], opponents: list[str], n: int,
-                 scenario: str = "training", seed: int = 0, reward_set: str = "paper", first_episode: int = 0):
-        self.n, self.seed, self.reward_set = n, seed, reward_set
+                 scenario: str = "training", seed: int = 0, reward_set: str = "paper", first_episode: int = 0,
+                 draw_return: float = FAILURE_RETURN):
+        self.n, self.seed, self.reward_set, self.draw_return = n, seed, reward_set, draw_return
         self.env = duel.batch_env(n, scenario, seed=seed)
         self.red = Hierarchy(chooser, options=OptionSet(dict(zip(NAMES, option_paths))))
         self.blue = Opponents(opponents, n)
@@ -115,9 +125,11 @@ class ChooserGames:
         self.clock += 1
         self.reward_sum += step_rewards(self.red.running, self.info["final_obs"][:, 0], self.reward_set)
         ended = np.flatnonzero(self.info["outcome"])
-        success = self.info["outcome"][ended] == Outcome.RED_CAPTURE
+        codes = self.info["outcome"][ended]
+        success = codes == Outcome.RED_CAPTURE
+        draw = np.isin(codes, DRAWS)
         steps = self.info["episode_steps"][ended]
-        returns = episode_return(success, self.reward_sum[ended], steps)
+        returns = episode_return(success, self.reward_sum[ended], steps, draw, self.draw_return)
         if ended.size:
             self.reward_sum[ended] = 0.0
             self.clock[ended] = 0
@@ -125,4 +137,4 @@ class ChooserGames:
             self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
             self.next_episode += ended.size
             self.blue.reset(self._blue_seeds(), games=ended)
-        return Events(*decisions, ended, success, returns, steps)
+        return Events(*decisions, ended, success, draw, returns, steps)

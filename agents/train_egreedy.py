@@ -58,6 +58,7 @@ class EGreedyConfig:
     target_every: int = setting(250, "gradient steps between target-network copies")
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
+    draw_return: float = setting(-1.5, "return of a game nobody won (eq. 9: -3, as a loss)")
     opponent: str = setting("scripted,pursuit,evade", "blue plug-in, or a comma-separated mix")
     scenario: str = setting("training", "the scenario the games start from")
     eval_every: int = setting(640, "episodes between greedy evaluations and checkpoints")
@@ -123,7 +124,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
     chooser = EpsilonGreedy(net, rng)
     games = ChooserGames(chooser, paths, opponents, config.games, config.scenario, seed=seed,
-                         reward_set=config.reward_set)
+                         reward_set=config.reward_set, draw_return=config.draw_return)
     replay = Replay(config.buffer_size)
     last = [None] * config.games  # each game's latest decision: (seen, option, clock)
     command = shlex.join(["duel", "train", "egreedy", "--preset", preset, "--seed", str(seed), "--out", str(out)]
@@ -173,14 +174,14 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
             history["evaluations"].append({"episodes": episodes, "env_steps": env_steps, "wall_time_s": wall,
                                            "epsilon": chooser.epsilon, **score})
             writer.add_scalar("eval/success_rate", score["success_rate"], episodes)
-            if history["best"] is None or score["success_rate"] >= history["best"]["success_rate"]:
+            if history["best"] is None or score["score"] >= history["best"]["score"]:
                 history["best"] = history["evaluations"][-1]
                 save_selector(net, out, paths, {"trained_episodes": episodes}, kind="q_values")
             record = {"command": command, "preset": preset, "seed": seed, "options": options,
                       "option_checkpoints": paths, "config": asdict(config), "episodes": episodes,
                       "env_steps": env_steps, "gradient_steps": updates, "wall_time_s": wall,
                       "env_steps_per_s": round(env_steps / max(wall, 1e-9), 1), "git_commit": _git_commit(),
-                      **history, "checkpoint": "selector.pt: the evaluation with the highest mean greedy success"}
+                      **history, "checkpoint": "selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)"}
             _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
             if bar is None and progress:
                 print(f"[egreedy] {episodes} episodes, greedy success {score['success_rate']:.3f}, {wall:.0f} s",

@@ -53,6 +53,7 @@ from agents.train_options import _atomic, _git_commit, _raise_interrupt
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
 from duel.plugins import load_agent, parse_spec
+from duel.rules import Outcome
 
 CURVE_EVERY = 50
 """Episodes per point of the success curve (the paper's Figure 8)."""
@@ -72,6 +73,7 @@ class SelectorConfig:
     entropy_coef: float = setting(0.0, "weight of the selector's entropy in the loss")
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
+    draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
     opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn)")
     scenario: str = setting("training", "the scenario the games start from")
     eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
@@ -81,7 +83,7 @@ class SelectorConfig:
 PRESETS = {
     "paper": SelectorConfig(),
     "fast": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
-                           entropy_coef=0.01, opponent="scripted,pursuit,evade", eval_every=640),
+                           entropy_coef=0.01, draw_return=-1.5, opponent="scripted,pursuit,evade", eval_every=640),
 }
 
 
@@ -133,9 +135,13 @@ def greedy_score(folder: Path, opponents: list[str], scenario: str, games: int, 
     for spec in opponents:
         result = evaluate(f"{plugin}[checkpoint={json.dumps(str(folder))}]", spec, scenario, games,
                           seed=EVAL_SEED, batch=min(games, 100))
-        per_opponent[spec] = {"success_rate": result.success_rate, "outcomes": result.outcomes}
-    mean = float(np.mean([v["success_rate"] for v in per_opponent.values()]))
-    return {"success_rate": mean, "per_opponent": per_opponent, "games": games, "seed": EVAL_SEED}
+        draws = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner is None)
+        wins = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner == "red")
+        per_opponent[spec] = {"success_rate": result.success_rate, "score": (wins + draws / 2) / games,
+                              "outcomes": result.outcomes}
+    return {"success_rate": float(np.mean([v["success_rate"] for v in per_opponent.values()])),
+            "score": float(np.mean([v["score"] for v in per_opponent.values()])),
+            "per_opponent": per_opponent, "games": games, "seed": EVAL_SEED}
 
 
 def plot_curve(curve: list[dict], path: Path, title: str) -> None:
@@ -228,7 +234,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     writer = SummaryWriter(str(out / "tb"), purge_step=done_episodes)
     # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
     games = ChooserGames(SampledChooser(net, generator), paths, opponents, config.games, config.scenario,
-                         seed=seed + 7919 * done_episodes, reward_set=config.reward_set, first_episode=done_episodes)
+                         seed=seed + 7919 * done_episodes, reward_set=config.reward_set, first_episode=done_episodes,
+                         draw_return=config.draw_return)
     decisions: list[list] = [[] for _ in range(config.games)]
     batch: list[tuple[list, float]] = []
     window: list[bool] = []
@@ -246,7 +253,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
             "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
             "env_steps": env_steps, "git_commit": _git_commit(), **history,
             "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),
-            "checkpoint": "selector.pt: the evaluation with the highest mean greedy success over the opponents",
+            "checkpoint": "selector.pt: the evaluation with the highest mean greedy score (wins + draws/2) "
+                          "over the opponents",
         }
         _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
         if history["curve"]:
@@ -303,13 +311,14 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                 history["evaluations"].append({"episodes": done_episodes, "env_steps": env_steps,
                                                "wall_time_s": history["wall_time_s"], **score})
                 writer.add_scalar("eval/success_rate", score["success_rate"], done_episodes)
-                if history["best"] is None or score["success_rate"] >= history["best"]["success_rate"]:
+                if history["best"] is None or score["score"] >= history["best"]["score"]:
                     history["best"] = history["evaluations"][-1]
                     save(out, with_state=False)
                 history["wall_time_s"] = round(time.perf_counter() - started, 1)
                 write_provenance()
                 if bar is None and progress:
                     print(f"[selector] {done_episodes} episodes, greedy success {score['success_rate']:.3f}, "
+                          f"score {score['score']:.3f}, "
                           f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         interrupted = True

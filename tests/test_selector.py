@@ -1,0 +1,233 @@
+"""The batched hierarchy, the PG selector, its trainer and the pg_option / egreedy_option plug-ins."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import duel
+from agents.hierarchy import Hierarchy, rule_chooser
+from agents.options import NAMES, OPTION_STEPS, OPTIONS, option_ends, option_observation
+from agents.selector import LAYOUT, SelectorNet, load_selector, save_selector
+from agents.selector_env import FAILURE_RETURN, ChooserGames, episode_return
+from agents.train_selector import option_paths, reinforce_loss
+from duel.errors import PluginError
+from duel.play import evaluate, game_seeds, play_batch, play_many
+from duel.plugins import BatchPlayer
+
+
+def _observations(k, seed=0):
+    """k option observations from real games at random moments (every situation appears)."""
+    env = duel.batch_env(k, "training", seed=seed)
+    obs, info = env.reset()
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        obs, _, _, _, info = env.step(rng.uniform(-1, 1, (k, 2, 3)))
+    return option_observation(obs[:, 0], info)
+
+
+def test_option_ends_applies_each_games_own_option():
+    seen = _observations(64)
+    captured = np.arange(64) % 5 == 0
+    running = np.arange(64) % 5 - 1  # -1 (none), 0..3
+    success, failure = option_ends(running, seen, captured)
+    for i in range(64):
+        if running[i] < 0:
+            assert not success[i] and not failure[i]
+            continue
+        option = OPTIONS[NAMES[running[i]]]
+        expected_success = bool(option.success(seen[i:i + 1], captured[i:i + 1])[0])
+        assert success[i] == expected_success
+        assert failure[i] == (bool(option.failure(seen[i:i + 1])[0]) and not expected_success)
+
+
+def test_hierarchy_restarting_one_game_keeps_the_others_running_option():
+    agent = duel.load_agent("rule_option")
+    env = duel.batch_env(4, "training", seed=1)
+    obs, info = env.reset()
+    player = BatchPlayer("rule_option", "red", 4)
+    player.agents[0] = agent
+    player.reset([0, 1, 2, 3])
+    player.act(obs[:, 0], info)
+    running, steps = agent.running.copy(), agent.steps.copy()
+    assert (running >= 0).all() and (steps == 1).all()
+    player.reset([7], games=[2])  # game 2 restarts; the shared instance is not reset
+    assert agent.running[2] == -1 and agent.steps[2] == 0
+    keep = [0, 1, 3]
+    assert (agent.running[keep] == running[keep]).all() and (agent.steps[keep] == 1).all()
+
+
+def test_a_batch_of_games_chooses_as_each_game_alone():
+    seen_batch = _observations(8, seed=3)
+    raw = seen_batch[:, :13]
+    state = np.zeros((8, 2, 6))
+    state[:, 1, 4:6] = seen_batch[:, 13:15]
+    together = Hierarchy(rule_chooser)
+    together.act_batch(raw, {"state": state})
+    for i in range(8):
+        alone = Hierarchy(rule_chooser)
+        alone.act_batch(raw[i:i + 1], {"state": state[i:i + 1]})
+        assert alone.running[0] == together.running[i]
+
+
+def test_hierarchy_holds_an_option_until_it_ends_then_chooses_again():
+    calls = []
+
+    def always_qp(seen, info):
+        calls.append(len(seen))
+        return np.full(len(seen), NAMES.index("QP"))
+
+    agent = Hierarchy(always_qp)
+    env = duel.batch_env(2, "training", seed=0)
+    obs, info = env.reset()
+    for _ in range(OPTION_STEPS + 1):
+        agent.act_batch(obs[:, 0], info)
+        obs, _, _, _, info = env.step(np.zeros((2, 2, 3)))
+    # QP ends on entering blue's zone, capture or 500 steps: never more choices than steps, at least one re-choice
+    assert calls[0] == 2 and sum(calls) >= 4 and len(calls) <= OPTION_STEPS + 1
+
+
+def test_play_batch_plays_the_same_games_as_play_many():
+    seeds = game_seeds(3, 12)
+    one_by_one = [(r.outcome, r.steps, r.winner) for r in play_many("pursuit", "scripted", "training", seeds)]
+    batched = [(r.outcome, r.steps, r.winner) for r in play_batch("pursuit", "scripted", "training", seeds, 5)]
+    assert batched == one_by_one
+
+
+def test_episode_return_is_eq_9():
+    success = np.array([True, False, False])
+    draw = np.array([False, True, False])
+    plain = episode_return(success, np.array([50.0, 10.0, 10.0]), np.array([100, 10, 10]))
+    assert plain.tolist() == [0.5, FAILURE_RETURN, FAILURE_RETURN]
+    assert episode_return(success, np.array([50.0, 10.0, 10.0]), np.array([100, 10, 10]), draw, -1.5).tolist() == [
+        0.5, -1.5, FAILURE_RETURN]
+
+
+def test_reinforce_step_raises_the_probability_of_options_with_high_returns():
+    torch.manual_seed(0)
+    net = SelectorNet()
+    seen = torch.as_tensor(_observations(32))
+    chosen = torch.arange(32) % 4
+    advantage = torch.where(chosen == 2, 1.0, -1.0)
+    before = torch.softmax(net(seen), -1)[:, 2].mean()
+    optimiser = torch.optim.SGD(net.parameters(), lr=0.5)
+    loss, _ = reinforce_loss(net, seen, chosen, advantage, episodes=32, entropy_coef=0.0)
+    loss.backward()
+    optimiser.step()
+    assert torch.softmax(net(seen), -1)[:, 2].mean() > before + 0.01
+
+
+def _saved_selector(tmp_path):
+    folder = tmp_path / "sel"
+    save_selector(SelectorNet(), folder, option_paths(None))
+    return folder
+
+
+def test_a_saved_selector_loads_and_flies_with_its_options(tmp_path):
+    folder = _saved_selector(tmp_path)
+    net, paths = load_selector(folder)
+    assert paths == [str(p) for p in map(lambda p: (folder / json.loads((folder / "selector.json").read_text())
+                                                             ["options"][p]["path"]), NAMES)]
+    agent = duel.load_agent(f'pg_option[checkpoint="{folder}"]')
+    result = evaluate(f'pg_option[checkpoint="{folder}"]', "scripted", "training", episodes=2, seed=0, batch=2)
+    assert sum(result.outcomes.values()) == 2 and agent.option is None
+
+
+@pytest.mark.parametrize("break_it, message", [
+    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
+                                                            "layout": "eq. 6 9-vector"})), "this version feeds"),
+    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
+                                                            "names": ["A", "B"]})), "chooses between"),
+    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
+                                                            "kind": "q_values"})), "not a policy-gradient selector"),
+    (lambda f: (f / "selector.pt").write_bytes(b"not torch"), "not this selector's weights"),
+    (lambda f: (f / "selector.json").unlink(), "no selector.json"),
+])
+def test_a_selector_that_does_not_fit_is_refused_in_one_line(tmp_path, break_it, message):
+    folder = _saved_selector(tmp_path)
+    break_it(folder)
+    with pytest.raises(PluginError, match=message):
+        load_selector(folder)
+
+
+def test_a_selector_is_refused_with_options_it_was_not_trained_on(tmp_path):
+    options = tmp_path / "options"
+    for name in NAMES:
+        (options / name).mkdir(parents=True)
+        shutil.copy(option_paths(None)[NAMES.index(name)], options / name / "best.zip")
+    folder = tmp_path / "sel"
+    save_selector(SelectorNet(), folder, option_paths(options))
+    shutil.copy(option_paths(None)[NAMES.index("AG")], options / "QP" / "best.zip")  # QP swapped for AG
+    with pytest.raises(PluginError, match="option QP .* not the one the selector was trained with"):
+        load_selector(folder)
+    with pytest.raises(PluginError, match="no such selector folder"):
+        load_selector(tmp_path / "missing")
+
+
+def test_chooser_games_report_every_decision_and_end():
+    games = ChooserGames(rule_chooser, option_paths(None), ["scripted", "pursuit"], 4, seed=0)
+    decided = ended = 0
+    for step in range(400):
+        events = games.step()
+        if step == 0:
+            assert events.decided.tolist() == [0, 1, 2, 3] and (events.clock == 0).all()
+        decided += events.decided.size
+        ended += events.ended.size
+        assert np.isin(events.returns[~events.success], [FAILURE_RETURN]).all()
+    assert ended >= 1 and decided > 4
+
+
+def _train(out, *extra):
+    return subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", "--seed", "1",
+                           "--out", str(out), "--episodes", "96", "--games", "32", "--batch-episodes", "32",
+                           "--eval-every", "64", "--eval-games", "8", "--opponent", "scripted", *extra],
+                          capture_output=True, text=True)
+
+
+def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_path):
+    out = tmp_path / "sel"
+    done = _train(out, "--episodes", "64")
+    assert done.returncode == 0, done.stderr
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["episodes"] >= 64 and provenance["curve"][0]["episodes"] == 50
+    assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG" and (out / "last" / "state.pt").is_file()
+    assert json.loads((out / "selector.json").read_text())["layout"] == LAYOUT
+    resumed = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume",
+                              "--episodes", "128"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["episodes"] >= 128 and len(provenance["commands"]) == 2
+    assert "--resume" in provenance["commands"][1] and len(provenance["evaluations"]) >= 2
+
+
+def test_the_same_seed_trains_the_same_selector(tmp_path):
+    for name in ("a", "b"):
+        assert _train(tmp_path / name, "--episodes", "64", "--eval-every", "1000").returncode == 0
+    a = torch.load(tmp_path / "a" / "last" / "selector.pt", weights_only=True)
+    b = torch.load(tmp_path / "b" / "last" / "selector.pt", weights_only=True)
+    assert all(torch.equal(a[key], b[key]) for key in a)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--preset", "nosuch"], "unknown preset 'nosuch'"),
+    (["--opponent", "scripted,nosuch"], "unknown agent 'nosuch'"),
+    (["--options", "/nonexistent"], "no option checkpoints"),
+    (["--resume"], "nothing to resume from"),
+])
+def test_train_selector_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "sel"
+    done = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), *args],
+                          capture_output=True, text=True)
+    assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "duel.cli", "run", "--red", f'pg_option[checkpoint="{tmp_path}/x"]',
+                           "--blue", "scripted"], capture_output=True, text=True)
+    assert done.returncode == 2 and "no such selector folder" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
