@@ -14,7 +14,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     train = subparsers.add_parser("train", parents=[common], help="train the learned controllers")
     what = train.add_subparsers(dest="what", required=True)
     option = what.add_parser("option", parents=[common], help="one option policy with SAC")
-    option.add_argument("option", type=str.upper, choices=NAMES)
+    option.add_argument("option", type=str.upper, choices=(*NAMES, "FLAT"),
+                        help="an option, or FLAT: the flat_sac baseline, one policy for the whole game")
     option.add_argument("--preset", help="paper (Table 3) or fast (default)")
     option.add_argument("--seed", type=int, default=0)
     option.add_argument("--out", required=True, help="folder for checkpoints, provenance and TensorBoard logs")
@@ -28,9 +29,12 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
                         "buffer before training (default 0)")
     option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
+    from agents.config import add_flags
+    from agents.train_options import FLAGGED, Preset
+
+    add_flags(option, Preset, skip=FLAGGED)
     option.set_defaults(func=cmd_train_option)
 
-    from agents.config import add_flags
     from agents.train_selector import PRESETS as SELECTOR_PRESETS, SelectorConfig
 
     selector = what.add_parser("selector", parents=[common], help="the PG-option selector by policy gradient "
@@ -65,12 +69,14 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 def cmd_train_option(args) -> int:
-    from agents.train_options import train
+    from agents.config import overrides
+    from agents.train_options import FLAGGED, Preset, train
 
     provenance = train(args.option, args.preset, args.seed, args.out, resume=args.resume,
                        reward_set=args.reward_set, opponent=args.opponent, total_steps=args.steps,
                        eval_every=args.eval_every, state=args.state, prior=args.prior,
-                       demo_steps=args.demo_steps, demonstrator=args.demonstrator)
+                       demo_steps=args.demo_steps, demonstrator=args.demonstrator,
+                       **{k: v for k, v in overrides(args, Preset).items() if k not in FLAGGED})
     best = provenance["best"]
     print(json.dumps({"option": args.option, "env_steps": provenance["env_steps"],
                       "wall_time_s": provenance["wall_time_s"], "best_task_success": best["success_rate"],

@@ -119,3 +119,9 @@ class OptionQP(OptionAgent):
     """The QP option (quick pursuit to a capture), learned with SAC."""
 
     option = "QP"
+
+
+class FlatSAC(OptionAgent):
+    """One SAC policy for the whole game (the flat baseline), trained end to end on the outcome plus shaping."""
+
+    option = "FLAT"

@@ -138,10 +138,11 @@ class OptionGames:
         self.reward_set = reward_set
         self.n = n
         self.opponent = opponent
-        self.env = duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
-                                  max_steps=OPTION_STEPS)
+        self.env = (duel.batch_env(n, "training", seed=seed) if self.option.whole_game else
+                    duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
+                                   max_steps=OPTION_STEPS))
         self.blue = BatchPlayer(opponent, "blue", n)
-        self._running = np.full(n, self.option.index)
+        self._running = np.full(n, self.option.index if self.option.name in NAMES else -1)
         self.seed(seed)
 
     def seed(self, seed: int | None) -> None:
@@ -172,7 +173,10 @@ class OptionGames:
         final = info["final_obs"][:, 0]
         outcome = info["outcome"]
         captured = outcome == Outcome.RED_CAPTURE
-        success, failure = option_ends(self._running, final, captured)
+        if self.option.whole_game:
+            success, failure = captured, np.zeros_like(captured)
+        else:
+            success, failure = option_ends(self._running, final, captured)
         failure = (failure | (game_over & ~captured)) & ~success  # losing the game fails the option
         terminated = success | failure | game_over
         truncated = timeout & ~terminated

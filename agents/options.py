@@ -191,6 +191,8 @@ class Option:
     """obs after the step -> bool array. Every option also ends after 500 steps (OPTION_STEPS)."""
     prior: str | None = None
     """A plug-in with ``act_batch`` whose action the policy's is added to, or None."""
+    whole_game: bool = False
+    """Episodes are whole games from the training scene's starts, not starts in a situation."""
 
     @property
     def index(self) -> int:
@@ -259,6 +261,14 @@ QP = Option(
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 REWARD_SETS = ("paper", "corrected")
 
+FLAT = Option(
+    "FLAT", "whole game", "captures, from the training scene's starts",
+    {"paper": _paper_qp, "corrected": _corrected_qp},
+    success=lambda obs, captured: captured, failure=_never, whole_game=True)
+"""Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an
+option on the outcome (capture, or losing the game) with QP's per-step rewards as shaping."""
+TASKS: dict[str, Option] = {**OPTIONS, FLAT.name: FLAT}
+
 
 def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Table 1 (SPEC §7) for games that each run their own option: (success, failure), bool (k,).
@@ -308,7 +318,8 @@ def with_prior(prior: Controller | None, obs: np.ndarray, info: dict, actions: n
 
 
 def get_option(name: str) -> Option:
+    """An option, or the flat baseline's task (``FLAT``), by name."""
     try:
-        return OPTIONS[name.upper()]
+        return TASKS[name.upper()]
     except KeyError:
-        raise ValueError(f"unknown option {name!r}; known: {', '.join(NAMES)}") from None
+        raise ValueError(f"unknown option {name!r}; known: {', '.join(TASKS)}") from None

@@ -13,6 +13,10 @@ Presets (SPEC §9, paper Table 3):
   batches of 256 and 4 gradient steps per 32 env steps (a replay ratio of 1/8),
   with lr 1e-3: far more experience per gradient step, and gradient steps are
   what costs on a CPU (50-100 a second here, whatever the env).
+- ``flat``: for the ``flat_sac`` baseline (``duel train option FLAT``), whose
+  budget is the env steps of the four options and the selector together:
+  64 whole games per env step and one gradient step per 64 env steps, so that
+  millions of env steps fit in minutes.
 
 Output folder: ``last.zip`` (model + replay buffer ``last_buffer.pkl``, for
 ``--resume``), ``best.zip`` (best evaluation so far), ``provenance.json`` and
@@ -29,7 +33,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Callable
 
@@ -38,6 +42,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
+from agents.config import as_flags, setting
 from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.option_env import OptionGames, OptionVecEnv
@@ -48,30 +53,37 @@ from duel.plugins import BatchPlayer
 
 @dataclass(frozen=True)
 class Preset:
-    n_envs: int
-    batch_size: int
-    train_freq: int  # env steps (per env) between updates
-    gradient_steps: int
-    learning_rate: float
-    buffer_size: int = 100_000
-    learning_starts: int = 1_000
-    gamma: float = 0.99
-    tau: float = 0.005
-    target_entropy: float = -3.0
-    ent_coef: str = "auto_1.0"
-    net_arch: tuple[int, ...] = (256, 256)
-    state: str = "heading"  # what the policy reads from the observation: agents.features
-    total_steps: int = 200_000  # env steps, all games together
-    eval_every: int = 20_000
-    eval_episodes: int = 100
-    demo_steps: int = 0  # env steps flown by ``demonstrator`` into the replay buffer before SAC starts
-    demonstrator: str = "pursuit"
+    n_envs: int = setting(32, "games played at once")
+    batch_size: int = setting(256, "transitions per gradient step")
+    train_freq: int = setting(1, "env steps (per game) between updates")
+    gradient_steps: int = setting(4, "gradient steps per update")
+    learning_rate: float = setting(1e-3, "actor and critic step size")
+    buffer_size: int = setting(100_000, "transitions kept for replay")
+    learning_starts: int = setting(1_000, "env steps before the first update")
+    gamma: float = setting(0.99, "discount per step")
+    tau: float = setting(0.005, "target-network soft update rate")
+    target_entropy: float = setting(-3.0, "SAC's target entropy")
+    ent_coef: str = setting("auto_1.0", "SAC's entropy coefficient (auto_X: learnt, from X)")
+    net_arch: tuple = setting((256, 256), "hidden layer widths of actor and critics, comma-separated")
+    state: str = setting("heading", "what the policy reads from the observation (agents.features)")
+    total_steps: int = setting(200_000, "env steps in all, all games together")
+    eval_every: int = setting(20_000, "env steps between evaluations and checkpoints")
+    eval_episodes: int = setting(100, "task episodes per evaluation")
+    demo_steps: int = setting(0, "env steps flown by the demonstrator into the replay buffer before SAC starts")
+    demonstrator: str = setting("pursuit", "plug-in that flies the demonstrations")
+
+
+FLAGGED = ("state", "total_steps", "eval_every", "demo_steps", "demonstrator")
+"""Preset fields with flags of their own names (--state, --steps, --eval-every, --demo-steps, --demonstrator)."""
 
 
 PRESETS = {
-    "paper": Preset(n_envs=1, batch_size=64, train_freq=1, gradient_steps=1, learning_rate=3e-4),
+    "paper": Preset(n_envs=1, batch_size=64, train_freq=1, gradient_steps=1, learning_rate=3e-4,
+                    total_steps=200_000, eval_every=20_000),
     "fast": Preset(n_envs=32, batch_size=256, train_freq=1, gradient_steps=4, learning_rate=1e-3,
                    total_steps=300_000, eval_every=30_000),
+    "flat": Preset(n_envs=64, batch_size=256, train_freq=1, gradient_steps=1, learning_rate=1e-3,
+                   buffer_size=1_000_000, total_steps=3_000_000, eval_every=500_000),
 }
 EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
 QUICK_STEPS = 5
@@ -180,7 +192,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
           resume: bool = False, reward_set: str | None = None, opponent: str | None = None,
           total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
           prior: str | None = None, demo_steps: int | None = None, demonstrator: str | None = None,
-          progress: bool = True) -> dict:
+          progress: bool = True, **settings) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
     ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected``
@@ -217,7 +229,14 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     if reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {reward_set!r}; known: {', '.join(REWARD_SETS)}")
-    config = PRESETS[preset]
+    if resume and settings:
+        raise DuelError(f"{out}: --resume goes on with the run's own settings (leave out "
+                        f"{', '.join('--' + k.replace('_', '-') for k in settings)})")
+    if resume:  # the recorded config holds the settings given at the start on top of the preset
+        settings = {f.name: recorded["config"][f.name] for f in fields(Preset)
+                    if f.name not in FLAGGED and f.name in recorded["config"]}
+        settings["net_arch"] = tuple(settings.get("net_arch", PRESETS[preset].net_arch))
+    config = replace(PRESETS[preset], **settings)
     if total_steps is not None:
         config = replace(config, total_steps=total_steps)
     if eval_every is not None:
@@ -317,7 +336,7 @@ def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> 
                        "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
                        "--state", config.state, "--prior", prior or "none"]
                       + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
-                         if config.demo_steps else []))
+                         if config.demo_steps else []) + as_flags(config, skip=FLAGGED))
 
 
 def _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history) -> None:

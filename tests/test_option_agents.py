@@ -261,7 +261,7 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
     from duel.errors import DuelError
 
     provenance = train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, demo_steps=64, progress=False)
-    assert provenance["command"].endswith("--demo-steps 64 --demonstrator pursuit")
+    assert "--demo-steps 64 --demonstrator pursuit" in provenance["command"]
     saved = load_checkpoint(tmp_path / "last.zip")
     saved.load_replay_buffer(str(tmp_path / "last_buffer.pkl"))
     assert saved.replay_buffer.pos == 2 + 2  # rows of 32 games: two demonstrated, then SAC's own two
