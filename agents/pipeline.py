@@ -68,8 +68,13 @@ def _train_option(job: tuple) -> dict:
 
 
 def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg_option",
-                 resume: bool = False) -> dict:
-    """Train the options, then the selector; returns the pipeline's provenance."""
+                 resume: bool = False, option_settings: dict[str, dict] | None = None,
+                 selector_settings: dict | None = None) -> dict:
+    """Train the options, then the selector; returns the pipeline's provenance.
+
+    ``option_settings`` (per option) and ``selector_settings`` replace the
+    preset's settings of a stage (a short run in the tests, say).
+    """
     from agents.train_selector import PRESETS as SELECTOR_PRESETS
     from agents.train_selector import train as train_selector
 
@@ -93,7 +98,7 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
         record["git_commit"] = _git_commit()
         _atomic(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
-    stages = OPTION_STAGES[preset]
+    stages = option_settings or OPTION_STAGES[preset]
     jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
             if not _option_done(out / name, settings.get("total_steps"))]
     if jobs:
@@ -102,14 +107,15 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
                 record["stages"].append(result)
                 write()
     selector = out / "selector"
-    config = SELECTOR_PRESETS[preset]
+    settings = selector_settings or {}
+    episodes = settings.get("episodes", SELECTOR_PRESETS[preset].episodes)
     done = (selector / "provenance.json").is_file() and json.loads(
-        (selector / "provenance.json").read_text())["episodes"] >= config.episodes
+        (selector / "provenance.json").read_text())["episodes"] >= episodes
     if not done:
         began = time.perf_counter()
         resuming = (selector / "last" / "state.pt").is_file()
         provenance = (train_selector(seed=seed, out=selector, resume=True, progress=False) if resuming else
-                      train_selector(preset, seed, selector, options=str(out), progress=False))
+                      train_selector(preset, seed, selector, options=str(out), progress=False, **settings))
         record["stages"].append({"stage": "selector", "commands": provenance["commands"],
                                  "wall_time_s": round(time.perf_counter() - began, 1),
                                  "best_success": provenance["best"]["success_rate"]})

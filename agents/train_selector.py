@@ -18,9 +18,17 @@ where r(tau) sums the per-step rewards of the options that ran (the
 ``reward_set``'s). The update is REINFORCE (eq. 15), gradient ascent on
 sum_i log pi(g_i | s_i) (R - b) over the decisions of a batch of episodes:
 
-- ``paper``: one episode per update, no baseline (b = 0), no entropy bonus;
-- ``fast``: 64 episodes per update, b = the mean return of recent episodes,
-  an entropy bonus, and opponents mixed from ``scripted``, ``pursuit``, ``evade``.
+- ``paper``: one episode per update, no baseline (b = 0), no entropy bonus,
+  against ``scripted``, eq. 9 as printed;
+- ``fast``: 64 episodes per update, b = the mean return of the last 1,000
+  episodes, an entropy bonus, opponents mixed from ``scripted``, ``pursuit``
+  and ``evade``, and a game nobody won returning -1.5 instead of -3, so that
+  holding an opponent it cannot beat (pure pursuit) to a draw is worth more
+  than losing to it.
+
+Every ``eval_every`` episodes the selector is flown greedily (its most
+probable option) in 200 seeded games per opponent, seeds no training game
+uses; ``selector.pt`` keeps the one with the best mean score (wins + draws/2).
 
 Output folder: ``selector.pt`` + ``selector.json`` (the best greedy
 evaluation so far: ``pg_option[checkpoint=DIR]`` flies it), ``last/`` (the

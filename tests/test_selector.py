@@ -231,3 +231,23 @@ def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
                            "--blue", "scripted"], capture_output=True, text=True)
     assert done.returncode == 2 and "no such selector folder" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
+    from agents.pipeline import run_pipeline
+    from duel.errors import DuelError
+
+    tiny = {name: {"total_steps": 64, "eval_every": 64, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
+            for name in NAMES}
+    settings = {"episodes": 16, "games": 8, "batch_episodes": 8, "eval_every": 16, "eval_games": 4,
+                "opponent": "scripted"}
+    record = run_pipeline("fast", 0, tmp_path / "run", option_settings=tiny, selector_settings=settings)
+    assert [stage["stage"] for stage in record["stages"]] == [*NAMES, "selector"]
+    assert all(stage["commands"][0].startswith("duel train") for stage in record["stages"])
+    _, paths = load_selector(tmp_path / "run" / "selector")
+    assert paths == [str(tmp_path / "run" / "selector" / ".." / name / "best.zip") for name in NAMES]
+    assert evaluate(f'pg_option[checkpoint="{tmp_path}/run/selector"]', "scripted", episodes=1, batch=1).episodes == 1
+    with pytest.raises(DuelError, match="not empty: pass --resume"):
+        run_pipeline("fast", 0, tmp_path / "run")
+    again = run_pipeline("fast", 0, tmp_path / "run", resume=True, option_settings=tiny, selector_settings=settings)
+    assert len(again["stages"]) == len(record["stages"])  # every stage was done: nothing trained again
