@@ -44,9 +44,9 @@ LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
 
 
 class SelectorNet(nn.Module):
-    """Option observation (k, 15) -> logits (k, 4)."""
+    """Option observation (k, 15) -> logits (k, 4) (or ``outputs`` numbers: 1 for a value baseline)."""
 
-    def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading"):
+    def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading", outputs: int = len(NAMES)):
         super().__init__()
         from agents.option_env import observation_space
 
@@ -55,7 +55,7 @@ class SelectorNet(nn.Module):
         for size in hidden:
             layers += [nn.Linear(width, size), nn.Tanh()]
             width = size
-        layers.append(nn.Linear(width, len(NAMES)))
+        layers.append(nn.Linear(width, outputs))
         self.body = nn.Sequential(*layers)
         self.hidden, self.state = tuple(hidden), state
 

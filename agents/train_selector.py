@@ -79,6 +79,10 @@ class SelectorConfig:
     learning_rate: float = setting(1e-3, "Adam's step size")
     baseline: bool = setting(False, "subtract the mean return of the last 1,000 episodes from each return")
     entropy_coef: float = setting(0.0, "weight of the selector's entropy in the loss")
+    value_baseline: bool = setting(False, "subtract a learnt value of each decision's state instead "
+                                   "(a critic regressed on the returns)")
+    decision_discount: float = setting(1.0, "each decision's return is R times this to the power of the steps "
+                                       "left in the game (1: eq. 15, every decision gets R)")
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
@@ -222,6 +226,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     net = SelectorNet(config.hidden)
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
     generator = torch.Generator().manual_seed(seed)
+    critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline else None
+    critic_optimiser = torch.optim.Adam(critic.parameters(), lr=config.learning_rate) if critic else None
     done_episodes, env_steps, recent = 0, 0, []
     history = {"curve": [], "evaluations": [], "best": None, "wall_time_s": 0.0,
                "commands": [_command(preset, config, seed, out, options)]}
@@ -230,6 +236,9 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         net.load_state_dict(state["net"])
         optimiser.load_state_dict(state["optimiser"])
         generator.set_state(state["generator"])
+        if critic is not None:
+            critic.load_state_dict(state["critic"])
+            critic_optimiser.load_state_dict(state["critic_optimiser"])
         done_episodes, env_steps, recent = int(state["episodes"]), int(state["env_steps"]), state["recent"].tolist()
         history = {key: previous[key] for key in ("curve", "evaluations", "best", "wall_time_s")}
         history["commands"] = previous["commands"] + [shlex.join(
@@ -253,6 +262,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         if with_state:
             state = {"net": net.state_dict(), "optimiser": optimiser.state_dict(), "generator": generator.get_state(),
                      "episodes": done_episodes, "env_steps": env_steps, "recent": torch.tensor(recent[-1000:])}
+            if critic is not None:
+                state.update(critic=critic.state_dict(), critic_optimiser=critic_optimiser.state_dict())
             _atomic(folder / "state.pt", lambda p: torch.save(state, p))
 
     def write_provenance() -> None:
@@ -280,12 +291,13 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         while done_episodes < config.episodes:
             events = games.step()
             env_steps += config.games
-            for g, seen, chosen in zip(events.decided, events.seen, events.chosen):
-                decisions[g].append((seen, int(chosen)))
+            for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
+                decisions[g].append((seen, int(chosen), int(clock)))
             if not events.ended.size:
                 continue
-            for g, won, value in zip(events.ended, events.success, events.returns):
-                batch.append((decisions[g], float(value)))
+            for g, won, value, steps in zip(events.ended, events.success, events.returns, events.steps):
+                discounts = config.decision_discount ** (steps - np.array([c for _, _, c in decisions[g]]))
+                batch.append(([(s, c) for s, c, _ in decisions[g]], (value * discounts).tolist()))
                 decisions[g] = []
                 window.append(bool(won))
                 recent.append(float(value))
@@ -300,17 +312,26 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                 writer.add_scalar("train/success_rate", point["success_rate"], counted)
                 window = window[CURVE_EVERY:]
             if len(batch) >= config.batch_episodes:
-                baseline = float(np.mean(recent[-1000:])) if config.baseline else 0.0
                 seen = torch.as_tensor(np.array([s for episode, _ in batch for s, _ in episode]))
                 chosen = torch.as_tensor([c for episode, _ in batch for _, c in episode])
-                advantage = torch.as_tensor([value - baseline for episode, value in batch for _ in episode],
-                                            dtype=torch.float32)
+                returns = torch.as_tensor([r for _, values in batch for r in values], dtype=torch.float32)
+                if critic is not None:
+                    predicted = critic(seen)[:, 0]
+                    critic_loss = torch.nn.functional.mse_loss(predicted, returns)
+                    critic_optimiser.zero_grad()
+                    critic_loss.backward()
+                    critic_optimiser.step()
+                    advantage = returns - predicted.detach()
+                else:
+                    baseline = float(np.mean(recent[-1000:])) if config.baseline else 0.0
+                    advantage = torch.as_tensor([r - baseline for _, values in batch for r in values],
+                                                dtype=torch.float32)
                 loss, entropy = reinforce_loss(net, seen, chosen, advantage, len(batch), config.entropy_coef)
                 optimiser.zero_grad()
                 loss.backward()
                 optimiser.step()
                 writer.add_scalar("train/entropy", entropy, done_episodes)
-                writer.add_scalar("train/mean_return", float(np.mean([v for _, v in batch])), done_episodes)
+                writer.add_scalar("train/mean_return", float(np.mean(recent[-len(batch):])), done_episodes)
                 batch = []
             if done_episodes // config.eval_every > before // config.eval_every or done_episodes >= config.episodes:
                 history["wall_time_s"] = round(time.perf_counter() - started, 1)
