@@ -44,6 +44,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     selector.add_argument("--seed", type=int, default=0)
     selector.add_argument("--out", required=True, help="folder for the selector, provenance, curve and TensorBoard")
     selector.add_argument("--options", help="folder holding AG/best.zip ... QP/best.zip (default: the shipped options)")
+    selector.add_argument("--init", help="selector folder whose weights training starts from (same options)")
     selector.add_argument("--resume", action="store_true", help="go on from OUT/last")
     add_flags(selector, SelectorConfig)
     selector.set_defaults(func=cmd_train_selector)
@@ -88,7 +89,7 @@ def cmd_train_selector(args) -> int:
     from agents.config import overrides
     from agents.train_selector import SelectorConfig, train
 
-    provenance = train(args.preset, args.seed, args.out, resume=args.resume, options=args.options,
+    provenance = train(args.preset, args.seed, args.out, resume=args.resume, options=args.options, init=args.init,
                        **overrides(args, SelectorConfig))
     best = provenance["best"]
     print(json.dumps({"episodes": provenance["episodes"], "env_steps": provenance["env_steps"],

@@ -37,6 +37,7 @@ from duel.physics import THETA_MAX
 from duel.plugins import BatchPlayer
 from duel.play import agent_seed
 from duel.rules import Outcome
+from duel.scenario import MixedStarts
 
 PAPER_SCENARIOS = ("training", "active_capture", "pursued")
 PAPER_SHARE = 0.3
@@ -138,7 +139,8 @@ class OptionGames:
         self.reward_set = reward_set
         self.n = n
         self.opponent = opponent
-        self.env = (duel.batch_env(n, "training", seed=seed) if self.option.whole_game else
+        whole_game = MixedStarts(list(PAPER_SCENARIOS))
+        self.env = (duel.batch_env(n, "training", seed=seed, starts=whole_game) if self.option.whole_game else
                     duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
                                    max_steps=OPTION_STEPS))
         self.blue = BatchPlayer(opponent, "blue", n)

@@ -192,7 +192,7 @@ class Option:
     prior: str | None = None
     """A plug-in with ``act_batch`` whose action the policy's is added to, or None."""
     whole_game: bool = False
-    """Episodes are whole games from the training scene's starts, not starts in a situation."""
+    """Episodes are whole games from the paper's three scenarios' starts, not starts in a situation."""
 
     @property
     def index(self) -> int:
@@ -262,7 +262,7 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 REWARD_SETS = ("paper", "corrected")
 
 FLAT = Option(
-    "FLAT", "whole game", "captures, from the training scene's starts",
+    "FLAT", "whole game", "captures, from the starts of the paper's three scenarios",
     {"paper": _paper_qp, "corrected": _corrected_qp},
     success=lambda obs, captured: captured, failure=_never, whole_game=True)
 """Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an

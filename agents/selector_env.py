@@ -12,6 +12,9 @@ with their eq. 9 return:
 | decisions | ``decided`` (games), ``seen`` (k, 15), ``chosen`` (k,), ``clock`` (k,) steps since the game's start |
 | ends | ``ended`` (games), ``success`` (red captured), ``draw`` (nobody won), ``returns`` (eq. 9), ``steps`` (the game's length) |
 
+``scenario`` may name several scenarios (``training,active_capture,pursued``):
+each game then starts from one of them, drawn at random (:class:`duel.scenario.MixedStarts`).
+
 Eq. 9: R = r(tau) / total_steps on a capture, -3 otherwise, where r(tau) sums
 the per-step rewards (the ``reward_set``'s) of the options that ran. With a
 ``draw_return`` a game nobody won (timeout, mutual capture, collision) returns
@@ -33,6 +36,7 @@ from agents.options import NAMES, OPTIONS, terms
 from duel.play import agent_seed
 from duel.plugins import BatchPlayer
 from duel.rules import Outcome
+from duel.scenario import MixedStarts
 
 FAILURE_RETURN = -3.0
 """Eq. 9: the return of every decision of an episode that did not capture."""
@@ -101,7 +105,8 @@ class ChooserGames:
                  scenario: str = "training", seed: int = 0, reward_set: str = "paper", first_episode: int = 0,
                  draw_return: float = FAILURE_RETURN):
         self.n, self.seed, self.reward_set, self.draw_return = n, seed, reward_set, draw_return
-        self.env = duel.batch_env(n, scenario, seed=seed)
+        starts = MixedStarts(scenario.split(","))
+        self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
         self.red = Hierarchy(chooser, options=OptionSet(dict(zip(NAMES, option_paths))))
         self.blue = Opponents(opponents, n)
         self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing

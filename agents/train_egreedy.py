@@ -58,9 +58,10 @@ class EGreedyConfig:
     target_every: int = setting(250, "gradient steps between target-network copies")
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
-    draw_return: float = setting(-1.5, "return of a game nobody won (eq. 9: -3, as a loss)")
-    opponent: str = setting("scripted,pursuit,evade", "blue plug-in, or a comma-separated mix")
-    scenario: str = setting("training", "the scenario the games start from")
+    draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
+    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix")
+    scenario: str = setting("training,active_capture,pursued", "the scenario the games start from, or a "
+                            "comma-separated mix")
     eval_every: int = setting(640, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
 

@@ -51,12 +51,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import duel
 from agents.config import as_flags, setting
 from agents.option_agent import default_checkpoint
 from agents.options import NAMES, REWARD_SETS
-from agents.selector import SelectorNet, save_selector
+from agents.selector import SelectorNet, file_digest, load_selector, save_selector
 from agents.selector_env import ChooserGames
+from duel.scenario import MixedStarts
 from agents.train_options import _atomic, _git_commit, _raise_interrupt
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
@@ -87,7 +87,7 @@ class SelectorConfig:
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
     opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn)")
-    scenario: str = setting("training", "the scenario the games start from")
+    scenario: str = setting("training", "the scenario the games start from, or a comma-separated mix")
     eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
 
@@ -142,15 +142,18 @@ def option_paths(options: str | Path | None) -> list[str]:
 
 
 def greedy_score(folder: Path, opponents: list[str], scenario: str, games: int, plugin: str = "pg_option") -> dict:
-    """The chooser in ``folder`` flown greedily by ``plugin``: red's success over ``games`` seeded games per opponent."""
+    """The chooser in ``folder`` flown greedily by ``plugin``: red's success over ``games`` seeded games per
+    opponent and scenario (of a comma-separated mix), and their means."""
     per_opponent = {}
     for spec in opponents:
-        result = evaluate(f"{plugin}[checkpoint={json.dumps(str(folder))}]", spec, scenario, games,
-                          seed=EVAL_SEED, batch=min(games, 100))
-        draws = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner is None)
-        wins = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner == "red")
-        per_opponent[spec] = {"success_rate": result.success_rate, "score": (wins + draws / 2) / games,
-                              "outcomes": result.outcomes}
+        for name in scenario.split(","):
+            result = evaluate(f"{plugin}[checkpoint={json.dumps(str(folder))}]", spec, name, games,
+                              seed=EVAL_SEED, batch=min(games, 100))
+            draws = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner is None)
+            wins = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner == "red")
+            key = spec if "," not in scenario else f"{spec} on {name}"
+            per_opponent[key] = {"success_rate": result.success_rate, "score": (wins + draws / 2) / games,
+                                 "outcomes": result.outcomes}
     return {"success_rate": float(np.mean([v["success_rate"] for v in per_opponent.values()])),
             "score": float(np.mean([v["score"] for v in per_opponent.values()])),
             "per_opponent": per_opponent, "games": games, "seed": EVAL_SEED}
@@ -177,9 +180,11 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def _command(preset: str, config: SelectorConfig, seed: int, out: Path, options: str | None) -> str:
+def _command(preset: str, config: SelectorConfig, seed: int, out: Path, options: str | None,
+             init: str | None) -> str:
     return shlex.join(["duel", "train", "selector", "--preset", preset, "--seed", str(seed), "--out", str(out)]
-                      + (["--options", str(options)] if options else []) + as_flags(config))
+                      + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else [])
+                      + as_flags(config))
 
 
 def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConfig, dict | None, str | None]:
@@ -212,25 +217,43 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
 
 
 def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/selector", resume: bool = False,
-          options: str | None = None, progress: bool = True, **overrides) -> dict:
-    """Train a selector; returns the provenance written beside it. ``overrides``: SelectorConfig fields."""
+          options: str | None = None, init: str | None = None, progress: bool = True, **overrides) -> dict:
+    """Train a selector; returns the provenance written beside it. ``overrides``: SelectorConfig fields.
+
+    ``init``: a selector folder whose weights the training starts from (a selector trained on other
+    games, say); it must have been trained on the same options.
+    """
     out = Path(out)
+    if resume and init:
+        raise DuelError(f"{out}: --init starts a run; --resume goes on from its own last weights")
     preset, config, previous, options = _resolve(preset, overrides, out, resume, options)
     try:
         opponents = split_opponents(config.opponent)
-        duel.load_scenario(config.scenario)
     except PluginError as err:
         raise DuelError(f"--opponent: {err}") from None
+    MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
     paths = option_paths(options)
+    start_from = None
+    if init is not None:
+        try:
+            start_from, init_paths = load_selector(init)
+        except PluginError as err:
+            raise DuelError(f"--init: {err}") from None
+        if [file_digest(p) for p in init_paths] != [file_digest(p) for p in paths]:
+            raise DuelError(f"--init {init}: that selector was trained on other options than these")
+        if start_from.hidden != tuple(config.hidden):
+            raise DuelError(f"--init {init}: its hidden layers are {start_from.hidden}, this run's {config.hidden}")
     torch.manual_seed(seed)
     net = SelectorNet(config.hidden)
+    if start_from is not None:
+        net.load_state_dict(start_from.state_dict())
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
     generator = torch.Generator().manual_seed(seed)
     critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline else None
     critic_optimiser = torch.optim.Adam(critic.parameters(), lr=config.learning_rate) if critic else None
     done_episodes, env_steps, recent = 0, 0, []
     history = {"curve": [], "evaluations": [], "best": None, "wall_time_s": 0.0,
-               "commands": [_command(preset, config, seed, out, options)]}
+               "commands": [_command(preset, config, seed, out, options, init)]}
     if previous is not None:
         state = torch.load(out / "last" / "state.pt", weights_only=True)
         net.load_state_dict(state["net"])
@@ -269,6 +292,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     def write_provenance() -> None:
         record = {
             "command": history["commands"][0], "preset": preset, "seed": seed, "options": options,
+            "init": previous.get("init") if previous else init,
             "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
             "env_steps": env_steps, "git_commit": _git_commit(), **history,
             "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),

@@ -141,6 +141,34 @@ class Starts:
         return starts
 
 
+class MixedStarts:
+    """Starts from several scenarios (``training,active_capture,pursued``): each start's scenario drawn at random.
+
+    The scenarios must share their rules and game length: one batch env plays them all.
+    """
+
+    def __init__(self, names: list[str]):
+        scenarios = [load_scenario(name) for name in names]
+        first = scenarios[0]
+        for other in scenarios[1:]:
+            if other.game_rules() != first.game_rules() or other.max_steps != first.max_steps:
+                raise ScenarioError(f"scenarios {first.name} and {other.name} have other rules or game lengths: "
+                                "a mix must share them")
+        self.scenario = first
+        self.starts = [scenario.starts() for scenario in scenarios]
+
+    def __call__(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        if len(self.starts) == 1:
+            return self.starts[0].sample(rng, k)
+        which = rng.integers(len(self.starts), size=k)
+        out = np.empty((k, 2, 6))
+        for index, starts in enumerate(self.starts):
+            rows = np.flatnonzero(which == index)
+            if rows.size:
+                out[rows] = starts.sample(rng, rows.size)
+        return out
+
+
 OVERRIDABLE = ("max_steps", "position_m", *RulesTable.model_fields)
 
 

@@ -55,7 +55,7 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     main(["agents"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "egreedy_option", "evade", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option", "pursuit",
+        "egreedy_option", "evade", "flat_sac", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option", "pursuit",
         "random", "rule_option", "scripted"]
     main(["scenarios"])
     lines = capsys.readouterr().out.splitlines()
