@@ -90,6 +90,8 @@ class SelectorConfig:
     scenario: str = setting("training", "the scenario the games start from, or a comma-separated mix")
     eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
+    select_by: str = setting("score", "what the kept checkpoint maximises: score (wins + draws/2) or success "
+                             "(captures; a timeout against scripted is then no better than a loss)")
 
 
 PRESETS = {
@@ -208,6 +210,8 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     config = replace(PRESETS[preset], **overrides)
+    if config.select_by not in ("score", "success"):
+        raise DuelError(f"--select-by must be score or success, got {config.select_by!r}")
     if config.reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
     for name in ("episodes", "games", "batch_episodes", "eval_every", "eval_games"):
@@ -296,8 +300,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
             "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
             "env_steps": env_steps, "git_commit": _git_commit(), **history,
             "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),
-            "checkpoint": "selector.pt: the evaluation with the highest mean greedy score (wins + draws/2) "
-                          "over the opponents",
+            "checkpoint": f"selector.pt: the evaluation with the highest mean greedy {config.select_by} over the "
+                          "opponents and scenarios",
         }
         _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
         if history["curve"]:
@@ -364,7 +368,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                 history["evaluations"].append({"episodes": done_episodes, "env_steps": env_steps,
                                                "wall_time_s": history["wall_time_s"], **score})
                 writer.add_scalar("eval/success_rate", score["success_rate"], done_episodes)
-                if history["best"] is None or score["score"] >= history["best"]["score"]:
+                key = "success_rate" if config.select_by == "success" else "score"
+                if history["best"] is None or score[key] >= history["best"][key]:
                     history["best"] = history["evaluations"][-1]
                     save(out, with_state=False)
                 history["wall_time_s"] = round(time.perf_counter() - started, 1)

@@ -30,7 +30,7 @@ from duel.rules import Outcome
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pg_option.json"
 SCENARIOS = ("training", "active_capture", "pursued")
-REDS = ("pg_option", "rule_option", "egreedy_option", "flat_sac", "option-QP", "pursuit")
+REDS = ("pg_option", "rule_option", "egreedy_option", "option-QP", "pursuit")
 BLUES = ("scripted", "pursuit", "evade")
 SEED = 2026
 PAPER_SEQUENCES = {"training": "SC -> QP (~220), capture",
@@ -47,9 +47,9 @@ def outcomes(red: str, blue: str, scenario: str, games: int, seed: int = SEED) -
     return [r.outcome for r in play_batch(red, blue, scenario, game_seeds(seed, games), parallel=100)]
 
 
-def table(reds, blues, games: int) -> list[dict]:
+def table(reds, blues, games: int, scenarios=SCENARIOS) -> list[dict]:
     rows = []
-    for scenario in SCENARIOS:
+    for scenario in scenarios:
         for blue in blues:
             for red in reds:
                 started = time.perf_counter()
@@ -127,13 +127,16 @@ def main() -> None:
     parser.add_argument("--games", type=int, default=500, help="games per cell of the table")
     parser.add_argument("--reds", default=",".join(REDS))
     parser.add_argument("--blues", default=",".join(BLUES))
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="the table's scenarios")
     parser.add_argument("--only", default="table,mcnemar,match,sequences")
+    parser.add_argument("--results", default=RESULTS.name, help="file name in benchmarks/results/")
     args = parser.parse_args()
     reds, blues, parts = args.reds.split(","), args.blues.split(","), args.only.split(",")
-    results = json.loads(RESULTS.read_text()) if RESULTS.is_file() else {}
+    path = RESULTS.with_name(args.results)
+    results = json.loads(path.read_text()) if path.is_file() else {}
     started = time.perf_counter()
     if "table" in parts:
-        results["table"] = table(reds, blues, args.games)
+        results["table"] = table(reds, blues, args.games, args.scenarios.split(","))
     if "mcnemar" in parts:
         results["mcnemar"] = mcnemar(reds)
     if "match" in parts:
@@ -141,7 +144,9 @@ def main() -> None:
     if "sequences" in parts:
         results["sequences"] = sequences()
     results["wall_time_s"] = round(time.perf_counter() - started, 1)
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    results["command"] = "python benchmarks/pg_option.py " + " ".join(
+        f"--{k} {v}" for k, v in vars(args).items())
+    path.write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":

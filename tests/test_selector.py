@@ -251,3 +251,19 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
         run_pipeline("fast", 0, tmp_path / "run")
     again = run_pipeline("fast", 0, tmp_path / "run", resume=True, option_settings=tiny, selector_settings=settings)
     assert len(again["stages"]) == len(record["stages"])  # every stage was done: nothing trained again
+
+
+def test_shipped_pg_option_captures_scripted_in_the_training_scene():
+    # 50 seeded games; docs/pg_option.md has the 500-game figures (97.4% on seeds 2026).
+    result = evaluate("pg_option", "scripted", "training", episodes=50, seed=0, batch=50)
+    assert result.success_rate >= 0.95
+
+
+def test_shipped_selector_provenance_names_its_commands_and_options():
+    from agents.selector import DEFAULT_SELECTOR
+
+    provenance = json.loads((DEFAULT_SELECTOR / "provenance.json").read_text())
+    assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
+    assert provenance["best"]["episodes"] <= provenance["episodes"]
+    _, paths = load_selector(DEFAULT_SELECTOR)
+    assert paths == [str(DEFAULT_SELECTOR / ".." / name / "best.zip") for name in NAMES]
