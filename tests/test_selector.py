@@ -267,3 +267,10 @@ def test_shipped_selector_provenance_names_its_commands_and_options():
     assert provenance["best"]["episodes"] <= provenance["episodes"]
     _, paths = load_selector(DEFAULT_SELECTOR)
     assert paths == [str(DEFAULT_SELECTOR / ".." / name / "best.zip") for name in NAMES]
+
+
+def test_shipped_egreedy_option_still_scores():
+    # 50 seeded games per scene (measured when shipped: 34%, 20%, 66%); a broken checkpoint or option set scores 0.
+    rates = [evaluate("egreedy_option", "scripted", scenario, episodes=50, seed=0, batch=50).success_rate
+             for scenario in ("training", "pursued")]
+    assert rates[0] >= 0.2 and rates[1] >= 0.5
