@@ -10,7 +10,7 @@ at once (parameter sharing)::
     PPO("MlpPolicy", venv, seed=0).learn(50_000)
 
 SuperSuit's own SB3 wrapper (``concat_vec_envs_v1(..., base_class="stable_baselines3")``)
-has two defects (../shared/notes/stack.md): ``seed`` fails on it, and it never
+has two defects: ``seed`` fails on it, and it never
 sets ``info["TimeLimit.truncated"]``, so SB3 treats timeouts as terminal and
 never bootstraps through them. :class:`SuperSuitVecEnv` is the small adapter
 over SuperSuit's gymnasium-style vector env that fixes both: the seed given to
