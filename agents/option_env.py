@@ -139,8 +139,8 @@ class OptionGames:
         self.reward_set = reward_set
         self.n = n
         self.opponent = opponent
-        whole_game = MixedStarts(list(PAPER_SCENARIOS))
-        self.env = (duel.batch_env(n, "training", seed=seed, starts=whole_game) if self.option.whole_game else
+        self.env = (duel.batch_env(n, "training", seed=seed, starts=MixedStarts(list(PAPER_SCENARIOS)))
+                    if self.option.whole_game else
                     duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
                                    max_steps=OPTION_STEPS))
         self.blue = BatchPlayer(opponent, "blue", n)
