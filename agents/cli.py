@@ -91,11 +91,7 @@ def cmd_train_selector(args) -> int:
 
     provenance = train(args.preset, args.seed, args.out, resume=args.resume, options=args.options, init=args.init,
                        **overrides(args, SelectorConfig))
-    best = provenance["best"]
-    print(json.dumps({"episodes": provenance["episodes"], "env_steps": provenance["env_steps"],
-                      "wall_time_s": provenance["wall_time_s"], "best_success": best["success_rate"],
-                      "best_at_episodes": best["episodes"]}))
-    return 0
+    return _print_chooser_summary(provenance)
 
 
 def cmd_train_egreedy(args) -> int:
@@ -103,6 +99,11 @@ def cmd_train_egreedy(args) -> int:
     from agents.train_egreedy import EGreedyConfig, train
 
     provenance = train(args.preset, args.seed, args.out, options=args.options, **overrides(args, EGreedyConfig))
+    return _print_chooser_summary(provenance)
+
+
+def _print_chooser_summary(provenance: dict) -> int:
+    """One JSON line: how long a chooser trained and its best greedy evaluation."""
     best = provenance["best"]
     print(json.dumps({"episodes": provenance["episodes"], "env_steps": provenance["env_steps"],
                       "wall_time_s": provenance["wall_time_s"], "best_success": best["success_rate"],

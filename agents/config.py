@@ -1,4 +1,5 @@
-"""Training settings as one dataclass per trainer: its fields build the command's flags and the provenance.
+"""Training settings as one dataclass per trainer (its fields build the command's flags and the provenance),
+and what every trainer's output folder needs: atomic writes, the commit, SIGTERM as Ctrl-C.
 
 A field's one-line doc is its ``help`` metadata; a preset is an instance. As
 in CleanRL's ``Args``, what a run used is ``asdict(config)``, and what was
@@ -9,7 +10,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from typing import Any
+import os
+import subprocess
+from pathlib import Path
+from typing import Any, Callable
 
 
 def setting(default: Any, help: str) -> Any:  # noqa: A002 - argparse's word
@@ -60,3 +64,24 @@ def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
             value, bool) else str(value)
         flags += ["--" + f.name.replace("_", "-"), text]
     return flags
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary name in the same folder, then move into place."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def git_commit() -> str:
+    """The commit the code runs at, for provenance ("unknown" outside a git checkout)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def raise_interrupt(signum, frame):
+    """A SIGTERM handler: a cluster's kill saves and exits like Ctrl-C."""
+    raise KeyboardInterrupt

@@ -24,8 +24,8 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+from agents.config import atomic_write, git_commit
 from agents.options import NAMES
-from agents.train_options import _atomic, _git_commit
 from duel.errors import DuelError
 
 OPTION_STAGES: dict[str, dict[str, dict]] = {
@@ -95,8 +95,8 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
 
     def write() -> None:
         record["wall_time_s"] = round(time.perf_counter() - started, 1)
-        record["git_commit"] = _git_commit()
-        _atomic(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+        record["git_commit"] = git_commit()
+        atomic_write(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
     stages = option_settings or OPTION_STAGES[preset]
     jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()

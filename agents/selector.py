@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
 from agents.option_agent import CHECKPOINTS
@@ -67,12 +68,6 @@ def file_digest(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
                   kind: str = "policy") -> None:
     """Write ``selector.pt`` and ``selector.json`` into ``folder``, each through a temporary name.
@@ -92,8 +87,8 @@ def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str],
         options[name] = {"path": shown, "sha256": file_digest(path)}
     meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(NAMES), "state": net.state,
             "hidden": list(net.hidden), "options": options, **(extra or {})}
-    _atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
-    _atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
+    atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
 
 
 KINDS = {"policy": "a policy-gradient selector (duel train selector)",

@@ -35,11 +35,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.config import as_flags, setting
+from agents.config import as_flags, atomic_write, git_commit, setting
 from agents.options import NAMES, OBS_SIZE
 from agents.selector import SelectorNet, save_selector
 from agents.selector_env import ChooserGames
-from agents.train_options import _atomic, _git_commit
 from agents.train_selector import greedy_score, option_paths, split_opponents
 from duel.errors import DuelError, PluginError
 
@@ -181,9 +180,9 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
             record = {"command": command, "preset": preset, "seed": seed, "options": options,
                       "option_checkpoints": paths, "config": asdict(config), "episodes": episodes,
                       "env_steps": env_steps, "gradient_steps": updates, "wall_time_s": wall,
-                      "env_steps_per_s": round(env_steps / max(wall, 1e-9), 1), "git_commit": _git_commit(),
+                      "env_steps_per_s": round(env_steps / max(wall, 1e-9), 1), "git_commit": git_commit(),
                       **history, "checkpoint": "selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)"}
-            _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+            atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
             if bar is None and progress:
                 print(f"[egreedy] {episodes} episodes, greedy success {score['success_rate']:.3f}, {wall:.0f} s",
                       file=sys.stderr, flush=True)

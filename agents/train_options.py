@@ -27,10 +27,8 @@ place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 from __future__ import annotations
 
 import json
-import os
 import shlex
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, fields, replace
@@ -42,7 +40,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
-from agents.config import as_flags, setting
+from agents.config import as_flags, atomic_write, git_commit, raise_interrupt, setting
 from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.option_env import OptionGames, OptionVecEnv
@@ -167,25 +165,10 @@ def demonstrate(model: SAC, env: OptionVecEnv, flyer: Controller, steps: int, se
     env.seed(seed)  # training then starts from the seed's own starts
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through a temporary name in the same folder, then move into place."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def _save(model: SAC, out: Path, name: str) -> None:
-    _atomic(out / f"{name}.zip", lambda p: model.save(str(p)))
+    atomic_write(out / f"{name}.zip", lambda p: model.save(str(p)))
     if name == "last":
-        _atomic(out / "last_buffer.pkl", lambda p: model.save_replay_buffer(str(p)))
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+        atomic_write(out / "last_buffer.pkl", lambda p: model.save_replay_buffer(str(p)))
 
 
 def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path = "runs/option",
@@ -289,7 +272,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         bar = tqdm(total=config.total_steps, initial=model.num_timesteps, unit="step", desc=f"SAC {option}")
     started = time.perf_counter() - history["wall_time_s"]
     interrupted = False
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)  # a cluster's kill saves like Ctrl-C
+    previous_term = signal.signal(signal.SIGTERM, raise_interrupt)  # a cluster's kill saves like Ctrl-C
     try:
         while model.num_timesteps < config.total_steps:
             chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
@@ -325,10 +308,6 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
     return json.loads((out / "provenance.json").read_text())
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> str:
     """The command line that starts this run, every setting spelled out."""
     return shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
@@ -345,12 +324,12 @@ def _write_provenance(out, option, preset, config, seed, reward_set, opponent, p
         "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
         "prior": prior,
         "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
-        "git_commit": _git_commit(), **history,
+        "git_commit": git_commit(), **history,
         "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),
         "checkpoint": "best.zip: the evaluation with the highest task success",
         "resumed": "commands: the run's start, then each --resume, which went on from resumed_at_env_steps",
     }
-    _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+    atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
 
 __all__ = ["NAMES", "PRESETS", "Preset", "play_task", "task_score", "train"]

@@ -51,13 +51,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.config import as_flags, setting
+from agents.config import as_flags, atomic_write, git_commit, raise_interrupt, setting
 from agents.option_agent import default_checkpoint
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, file_digest, load_selector, save_selector
 from agents.selector_env import ChooserGames
 from duel.scenario import MixedStarts
-from agents.train_options import _atomic, _git_commit, _raise_interrupt
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
 from duel.plugins import load_agent, parse_spec
@@ -178,7 +177,7 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
            title=title)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    _atomic(path, lambda p: fig.savefig(p, format="png"))
+    atomic_write(path, lambda p: fig.savefig(p, format="png"))
     plt.close(fig)
 
 
@@ -291,19 +290,19 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                      "episodes": done_episodes, "env_steps": env_steps, "recent": torch.tensor(recent[-1000:])}
             if critic is not None:
                 state.update(critic=critic.state_dict(), critic_optimiser=critic_optimiser.state_dict())
-            _atomic(folder / "state.pt", lambda p: torch.save(state, p))
+            atomic_write(folder / "state.pt", lambda p: torch.save(state, p))
 
     def write_provenance() -> None:
         record = {
             "command": history["commands"][0], "preset": preset, "seed": seed, "options": options,
             "init": previous.get("init") if previous else init,
             "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
-            "env_steps": env_steps, "git_commit": _git_commit(), **history,
+            "env_steps": env_steps, "git_commit": git_commit(), **history,
             "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),
             "checkpoint": f"selector.pt: the evaluation with the highest mean greedy {config.select_by} over the "
                           "opponents and scenarios",
         }
-        _atomic(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+        atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
         if history["curve"]:
             plot_curve(history["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
 
@@ -314,7 +313,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         bar = tqdm(total=config.episodes, initial=done_episodes, unit="episode", desc="selector")
     started = time.perf_counter() - history["wall_time_s"]
     interrupted = False
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous_term = signal.signal(signal.SIGTERM, raise_interrupt)
     try:
         while done_episodes < config.episodes:
             events = games.step()
