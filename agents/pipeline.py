@@ -56,11 +56,10 @@ def _option_done(folder: Path, total_steps: int | None) -> bool:
 
 def _train_option(job: tuple) -> dict:
     name, preset, seed, folder, settings = job
-    import torch
-
     from agents.train_options import train
+    from duel.threads import set_threads
 
-    torch.set_num_threads(1)  # one core per option: the two run side by side
+    set_threads(1)  # one core per option: the two run side by side
     resume = (Path(folder) / "last.zip").is_file()
     started = time.perf_counter()
     if resume:

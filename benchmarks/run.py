@@ -1,13 +1,18 @@
 """Every speed figure the README quotes, measured in one run: `make bench`.
 
 Prints medians over repeats (the machines are shared and noisy) and the ratios
-against the targets of the core issue. Not a test: nothing here fails.
+against the targets. Not a test: nothing here fails. The last table runs the
+batch step on 1 and 2 threads quiet, then beside a second process stepping on
+the other core (see duel/threads.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -42,8 +47,8 @@ def parallel_env_rate(steps: int, repeats: int) -> float:
     return median_rate(run, steps, repeats)
 
 
-def batch_env_rate(n: int, steps: int, repeats: int) -> float:
-    env = duel.batch_env(n, "training", seed=0)
+def batch_env_rate(n: int, steps: int, repeats: int, threads: int = 1) -> float:
+    env = duel.batch_env(n, "training", seed=0, threads=threads)
     env.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, (8, n, 2, 3))
 
@@ -69,9 +74,9 @@ def single_env_rate(opponent: str, steps: int, repeats: int) -> float:
     return median_rate(run, steps, repeats)
 
 
-def vector_env_rate(n: int, opponent: str, steps: int, repeats: int) -> float:
+def vector_env_rate(n: int, opponent: str, steps: int, repeats: int, threads: int = 1) -> float:
     """The vector face of duel/Duel-v0 at ``n`` games against ``opponent``."""
-    envs = duel.vector_env(n, opponent, "training")
+    envs = duel.vector_env(n, opponent, "training", threads=threads)
     envs.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (8, n, 3)).astype(np.float32)
 
@@ -108,6 +113,34 @@ def game_times(repeats: int) -> tuple[float, float, float, int]:
     return statistics.median(plain), statistics.median(with_rec), first, steps
 
 
+class Load:
+    """A second process stepping a batch env flat out on one thread: the other core busy, as beside a
+    tournament's second worker or a trainer."""
+
+    def __enter__(self):
+        code = ("import duel, numpy as np\n"
+                "e = duel.batch_env(1024, seed=1); e.reset(); a = np.zeros((1024, 2, 3))\n"
+                "while True: e.step(a)\n")
+        self.process = subprocess.Popen([sys.executable, "-c", code])
+        time.sleep(3.0)  # its imports and compilation done: it is stepping
+        return self
+
+    def __exit__(self, *exc):
+        self.process.kill()
+        self.process.wait()
+
+
+def threads_table(repeats: int) -> None:
+    """The batch step and the vector face against scripted at n = 1,024 on 1 and 2 threads, quiet and loaded."""
+    for label, load in (("quiet", contextlib.nullcontext()), ("loaded", Load())):
+        with load:
+            for threads in (1, 2):
+                step = batch_env_rate(1024, 300, repeats, threads)
+                vector = vector_env_rate(1024, "scripted", 100, repeats, threads)
+                print(f"{label:<6} threads={threads}: batch_env n=1024 {step:,.0f} env-steps/s; "
+                      f"vector vs scripted n=1024 {vector:,.0f} env-steps/s (target 2,000,000: {vector / 2e6:.2f}x)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -119,7 +152,7 @@ def main() -> None:
         rate = batch_env_rate(n, steps, r)
         note = f"   target 5,000,000: {rate / 5e6:.2f}x" if n == 1024 else ""
         print(f"batch_env n={n:<5}: {rate:,.0f} env-steps/s{note}")
-    for opponent in ("pursuit", "scripted"):  # pursuit has act_batch; scripted is one instance per game
+    for opponent in ("pursuit", "scripted", "evade"):  # every shipped opponent has act_batch
         single = single_env_rate(opponent, 5_000, r)
         rates = [vector_env_rate(n, opponent, steps, r) for n, steps in ((64, 300), (1024, 30))]
         print(f"duel/Duel-v0 against {opponent}: single {single:,.0f} steps/s ({single / pz:.2f}x ParallelEnv); "
@@ -128,6 +161,7 @@ def main() -> None:
     print(f"{steps}-step game (hold vs scripted, active_capture): {plain * 1000:.0f} ms plain, "
           f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}   target <= +10%")
     print(f"  (the first recording in a process also pays rerun's one-off start-up: {first * 1000:.0f} ms)")
+    threads_table(r)
 
 
 if __name__ == "__main__":

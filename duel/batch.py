@@ -25,6 +25,9 @@ Starts are drawn in game order from one generator seeded by ``seed``, by the
 scenario (rules §10) or by a ``starts(rng, k)`` function of your own; with the
 same seed and actions a batch env replays exactly, and at n = 1 it plays the same
 game as ``DuelEnv.reset(seed)``.
+
+``threads`` (default 1, see :mod:`duel.threads`): the threads a step of 256 or
+more games may use; the games come out the same whatever the number.
 """
 
 from __future__ import annotations
@@ -47,13 +50,14 @@ class BatchEnv:
     __doc__ = __doc__
 
     def __init__(self, n: int, scenario: str | Scenario = "training", seed: int | None = None,
-                 step_reward: StepReward | None = None, starts: StartSampler | None = None, **overrides):
+                 step_reward: StepReward | None = None, starts: StartSampler | None = None,
+                 threads: int | None = None, **overrides):
         if n < 1:
             raise ValueError(f"n must be at least 1, got {n}")
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
         self.step_reward = step_reward
-        self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps)
+        self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps, threads)
         self._sample = starts if starts is not None else self.scenario.starts().sample
         self._rng = np.random.default_rng(seed)
 
@@ -147,6 +151,7 @@ _TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 
 def batch_env(n: int, scenario: str | Scenario = "training", seed: int | None = None,
-              step_reward: StepReward | None = None, starts: StartSampler | None = None, **overrides) -> BatchEnv:
+              step_reward: StepReward | None = None, starts: StartSampler | None = None,
+              threads: int | None = None, **overrides) -> BatchEnv:
     """n games at once; see :class:`BatchEnv`."""
-    return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, starts=starts, **overrides)
+    return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, starts=starts, threads=threads, **overrides)

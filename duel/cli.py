@@ -21,6 +21,7 @@ from duel.errors import DuelError, catch_termination, catch_user_interrupt
 from duel.play import Referee, evaluate, play_game
 from duel.record import check_recording, write_recording
 from duel.scenario import known_scenarios, load_scenario
+from duel.threads import check_threads, set_threads, threads
 
 DEMO_HINT = "replay it with: duel replay {path}   (no display? add --web and open the printed address)"
 
@@ -34,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
         seed = getattr(args, "seed", None)
         if isinstance(seed, int) and seed < 0:
             raise DuelError(f"--seed {seed}: must be 0 or more")
+        set_threads(check_threads(args.threads, "--threads") if hasattr(args, "threads") else threads())
         return args.func(args)
     except DuelError as err:
         if getattr(args, "debug", False):
@@ -63,6 +65,9 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     # SUPPRESS: a subcommand's default must not undo a --debug given before it.
+    common.add_argument("--threads", type=int, default=argparse.SUPPRESS, metavar="N",
+                        help="threads for numba and torch in this process (default: DUEL_THREADS or 1; "
+                        "more pays only on cores nothing else uses)")
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks instead of one-line errors")
     parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.",

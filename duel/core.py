@@ -19,6 +19,8 @@ from numba import njit, prange
 
 from duel.physics import advance, direction, jit
 from duel.rules import Rules, in_zone, judge
+from duel.threads import apply_numba, check_threads
+from duel.threads import threads as duel_threads
 
 SIDES = ("red", "blue")
 STATE_FIELDS = ("x", "y", "z", "v", "theta", "phi")
@@ -63,7 +65,7 @@ def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps
 
 
 PARALLEL_MIN_GAMES = 256
-"""From this many games a step is split over numba's threads (NUMBA_NUM_THREADS); below, thread start-up costs more."""
+"""From this many games a step may be split over threads (see :mod:`duel.threads`); below, thread start-up costs more."""
 
 
 @jit
@@ -114,13 +116,16 @@ def split_snapshots(table: np.ndarray) -> dict[str, np.ndarray]:
 class Core:
     """n games as arrays; no randomness and no auto-reset (the faces decide those).
 
+    ``threads``: how many threads a step may use (default: :func:`duel.threads.threads`).
+
     ``state`` (n, 2, 6) and ``timers`` (n, 2) are indexed game, side (red = 0);
     ``outcome`` (n,) holds each game's :class:`duel.rules.Outcome` code after the
     last step.
     """
 
-    def __init__(self, n: int, rules: Rules, max_steps: int):
+    def __init__(self, n: int, rules: Rules, max_steps: int, threads: int | None = None):
         self.n = n
+        self.threads = check_threads(threads) if threads is not None else duel_threads()
         self.rules = rules
         self.max_steps = max_steps
         self.state = np.zeros((n, 2, 6))
@@ -132,7 +137,7 @@ class Core:
         self.outcome = np.zeros(n, dtype=np.int8)
         self._rules = rules.compiled()
         self._all = np.arange(n)
-        self._step = _step_parallel if n >= PARALLEL_MIN_GAMES else _step_serial
+        self.parallel = n >= PARALLEL_MIN_GAMES and self.threads > 1
 
     def reset(self, index: np.ndarray, starts: np.ndarray) -> None:
         """Put games ``index`` at ``starts`` (k, 2, 6) with clocks and timers at 0."""
@@ -141,7 +146,11 @@ class Core:
 
     def step(self, actions: np.ndarray) -> np.ndarray:
         """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``."""
-        self._step(self.state, self.direction, self.timers, self.steps, self.d, self.q, actions,
+        step = _step_serial
+        if self.parallel:
+            apply_numba(self.threads)
+            step = _step_parallel
+        step(self.state, self.direction, self.timers, self.steps, self.d, self.q, actions,
                    self.outcome, self.max_steps, self._rules)
         return self.outcome
 

@@ -10,8 +10,9 @@ An agent is any object with
 - optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play
   many games at once on :func:`duel.batch_env` (see :class:`BatchPlayer`, which
   loops agents without it), and with it ``reset_games(games, seeds)``, called
-  when some of those games restart (an agent that keeps state per game, such as
-  the running option of a hierarchy, clears those games' rows);
+  with each game's own seed when the games start and when some of them restart
+  (an agent that keeps state per game, such as the running option of a
+  hierarchy or ``scripted``'s clock and noise, resets those games' rows);
 - optionally an ``option`` attribute (a string, or None), which recordings
   show as the agent's decision timeline.
 
@@ -293,8 +294,8 @@ class BatchPlayer:
 
     An agent with ``act_batch(obs (k, 13), info) -> (k, 3)`` gets one instance for
     all k games, reset with ``reset(side, seed)`` when they all start and, if it
-    has ``reset_games(games, seeds)``, told which games restart later (one
-    game's end never resets the others); ``info`` holds the batch env's
+    has ``reset_games(games, seeds)``, given each game's seed then and whenever
+    a game restarts (one game's end never resets the others); ``info`` holds the batch env's
     ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any other
     agent gets one instance per game, each reset with its own seed when its game
     starts, and the per-game info of :class:`duel.env.DuelEnv`.
@@ -310,20 +311,26 @@ class BatchPlayer:
     def reset(self, seeds: list[int], games=None) -> None:
         """Reset games ``games`` (default: all) with ``seeds``.
 
-        A batched agent is reset once, with seeds[0], when all games start; when
-        only some restart, its ``reset_games`` (if any) is told which.
+        A batched agent is reset once, with seeds[0], when all games start, and its
+        ``reset_games`` (if any) is given every game's seed then and the restarting
+        games' seeds whenever some restart, so that an agent with state or
+        randomness per game plays each game as one instance would with that seed.
         """
         who = f"{self.name} ({self.side})"
-        if self.batched and games is not None:
+        if self.batched:
+            if games is None:
+                reset = getattr(self.agents[0], "reset", None)
+                if reset is not None:
+                    _guarded(who, "reset", reset, self.side, int(seeds[0]))
             reset_games = getattr(self.agents[0], "reset_games", None)
             if reset_games is not None:
-                _guarded(who, "reset_games", reset_games, np.asarray(games, dtype=np.int64),
+                _guarded(who, "reset_games", reset_games,
+                         np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64),
                          [int(s) for s in seeds])
             return
         games = range(self.k) if games is None else games
-        targets = [(self.agents[0], seeds[0])] if self.batched else [(self.agents[g], s) for g, s in zip(games, seeds)]
-        for agent, seed in targets:
-            reset = getattr(agent, "reset", None)
+        for g, seed in zip(games, seeds):
+            reset = getattr(self.agents[g], "reset", None)
             if reset is not None:
                 _guarded(who, "reset", reset, self.side, int(seed))
 

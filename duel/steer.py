@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from duel.physics import DPHI, DTHETA, DV, THETA_MAX
+from duel.physics import DPHI, DTHETA, DV, THETA_MAX, clip, jit, wrap_angle
 
 X_M, Y_M, Z_M, X_T, Y_T, Z_T, V, V_T, THETA, PHI, D, Q_M, Q_T = range(13)
 """Indices into the eq. 8 observation (rules §5)."""
@@ -53,3 +53,32 @@ def aim_at(obs, x, y, z):
     else:
         heading, elevation = math.atan2(dz, dx), math.atan2(dy, math.hypot(dx, dz))
     return pitch_control(obs[..., THETA], elevation), heading_control(obs[..., PHI], heading)
+
+
+# The same controls for one game's float64 numbers, compiled, so that a batched agent's numba loop over its
+# games calls exactly the lines its single-game act calls (see opponents/scripted.py).
+
+@jit
+def turn_to(phi, target_phi):
+    """Compiled :func:`heading_control` of one game."""
+    return clip(wrap_angle(target_phi - phi) / DPHI, -1.0, 1.0)
+
+
+@jit
+def pitch_to(theta, target_theta):
+    """Compiled :func:`pitch_control` of one game."""
+    return clip((clip(target_theta, -THETA_MAX, THETA_MAX) - theta) / DTHETA, -1.0, 1.0)
+
+
+@jit
+def speed_to(v, target_v):
+    """Compiled :func:`speed_control` of one game."""
+    return clip((target_v - v) / DV, -1.0, 1.0)
+
+
+@jit
+def aim(obs, x, y, z):
+    """Compiled :func:`aim_at` of one game's observation (13,): (a_theta, a_phi) towards (x, y, z)."""
+    dx, dy, dz = x - float(obs[X_M]), y - float(obs[Y_M]), z - float(obs[Z_M])
+    heading, elevation = math.atan2(dz, dx), math.atan2(dy, math.hypot(dx, dz))
+    return pitch_to(float(obs[THETA]), elevation), turn_to(float(obs[PHI]), heading)

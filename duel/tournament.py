@@ -38,6 +38,7 @@ from typing import Callable, Iterable, Iterator
 from duel.core import SIDES
 from duel.errors import DuelError
 from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
+from duel.threads import set_threads
 from duel.plugins import load_agent, parse_spec
 from duel.rules import OUTCOME_LABELS
 from duel.scenario import load_scenario
@@ -222,7 +223,11 @@ def _parse(path: Path, report: bool = True) -> tuple[list[dict], int]:
 
 def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None,
                   since=None) -> dict:
-    """One game under a :class:`~duel.play.Referee`; its results line (and its recording)."""
+    """One game under a :class:`~duel.play.Referee`; its results line (and its recording).
+
+    Run in a worker (a local process or a Ray task), so on one thread: a second would wait on a core
+    another worker holds."""
+    set_threads(1)
     result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
                        referee=Referee(time_limit_s, acting, since))
     line = {**result.as_dict(), **asdict(game)}  # the schedule's spelling, whatever the game calls itself

@@ -20,7 +20,8 @@ Autoreset is ``SAME_STEP``: a game that ends starts again in the same call,
 
 Rewards, ends, ``normalize`` and ``step_reward`` are those of
 :class:`duel.single.SingleAgentEnv`. ``reset(seed=s)`` fixes every game's start
-and opponent seed that follows, so a seed replays the same games.
+and opponent seed that follows, so a seed replays the same games. ``threads``
+as for :func:`duel.batch_env`.
 """
 
 from __future__ import annotations
@@ -43,12 +44,13 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int, opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
-                 side: str = "red", step_reward: StepReward | None = None, normalize: bool = False, **overrides):
+                 side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
+                 threads: int | None = None, **overrides):
         if side not in SIDES:
             raise DuelError(f"side {side!r}: choose red or blue")
         self.num_envs, self.side, self.normalize = num_envs, side, bool(normalize)
         self._me = SIDES.index(side)
-        self.games = BatchEnv(num_envs, scenario, **overrides)
+        self.games = BatchEnv(num_envs, scenario, threads=threads, **overrides)
         self.opponent = BatchPlayer(opponent, SIDES[1 - self._me], num_envs)
         self.step_reward = step_reward
         self.single_action_space = action_space()
@@ -97,9 +99,9 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
 
 def vector_env(num_envs: int, opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
                side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
-               **overrides) -> SingleAgentVectorEnv:
+               threads: int | None = None, **overrides) -> SingleAgentVectorEnv:
     """``num_envs`` games of one side against a plug-in, as a Gymnasium VectorEnv; see :class:`SingleAgentVectorEnv`."""
-    return SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, **overrides)
+    return SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, threads, **overrides)
 
 
 __all__ = ["SingleAgentVectorEnv", "vector_env"]

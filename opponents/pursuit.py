@@ -3,7 +3,17 @@ close fast when far and match its speed once in range."""
 
 import numpy as np
 
-from duel.steer import V, V_T, D, X_T, Y_T, Z_T, aim_at, speed_control
+from duel.physics import jit
+from duel.steer import D, V, V_T, X_T, Y_T, Z_T, aim, speed_to
+
+
+@jit
+def fly(obs, close_m, sprint_mps, out):
+    for g in range(obs.shape[0]):
+        o = obs[g]
+        out[g, 1], out[g, 2] = aim(o, float(o[X_T]), float(o[Y_T]), float(o[Z_T]))
+        out[g, 0] = speed_to(float(o[V]), float(o[V_T]) if o[D] < close_m else sprint_mps)
+    return out
 
 
 class Pursuit:
@@ -14,8 +24,7 @@ class Pursuit:
         self.sprint_mps = sprint_mps  # outside it, fly this fast
 
     def act(self, obs, info):
-        a_theta, a_phi = aim_at(obs, obs[..., X_T], obs[..., Y_T], obs[..., Z_T])
-        target_v = np.where(obs[..., D] < self.close_m, obs[..., V_T], self.sprint_mps)
-        return np.stack([speed_control(obs[..., V], target_v), a_theta, a_phi], axis=-1)
+        return self.act_batch(np.asarray(obs)[None], info)[0]
 
-    act_batch = act  # every step of it works on a batch of observations too
+    def act_batch(self, obs, info):  # one compiled loop over the games: game g flies what a single game would
+        return fly(np.asarray(obs), self.close_m, self.sprint_mps, np.empty((len(obs), 3)))

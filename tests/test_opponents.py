@@ -96,3 +96,70 @@ def test_scripted_ignores_an_enemy_on_its_nose_beyond_its_engagement_range():
     assert np.degrees(far[:, 1, 9]) == pytest.approx(-70)
     near = fly("hold", "scripted[noise=0.0,programme=[[100, 80, 0, 0]],engage_range=inf]", scenario, 30)
     assert np.degrees(near[-1, 1, 11]) < 3
+
+
+@pytest.mark.parametrize("name", ["scripted", "evade"])
+def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
+    from duel.play import agent_seed, game_seeds
+    from duel.plugins import BatchPlayer
+
+    scenario = duel.load_scenario("training", max_steps=400)
+    seeds = game_seeds(5, 100)
+    singles = []
+    for seed in seeds:  # the single-game act, as play_game calls it
+        env, red, blue = duel.parallel_env(scenario), Player("pursuit", "red"), Player(name, "blue")
+        red.reset(agent_seed(seed, "red"))
+        blue.reset(agent_seed(seed, "blue"))
+        obs, infos = env.reset(seed=seed)
+        states = [env.state()]
+        while env.agents:
+            obs, _, _, _, infos = env.step({p.side: p.act(obs[p.side], infos[p.side], 0) for p in (red, blue)})
+            states.append(env.state())
+        singles.append(np.array(states))
+    starts = np.stack([s[0] for s in singles])
+    batch = duel.batch_env(100, scenario, starts=lambda rng, k: starts[:k] if k == 100 else starts[:k] * 0 + starts[0])
+    red, blue = BatchPlayer("pursuit", "red", 100), BatchPlayer(name, "blue", 100)
+    assert blue.batched
+    obs, info = batch.reset()
+    red.reset([agent_seed(s, "red") for s in seeds])
+    blue.reset([agent_seed(s, "blue") for s in seeds])
+    flown, alive = [[info["state"][g]] for g in range(100)], np.ones(100, dtype=bool)
+    while alive.any():
+        obs, _, _, _, info = batch.step(np.stack([red.act(obs[:, 0], info), blue.act(obs[:, 1], info)], axis=1))
+        for g in np.flatnonzero(alive):
+            flown[g].append(info["final_state"][g])
+        alive &= info["outcome"] == 0
+    for g in range(100):
+        assert np.array_equal(np.array(flown[g]), singles[g]), f"game {g} flew otherwise in the batch"
+
+
+@pytest.mark.parametrize("name", ["scripted", "evade"])
+def test_eval_batch_and_the_vector_face_fly_the_opponent_as_one_instance_per_game_would(name):
+    from duel.play import evaluate
+
+    one_by_one = f"tests/plugins/one_by_one.py:{name}"
+    batched = evaluate("pursuit", name, "training", episodes=100, seed=3, batch=40)
+    assert batched.as_dict()["outcomes"] == evaluate("pursuit", one_by_one, "training", episodes=100, seed=3,
+                                                     batch=40).outcomes
+    assert batched.outcomes == evaluate("pursuit", name, "training", episodes=100, seed=3).outcomes
+    assert batched.mean_steps == evaluate("pursuit", name, "training", episodes=100, seed=3).mean_steps
+    together, apart = (duel.vector_env(16, name, "training", max_steps=300),
+                      duel.vector_env(16, one_by_one, "training", max_steps=300))
+    assert together.opponent.batched and not apart.opponent.batched
+    a, _ = together.reset(seed=9)
+    b, _ = apart.reset(seed=9)
+    actions = np.random.default_rng(0).uniform(-1, 1, (1200, 16, 3)).astype(np.float32)
+    ended = 0
+    for action in actions:  # long enough for games to end and restart
+        assert np.array_equal(a, b)
+        a, _, _, _, info = together.step(action)
+        b, _, _, _, _ = apart.step(action)
+        ended += int(info["_final_obs"].sum())
+    assert ended >= 3 * 16
+
+
+def test_scripted_act_batch_without_a_reset_is_seeded_by_its_constructor():
+    obs = duel.batch_env(4, "training", seed=0).reset()[0][:, 1]
+    a, b = duel.load_agent("scripted[seed=3]"), duel.load_agent("scripted[seed=3]")
+    assert np.array_equal(a.act_batch(obs, {}), b.act_batch(obs, {}))
+    assert not np.array_equal(a.act_batch(obs, {}), duel.load_agent("scripted[seed=4]").act_batch(obs, {}))

@@ -180,8 +180,9 @@ def test_a_zero_correction_on_the_pursuit_prior_flies_pursuit_exactly():
 
 
 def test_a_prior_must_act_on_batches():
-    with pytest.raises(PluginError, match="prior 'evade': a prior must have act_batch"):
-        load_prior("evade")
+    one_by_one = "tests/plugins/one_by_one.py:evade"
+    with pytest.raises(PluginError, match=f"prior '{one_by_one}': a prior must have act_batch"):
+        load_prior(one_by_one)
     assert np.array_equal(with_prior(None, np.zeros((2, 13)), {}, np.full((2, 3), 0.5)), np.full((2, 3), 0.5))
 
 

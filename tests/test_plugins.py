@@ -56,7 +56,7 @@ def test_inline_parameters_are_toml_literals():
     spec = parse_spec("scripted[noise=0.25, engage_deg=45, programme=[[10, 80, 0, 5]]]")
     assert spec == AgentSpec("scripted", {"noise": 0.25, "engage_deg": 45, "programme": [[10, 80, 0, 5]]})
     agent = load_agent(spec)
-    assert agent.noise == 0.25 and agent.programme == [(10.0, 80.0, 0.0, 5.0)]
+    assert agent.noise == 0.25 and agent.programme.tolist() == [[10.0, 80.0, 0.0, 5.0]]
     assert str(spec) == "scripted[noise=0.25,engage_deg=45,programme=[[10,80,0,5]]]"
     assert parse_spec("evade[name=fast,flag=true]").params == {"name": "fast", "flag": True}
 
@@ -138,16 +138,16 @@ def test_batch_player_loops_plain_agents_and_matches_single_games():
     k = 3
     env = duel.batch_env(k, "training", seed=4, position_m=0.0)
     obs, info = env.reset()
-    blue = BatchPlayer("scripted[noise=0.0]", "blue", k)
+    blue = BatchPlayer("tests/plugins/one_by_one.py:scripted", "blue", k)
     assert not blue.batched and len(blue.agents) == k
     blue.reset([11, 12, 13])
-    single = load_agent("scripted[noise=0.0]")
+    single = load_agent("scripted")
     single.reset("blue", 11)
     for _ in range(30):
         actions = np.zeros((k, 2, 3))
         actions[:, 1] = blue.act(obs[:, 1], info)
         expected = single.act(obs[0, 1], {})
-        assert np.allclose(actions[0, 1], expected)
+        assert np.array_equal(actions[0, 1], expected)
         obs, _, _, _, info = env.step(actions)
 
 
