@@ -60,6 +60,17 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     add_flags(egreedy, EGreedyConfig)
     egreedy.set_defaults(func=cmd_train_egreedy)
 
+    from agents.train.ppo import PPOConfig, PRESETS as PPO_PRESETS
+
+    ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
+    ppo.add_argument("--preset", help=f"{' or '.join(PPO_PRESETS)} (default: fast); every setting below "
+                     "defaults to the preset's")
+    ppo.add_argument("--seed", type=int, default=0)
+    ppo.add_argument("--out", required=True, help="folder for the policy, provenance and TensorBoard")
+    ppo.add_argument("--resume", action="store_true", help="go on from OUT/last.pt")
+    add_flags(ppo, PPOConfig, skip=("threads",))  # --threads: the duel command's own, for every command
+    ppo.set_defaults(func=cmd_train_ppo)
+
     pipeline = what.add_parser("pg-option", parents=[common], help="the whole PG-option pipeline from nothing: "
                                "the four options with SAC, then the selector")
     pipeline.add_argument("--preset", default="fast", help="fast (default) or paper, for every stage")
@@ -99,6 +110,21 @@ def cmd_train_selector(args) -> int:
     provenance = train(args.preset, args.seed, args.out, resume=args.resume, options=args.options, init=args.init,
                        **overrides(args, SelectorConfig))
     return _print_chooser_summary(provenance)
+
+
+def cmd_train_ppo(args) -> int:
+    from agents.config import overrides
+    from agents.train.ppo import PPOConfig, train
+
+    settings = overrides(args, PPOConfig)
+    if hasattr(args, "threads"):
+        settings["threads"] = args.threads
+    record = train(args.preset, args.seed, args.out, resume=args.resume, **settings)
+    best = record["best"]
+    print(json.dumps({"env_steps": record["env_steps"], "wall_time_s": record["wall_time_s"],
+                      "env_steps_per_s": record["env_steps_per_s"], "best_score": best["score"],
+                      "best_at_env_steps": best["env_steps"], "worst_cell": best["worst"]}))
+    return 0
 
 
 def cmd_train_egreedy(args) -> int:

@@ -20,6 +20,8 @@ A scenario file looks like this (``duel/scenarios/training.toml``)::
 
     [randomize]                 # optional
     position_m = 1000.0         # uniform +-offset on every coordinate, every reset
+    # speed = [60.0, 200.0]     # optional draws of whole quantities, [min, max]: range_km, bearing_deg,
+                                # height_km, yaw_deg, pitch_deg, speed (see Randomize; the `open` scenario)
 
     [rules]                     # optional; any field of duel.rules.Rules
     ground = true
@@ -76,9 +78,44 @@ class AircraftStart(BaseModel):
         return np.array([x, y, z, self.speed, math.radians(self.pitch_deg), math.radians(self.yaw_deg)])
 
 
+def _span(low: float, high: float):
+    """A [min, max] range of a quantity, both ends within [low, high]."""
+    return Annotated[list[Annotated[Number, Field(ge=low, le=high)]], Field(min_length=2, max_length=2)] | None
+
+
 class Randomize(BaseModel):
+    """How each reset moves the table's start: a jitter on every coordinate, and optionally a uniform draw
+    of whole quantities (each given as [min, max]; red's horizontal position stays the table's)."""
+
     model_config = _STRICT
     position_m: Annotated[Number, Field(ge=0.0, le=SPREAD_MAX_M)] = 0.0
+    range_km: _span(0.0, WORLD_KM) = None
+    """Horizontal distance from red to blue."""
+    bearing_deg: _span(-180.0, 180.0) = None
+    """Horizontal direction from red to blue, as a heading (0 north, 90 east)."""
+    height_km: _span(0.0, WORLD_KM) = None
+    """Each aircraft's height, drawn on its own."""
+    yaw_deg: _span(-180.0, 180.0) = None
+    pitch_deg: _span(-physics.THETA_MAX_DEG, physics.THETA_MAX_DEG) = None
+    speed: _span(physics.V_MIN, physics.V_MAX) = None
+
+    @model_validator(mode="after")
+    def _ranges_are_ordered(self):
+        for name in DRAWN:
+            span = getattr(self, name)
+            if span is not None and span[0] > span[1]:
+                raise ValueError(f"randomize.{name}: min {span[0]:g} is above max {span[1]:g}")
+        return self
+
+    def drawn(self) -> dict[str, tuple[float, float]]:
+        """The quantities drawn at each reset, in SI units (m, rad, m/s)."""
+        scale = {"range_km": 1000.0, "height_km": 1000.0, "bearing_deg": math.pi / 180, "yaw_deg": math.pi / 180,
+                 "pitch_deg": math.pi / 180, "speed": 1.0}
+        return {name: (span[0] * scale[name], span[1] * scale[name])
+                for name in DRAWN if (span := getattr(self, name)) is not None}
+
+
+DRAWN = ("range_km", "bearing_deg", "height_km", "yaw_deg", "pitch_deg", "speed")
 
 
 class RulesTable(BaseModel):
@@ -111,17 +148,20 @@ class Scenario(BaseModel):
     @model_validator(mode="after")
     def _starts_are_playable(self):
         # Worst case of the randomisation: both aircraft pushed together on every axis.
-        spread = self.randomize.position_m
-        gap = float(np.linalg.norm(self.blue.state()[:3] - self.red.state()[:3])) - 2.0 * math.sqrt(3.0) * spread
+        spread, drawn = self.randomize.position_m, self.randomize.drawn()
+        offset = self.blue.state()[:3] - self.red.state()[:3]
+        horizontal = drawn["range_km"][0] if "range_km" in drawn else float(np.hypot(offset[0], offset[2]))
+        vertical = 0.0 if "height_km" in drawn else abs(float(offset[1]))
+        gap = math.hypot(horizontal, vertical) - 2.0 * math.sqrt(3.0) * spread
         if gap <= self.rules.d_min:
             raise ValueError(
                 f"the aircraft can start {max(gap, 0.0):.0f} m apart, closer than d_min = {self.rules.d_min:.0f} m "
                 f"(position_m = {spread:.0f} moves each coordinate of both)")
         if self.rules.ground:
             for side in ("red", "blue"):
-                low = getattr(self, side).position_km[1] * 1000.0 - spread
-                if low <= 0.0:
-                    raise ValueError(f"{side} can start at height {low:.0f} m, on or below the ground")
+                height = drawn["height_km"][0] if "height_km" in drawn else getattr(self, side).position_km[1] * 1000.0
+                if height - spread <= 0.0:
+                    raise ValueError(f"{side} can start at height {height - spread:.0f} m, on or below the ground")
         return self
 
     def game_rules(self) -> Rules:
@@ -133,7 +173,7 @@ class Scenario(BaseModel):
 
     def starts(self) -> Starts:
         """The start distribution, as a plain object the per-step loops can call cheaply."""
-        return Starts(self.nominal_start(), self.randomize.position_m)
+        return Starts(self.nominal_start(), self.randomize.position_m, self.randomize.drawn())
 
     def sample_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """k randomised starts (k, 2, 6); see :class:`Starts`."""
@@ -141,18 +181,41 @@ class Scenario(BaseModel):
 
 
 class Starts:
-    """Every coordinate of both aircraft moved by a uniform offset in [-spread, spread] (rules §10)."""
+    """The table's start with the ``drawn`` quantities (SI ranges, see :meth:`Randomize.drawn`) drawn
+    uniformly, then every coordinate of both aircraft moved by a uniform offset in [-spread, spread]
+    (rules §10)."""
 
-    def __init__(self, nominal: np.ndarray, spread: float):
+    def __init__(self, nominal: np.ndarray, spread: float, drawn: dict[str, tuple[float, float]] | None = None):
         self.nominal = nominal
         self.spread = spread
+        self.drawn = drawn or {}
 
     def sample(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """k starts (k, 2, 6), drawn from ``rng`` in game order."""
         starts = np.empty((k, 2, 6))
         starts[:] = self.nominal
-        starts[:, :, :3] += rng.uniform(-self.spread, self.spread, size=(k, 2, 3))
+        jitter = rng.uniform(-self.spread, self.spread, size=(k, 2, 3))
+        if self.drawn:
+            self._draw(rng, starts)
+        starts[:, :, :3] += jitter
         return starts
+
+    def _draw(self, rng: np.random.Generator, starts: np.ndarray) -> None:
+        k, drawn = len(starts), self.drawn
+        def uniform(name, *shape):
+            return rng.uniform(*drawn[name], size=(k, *shape))
+        if "height_km" in drawn:
+            starts[:, :, 1] = uniform("height_km", 2)
+        if "range_km" in drawn or "bearing_deg" in drawn:
+            offset = self.nominal[1, [0, 2]] - self.nominal[0, [0, 2]]
+            distance = uniform("range_km") if "range_km" in drawn else np.full(k, np.hypot(*offset))
+            bearing = uniform("bearing_deg") if "bearing_deg" in drawn else np.full(k, np.arctan2(offset[1], offset[0]))
+            starts[:, 1, 0] = starts[:, 0, 0] + distance * np.cos(bearing)
+            starts[:, 1, 2] = starts[:, 0, 2] + distance * np.sin(bearing)
+        for name, column in (("speed", 3), ("pitch_deg", 4), ("yaw_deg", 5)):
+            if name in drawn:
+                starts[:, :, column] = uniform(name, 2)
+        starts[:, :, 5] = np.pi - (np.pi - starts[:, :, 5]) % (2.0 * np.pi)  # headings in (-pi, pi], as rules §2
 
 
 class MixedStarts:

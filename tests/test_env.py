@@ -129,9 +129,9 @@ def test_batch_env_games_match_single_games_with_the_same_starts():
 def test_parallel_kernel_equals_serial_kernel():
     n = PARALLEL_MIN_GAMES
     actions = random_actions(4, 50, n).astype(np.float64)
-    parallel, serial = (duel.batch_env(n, "pursued", seed=2) for _ in range(2))
-    serial.core._step = duel.core._step_serial
-    assert parallel.core._step is duel.core._step_parallel
+    parallel, serial = duel.batch_env(n, "pursued", seed=2, threads=2), duel.batch_env(n, "pursued", seed=2)
+    assert parallel.core.parallel and not serial.core.parallel
+    assert not duel.batch_env(n - 1, "pursued", threads=2).core.parallel  # too few games to split
     for env in (parallel, serial):
         env.reset()
     for a in actions:

@@ -48,7 +48,7 @@ def test_shipped_scenarios_are_the_paper_tables(name, red, blue):
 
 
 def test_known_scenarios_and_paths(tmp_path):
-    assert known_scenarios() == ["active_capture", "pursued", "training"]
+    assert known_scenarios() == ["active_capture", "open", "pursued", "training"]
     scenario = load_scenario(write(tmp_path, GOOD))
     assert scenario.name == "mine" and scenario.max_steps == 2000 and scenario.rules.ground
     assert scenario.randomize.position_m == 0
@@ -86,6 +86,14 @@ def test_rules_table_in_a_file(tmp_path):
     ("max_steps = 0\n" + GOOD, "max_steps: Input should be greater than 0"),
     (GOOD + "[rules]\nground = 1\n", "rules.ground: Input should be a valid boolean"),
     (GOOD + "[rules]\nd_max = 500\n", "d_max (500.0) must exceed d_min"),
+    (GOOD + "[randomize]\nspeed = [200, 60]\n", "randomize.speed: min 200 is above max 60"),
+    (GOOD + "[randomize]\nspeed = [30, 60]\n", "randomize.speed.0: Input should be greater than or equal to 40"),
+    (GOOD + "[randomize]\npitch_deg = [-70, 0]\n", "randomize.pitch_deg.0: Input should be greater than or equal to -60"),
+    (GOOD + "[randomize]\nyaw_deg = [0, 270]\n", "randomize.yaw_deg.1: Input should be less than or equal to 180"),
+    (GOOD + "[randomize]\nrange_km = [3]\n", "randomize.range_km: List should have at least 2 items"),
+    (GOOD + "[randomize]\nrange_km = [0.1, 5]\n", "closer than d_min"),
+    (GOOD + "[randomize]\nheight_km = [0, 5]\n", "red can start at height 0 m"),
+    (GOOD + "[randomize]\nwind = [0, 5]\n", "unknown key 'randomize.wind'"),
 ])
 def test_bad_scenario_files_get_one_line_naming_the_file_and_fault(tmp_path, text, message):
     path = write(tmp_path, text)
@@ -96,7 +104,7 @@ def test_bad_scenario_files_get_one_line_naming_the_file_and_fault(tmp_path, tex
 
 
 def test_unknown_scenario_name_lists_the_known_ones():
-    with pytest.raises(ScenarioError, match="unknown scenario 'trainig'; known: active_capture, pursued, training"):
+    with pytest.raises(ScenarioError, match="unknown scenario 'trainig'; known: active_capture, open, pursued, training"):
         load_scenario("trainig")
     with pytest.raises(ScenarioError, match="no such scenario file"):
         load_scenario("missing/file.toml")
@@ -113,3 +121,30 @@ def test_env_takes_scenario_objects_and_paths(tmp_path):
     env = duel.parallel_env(write(tmp_path, GOOD))
     obs, _ = env.reset(seed=0)
     assert obs["red"][10] == pytest.approx(5000)
+
+
+def test_open_draws_every_quantity_over_its_documented_range():
+    starts = load_scenario("open").sample_starts(np.random.default_rng(0), 20_000)
+    red, blue = starts[:, 0], starts[:, 1]
+    horizontal = np.hypot(*(blue[:, [0, 2]] - red[:, [0, 2]]).T)
+    assert 2000 <= horizontal.min() < 2100 and 14_900 < horizontal.max() <= 15_000
+    bearing = np.degrees(np.arctan2(blue[:, 2] - red[:, 2], blue[:, 0] - red[:, 0]))
+    assert bearing.min() < -175 and bearing.max() > 175
+    assert np.all(np.histogram(bearing, bins=8, range=(-180, 180))[0] > 2000)  # every direction, evenly
+    for column, low, high in ((1, 1000, 8000), (3, 60, 200)):
+        values = starts[:, :, column]
+        assert low <= values.min() < low + 0.01 * (high - low) and high - 0.01 * (high - low) < values.max() <= high
+    assert np.degrees(starts[:, :, 4]).min() >= -20 and np.degrees(starts[:, :, 4]).max() <= 20
+    yaw = np.degrees(starts[:, :, 5])
+    assert yaw.min() > -180 and yaw.max() <= 180 and yaw.min() < -175 and yaw.max() > 175
+    assert not np.array_equal(red[:, 1], blue[:, 1])  # each aircraft's own height
+    again = load_scenario("open").sample_starts(np.random.default_rng(0), 20_000)
+    assert np.array_equal(starts, again)
+
+
+def test_a_drawn_quantity_replaces_the_tables_and_the_jitter_still_applies(tmp_path):
+    scenario = load_scenario(write(tmp_path, GOOD + "[randomize]\nposition_m = 100\nspeed = [150, 160]\n"))
+    starts = scenario.sample_starts(np.random.default_rng(3), 500)
+    assert 150 <= starts[:, :, 3].min() and starts[:, :, 3].max() <= 160
+    nominal = scenario.nominal_start()
+    assert np.abs(starts[:, :, :3] - nominal[:, :3]).max() <= 100 and np.all(starts[:, :, 4:] == nominal[:, 4:])

@@ -1,0 +1,170 @@
+"""``flat_ppo``: one PPO policy for the whole game, trained on the batch core (:mod:`agents.train.ppo`).
+
+``duel run --red flat_ppo --blue pursuit`` flies the shipped policy
+(``agents/checkpoints/PPO/policy.json`` and its weights); ``flat_ppo[checkpoint=DIR]``
+flies another. It plays either colour. As data, never code:
+
+| key of ``policy.json`` | what |
+|---|---|
+| ``format`` | ``"duel-ppo-policy"``, version ``1`` |
+| ``hidden`` | hidden widths of the actor and the critic (tanh between) |
+| ``prior`` | the plug-in whose actions it corrects (action = prior + 2 x policy, clipped), or null |
+| ``weights`` | the weights file beside it and its SHA-256, read with ``torch.load(weights_only=True)`` |
+
+The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
+and heading) through the ``heading`` features of :mod:`agents.features` (the
+opponent in our own frame), normalised by running statistics kept with the
+weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from agents.config import atomic_write
+from agents.features import OptionFeatures
+from agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
+from duel.errors import PluginError
+
+FORMAT, VERSION = "duel-ppo-policy", 1
+CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
+
+
+def _mlp(width: int, hidden: tuple[int, ...], out: int, last_gain: float) -> nn.Sequential:
+    layers = []
+    for size in hidden:
+        layers += [_init(nn.Linear(width, size), 2 ** 0.5), nn.Tanh()]
+        width = size
+    return nn.Sequential(*layers, _init(nn.Linear(width, out), last_gain))
+
+
+def _init(layer: nn.Linear, gain: float) -> nn.Linear:  # CleanRL's orthogonal init
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class PPONet(nn.Module):
+    """Features -> running normalisation -> actor (mean of a Gaussian, state-free log std) and critic."""
+
+    def __init__(self, hidden: tuple[int, ...] = (64, 64)):
+        super().__init__()
+        self.hidden = tuple(hidden)
+        self.features = OptionFeatures(gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32), "heading")
+        size = self.features.features_dim
+        self.register_buffer("mean", torch.zeros(size))
+        self.register_buffer("var", torch.ones(size))
+        self.register_buffer("count", torch.tensor(1e-4))
+        self.actor = _mlp(size, self.hidden, 3, 0.01)
+        self.log_std = nn.Parameter(torch.zeros(3))
+        self.critic = _mlp(size, self.hidden, 1, 1.0)
+
+    def normalised(self, seen: torch.Tensor, update: bool = False) -> torch.Tensor:
+        features = self.features(seen)
+        if update:  # Welford's parallel update, as gymnasium's NormalizeObservation
+            batch_mean, batch_var, n = features.mean(0), features.var(0, unbiased=False), features.shape[0]
+            delta, total = batch_mean - self.mean, self.count + n
+            self.mean += delta * n / total
+            self.var.copy_((self.var * self.count + batch_var * n + delta ** 2 * self.count * n / total) / total)
+            self.count.copy_(total)
+        return ((features - self.mean) / torch.sqrt(self.var + 1e-8)).clamp(-5.0, 5.0)
+
+    def distribution(self, x: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(self.actor(x), self.log_std.exp().expand(x.shape[0], 3))
+
+    def value(self, x: torch.Tensor) -> torch.Tensor:
+        return self.critic(x)[:, 0]
+
+    def play(self, seen: torch.Tensor) -> torch.Tensor:
+        """The deterministic action: tanh of the mean."""
+        return torch.tanh(self.actor(self.normalised(seen)))
+
+
+def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | None = None) -> Path:
+    """Write ``net`` as ``path`` (a .json) and its weights (.pt beside it), data only."""
+    path = Path(path)
+    weights = path.with_suffix(".pt")
+    atomic_write(weights, lambda p: torch.save(net.state_dict(), p))
+    meta = {"format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior,
+            "weights": {"file": weights.name, "sha256": hashlib.sha256(weights.read_bytes()).hexdigest()},
+            **(about or {})}
+    atomic_write(path, lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    return path
+
+
+def load_policy(path: str | Path) -> tuple[PPONet, dict]:
+    """(the network, its description) from a ``policy.json`` or its folder, or one line naming the fault."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "policy.json"
+    if not path.is_file():
+        raise PluginError(f"{path}: no such policy file")
+    try:
+        meta = json.loads(path.read_bytes())
+    except ValueError as err:
+        raise PluginError(f"{path}: not a policy description (not JSON: {type(err).__name__})") from None
+    problem = _check(meta)
+    if problem:
+        raise PluginError(f"{path}: not a policy this version loads ({problem})")
+    weights = path.with_name(meta["weights"]["file"])
+    if not weights.is_file():
+        raise PluginError(f"{path}: its weights file {weights.name} is missing")
+    if hashlib.sha256(weights.read_bytes()).hexdigest() != meta["weights"]["sha256"]:
+        raise PluginError(f"{weights}: does not match the SHA-256 in {path.name} (changed or damaged)")
+    net = PPONet(tuple(meta["hidden"]))
+    try:
+        net.load_state_dict(torch.load(weights, weights_only=True, map_location="cpu"))
+    except Exception as err:  # noqa: BLE001 - unpickling refused, wrong keys or shapes: all an unusable file
+        raise PluginError(f"{weights}: not the weights {path.name} describes ({type(err).__name__})") from None
+    return net.eval(), meta
+
+
+def _check(meta) -> str | None:
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        return f"format is not {FORMAT!r}"
+    if meta.get("version") != VERSION:
+        return f"version {meta.get('version')!r}, expected {VERSION}"
+    hidden = meta.get("hidden")
+    if not isinstance(hidden, list) or not 1 <= len(hidden) <= 8 or not all(type(w) is int and 1 <= w <= 4096
+                                                                             for w in hidden):
+        return "hidden is not 1 to 8 widths of 1 to 4096"
+    if meta.get("prior") is not None and not isinstance(meta["prior"], str):
+        return "prior is not a plug-in name"
+    weights = meta.get("weights")
+    if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(
+            weights.get("sha256"), str):
+        return "no weights file and SHA-256"
+    if Path(weights["file"]).name != weights["file"]:
+        return "the weights file must lie beside it"
+    return None
+
+
+class FlatPPO:
+    """One PPO policy for the whole game, trained on the batch core against scripted and pursuit over wide starts."""
+
+    def __init__(self, checkpoint: str | None = None):
+        self.checkpoint = str(checkpoint or CHECKPOINT)
+        self.net, meta = load_policy(self.checkpoint)  # a few ms: read afresh, so a training's evaluations see its latest
+        self.prior = load_prior(meta["prior"])
+        self.side = 0
+
+    def reset(self, side, seed):
+        self.side = side_index(side)
+
+    def act(self, obs, info):
+        return self.act_batch(np.asarray(obs)[None], info)[0]
+
+    def act_batch(self, obs, info):
+        with torch.no_grad():
+            own = self.net.play(torch.as_tensor(option_observation(np.asarray(obs), info, self.side))).numpy()
+        return with_prior(self.prior, obs, info, own.astype(np.float64))
+
+
+__all__ = ["FlatPPO", "PPONet", "load_policy", "save_policy"]

@@ -1,0 +1,272 @@
+"""Train a flat policy with PPO on the batch core: ``duel train ppo --preset fast --seed 0 --out DIR``.
+
+CleanRL's ``ppo_continuous_action.py`` on :func:`duel.batch_env`, with no Python
+per game: ``games`` games step together, the opponents' plug-ins fly their
+share of them through ``act_batch``, and the rollout buffers are allocated once
+and written in place. The policy (:class:`agents.ppo_agent.PPONet`) reads the
+15-vector of the options through running-normalised ``heading`` features; its
+actions are a Gaussian squashed by tanh; GAE, the clipped objective and
+advantage normalisation as in CleanRL.
+
+Reward, per learner step: the outcome at the game's end (+1 win, -1 loss,
+``draw_reward`` for a draw of any kind), plus with ``shaping = "angle"`` the
+potential-based term gamma Phi(s') - Phi(s), Phi = ``shaping_scale`` (q_t - q_m) / pi:
+worth more behind the opponent than in front of it, and leaving the optimum
+unchanged (Ng et al., 1999). ``prior``: the policy's action corrects a plug-in's
+(action = prior + 2 policy, clipped), as the SAC options may.
+
+``side``: ``red`` or ``blue`` against ``opponent`` (a comma-separated mix splits
+the games evenly), or ``both``: one policy flies both colours of every game
+(self-play; each game's two observations are two samples).
+
+Output folder: ``policy.json`` + ``policy.pt`` (the best evaluation, flown by
+``flat_ppo[checkpoint=DIR]``), ``last.pt`` (weights and optimiser, for
+``--resume``: plain tensors), ``provenance.json``, ``tb/``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import duel
+from agents.config import setting
+from agents.options import load_prior, option_observation, with_prior
+from agents.ppo_agent import PPONet, save_policy
+from agents.train.loop import Run
+from agents.train_selector import split_opponents
+from duel.core import SIDES
+from duel.errors import DuelError, PluginError
+from duel.play import evaluate
+from duel.plugins import BatchPlayer
+from duel.rules import Outcome
+from duel.scenario import MixedStarts
+from duel.threads import check_threads, set_threads
+
+EVAL_SEED = 10_000  # evaluation starts are never training starts
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    steps: int = setting(30_000_000, "env steps in all (games x steps each)")
+    games: int = setting(1024, "games played at once")
+    rollout: int = setting(64, "steps of every game between updates")
+    epochs: int = setting(3, "passes over each rollout")
+    minibatches: int = setting(8, "minibatches per pass")
+    learning_rate: float = setting(3e-4, "Adam's step size, annealed linearly to 0")
+    gamma: float = setting(0.995, "discount per step")
+    gae_lambda: float = setting(0.95, "GAE's lambda")
+    clip: float = setting(0.2, "the surrogate's clip range")
+    entropy: float = setting(0.0, "entropy bonus coefficient")
+    value_coef: float = setting(0.5, "value loss coefficient")
+    max_grad_norm: float = setting(0.5, "gradient norm clip")
+    hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
+    side: str = setting("red", "the learner's colour: red, blue, or both (self-play)")
+    opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly")
+    scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
+    draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
+    shaping: str = setting("angle", "per-step shaping: none, or angle (potential (q_t - q_m) / pi)")
+    shaping_scale: float = setting(0.1, "weight of the shaping potential")
+    prior: str = setting("none", "plug-in whose actions the policy corrects, or none")
+    eval_every: int = setting(5_000_000, "env steps between evaluations (and best checkpoints)")
+    eval_games: int = setting(200, "games per opponent and scenario in each evaluation")
+    eval_opponents: str = setting("scripted,pursuit", "opponents of the evaluations, comma-separated")
+    eval_scenarios: str = setting("training,active_capture,pursued,open", "scenarios of the evaluations")
+    threads: int = setting(1, "threads for numba and torch (1 unless both cores are this run's alone)")
+
+
+PRESETS = {"fast": PPOConfig(), "smoke": PPOConfig(steps=131_072, games=256, rollout=32, eval_every=65_536,
+                                                   eval_games=20, eval_scenarios="training")}
+SIDE_CHOICES = ("red", "blue", "both")
+SHAPINGS = ("none", "angle")
+_DRAW = np.array([o is not Outcome.NONE and o.winner is None for o in Outcome])
+
+
+def make_config(preset: str | None, **overrides) -> PPOConfig:
+    """The preset with the command line's settings, checked: one line naming a bad one."""
+    preset = preset or "fast"
+    if preset not in PRESETS:
+        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    config = replace(PRESETS[preset], **overrides)
+    if config.side not in SIDE_CHOICES:
+        raise DuelError(f"--side {config.side!r}: choose red, blue or both")
+    if config.shaping not in SHAPINGS:
+        raise DuelError(f"--shaping {config.shaping!r}: choose {' or '.join(SHAPINGS)}")
+    check_threads(config.threads, "--threads")
+    for name in ("steps", "games", "rollout", "epochs", "minibatches", "eval_every", "eval_games"):
+        if getattr(config, name) < 1:
+            raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be 1 or more")
+    for flag, text in (("--opponent", config.opponent), ("--eval-opponents", config.eval_opponents)):
+        try:
+            split_opponents(text)
+        except PluginError as err:
+            raise DuelError(f"{flag}: {err}") from None
+    MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
+    for name in config.eval_scenarios.split(","):
+        duel.load_scenario(name)
+    return config
+
+
+class Games:
+    """The batch core's games seen from the learner: its observations in, its rewards and ends out."""
+
+    def __init__(self, config: PPOConfig, seed: int):
+        self.config, self.rng = config, np.random.default_rng(seed)
+        starts = MixedStarts(config.scenario.split(","))
+        self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts, threads=config.threads)
+        self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)]
+        self.prior = load_prior(None if config.prior == "none" else config.prior)
+        groups = np.array_split(np.arange(config.games), len(split_opponents(config.opponent)))
+        self.opponents = [] if config.side == "both" else [
+            (rows, BatchPlayer(spec, SIDES[1 - self.sides[0]], len(rows)))
+            for rows, spec in zip(groups, split_opponents(config.opponent))]
+        self.obs, self.info = self.env.reset()
+        for rows, player in self.opponents:
+            player.reset(self._seeds(len(rows)))
+        self.actions = np.zeros((config.games, 2, 3))
+        self.potential = self._potential(self.obs)
+
+    def seen(self) -> np.ndarray:
+        """The learner's option observations (learners, 15), side after side."""
+        return np.concatenate([option_observation(self.obs[:, s], self.info, s) for s in self.sides])
+
+    def step(self, policy_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fly the learner's actions; (rewards (learners,), ended (learners,), outcome codes (games,))."""
+        n = self.config.games
+        for k, s in enumerate(self.sides):
+            self.actions[:, s] = with_prior(self.prior, self.obs[:, s], self.info, policy_actions[k * n:(k + 1) * n])
+        for rows, player in self.opponents:
+            other = 1 - self.sides[0]
+            self.actions[rows, other] = player.act(self.obs[rows, other], _rows(self.info, rows))
+        self.obs, rewards, _, _, self.info = self.env.step(self.actions)
+        outcome = self.info["outcome"]
+        ended = outcome != 0
+        reward = rewards[:, self.sides].T.copy() + self.config.draw_reward * _DRAW[outcome]
+        after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
+        reward += self.config.gamma * after - self.potential
+        self.potential = self._potential(self.obs)
+        for rows, player in self.opponents:
+            restarted = np.flatnonzero(ended[rows])
+            if restarted.size:
+                player.reset(self._seeds(restarted.size), games=restarted)
+        return reward.ravel(), np.tile(ended, len(self.sides)), outcome
+
+    def _potential(self, obs: np.ndarray) -> np.ndarray:
+        if self.config.shaping == "none":
+            return np.zeros((len(self.sides), self.config.games))
+        q = obs[:, self.sides, 11:13].astype(np.float64)  # (games, sides, [q_m, q_t])
+        return (self.config.shaping_scale * (q[..., 1] - q[..., 0]) / np.pi).T
+
+    def _seeds(self, k: int) -> list[int]:
+        return [int(s) for s in self.rng.integers(2**63, size=k)]
+
+
+def _rows(info: dict, rows: np.ndarray) -> dict:
+    return {key: value[rows] for key, value in info.items() if key in ("state", "capture_timer", "step")}
+
+
+def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
+    """The saved policy's deterministic play on held-out starts: as red against every evaluation opponent
+    in every evaluation scenario, and as blue against each; ``score`` is the mean of wins + draws / 2."""
+    me, cells = f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"'), {}
+    for opponent in split_opponents(config.eval_opponents):
+        for scenario in config.eval_scenarios.split(","):
+            for colour, red, blue in (("red", me, opponent), ("blue", opponent, me)):
+                result = evaluate(red, blue, scenario, config.eval_games, seed, batch=config.eval_games)
+                wins = result.outcomes["red_capture"] + result.outcomes["blue_ground"] if colour == "red" else (
+                    result.outcomes["blue_capture"] + result.outcomes["red_ground"])
+                losses = result.outcomes["blue_capture"] + result.outcomes["red_ground"] if colour == "red" else (
+                    result.outcomes["red_capture"] + result.outcomes["blue_ground"])
+                cells[f"{colour} vs {opponent} in {scenario}"] = {
+                    "wins": wins, "losses": losses, "games": result.episodes,
+                    "score": (wins + (result.episodes - wins - losses) / 2) / result.episodes}
+    return {"score": float(np.mean([c["score"] for c in cells.values()])),
+            "worst": min(cells, key=lambda k: cells[k]["score"]), "cells": cells}
+
+
+def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo", resume: bool = False,
+          progress: bool = True, **overrides) -> dict:
+    """Train with PPO; returns the provenance written beside the policy."""
+    config, out = make_config(preset, **overrides), Path(out)
+    net = PPONet(config.hidden)
+    optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate, eps=1e-5)
+    prior = None if config.prior == "none" else config.prior
+
+    def save_last():
+        torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / "last.pt")
+
+    run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)],
+              resume=resume, total_steps=config.steps, progress=progress, save_last=save_last)
+    set_threads(config.threads)
+    if resume:
+        last = torch.load(out / "last.pt", weights_only=True)
+        net.load_state_dict(last["net"])
+        optimiser.load_state_dict(last["optimiser"])
+    torch.manual_seed(seed + run.env_steps)
+    games = Games(config, seed + run.env_steps)
+    learners, size = config.games * len(games.sides), net.features.features_dim
+    x = torch.zeros((config.rollout, learners, size))
+    u, logp = torch.zeros((config.rollout, learners, 3)), torch.zeros((config.rollout, learners))
+    value, reward, done = (torch.zeros((config.rollout, learners)) for _ in range(3))
+    with run:
+        while run.env_steps < config.steps:
+            for group in optimiser.param_groups:
+                group["lr"] = config.learning_rate * (1.0 - run.env_steps / config.steps)
+            with torch.no_grad():
+                for t in range(config.rollout):
+                    x[t] = net.normalised(torch.as_tensor(games.seen()), update=True)
+                    dist = net.distribution(x[t])
+                    u[t] = dist.sample()
+                    logp[t], value[t] = dist.log_prob(u[t]).sum(1), net.value(x[t])
+                    r, ended, _ = games.step(torch.tanh(u[t]).numpy().astype(np.float64))
+                    reward[t], done[t] = torch.as_tensor(r), torch.as_tensor(ended, dtype=torch.float32)
+                advantage = gae(reward, done, value, net.value(net.normalised(torch.as_tensor(games.seen()))),
+                                config.gamma, config.gae_lambda)
+            stats = update(net, optimiser, config, x.flatten(0, 1), u.flatten(0, 1), logp.flatten(),
+                           advantage.flatten(), (advantage + value).flatten())
+            run.advance(config.games * config.rollout, **stats, **{"charts/steps_per_s": run.steps_per_s()})
+            if run.due(config.eval_every):
+                save_policy(net, out / "last_policy.json", prior)
+                if run.evaluated(score(out / "last_policy.json", config)):
+                    save_policy(net, out / "policy.json", prior, {"env_steps": run.env_steps})
+                save_last()
+    return run.record
+
+
+def gae(reward, done, value, next_value, gamma: float, lam: float) -> torch.Tensor:
+    """Generalised advantage estimates; ``done[t]``: the game ended at step t (the next row is a new game)."""
+    advantage, running = torch.zeros_like(reward), torch.zeros_like(next_value)
+    for t in reversed(range(len(reward))):
+        following = next_value if t == len(reward) - 1 else value[t + 1]
+        going_on = 1.0 - done[t]
+        delta = reward[t] + gamma * following * going_on - value[t]
+        advantage[t] = running = delta + gamma * lam * going_on * running
+    return advantage
+
+
+def update(net: PPONet, optimiser, config: PPOConfig, x, u, old_logp, advantage, returns) -> dict:
+    """CleanRL's clipped-surrogate epochs over one rollout; the last minibatch's losses, for TensorBoard."""
+    size = len(x) // config.minibatches
+    for _ in range(config.epochs):
+        order = torch.randperm(len(x))
+        for start in range(0, size * config.minibatches, size):
+            mb = order[start:start + size]
+            dist = net.distribution(x[mb])
+            ratio = (dist.log_prob(u[mb]).sum(1) - old_logp[mb]).exp()
+            adv = (advantage[mb] - advantage[mb].mean()) / (advantage[mb].std() + 1e-8)
+            policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - config.clip, 1 + config.clip)).mean()
+            value_loss = 0.5 * ((net.value(x[mb]) - returns[mb]) ** 2).mean()
+            entropy = dist.entropy().sum(1).mean()
+            loss = policy_loss - config.entropy * entropy + config.value_coef * value_loss
+            optimiser.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), config.max_grad_norm)
+            optimiser.step()
+    return {"losses/policy": policy_loss.item(), "losses/value": value_loss.item(), "losses/entropy": entropy.item(),
+            "charts/std": net.log_std.exp().mean().item()}
+
+
+__all__ = ["PPOConfig", "PRESETS", "score", "train"]
