@@ -123,7 +123,8 @@ def cmd_train_ppo(args) -> int:
     best = record["best"]
     print(json.dumps({"env_steps": record["env_steps"], "wall_time_s": record["wall_time_s"],
                       "env_steps_per_s": record["env_steps_per_s"], "best_score": best["score"],
-                      "best_at_env_steps": best["env_steps"], "worst_cell": best["worst"]}))
+                      "best_at_env_steps": best["env_steps"], "worst_cell": best["worst"],
+                      "worst_score": best["worst_score"]}))
     return 0
 
 

@@ -25,20 +25,17 @@ best greedy evaluation, flown by ``egreedy_option[checkpoint=DIR]``),
 from __future__ import annotations
 
 import copy
-import json
-import shlex
-import sys
-import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from agents.config import as_flags, atomic_write, git_commit, setting
+from agents.config import setting
 from agents.options import NAMES, OBS_SIZE
 from agents.selector import SelectorNet, save_selector
 from agents.selector_env import ChooserGames
+from agents.train.loop import Run
 from agents.train_selector import greedy_score, option_paths, split_opponents
 from duel.errors import DuelError, PluginError
 
@@ -98,6 +95,16 @@ class Replay:
         self.s[i], self.g[i], self.r[i], self.s2[i], self.tau[i], self.end[i] = s, g, r, s2, tau, end
         self.count += 1
 
+    def add_decisions(self, events, last: list) -> None:
+        """The transitions the games' new decisions and ends close; ``last`` holds each game's open one."""
+        for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
+            if last[g] is not None:
+                self.add(last[g][0], last[g][1], 0.0, seen, clock - last[g][2], False)
+            last[g] = (seen, int(chosen), int(clock))
+        for g, value, steps in zip(events.ended, events.returns, events.steps):
+            self.add(last[g][0], last[g][1], value, last[g][0], steps - last[g][2], True)
+            last[g] = None
+
     def sample(self, rng: np.random.Generator, k: int):
         i = rng.integers(min(self.count, self.size), size=k)
         return (torch.as_tensor(self.s[i]), torch.as_tensor(self.g[i]), torch.as_tensor(self.r[i]),
@@ -116,7 +123,10 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
     except PluginError as err:
         raise DuelError(f"--opponent: {err}") from None
     paths = option_paths(options)
-    out.mkdir(parents=True, exist_ok=True)
+    run = Run("egreedy", config, out, command=["--preset", preset, "--seed", str(seed), "--out", str(out)]
+              + (["--options", str(options)] if options else []), resume=False, total_steps=None, progress=progress)
+    run.record.update(preset=preset, seed=seed, options=options, option_checkpoints=paths,
+                      checkpoint="selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = SelectorNet(config.hidden)
@@ -127,66 +137,37 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
                          reward_set=config.reward_set, draw_return=config.draw_return)
     replay = Replay(config.buffer_size)
     last = [None] * config.games  # each game's latest decision: (seen, option, clock)
-    command = shlex.join(["duel", "train", "egreedy", "--preset", preset, "--seed", str(seed), "--out", str(out)]
-                         + (["--options", str(options)] if options else []) + as_flags(config))
-    history = {"commands": [command], "evaluations": [], "best": None}
-    from torch.utils.tensorboard import SummaryWriter
+    episodes = updates = 0
+    with run:
+        while episodes < config.episodes:
+            chooser.epsilon = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * min(
+                1.0, episodes / config.epsilon_episodes)
+            events = games.step()
+            replay.add_decisions(events, last)
+            if replay.count >= config.batch_size:
+                q_learning_step(net, target, optimiser, replay.sample(rng, config.batch_size), config.gamma)
+                updates += 1
+                if updates % config.target_every == 0:
+                    target.load_state_dict(net.state_dict())
+            episodes += events.ended.size
+            run.advance(config.games)
+            if run.due(config.eval_every, episodes, config.episodes):
+                save_selector(net, out / "last", paths, {"trained_episodes": episodes}, kind="q_values")
+                score = greedy_score(out / "last", opponents, config.scenario, config.eval_games,
+                                     plugin="egreedy_option")
+                run.record.update(episodes=episodes, gradient_steps=updates)
+                if run.evaluated({"episodes": episodes, "epsilon": chooser.epsilon, **score}):
+                    save_selector(net, out, paths, {"trained_episodes": episodes}, kind="q_values")
+    return run.record
 
-    writer = SummaryWriter(str(out / "tb"))
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
 
-        bar = tqdm(total=config.episodes, unit="episode", desc="egreedy")
-    started = time.perf_counter()
-    episodes = env_steps = updates = 0
-    while episodes < config.episodes:
-        chooser.epsilon = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * min(
-            1.0, episodes / config.epsilon_episodes)
-        events = games.step()
-        env_steps += config.games
-        for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
-            if last[g] is not None:
-                replay.add(last[g][0], last[g][1], 0.0, seen, clock - last[g][2], False)
-            last[g] = (seen, int(chosen), int(clock))
-        for g, value, steps in zip(events.ended, events.returns, events.steps):
-            replay.add(last[g][0], last[g][1], value, last[g][0], steps - last[g][2], True)
-            last[g] = None
-        if replay.count >= config.batch_size:
-            s, g, r, s2, tau, end = replay.sample(rng, config.batch_size)
-            with torch.no_grad():
-                y = torch.where(end, r, config.gamma ** tau * target(s2).max(dim=-1).values)
-            q = net(s).gather(1, g[:, None])[:, 0]
-            loss = torch.nn.functional.smooth_l1_loss(q, y)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            updates += 1
-            if updates % config.target_every == 0:
-                target.load_state_dict(net.state_dict())
-        before, episodes = episodes, episodes + events.ended.size
-        if bar is not None:
-            bar.update(events.ended.size)
-        if episodes // config.eval_every > before // config.eval_every or episodes >= config.episodes:
-            save_selector(net, out / "last", paths, {"trained_episodes": episodes}, kind="q_values")
-            score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, plugin="egreedy_option")
-            wall = round(time.perf_counter() - started, 1)
-            history["evaluations"].append({"episodes": episodes, "env_steps": env_steps, "wall_time_s": wall,
-                                           "epsilon": chooser.epsilon, **score})
-            writer.add_scalar("eval/success_rate", score["success_rate"], episodes)
-            if history["best"] is None or score["score"] >= history["best"]["score"]:
-                history["best"] = history["evaluations"][-1]
-                save_selector(net, out, paths, {"trained_episodes": episodes}, kind="q_values")
-            record = {"command": command, "preset": preset, "seed": seed, "options": options,
-                      "option_checkpoints": paths, "config": asdict(config), "episodes": episodes,
-                      "env_steps": env_steps, "gradient_steps": updates, "wall_time_s": wall,
-                      "env_steps_per_s": round(env_steps / max(wall, 1e-9), 1), "git_commit": git_commit(),
-                      **history, "checkpoint": "selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)"}
-            atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
-            if bar is None and progress:
-                print(f"[egreedy] {episodes} episodes, greedy success {score['success_rate']:.3f}, {wall:.0f} s",
-                      file=sys.stderr, flush=True)
-    writer.close()
-    if bar is not None:
-        bar.close()
-    return json.loads((out / "provenance.json").read_text())
+def q_learning_step(net: SelectorNet, target: SelectorNet, optimiser, batch, gamma: float) -> None:
+    """One SMDP Q-learning step: Q(s, g) towards R at a game's end, else gamma^tau max_g' Q_target(s', g')."""
+    s, g, r, s2, tau, end = batch
+    with torch.no_grad():
+        y = torch.where(end, r, gamma ** tau * target(s2).max(dim=-1).values)
+    q = net(s).gather(1, g[:, None])[:, 0]
+    loss = torch.nn.functional.smooth_l1_loss(q, y)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()

@@ -28,11 +28,7 @@ place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 from __future__ import annotations
 
 import json
-import shlex
-import signal
-import sys
-import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,13 +37,14 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-from agents.config import as_flags, atomic_write, git_commit, setting
+from agents.config import as_flags, atomic_write, setting
 from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.policy_file import export_policy
 from agents.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, Controller, get_option
-from duel.errors import DuelError, raise_user_interrupt
+from agents.train.loop import Run
+from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 
 
@@ -167,17 +164,16 @@ def demonstrate(model: SAC, env: OptionVecEnv, flyer: Controller, steps: int, se
     env.seed(seed)  # training then starts from the seed's own starts
 
 
-class _BarCallback(BaseCallback):
-    """Moves the progress bar with the env steps, not only at evaluations."""
+class _Advance(BaseCallback):
+    """Moves the run's progress with SAC's env steps, not only at evaluations."""
 
-    def __init__(self, bar):
+    def __init__(self, run: Run):
         super().__init__()
-        self.bar = bar
+        self.run = run
 
     def _on_step(self) -> bool:
-        self.bar.n = self.model.num_timesteps
         if self.n_calls % 50 == 0:
-            self.bar.refresh()
+            self.run.advance(self.model.num_timesteps - self.run.env_steps)
         return True
 
 
@@ -206,10 +202,66 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
     A resumed run goes on with the settings it was started with (giving
     other ones is refused).
     """
-    option = get_option(option).name
-    out = Path(out)
-    chosen = {"preset": preset, "reward_set": reward_set, "opponent": opponent, "prior": prior}
-    if resume and (demo_steps or demonstrator):
+    option, out = get_option(option).name, Path(out)
+    preset, reward_set, opponent, prior, config = _resolve(
+        option, out, resume, dict(preset=preset, reward_set=reward_set, opponent=opponent, prior=prior),
+        dict(total_steps=total_steps, eval_every=eval_every, state=state, demo_steps=demo_steps,
+             demonstrator=demonstrator), settings)
+    demonstrator_flies = (plugin_policy(config.demonstrator, config.n_envs, seed)
+                          if config.demo_steps and not resume else None)
+    command = (["option", option, "--out", str(out), "--steps", str(config.total_steps), "--eval-every",
+                str(config.eval_every), "--resume"] if resume else _command(option, preset, config, seed, out,
+                                                                           reward_set, opponent, prior))
+    model = None
+    run = Run("option", config, out, command=command[1:], resume=resume, total_steps=config.total_steps,
+              progress=progress, save_last=lambda: model is not None and _save(model, out, "last", option),
+              score_key="success_rate", flags=False)
+    run.record.update(option=option, preset=preset, seed=seed, reward_set=reward_set, opponent=opponent,
+                      prior=prior, checkpoint="best.json + best.pt: the policy of the evaluation with the highest "
+                      "task success", resumed="commands: the run's start, then each --resume, which went on from "
+                      "resumed_at_env_steps")
+    run.record.setdefault("resumed_at_env_steps", [])
+    torch.manual_seed(seed)
+    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
+    with run:
+        if resume:
+            model = load_checkpoint(out / "last.zip", env=env)
+            model.load_replay_buffer(str(out / "last_buffer.pkl"))
+            run.record["resumed_at_env_steps"].append(model.num_timesteps)
+        else:
+            model = _new_model(env, config, seed, prior)
+            if config.demo_steps:
+                demonstrate(model, env, demonstrator_flies, config.demo_steps, seed)
+        model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
+        while model.num_timesteps < config.total_steps:
+            chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
+            model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None, callback=_Advance(run))
+            run.advance(model.num_timesteps - run.env_steps)
+            score = task_score(option, OptionPolicy.of_model(model), config.eval_episodes, opponent=opponent)
+            model.logger.record("eval/task_success", score["success_rate"])
+            model.logger.dump(model.num_timesteps)
+            run.record["gradient_steps"] = int(model._n_updates)
+            if run.evaluated(score):
+                _save(model, out, "best", option)
+            _save(model, out, "last", option)
+    return run.record
+
+
+def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
+    model = SAC(
+        "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+        gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
+        ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
+        policy_kwargs={"features_extractor_class": OptionFeatures,
+                       "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
+    model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
+    return model
+
+
+def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, settings: dict):
+    """(preset, reward_set, opponent, prior, config) a run goes on with (a resumed one: its own), checked."""
+    if resume and (flagged["demo_steps"] or flagged["demonstrator"]):
         raise DuelError(f"{out}: demonstrations fill the replay buffer before training starts; "
                         "--resume goes on without them (leave out --demo-steps and --demonstrator)")
     if resume:
@@ -222,14 +274,17 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
                 raise DuelError(f"{out} was trained with {flag} {recorded[key] or 'none'}; --resume goes on with "
                                 f"the same settings (leave out {flag})")
         preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
-        state = state or recorded["config"]["state"]
+        flagged["state"] = flagged["state"] or recorded["config"]["state"]
         # The run's own length and evaluation period, unless given again.
-        total_steps = total_steps or recorded["config"]["total_steps"]
-        eval_every = eval_every or recorded["config"]["eval_every"]
+        flagged["total_steps"] = flagged["total_steps"] or recorded["config"]["total_steps"]
+        flagged["eval_every"] = flagged["eval_every"] or recorded["config"]["eval_every"]
         # The config keeps the demonstrations flown at the run's start.
-        demo_steps, demonstrator = recorded["config"].get("demo_steps", 0), recorded["config"].get("demonstrator")
+        flagged["demo_steps"] = recorded["config"].get("demo_steps", 0)
+        flagged["demonstrator"] = recorded["config"].get("demonstrator")
     else:
-        preset, reward_set, opponent = preset or "fast", reward_set or "corrected", opponent or "scripted"
+        preset = chosen["preset"] or "fast"
+        reward_set, opponent = chosen["reward_set"] or "corrected", chosen["opponent"] or "scripted"
+        prior = chosen["prior"]
         prior = get_option(option).prior if prior is None else None if prior == "none" else prior
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
@@ -242,115 +297,21 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
         settings = {f.name: recorded["config"][f.name] for f in fields(Preset)
                     if f.name not in FLAGGED and f.name in recorded["config"]}
         settings["net_arch"] = tuple(settings.get("net_arch", PRESETS[preset].net_arch))
-    config = replace(PRESETS[preset], **settings)
-    if total_steps is not None:
-        config = replace(config, total_steps=total_steps)
-    if eval_every is not None:
-        config = replace(config, eval_every=eval_every)
-    if state is not None:
-        config = replace(config, state=state)
-    if demo_steps is not None:
-        config = replace(config, demo_steps=demo_steps)
-    if demonstrator is not None:
-        config = replace(config, demonstrator=demonstrator)
+    config = replace(PRESETS[preset], **settings, **{k: v for k, v in flagged.items() if v is not None})
     if config.demo_steps and prior is not None:
         raise DuelError(f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
                         "on a prior learns corrections to it (pass --prior none)")
-    demonstrator_flies = (plugin_policy(config.demonstrator, config.n_envs, seed)
-                          if config.demo_steps and not resume else None)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(seed)
-    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
-
-    if resume:
-        model = load_checkpoint(out / "last.zip", env=env)
-        model.load_replay_buffer(str(out / "last_buffer.pkl"))
-        previous = json.loads((out / "provenance.json").read_text())
-        history = {key: previous[key] for key in ("evaluations", "wall_time_s", "best")}
-        history["resumed_at_env_steps"] = previous.get("resumed_at_env_steps", []) + [model.num_timesteps]
-        history["commands"] = previous.get("commands", [previous["command"]]) + [shlex.join([
-            "duel", "train", "option", option, "--out", str(out), "--steps", str(config.total_steps),
-            "--eval-every", str(config.eval_every), "--resume"])]
-    else:
-        model = SAC(
-            "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
-            learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
-            gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
-            ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
-            policy_kwargs={"features_extractor_class": OptionFeatures,
-                           "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
-        model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
-        demonstrating = time.perf_counter()
-        if config.demo_steps:
-            demonstrate(model, env, demonstrator_flies, config.demo_steps, seed)
-        history = {"evaluations": [], "wall_time_s": round(time.perf_counter() - demonstrating, 1), "best": None,
-                   "resumed_at_env_steps": [], "commands": [_command(option, preset, config, seed, out, reward_set,
-                                                                      opponent, prior)]}
-    model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
-
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.total_steps, initial=model.num_timesteps, unit="step", desc=f"SAC {option}")
-    started = time.perf_counter() - history["wall_time_s"]
-    interrupted = False
-    previous_term = signal.signal(signal.SIGTERM, raise_user_interrupt)  # a cluster's kill saves like Ctrl-C
-    try:
-        while model.num_timesteps < config.total_steps:
-            chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
-            model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None,
-                        callback=None if bar is None else _BarCallback(bar))
-            score = task_score(option, OptionPolicy.of_model(model), config.eval_episodes, opponent=opponent)
-            history["evaluations"].append({"env_steps": model.num_timesteps,
-                                           "wall_time_s": round(time.perf_counter() - started, 1), **score})
-            model.logger.record("eval/task_success", score["success_rate"])
-            model.logger.dump(model.num_timesteps)
-            if history["best"] is None or score["success_rate"] >= history["best"]["success_rate"]:
-                history["best"] = history["evaluations"][-1]
-                _save(model, out, "best", option)
-            _save(model, out, "last", option)
-            history["wall_time_s"] = round(time.perf_counter() - started, 1)
-            _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history)
-            if bar is None and progress:
-                print(f"[{option}] {model.num_timesteps} steps, task success {score['success_rate']:.2f}, "
-                      f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
-    except KeyboardInterrupt:
-        interrupted = True
-        _save(model, out, "last", option)
-        history["wall_time_s"] = round(time.perf_counter() - started, 1)
-        _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history)
-    finally:
-        signal.signal(signal.SIGTERM, previous_term)
-        if bar is not None:
-            bar.close()
-    if interrupted:
-        raise KeyboardInterrupt
-    return json.loads((out / "provenance.json").read_text())
+    return preset, reward_set, opponent, prior, config
 
 
-def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> str:
-    """The command line that starts this run, every setting spelled out."""
-    return shlex.join(["duel", "train", "option", option, "--preset", preset, "--seed", str(seed),
-                       "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
-                       "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
-                       "--state", config.state, "--prior", prior or "none"]
-                      + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
-                         if config.demo_steps else []) + as_flags(config, skip=FLAGGED))
-
-
-def _write_provenance(out, option, preset, config, seed, reward_set, opponent, prior, model, history) -> None:
-    record = {
-        "command": history["commands"][0],
-        "option": option, "preset": preset, "seed": seed, "reward_set": reward_set, "opponent": opponent,
-        "prior": prior,
-        "config": asdict(config), "env_steps": model.num_timesteps, "gradient_steps": int(model._n_updates),
-        "git_commit": git_commit(), **history,
-        "env_steps_per_s": round(model.num_timesteps / max(history["wall_time_s"], 1e-9), 1),
-        "checkpoint": "best.json + best.pt: the policy of the evaluation with the highest task success",
-        "resumed": "commands: the run's start, then each --resume, which went on from resumed_at_env_steps",
-    }
-    atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> list[str]:
+    """The command line that starts this run, every setting spelled out (after ``duel train``)."""
+    return (["option", option, "--preset", preset, "--seed", str(seed),
+             "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
+             "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
+             "--state", config.state, "--prior", prior or "none"]
+            + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
+               if config.demo_steps else []) + as_flags(config, skip=FLAGGED))
 
 
 __all__ = ["NAMES", "PRESETS", "Preset", "play_task", "task_score", "train"]

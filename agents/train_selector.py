@@ -26,6 +26,11 @@ sum_i log pi(g_i | s_i) (R - b) over the decisions of a batch of episodes:
   holding an opponent it cannot beat (pure pursuit) to a draw is worth more
   than losing to it.
 
+- ``ppo``: the same games, updated by PPO over options instead (``--algo ppo``):
+  each decision's return is the episode's, discounted by gamma^tau over the
+  steps left (semi-Markov), minus a value head's estimate, through the clipped
+  surrogate for ``ppo_epochs`` passes over each batch of 64 episodes.
+
 Every ``eval_every`` episodes the selector is flown greedily (its most
 probable option) in 200 seeded games per opponent, seeds no training game
 uses; ``selector.pt`` keeps the one with the best mean score (wins + draws/2).
@@ -41,23 +46,20 @@ into place; Ctrl-C and SIGTERM save and exit.
 from __future__ import annotations
 
 import json
-import shlex
-import signal
-import sys
-import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from agents.config import as_flags, atomic_write, git_commit, setting
+from agents.config import atomic_write, setting
 from agents.option_agent import default_checkpoint
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, file_digest, load_selector, save_selector
 from agents.selector_env import ChooserGames
+from agents.train.loop import Run
 from duel.scenario import MixedStarts
-from duel.errors import DuelError, PluginError, raise_user_interrupt
+from duel.errors import DuelError, PluginError
 from duel.play import evaluate
 from duel.plugins import load_agent, parse_spec
 from duel.rules import Outcome
@@ -73,6 +75,10 @@ EVAL_SEED = 10_000
 @dataclass(frozen=True)
 class SelectorConfig:
     episodes: int = setting(10_000, "training episodes (the paper's rounds), all games together")
+    algo: str = setting("reinforce", "the update: reinforce (eq. 15) or ppo (a value head and the clipped "
+                        "surrogate, ppo_epochs passes over each batch of episodes)")
+    ppo_epochs: int = setting(4, "with --algo ppo: passes over each batch")
+    ppo_clip: float = setting(0.2, "with --algo ppo: the surrogate's clip range")
     games: int = setting(64, "games played at once")
     batch_episodes: int = setting(1, "episodes per gradient step")
     learning_rate: float = setting(1e-3, "Adam's step size")
@@ -99,7 +105,11 @@ PRESETS = {
     "paper": SelectorConfig(),
     "fast": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
                            entropy_coef=0.01, draw_return=-1.5, opponent="scripted,pursuit,evade", eval_every=640),
+    "ppo": SelectorConfig(episodes=6_400, algo="ppo", batch_episodes=64, learning_rate=1e-3, entropy_coef=0.01,
+                          decision_discount=0.999, draw_return=-1.5, opponent="scripted,pursuit,evade",
+                          eval_every=640),
 }
+ALGOS = ("reinforce", "ppo")
 
 
 def reinforce_loss(net: SelectorNet, seen: torch.Tensor, chosen: torch.Tensor, advantage: torch.Tensor,
@@ -189,13 +199,6 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def _command(preset: str, config: SelectorConfig, seed: int, out: Path, options: str | None,
-             init: str | None) -> str:
-    return shlex.join(["duel", "train", "selector", "--preset", preset, "--seed", str(seed), "--out", str(out)]
-                      + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else [])
-                      + as_flags(config))
-
-
 def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConfig, dict | None, str | None]:
     """The preset and settings a run goes on with (a resumed one: its own), checked before anything is written."""
     if resume:
@@ -219,6 +222,8 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
     config = replace(PRESETS[preset], **overrides)
     if config.select_by not in ("score", "success"):
         raise DuelError(f"--select-by must be score or success, got {config.select_by!r}")
+    if config.algo not in ALGOS:
+        raise DuelError(f"--algo {config.algo!r}: choose {' or '.join(ALGOS)}")
     if config.reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
     for name in ("episodes", "games", "batch_episodes", "eval_every", "eval_games"):
@@ -244,161 +249,179 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         raise DuelError(f"--opponent: {err}") from None
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
     paths = option_paths(options)
-    start_from = None
-    if init is not None:
-        try:
-            start_from, init_paths = load_selector(init)
-        except PluginError as err:
-            raise DuelError(f"--init: {err}") from None
-        if [file_digest(p) for p in init_paths] != [file_digest(p) for p in paths]:
-            raise DuelError(f"--init {init}: that selector was trained on other options than these")
-        if start_from.hidden != tuple(config.hidden):
-            raise DuelError(f"--init {init}: its hidden layers are {start_from.hidden}, this run's {config.hidden}")
+    start_from = _initial_selector(init, paths, config)
     torch.manual_seed(seed)
-    net = SelectorNet(config.hidden)
-    if start_from is not None:
-        net.load_state_dict(start_from.state_dict())
-    optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
-    generator = torch.Generator().manual_seed(seed)
-    critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline else None
-    critic_optimiser = torch.optim.Adam(critic.parameters(), lr=config.learning_rate) if critic else None
-    done_episodes, env_steps, recent = 0, 0, []
-    history = {"curve": [], "evaluations": [], "best": None, "wall_time_s": 0.0,
-               "commands": [_command(preset, config, seed, out, options, init)]}
+    learner = Reinforce(config, seed, start_from)
+    command = (["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every",
+                str(config.eval_every)] if previous else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
+               + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else []))
+    run = Run("selector", config, out, command=command, resume=previous is not None, total_steps=None,
+              progress=progress, save_last=lambda: save_selector_state(learner, out / "last", paths, True),
+              score_key="success_rate" if config.select_by == "success" else "score", flags=previous is None)
+    run.record.update(preset=preset, seed=seed, options=options, init=previous.get("init") if previous else init,
+                      option_checkpoints=paths, checkpoint=f"selector.pt: the evaluation with the highest mean "
+                      f"greedy {config.select_by} over the opponents and scenarios")
+    run.record.setdefault("curve", [])
     if previous is not None:
-        state = torch.load(out / "last" / "state.pt", weights_only=True)
-        net.load_state_dict(state["net"])
-        optimiser.load_state_dict(state["optimiser"])
-        generator.set_state(state["generator"])
-        if critic is not None:
-            critic.load_state_dict(state["critic"])
-            critic_optimiser.load_state_dict(state["critic_optimiser"])
-        done_episodes, env_steps, recent = int(state["episodes"]), int(state["env_steps"]), state["recent"].tolist()
-        history = {key: previous[key] for key in ("curve", "evaluations", "best", "wall_time_s")}
-        history["commands"] = previous["commands"] + [shlex.join(
-            ["duel", "train", "selector", "--out", str(out), "--resume", "--episodes", str(config.episodes),
-             "--eval-every", str(config.eval_every)])]
-    out.mkdir(parents=True, exist_ok=True)
-
-    from torch.utils.tensorboard import SummaryWriter
-
-    writer = SummaryWriter(str(out / "tb"), purge_step=done_episodes)
+        learner.load(torch.load(out / "last" / "state.pt", weights_only=True))
     # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
-    games = ChooserGames(SampledChooser(net, generator), paths, opponents, config.games, config.scenario,
-                         seed=seed + 7919 * done_episodes, reward_set=config.reward_set, first_episode=done_episodes,
-                         draw_return=config.draw_return)
-    decisions: list[list] = [[] for _ in range(config.games)]
-    batch: list[tuple[list, float]] = []
-    window: list[bool] = []
-
-    def save(folder: Path, with_state: bool) -> None:
-        save_selector(net, folder, paths, {"trained_episodes": done_episodes})
-        if with_state:
-            state = {"net": net.state_dict(), "optimiser": optimiser.state_dict(), "generator": generator.get_state(),
-                     "episodes": done_episodes, "env_steps": env_steps, "recent": torch.tensor(recent[-1000:])}
-            if critic is not None:
-                state.update(critic=critic.state_dict(), critic_optimiser=critic_optimiser.state_dict())
-            atomic_write(folder / "state.pt", lambda p: torch.save(state, p))
-
-    def write_provenance() -> None:
-        record = {
-            "command": history["commands"][0], "preset": preset, "seed": seed, "options": options,
-            "init": previous.get("init") if previous else init,
-            "option_checkpoints": paths, "config": asdict(config), "episodes": done_episodes,
-            "env_steps": env_steps, "git_commit": git_commit(), **history,
-            "env_steps_per_s": round(env_steps / max(history["wall_time_s"], 1e-9), 1),
-            "checkpoint": f"selector.pt: the evaluation with the highest mean greedy {config.select_by} over the "
-                          "opponents and scenarios",
-        }
-        atomic_write(out / "provenance.json", lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
-        if history["curve"]:
-            plot_curve(history["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
-
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.episodes, initial=done_episodes, unit="episode", desc="selector")
-    started = time.perf_counter() - history["wall_time_s"]
-    interrupted = False
-    previous_term = signal.signal(signal.SIGTERM, raise_user_interrupt)
-    try:
-        while done_episodes < config.episodes:
+    games = ChooserGames(SampledChooser(learner.net, learner.generator), paths, opponents, config.games,
+                         config.scenario, seed=seed + 7919 * learner.episodes, reward_set=config.reward_set,
+                         first_episode=learner.episodes, draw_return=config.draw_return)
+    episodes = EpisodeLog(config, run.record["curve"], run.writer)
+    with run:
+        while learner.episodes < config.episodes:
             events = games.step()
-            env_steps += config.games
-            for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
-                decisions[g].append((seen, int(chosen), int(clock)))
-            if not events.ended.size:
-                continue
-            for g, won, value, steps in zip(events.ended, events.success, events.returns, events.steps):
-                discounts = config.decision_discount ** (steps - np.array([c for _, _, c in decisions[g]]))
-                batch.append(([(s, c) for s, c, _ in decisions[g]], (value * discounts).tolist()))
-                decisions[g] = []
-                window.append(bool(won))
-                recent.append(float(value))
-            before = done_episodes
-            done_episodes += events.ended.size
-            if bar is not None:
-                bar.update(events.ended.size)
-            while len(window) >= CURVE_EVERY:
-                counted = len(history["curve"]) * CURVE_EVERY + CURVE_EVERY
-                point = {"episodes": counted, "success_rate": float(np.mean(window[:CURVE_EVERY]))}
-                history["curve"].append(point)
-                writer.add_scalar("train/success_rate", point["success_rate"], counted)
-                window = window[CURVE_EVERY:]
-            if len(batch) >= config.batch_episodes:
-                seen = torch.as_tensor(np.array([s for episode, _ in batch for s, _ in episode]))
-                chosen = torch.as_tensor([c for episode, _ in batch for _, c in episode])
-                returns = torch.as_tensor([r for _, values in batch for r in values], dtype=torch.float32)
-                if critic is not None:
-                    predicted = critic(seen)[:, 0]
-                    critic_loss = torch.nn.functional.mse_loss(predicted, returns)
-                    critic_optimiser.zero_grad()
-                    critic_loss.backward()
-                    critic_optimiser.step()
-                    advantage = returns - predicted.detach()
-                else:
-                    baseline = float(np.mean(recent[-1000:])) if config.baseline else 0.0
-                    advantage = torch.as_tensor([r - baseline for _, values in batch for r in values],
-                                                dtype=torch.float32)
-                loss, entropy = reinforce_loss(net, seen, chosen, advantage, len(batch), config.entropy_coef)
-                optimiser.zero_grad()
-                loss.backward()
-                optimiser.step()
-                writer.add_scalar("train/entropy", entropy, done_episodes)
-                writer.add_scalar("train/mean_return", float(np.mean(recent[-len(batch):])), done_episodes)
-                batch = []
-            if done_episodes // config.eval_every > before // config.eval_every or done_episodes >= config.episodes:
-                history["wall_time_s"] = round(time.perf_counter() - started, 1)
-                save(out / "last", with_state=True)
+            learner.env_steps += config.games
+            run.advance(config.games)
+            if episodes.record(events, learner) and len(episodes.batch) >= config.batch_episodes:
+                learner.update(episodes.take(), run.writer)
+            if events.ended.size and run.due(config.eval_every, learner.episodes, config.episodes):
+                save_selector_state(learner, out / "last", paths, True)
                 held = tuple(config.held.split(",")) if config.select_by == "success" else ()
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
-                history["evaluations"].append({"episodes": done_episodes, "env_steps": env_steps,
-                                               "wall_time_s": history["wall_time_s"], **score})
-                writer.add_scalar("eval/success_rate", score["success_rate"], done_episodes)
-                key = "success_rate" if config.select_by == "success" else "score"
-                if history["best"] is None or score[key] >= history["best"][key]:
-                    history["best"] = history["evaluations"][-1]
-                    save(out, with_state=False)
-                history["wall_time_s"] = round(time.perf_counter() - started, 1)
-                write_provenance()
-                if bar is None and progress:
-                    print(f"[selector] {done_episodes} episodes, greedy success {score['success_rate']:.3f}, "
-                          f"score {score['score']:.3f}, "
-                          f"{history['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
-    except KeyboardInterrupt:
-        interrupted = True
-        history["wall_time_s"] = round(time.perf_counter() - started, 1)
-        save(out / "last", with_state=True)
-        write_provenance()
-    finally:
-        signal.signal(signal.SIGTERM, previous_term)
-        writer.close()
-        if bar is not None:
-            bar.close()
-    if interrupted:
-        raise KeyboardInterrupt
-    return json.loads((out / "provenance.json").read_text())
+                run.record.update(episodes=learner.episodes)
+                if run.evaluated({"episodes": learner.episodes, **score}):
+                    save_selector_state(learner, out, paths, False)
+                if run.record["curve"]:
+                    plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
+    return run.record
+
+
+def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig) -> SelectorNet | None:
+    """The ``--init`` selector's net, checked against this run's options and layers."""
+    if init is None:
+        return None
+    try:
+        start_from, init_paths = load_selector(init)
+    except PluginError as err:
+        raise DuelError(f"--init: {err}") from None
+    if [file_digest(p) for p in init_paths] != [file_digest(p) for p in paths]:
+        raise DuelError(f"--init {init}: that selector was trained on other options than these")
+    if start_from.hidden != tuple(config.hidden):
+        raise DuelError(f"--init {init}: its hidden layers are {start_from.hidden}, this run's {config.hidden}")
+    return start_from
+
+
+class Reinforce:
+    """The selector, its optimiser and sampling generator, the optional critic, and eq. 15's update."""
+
+    def __init__(self, config: SelectorConfig, seed: int, start_from: SelectorNet | None):
+        self.config = config
+        self.net = SelectorNet(config.hidden)
+        if start_from is not None:
+            self.net.load_state_dict(start_from.state_dict())
+        self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline or config.algo == "ppo" else None
+        self.critic_optimiser = torch.optim.Adam(self.critic.parameters(), lr=config.learning_rate) if self.critic else None
+        self.episodes, self.env_steps, self.recent = 0, 0, []
+
+    def update(self, batch: list[tuple[list, list]], writer) -> None:
+        """One gradient step on the decisions of ``batch``'s episodes (eq. 15, with the configured baseline)."""
+        seen = torch.as_tensor(np.array([s for episode, _ in batch for s, _ in episode]))
+        chosen = torch.as_tensor([c for episode, _ in batch for _, c in episode])
+        returns = torch.as_tensor([r for _, values in batch for r in values], dtype=torch.float32)
+        if self.config.algo == "ppo":
+            return self._ppo(seen, chosen, returns, writer)
+        if self.critic is not None:
+            predicted = self.critic(seen)[:, 0]
+            critic_loss = torch.nn.functional.mse_loss(predicted, returns)
+            self.critic_optimiser.zero_grad()
+            critic_loss.backward()
+            self.critic_optimiser.step()
+            advantage = returns - predicted.detach()
+        else:
+            baseline = float(np.mean(self.recent[-1000:])) if self.config.baseline else 0.0
+            advantage = torch.as_tensor([r - baseline for _, values in batch for r in values], dtype=torch.float32)
+        loss, entropy = reinforce_loss(self.net, seen, chosen, advantage, len(batch), self.config.entropy_coef)
+        self.optimiser.zero_grad()
+        loss.backward()
+        self.optimiser.step()
+        writer.add_scalar("train/entropy", entropy, self.episodes)
+        writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch):])), self.episodes)
+
+    def _ppo(self, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
+        """PPO over options: each decision's return is its game's eq. 9 return discounted by gamma^tau over the
+        steps left (semi-Markov), its advantage that minus the value head's estimate; clipped surrogate epochs."""
+        with torch.no_grad():
+            old = torch.log_softmax(self.net(seen), dim=-1).gather(1, chosen[:, None])[:, 0]
+            advantage = returns - self.critic(seen)[:, 0]
+            advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8) if len(advantage) > 1 else advantage
+        for _ in range(self.config.ppo_epochs):
+            log_probs = torch.log_softmax(self.net(seen), dim=-1)
+            ratio = (log_probs.gather(1, chosen[:, None])[:, 0] - old).exp()
+            clipped = ratio.clamp(1 - self.config.ppo_clip, 1 + self.config.ppo_clip)
+            entropy = -(log_probs.exp() * log_probs).sum(dim=-1).mean()
+            loss = torch.max(-advantage * ratio, -advantage * clipped).mean() - self.config.entropy_coef * entropy
+            self.optimiser.zero_grad()
+            loss.backward()
+            self.optimiser.step()
+            value_loss = torch.nn.functional.mse_loss(self.critic(seen)[:, 0], returns)
+            self.critic_optimiser.zero_grad()
+            value_loss.backward()
+            self.critic_optimiser.step()
+        writer.add_scalar("train/entropy", float(entropy.detach()), self.episodes)
+        writer.add_scalar("train/value_loss", float(value_loss.detach()), self.episodes)
+
+    def state(self) -> dict:
+        state = {"net": self.net.state_dict(), "optimiser": self.optimiser.state_dict(),
+                 "generator": self.generator.get_state(), "episodes": self.episodes, "env_steps": self.env_steps,
+                 "recent": torch.tensor(self.recent[-1000:])}
+        if self.critic is not None:
+            state.update(critic=self.critic.state_dict(), critic_optimiser=self.critic_optimiser.state_dict())
+        return state
+
+    def load(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimiser.load_state_dict(state["optimiser"])
+        self.generator.set_state(state["generator"])
+        if self.critic is not None:
+            self.critic.load_state_dict(state["critic"])
+            self.critic_optimiser.load_state_dict(state["critic_optimiser"])
+        self.episodes, self.env_steps = int(state["episodes"]), int(state["env_steps"])
+        self.recent = state["recent"].tolist()
+
+
+def save_selector_state(learner: Reinforce, folder: Path, paths: list[str], with_state: bool) -> None:
+    """The selector (and with ``with_state`` everything a resume needs) into ``folder``."""
+    save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes})
+    if with_state:
+        state = learner.state()
+        atomic_write(folder / "state.pt", lambda p: torch.save(state, p))
+
+
+class EpisodeLog:
+    """Each game's decisions until it ends, the finished episodes waiting for an update, the success curve."""
+
+    def __init__(self, config: SelectorConfig, curve: list, writer):
+        self.config, self.curve, self.writer = config, curve, writer
+        self.decisions: list[list] = [[] for _ in range(config.games)]
+        self.batch: list[tuple[list, list]] = []
+        self.window: list[bool] = []
+
+    def record(self, events, learner: Reinforce) -> bool:
+        """Note the step's decisions and ended episodes; whether any episode ended."""
+        for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
+            self.decisions[g].append((seen, int(chosen), int(clock)))
+        for g, won, value, steps in zip(events.ended, events.success, events.returns, events.steps):
+            discounts = self.config.decision_discount ** (steps - np.array([c for _, _, c in self.decisions[g]]))
+            self.batch.append(([(s, c) for s, c, _ in self.decisions[g]], (value * discounts).tolist()))
+            self.decisions[g] = []
+            self.window.append(bool(won))
+            learner.recent.append(float(value))
+        learner.episodes += events.ended.size
+        while len(self.window) >= CURVE_EVERY:
+            counted = len(self.curve) * CURVE_EVERY + CURVE_EVERY
+            point = {"episodes": counted, "success_rate": float(np.mean(self.window[:CURVE_EVERY]))}
+            self.curve.append(point)
+            self.writer.add_scalar("train/success_rate", point["success_rate"], counted)
+            self.window = self.window[CURVE_EVERY:]
+        return bool(events.ended.size)
+
+    def take(self) -> list[tuple[list, list]]:
+        batch, self.batch = self.batch, []
+        return batch
 
 
 __all__ = ["PRESETS", "SelectorConfig", "reinforce_loss", "train"]

@@ -35,11 +35,12 @@ class Run:
     """One training run's folder, clock, progress and record."""
 
     def __init__(self, trainer: str, config: Any, out: str | Path, *, command: list[str], resume: bool,
-                 total_steps: int, progress: bool = True, save_last: Callable[[], None] | None = None,
-                 score_key: str = "score"):
+                 total_steps: int | None, progress: bool = True, save_last: Callable[[], None] | None = None,
+                 score_key: str = "score", flags: bool = True):
         self.trainer, self.config, self.out = trainer, config, Path(out)
         self.total_steps, self.score_key, self.save_last = total_steps, score_key, save_last
-        self.command = shlex.join(["duel", "train", trainer, *command, *as_flags(config)])
+        # flags=False: a resumed run that goes on with its own settings is spelled as typed
+        self.command = shlex.join(["duel", "train", trainer, *command, *(as_flags(config) if flags else [])])
         self.record = self._previous(resume)
         self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
@@ -63,8 +64,8 @@ class Run:
             raise DuelError(f"--resume {self.out}: no {PROVENANCE} there, nothing to resume") from None
         except (OSError, ValueError) as err:
             raise DuelError(f"--resume {self.out}: {PROVENANCE} is unreadable ({type(err).__name__})") from None
-        if not isinstance(record, dict) or record.get("trainer") != self.trainer:
-            written_by = record.get("trainer") if isinstance(record, dict) else None
+        written_by = _trainer_of(record)
+        if written_by != self.trainer:
             raise DuelError(f"--resume {self.out}: written by {'duel train ' + written_by if written_by else 'another trainer'}"
                             f", not duel train {self.trainer}")
         return record
@@ -115,16 +116,18 @@ class Run:
     def steps_per_s(self) -> float:
         return (self.env_steps - self._steps_at_start) / max(time.perf_counter() - self._started, 1e-9)
 
-    def due(self, every: int) -> bool:
-        """Whether an evaluation is due: ``every`` env steps since the last, or training is over."""
-        due = self.env_steps - self._last_eval >= every or self.env_steps >= self.total_steps
+    def due(self, every: int, count: int | None = None, total: int | None = None) -> bool:
+        """Whether an evaluation is due: ``every`` env steps since the last, or training is over. A trainer
+        that counts otherwise (episodes) gives its ``count`` and ``total``."""
+        count, total = (self.env_steps, self.total_steps) if count is None else (count, total)
+        due = count // every > self._last_eval // every or count >= total
         if due:
             self._speed = self.steps_per_s()  # training's own speed, before the evaluation's games
+            self._last_eval = count
         return due
 
     def evaluated(self, score: dict) -> bool:
         """Record an evaluation; True if it is the best so far (the trainer then saves its best files)."""
-        self._last_eval = self.env_steps
         entry = {"env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
                  "training_steps_per_s": round(self._speed, 1), **score}
         self.record["evaluations"].append(entry)
@@ -144,6 +147,16 @@ class Run:
         self.record.update(env_steps=self.env_steps, wall_time_s=self.wall_time_s,
                            env_steps_per_s=round(self.env_steps / max(self.wall_time_s, 1e-9), 1))
         atomic_write(self.out / PROVENANCE, lambda p: p.write_text(json.dumps(self.record, indent=2) + "\n"))
+
+
+def _trainer_of(record) -> str | None:
+    """The trainer that wrote a provenance: its ``trainer``, or for runs from before the loop, its first command's."""
+    if not isinstance(record, dict):
+        return None
+    if isinstance(record.get("trainer"), str):
+        return record["trainer"]
+    words = str(record.get("command", "")).split()
+    return words[2] if words[:2] == ["duel", "train"] and len(words) > 2 else None
 
 
 __all__ = ["PROVENANCE", "Run"]

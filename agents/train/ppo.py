@@ -12,7 +12,8 @@ Reward, per learner step: the outcome at the game's end (+1 win, -1 loss,
 ``draw_reward`` for a draw of any kind), plus with ``shaping = "angle"`` the
 potential-based term gamma Phi(s') - Phi(s), Phi = ``shaping_scale`` (q_t - q_m) / pi:
 worth more behind the opponent than in front of it, and leaving the optimum
-unchanged (Ng et al., 1999). ``prior``: the policy's action corrects a plug-in's
+unchanged (Ng et al., 1999); ``angle_range`` also counts closing in
+(Phi minus ``shaping_scale`` min(d / 10 km, 1)). ``prior``: the policy's action corrects a plug-in's
 (action = prior + 2 policy, clipped), as the SAC options may.
 
 ``side``: ``red`` or ``blue`` against ``opponent`` (a comma-separated mix splits
@@ -61,6 +62,8 @@ class PPOConfig:
     gae_lambda: float = setting(0.95, "GAE's lambda")
     clip: float = setting(0.2, "the surrogate's clip range")
     entropy: float = setting(0.0, "entropy bonus coefficient")
+    init_log_std: float = setting(0.0, "the Gaussian's log std at the start (lower: explore closer to the mean, "
+                                  "or to the prior's flight)")
     value_coef: float = setting(0.5, "value loss coefficient")
     max_grad_norm: float = setting(0.5, "gradient norm clip")
     hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
@@ -68,21 +71,31 @@ class PPOConfig:
     opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly")
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
     draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
-    shaping: str = setting("angle", "per-step shaping: none, or angle (potential (q_t - q_m) / pi)")
+    shaping: str = setting("angle", "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
+                           "angle_range (that minus the range over 10 km, capped at 1)")
     shaping_scale: float = setting(0.1, "weight of the shaping potential")
     prior: str = setting("none", "plug-in whose actions the policy corrects, or none")
     eval_every: int = setting(5_000_000, "env steps between evaluations (and best checkpoints)")
     eval_games: int = setting(200, "games per opponent and scenario in each evaluation")
     eval_opponents: str = setting("scripted,pursuit", "opponents of the evaluations, comma-separated")
     eval_scenarios: str = setting("training,active_capture,pursued,open", "scenarios of the evaluations")
+    select_by: str = setting("worst", "what the kept policy maximises: worst (its lowest score over the evaluation "
+                             "cells, then the mean) or mean")
     threads: int = setting(1, "threads for numba and torch (1 unless both cores are this run's alone)")
 
 
-PRESETS = {"fast": PPOConfig(), "smoke": PPOConfig(steps=131_072, games=256, rollout=32, eval_every=65_536,
+PRESETS = {"fast": PPOConfig(),
+           # The shipped flat_ppo: a correction to pure pursuit, scripted weighted 2:1 and the training scene 2:1.
+           "flat_ppo": PPOConfig(steps=64_000_000, prior="pursuit", init_log_std=-1.0, shaping="angle_range",
+                                 shaping_scale=0.3, opponent="scripted,scripted,pursuit",
+                                 scenario="training,training,open,active_capture,pursued", eval_every=16_000_000,
+                                 eval_games=100),
+           "smoke": PPOConfig(steps=131_072, games=256, rollout=32, eval_every=65_536,
                                                    eval_games=20, eval_scenarios="training")}
 SIDE_CHOICES = ("red", "blue", "both")
-SHAPINGS = ("none", "angle")
+SHAPINGS = ("none", "angle", "angle_range")
 _DRAW = np.array([o is not Outcome.NONE and o.winner is None for o in Outcome])
+_WINNER = np.array([SIDES.index(o.winner) if o.winner else -1 for o in Outcome])  # outcome code -> winning side
 
 
 def make_config(preset: str | None, **overrides) -> PPOConfig:
@@ -93,6 +106,8 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     config = replace(PRESETS[preset], **overrides)
     if config.side not in SIDE_CHOICES:
         raise DuelError(f"--side {config.side!r}: choose red, blue or both")
+    if config.select_by not in ("worst", "mean"):
+        raise DuelError(f"--select-by {config.select_by!r}: choose worst or mean")
     if config.shaping not in SHAPINGS:
         raise DuelError(f"--shaping {config.shaping!r}: choose {' or '.join(SHAPINGS)}")
     check_threads(config.threads, "--threads")
@@ -128,6 +143,7 @@ class Games:
             player.reset(self._seeds(len(rows)))
         self.actions = np.zeros((config.games, 2, 3))
         self.potential = self._potential(self.obs)
+        self.tally = np.zeros(3)  # the learner's wins, draws, losses since the last take_tally
 
     def seen(self) -> np.ndarray:
         """The learner's option observations (learners, 15), side after side."""
@@ -144,6 +160,10 @@ class Games:
         self.obs, rewards, _, _, self.info = self.env.step(self.actions)
         outcome = self.info["outcome"]
         ended = outcome != 0
+        if ended.any():
+            winner = _WINNER[outcome[ended]]
+            for s in self.sides:
+                self.tally += [(winner == s).sum(), (winner == -1).sum(), (winner == 1 - s).sum()]
         reward = rewards[:, self.sides].T.copy() + self.config.draw_reward * _DRAW[outcome]
         after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
         reward += self.config.gamma * after - self.potential
@@ -154,11 +174,20 @@ class Games:
                 player.reset(self._seeds(restarted.size), games=restarted)
         return reward.ravel(), np.tile(ended, len(self.sides)), outcome
 
+    def take_tally(self) -> dict:
+        """The learner's win, draw and loss rates over the games that ended since the last call."""
+        wins, draws, losses = self.tally / max(self.tally.sum(), 1.0)
+        self.tally[:] = 0
+        return {"charts/win_rate": wins, "charts/draw_rate": draws, "charts/loss_rate": losses}
+
     def _potential(self, obs: np.ndarray) -> np.ndarray:
         if self.config.shaping == "none":
             return np.zeros((len(self.sides), self.config.games))
         q = obs[:, self.sides, 11:13].astype(np.float64)  # (games, sides, [q_m, q_t])
-        return (self.config.shaping_scale * (q[..., 1] - q[..., 0]) / np.pi).T
+        potential = (q[..., 1] - q[..., 0]) / np.pi
+        if self.config.shaping == "angle_range":
+            potential -= np.minimum(obs[:, self.sides, 10].astype(np.float64) / 10_000.0, 1.0)
+        return (self.config.shaping_scale * potential).T
 
     def _seeds(self, k: int) -> list[int]:
         return [int(s) for s in self.rng.integers(2**63, size=k)]
@@ -170,7 +199,8 @@ def _rows(info: dict, rows: np.ndarray) -> dict:
 
 def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
     """The saved policy's deterministic play on held-out starts: as red against every evaluation opponent
-    in every evaluation scenario, and as blue against each; ``score`` is the mean of wins + draws / 2."""
+    in every evaluation scenario, and as blue against each. A cell's score is wins + draws / 2 over its games;
+    ``score`` is their mean, ``worst_score`` the lowest (a controller is as good as its worst opponent)."""
     me, cells = f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"'), {}
     for opponent in split_opponents(config.eval_opponents):
         for scenario in config.eval_scenarios.split(","):
@@ -183,15 +213,19 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
                 cells[f"{colour} vs {opponent} in {scenario}"] = {
                     "wins": wins, "losses": losses, "games": result.episodes,
                     "score": (wins + (result.episodes - wins - losses) / 2) / result.episodes}
-    return {"score": float(np.mean([c["score"] for c in cells.values()])),
-            "worst": min(cells, key=lambda k: cells[k]["score"]), "cells": cells}
+    worst = min(cells, key=lambda k: cells[k]["score"])
+    mean = float(np.mean([c["score"] for c in cells.values()]))
+    return {"score": mean, "worst": worst, "worst_score": cells[worst]["score"],
+            "worst_then_mean": cells[worst]["score"] + 1e-3 * mean, "cells": cells}
 
 
 def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo", resume: bool = False,
           progress: bool = True, **overrides) -> dict:
     """Train with PPO; returns the provenance written beside the policy."""
     config, out = make_config(preset, **overrides), Path(out)
+    torch.manual_seed(seed)
     net = PPONet(config.hidden)
+    net.log_std.data.fill_(config.init_log_std)
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate, eps=1e-5)
     prior = None if config.prior == "none" else config.prior
 
@@ -199,7 +233,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
         torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / "last.pt")
 
     run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)],
-              resume=resume, total_steps=config.steps, progress=progress, save_last=save_last)
+              resume=resume, total_steps=config.steps, progress=progress, save_last=save_last,
+              score_key="worst_then_mean" if config.select_by == "worst" else "score")
     set_threads(config.threads)
     if resume:
         last = torch.load(out / "last.pt", weights_only=True)
@@ -227,7 +262,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                                 config.gamma, config.gae_lambda)
             stats = update(net, optimiser, config, x.flatten(0, 1), u.flatten(0, 1), logp.flatten(),
                            advantage.flatten(), (advantage + value).flatten())
-            run.advance(config.games * config.rollout, **stats, **{"charts/steps_per_s": run.steps_per_s()})
+            run.advance(config.games * config.rollout, **stats, **games.take_tally(),
+                        **{"charts/steps_per_s": run.steps_per_s()})
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
                 if run.evaluated(score(out / "last_policy.json", config)):

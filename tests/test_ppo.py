@@ -1,0 +1,126 @@
+"""duel train ppo: the run loop, the rewards, GAE, resume, bad input, and the policy as data."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import duel
+from agents.ppo_agent import load_policy
+from agents.train.ppo import Games, gae, make_config, train
+from duel.cli import main
+from duel.errors import DuelError, PluginError
+
+TINY = dict(steps=4096, games=64, rollout=16, eval_every=4096, eval_games=4, eval_scenarios="training",
+            eval_opponents="pursuit")
+
+
+def test_gae_matches_a_hand_computed_rollout():
+    reward = torch.tensor([[1.0], [0.0], [2.0]])
+    done = torch.tensor([[0.0], [1.0], [0.0]])  # the game ends at step 1; step 2 starts a new one
+    value = torch.tensor([[0.5], [0.25], [1.0]])
+    next_value = torch.tensor([4.0])
+    g, lam = 0.9, 0.8
+    d2 = 2.0 + g * 4.0 - 1.0
+    d1 = 0.0 - 0.25  # no bootstrap through the end
+    d0 = 1.0 + g * 0.25 - 0.5
+    expected = torch.tensor([[d0 + g * lam * d1], [d1], [d2]])
+    assert torch.allclose(gae(reward, done, value, next_value, g, lam), expected)
+
+
+def test_the_learner_gets_the_outcome_the_draw_reward_and_telescoping_shaping():
+    config = make_config("smoke", games=8, opponent="hold", scenario="training", draw_reward=-0.25,
+                         shaping="angle", shaping_scale=0.5)
+    games = Games(config, seed=0)
+    games.env.core.max_steps = 30  # every game times out together: a draw for all
+    start = games.potential.copy()
+    for _ in range(30):
+        before = games.potential.copy()
+        reward, ended, outcome = games.step(np.zeros((8, 3)))
+    assert ended.all() and (outcome == duel.Outcome.TIMEOUT).all()
+    assert np.allclose(reward, -0.25 - before[0])  # the draw, and the potential left behind at the end
+    # The shaping telescopes: the sum of gamma-discounted terms is -Phi(start) at the end, nothing else added.
+    g = config.gamma
+    games2 = Games(config, seed=0)
+    games2.env.core.max_steps = 30
+    discounted = np.zeros(8)
+    for t in range(30):
+        reward, _, _ = games2.step(np.zeros((8, 3)))
+        discounted += g ** t * (reward - (t == 29) * -0.25)
+    assert np.allclose(discounted, -start[0])
+
+
+def test_side_both_flies_both_colours_as_two_samples_per_game():
+    games = Games(make_config("smoke", games=6, side="both", scenario="training"), seed=1)
+    assert games.seen().shape == (12, 15) and not games.opponents
+    reward, ended, outcome = games.step(np.zeros((12, 3)))
+    assert reward.shape == ended.shape == (12,) and outcome.shape == (6,)
+
+
+def test_a_run_trains_saves_a_policy_that_plays_and_records_its_provenance(tmp_path):
+    out = tmp_path / "ppo"
+    record = train("smoke", 3, out, progress=False, **TINY)
+    assert record["trainer"] == "ppo" and record["env_steps"] == 4096 and len(record["evaluations"]) == 1
+    assert record["config"]["games"] == 64 and record["commands"][0].startswith("duel train ppo --preset smoke")
+    assert "--games 64" in record["commands"][0] and record["best"]["cells"]
+    net, meta = load_policy(out)
+    assert meta["format"] == "duel-ppo-policy" and meta["env_steps"] == 4096
+    result = duel.play.play_game(f'flat_ppo[checkpoint="{out}"]', "pursuit", "training", seed=1)
+    assert result.steps > 0
+    again = train("smoke", 3, tmp_path / "again", progress=False, **TINY)  # one seed, one run
+    assert (out / "policy.pt").read_bytes() == (tmp_path / "again" / "policy.pt").read_bytes()
+    assert again["best"]["score"] == record["best"]["score"]
+
+
+def test_resume_goes_on_and_keeps_every_command(tmp_path):
+    out = tmp_path / "ppo"
+    train("smoke", 0, out, progress=False, **TINY)
+    record = train("smoke", 0, out, resume=True, progress=False, **{**TINY, "steps": 8192})
+    assert record["env_steps"] == 8192 and len(record["commands"]) == 2 and len(record["evaluations"]) == 2
+
+
+def test_a_policy_file_is_data_checked_before_use(tmp_path):
+    out = tmp_path / "ppo"
+    train("smoke", 0, out, progress=False, **TINY)
+    weights = out / "policy.pt"
+    weights.write_bytes(weights.read_bytes()[:-3] + b"abc")
+    with pytest.raises(PluginError, match="does not match the SHA-256"):
+        load_policy(out)
+    meta = json.loads((out / "policy.json").read_text())
+    (out / "policy.json").write_text(json.dumps({**meta, "weights": {**meta["weights"], "file": "../x.pt"}}))
+    with pytest.raises(PluginError, match="must lie beside it"):
+        load_policy(out)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--preset", "huge"], "unknown preset 'huge'; known: fast, flat_ppo, smoke"),
+    (["--side", "green"], "--side 'green': choose red, blue or both"),
+    (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
+    (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
+    (["--games", "0"], "--games 0: must be 1 or more"),
+    (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
+    (["--scenario", "training,nowhere"], "unknown scenario 'nowhere'"),
+])
+def test_bad_settings_are_one_line_and_write_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "ppo"
+    assert main(["train", "ppo", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not out.exists()
+
+
+def test_resume_of_another_trainers_folder_or_a_fresh_run_over_one_is_refused(tmp_path, capsys):
+    other = tmp_path / "egreedy"
+    other.mkdir()
+    (other / "provenance.json").write_text(json.dumps({"command": "duel train egreedy"}))
+    assert main(["train", "ppo", "--out", str(other), "--resume"]) == 2
+    assert "written by duel train egreedy, not duel train ppo" in capsys.readouterr().err
+    (other / "provenance.json").write_text(json.dumps({"trainer": "selector"}))
+    assert main(["train", "ppo", "--out", str(other), "--resume"]) == 2
+    assert "written by duel train selector, not duel train ppo" in capsys.readouterr().err
+    assert main(["train", "ppo", "--out", str(other)]) == 2
+    assert "holds a run already" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["provenance.json"]
+    with pytest.raises(DuelError, match="no provenance.json there"):
+        train("smoke", 0, tmp_path / "empty", resume=True)
