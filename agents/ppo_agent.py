@@ -151,7 +151,8 @@ class FlatPPO:
 
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint or CHECKPOINT)
-        self.net, meta = load_policy(self.checkpoint)  # a few ms: read afresh, so a training's evaluations see its latest
+        # Read afresh (a few ms), not cached: a training's evaluations must fly its latest weights.
+        self.net, meta = load_policy(self.checkpoint)
         self.prior = load_prior(meta["prior"])
         self.side = 0
 

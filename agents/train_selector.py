@@ -314,7 +314,8 @@ class Reinforce:
         self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(seed)
         self.critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline or config.algo == "ppo" else None
-        self.critic_optimiser = torch.optim.Adam(self.critic.parameters(), lr=config.learning_rate) if self.critic else None
+        self.critic_optimiser = (torch.optim.Adam(self.critic.parameters(), lr=config.learning_rate)
+                                 if self.critic else None)
         self.episodes, self.env_steps, self.recent = 0, 0, []
 
     def update(self, batch: list[tuple[list, list]], writer) -> None:

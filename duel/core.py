@@ -65,7 +65,7 @@ def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps
 
 
 PARALLEL_MIN_GAMES = 256
-"""From this many games a step may be split over threads (see :mod:`duel.threads`); below, thread start-up costs more."""
+"""From this many games a step may be split over threads (:mod:`duel.threads`); below, thread start-up costs more."""
 
 
 @jit

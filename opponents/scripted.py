@@ -79,7 +79,8 @@ class Scripted:
             self.noise_block[g], self.drawn[g] = self.rngs[g].normal(0.0, self.noise, (NOISE_BLOCK, 3)), 0
         noise = self.noise_block[np.arange(len(obs)), self.drawn]
         self.drawn += 1
-        return fly(np.asarray(obs), self.clock, noise, self.programme, self.engage, self.engage_range, np.empty((len(obs), 3)))
+        out = np.empty((len(obs), 3))
+        return fly(np.asarray(obs), self.clock, noise, self.programme, self.engage, self.engage_range, out)
 
     def _games(self, k, seed):
         self.seed = seed

@@ -124,3 +124,19 @@ def test_resume_of_another_trainers_folder_or_a_fresh_run_over_one_is_refused(tm
     assert sorted(p.name for p in other.iterdir()) == ["provenance.json"]
     with pytest.raises(DuelError, match="no provenance.json there"):
         train("smoke", 0, tmp_path / "empty", resume=True)
+
+
+def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_command():
+    from agents.ppo_agent import CHECKPOINT
+    from duel.play import evaluate
+
+    provenance = json.loads((CHECKPOINT / "provenance.json").read_text())
+    command = "duel train ppo --preset flat_ppo --seed 0 --out agents/checkpoints/PPO"
+    assert provenance["commands"][0].startswith(command)
+    assert provenance["env_steps"] >= provenance["config"]["steps"] == 64_000_000
+    meta = json.loads((CHECKPOINT / "policy.json").read_text())
+    assert meta["env_steps"] == provenance["best"]["env_steps"] and meta["prior"] == "pursuit"
+    training = evaluate("flat_ppo", "scripted", "training", episodes=60, seed=5, batch=60)
+    assert training.success_rate >= 0.85  # pure pursuit, its prior, captures 37% of these games
+    as_blue = evaluate("pursuit", "flat_ppo", "pursued", episodes=40, seed=5, batch=40)
+    assert as_blue.outcomes["red_capture"] + as_blue.outcomes["blue_ground"] <= 2  # it does not lose to pursuit

@@ -309,3 +309,20 @@ def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
     assert other.trace.options["red"] != first.trace.options["red"]
     with pytest.raises(PluginError, match="play='often'; choose sample or greedy"):
         evaluate('pg_option[play="often"]', "scripted", episodes=1)
+
+
+def test_ppo_over_options_trains_a_selector_with_a_value_head(tmp_path):
+    from agents.train_selector import train
+
+    out = tmp_path / "ppo"
+    record = train("ppo", 2, out, progress=False, episodes=48, games=16, batch_episodes=16, eval_every=48,
+                   eval_games=4, opponent="scripted")
+    assert record["config"]["algo"] == "ppo" and record["episodes"] >= 48 and record["trainer"] == "selector"
+    state = torch.load(out / "last" / "state.pt", weights_only=True)
+    assert "critic" in state  # the value head trained beside the selector
+    torch.manual_seed(2)
+    before = SelectorNet((64, 64))  # the trainer's own start at seed 2
+    assert all(a.shape == b.shape for a, b in zip(state["net"].values(), before.state_dict().values()))
+    assert any(not torch.equal(a, b) for a, b in zip(state["net"].values(), before.state_dict().values()))
+    refused = _train(tmp_path / "bad", "--algo", "sarsa")
+    assert refused.returncode == 2 and refused.stderr.strip().endswith("--algo 'sarsa': choose reinforce or ppo")

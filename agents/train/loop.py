@@ -66,8 +66,8 @@ class Run:
             raise DuelError(f"--resume {self.out}: {PROVENANCE} is unreadable ({type(err).__name__})") from None
         written_by = _trainer_of(record)
         if written_by != self.trainer:
-            raise DuelError(f"--resume {self.out}: written by {'duel train ' + written_by if written_by else 'another trainer'}"
-                            f", not duel train {self.trainer}")
+            writer = f"duel train {written_by}" if written_by else "another trainer"
+            raise DuelError(f"--resume {self.out}: written by {writer}, not duel train {self.trainer}")
         return record
 
     @property

@@ -235,6 +235,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
     run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)],
               resume=resume, total_steps=config.steps, progress=progress, save_last=save_last,
               score_key="worst_then_mean" if config.select_by == "worst" else "score")
+    run.record.update(preset=preset or "fast", seed=seed, checkpoint="policy.json + policy.pt: the evaluation "
+                      f"whose {'worst cell' if config.select_by == 'worst' else 'mean'} scored best")
     set_threads(config.threads)
     if resume:
         last = torch.load(out / "last.pt", weights_only=True)
