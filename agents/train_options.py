@@ -194,13 +194,10 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
           progress: bool = True, **settings) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
-    ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected``
-    and ``scripted``. ``prior``: the plug-in the policy corrects, ``"none"`` for
-    none; by default the option's own (:attr:`agents.options.Option.prior`).
-    ``demo_steps``, ``demonstrator``: env steps the plug-in flies into the
-    replay buffer before SAC starts (:func:`demonstrate`); by default the preset's.
-    A resumed run goes on with the settings it was started with (giving
-    other ones is refused).
+    ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected`` and ``scripted``. ``prior``: the
+    plug-in the policy corrects, ``"none"`` for none; by default the option's own (``Option.prior``).
+    ``demo_steps``, ``demonstrator``: env steps the plug-in flies into the replay buffer before SAC starts
+    (:func:`demonstrate`). A resumed run goes on with the settings it was started with.
     """
     option, out = get_option(option).name, Path(out)
     preset, reward_set, opponent, prior, config = _resolve(
@@ -213,9 +210,14 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
                 str(config.eval_every), "--resume"] if resume else _command(option, preset, config, seed, out,
                                                                            reward_set, opponent, prior))
     model = None
+
+    def save_last():  # on Ctrl-C / SIGTERM: the zip and the provenance at the same env step
+        if model is not None:
+            run.advance(model.num_timesteps - run.env_steps)
+            _save(model, out, "last", option)
+
     run = Run("option", config, out, command=command[1:], resume=resume, total_steps=config.total_steps,
-              progress=progress, save_last=lambda: model is not None and _save(model, out, "last", option),
-              score_key="success_rate", flags=False)
+              progress=progress, save_last=save_last, score_key="success_rate", flags=False)
     run.record.update(option=option, preset=preset, seed=seed, reward_set=reward_set, opponent=opponent,
                       prior=prior, checkpoint="best.json + best.pt: the policy of the evaluation with the highest "
                       "task success", resumed="commands: the run's start, then each --resume, which went on from "

@@ -298,8 +298,10 @@ class _Worker:
 def play_local(games: list[Game], time_limit_s: float, workers: int,
                record_dir: Path | None = None) -> Iterator[dict]:
     """Results lines of ``games``, as they finish, from ``workers`` processes that get replaced if they die."""
-    # forkserver: workers never inherit numba's or rerun's threads from this process.
+    # forkserver: workers never inherit numba's or rerun's threads from this process. The server imports the
+    # game's modules once (importing starts no threads), so that a worker forks ready to play.
     context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["duel.tournament"])
     queue = deque(games)
     pool = [_Worker(context, time_limit_s, record_dir) for _ in range(min(workers, len(games)))]
     try:
@@ -318,9 +320,9 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
                     except (EOFError, OSError):
                         line = None
                     if line is not None:
-                        yield line
-                        if queue:
+                        if queue:  # the next game first: the worker plays while the caller writes this result
                             worker.give(queue.popleft())
+                        yield line
                         continue
                 calling = worker.acting.value
                 hung = calling >= 0 and time.time() - worker.since.value > (

@@ -44,6 +44,7 @@ class Run:
         self.record = self._previous(resume)
         self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
+        self.record.setdefault("command", self.command)  # the run's start
         self.record.setdefault("evaluations", [])
         self.record.setdefault("best", None)
         self.env_steps = self.record.get("env_steps", 0)
