@@ -116,9 +116,10 @@ def cmd_train_ppo(args) -> int:
     from agents.config import overrides
     from agents.train.ppo import PPOConfig, train
 
-    settings = overrides(args, PPOConfig)
-    if hasattr(args, "threads"):
-        settings["threads"] = args.threads
+    from duel.threads import threads
+
+    settings = overrides(args, PPOConfig)  # --threads is the duel command's own flag, read here too
+    settings.setdefault("threads", threads())  # else DUEL_THREADS, else 1
     record = train(args.preset, args.seed, args.out, resume=args.resume, **settings)
     best = record["best"]
     print(json.dumps({"env_steps": record["env_steps"], "wall_time_s": record["wall_time_s"],

@@ -124,7 +124,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
         raise DuelError(f"--opponent: {err}") from None
     paths = option_paths(options)
     run = Run("egreedy", config, out, command=["--preset", preset, "--seed", str(seed), "--out", str(out)]
-              + (["--options", str(options)] if options else []), resume=False, total_steps=None, progress=progress)
+              + (["--options", str(options)] if options else []), resume=False, total_steps=None, progress=progress,
+              count_key="episodes")
     run.record.update(preset=preset, seed=seed, options=options, option_checkpoints=paths,
                       checkpoint="selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)")
     torch.manual_seed(seed)
@@ -156,8 +157,9 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games,
                                      plugin="egreedy_option")
                 run.record.update(episodes=episodes, gradient_steps=updates)
-                if run.evaluated({"episodes": episodes, "epsilon": chooser.epsilon, **score}):
-                    save_selector(net, out, paths, {"trained_episodes": episodes}, kind="q_values")
+                run.evaluated({"episodes": episodes, "epsilon": chooser.epsilon, **score},
+                              save_best=lambda: save_selector(net, out, paths, {"trained_episodes": episodes},
+                                                              kind="q_values"))
     return run.record
 
 

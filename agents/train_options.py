@@ -231,9 +231,10 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             model.load_replay_buffer(str(out / "last_buffer.pkl"))
             run.record["resumed_at_env_steps"].append(model.num_timesteps)
         else:
-            model = _new_model(env, config, seed, prior)
+            fresh = _new_model(env, config, seed, prior)
             if config.demo_steps:
-                demonstrate(model, env, demonstrator_flies, config.demo_steps, seed)
+                demonstrate(fresh, env, demonstrator_flies, config.demo_steps, seed)
+            model = fresh  # only now is there something to save: a half-filled buffer is no start
         model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
         while model.num_timesteps < config.total_steps:
             chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
@@ -243,9 +244,7 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             model.logger.record("eval/task_success", score["success_rate"])
             model.logger.dump(model.num_timesteps)
             run.record["gradient_steps"] = int(model._n_updates)
-            if run.evaluated(score):
-                _save(model, out, "best", option)
-            _save(model, out, "last", option)
+            run.evaluated(score, save_best=lambda: _save(model, out, "best", option))
     return run.record
 
 

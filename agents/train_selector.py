@@ -224,6 +224,8 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
         raise DuelError(f"--select-by must be score or success, got {config.select_by!r}")
     if config.algo not in ALGOS:
         raise DuelError(f"--algo {config.algo!r}: choose {' or '.join(ALGOS)}")
+    if config.ppo_epochs < 1 or config.ppo_clip <= 0:
+        raise DuelError(f"--ppo-epochs {config.ppo_epochs}, --ppo-clip {config.ppo_clip}: at least 1, above 0")
     if config.reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
     for name in ("episodes", "games", "batch_episodes", "eval_every", "eval_games"):
@@ -255,8 +257,14 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     command = (["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every",
                 str(config.eval_every)] if previous else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
                + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else []))
+    def save_last():
+        save_selector_state(learner, out / "last", paths, True)
+        run.record["episodes"] = learner.episodes
+        if run.record["curve"]:
+            plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
+
     run = Run("selector", config, out, command=command, resume=previous is not None, total_steps=None,
-              progress=progress, save_last=lambda: save_selector_state(learner, out / "last", paths, True),
+              progress=progress, save_last=save_last, count_key="episodes",
               score_key="success_rate" if config.select_by == "success" else "score", flags=previous is None)
     run.record.update(preset=preset, seed=seed, options=options, init=previous.get("init") if previous else init,
                       option_checkpoints=paths, checkpoint=f"selector.pt: the evaluation with the highest mean "
@@ -280,11 +288,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                 save_selector_state(learner, out / "last", paths, True)
                 held = tuple(config.held.split(",")) if config.select_by == "success" else ()
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
-                run.record.update(episodes=learner.episodes)
-                if run.evaluated({"episodes": learner.episodes, **score}):
-                    save_selector_state(learner, out, paths, False)
-                if run.record["curve"]:
-                    plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
+                run.evaluated({"episodes": learner.episodes, **score},
+                              save_best=lambda: save_selector_state(learner, out, paths, False))
     return run.record
 
 

@@ -63,8 +63,8 @@ class Scripted:
         self.reset_games([0], [seed])
 
     def reset_games(self, games, seeds):
-        if len(games) and max(games) >= len(self.clock):
-            self._games(max(games) + 1, None)
+        if len(games) and max(games) >= len(self.clock):  # more games than so far: new rows, the others kept
+            self._grow(max(games) + 1)
         for g, seed in zip(games, seeds):
             self.rngs[g], self.clock[g], self.drawn[g] = np.random.default_rng(seed), 0.0, NOISE_BLOCK
 
@@ -81,6 +81,12 @@ class Scripted:
         self.drawn += 1
         out = np.empty((len(obs), 3))
         return fly(np.asarray(obs), self.clock, noise, self.programme, self.engage, self.engage_range, out)
+
+    def _grow(self, k):
+        extra = k - len(self.clock)
+        self.rngs += [np.random.default_rng() for _ in range(extra)]  # reset_games seeds them next
+        self.clock, self.drawn = np.append(self.clock, np.zeros(extra)), np.append(self.drawn, [NOISE_BLOCK] * extra)
+        self.noise_block = np.concatenate([self.noise_block, np.empty((extra, NOISE_BLOCK, 3))])
 
     def _games(self, k, seed):
         self.seed = seed

@@ -73,11 +73,17 @@ def test_a_run_trains_saves_a_policy_that_plays_and_records_its_provenance(tmp_p
     assert again["best"]["score"] == record["best"]["score"]
 
 
-def test_resume_goes_on_and_keeps_every_command(tmp_path):
+def test_resume_goes_on_with_the_runs_own_settings_and_keeps_every_command(tmp_path, capsys):
     out = tmp_path / "ppo"
-    train("smoke", 0, out, progress=False, **TINY)
-    record = train("smoke", 0, out, resume=True, progress=False, **{**TINY, "steps": 8192})
+    train("smoke", 0, out, progress=False, **{**TINY, "shaping": "none"})
+    record = train(None, 0, out, resume=True, progress=False, steps=8192)
     assert record["env_steps"] == 8192 and len(record["commands"]) == 2 and len(record["evaluations"]) == 2
+    assert record["config"]["shaping"] == "none" and record["config"]["games"] == 64  # the run's, not fast's
+    assert main(["train", "ppo", "--out", str(out), "--resume", "--prior", "pursuit"]) == 2
+    assert "give only --steps, --eval-every or --threads (not --prior)" in capsys.readouterr().err
+    (out / "last.pt").unlink()
+    assert main(["train", "ppo", "--out", str(out), "--resume"]) == 2
+    assert "no last.pt there" in capsys.readouterr().err
 
 
 def test_a_policy_file_is_data_checked_before_use(tmp_path):
@@ -99,6 +105,9 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
     (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
     (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
     (["--games", "0"], "--games 0: must be 1 or more"),
+    (["--learning-rate", "-1"], "--learning-rate -1.0: must be above 0"),
+    (["--games", "1", "--rollout", "4", "--minibatches", "8"], "a rollout of 4 samples cannot fill them"),
+    (["--games", "2", "--opponent", "scripted,pursuit,evade"], "3 opponents for 2 games"),
     (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
     (["--scenario", "training,nowhere"], "unknown scenario 'nowhere'"),
 ])

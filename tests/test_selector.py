@@ -198,11 +198,12 @@ def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_p
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG" and (out / "last" / "state.pt").is_file()
     assert json.loads((out / "selector.json").read_text())["layout"] == LAYOUT
     resumed = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume",
-                              "--episodes", "128"], capture_output=True, text=True)
+                              "--episodes", "192"], capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     provenance = json.loads((out / "provenance.json").read_text())
-    assert provenance["episodes"] >= 128 and len(provenance["commands"]) == 2
-    assert "--resume" in provenance["commands"][1] and len(provenance["evaluations"]) >= 2
+    assert provenance["episodes"] >= 192 and len(provenance["commands"]) == 2
+    # the resumed run keeps its cadence: every 64 episodes (64, 128, 192), not only at its end
+    assert "--resume" in provenance["commands"][1] and len(provenance["evaluations"]) == 3
 
 
 def test_the_same_seed_trains_the_same_selector(tmp_path):

@@ -1,18 +1,19 @@
 """What every trainer shares, so that a trainer's own file holds only its algorithm.
 
-    run = Run("ppo", config, out, command=[...], resume=False, total_steps=config.steps)
+    run = Run("ppo", config, out, command=[...], resume=False, total_steps=config.steps, save_last=...)
     with run:                                  # Ctrl-C / SIGTERM: save_last, provenance, exit
         while run.env_steps < config.steps:
             ...                                # collect, update
             run.advance(env_steps_done)        # progress bar (env steps, steps/s), TensorBoard clock
             if run.due(config.eval_every):     # every N env steps, and at the end
-                run.evaluated(score)           # keeps the best, writes provenance.json
+                run.evaluated(score, save_best)  # keeps the best: save_best, save_last, then provenance.json
 
 The output folder holds ``provenance.json`` (the trainer, every command in
 order, the settings as ``asdict``, commit, env steps, wall time, evaluations,
-the best), ``tb/`` and whatever the trainer saves. ``--resume`` of a folder
-written by another trainer, or a fresh run into a folder that holds one, is
-refused in one line before anything is written.
+the best), ``tb/`` and whatever the trainer saves; the provenance is written
+after the files it describes. ``--resume`` of a folder written by another
+trainer, or a fresh run into a folder that holds one, is refused in one line
+before anything is written.
 """
 
 from __future__ import annotations
@@ -32,16 +33,23 @@ PROVENANCE = "provenance.json"
 
 
 class Run:
-    """One training run's folder, clock, progress and record."""
+    """One training run's folder, clock, progress and record.
+
+    ``count_key``: the unit of the trainer's evaluation cadence (``env_steps``, or ``episodes`` for a trainer
+    that gives its own count to :meth:`due`); a resumed run goes on from its last evaluation's.
+    """
 
     def __init__(self, trainer: str, config: Any, out: str | Path, *, command: list[str], resume: bool,
                  total_steps: int | None, progress: bool = True, save_last: Callable[[], None] | None = None,
-                 score_key: str = "score", flags: bool = True):
+                 score_key: str = "score", flags: bool = True, count_key: str = "env_steps"):
         self.trainer, self.config, self.out = trainer, config, Path(out)
         self.total_steps, self.score_key, self.save_last = total_steps, score_key, save_last
         # flags=False: a resumed run that goes on with its own settings is spelled as typed
         self.command = shlex.join(["duel", "train", trainer, *command, *(as_flags(config) if flags else [])])
-        self.record = self._previous(resume)
+        if not resume and (self.out / PROVENANCE).exists():
+            raise DuelError(f"{self.out}: holds a run already ({PROVENANCE}); add --resume to go on with it, "
+                            "or choose another --out")
+        self.record = previous_record(self.out, trainer) if resume else {}
         self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
         self.record.setdefault("command", self.command)  # the run's start
@@ -49,27 +57,10 @@ class Run:
         self.record.setdefault("best", None)
         self.env_steps = self.record.get("env_steps", 0)
         self._wall_before = self.record.get("wall_time_s", 0.0)
-        self._last_eval, self._speed = self.env_steps, 0.0
+        evaluations = self.record["evaluations"]
+        self._last_eval = evaluations[-1].get(count_key, 0) if evaluations else 0
+        self._speed = 0.0
         self._progress, self._bar, self._writer = progress, None, None
-
-    def _previous(self, resume: bool) -> dict:
-        path = self.out / PROVENANCE
-        if not resume:
-            if path.exists():
-                raise DuelError(f"{self.out}: holds a run already ({PROVENANCE}); add --resume to go on with it, "
-                                "or choose another --out")
-            return {}
-        try:
-            record = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise DuelError(f"--resume {self.out}: no {PROVENANCE} there, nothing to resume") from None
-        except (OSError, ValueError) as err:
-            raise DuelError(f"--resume {self.out}: {PROVENANCE} is unreadable ({type(err).__name__})") from None
-        written_by = _trainer_of(record)
-        if written_by != self.trainer:
-            writer = f"duel train {written_by}" if written_by else "another trainer"
-            raise DuelError(f"--resume {self.out}: written by {writer}, not duel train {self.trainer}")
-        return record
 
     @property
     def wall_time_s(self) -> float:
@@ -80,7 +71,8 @@ class Run:
         if self._writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
-            self._writer = SummaryWriter(str(self.out / "tb"))
+            # purge_step: a resumed run drops what the interrupted one logged after its last save
+            self._writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps or None)
         return self._writer
 
     def __enter__(self) -> "Run":
@@ -127,8 +119,9 @@ class Run:
             self._last_eval = count
         return due
 
-    def evaluated(self, score: dict) -> bool:
-        """Record an evaluation; True if it is the best so far (the trainer then saves its best files)."""
+    def evaluated(self, score: dict, save_best: Callable[[], None] | None = None) -> bool:
+        """Record an evaluation; if it is the best so far, ``save_best()``. Then ``save_last()`` and the
+        provenance, in that order, so that the record never names files not yet written."""
         entry = {"env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
                  "training_steps_per_s": round(self._speed, 1), **score}
         self.record["evaluations"].append(entry)
@@ -137,7 +130,11 @@ class Run:
                 self.writer.add_scalar(f"eval/{name}", value, self.env_steps)
         best = self.record["best"] is None or score[self.score_key] >= self.record["best"][self.score_key]
         if best:
+            if save_best is not None:
+                save_best()
             self.record["best"] = entry
+        if self.save_last is not None:
+            self.save_last()
         if self._bar is None and self._progress:
             print(f"[{self.trainer}] {self.env_steps:,} env steps, {self.score_key} {score[self.score_key]:.3f}, "
                   f"{self.steps_per_s():,.0f} steps/s, {self.wall_time_s:.0f} s", file=sys.stderr, flush=True)
@@ -150,6 +147,22 @@ class Run:
         atomic_write(self.out / PROVENANCE, lambda p: p.write_text(json.dumps(self.record, indent=2) + "\n"))
 
 
+def previous_record(out: str | Path, trainer: str) -> dict:
+    """The provenance of the run in ``out`` that ``trainer`` is to go on with, or one line saying why not."""
+    path = Path(out) / PROVENANCE
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DuelError(f"--resume {out}: no {PROVENANCE} there, nothing to resume") from None
+    except (OSError, ValueError) as err:
+        raise DuelError(f"--resume {out}: {PROVENANCE} is unreadable ({type(err).__name__})") from None
+    written_by = _trainer_of(record)
+    if written_by != trainer:
+        writer = f"duel train {written_by}" if written_by else "another trainer"
+        raise DuelError(f"--resume {out}: written by {writer}, not duel train {trainer}")
+    return record
+
+
 def _trainer_of(record) -> str | None:
     """The trainer that wrote a provenance: its ``trainer``, or for runs from before the loop, its first command's."""
     if not isinstance(record, dict):
@@ -160,4 +173,4 @@ def _trainer_of(record) -> str | None:
     return words[2] if words[:2] == ["duel", "train"] and len(words) > 2 else None
 
 
-__all__ = ["PROVENANCE", "Run"]
+__all__ = ["PROVENANCE", "Run", "previous_record"]

@@ -27,6 +27,7 @@ Output folder: ``policy.json`` + ``policy.pt`` (the best evaluation, flown by
 
 from __future__ import annotations
 
+import shlex
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -37,7 +38,7 @@ import duel
 from agents.config import setting
 from agents.options import load_prior, option_observation, with_prior
 from agents.ppo_agent import PPONet, save_policy
-from agents.train.loop import Run
+from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
 from duel.core import SIDES
 from duel.errors import DuelError, PluginError
@@ -114,11 +115,26 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     for name in ("steps", "games", "rollout", "epochs", "minibatches", "eval_every", "eval_games"):
         if getattr(config, name) < 1:
             raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be 1 or more")
+    for name, low, high in (("learning_rate", 0.0, 1.0), ("gamma", 0.0, 1.0), ("clip", 0.0, 10.0)):
+        if not low < getattr(config, name) <= high:
+            raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be above {low:g}, "
+                            f"at most {high:g}")
+    if not 0.0 <= config.gae_lambda <= 1.0:
+        raise DuelError(f"--gae-lambda {config.gae_lambda}: must be within [0, 1]")
+    if not config.hidden or not all(1 <= width <= 4096 for width in config.hidden):
+        raise DuelError(f"--hidden {config.hidden}: 1 to 8 widths of 1 to 4096")
+    samples = config.games * config.rollout * (2 if config.side == "both" else 1)
+    if samples < 2 * config.minibatches:
+        raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
+                        "(at least 2 samples each)")
     for flag, text in (("--opponent", config.opponent), ("--eval-opponents", config.eval_opponents)):
         try:
             split_opponents(text)
         except PluginError as err:
             raise DuelError(f"{flag}: {err}") from None
+    if config.side != "both" and len(split_opponents(config.opponent)) > config.games:
+        raise DuelError(f"--opponent: {len(split_opponents(config.opponent))} opponents for {config.games} games; "
+                        "each needs one game at least")
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
     for name in config.eval_scenarios.split(","):
         duel.load_scenario(name)
@@ -193,6 +209,22 @@ class Games:
         return [int(s) for s in self.rng.integers(2**63, size=k)]
 
 
+def _resumed(out: Path, preset: str | None, overrides: dict) -> tuple[str, int, dict]:
+    """The preset, seed and settings the run in ``out`` goes on with, or one line saying why it cannot."""
+    record = previous_record(out, "ppo")
+    given = sorted(set(overrides) - {"steps", "eval_every", "threads"})
+    if preset is not None or given:
+        flags = ", ".join(["--preset"] * (preset is not None) + ["--" + k.replace("_", "-") for k in given])
+        raise DuelError(f"{out}: --resume goes on with the run's own settings; give only --steps, --eval-every "
+                        f"or --threads (not {flags})")
+    if not (out / "last.pt").is_file():
+        raise DuelError(f"--resume {out}: no last.pt there, nothing to resume from")
+    settings = {**record["config"], "hidden": tuple(record["config"]["hidden"]), **overrides}
+    started = shlex.split(record["commands"][0])  # a run from before the record kept them: its first command's
+    preset = record.get("preset") or started[started.index("--preset") + 1]
+    return preset, int(record.get("seed", started[started.index("--seed") + 1])), settings
+
+
 def _rows(info: dict, rows: np.ndarray) -> dict:
     return {key: value[rows] for key, value in info.items() if key in ("state", "capture_timer", "step")}
 
@@ -221,8 +253,12 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
 
 def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo", resume: bool = False,
           progress: bool = True, **overrides) -> dict:
-    """Train with PPO; returns the provenance written beside the policy."""
-    config, out = make_config(preset, **overrides), Path(out)
+    """Train with PPO; returns the provenance written beside the policy. A resumed run goes on with its own
+    preset, seed and settings; only ``steps``, ``eval_every`` and ``threads`` may be given again."""
+    out = Path(out)
+    if resume:
+        preset, seed, overrides = _resumed(out, preset, overrides)
+    config = make_config(preset, **overrides)
     torch.manual_seed(seed)
     net = PPONet(config.hidden)
     net.log_std.data.fill_(config.init_log_std)
@@ -268,9 +304,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                         **{"charts/steps_per_s": run.steps_per_s()})
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
-                if run.evaluated(score(out / "last_policy.json", config)):
-                    save_policy(net, out / "policy.json", prior, {"env_steps": run.env_steps})
-                save_last()
+                run.evaluated(score(out / "last_policy.json", config), save_best=lambda: save_policy(
+                    net, out / "policy.json", prior, {"env_steps": run.env_steps}))
     return run.record
 
 
