@@ -102,13 +102,14 @@ class Referee:
     """Turns a side's faults into a forfeit of the game instead of an error.
 
     A fault is an ``act`` or ``reset`` that raises, an action of the wrong shape
-    or not finite, or a decision (one ``act``) taking longer than
+    or not finite, or a decision (one ``act``, after a game's first, which is
+    untimed as ``reset`` is) taking longer than
     ``time_limit_s``; a decision still running at the limit is interrupted
     (SIGALRM, when the game runs in a process's main thread; the handler is
     installed for the game, ``with referee:``). ``acting`` and ``since``, when
     given (shared values), tell a supervising process which side is being
     called and since when (``acting``: the side's index in a decision, the
-    index + 2 in an untimed reset, -1 between calls), so that it can blame a
+    index + 2 in an untimed call, -1 between calls), so that it can blame a
     side for a worker that dies or hangs.
     """
 
@@ -166,22 +167,25 @@ class Referee:
             self._calling(None)
 
     def act(self, player: Player, obs, info, step: int):
-        self._calling(player)
+        # A game's first decision is untimed, as reset is: a plug-in may compile (numba) or load what it needs
+        # then, and an alarm landing inside a compiler leaves it broken.
+        timed = step > 1
+        self._calling(player, untimed=not timed)
         started = time.perf_counter()
         try:
             try:
-                if self._alarm:
+                if self._alarm and timed:
                     signal.setitimer(signal.ITIMER_REAL, self.time_limit_s)
                 action = player.act(obs, info, step)
             finally:  # inside the outer try: an alarm that fires here is still caught
-                if self._alarm:
+                if self._alarm and timed:
                     signal.setitimer(signal.ITIMER_REAL, 0.0)
                 self._calling(None)
         except PluginError as err:
             raise Forfeit(player.side, str(err)) from None
         except DecisionOverTime:
             raise Forfeit(player.side, self._over(player, step)) from None
-        if time.perf_counter() - started > self.time_limit_s:
+        if timed and time.perf_counter() - started > self.time_limit_s:
             raise Forfeit(player.side, self._over(player, step))
         return action
 

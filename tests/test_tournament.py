@@ -293,3 +293,14 @@ def test_a_resumed_tournament_says_what_it_keeps_and_rates_only_the_games_played
     rates = [float(line.split(" games, ")[1].split()[0]) for line in more.stderr.splitlines()
              if line.startswith("tournament:")]
     assert rates and max(rates) < 1000  # games per second of this run, not of a clock started at its first game
+
+
+def test_a_games_first_decision_is_untimed_as_reset_is_and_the_second_is_timed():
+    from duel.play import Referee, play_game
+    from duel.scenario import load_scenario
+
+    scenario = load_scenario("pursued", max_steps=30)
+    started = play_game(f"{FAULTY}:SlowStart", "hold", scenario, seed=0, referee=Referee(0.3))
+    assert started.outcome == "timeout" and started.error is None  # 0.6 s over step 1: no forfeit
+    slow = play_game(f"{FAULTY}:Slow[at=2]", "hold", scenario, seed=0, referee=Referee(0.3))
+    assert slow.outcome == "forfeit" and "at step 2: act exceeded the 0.3 s decision time limit" in slow.error

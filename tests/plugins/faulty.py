@@ -103,3 +103,16 @@ class Chatty:
 class Segfaults(Faulty):
     def fault(self):
         os.kill(os.getpid(), signal.SIGSEGV)
+
+
+class SlowStart:
+    """Takes 0.6 s over its first decision (as a plug-in compiling on its first call does), then none."""
+
+    def __init__(self):
+        self.started = False
+
+    def act(self, obs, info):
+        if not self.started:
+            time.sleep(0.6)
+            self.started = True
+        return np.zeros(3)
