@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -87,27 +88,47 @@ def load_policy_file(path: str | Path) -> tuple[OptionActor, dict]:
         raise PluginError(f"{path}: an SB3 training checkpoint, which unpickles (it can run code) and is "
                           "not loaded as a policy; use the best.json written beside it, or convert a zip you "
                           "trust with: duel train export-policy ZIP TASK")
+    meta, weights = read_description(path, _check)
+    return load_weights(OptionActor(meta["observation_size"], meta["state"], meta["net_arch"]), weights, path), meta
+
+
+def read_description(path: Path, check: Callable[[Any], str | None]) -> tuple[dict, Path]:
+    """A policy description (JSON) that ``check`` accepts, and its weights file beside it, which must match
+    the SHA-256 it records; or one line naming the file and the fault."""
     if not path.is_file():
         raise PluginError(f"{path}: no such policy file")
     try:
         meta = json.loads(path.read_bytes())
     except ValueError as err:
         raise PluginError(f"{path}: not a policy description (not JSON: {type(err).__name__})") from None
-    problem = _check(meta)
+    problem = check(meta) or _check_weights(meta)
     if problem:
         raise PluginError(f"{path}: not a policy this version loads ({problem})")
-    weights_path = path.with_name(meta["weights"]["file"])
-    if not weights_path.is_file():
-        raise PluginError(f"{path}: its weights file {weights_path.name} is missing")
-    if _digest(weights_path) != meta["weights"]["sha256"]:
-        raise PluginError(f"{weights_path}: does not match the SHA-256 in {path.name} (changed or damaged)")
-    actor = OptionActor(meta["observation_size"], meta["state"], meta["net_arch"])
+    weights = path.with_name(meta["weights"]["file"])
+    if not weights.is_file():
+        raise PluginError(f"{path}: its weights file {weights.name} is missing")
+    if _digest(weights) != meta["weights"]["sha256"]:
+        raise PluginError(f"{weights}: does not match the SHA-256 in {path.name} (changed or damaged)")
+    return meta, weights
+
+
+def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module:
+    """``net`` with the tensors of ``weights`` (read as data only), in eval mode."""
     try:
-        actor.load_state_dict(torch.load(weights_path, weights_only=True, map_location="cpu"))
+        net.load_state_dict(torch.load(weights, weights_only=True, map_location="cpu"))
     except Exception as err:  # noqa: BLE001 - unpickling refused, wrong keys or shapes: all an unusable file
-        raise PluginError(f"{weights_path}: not the weights {path.name} describes ({type(err).__name__})") from None
-    actor.eval()
-    return actor, meta
+        raise PluginError(f"{weights}: not the weights {described_by.name} describes ({type(err).__name__})") from None
+    return net.eval()
+
+
+def _check_weights(meta: dict) -> str | None:
+    weights = meta.get("weights")
+    if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(
+            weights.get("sha256"), str):
+        return "no weights file and SHA-256"
+    if Path(weights["file"]).name != weights["file"]:
+        return "the weights file must lie beside it"
+    return None
 
 
 def _check(meta) -> str | None:
@@ -126,11 +147,6 @@ def _check(meta) -> str | None:
         return "net_arch is not 1 to 8 widths of 1 to 4096"
     if meta.get("prior") is not None and not isinstance(meta["prior"], str):
         return "prior is not a plug-in name"
-    weights = meta.get("weights")
-    if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(weights.get("sha256"), str):
-        return "no weights file and SHA-256"
-    if Path(weights["file"]).name != weights["file"]:
-        return "the weights file must lie beside it"
     return None
 
 
@@ -138,4 +154,4 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-__all__ = ["OptionActor", "export_policy", "load_policy_file"]
+__all__ = ["OptionActor", "export_policy", "load_policy_file", "load_weights", "read_description"]

@@ -31,7 +31,7 @@ from torch import nn
 from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
-from duel.errors import PluginError
+from agents.policy_file import load_weights, read_description
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
@@ -104,26 +104,8 @@ def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     path = Path(path)
     if path.is_dir():
         path = path / "policy.json"
-    if not path.is_file():
-        raise PluginError(f"{path}: no such policy file")
-    try:
-        meta = json.loads(path.read_bytes())
-    except ValueError as err:
-        raise PluginError(f"{path}: not a policy description (not JSON: {type(err).__name__})") from None
-    problem = _check(meta)
-    if problem:
-        raise PluginError(f"{path}: not a policy this version loads ({problem})")
-    weights = path.with_name(meta["weights"]["file"])
-    if not weights.is_file():
-        raise PluginError(f"{path}: its weights file {weights.name} is missing")
-    if hashlib.sha256(weights.read_bytes()).hexdigest() != meta["weights"]["sha256"]:
-        raise PluginError(f"{weights}: does not match the SHA-256 in {path.name} (changed or damaged)")
-    net = PPONet(tuple(meta["hidden"]))
-    try:
-        net.load_state_dict(torch.load(weights, weights_only=True, map_location="cpu"))
-    except Exception as err:  # noqa: BLE001 - unpickling refused, wrong keys or shapes: all an unusable file
-        raise PluginError(f"{weights}: not the weights {path.name} describes ({type(err).__name__})") from None
-    return net.eval(), meta
+    meta, weights = read_description(path, _check)
+    return load_weights(PPONet(tuple(meta["hidden"])), weights, path), meta
 
 
 def _check(meta) -> str | None:
@@ -137,12 +119,6 @@ def _check(meta) -> str | None:
         return "hidden is not 1 to 8 widths of 1 to 4096"
     if meta.get("prior") is not None and not isinstance(meta["prior"], str):
         return "prior is not a plug-in name"
-    weights = meta.get("weights")
-    if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(
-            weights.get("sha256"), str):
-        return "no weights file and SHA-256"
-    if Path(weights["file"]).name != weights["file"]:
-        return "the weights file must lie beside it"
     return None
 
 
