@@ -79,6 +79,7 @@ def test_resume_goes_on_with_the_runs_own_settings_and_keeps_every_command(tmp_p
     record = train(None, 0, out, resume=True, progress=False, steps=8192)
     assert record["env_steps"] == 8192 and len(record["commands"]) == 2 and len(record["evaluations"]) == 2
     assert record["config"]["shaping"] == "none" and record["config"]["games"] == 64  # the run's, not fast's
+    assert "--resume" in record["commands"][1] and "--resume" not in record["commands"][0]
     assert main(["train", "ppo", "--out", str(out), "--resume", "--prior", "pursuit"]) == 2
     assert "give only --steps, --eval-every or --threads (not --prior)" in capsys.readouterr().err
     (out / "last.pt").unlink()

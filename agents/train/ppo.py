@@ -268,7 +268,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
     def save_last():
         torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / "last.pt")
 
-    run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)],
+    run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)]
+              + ["--resume"] * resume,
               resume=resume, total_steps=config.steps, progress=progress, save_last=save_last,
               score_key="worst_then_mean" if config.select_by == "worst" else "score")
     run.record.update(preset=preset or "fast", seed=seed, checkpoint="policy.json + policy.pt: the evaluation "
