@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,11 +71,17 @@ def export_policy(model, path: str | Path, task: str) -> Path:
     observation_size = int(model.observation_space.shape[0])
     net_arch = [m.out_features for m in actor.latent_pi if isinstance(m, nn.Linear)]
     weights = {k: v for k, v in actor.state_dict().items() if k.split(".")[0] in ("features_extractor", "latent_pi", "mu")}
+    return write_description(path, weights, {
+        "format": FORMAT, "version": VERSION, "task": task, "observation_size": observation_size,
+        "state": features.state, "net_arch": net_arch, "prior": getattr(model, "option_prior", None)})
+
+
+def write_description(path: Path, weights: dict, meta: dict) -> Path:
+    """``weights`` (tensors) as the .pt beside ``path``, then ``meta`` with the file's name and SHA-256 as
+    ``path`` (JSON): what :func:`read_description` reads back."""
     weights_path = path.with_suffix(".pt")
     atomic_write(weights_path, lambda p: torch.save(weights, p))
-    meta = {"format": FORMAT, "version": VERSION, "task": task, "observation_size": observation_size,
-            "state": features.state, "net_arch": net_arch, "prior": getattr(model, "option_prior", None),
-            "weights": {"file": weights_path.name, "sha256": _digest(weights_path)}}
+    meta = {**meta, "weights": {"file": weights_path.name, "sha256": _digest(weights_path)}}
     atomic_write(path, lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
     return path
 
@@ -154,4 +161,5 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-__all__ = ["OptionActor", "export_policy", "load_policy_file", "load_weights", "read_description"]
+__all__ = ["OptionActor", "export_policy", "load_policy_file", "load_weights", "read_description",
+           "write_description"]

@@ -19,8 +19,6 @@ weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
 
 from __future__ import annotations
 
-import hashlib
-import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -28,10 +26,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import load_weights, read_description
+from agents.policy_file import load_weights, read_description, write_description
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
@@ -89,14 +86,8 @@ class PPONet(nn.Module):
 
 def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | None = None) -> Path:
     """Write ``net`` as ``path`` (a .json) and its weights (.pt beside it), data only."""
-    path = Path(path)
-    weights = path.with_suffix(".pt")
-    atomic_write(weights, lambda p: torch.save(net.state_dict(), p))
-    meta = {"format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior,
-            "weights": {"file": weights.name, "sha256": hashlib.sha256(weights.read_bytes()).hexdigest()},
-            **(about or {})}
-    atomic_write(path, lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
-    return path
+    return write_description(Path(path), net.state_dict(), {
+        "format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior, **(about or {})})
 
 
 def load_policy(path: str | Path) -> tuple[PPONet, dict]:

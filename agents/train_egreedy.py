@@ -158,8 +158,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
                                      plugin="egreedy_option")
                 run.record.update(episodes=episodes, gradient_steps=updates)
                 run.evaluated({"episodes": episodes, "epsilon": chooser.epsilon, **score},
-                              save_best=lambda: save_selector(net, out, paths, {"trained_episodes": episodes},
-                                                              kind="q_values"))
+                              save_best=lambda done=episodes: save_selector(net, out, paths,
+                                                                            {"trained_episodes": done}, kind="q_values"))
     return run.record
 
 

@@ -19,9 +19,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import Load  # noqa: E402 - the benchmarks share their load
+from run import Load  # the benchmarks share their load, found on the path above
 
-from agents.train.ppo import train  # noqa: E402
+from agents.train.ppo import train
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from duel.physics import DPHI, DT, clip, jit
-from duel.steer import D, Q_M, THETA, V, X_T, Y_T, Z_T, aim, pitch_to, speed_to
+from duel.steer import Q_M, THETA, X_T, Y_T, Z_T, D, V, aim, pitch_to, speed_to
 
 # (seconds, speed m/s, pitch deg, turn rate deg/s); the programme repeats.
 PROGRAMME = [[20, 80, 0, 0], [15, 90, 5, 8], [20, 90, 0, 0], [15, 80, -5, -8], [10, 100, 0, 12]]

@@ -22,9 +22,10 @@ import json
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from agents.config import as_flags, atomic_write, git_commit
 from duel.errors import DuelError
@@ -75,7 +76,7 @@ class Run:
             self._writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps or None)
         return self._writer
 
-    def __enter__(self) -> "Run":
+    def __enter__(self) -> Run:
         self.out.mkdir(parents=True, exist_ok=True)
         self._started = time.perf_counter()
         self._steps_at_start = self.env_steps

@@ -343,4 +343,4 @@ def update(net: PPONet, optimiser, config: PPOConfig, x, u, old_logp, advantage,
             "charts/std": net.log_std.exp().mean().item()}
 
 
-__all__ = ["PPOConfig", "PRESETS", "score", "train"]
+__all__ = ["PRESETS", "PPOConfig", "score", "train"]
