@@ -16,7 +16,7 @@ import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from duel import plugins
+from duel import bounds, plugins
 from duel.errors import DuelError, catch_termination, catch_user_interrupt
 from duel.play import Referee, evaluate, play_game
 from duel.record import check_recording, write_recording
@@ -27,6 +27,10 @@ DEMO_HINT = "replay it with: duel replay {path}   (no display? add --web and ope
 
 
 def main(argv: list[str] | None = None) -> int:
+    # A path of bytes that are not UTF-8 (a surrogate escape in Python) is shown escaped, not a traceback.
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     parser = build_parser()
     args = parser.parse_args(argv)
     catch_user_interrupt()
@@ -125,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
     tour.add_argument("--highlight", action="store_true",
                       help="record the game most worth watching (the longest capture by the lower-rated side) as OUT/highlight.rrd")
+    tour.add_argument("--restart", action="store_true", help="OUT holds games of another tournament, or "
+                      "of agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
     tour.add_argument("--backend", default="local", help="local (default) or ray")
     tour.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     tour.set_defaults(func=cmd_tournament)
@@ -141,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     match.add_argument("--workers", type=int, default=1)
     match.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
     match.add_argument("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)")
+    match.add_argument("--restart", action="store_true", help="OUT holds another match's games, or games of "
+                       "agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
     match.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
     match.set_defaults(func=cmd_match)
 
@@ -188,9 +196,7 @@ def cmd_run(args) -> int:
 
 
 def _time_limit(args) -> float:
-    if not 0 < args.time_limit <= 3600:
-        raise DuelError(f"--time-limit {args.time_limit:g}: must be more than 0 and at most 3600 seconds")
-    return args.time_limit
+    return bounds.time_limit(args.time_limit)
 
 
 def _hung(message: str) -> None:
@@ -219,8 +225,9 @@ def _plugin_output_to_stderr(enabled: bool):
 
 
 def cmd_export(args) -> int:
-    from duel.acmi import export
+    from duel.acmi import check_output, export
 
+    check_output(args.out, args.recording)  # first: a folder named x.acmi, or the input itself, is no output
     if args.out.suffix != ".acmi":
         raise DuelError(f"{args.out}: name the ACMI file with .acmi")
     print(export(args.recording, args.out))
@@ -282,12 +289,9 @@ def _run_until_done(command: list[str]) -> int:
 
 
 def cmd_eval(args) -> int:
-    if args.episodes < 1:
-        raise DuelError(f"--episodes must be at least 1, got {args.episodes}")
-    if args.workers < 1:
-        raise DuelError(f"--workers must be at least 1, got {args.workers}")
-    if args.batch < 0:
-        raise DuelError(f"--batch must be 0 or more, got {args.batch}")
+    bounds.games(args.episodes, "--episodes")
+    bounds.workers(args.workers)
+    bounds.games(args.batch, "--batch", least=0, most=bounds.MAX_BATCH)
     red, blue = plugins.parse_spec(args.red), plugins.parse_spec(args.blue)
     load_scenario(args.scenario)  # a bad scenario fails here, before any game
     time_limit = _time_limit(args)
@@ -340,7 +344,7 @@ def cmd_tournament(args) -> int:
     report = _TournamentProgress(len(tournament.schedule()))
     try:
         results = run(tournament, args.out, args.workers, args.backend, args.address, args.record, report,
-                      starting=report.start)
+                      starting=report.start, restart=args.restart)
     finally:
         report.close()
     print(_write_standings(args.out, list(tournament.agents), results))
@@ -374,7 +378,7 @@ def cmd_match(args) -> int:
 
     with _plugin_output_to_stderr(args.json):
         state = play_match(args.a, args.b, args.scenario, sprt, args.max_games, args.out, args.seed, args.workers,
-                           args.time_limit, report=show)
+                           _time_limit(args), report=show, restart=args.restart)
     verdict = {"H1": f"H1 accepted: {args.a} is ahead by elo1 = {sprt.elo1:g} or more",
                "H0": f"H0 accepted: {args.a} is not ahead by more than elo0 = {sprt.elo0:g}",
                "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})"}[state.decision]

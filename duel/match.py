@@ -11,13 +11,14 @@ stops may move by a pair or two.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
+from duel import bounds
 from duel.errors import DuelError
 from duel.paired import SPRT, pentanomial, summary
-from duel.tournament import RESULTS, Tournament, read_results, run
+from duel.tournament import Tournament, read_results, run
 
 
 @dataclass
@@ -41,18 +42,27 @@ def state_of(results: list[dict], a: str, b: str, scenario: str, sprt: SPRT) -> 
 
 def play_match(a: str, b: str, scenario: str, sprt: SPRT, max_games: int, out: str | Path, seed: int = 0,
                workers: int = 1, time_limit_s: float = 1.0,
-               report: Callable[[MatchState], None] | None = None) -> MatchState:
-    """Play (or resume) the match in ``out``; returns where it stands when it stops."""
-    if max_games < 2 or max_games % 2:
-        raise DuelError(f"--max-games {max_games}: must be an even number of at least 2 (games come in pairs)")
-    tournament = Tournament((a, b), (scenario,), max_games // 2, seed, time_limit_s)
+               report: Callable[[MatchState], None] | None = None, restart: bool = False) -> MatchState:
+    """Play (or resume) the match in ``out``; returns where it stands when it stops.
+
+    The folder is checked as a tournament's is (its agents, what they load, the scenario, seed, time limit
+    and test must be this match's) before any game already there counts."""
+    bounds.games(max_games, "--max-games", least=2)
+    if max_games % 2:
+        raise DuelError(f"--max-games {max_games}: must be an even number (games come in pairs)")
+    tournament = Tournament((a, b), (scenario,), max_games // 2, seed, time_limit_s, sprt=asdict(sprt))
     a, b = tournament.agents
     out = Path(out)
-    results = read_results(out, report=False) if (out / RESULTS).is_file() else []  # run() reports
-    current = state_of(results, a, b, scenario, sprt)
-    if current.decision != "inconclusive" or current.games >= max_games:
-        return current
-    played = list(results)
+    played: list[dict] = []
+    current = state_of(played, a, b, scenario, sprt)
+
+    def starting(already: int, total: int) -> None:
+        nonlocal current
+        if already:
+            played.extend(read_results(out, report=False))
+            current = state_of(played, a, b, scenario, sprt)
+            if current.decision != "inconclusive":
+                raise _Decided
 
     def progress(line: dict, done: int, total: int) -> None:
         nonlocal current
@@ -64,7 +74,7 @@ def play_match(a: str, b: str, scenario: str, sprt: SPRT, max_games: int, out: s
             raise _Decided
 
     try:
-        run(tournament, out, workers, progress=progress)
+        run(tournament, out, workers, progress=progress, starting=starting, restart=restart)
     except _Decided:
         pass
     return state_of(read_results(out, report=False), a, b, scenario, sprt)

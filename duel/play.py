@@ -17,6 +17,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from duel import bounds
 from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.env import DuelEnv
 from duel.errors import DecisionOverTime, PluginError, catch_user_interrupt
@@ -115,7 +116,7 @@ class Referee:
 
     def __init__(self, time_limit_s: float = 1.0, acting=None, since=None,
                  on_hang: Callable[[str], None] | None = None):
-        self.time_limit_s = time_limit_s
+        self.time_limit_s = bounds.time_limit(time_limit_s, "time_limit_s")
         self.acting, self.since = acting, since
         self.on_hang = on_hang
         self._alarm = False
@@ -270,7 +271,7 @@ def play_many(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     index_of = {}
     for i, game in enumerate(games):
         index_of.setdefault(game.seed, []).append(i)
-    for line in play_local(games, time_limit_s if time_limit_s is not None else 3600.0, workers):
+    for line in play_local(games, time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S, workers):
         finished[index_of[line["seed"]].pop(0)] = line
         while waiting is not None and waiting in finished:
             line = finished.pop(waiting)
@@ -382,6 +383,9 @@ def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episode
     A side that faults (or, with ``time_limit_s``, decides too slowly; see :func:`play_many`) raises
     :class:`duel.errors.PluginError` naming it: an evaluation measures agents that play.
     """
+    bounds.games(episodes, "--episodes")
+    bounds.workers(workers)
+    bounds.games(batch, "--batch", least=0, most=bounds.MAX_BATCH)
     given = scenario
     scenario = load_scenario(scenario)
     outcomes = dict.fromkeys(OUTCOME_LABELS, 0)

@@ -35,8 +35,10 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from duel import bounds
 from duel.core import SIDES
 from duel.errors import DuelError
+from duel.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
 from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
 from duel.threads import set_threads
 from duel.plugins import load_agent, parse_spec
@@ -74,6 +76,9 @@ class Tournament:
     time_limit_s: float = 1.0
     gauntlet: str | None = None
     """If set, one of ``agents``: it plays each of the others, and they do not play each other."""
+    sprt: dict | None = None
+    """A match's sequential test (:class:`duel.paired.SPRT` as a dict): a rerun with another one would
+    re-decide the same games."""
 
     def __post_init__(self):
         # One spelling per agent: the schedule, the results lines and the recordings all key on it.
@@ -89,10 +94,10 @@ class Tournament:
             raise DuelError(f"--agents: {', '.join(a for a in self.agents if self.agents.count(a) > 1)} listed twice")
         if not self.scenarios:
             raise DuelError("--scenarios: name at least one scenario")
-        if self.games < 1:
-            raise DuelError(f"--games {self.games}: must be at least 1")
-        if not self.time_limit_s > 0:
-            raise DuelError(f"--time-limit {self.time_limit_s}: must be positive")
+        bounds.games(self.games, "--games")
+        bounds.time_limit(self.time_limit_s)
+        pairs = len(self.agents) - 1 if self.gauntlet else len(self.agents) * (len(self.agents) - 1) // 2
+        bounds.scheduled(2 * pairs * len(self.scenarios) * self.games, f"--games {self.games}")
 
     def schedule(self) -> list[Game]:
         seeds = game_seeds(self.seed, self.games)
@@ -103,44 +108,79 @@ class Tournament:
                 for seed in seeds
                 for red, blue in ((a, b), (b, a))]
 
-    def check(self) -> None:
-        """Every agent loads and every scenario exists, before any game starts."""
-        for scenario in self.scenarios:
-            load_scenario(scenario)
-        for agent in self.agents:
-            load_agent(parse_spec(agent))
+    def check(self) -> dict:
+        """Every agent loads and every scenario exists, before any game starts; returns their fingerprints
+        (:mod:`duel.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
+        scenarios = {scenario: scenario_fingerprint(scenario) for scenario in self.scenarios}
+        agents = {agent: agent_fingerprint(agent, load_agent(parse_spec(agent))) for agent in self.agents}
+        return {"agents": agents, "scenarios": scenarios}
 
     def identity(self) -> dict:
         """What a results folder must match to be resumed (the number of games may grow)."""
         return {key: value for key, value in asdict(self).items() if key != "games"}
 
 
-def _same(recorded: dict, tournament: Tournament) -> bool:
-    identity = tournament.identity()
-    return {key: recorded.get(key) for key in identity} == json.loads(json.dumps(identity))
+_SHOWN = {"agents": "agents", "scenarios": "scenarios", "seed": "seed", "time_limit_s": "time limit (s)",
+          "gauntlet": "gauntlet", "sprt": "SPRT"}
 
 
-def open_results(out: Path, tournament: Tournament) -> set[tuple]:
+def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
+    """What this run would change in the folder's tournament, one phrase each; empty if nothing."""
+    said = []
+    for key, value in json.loads(json.dumps(tournament.identity())).items():
+        if recorded.get(key) != value:
+            said.append(f"{_SHOWN.get(key, key)} {_brief(recorded.get(key))} there, {_brief(value)} now")
+    if said or fingerprints is None or "fingerprints" not in recorded:
+        return said
+    before = recorded["fingerprints"] if isinstance(recorded["fingerprints"], dict) else {}
+    for scenario, now in fingerprints["scenarios"].items():
+        if before.get("scenarios", {}).get(scenario) != now:
+            said.append(f"scenario {scenario} changed")
+    for agent, now in fingerprints["agents"].items():
+        then = before.get("agents", {}).get(agent)
+        found = changes(then if isinstance(then, dict) else {}, now)
+        if found:
+            shown = "; ".join(found[:3]) + (f"; and {len(found) - 3} more" if len(found) > 3 else "")
+            said.append(f"{agent} changed ({shown})")
+    return said
+
+
+def _brief(value) -> str:
+    if isinstance(value, list):
+        return ",".join(map(str, value))
+    if isinstance(value, dict):
+        return ",".join(f"{k}={v}" for k, v in value.items())
+    return str(value)
+
+
+def open_results(out: Path, tournament: Tournament, fingerprints: dict | None = None,
+                 restart: bool = False) -> set[tuple]:
     """Prepare ``out`` for ``tournament``; returns the keys of the games already played.
 
-    A line torn by a kill mid-write is cut off, so that appending goes on cleanly.
+    A folder whose tournament differs (its agents, scenarios, seed, time limit, test, or what an agent or
+    scenario loads, by ``fingerprints``) is refused in one line naming what changed, unless ``restart``:
+    then the old results move to ``out/replaced-<time>/`` and every game is played again. A line torn by a
+    kill mid-write is cut off, so that appending goes on cleanly.
     """
     if out.exists() and not out.is_dir():
         raise DuelError(f"--out {out}: is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     config = out / CONFIG
-    if config.is_file():
+    if restart:
+        _set_aside(out)
+    elif config.is_file():
         recorded = read_config(out)
-        if not _same(recorded, tournament):
-            raise DuelError(f"{out} holds another tournament (agents {', '.join(map(str, recorded.get('agents', [])))}, "
-                            f"scenarios {', '.join(map(str, recorded.get('scenarios', [])))}, "
-                            f"seed {recorded.get('seed')}, time limit {recorded.get('time_limit_s')} s): "
-                            "use another --out")
+        changed = _differences(recorded, tournament, fingerprints)
+        if changed:
+            raise DuelError(f"{out}: its games were played by another tournament ({'; '.join(changed)}); "
+                            "--restart plays them again into this folder (the old ones set aside), "
+                            "or use another --out")
+        if fingerprints is not None and "fingerprints" not in recorded:
+            print(f"duel: {out}: written before tournaments kept fingerprints of what each agent loads; "
+                  "resuming on trust that nothing changed (--restart to play everything again)", file=sys.stderr)
     elif (out / RESULTS).exists():
         raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
-    tmp = config.with_name(f".{CONFIG}.tmp")
-    tmp.write_text(json.dumps(asdict(tournament), indent=2) + "\n")
-    os.replace(tmp, config)
+    _write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
     results = out / RESULTS
     if not results.exists():
         return set()
@@ -149,6 +189,33 @@ def open_results(out: Path, tournament: Tournament) -> set[tuple]:
         with results.open("r+b") as file:
             file.truncate(whole)
     return {_key(r) for r in records}
+
+
+REPLACED = "replaced-"
+_SET_ASIDE = (RESULTS, CONFIG, "standings.json", "highlight.rrd", "games")
+
+
+def _set_aside(out: Path) -> None:
+    """Move a folder's results, description, standings and recordings into ``out/replaced-<time>/``."""
+    present = [name for name in _SET_ASIDE if (out / name).exists()]
+    if not present:
+        return
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    aside = out / f"{REPLACED}{stamp}"
+    n = 1
+    while aside.exists():
+        n += 1
+        aside = out / f"{REPLACED}{stamp}-{n}"
+    aside.mkdir()
+    for name in present:
+        os.replace(out / name, aside / name)
+    print(f"duel: {out}: the earlier games are set aside in {aside}", file=sys.stderr)
+
+
+def _write_json(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def read_config(out: Path) -> dict:
@@ -189,6 +256,7 @@ def _is_result(record) -> bool:
     return (isinstance(record, dict) and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
             and type(record.get("seed")) is int and record.get("outcome") in _OUTCOMES
             and record.get("winner") in ("red", "blue", None)
+            and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
             and (record.get("steps") is None or type(record.get("steps")) is int))
 
 
@@ -272,14 +340,16 @@ class _Worker:
         self.game = game
         self.conn.send(game)
 
-    def blame(self, why: str) -> dict:
-        """The results line of a game its worker lost: the side that was deciding forfeits."""
+    def blame(self, why: str) -> dict | None:
+        """The results line of a game its worker lost: the side that was deciding forfeits. None when no
+        side was (the worker failed between decisions): that game has no result, and is played again."""
         game, side = self.game, SIDES[self.acting.value % 2] if self.acting.value >= 0 else None
         self.game = None
-        winner = None if side is None else ("blue" if side == "red" else "red")
-        culprit = f"{getattr(game, side)} ({side})" if side else "the worker, between decisions"
+        if side is None:
+            return None
+        winner = "blue" if side == "red" else "red"
         return {**asdict(game), "outcome": "forfeit", "winner": winner, "steps": None,
-                "error": f"{culprit}: {why}"}
+                "error": f"{getattr(game, side)} ({side}): {why}"}
 
     def stop(self, kill: bool = False) -> None:
         if kill:
@@ -303,6 +373,7 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["duel.tournament"])
     queue = deque(games)
+    failed: set[Game] = set()
     pool = [_Worker(context, time_limit_s, record_dir) for _ in range(min(workers, len(games)))]
     try:
         for worker in pool:
@@ -331,14 +402,28 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
                     why = (f"its worker died (exit code {worker.process.exitcode})" if not hung
                            else f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed"
                            if calling < 2 else f"reset ran past {RESET_LIMIT_S:g} s, worker killed")
+                    game = worker.game
                     worker.stop(kill=True)
-                    yield worker.blame(why)
+                    line = worker.blame(why)
                     pool[i] = _Worker(context, time_limit_s, record_dir)
+                    if line is None:
+                        _once_more(game, why, failed)
+                        queue.appendleft(game)
+                    else:
+                        yield line
                     if queue:
                         pool[i].give(queue.popleft())
     finally:
         for worker in pool:
             worker.stop(kill=worker.game is not None)
+
+
+def _once_more(game: Game, why: str, failed: set) -> None:
+    """A game that ended with no result is played once more; a second such end stops the run."""
+    if game in failed:
+        raise DuelError(f"{game.red} (red) vs {game.blue} (blue) on {game.scenario}, seed {game.seed}: failed "
+                        f"twice outside any side's decision ({why}); the games played so far are kept")
+    failed.add(game)
 
 
 def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
@@ -352,34 +437,36 @@ def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     task = ray.remote(max_retries=0)(play_refereed)
     pending = {task.remote(game, time_limit_s, record_dir): game for game in games}
+    failed: set[Game] = set()
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
             game = pending.pop(ref)
             try:
                 yield ray.get(ref)
-            except ray.exceptions.RayError as err:  # the worker died: nobody to blame for sure
-                yield {**asdict(game), "outcome": "forfeit", "winner": None, "steps": None,
-                       "error": f"its Ray worker failed ({type(err).__name__})"}
+            except ray.exceptions.RayError as err:  # the worker died: nobody to blame for sure, so no result
+                _once_more(game, f"its Ray worker failed: {type(err).__name__}", failed)
+                pending[task.remote(game, time_limit_s, record_dir)] = game
 
 
 def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str = "local",
         address: str | None = None, record: bool = False,
         progress: Callable[[dict, int, int], None] | None = None,
-        starting: Callable[[int, int], None] | None = None) -> list[dict]:
+        starting: Callable[[int, int], None] | None = None, restart: bool = False) -> list[dict]:
     """Play the games of ``tournament`` still missing from ``out``; returns every results line.
 
     ``starting(already_played, total)`` is called once before the first game, ``progress(line, done,
-    total)`` after each game is written.
+    total)`` after each game is written. ``restart``: set the folder's earlier games aside and play them
+    all (see :func:`open_results`).
     """
     out = Path(out)
     if backend not in ("local", "ray"):
         raise DuelError(f"--backend {backend!r}: known backends are local and ray")
-    if workers < 1:
-        raise DuelError(f"--workers {workers}: must be at least 1")
-    tournament.check()
+    if backend == "local":
+        bounds.workers(workers)
+    fingerprints = tournament.check()
     with results_lock(out):
-        return _run(tournament, out, workers, backend, address, record, progress, starting)
+        return _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints, restart)
 
 
 @contextmanager
@@ -410,8 +497,11 @@ def results_lock(out: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def _run(tournament, out, workers, backend, address, record, progress, starting) -> list[dict]:
-    done = open_results(out, tournament)
+def _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints,
+         restart) -> list[dict]:
+    done = open_results(out, tournament, fingerprints, restart)
+    agent_marks = {agent: short(fp) for agent, fp in fingerprints["agents"].items()}
+    scenario_marks = {scenario: short(fp) for scenario, fp in fingerprints["scenarios"].items()}
     schedule = tournament.schedule()
     missing = [game for game in schedule if game.key not in done]
     if starting is not None:
@@ -427,6 +517,8 @@ def _run(tournament, out, workers, backend, address, record, progress, starting)
     finished = len(schedule) - len(missing)
     with (out / RESULTS).open("a") as results:
         for line in lines:
+            line["fingerprints"] = {"red": agent_marks[line["red"]], "blue": agent_marks[line["blue"]],
+                                    "scenario": scenario_marks[line["scenario"]]}
             results.write(json.dumps(line) + "\n")
             results.flush()
             os.fsync(results.fileno())

@@ -70,7 +70,24 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     (["run", "--red", "nosuch", "--blue", "hold"], "unknown agent 'nosuch'"),
     (["run", "--red", "hold", "--blue", "hold", "--scenario", "trainig"], "unknown scenario 'trainig'; known:"),
     (["run", "--red", "hold", "--blue", "hold", "--out", "no/such/dir/x.rrd"], "folder no/such/dir does not exist"),
-    (["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"], "--episodes must be at least 1"),
+    (["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"], "--episodes 0: must be a whole number from 1 to"),
+    (["eval", "--red", "hold", "--blue", "hold", "--workers", "1000"], "--workers 1000: must be from 1 to"),
+    (["eval", "--red", "hold", "--blue", "hold", "--batch", "1000000"], "--batch 1000000: must be a whole number"),
+    (["eval", "--red", "hold", "--blue", "hold", "--time-limit", "inf"], "--time-limit inf: must be more than 0"),
+    (["tournament", "--agents", "hold,pursuit", "--time-limit", "inf", "--out", "runs/never"],
+     "--time-limit inf: must be more than 0 and at most 3600 seconds"),
+    (["tournament", "--agents", "hold,pursuit", "--time-limit", "1e308", "--out", "runs/never"], "--time-limit 1e+308"),
+    (["tournament", "--agents", "hold,pursuit", "--time-limit", "nan", "--out", "runs/never"], "--time-limit nan"),
+    (["tournament", "--agents", "hold,pursuit", "--games", "1000000000", "--out", "runs/never"],
+     "--games 1000000000: must be a whole number from 1 to 1,000,000"),
+    (["tournament", "--agents", "hold,pursuit,random", "--games", "200000", "--out", "runs/never"],
+     "--games 200000: schedules 3,600,000 games; at most 1,000,000 in one run"),
+    (["tournament", "--agents", "hold,pursuit", "--workers", "1000", "--out", "runs/never"],
+     "--workers 1000: must be from 1 to"),
+    (["match", "hold", "pursuit", "--time-limit", "inf", "--out", "runs/never"], "--time-limit inf"),
+    (["match", "hold", "pursuit", "--max-games", "3", "--out", "runs/never"], "--max-games 3: must be an even"),
+    (["match", "hold", "pursuit", "--max-games", "10000000", "--out", "runs/never"], "--max-games 10000000: must be"),
+    (["match", "hold", "pursuit", "--workers", "0", "--out", "runs/never"], "--workers 0: must be from 1 to"),
     (["eval", "--red", "missing.py:X", "--blue", "hold"], "missing.py: no such file"),
     (["replay", "nothing.rrd"], "nothing.rrd: no such file"),
     (["replay", "pyproject.toml"], "pyproject.toml: not a Rerun recording"),
@@ -87,6 +104,7 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
 ])
 def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message):
     proc = duel_cmd(*args)
+    assert not (ROOT / "runs" / "never").exists()  # refused before anything is written
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("duel: error: ") and message in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""

@@ -1,8 +1,9 @@
 """Tournaments: schedule, results that survive, fault isolation, standings and the Ray backend."""
 
 import json
-import os
 import math
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -33,7 +34,7 @@ def test_every_pair_plays_every_start_twice_with_colours_swapped(tmp_path):
     assert all(Counter(r["red"] for r in results)[a] == Counter(r["blue"] for r in results)[a] == 4
                for a in SMALL.agents)
     assert {tuple(sorted(r)) for r in results} == {tuple(sorted(
-        ["red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error"]))}
+        ["red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error", "fingerprints"]))}
 
 
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
@@ -73,9 +74,15 @@ def test_a_folder_of_another_tournament_is_refused(tmp_path):
              "--games", "2", "--seed", "5", "--out", str(tmp_path)]
     proc = subprocess.run(other, cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "holds another tournament (agents hold, pursuit, random" in proc.stderr
-    with pytest.raises(DuelError, match="seed 5"):
+    assert ("played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios pursued "
+            "there, pursued now" not in proc.stderr)  # only what differs is named
+    assert "(agents hold,pursuit,random there, hold,pursuit now; seed 5 there, 5 now" not in proc.stderr
+    assert "another tournament (agents hold,pursuit,random there, hold,pursuit now)" in proc.stderr
+    assert "--restart" in proc.stderr
+    with pytest.raises(DuelError, match="seed 5 there, 6 now"):
         run(Tournament(SMALL.agents, SMALL.scenarios, 2, seed=6), tmp_path)
+    with pytest.raises(DuelError, match=r"time limit \(s\) 1.0 there, 3.0 now"):
+        run(Tournament(SMALL.agents, SMALL.scenarios, 2, seed=5, time_limit_s=3.0), tmp_path)
     assert len(run(Tournament(SMALL.agents, SMALL.scenarios, 3, seed=5), tmp_path)) == 18  # more games: fine
     with pytest.raises(DuelError, match="is a file, not a folder"):
         run(SMALL, tmp_path / RESULTS)
@@ -304,3 +311,106 @@ def test_a_games_first_decision_is_untimed_as_reset_is_and_the_second_is_timed()
     assert started.outcome == "timeout" and started.error is None  # 0.6 s over step 1: no forfeit
     slow = play_game(f"{FAULTY}:Slow[at=2]", "hold", scenario, seed=0, referee=Referee(0.3))
     assert slow.outcome == "forfeit" and "at step 2: act exceeded the 0.3 s decision time limit" in slow.error
+
+
+PLUGIN = """import numpy as np
+from pathlib import Path
+
+
+class Straight:
+    def __init__(self, gain={gain}, table=None):
+        self.files = [table] if table else []
+        self.gain = gain + (float(Path(table).read_text()) if table else 0.0)
+
+    def act(self, obs, info):
+        return np.array([0.0, 0.0, self.gain])
+"""
+
+
+def tiny(tmp_path, agent, scenario="pursued"):
+    return Tournament((agent, "hold"), (scenario,), games=1, seed=3)
+
+
+def test_a_changed_plugin_file_scenario_or_data_file_is_refused_naming_it_and_restart_replays(tmp_path, capsys):
+    plugin = tmp_path / "mine.py"
+    plugin.write_text(PLUGIN.format(gain=0.5))
+    table = tmp_path / "table.txt"
+    table.write_text("0.25")
+    scenario = tmp_path / "short.toml"
+    scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
+    agent = f'{plugin}:Straight[table="{table}"]'
+    out = tmp_path / "out"
+    first = run(tiny(tmp_path, agent, str(scenario)), out)
+    assert len(first) == 2 and all(len(r["fingerprints"]["red"]) == 16 for r in first)
+    assert run(tiny(tmp_path, agent, str(scenario)), out) == first  # nothing changed: resumed, nothing replayed
+
+    plugin.write_text(PLUGIN.format(gain=0.9))
+    with pytest.raises(DuelError, match=re.escape(f"another tournament ({agent} changed ({plugin} changed)); "
+                                                  "--restart plays them again")):
+        run(tiny(tmp_path, agent, str(scenario)), out)
+    plugin.write_text(PLUGIN.format(gain=0.5))
+    table.write_text("0.75")
+    with pytest.raises(DuelError, match=re.escape(f"({table} changed)")):
+        run(tiny(tmp_path, agent, str(scenario)), out)
+    table.write_text("0.25")
+    scenario.write_text(scenario.read_text().replace("max_steps = ", "max_steps = 5 #"))
+    with pytest.raises(DuelError, match=re.escape(f"scenario {scenario} changed")):
+        run(tiny(tmp_path, agent, str(scenario)), out)
+    assert [json.loads(line) for line in (out / RESULTS).read_text().splitlines()] == first  # nothing lost
+
+    again = run(tiny(tmp_path, agent, str(scenario)), out, restart=True)
+    assert len(again) == 2 and all(r["steps"] <= 5 for r in again)
+    aside = [p for p in out.iterdir() if p.name.startswith("replaced-")]
+    assert len(aside) == 1 and [json.loads(line) for line in (aside[0] / RESULTS).read_text().splitlines()] == first
+
+
+def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path, capsys):
+    out = tmp_path / "out"
+    first = run(tiny(tmp_path, "pursuit"), out)
+    config = json.loads((out / "tournament.json").read_text())
+    del config["fingerprints"]
+    (out / "tournament.json").write_text(json.dumps(config))
+    capsys.readouterr()
+    assert run(tiny(tmp_path, "pursuit"), out) == first
+    warning = capsys.readouterr().err
+    assert warning.count("\n") == 1 and "before tournaments kept fingerprints" in warning
+    assert "fingerprints" in json.loads((out / "tournament.json").read_text())  # and from now on it has them
+
+
+def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_never_a_draw():
+    from duel.tournament import Game, play_local
+
+    # The worker raises before either side is called (the scenario is not there): no side can be blamed.
+    broken = Game("hold", "pursuit", "no_such_scenario", 1)
+    played = []
+    with pytest.raises(DuelError, match="seed 1: failed twice outside any side's decision \\(its worker died"):
+        for line in play_local([Game("hold", "pursuit", "pursued", 1), broken], 1.0, 1):
+            played.append(line)
+    assert [r["scenario"] for r in played] == ["pursued"] and played[0]["outcome"] != "forfeit"
+
+
+def test_a_forfeit_line_without_a_winner_is_not_a_result(tmp_path, capsys):
+    out = tmp_path / "out"
+    first = run(tiny(tmp_path, "pursuit"), out)
+    void = {**first[0], "outcome": "forfeit", "winner": None, "error": "the worker, between decisions: died"}
+    (out / RESULTS).write_text(json.dumps(void) + "\n")
+    again = run(tiny(tmp_path, "pursuit"), out)  # the void game is played again, as if never played
+    assert sorted(map(json.dumps, again)) == sorted(map(json.dumps, first))
+    assert "skipped 1 line(s) that are not results" in capsys.readouterr().err
+
+
+def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_path):
+    from duel.match import play_match
+    from duel.paired import SPRT
+
+    sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
+    first = play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path)
+    assert first.games == 4
+    for change, message in [({"seed": 5}, "seed 0 there, 5 now"),
+                            ({"time_limit_s": 3.0}, "time limit (s) 1.0 there, 3.0 now"),
+                            ({"sprt": SPRT.parse("elo0=0,elo1=20")}, "SPRT elo0=0.0,elo1=50.0,alpha=0.05,beta=0.05,"
+                                                                     "model=logistic there, elo0=0.0,elo1=20.0")]:
+        settings = {"seed": 0, "time_limit_s": 1.0, "sprt": sprt, **change}
+        with pytest.raises(DuelError, match=re.escape(message)):
+            play_match("pursuit", "hold", "pursued", settings.pop("sprt"), 4, tmp_path, **settings)
+    assert play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path) == first  # the same match: resumed as it was
