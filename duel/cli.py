@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(seed, int) and seed < 0:
             raise DuelError(f"--seed {seed}: must be 0 or more")
         set_threads(check_threads(args.threads, "--threads") if hasattr(args, "threads") else threads())
+        _check_text(args, sys.argv[1:] if argv is None else argv)
         return args.func(args)
     except DuelError as err:
         if getattr(args, "debug", False):
@@ -55,6 +56,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("duel: interrupted (anything finished was saved)", file=sys.stderr)
         return 130
+
+
+def _check_text(args, argv: list[str]) -> None:
+    """Names and paths must be UTF-8: recordings, results and the viewer store them as UTF-8 text."""
+    for name, value in vars(args).items():
+        for text in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(text, (str, Path)):
+                try:
+                    str(text).encode("utf-8")
+                except UnicodeEncodeError:
+                    flag = "--" + name.replace("_", "-")
+                    flag = flag if any(a.split("=")[0] == flag for a in argv) else name
+                    shown = str(text).encode("utf-8", "surrogateescape").decode("ascii", "backslashreplace")
+                    raise DuelError(f"{flag} {shown}: not valid UTF-8; name it in UTF-8") from None
 
 
 def _version() -> str:

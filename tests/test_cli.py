@@ -255,3 +255,17 @@ def test_eval_reports_progress_in_plain_lines_off_a_terminal():
     lines = [line for line in proc.stderr.splitlines() if line.startswith("eval: ")]
     assert proc.returncode == 0 and len(lines) == 10 and lines[-1].startswith("eval: 10/10 games, ")
     assert json.loads(proc.stdout)["episodes"] == 10
+
+
+@pytest.mark.parametrize("args", [
+    [b"run", b"--red", b"pursuit", b"--blue", b"hold", b"--scenario", b"pursued", b"--out", b"OUT/\xff.rrd"],
+    [b"tournament", b"--agents", b"pursuit,hold", b"--scenarios", b"pursued", b"--games", b"1", b"--out", b"OUT/\xff"],
+])
+def test_a_path_that_is_not_utf8_is_one_line_and_nothing_is_written(args, tmp_path):
+    args = [arg.replace(b"OUT", os.fsencode(tmp_path)) for arg in args]
+    proc = subprocess.run([os.fsencode(sys.executable), b"-m", b"duel.cli", *args], capture_output=True, cwd=ROOT,
+                          timeout=120)
+    assert proc.returncode == 2 and proc.stdout == b""
+    assert proc.stderr.endswith(b"\\xff: not valid UTF-8; name it in UTF-8\n") or \
+        proc.stderr.endswith(b"\\xff.rrd: not valid UTF-8; name it in UTF-8\n")
+    assert proc.stderr.count(b"\n") == 1 and list(tmp_path.iterdir()) == []
