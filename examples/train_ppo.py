@@ -6,6 +6,8 @@
 import argparse
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import gymnasium
 from stable_baselines3 import PPO
@@ -15,9 +17,13 @@ import duel  # noqa: F401 - registers duel/Duel-v0
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--steps", type=int, default=200_000)
-parser.add_argument("--out", default="runs/ppo")
+parser.add_argument("--out", default=time.strftime("runs/ppo-%Y%m%d-%H%M%S"), help="a new folder for this run")
 parser.add_argument("--games", type=int, default=200)
 args = parser.parse_args()
+if Path(args.out).exists() and any(Path(args.out).iterdir()):
+    # A second run into the same folder would overwrite the model while its old tournament games stand.
+    print(f"train_ppo.py: error: --out {args.out}: already holds a run; give each run its own folder", file=sys.stderr)
+    sys.exit(2)
 
 env = make_vec_env(lambda: gymnasium.make("duel/Duel-v0", opponent="scripted", normalize=True), n_envs=8, seed=0)
 model = PPO("MlpPolicy", env, n_steps=256, batch_size=512, seed=0, device="cpu", verbose=0)
