@@ -28,6 +28,14 @@ game as ``DuelEnv.reset(seed)``.
 
 ``threads`` (default 1, see :mod:`duel.threads`): the threads a step of 256 or
 more games may use; the games come out the same whatever the number.
+
+``restart(games)`` ends games early and starts them afresh: ``games`` is a 1-D
+array of game numbers, integers from 0 to n − 1 (negative numbers are refused,
+not counted from the end), or a boolean mask of shape (n,). A bad action
+raises :class:`duel.errors.ActionError` (a ``ValueError``) naming the game and
+side; a bad game number, ``step`` or ``restart`` before ``reset``, or a
+``starts`` function that returns the wrong shape raise :class:`duel.errors.DuelError`,
+and no game is touched.
 """
 
 from __future__ import annotations
@@ -37,7 +45,8 @@ from typing import Callable
 import numpy as np
 
 from duel.core import Core
-from duel.env import StepReward, action_space, observation_space, terminal_rewards
+from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space, terminal_rewards
+from duel.errors import ActionError, DuelError
 from duel.physics import jit
 from duel.rules import Outcome
 from duel.scenario import Scenario, load_scenario
@@ -56,10 +65,12 @@ class BatchEnv:
             raise ValueError(f"n must be at least 1, got {n}")
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = step_reward
+        self.step_reward = check_step_reward(step_reward)
         self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps, threads)
         self._sample = starts if starts is not None else self.scenario.starts().sample
+        self._own_starts = starts is not None
         self._rng = np.random.default_rng(seed)
+        self._started = False
 
     @property
     def single_observation_space(self):
@@ -84,16 +95,24 @@ class BatchEnv:
     def reset(self, seed: int | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.core.reset(np.arange(self.n), self._sample(self._rng, self.n))
+        self.core.reset(np.arange(self.n), self._draw(self.n))
+        self._started = True
         return self.core.observe(), {"outcome": self.core.outcome.copy(), **self.state_info()}
 
     def step(self, actions: np.ndarray):
+        if not self._started:
+            raise DuelError("call reset() before step(): no game has a start yet")
+        if type(actions) is not np.ndarray or actions.dtype.kind != "f":
+            given, actions = actions, numbers(actions)
+            if actions is None:
+                raise ActionError(f"actions are not numbers: {type(given).__name__}"
+                                  + (f" of {given.dtype}" if isinstance(given, np.ndarray) else ""))
         actions = np.ascontiguousarray(actions, dtype=np.float64)
         if actions.shape != (self.n, 2, 3):
-            raise ValueError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
+            raise ActionError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
         if not np.isfinite(actions).all():
             game, side = np.argwhere(~np.isfinite(actions).all(axis=2))[0]
-            raise ValueError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
+            raise ActionError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
         outcome = self.core.step(actions).copy()
         final_obs = self.core.observe()
         rewards = np.empty((self.n, 2))
@@ -108,7 +127,7 @@ class BatchEnv:
         final_state = None
         if done.size:
             final_state = self.core.state.copy()
-            self.core.reset(done, self._sample(self._rng, done.size))
+            self.core.reset(done, self._draw(done.size))
             obs = self.core.observe(final_obs.copy(), rows=done)
         info = self.state_info()
         if final_state is None:  # nothing restarted: the state now is the final one (state_info copied it)
@@ -116,16 +135,63 @@ class BatchEnv:
         info.update(outcome=outcome, final_obs=final_obs, final_state=final_state, episode_steps=episode_steps)
         return obs, rewards, terminated, truncated, info
 
-    def restart(self, index: np.ndarray) -> np.ndarray:
-        """End games ``index`` now and start them afresh; returns the new obs (n, 2, 13)."""
-        index = np.asarray(index, dtype=np.int64)
-        self.core.reset(index, self._sample(self._rng, index.size))
+    def restart(self, games: np.ndarray) -> np.ndarray:
+        """End ``games`` now and start them afresh; returns the new obs (n, 2, 13).
+
+        ``games``: game numbers (1-D integers from 0 to n - 1) or a boolean mask (n,)."""
+        if not self._started:
+            raise DuelError("call reset() before restart(): no game has a start yet")
+        index = game_numbers(games, self.n, "restart")
+        self.core.reset(index, self._draw(index.size))
         return self.core.observe()
+
+    def _draw(self, k: int) -> np.ndarray:
+        """k starts from the sampler; one of the caller's own is checked, since its rows go to compiled code."""
+        starts = self._sample(self._rng, k)
+        if self._own_starts:
+            starts = np.asarray(starts, dtype=np.float64)
+            if starts.shape != (k, 2, 6):
+                raise DuelError(f"starts returned shape {starts.shape} for {k} games, expected {(k, 2, 6)}")
+            if not np.isfinite(starts).all():
+                row = np.argwhere(~np.isfinite(starts))[0][0]
+                raise DuelError(f"starts returned a start that is not finite (row {row} of {k})")
+        return starts
 
     def state_info(self) -> dict:
         """``state``, ``capture_timer`` and ``step`` of every game now (see the table above)."""
         return {"state": self.core.state.copy(),
                 "capture_timer": self.core.timers.copy(), "step": self.core.steps.copy()}
+
+
+def game_numbers(games, n: int, what: str) -> np.ndarray:
+    """``games`` (integers 0..n-1, 1-D, or a boolean mask (n,)) as int64 indices, or :class:`DuelError` naming ``what``.
+
+    Negative numbers are refused rather than counted from the end: the compiled loops index with them as
+    given, and a -1 from an off-by-one would silently restart the last game."""
+    try:
+        index = np.asarray(games)
+    except ValueError:
+        raise DuelError(f"{what}: games must be a 1-D array of game numbers, got {games!r}") from None
+    if index.dtype == np.bool_:
+        if index.shape != (n,):
+            raise DuelError(f"{what}: a boolean mask of games has shape {index.shape}, expected ({n},)")
+        return np.flatnonzero(index)
+    if index.ndim != 1:
+        raise DuelError(f"{what}: games must be a 1-D array of game numbers, got shape {index.shape}")
+    if index.size == 0:  # [] is float64 to numpy: no game to check
+        return np.empty(0, dtype=np.int64)
+    if index.dtype.kind not in "iu":
+        raise DuelError(f"{what}: game numbers must be integers, got {index.dtype} {_shown(index)}")
+    bad = (index < 0) | (index >= n)
+    if bad.any():
+        game = index[bad][0]
+        why = " (a negative number does not count from the end)" if game < 0 else ""
+        raise DuelError(f"{what}: game {game} is out of range: the games are 0 to {n - 1}{why}")
+    return index.astype(np.int64)
+
+
+def _shown(values: np.ndarray) -> str:
+    return str(values[:4].tolist())[:-1] + (", ...]" if values.size > 4 else "]")
 
 
 def _stacked(space, n: int):

@@ -13,10 +13,10 @@ is an array (k, 2, 6) of those, red first.
 from __future__ import annotations
 
 import numpy as np
-
-from duel.geometry import relate
 from numba import njit, prange
 
+from duel.errors import DuelError
+from duel.geometry import relate
 from duel.physics import advance, direction, jit
 from duel.rules import Rules, in_zone, judge
 from duel.threads import apply_numba, check_threads
@@ -69,6 +69,15 @@ PARALLEL_MIN_GAMES = 256
 
 
 @jit
+def _first_out_of_range(index, n):
+    """Where the first index outside 0..n-1 sits in ``index``, or -1: checked before any game is touched."""
+    for k in range(index.shape[0]):
+        if index[k] < 0 or index[k] >= n:
+            return k
+    return -1
+
+
+@jit
 def _reset_games(index, starts, state, u, timers, steps, dist, q, outcome):
     for k in range(index.shape[0]):
         i = index[k]
@@ -84,6 +93,8 @@ def _reset_games(index, starts, state, u, timers, steps, dist, q, outcome):
 @jit
 def _observe(rows, state, dist, q, out):
     """Eq. 8 for both sides of games ``rows``, in the OBS_FIELDS order."""
+    if _first_out_of_range(rows, state.shape[0]) >= 0:
+        return False
     for i in rows:
         for own in range(2):
             opp = 1 - own
@@ -92,6 +103,7 @@ def _observe(rows, state, dist, q, out):
             o[3], o[4], o[5] = t[0], t[1], t[2]
             o[6], o[7], o[8], o[9] = m[3], t[3], m[4], m[5]
             o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
+    return True
 
 
 @jit
@@ -137,15 +149,34 @@ class Core:
         self.outcome = np.zeros(n, dtype=np.int8)
         self._rules = rules.compiled()
         self._all = np.arange(n)
+        self._actions_shape = (n, 2, 3)
+        self._obs_shape = (n, 2, OBS_SIZE)
         self.parallel = n >= PARALLEL_MIN_GAMES and self.threads > 1
 
     def reset(self, index: np.ndarray, starts: np.ndarray) -> None:
-        """Put games ``index`` at ``starts`` (k, 2, 6) with clocks and timers at 0."""
-        _reset_games(np.asarray(index, dtype=np.int64), np.ascontiguousarray(starts, dtype=np.float64),
-                     self.state, self.direction, self.timers, self.steps, self.d, self.q, self.outcome)
+        """Put games ``index`` (1-D integers, 0 to n - 1) at ``starts`` (k, 2, 6) with clocks and timers at 0.
+
+        The compiled loops do not check their bounds, so everything is checked here: a bad index or shape
+        raises :class:`DuelError` and leaves every game as it was."""
+        index = np.asarray(index)
+        if index.dtype != np.int64:
+            if index.size and index.dtype.kind not in "iu":
+                raise DuelError(f"game indices must be integers, got {index.dtype}")
+            index = index.astype(np.int64)
+        starts = np.ascontiguousarray(starts, dtype=np.float64)
+        if index.ndim != 1 or starts.shape != (index.shape[0], 2, 6):
+            raise DuelError(f"game indices of shape {index.shape} with starts of shape {starts.shape}: "
+                            f"expected (k,) and (k, 2, 6)")
+        bad = _first_out_of_range(index, self.n)
+        if bad >= 0:
+            raise DuelError(f"game index {index[bad]} is out of range for {self.n} games (0 to {self.n - 1})")
+        _reset_games(index, starts, self.state, self.direction, self.timers, self.steps, self.d, self.q,
+                     self.outcome)
 
     def step(self, actions: np.ndarray) -> np.ndarray:
         """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``."""
+        if type(actions) is not np.ndarray or actions.shape != self._actions_shape:
+            raise DuelError(f"actions of shape {np.shape(actions)}: expected {self._actions_shape}")
         step = _step_serial
         if self.parallel:
             apply_numba(self.threads)
@@ -156,13 +187,23 @@ class Core:
 
     def snapshot(self, out: np.ndarray) -> None:
         """Write game 0 into ``out`` (17,): the recorder's per-step row (see :class:`duel.play.Trace`)."""
+        if type(out) is not np.ndarray or out.shape != (SNAPSHOT_SIZE,):
+            raise DuelError(f"snapshot row of shape {np.shape(out)}: expected ({SNAPSHOT_SIZE},)")
         _snapshot(self.state, self.d, self.q, self.timers, out)
 
     def observe(self, out: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Both sides' eq. 8 observations, (n, 2, 13) float32; with ``rows``, only those games are written."""
         if out is None:
-            out = np.empty((self.n, 2, OBS_SIZE), dtype=np.float32)
-        _observe(self._all if rows is None else rows, self.state, self.d, self.q, out)
+            out = np.empty(self._obs_shape, dtype=np.float32)
+        elif type(out) is not np.ndarray or out.shape != self._obs_shape:
+            raise DuelError(f"observation array of shape {np.shape(out)}: expected {self._obs_shape}")
+        if rows is None:
+            rows = self._all
+        elif type(rows) is not np.ndarray or rows.dtype != np.int64 or rows.ndim != 1:
+            raise DuelError(f"rows must be a 1-D int64 array of game indices, got {np.asarray(rows).dtype} "
+                            f"{np.shape(rows)}")
+        if not _observe(rows, self.state, self.d, self.q, out):
+            raise DuelError(f"rows {rows.tolist()}: a game index out of range for {self.n} games")
         return out
 
 

@@ -20,8 +20,11 @@ symmetric: either colour can be any plug-in.
 | 1 | a_theta: pitch change | ±4° | theta in [-60°, 60°] |
 | 2 | a_phi: heading change | ±10° | phi wrapped to (-180°, 180°] |
 
-A NaN, an infinity or a wrong shape raises :class:`duel.errors.ActionError`
-naming the side; it never reaches the state.
+``step`` takes a dict ``{"red": action, "blue": action}``. Anything else (a
+list, a missing or unknown agent), or an action that is not three finite
+numbers (a NaN, an infinity, a wrong shape, a string), raises
+:class:`duel.errors.ActionError` (a ``ValueError``) naming the side; it never
+reaches the state.
 
 ### Observation space
 ``Box((13,), float32)``, eq. 8 from the observing side's view, SI units:
@@ -45,7 +48,8 @@ Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6 meta-policy state
 +1 to the winner, −1 to the loser, 0 to both on a draw, at the last step;
 0 otherwise. ``step_reward`` adds a per-step term for training: a function of
 an observation array (..., 13) returning (...), called with both sides'
-observations after every step.
+observations after every step (anything that cannot be called with one
+argument is refused when the env is made).
 
 ### Starting state
 The scenario's table start (Tables 4–6), every coordinate of both aircraft
@@ -85,7 +89,9 @@ under the entities of ``duel run --out``: :mod:`duel.render`.
 
 from __future__ import annotations
 
+import inspect
 import math
+from collections.abc import Mapping
 from typing import Callable
 
 import numpy as np
@@ -114,6 +120,16 @@ def observation_space() -> spaces.Box:
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), (OBS_SIZE,), np.float32)
 
 
+def numbers(values) -> np.ndarray | None:
+    """``values`` as a float64 array if they are integers or floats, else None: numpy would also turn
+    ``"0.5"`` and ``True`` into floats, and an action of strings or booleans is a caller's mistake."""
+    try:
+        array = np.asarray(values)
+    except (TypeError, ValueError):  # ragged nesting
+        return None
+    return array.astype(np.float64, copy=False) if array.dtype.kind in "iuf" else None
+
+
 def check_action(action, side: str) -> list[float]:
     """Three finite floats from ``action``, or :class:`ActionError` naming ``side``."""
     if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind == "f":  # kept cheap
@@ -121,15 +137,35 @@ def check_action(action, side: str) -> list[float]:
         total = values[0] + values[1] + values[2]
         if total - total == 0.0:  # nan or +-inf anywhere makes this nan
             return values
-    try:
-        values = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ActionError(f"{side}: action is not numeric: {action!r}") from None
+    values = numbers(action)
+    if values is None:
+        raise ActionError(f"{side}: action is not numeric: {action!r}")
     if values.shape != (3,):
         raise ActionError(f"{side}: action has shape {values.shape}, expected (3,)")
     if not np.isfinite(values).all():
         raise ActionError(f"{side}: action is not finite: {values.tolist()}")
     return values.tolist()
+
+
+def check_step_reward(step_reward) -> StepReward | None:
+    """``step_reward`` if it is None or can be called with one argument (the observation array), else
+    :class:`DuelError`: checked when the env is made, not at its first step, which may be hours of setup later."""
+    if step_reward is None:
+        return None
+    name = getattr(step_reward, "__qualname__", None) or repr(step_reward)
+    if not callable(step_reward):
+        raise DuelError(f"step_reward {step_reward!r}: not a function; pass a function of an observation "
+                        "array (..., 13) returning (...)")
+    try:
+        signature = inspect.signature(step_reward)
+    except (TypeError, ValueError):  # some builtins have no signature to read: they are taken as given
+        return step_reward
+    try:
+        signature.bind(np.empty((0, OBS_SIZE), dtype=np.float32))
+    except TypeError:
+        raise DuelError(f"step_reward {name}{signature}: it is called with one argument, an observation "
+                        "array (..., 13)") from None
+    return step_reward
 
 
 def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE) -> dict:
@@ -163,7 +199,7 @@ class DuelEnv(ParallelEnv):
                  render_mode: str | None = None, rerun_path: str | None = None, **overrides):
         check_render_mode(render_mode)
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = step_reward
+        self.step_reward = check_step_reward(step_reward)
         self.render_mode, self.rerun_path = render_mode, rerun_path
         self._tracks: list[np.ndarray] = []
         self._live = None
@@ -203,12 +239,19 @@ class DuelEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise DuelError("the game is over: call reset() before step()")
+        if type(actions) is not dict or len(actions) != 2:
+            _check_agents(actions)
         try:
             red_action, blue_action = actions["red"], actions["blue"]
         except KeyError as err:
             raise ActionError(f"{err.args[0]}: no action given") from None
-        self._actions[0, 0] = check_action(red_action, "red")
-        self._actions[0, 1] = check_action(blue_action, "blue")
+        return self._play(check_action(red_action, "red"), check_action(blue_action, "blue"))
+
+    def _play(self, red_action, blue_action):
+        """:meth:`step` from two actions already checked (three finite numbers each), for the faces that check
+        their own side before its opponent moves, and so check each action once."""
+        self._actions[0, 0] = red_action
+        self._actions[0, 1] = blue_action
         self.outcome = outcome = _OUTCOMES[self.core.step(self._actions)[0]]
         observations = self._observations()
         red_reward, blue_reward = terminal_rewards(outcome)
@@ -261,6 +304,16 @@ class DuelEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Both aircraft's full state (2, 6), red first, STATE_FIELDS order."""
         return self.core.state[0].copy()
+
+
+def _check_agents(actions) -> None:
+    """:class:`ActionError` unless ``actions`` is a mapping whose keys are agents of the game."""
+    if not isinstance(actions, Mapping):
+        raise ActionError(f"step takes a dict {{agent: action}} for the agents red and blue, "
+                          f"got {type(actions).__name__}")
+    stranger = next((agent for agent in actions if agent not in SIDES), None)
+    if stranger is not None:
+        raise ActionError(f"{stranger!r}: not an agent of this game (the agents are red and blue)")
 
 
 _FIRST = np.zeros(1, dtype=np.int64)

@@ -11,6 +11,8 @@ with ``[key=value,...]`` parameters.
 
 ### Action space
 ``Box(-1, 1, (3,), float32)``: speed, pitch and heading changes (see :mod:`duel.env`).
+An action that is not three finite numbers raises :class:`duel.errors.ActionError`
+(a ``ValueError``) before the opponent moves, so the game is as it was.
 
 ### Observation space
 The 13 numbers of eq. 8 from our side, SI units (see :mod:`duel.env`).
@@ -53,7 +55,7 @@ import gymnasium as gym
 import numpy as np
 
 from duel.core import OBS_SIZE, SIDES
-from duel.env import DuelEnv, StepReward, action_space, observation_space
+from duel.env import DuelEnv, StepReward, action_space, check_action, check_step_reward, observation_space
 from duel.errors import DuelError
 from duel.play import agent_seed
 from duel.plugins import AgentSpec, Player
@@ -78,8 +80,8 @@ class SingleAgentEnv(gym.Env):
         self.side, self.normalize = side, bool(normalize)
         self._me, self._them = SIDES.index(side), 1 - SIDES.index(side)
         self.game = DuelEnv(scenario, render_mode=render_mode, rerun_path=rerun_path, **overrides)
+        self.step_reward = check_step_reward(step_reward)
         self.opponent = Player(opponent, SIDES[self._them])
-        self.step_reward = step_reward
         self.action_space = action_space()
         self.observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize
                                   else observation_space())
@@ -97,9 +99,13 @@ class SingleAgentEnv(gym.Env):
     def step(self, action):
         if self._seen is None:
             raise DuelError("call reset() before step()")
+        if not self.game.agents:
+            raise DuelError("the game is over: call reset() before step()")
+        mine = check_action(action, self.side)  # before the opponent moves: a refused step changes nothing
         them = SIDES[self._them]
         theirs = self.opponent.act(self._seen["obs"][them], self._seen["infos"][them], self.game.core.steps[0] + 1)
-        observations, rewards, terminated, truncated, infos = self.game.step({self.side: action, them: theirs})
+        observations, rewards, terminated, truncated, infos = self.game._play(
+            *((mine, theirs) if self._me == 0 else (theirs, mine)))  # Player.act has checked theirs
         self._seen = {"obs": observations, "infos": infos}
         reward = rewards[self.side]
         if self.step_reward is not None:

@@ -18,6 +18,10 @@ Autoreset is ``SAME_STEP``: a game that ends starts again in the same call,
 | ``outcome`` | (n,) int8 | :class:`duel.rules.Outcome` code of the step (0 = still playing) |
 | ``episode_steps`` | (n,) | steps of each game that ended |
 
+``step`` takes exactly (n, 3) finite numbers, one action per game (nothing is
+broadcast); anything else raises :class:`duel.errors.ActionError` (a
+``ValueError``) before any game or the opponent moves.
+
 Rewards, ends, ``normalize`` and ``step_reward`` are those of
 :class:`duel.single.SingleAgentEnv`. ``reset(seed=s)`` fixes every game's start
 and opponent seed that follows, so a seed replays the same games. ``threads``
@@ -32,8 +36,8 @@ from gymnasium.vector import AutoresetMode
 
 from duel.batch import BatchEnv
 from duel.core import OBS_SIZE, SIDES
-from duel.env import StepReward, action_space, observation_space
-from duel.errors import DuelError
+from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space
+from duel.errors import ActionError, DuelError
 from duel.plugins import AgentSpec, BatchPlayer
 from duel.scenario import Scenario
 from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
@@ -52,7 +56,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         self._me = SIDES.index(side)
         self.games = BatchEnv(num_envs, scenario, threads=threads, **overrides)
         self.opponent = BatchPlayer(opponent, SIDES[1 - self._me], num_envs)
-        self.step_reward = step_reward
+        self.step_reward = check_step_reward(step_reward)
         self.single_action_space = action_space()
         self.single_observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize
                                          else observation_space())
@@ -62,6 +66,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         self._rng = np.random.default_rng()
         self._obs = self._info = None
         self._actions = np.zeros((num_envs, 2, 3))
+        self._action_shape = (num_envs, 3)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
@@ -73,6 +78,17 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         if self._obs is None:
             raise DuelError("call reset() before step()")
+        if type(actions) is not np.ndarray or actions.dtype.kind != "f":
+            given, actions = actions, numbers(actions)
+            if actions is None:
+                raise ActionError(f"actions are not numbers: {type(given).__name__}"
+                                  + (f" of {given.dtype}" if isinstance(given, np.ndarray) else ""))
+        # Exactly one action per game: numpy would broadcast (3,), (1, 3) or a scalar to every game.
+        if actions.shape != self._action_shape:
+            raise ActionError(f"actions have shape {actions.shape}, expected {self._action_shape}: one action per game")
+        if not np.isfinite(actions).all():
+            game = np.flatnonzero(~np.isfinite(actions).all(axis=1))[0]
+            raise ActionError(f"game {game}: action is not finite: {actions[game].tolist()}")
         self._actions[:, self._me] = actions
         self._actions[:, 1 - self._me] = self.opponent.act(self._obs[:, 1 - self._me], self._info)
         self._obs, rewards, terminated, truncated, self._info = self.games.step(self._actions)

@@ -1,6 +1,9 @@
 """The PettingZoo env and the batch env: API, determinism, agreement, auto-reset, infos."""
 
 import math
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -8,7 +11,7 @@ from pettingzoo.test import parallel_api_test
 
 import duel
 from duel.core import META_STATE_INDEX, OBS_FIELDS, PARALLEL_MIN_GAMES, Core
-from duel.errors import ActionError
+from duel.errors import ActionError, DuelError
 from tests.conftest import HOLD, aircraft, make_scenario
 
 
@@ -208,7 +211,181 @@ def test_batch_env_refuses_bad_actions():
     env.reset(seed=0)
     bad = np.zeros((2, 2, 3))
     bad[1, 0, 2] = np.nan
-    with pytest.raises(ValueError, match="game 1, red: action is not finite"):
+    with pytest.raises(ActionError, match="game 1, red: action is not finite"):
         env.step(bad)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ActionError, match=r"actions have shape \(3, 2, 3\), expected \(2, 2, 3\)"):
         env.step(np.zeros((3, 2, 3)))
+    with pytest.raises(ActionError, match="actions are not numbers: list"):
+        env.step([[["up", 0, 0]] * 2] * 2)
+    assert env.core.steps.tolist() == [0, 0]
+
+
+def run_python(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter: a check that is missing crashes that one, not the test run."""
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=300)
+
+
+def test_bad_game_numbers_are_refused_before_they_reach_compiled_code():
+    proc = run_python("""
+        import numpy as np
+        import duel
+        from duel.errors import DuelError
+
+        env = duel.batch_env(2, seed=0)
+        env.reset()
+        env.step(np.zeros((2, 2, 3)))
+        for games in ([2], [5], [10**6], [-1], [0, 5], [1.5], [True, False, True], [[0]], 1, "0", [0, None]):
+            try:
+                env.restart(games)
+                print("restarted", games)
+            except DuelError as err:
+                print(err)
+        assert env.core.steps.tolist() == [1, 1], env.core.steps  # no refused call touched game 0
+        env.step(np.zeros((2, 2, 3)))
+        print("stepped")
+    """)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [
+        "restart: game 2 is out of range: the games are 0 to 1",
+        "restart: game 5 is out of range: the games are 0 to 1",
+        "restart: game 1000000 is out of range: the games are 0 to 1",
+        "restart: game -1 is out of range: the games are 0 to 1 (a negative number does not count from the end)",
+        "restart: game 5 is out of range: the games are 0 to 1",
+        "restart: game numbers must be integers, got float64 [1.5]",
+        "restart: a boolean mask of games has shape (3,), expected (2,)",
+        "restart: games must be a 1-D array of game numbers, got shape (1, 1)",
+        "restart: games must be a 1-D array of game numbers, got shape ()",
+        "restart: games must be a 1-D array of game numbers, got shape ()",
+        "restart: game numbers must be integers, got object [0, None]",
+        "stepped",
+    ]
+
+
+def test_restart_takes_game_numbers_or_a_mask_and_restarts_only_those():
+    env = duel.batch_env(4, seed=0)
+    env.reset()
+    for _ in range(3):
+        env.step(np.zeros((4, 2, 3)))
+    env.restart(np.array([1], np.int32))
+    assert env.core.steps.tolist() == [3, 0, 3, 3]
+    env.restart(np.array([False, False, True, True]))
+    assert env.core.steps.tolist() == [3, 0, 0, 0]
+    env.restart([])
+    assert env.core.steps.tolist() == [3, 0, 0, 0]
+
+
+def test_the_batch_env_refuses_to_play_or_restart_before_reset():
+    env = duel.batch_env(2)
+    with pytest.raises(DuelError, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros((2, 2, 3)))
+    with pytest.raises(DuelError, match=r"call reset\(\) before restart\(\)"):
+        env.restart([0])
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros((2, 2, 3)))
+    assert not terminated.any() and not info["outcome"].any()
+
+
+def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused():
+    proc = run_python("""
+        import numpy as np
+        import duel
+        from duel.core import Core
+        from duel.errors import DuelError
+
+        def short(rng, k):
+            return np.zeros((1, 2, 6))
+
+        def nan(rng, k):
+            return np.full((k, 2, 6), np.nan)
+
+        for starts in (short, nan):
+            try:
+                duel.batch_env(64, starts=starts).reset()
+            except DuelError as err:
+                print(err)
+        core = Core(2, duel.Rules(), 100)
+        core.reset(np.arange(2), np.zeros((2, 2, 6)))
+        calls = (lambda: core.step(np.zeros((1, 2, 3))), lambda: core.reset(np.array([7]), np.zeros((1, 2, 6))),
+                 lambda: core.reset(np.array([0, 1]), np.zeros((1, 2, 6))),
+                 lambda: core.reset(np.array([0.5]), np.zeros((1, 2, 6))),
+                 lambda: core.observe(np.empty((1, 2, 13), np.float32)), lambda: core.observe(rows=np.array([9])),
+                 lambda: core.snapshot(np.empty(3)))
+        for call in calls:
+            try:
+                call()
+            except DuelError as err:
+                print(err)
+    """)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [
+        "starts returned shape (1, 2, 6) for 64 games, expected (64, 2, 6)",
+        "starts returned a start that is not finite (row 0 of 64)",
+        "actions of shape (1, 2, 3): expected (2, 2, 3)",
+        "game index 7 is out of range for 2 games (0 to 1)",
+        "game indices of shape (2,) with starts of shape (1, 2, 6): expected (k,) and (k, 2, 6)",
+        "game indices must be integers, got float64",
+        "observation array of shape (1, 2, 13): expected (2, 2, 13)",
+        "rows [9]: a game index out of range for 2 games",
+        "snapshot row of shape (3,): expected (17,)",
+    ]
+
+
+@pytest.mark.parametrize("actions, message", [
+    ([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], "step takes a dict {agent: action} for the agents red and blue, got list"),
+    ((HOLD, HOLD), "step takes a dict {agent: action} for the agents red and blue, got tuple"),
+    ({"red": HOLD}, "blue: no action given"),
+    ({"red": HOLD, "blue": HOLD, "green": HOLD}, "'green': not an agent of this game (the agents are red and blue)"),
+    ({"red": HOLD, "blue": [0.0, "up", 0.0]}, "blue: action is not numeric"),
+    ({"red": HOLD, "blue": ["0", "0", "0"]}, "blue: action is not numeric"),
+    ({"red": [True, False, True], "blue": HOLD}, "red: action is not numeric"),
+    ({"red": np.zeros((1, 3)), "blue": HOLD}, r"red: action has shape (1, 3), expected (3,)"),
+])
+def test_parallel_env_step_takes_a_dict_of_actions(actions, message):
+    env = duel.parallel_env()
+    env.reset(seed=0)
+    before = env.state().copy()
+    with pytest.raises(ActionError) as caught:
+        env.step(actions)
+    assert str(caught.value).startswith(message) and isinstance(caught.value, ValueError)
+    assert np.array_equal(env.state(), before) and env.core.steps[0] == 0
+
+
+@pytest.mark.parametrize("step_reward, message", [
+    ("closeness", "step_reward 'closeness': not a function; pass a function of an observation array (..., 13)"),
+    (lambda obs, scale: obs[..., 10] * scale, "step_reward <lambda>(obs, scale): it is called with one argument"),
+    (lambda: 0.0, "step_reward <lambda>(): it is called with one argument"),
+])
+@pytest.mark.parametrize("face", ["parallel", "single", "batch", "vector"])
+def test_step_reward_is_checked_when_the_env_is_made(face, step_reward, message):
+    make = {"parallel": lambda: duel.parallel_env(step_reward=step_reward),
+            "single": lambda: duel.single_agent_env("hold", step_reward=step_reward),
+            "batch": lambda: duel.batch_env(2, step_reward=step_reward),
+            "vector": lambda: duel.vector_env(2, "hold", step_reward=step_reward)}[face]
+    with pytest.raises(DuelError) as caught:
+        make()
+    assert str(caught.value).startswith(message)
+
+
+def test_step_rewards_of_one_argument_are_taken_in_every_form():
+    import functools
+
+    def scaled(obs, scale=1.0):
+        return obs[..., 6] * scale
+
+    for step_reward in (scaled, functools.partial(scaled, scale=2.0), np.sum, lambda *obs: 0.0):
+        assert duel.batch_env(1, step_reward=step_reward).step_reward is step_reward
+
+
+@pytest.mark.parametrize("actions, message", [
+    (np.full((2, 2, 3), "0.5"), "actions are not numbers: ndarray of <U3"),
+    (np.zeros((2, 2, 3), bool), "actions are not numbers: ndarray of bool"),
+    ([[[0, 0, None]] * 2] * 2, "actions are not numbers: list"),
+])
+def test_batch_env_takes_numbers_only(actions, message):
+    env = duel.batch_env(2)
+    env.reset(seed=0)
+    with pytest.raises(ActionError) as caught:
+        env.step(actions)
+    assert str(caught.value) == message and env.core.steps.tolist() == [0, 0]
+    env.step([[[0, 0, 0]] * 2] * 2)  # integers are numbers
+    assert env.core.steps.tolist() == [1, 1]

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import duel
-from duel.errors import DuelError, PluginError
+from duel.errors import ActionError, DuelError, PluginError
 from duel.play import play_game
 
 
@@ -85,6 +85,10 @@ def test_the_ppo_example_trains_saves_evaluates_and_enters_a_tournament(tmp_path
     agent = duel.load_agent(f'sb3[path="{tmp_path}/ppo.zip"]')
     assert agent.normalized  # trained with normalize=True: the plug-in feeds it the same
     assert agent.act(np.zeros(13, np.float32), {}).shape == (3,)
+    again = subprocess.run([sys.executable, "examples/train_ppo.py", "--steps", "512", "--out", str(tmp_path)],
+                           cwd=root, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 2 and again.stderr == (f"train_ppo.py: error: --out {tmp_path}: already holds a run; "
+                                                      "give each run its own folder\n")
 
 
 def test_the_sb3_plugin_refuses_models_it_cannot_fly(tmp_path):
@@ -163,3 +167,52 @@ def test_render_modes_give_frames_and_live_recordings(tmp_path):
     assert rows == 41  # the start and every step, logged as played
     with pytest.raises(DuelError, match="render_mode 'human': choose None, 'rgb_array', 'rerun'"):
         duel.parallel_env(render_mode="human")
+
+
+class Counting:
+    """Flies straight and counts its decisions, over every instance: a refused step must make none."""
+
+    calls = 0
+
+    def act(self, obs, info):
+        Counting.calls += 1
+        return np.zeros(3)
+
+
+@pytest.mark.parametrize("actions, message", [
+    (np.zeros(3), r"actions have shape (3,), expected (4, 3): one action per game"),
+    (np.zeros((1, 3)), r"actions have shape (1, 3), expected (4, 3): one action per game"),
+    (0.5, r"actions have shape (), expected (4, 3): one action per game"),
+    (np.zeros((4, 1)), r"actions have shape (4, 1), expected (4, 3): one action per game"),
+    (np.zeros((4, 2, 3)), r"actions have shape (4, 2, 3), expected (4, 3): one action per game"),
+    ([[0, 0, 0]] * 3, r"actions have shape (3, 3), expected (4, 3): one action per game"),
+    ([[0, "up", 0]] * 4, "actions are not numbers: list"),
+    (np.full((4, 3), "0"), "actions are not numbers: ndarray of <U1"),
+    (np.array([[0, 0, 0]] * 3 + [[0, np.inf, 0]]), "game 3: action is not finite: [0.0, inf, 0.0]"),
+])
+def test_the_vector_face_takes_exactly_one_finite_action_per_game(actions, message):
+    envs = duel.vector_env(4, opponent="tests.test_single_env:Counting")
+    envs.reset(seed=0)
+    calls = Counting.calls
+    with pytest.raises(ActionError) as caught:
+        envs.step(actions)
+    assert str(caught.value) == message and isinstance(caught.value, ValueError)
+    assert Counting.calls == calls and envs.games.core.steps.tolist() == [0, 0, 0, 0]
+    envs.step(np.zeros((4, 3), np.float32))
+    assert Counting.calls == calls + 4 and envs.games.core.steps.tolist() == [1, 1, 1, 1]
+
+
+@pytest.mark.parametrize("action, message", [
+    (np.array([0.0, np.nan, 0.0]), "red: action is not finite"),
+    (np.zeros(2), r"red: action has shape \(2,\), expected \(3,\)"),
+    ("up", "red: action is not numeric"),
+])
+def test_the_single_face_refuses_a_bad_action_before_the_opponent_moves(action, message):
+    env = duel.single_agent_env("tests.test_single_env:Counting")
+    env.reset(seed=0)
+    calls = Counting.calls
+    with pytest.raises(ActionError, match=message):
+        env.step(action)
+    assert Counting.calls == calls and env.game.core.steps[0] == 0
+    env.step(np.zeros(3))
+    assert Counting.calls == calls + 1
