@@ -62,8 +62,13 @@ def to_metres(longitude: np.ndarray, latitude: np.ndarray) -> tuple[np.ndarray, 
 def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title: str) -> Path:
     """Write a game's states (T, 2, 6: steps, red/blue, x y z v theta phi) as ACMI text, atomically."""
     path = Path(path)
-    if not path.parent.is_dir():
-        raise RecordingError(f"{path}: folder {path.parent} does not exist")
+    check_output(path)
+    state = np.asarray(state, dtype=np.float64)
+    if state.ndim != 3 or state.shape[1:] != (2, 6):
+        raise RecordingError(f"{path}: states of shape {state.shape}, expected (steps, 2, 6)")
+    if not np.isfinite(state).all():  # Tacview would read "nan" as a missing value and the track as broken
+        step, side = np.argwhere(~np.isfinite(state))[0][:2]
+        raise RecordingError(f"{path}: {SIDES[side]}'s state at step {step} is not finite; nothing written")
     lines = ["FileType=text/acmi/tacview", "FileVersion=2.2", f"0,ReferenceTime={REFERENCE_TIME}",
              f"0,ReferenceLongitude={REFERENCE[0]:g}", f"0,ReferenceLatitude={REFERENCE[1]:g}",
              f"0,Title={_escape(title)}", "0,DataSource=duel"]
@@ -77,7 +82,10 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
             extra = (f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},"
                      "Type=Air+FixedWing" if step == 0 else "")
             lines.append(f"{_IDS[side]:x},T={t}{extra},IAS={v:.1f}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise RecordingError(f"{path}: cannot write in {path.parent} ({err.strerror})") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as file:
             file.write("\n".join(lines) + "\n")
@@ -88,42 +96,76 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
     return path
 
 
+def check_output(path: str | Path, recording: str | Path | None = None) -> Path:
+    """``path`` if an ACMI file can be put there (and it is not ``recording``), else :class:`RecordingError`."""
+    path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a folder; name the ACMI file to write, e.g. {path / 'game.acmi'}")
+    if not path.parent.is_dir():
+        raise RecordingError(f"{path}: folder {path.parent} does not exist")
+    if recording is not None and _same_file(path, Path(recording)):
+        raise RecordingError(f"{path}: is the recording being exported; name another file for the ACMI text")
+    return path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """One file under two names (the same path, a link, a hard link) or, if neither exists yet, one path."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist: only the same spelled-out path can be the same file
+        return a.resolve() == b.resolve()
+
+
 def _escape(text: str) -> str:
     return text.replace("\\", "\\\\").replace(",", "\\,").replace("\n", " ")
 
 
 def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
-    """A duel recording's states (T, 2, 6), the two agents' names and its title, from its ``.rrd``."""
+    """A duel recording's states (T, 2, 6), the two agents' names and its title, from its ``.rrd``.
+
+    A recording of anything else, even one with ``/world/red`` and ``/world/blue`` entities, raises
+    :class:`RecordingError` naming the entity and what it lacks; so do positions or attitudes that are
+    not finite."""
     import pyarrow as pa
 
     from duel.record import read_chunks
 
-    rows: dict[str, dict[int, list]] = {}
+    rows: dict[tuple[str, str], dict[int, list]] = {}
     title = ""
     for chunk in read_chunks(path):  # the blueprint's chunks name no /world or /description entity
         entity = str(chunk.entity_path)
         batch = chunk.to_record_batch()
         table = {name: column for name, column in zip(batch.schema.names, batch.columns)}
         if entity == "/description" and "TextDocument:text" in table:
-            title = str(table["TextDocument:text"].to_pylist()[0][0])
+            texts = table["TextDocument:text"].to_pylist()
+            title = str(texts[0][0]) if texts and texts[0] else ""
         if chunk.is_static or "step" not in table:
             continue
-        steps = table["step"].cast(pa.int64()).to_pylist()
-        for column, key in (("Points3D:positions", "position"), ("Transform3D:quaternion", "quaternion")):
+        try:
+            steps = table["step"].cast(pa.int64()).to_pylist()
+        except pa.ArrowException:
+            raise RecordingError(f"{path}: not a duel game: the step timeline of {entity} is not a count of steps"
+                                 ) from None
+        for column in ("Points3D:positions", "Transform3D:quaternion"):
             if column in table:
-                for step, value in zip(steps, table[column].to_pylist()):
-                    rows.setdefault(f"{entity}:{key}", {})[step] = value[0]
-    count = len(rows.get("/world/red:position", {}))
+                rows.setdefault((entity, column), {}).update(zip(steps, table[column].to_pylist()))
+    tracks = {}
+    for side in SIDES:
+        tracks[side] = (_track(path, rows, f"/world/{side}", "Points3D:positions", 3),
+                        _track(path, rows, f"/world/{side}/cone", "Transform3D:quaternion", 4))
+    counts = {len(track) for pair in tracks.values() for track in pair}
+    if len(counts) > 1:
+        raise RecordingError(f"{path}: not a duel game: its tracks have different lengths ({sorted(counts)} steps)")
+    count = counts.pop()
     state = np.zeros((count, 2, 6))
     for i, side in enumerate(SIDES):
-        positions, turns = rows[f"/world/{side}:position"], rows[f"/world/{side}/cone:quaternion"]
-        for step in range(count):
-            state[step, i, :3] = positions[step]
-            qx, qy, qz, qw = turns[step]
-            # The cone's +X turned by the quaternion is the velocity direction of eq. 4.
-            fx, fy, fz = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy)
-            state[step, i, 4] = math.asin(max(-1.0, min(1.0, fy)))
-            state[step, i, 5] = math.atan2(fz, fx)
+        positions, turns = tracks[side]
+        state[:, i, :3] = positions
+        qx, qy, qz, qw = turns.T
+        # The cone's +X turned by the quaternion is the velocity direction of eq. 4.
+        fx, fy, fz = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy)
+        state[:, i, 4] = np.arcsin(np.clip(fy, -1.0, 1.0))
+        state[:, i, 5] = np.arctan2(fz, fx)
         if count > 1:  # speed from the track: the recording keeps positions, not speeds
             step_lengths = np.linalg.norm(np.diff(state[:, i, :3], axis=0), axis=1) / DT
             state[1:, i, 3] = step_lengths
@@ -133,10 +175,31 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
     return state, names, title
 
 
+def _track(path, rows: dict, entity: str, column: str, width: int) -> np.ndarray:
+    """One entity's values on the step timeline as (steps, width): one finite point per step from 0 on."""
+    values = rows.get((entity, column))
+    if not values:
+        raise RecordingError(f"{path}: not a duel game: {entity} has no {column} on a step timeline")
+    missing = next((step for step in range(len(values)) if step not in values), None)
+    if missing is not None:
+        raise RecordingError(f"{path}: not a duel game: {entity} has no {column} at step {missing}")
+    out = np.empty((len(values), width))
+    for step, value in values.items():
+        if not value or len(value) != 1 or value[0] is None or len(value[0]) != width:
+            raise RecordingError(f"{path}: not a duel game: {entity} {column} at step {step} is not one point "
+                                 f"of {width} numbers")
+        out[step] = value[0]
+    if not np.isfinite(out).all():
+        step = int(np.argwhere(~np.isfinite(out))[0][0])
+        raise RecordingError(f"{path}: {entity} {column} at step {step} is not finite")
+    return out
+
+
 def export(rrd: str | Path, acmi: str | Path) -> Path:
-    """``duel export``: a recorded game as ACMI text."""
+    """``duel export``: a recorded game as ACMI text; the output is checked before the recording is read."""
+    check_output(acmi, rrd)
     state, names, title = read_recording(rrd)
     return write_acmi(acmi, state, names, title)
 
 
-__all__ = ["REFERENCE", "export", "read_recording", "to_degrees", "to_metres", "write_acmi"]
+__all__ = ["REFERENCE", "check_output", "export", "read_recording", "to_degrees", "to_metres", "write_acmi"]

@@ -1,13 +1,17 @@
 """Tacview ACMI export: the text parses, and its tracks are the recording's."""
 
 import math
+import uuid
 
 import numpy as np
 import pytest
+import rerun as rr
 
 import duel
-from duel.acmi import REFERENCE, to_metres
+from duel.acmi import REFERENCE, to_metres, write_acmi
 from duel.cli import main
+from duel.core import SIDES
+from duel.errors import RecordingError
 from duel.play import play_game
 
 
@@ -68,3 +72,91 @@ def test_export_refuses_what_is_not_a_duel_game(tmp_path, capsys):
     assert "damaged or truncated" in capsys.readouterr().err and not (tmp_path / "x.acmi").exists()
     assert main(["export", str(tmp_path / "x.rrd"), str(tmp_path / "x.txt")]) == 2
     assert "name the ACMI file with .acmi" in capsys.readouterr().err
+
+
+def write_rrd(path, log):
+    """An .rrd written with rerun-sdk directly, as another application would: ``log(rec)`` fills it."""
+    rec = rr.RecordingStream("someone_else", recording_id=str(uuid.uuid4()))
+    rec.save(str(path))
+    log(rec)
+    rec.disconnect()  # writes the footer
+    return path
+
+
+def duel_layout(positions=None, steps=None, cones=SIDES, timeline="step", points=1):
+    """The entities duel writes for a game, each part replaceable to make a recording that is not one."""
+    positions = {side: np.zeros((3, 3)) for side in SIDES} if positions is None else positions
+
+    def log(rec):
+        for side in SIDES:
+            rows = steps[side] if steps else np.arange(len(positions[side]))
+            times = [rr.TimeColumn(timeline, sequence=rows)]
+            column = rr.Points3D.columns(positions=np.repeat(positions[side], points, axis=0))
+            rec.send_columns(f"world/{side}", times, column.partition([points] * len(rows)))
+            if side in cones:
+                rec.send_columns(f"world/{side}/cone", times, rr.Transform3D.columns(
+                    translation=positions[side], quaternion=np.tile([0.0, 0.0, 0.0, 1.0], (len(rows), 1))))
+    return log
+
+
+def with_nan(side, step):
+    positions = {s: np.zeros((3, 3)) for s in SIDES}
+    positions[side][step, 1] = np.nan
+    return positions
+
+
+@pytest.mark.parametrize("log, message", [
+    (duel_layout(timeline="frame"), "not a duel game: /world/red has no Points3D:positions on a step timeline"),
+    (duel_layout(cones=("red",)), "not a duel game: /world/blue/cone has no Transform3D:quaternion on a step "
+                                  "timeline"),
+    (duel_layout(steps={"red": [0, 1, 3], "blue": [0, 1, 2]}),
+     "not a duel game: /world/red has no Points3D:positions at step 2"),
+    (duel_layout(points=2), "not a duel game: /world/red Points3D:positions at step 0 is not one point of 3 numbers"),
+    (duel_layout(positions={"red": np.zeros((3, 3)), "blue": np.zeros((2, 3))}),
+     "not a duel game: its tracks have different lengths ([2, 3] steps)"),
+    (duel_layout(positions=with_nan("blue", 1)), "/world/blue Points3D:positions at step 1 is not finite"),
+])
+def test_export_refuses_recordings_that_are_not_duel_games_in_one_line(log, message, tmp_path, capsys):
+    rrd = write_rrd(tmp_path / "other.rrd", log)
+    before = rrd.read_bytes()
+    assert main(["export", str(rrd), str(tmp_path / "other.acmi")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"duel: error: {rrd}: {message}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.rrd"] and rrd.read_bytes() == before
+
+
+@pytest.fixture
+def recorded(tmp_path):
+    rrd = tmp_path / "g.rrd"
+    assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
+                 "--out", str(rrd)]) == 0
+    return rrd
+
+
+def test_export_never_writes_over_its_input_or_into_a_folder(recorded, tmp_path, capsys):
+    capsys.readouterr()
+    as_acmi = recorded.rename(tmp_path / "g.acmi")  # a recording under the output's name
+    before = as_acmi.read_bytes()
+    (tmp_path / "link.acmi").symlink_to(as_acmi)
+    (tmp_path / "folder.acmi").mkdir()
+    (tmp_path / "folder").mkdir()
+    for out, message in ((as_acmi, "is the recording being exported; name another file for the ACMI text"),
+                         (tmp_path / "link.acmi", "is the recording being exported"),
+                         (tmp_path / "folder.acmi", f"is a folder; name the ACMI file to write, e.g. "
+                                                    f"{tmp_path / 'folder.acmi' / 'game.acmi'}"),
+                         (tmp_path / "folder", "is a folder; name the ACMI file to write")):
+        assert main(["export", str(as_acmi), str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"duel: error: {out}: {message}") and err.count("\n") == 1
+    assert as_acmi.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "folder.acmi", "g.acmi", "link.acmi"]
+    assert not any((tmp_path / "folder.acmi").iterdir()) and not any((tmp_path / "folder").iterdir())
+    assert main(["export", str(as_acmi), str(tmp_path / "g2.acmi")]) == 0  # the same recording, elsewhere
+
+
+def test_write_acmi_refuses_states_that_are_not_finite(tmp_path):
+    state = np.zeros((3, 2, 6))
+    state[2, 1, 0] = np.inf
+    with pytest.raises(RecordingError, match="blue's state at step 2 is not finite; nothing written"):
+        write_acmi(tmp_path / "g.acmi", state, {"red": "a", "blue": "b"}, "t")
+    assert not any(tmp_path.iterdir())
