@@ -40,6 +40,7 @@ Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Callable
 
@@ -47,7 +48,6 @@ import numpy as np
 
 from duel.core import SIDES
 from duel.errors import PluginError
-from duel.plugins import load_agent
 from duel.rules import Rules, zone_mask
 
 RULES = Rules()
@@ -190,7 +190,7 @@ class Option:
     failure: Callable[[np.ndarray], np.ndarray]
     """obs after the step -> bool array. Every option also ends after 500 steps (OPTION_STEPS)."""
     prior: str | None = None
-    """A plug-in with ``act_batch`` whose action the policy's is added to, or None."""
+    """The controller (one of :data:`PRIORS`) whose action the policy's is added to, or None."""
     whole_game: bool = False
     """Episodes are whole games from the paper's three scenarios' starts, not starts in a situation."""
 
@@ -296,14 +296,29 @@ Controller = Callable[[np.ndarray, dict], np.ndarray]
 """A batched controller: (observations (n, 13), batch info) -> actions (n, 3)."""
 
 
+PRIORS = {"pursuit": "opponents.pursuit:Pursuit", "evade": "opponents.evade:Evade", "hold": "opponents.hold:Hold"}
+"""The controllers a policy may correct, by name: the shipped ones whose action depends on the observation
+alone. A prior is never reset (scripted's clock and noise, random's draws would run on from game to game, and a
+policy would not fly the same from a seed), and its name is read from checkpoints, which are data: it names one
+of these, never a plug-in to import."""
+
+
+def prior_problem(name) -> str | None:
+    """Why ``name`` (a checkpoint's or a command's) is no prior, or None for a prior or none (None)."""
+    if name is None or (isinstance(name, str) and name in PRIORS):
+        return None
+    return f"prior {name!r} is none of {', '.join(sorted(PRIORS))} (or none)"
+
+
 def load_prior(name: str | None) -> Controller | None:
-    """The ``act_batch`` of the prior plug-in ``name`` (None for none)."""
+    """The ``act_batch`` of the prior ``name`` (one of :data:`PRIORS`; None for none)."""
+    problem = prior_problem(name)
+    if problem:
+        raise PluginError(problem)
     if name is None:
         return None
-    act_batch = getattr(load_agent(name), "act_batch", None)
-    if not callable(act_batch):
-        raise PluginError(f"prior {name!r}: a prior must have act_batch(obs, info), this plug-in has only act")
-    return act_batch
+    module, _, attr = PRIORS[name].partition(":")
+    return getattr(importlib.import_module(module), attr)().act_batch
 
 
 PRIOR_REACH = 2.0

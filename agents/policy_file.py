@@ -15,7 +15,7 @@ SB3 zip (``last.zip``) serves ``--resume`` alone.
 | ``observation_size`` | 15, or 13 for a policy that reads the eq. 8 vector alone |
 | ``state`` | the features it reads (:mod:`agents.features`) |
 | ``net_arch`` | hidden widths of the actor (ReLU between) |
-| ``prior`` | the plug-in whose actions it corrects, or null |
+| ``prior`` | the controller whose actions it corrects (one of :data:`agents.options.PRIORS`), or null |
 | ``weights`` | the weights file, beside it, and its SHA-256 |
 
 The network is the SAC actor's deterministic path: features, the hidden
@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,7 +39,7 @@ from torch import nn
 
 from agents.config import atomic_write
 from agents.features import OptionFeatures
-from agents.options import OBS_SIZE, STATES, TASKS
+from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
 from duel.errors import PluginError
 
 FORMAT, VERSION = "duel-option-policy", 1
@@ -71,9 +73,12 @@ def export_policy(model, path: str | Path, task: str) -> Path:
     observation_size = int(model.observation_space.shape[0])
     net_arch = [m.out_features for m in actor.latent_pi if isinstance(m, nn.Linear)]
     weights = {k: v for k, v in actor.state_dict().items() if k.split(".")[0] in ("features_extractor", "latent_pi", "mu")}
-    return write_description(path, weights, {
-        "format": FORMAT, "version": VERSION, "task": task, "observation_size": observation_size,
-        "state": features.state, "net_arch": net_arch, "prior": getattr(model, "option_prior", None)})
+    meta = {"format": FORMAT, "version": VERSION, "task": task, "observation_size": observation_size,
+            "state": features.state, "net_arch": net_arch, "prior": getattr(model, "option_prior", None)}
+    problem = _check(meta)
+    if problem:  # what is written is what the loaders accept
+        raise PluginError(f"{path}: not written, the policy is none this version loads ({problem})")
+    return write_description(path, weights, meta)
 
 
 def write_description(path: Path, weights: dict, meta: dict) -> Path:
@@ -95,36 +100,116 @@ def load_policy_file(path: str | Path) -> tuple[OptionActor, dict]:
         raise PluginError(f"{path}: an SB3 training checkpoint, which unpickles (it can run code) and is "
                           "not loaded as a policy; use the best.json written beside it, or convert a zip you "
                           "trust with: duel train export-policy ZIP TASK")
-    meta, weights = read_description(path, _check)
-    return load_weights(OptionActor(meta["observation_size"], meta["state"], meta["net_arch"]), weights, path), meta
+    meta, weights = read_description(path, _check, _actor)
+    return load_weights(_actor(meta), weights, path), meta
 
 
-def read_description(path: Path, check: Callable[[Any], str | None]) -> tuple[dict, Path]:
-    """A policy description (JSON) that ``check`` accepts, and its weights file beside it, which must match
-    the SHA-256 it records; or one line naming the file and the fault."""
+def check_policy_file(path: Path) -> dict:
+    """The description of an option's ``best.json``, with its weights file checked as
+    :func:`load_policy_file` checks it, and nothing built or loaded."""
+    return read_description(path, _check, _actor)[0]
+
+
+def _actor(meta: dict) -> OptionActor:
+    return OptionActor(meta["observation_size"], meta["state"], meta["net_arch"])
+
+
+DESCRIPTION_LIMIT = 1 << 20
+"""Bytes a description (JSON) may have: the shipped ones have under 1 KiB."""
+
+
+def read_json(path: Path, what: str = "policy description") -> Any:
+    """The JSON of a description file no larger than :data:`DESCRIPTION_LIMIT`, or one line naming the fault."""
     if not path.is_file():
-        raise PluginError(f"{path}: no such policy file")
+        raise PluginError(f"{path}: no such {what}")
+    size = path.stat().st_size
+    if size > DESCRIPTION_LIMIT:
+        raise PluginError(f"{path}: {size} bytes, too big for a {what} (at most {DESCRIPTION_LIMIT})")
     try:
-        meta = json.loads(path.read_bytes())
-    except ValueError as err:
-        raise PluginError(f"{path}: not a policy description (not JSON: {type(err).__name__})") from None
+        return json.loads(path.read_bytes())
+    except (ValueError, RecursionError) as err:
+        raise PluginError(f"{path}: not a {what} (not JSON: {type(err).__name__})") from None
+
+
+def read_description(path: Path, check: Callable[[Any], str | None],
+                     build: Callable[[dict], nn.Module]) -> tuple[dict, Path]:
+    """A policy description (JSON) that ``check`` accepts, and its weights file beside it, which must be no
+    bigger than the tensors of ``build(description)`` need and match the SHA-256 the description records; or
+    one line naming the file and the fault. Nothing is read from the weights before their size is checked."""
+    meta = read_json(path)
     problem = check(meta) or _check_weights(meta)
     if problem:
         raise PluginError(f"{path}: not a policy this version loads ({problem})")
     weights = path.with_name(meta["weights"]["file"])
     if not weights.is_file():
         raise PluginError(f"{path}: its weights file {weights.name} is missing")
-    if _digest(weights) != meta["weights"]["sha256"]:
-        raise PluginError(f"{weights}: does not match the SHA-256 in {path.name} (changed or damaged)")
+    check_weights_file(weights, expected_tensors(build, meta), path, meta["weights"]["sha256"])
     return meta, weights
 
 
-def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module:
-    """``net`` with the tensors of ``weights`` (read as data only), in eval mode."""
+Tensors = dict[str, tuple[tuple[int, ...], torch.dtype]]
+"""A state dict's names and their tensors' shapes and dtypes."""
+
+
+def expected_tensors(build: Callable[[dict], nn.Module], meta: dict) -> Tensors:
+    """The state dict ``build(meta)`` has, built on torch's meta device: shapes only, no memory."""
+    with torch.device("meta"):
+        net = build(meta)
+    return {key: (tuple(value.shape), value.dtype) for key, value in net.state_dict().items()}
+
+
+def weights_limit(tensors: Tensors) -> int:
+    """Bytes a ``torch.save`` of these tensors may take: their data and, generously, the zip around it
+    (about 400 bytes a tensor and 3 KiB in all, measured on the shipped files)."""
+    data = sum(math.prod(shape) * torch.empty(0, dtype=dtype).element_size() for shape, dtype in tensors.values())
+    return data + 16384 + 2048 * len(tensors)
+
+
+def check_weights_file(weights: Path, tensors: Tensors, described_by: Path, sha256: str | None = None) -> None:
+    """Refuse, in one line, a weights file bigger than ``tensors`` need, other than the ``sha256`` recorded,
+    or not in torch's zip format with every record stored as it is: a record's size is then what torch
+    allocates for it, and no legacy (non-zip) file, whose pickle names the sizes to allocate, reaches
+    ``torch.load``. The size comes first: nothing of the file is read before it."""
+    limit = weights_limit(tensors)
+    size = weights.stat().st_size
+    if size > limit:
+        raise PluginError(f"{weights}: {size} bytes, more than the weights {described_by.name} describes take "
+                          f"(at most {limit})")
+    if sha256 is not None and _digest(weights) != sha256:
+        raise PluginError(f"{weights}: does not match the SHA-256 in {described_by.name} (changed or damaged)")
+    problem = torch_zip_problem(weights, limit)
+    if problem:
+        raise PluginError(f"{weights}: not a weights file as torch.save writes one ({problem})")
+
+
+def torch_zip_problem(source, limit: int) -> str | None:
+    """Why ``source`` (a path or a binary file) is not a torch zip of stored records of ``limit`` bytes in
+    all, or None."""
     try:
-        net.load_state_dict(torch.load(weights, weights_only=True, map_location="cpu"))
-    except Exception as err:  # noqa: BLE001 - unpickling refused, wrong keys or shapes: all an unusable file
+        with zipfile.ZipFile(source) as archive:
+            records = archive.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return "not torch's zip format"
+    if any(r.compress_type != zipfile.ZIP_STORED for r in records):
+        return "compressed records"
+    if sum(r.file_size for r in records) > limit:
+        return f"records of more than {limit} bytes"
+    return None
+
+
+def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module:
+    """``net`` with the tensors of ``weights`` (read as data only, once :func:`check_weights_file` has passed
+    them), which must be exactly its own in names, shapes and dtypes; in eval mode."""
+    expected = {key: (tuple(value.shape), value.dtype) for key, value in net.state_dict().items()}
+    try:
+        loaded = torch.load(weights, weights_only=True, map_location="cpu")
+    except Exception as err:  # noqa: BLE001 - unpickling refused or a damaged zip: an unusable file
         raise PluginError(f"{weights}: not the weights {described_by.name} describes ({type(err).__name__})") from None
+    got = ({key: (tuple(value.shape), value.dtype) for key, value in loaded.items()
+            if isinstance(value, torch.Tensor)} if isinstance(loaded, dict) else None)
+    if got != expected or len(got) != len(loaded):
+        raise PluginError(f"{weights}: not the weights {described_by.name} describes (other tensors, shapes or types)")
+    net.load_state_dict(loaded)
     return net.eval()
 
 
@@ -133,8 +218,16 @@ def _check_weights(meta: dict) -> str | None:
     if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(
             weights.get("sha256"), str):
         return "no weights file and SHA-256"
-    if Path(weights["file"]).name != weights["file"]:
+    if Path(weights["file"]).name != weights["file"] or not weights["file"].isprintable():
         return "the weights file must lie beside it"
+    return None
+
+
+def widths_problem(name: str, widths) -> str | None:
+    """Why ``widths`` are no hidden layers (1 to 8 widths of 1 to 4096), or None."""
+    if not isinstance(widths, list) or not 1 <= len(widths) <= 8 or not all(
+            type(w) is int and 1 <= w <= 4096 for w in widths):
+        return f"{name} is not 1 to 8 widths of 1 to 4096"
     return None
 
 
@@ -143,23 +236,21 @@ def _check(meta) -> str | None:
         return f"format is not {FORMAT!r}"
     if meta.get("version") != VERSION:
         return f"version {meta.get('version')!r}, expected {VERSION}"
-    if meta.get("task") not in TASKS:
+    if not isinstance(meta.get("task"), str) or meta["task"] not in TASKS:
         return f"task {meta.get('task')!r} is none of {', '.join(TASKS)}"
-    if meta.get("observation_size") not in OBSERVATION_SIZES:
+    if type(meta.get("observation_size")) is not int or meta["observation_size"] not in OBSERVATION_SIZES:
         return f"observation size {meta.get('observation_size')!r}, expected one of {OBSERVATION_SIZES}"
-    if meta.get("state") not in STATES or (meta["state"] == "heading" and meta["observation_size"] != OBS_SIZE):
+    if not isinstance(meta.get("state"), str) or meta["state"] not in STATES or (
+            meta["state"] == "heading" and meta["observation_size"] != OBS_SIZE):
         return f"state {meta.get('state')!r}"
-    arch = meta.get("net_arch")
-    if not isinstance(arch, list) or not 1 <= len(arch) <= 8 or not all(type(w) is int and 1 <= w <= 4096 for w in arch):
-        return "net_arch is not 1 to 8 widths of 1 to 4096"
-    if meta.get("prior") is not None and not isinstance(meta["prior"], str):
-        return "prior is not a plug-in name"
-    return None
+    return widths_problem("net_arch", meta.get("net_arch")) or prior_problem(meta.get("prior"))
 
 
 def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    with path.open("rb") as file:
+        return hashlib.file_digest(file, "sha256").hexdigest()
 
 
-__all__ = ["OptionActor", "export_policy", "load_policy_file", "load_weights", "read_description",
-           "write_description"]
+__all__ = ["OptionActor", "check_policy_file", "check_weights_file", "expected_tensors", "export_policy",
+           "load_policy_file", "load_weights", "read_description", "read_json", "torch_zip_problem",
+           "weights_limit", "write_description"]

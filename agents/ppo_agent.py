@@ -8,7 +8,7 @@ flies another. It plays either colour. As data, never code:
 |---|---|
 | ``format`` | ``"duel-ppo-policy"``, version ``1`` |
 | ``hidden`` | hidden widths of the actor and the critic (tanh between) |
-| ``prior`` | the plug-in whose actions it corrects (action = prior + 2 x policy, clipped), or null |
+| ``prior`` | the controller whose actions it corrects (action = prior + 2 x policy, clipped): one of :data:`agents.options.PRIORS`, or null |
 | ``weights`` | the weights file beside it and its SHA-256, read with ``torch.load(weights_only=True)`` |
 
 The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
@@ -27,8 +27,8 @@ import torch
 from torch import nn
 
 from agents.features import OptionFeatures
-from agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import load_weights, read_description, write_description
+from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
+from agents.policy_file import load_weights, read_description, widths_problem, write_description
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
@@ -95,8 +95,12 @@ def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     path = Path(path)
     if path.is_dir():
         path = path / "policy.json"
-    meta, weights = read_description(path, _check)
-    return load_weights(PPONet(tuple(meta["hidden"])), weights, path), meta
+    meta, weights = read_description(path, _check, _net)
+    return load_weights(_net(meta), weights, path), meta
+
+
+def _net(meta: dict) -> PPONet:
+    return PPONet(tuple(meta["hidden"]))
 
 
 def _check(meta) -> str | None:
@@ -104,13 +108,7 @@ def _check(meta) -> str | None:
         return f"format is not {FORMAT!r}"
     if meta.get("version") != VERSION:
         return f"version {meta.get('version')!r}, expected {VERSION}"
-    hidden = meta.get("hidden")
-    if not isinstance(hidden, list) or not 1 <= len(hidden) <= 8 or not all(type(w) is int and 1 <= w <= 4096
-                                                                             for w in hidden):
-        return "hidden is not 1 to 8 widths of 1 to 4096"
-    if meta.get("prior") is not None and not isinstance(meta["prior"], str):
-        return "prior is not a plug-in name"
-    return None
+    return widths_problem("hidden", meta.get("hidden")) or prior_problem(meta.get("prior"))
 
 
 class FlatPPO:

@@ -7,61 +7,86 @@ like any agent. The algorithm is read from the zip (PPO, A2C, SAC, TD3, DDPG;
 one trained on raw observations the bounded one, and the plug-in feeds it the
 same. A model made for another observation or action shape is refused in one line.
 
-An SB3 zip unpickles when loaded, so it can run code: like every plug-in, name
-only models you trust (your own). duel's shipped policies are data
-(:mod:`agents.policy_file`).
+The zip is read as data, never unpickled. SB3's own ``load`` unpickles the
+objects a zip stores as ``":serialized:"`` (the policy class, the spaces, the
+schedules), so a crafted zip would run code on it; this plug-in reads only the
+plain JSON of ``data`` (the policy class's module and name, the spaces' shape,
+bounds and dtype, the policy's settings) and the weights ``policy.pth`` with
+``torch.load(weights_only=True)``, and builds the policy itself: the
+``MlpPolicy`` of the five algorithms on a flat extractor. Settings that SB3
+pickles (A2C's optimizer, an ``activation_fn``) are decoded only when they are
+plain values and names from a closed list (:func:`plain_pickle`); anything else,
+a custom policy or extractor included, is refused in one line. Every size is
+checked before it is read: the zip and its entries, from the zip's directory,
+and the weights against the policy they must fit.
 """
 
 from __future__ import annotations
 
+import base64
+import importlib
+import io
 import json
+import math
+import pickletools
+import re
+import struct
 import zipfile
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from duel.errors import PluginError
 
 ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
-_BY_POLICY_MODULE = {"sac": "SAC", "td3": "TD3"}  # DDPG saves TD3's policies: loaded as TD3, it flies alike
+POLICIES = {  # (module, class) the zip's policy_class names -> the algorithms whose MlpPolicy it is
+    ("stable_baselines3.common.policies", "ActorCriticPolicy"): ("PPO", "A2C"),
+    ("stable_baselines3.sac.policies", "SACPolicy"): ("SAC",),
+    ("stable_baselines3.td3.policies", "TD3Policy"): ("TD3", "DDPG"),  # DDPG saves TD3's policy: it flies alike
+}
+ZIP_LIMIT = 256 << 20
+"""Bytes a model zip, and each entry in it once inflated, may have."""
+DATA_LIMIT = 8 << 20
+"""Bytes the JSON ``data`` entry may have inflated (SB3 writes about 10 KB)."""
+ENTRIES_LIMIT = 64
+RATIO_LIMIT = 100
+"""Inflated over compressed size above which an entry of more than 1 MiB is refused: weights barely compress."""
+PARAMETERS_LIMIT = 1 << 26
+"""Parameters a policy may have (256 MB of float32), bounded before it is built."""
 
 
 def detect_algorithm(path: Path) -> str:
     """The algorithm an SB3 zip was saved by, from the JSON in it (nothing is unpickled here)."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
-        raise PluginError(f"{path}: not a Stable-Baselines3 model (.zip)") from None
-    module = str(data.get("policy_class", {}).get("__module__", ""))
-    for part, algo in _BY_POLICY_MODULE.items():
-        if f".{part}." in module:
-            return algo
-    return "PPO"  # ActorCriticPolicy: PPO and A2C load and predict alike
+    with _open(path) as archive:
+        return _policy_class(path, _read_data(path, archive), None)[1]
 
 
 class SB3Agent:
     """A Stable-Baselines3 model trained on duel/Duel-v0 (sb3[path="model.zip"])."""
 
     def __init__(self, path: str, algo: str | None = None, deterministic: bool = True):
-        import stable_baselines3
         from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
 
         source = Path(path)
         if not source.is_file():
             raise PluginError(f"sb3: {source}: no such model file")
-        algo = (algo or detect_algorithm(source)).upper()
-        if algo not in ALGORITHMS:
+        if algo is not None and (not isinstance(algo, str) or algo.upper() not in ALGORITHMS):
             raise PluginError(f"sb3: algo={algo!r}; known: {', '.join(ALGORITHMS)}")
-        try:
-            self.model = getattr(stable_baselines3, algo).load(str(source), device="cpu")
-        except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
-            raise PluginError(f"sb3: {source}: not a loadable {algo} model ({type(err).__name__})") from None
-        space = self.model.observation_space
-        if getattr(space, "shape", None) != (13,) or getattr(self.model.action_space, "shape", None) != (3,):
-            raise PluginError(f"sb3: {source}: made for observations {getattr(space, 'shape', space)} and actions "
-                              f"{getattr(self.model.action_space, 'shape', None)}; duel/Duel-v0 gives (13,) and (3,)")
-        self.normalized = bool(np.isinf(space.low[6]))  # raw speeds are bounded to [40, 200] m/s
+        with _open(source) as archive:
+            data = _read_data(source, archive)
+            policy_class, self.algo = _policy_class(source, data, algo)
+            observation = _box(source, data, "observation_space")
+            action = _box(source, data, "action_space")
+            if observation.shape != (13,) or action.shape != (3,):
+                raise PluginError(f"sb3: {source}: made for observations {observation.shape} and actions "
+                                  f"{action.shape}; duel/Duel-v0 gives (13,) and (3,)")
+            if not np.isfinite(action.low).all() or not np.isfinite(action.high).all() or not (
+                    action.low < action.high).all():
+                raise PluginError(f"sb3: {source}: action_space bounds are not finite intervals")
+            kwargs = _policy_kwargs(source, data, policy_class)
+            self.policy = _build(source, archive, policy_class, observation, action, kwargs)
+        self.normalized = bool(np.isinf(observation.low[6]))  # raw speeds are bounded to [40, 200] m/s
         self.center, self.scale = NORMALIZE_CENTER, NORMALIZE_SCALE
         self.deterministic = deterministic
 
@@ -69,8 +94,326 @@ class SB3Agent:
         obs = np.asarray(obs, dtype=np.float32)
         if self.normalized:
             obs = (obs - self.center) / self.scale
-        actions, _ = self.model.predict(obs, deterministic=self.deterministic)
+        actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]
+
+
+def _refuse(path: Path, fault: str) -> PluginError:
+    return PluginError(f"sb3: {path}: {fault}")
+
+
+def _open(path: Path) -> zipfile.ZipFile:
+    """The zip, once its size, its entry count and every entry's inflated size are known to be bounded."""
+    size = path.stat().st_size
+    if size > ZIP_LIMIT:
+        raise _refuse(path, f"{size} bytes, more than an SB3 model this plug-in reads ({ZIP_LIMIT})")
+    with path.open("rb") as file:  # the end record first: zipfile would parse a directory of any length
+        file.seek(max(0, size - (1 << 16) - 22))
+        tail = file.read()
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < 22:
+        raise _refuse(path, "not a Stable-Baselines3 model (.zip)")
+    entries, directory = struct.unpack("<10xHI", tail[at:at + 16])
+    if entries > ENTRIES_LIMIT or directory > 1 << 20:
+        raise _refuse(path, f"{entries} entries in the zip, more than an SB3 model has ({ENTRIES_LIMIT})")
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError):
+        raise _refuse(path, "not a Stable-Baselines3 model (.zip)") from None
+    if len(archive.infolist()) > ENTRIES_LIMIT:
+        archive.close()
+        raise _refuse(path, f"{len(archive.infolist())} entries in the zip, more than an SB3 model has "
+                      f"({ENTRIES_LIMIT})")
+    for entry in archive.infolist():
+        bomb = entry.file_size > 1 << 20 and entry.file_size > RATIO_LIMIT * max(entry.compress_size, 1)
+        if entry.file_size > ZIP_LIMIT or bomb:
+            archive.close()
+            raise _refuse(path, f"its entry {entry.filename!r} inflates to {entry.file_size} bytes from "
+                          f"{entry.compress_size}: not a model this plug-in reads")
+    return archive
+
+
+def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
+    """The JSON ``data`` entry, bounded before it is read."""
+    try:
+        entry = archive.getinfo("data")
+    except KeyError:
+        raise _refuse(path, "not a Stable-Baselines3 model (.zip): no data entry") from None
+    if entry.file_size > DATA_LIMIT:
+        raise _refuse(path, f"its data entry inflates to {entry.file_size} bytes, more than an SB3 model's "
+                      f"({DATA_LIMIT})")
+    try:
+        data = json.loads(archive.read(entry))
+    except (ValueError, RecursionError, zipfile.BadZipFile, OSError):
+        raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not JSON") from None
+    if not isinstance(data, dict):
+        raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not a JSON object")
+    return data
+
+
+_INIT = re.compile(r"<function (\w+)\.__init__ at ")
+
+
+def _policy_class(path: Path, data: dict, algo: str | None) -> tuple[type, str]:
+    """The policy class (one of :data:`POLICIES`) and algorithm, from the plain fields SB3 writes beside
+    the pickled class: its module and the name its ``__init__`` is defined under."""
+    stored = data.get("policy_class")
+    module = stored.get("__module__") if isinstance(stored, dict) else None
+    init = _INIT.match(stored.get("__init__", "")) if isinstance(stored, dict) and isinstance(
+        stored.get("__init__"), str) else None
+    key = (module, init[1] if init else None)
+    if key not in POLICIES:
+        raise _refuse(path, f"its policy class ({module!r}, {key[1]!r}) is not the MlpPolicy of "
+                      f"{', '.join(ALGORITHMS)}: a custom policy, which only unpickling could build")
+    algorithms = POLICIES[key]
+    if algo is not None and algo.upper() not in algorithms:
+        raise _refuse(path, f"algo={algo!r}, but the zip holds a policy of {' or '.join(algorithms)}")
+    return getattr(importlib.import_module(key[0]), key[1]), (algo.upper() if algo else algorithms[0])
+
+
+class Box(NamedTuple):
+    shape: tuple
+    low: np.ndarray
+    high: np.ndarray
+    dtype: np.dtype
+
+
+def _box(path: Path, data: dict, key: str) -> Box:
+    """A Box space from the plain fields SB3 writes beside its pickle: shape, low, high and dtype."""
+    stored = data.get(key)
+    if not isinstance(stored, dict) or "spaces.box.Box" not in str(stored.get(":type:", "")):
+        raise _refuse(path, f"its {key} is not a Box")
+    shape = stored.get("_shape", stored.get("shape"))
+    if not isinstance(shape, list) or not 1 <= len(shape) <= 4 or not all(
+            type(n) is int and 1 <= n <= 1 << 16 for n in shape):
+        raise _refuse(path, f"its {key} has no shape")
+    shape = tuple(shape)
+    if shape not in ((13,), (3,)):  # refused by its caller, which names both shapes
+        return Box(shape, np.zeros(0), np.zeros(0), np.dtype(np.float32))
+    try:
+        dtype = np.dtype(str(stored.get("dtype")))
+        low, high = (np.array([float(x) for x in str(stored.get(end, "")).strip("[]").split()])
+                     for end in ("low", "high"))
+    except (TypeError, ValueError):
+        raise _refuse(path, f"its {key} bounds or dtype are not numbers") from None
+    if dtype.kind != "f" or low.shape != shape or high.shape != shape or np.isnan(low).any() or np.isnan(high).any():
+        raise _refuse(path, f"its {key} bounds or dtype are not {math.prod(shape)} numbers")
+    return Box(shape, low, high, dtype)
+
+
+class Name(NamedTuple):
+    """A class a pickle names (module, name): only ever looked up in a closed table, never imported."""
+
+    module: str
+    name: str
+
+
+_PLAIN = {"PROTO", "FRAME", "STOP", "MARK", "EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "NONE", "NEWTRUE", "NEWFALSE",
+          "SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "BININT", "BININT1", "BININT2", "LONG1", "BINFLOAT",
+          "MEMOIZE", "BINPUT", "LONG_BINPUT", "BINGET", "LONG_BINGET", "APPEND", "APPENDS", "SETITEM", "SETITEMS",
+          "TUPLE", "TUPLE1", "TUPLE2", "TUPLE3", "STACK_GLOBAL"}
+
+
+def plain_pickle(raw: bytes) -> Any:
+    """A pickle of plain values (dicts, lists, tuples, strings, numbers) and class names, decoded opcode by
+    opcode without :mod:`pickle`: every opcode that calls, builds or imports anything is refused, and a
+    class reference comes back as a :class:`Name`. ValueError for anything else."""
+    stack: list = []
+    memo: dict = {}
+    marks: list[int] = []
+
+    def since_mark() -> list:
+        start = marks.pop()
+        items = stack[start:]
+        del stack[start:]
+        return items
+
+    try:
+        for op, arg, _ in pickletools.genops(raw):
+            code = op.name
+            if code not in _PLAIN:
+                raise ValueError(f"opcode {code}")
+            if code == "STOP":
+                if len(stack) != 1 or marks:
+                    raise ValueError("unbalanced")
+                return stack[0]
+            if code == "MARK":
+                marks.append(len(stack))
+            elif code in ("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "NONE", "NEWTRUE", "NEWFALSE"):
+                stack.append({"EMPTY_DICT": {}, "EMPTY_LIST": [], "EMPTY_TUPLE": (), "NONE": None,
+                              "NEWTRUE": True, "NEWFALSE": False}[code])
+            elif code in ("MEMOIZE", "BINPUT", "LONG_BINPUT"):
+                memo[len(memo) if code == "MEMOIZE" else arg] = stack[-1]
+            elif code in ("BINGET", "LONG_BINGET"):
+                stack.append(memo[arg])
+            elif code == "APPEND":
+                value = stack.pop()
+                _of(stack[-1], list).append(value)
+            elif code == "APPENDS":
+                items = since_mark()
+                _of(stack[-1], list).extend(items)
+            elif code == "SETITEM":
+                value, key = stack.pop(), stack.pop()
+                _of(stack[-1], dict)[key] = value
+            elif code == "SETITEMS":
+                items = since_mark()
+                target = _of(stack[-1], dict)
+                for key, value in zip(items[::2], items[1::2], strict=True):
+                    target[key] = value
+            elif code == "TUPLE":
+                stack.append(tuple(since_mark()))
+            elif code in ("TUPLE1", "TUPLE2", "TUPLE3"):
+                n = int(code[-1])
+                items = tuple(stack[-n:])
+                del stack[-n:]
+                if len(items) != n:
+                    raise ValueError("short stack")
+                stack.append(items)
+            elif code == "STACK_GLOBAL":
+                name, module = stack.pop(), stack.pop()
+                if not isinstance(module, str) or not isinstance(name, str):
+                    raise ValueError("a class name that is not two strings")
+                stack.append(Name(module, name))
+            elif code not in ("PROTO", "FRAME"):
+                stack.append(arg)
+    except (IndexError, KeyError, TypeError) as err:
+        raise ValueError(type(err).__name__) from None
+    raise ValueError("no STOP")
+
+
+def _of(value, kind: type):
+    if type(value) is not kind:
+        raise ValueError(f"not a {kind.__name__}")
+    return value
+
+
+def _activations() -> dict[Name, type]:
+    from torch import nn
+
+    return {Name("torch.nn.modules.activation", cls.__name__): cls
+            for cls in (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus, nn.Mish)}
+
+
+def _flatten() -> type:
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    return FlattenExtractor
+
+
+_FLAGS = ("use_sde", "full_std", "use_expln", "squash_output", "ortho_init", "share_features_extractor",
+          "normalize_images")
+_NUMBERS = ("log_std_init", "clip_mean")
+_TRAINING_ONLY = ("optimizer_class", "optimizer_kwargs")  # what the optimiser was: nothing a policy flies with
+_FLATTEN = Name("stable_baselines3.common.torch_layers", "FlattenExtractor")
+
+
+def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
+    """The policy's settings, plain JSON or a plain pickle (:func:`plain_pickle`), each checked and bounded."""
+    stored = data.get("policy_kwargs", {})
+    if isinstance(stored, dict) and ":serialized:" in stored:
+        try:
+            stored = plain_pickle(base64.b64decode(str(stored[":serialized:"]), validate=True))
+        except ValueError as err:
+            raise _refuse(path, f"its policy_kwargs are not plain settings ({err}): only unpickling, which "
+                          "runs what the zip holds, could read them") from None
+    if not isinstance(stored, dict) or not all(isinstance(key, str) for key in stored):
+        raise _refuse(path, "its policy_kwargs are not settings by name")
+    kwargs: dict[str, Any] = {}
+    for key, value in stored.items():
+        if key in _TRAINING_ONLY:
+            continue
+        if key in _FLAGS:
+            ok = type(value) is bool
+        elif key in _NUMBERS:
+            ok = type(value) in (int, float) and math.isfinite(value)
+        elif key == "n_critics":
+            ok = type(value) is int and 1 <= value <= 8
+        elif key == "net_arch":
+            ok = _widths(value) or (isinstance(value, dict) and set(value) <= {"pi", "vf", "qf"}
+                                     and all(_widths(v) for v in value.values()))
+        elif key == "activation_fn":
+            ok = isinstance(value, Name) and value in _activations()
+            value = _activations()[value] if ok else value
+        elif key == "features_extractor_class":
+            ok = value == _FLATTEN
+            value = _flatten() if ok else value
+        elif key == "features_extractor_kwargs":
+            ok = value in (None, {})
+        else:
+            raise _refuse(path, f"its policy_kwargs set {key!r}, which this plug-in does not build")
+        if not ok:
+            raise _refuse(path, f"its policy_kwargs.{key} is {_shown(value)}, not a setting this plug-in builds")
+        kwargs[key] = value
+    if "use_sde" not in kwargs and "use_sde" in data and policy_class.__name__ == "ActorCriticPolicy":
+        if type(data["use_sde"]) is not bool:
+            raise _refuse(path, "its use_sde is not true or false")
+        kwargs["use_sde"] = data["use_sde"]  # the on-policy algorithms hand it to the policy themselves
+    arch = kwargs.get("net_arch", [64, 64] if policy_class.__name__ == "ActorCriticPolicy" else [400, 300]
+                      if policy_class.__name__ == "TD3Policy" else [256, 256])
+    parameters = _parameters(arch) * (2 + 2 * kwargs.get("n_critics", 2))
+    if parameters > PARAMETERS_LIMIT:
+        raise _refuse(path, f"its networks would have about {parameters} parameters, more than this plug-in "
+                      f"builds ({PARAMETERS_LIMIT})")
+    return kwargs
+
+
+def _widths(value) -> bool:
+    return isinstance(value, list) and len(value) <= 8 and all(type(w) is int and 1 <= w <= 4096 for w in value)
+
+
+def _parameters(arch) -> int:
+    """The weights of the largest of ``arch``'s networks, from 13 inputs to 3 outputs (an upper bound)."""
+    layouts = list(arch.values()) if isinstance(arch, dict) else [arch]
+    return max(sum(a * b for a, b in zip([13, *widths], [*widths, 3])) for widths in layouts or [[]])
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation: Box, action: Box, kwargs: dict):
+    """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
+    import gymnasium as gym
+    import torch
+
+    from agents.policy_file import torch_zip_problem, weights_limit
+
+    spaces = (gym.spaces.Box(observation.low.astype(observation.dtype), observation.high.astype(observation.dtype),
+                             observation.shape, observation.dtype),
+              gym.spaces.Box(action.low.astype(action.dtype), action.high.astype(action.dtype), action.shape,
+                             action.dtype))
+    try:
+        policy = policy_class(*spaces, lambda _: 0.0, **kwargs)
+    except (TypeError, ValueError, AssertionError) as err:
+        raise _refuse(path, f"its policy_kwargs do not build a {policy_class.__name__} "
+                      f"({type(err).__name__})") from None
+    expected = {key: (tuple(value.shape), value.dtype) for key, value in policy.state_dict().items()}
+    limit = weights_limit(expected)
+    try:
+        entry = archive.getinfo("policy.pth")
+    except KeyError:
+        raise _refuse(path, "no policy.pth (the policy's weights) in the zip") from None
+    if entry.file_size > limit:
+        raise _refuse(path, f"its policy.pth inflates to {entry.file_size} bytes, more than its policy's weights "
+                      f"take (at most {limit})")
+    raw = io.BytesIO(archive.read(entry))
+    problem = torch_zip_problem(raw, limit)
+    try:
+        if problem:
+            raise ValueError(problem)
+        raw.seek(0)
+        loaded = torch.load(raw, weights_only=True, map_location="cpu")
+    except Exception as err:  # noqa: BLE001 - refused, damaged or a legacy format: all unusable weights
+        raise _refuse(path, f"its policy.pth is not weights torch reads as data ({type(err).__name__})") from None
+    got = ({key: (tuple(value.shape), value.dtype) for key, value in loaded.items()
+            if isinstance(value, torch.Tensor)} if isinstance(loaded, dict) else None)
+    if got != expected or len(got) != len(loaded):
+        raise _refuse(path, f"its policy.pth does not hold the weights of its {policy_class.__name__} "
+                      "(other tensors, shapes or types)")
+    policy.load_state_dict(loaded)
+    policy.set_training_mode(False)
+    return policy

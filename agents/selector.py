@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,9 @@ from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
 from agents.option_agent import CHECKPOINTS
-from agents.options import NAMES, OBS_SIZE
+from agents.options import NAMES, OBS_SIZE, STATES
+from agents.policy_file import (check_policy_file, check_weights_file, expected_tensors, load_weights, read_json,
+                                widths_problem)
 from duel.errors import PluginError
 
 DEFAULT_SELECTOR = CHECKPOINTS / "selector"
@@ -65,7 +68,8 @@ class SelectorNet(nn.Module):
 
 
 def file_digest(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    with Path(path).open("rb") as file:
+        return hashlib.file_digest(file, "sha256").hexdigest()
 
 
 def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
@@ -96,49 +100,75 @@ KINDS = {"policy": "a policy-gradient selector (duel train selector)",
 
 
 def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet, list[str]]:
-    """(the network, the paths of its four options), or one line naming what does not fit.
+    """(the network, the paths of its four options), or one line naming the file and what does not fit.
 
     ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the
     ε-greedy baseline's option values); a folder of the other kind is refused.
+    Every field is checked, and so are the four options' own descriptions and
+    weights files (:func:`agents.policy_file.check_policy_file`), before any
+    network is built or any weights read.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise PluginError(f"{folder}: no such selector folder")
-    try:
-        meta = json.loads((folder / "selector.json").read_text())
-    except FileNotFoundError:
-        raise PluginError(f"{folder}: no selector.json (not a selector folder)") from None
-    except (ValueError, UnicodeDecodeError) as err:
-        raise PluginError(f"{folder}/selector.json: not JSON ({err})") from None
-    if not isinstance(meta, dict) or meta.get("layout") != LAYOUT or meta.get("obs_size") != OBS_SIZE:
-        got = meta.get("layout") if isinstance(meta, dict) else meta
-        raise PluginError(f"{folder}: the selector reads {got!r}, this version feeds {LAYOUT!r}")
-    if meta.get("kind") != kind:
-        raise PluginError(f"{folder}: holds {KINDS.get(meta.get('kind'), repr(meta.get('kind')))}, "
-                          f"not {KINDS[kind]}")
-    if meta.get("names") != list(NAMES):
-        raise PluginError(f"{folder}: the selector chooses between {meta.get('names')}, this version's options "
-                          f"are {list(NAMES)}")
+    described = folder / "selector.json"
+    if not described.is_file():
+        raise PluginError(f"{folder}: no selector.json (not a selector folder)")
+    meta = read_json(described, "selector description")
+    problem = _check(meta, kind)
+    if problem:
+        raise PluginError(f"{described}: {problem}")
     paths = []
     for name in NAMES:
         entry = meta["options"][name]
         path = Path(entry["path"]) if Path(entry["path"]).is_absolute() else folder / entry["path"]
         if not path.is_file():
-            raise PluginError(f"{folder}: its option {name} ({path}) is missing")
+            raise PluginError(f"{described}: its option {name} ({path}) is missing")
+        check_policy_file(path)
         if file_digest(path) != entry["sha256"]:
-            raise PluginError(f"{folder}: option {name} at {path} is not the one the selector was trained with "
+            raise PluginError(f"{described}: option {name} at {path} is not the one the selector was trained with "
                               "(its SHA-256 differs); retrain the selector on these options")
         paths.append(str(path))
-    net = SelectorNet(tuple(meta["hidden"]), meta["state"])
-    try:
-        weights = torch.load(folder / "selector.pt", map_location="cpu", weights_only=True)
-        net.load_state_dict(weights)
-    except FileNotFoundError:
-        raise PluginError(f"{folder}: no selector.pt") from None
-    except Exception as err:  # noqa: BLE001 - zip, pickle and shape errors alike mean an unusable file
-        raise PluginError(f"{folder}/selector.pt: not this selector's weights ({type(err).__name__}: {err})") from None
-    net.eval()
-    return net, paths
+    weights = folder / "selector.pt"
+    if not weights.is_file():
+        raise PluginError(f"{folder}: no selector.pt")
+    check_weights_file(weights, expected_tensors(_net, meta), described)
+    return load_weights(_net(meta), weights, described), paths
+
+
+def _net(meta: dict) -> SelectorNet:
+    return SelectorNet(tuple(meta["hidden"]), meta["state"])
+
+
+def _check(meta, kind: str) -> str | None:
+    """Why ``meta`` is no selector description of ``kind`` this version loads, or None."""
+    if not isinstance(meta, dict):
+        return "not a selector description (not a JSON object)"
+    if meta.get("layout") != LAYOUT or meta.get("obs_size") != OBS_SIZE or type(meta.get("obs_size")) is not int:
+        return f"the selector reads {meta.get('layout')!r} of size {meta.get('obs_size')!r}, this version feeds {LAYOUT!r}"
+    if meta.get("kind") != kind:
+        held = KINDS.get(meta["kind"]) if isinstance(meta.get("kind"), str) else None
+        return f"holds {held or repr(meta.get('kind'))}, not {KINDS[kind]}"
+    if meta.get("names") != list(NAMES):
+        return f"the selector chooses between {meta.get('names')!r}, this version's options are {list(NAMES)}"
+    if not isinstance(meta.get("state"), str) or meta["state"] not in STATES:
+        return f"state {meta.get('state')!r} is none of {', '.join(STATES)}"
+    problem = widths_problem("hidden", meta.get("hidden"))
+    if problem:
+        return problem
+    options = meta.get("options")
+    if not isinstance(options, dict):
+        return "options is not the four options' paths and SHA-256"
+    for name in NAMES:
+        entry = options.get(name)
+        if not isinstance(entry, dict) or not isinstance(entry.get("path"), str) or not entry["path"].isprintable():
+            return f"options.{name}.path is not a path"
+        if not isinstance(entry.get("sha256"), str) or not _SHA256.fullmatch(entry["sha256"]):
+            return f"options.{name}.sha256 is not a SHA-256"
+    return None
+
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 class GreedyChooser:

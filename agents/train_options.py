@@ -42,7 +42,7 @@ from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.policy_file import export_policy
 from agents.option_env import OptionGames, OptionVecEnv
-from agents.options import NAMES, REWARD_SETS, Controller, get_option
+from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
 from agents.train.loop import Run
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
@@ -299,6 +299,8 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
                     if f.name not in FLAGGED and f.name in recorded["config"]}
         settings["net_arch"] = tuple(settings.get("net_arch", PRESETS[preset].net_arch))
     config = replace(PRESETS[preset], **settings, **{k: v for k, v in flagged.items() if v is not None})
+    if prior_problem(prior):
+        raise DuelError(f"--prior: {prior_problem(prior)}")
     if config.demo_steps and prior is not None:
         raise DuelError(f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
                         "on a prior learns corrections to it (pass --prior none)")

@@ -110,7 +110,8 @@ def _policy_copy(tmp_path) -> Path:
     (lambda f: _edit(f, weights={"file": "../../etc/passwd", "sha256": "0"}), "must lie beside it"),
     (lambda f: (f / "best.pt").unlink(), "weights file best.pt is missing"),
     (lambda f: (f / "best.pt").write_bytes(b"changed"), "does not match the SHA-256"),
-    (lambda f: _edit(f, net_arch=[64, 64]), "best.pt: not the weights best.json describes"),
+    (lambda f: _edit(f, net_arch=[64, 64]), "best.pt: 286424 bytes, more than the weights best.json describes take"),
+    (lambda f: _edit(f, net_arch=[256, 256, 256]), "best.pt: not the weights best.json describes"),
 ])
 def test_a_damaged_policy_file_is_one_line(tmp_path, damage, message):
     folder = _policy_copy(tmp_path)

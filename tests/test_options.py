@@ -1,6 +1,7 @@
 """The four options: situations, rewards by hand, terminations, and their training envs."""
 
 import math
+import re
 
 import gymnasium
 import numpy as np
@@ -179,10 +180,17 @@ def test_a_zero_correction_on_the_pursuit_prior_flies_pursuit_exactly():
             assert np.array_equal(x, y)
 
 
-def test_a_prior_must_act_on_batches():
-    one_by_one = "tests/plugins/one_by_one.py:evade"
-    with pytest.raises(PluginError, match=f"prior '{one_by_one}': a prior must have act_batch"):
-        load_prior(one_by_one)
+def test_a_prior_is_a_shipped_controller_by_name_never_a_plugin_to_import(tmp_path):
+    marker = tmp_path / "imported"
+    plugin = tmp_path / "evil.py"
+    plugin.write_text(f"from pathlib import Path\nPath({str(marker)!r}).write_text('x')\n"
+                      "class Evil:\n    def act(self, obs, info): return [0, 0, 0]\n"
+                      "    def act_batch(self, obs, info): return obs[:, :3] * 0\n")
+    for name in (f"{plugin}:Evil", "os:system[command='true']", "scripted", "pursuit[close_m=1]"):
+        with pytest.raises(PluginError, match=re.escape(f"prior {name!r} is none of evade, hold, pursuit (or none)")):
+            load_prior(name)
+    assert not marker.exists()
+    assert load_prior("pursuit").__self__.__class__.__name__ == "Pursuit" and load_prior(None) is None
     assert np.array_equal(with_prior(None, np.zeros((2, 13)), {}, np.full((2, 3), 0.5)), np.full((2, 3), 0.5))
 
 

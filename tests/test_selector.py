@@ -145,7 +145,7 @@ def test_a_saved_selector_loads_and_flies_with_its_options(tmp_path):
                                                             "names": ["A", "B"]})), "chooses between"),
     (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
                                                             "kind": "q_values"})), "not a policy-gradient selector"),
-    (lambda f: (f / "selector.pt").write_bytes(b"not torch"), "not this selector's weights"),
+    (lambda f: (f / "selector.pt").write_bytes(b"not torch"), "selector.pt: not a weights file as torch.save writes"),
     (lambda f: (f / "selector.json").unlink(), "no selector.json"),
 ])
 def test_a_selector_that_does_not_fit_is_refused_in_one_line(tmp_path, break_it, message):

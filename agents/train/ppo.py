@@ -36,7 +36,7 @@ import torch
 
 import duel
 from agents.config import setting
-from agents.options import load_prior, option_observation, with_prior
+from agents.options import load_prior, option_observation, prior_problem, with_prior
 from agents.ppo_agent import PPONet, save_policy
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
@@ -121,8 +121,10 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
                             f"at most {high:g}")
     if not 0.0 <= config.gae_lambda <= 1.0:
         raise DuelError(f"--gae-lambda {config.gae_lambda}: must be within [0, 1]")
-    if not config.hidden or not all(1 <= width <= 4096 for width in config.hidden):
+    if not 1 <= len(config.hidden) <= 8 or not all(1 <= width <= 4096 for width in config.hidden):
         raise DuelError(f"--hidden {config.hidden}: 1 to 8 widths of 1 to 4096")
+    if config.prior != "none" and prior_problem(config.prior):
+        raise DuelError(f"--prior: {prior_problem(config.prior)}")
     samples = config.games * config.rollout * (2 if config.side == "both" else 1)
     if samples < 2 * config.minibatches:
         raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "

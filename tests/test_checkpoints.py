@@ -1,0 +1,400 @@
+"""Checkpoints are data: every field of a description checked and bounded, no prior that is code, weights
+sized before they are read, and SB3 zips read without unpickling."""
+
+import base64
+import hashlib
+import io
+import json
+import pickle
+import re
+import shutil
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import duel
+from agents.option_agent import default_checkpoint
+from agents.options import NAMES
+from agents.policy_file import load_policy_file
+from agents.ppo_agent import load_policy as load_ppo_policy
+from agents.selector import load_selector
+from duel.errors import PluginError
+
+ROOT = Path(__file__).resolve().parent.parent
+CHECKPOINTS = default_checkpoint("QP").parent.parent
+
+
+class _Payload:
+    """Unpickling this runs code: it writes a file."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (Path.write_text, (Path(self.marker), "pwned"))
+
+
+def _cli(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "duel.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300, check=False)
+
+
+def _copy(source: Path, folder: Path) -> Path:
+    shutil.copytree(source, folder, ignore=shutil.ignore_patterns("*.zip", "tb", "last*", "curve.png"))
+    return folder
+
+
+def _edit(path: Path, **changes) -> None:
+    path.write_text(json.dumps({**json.loads(path.read_text()), **changes}))
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _evil_priors(tmp_path: Path) -> tuple[Path, list[str]]:
+    """A marker file and prior fields that would create it if they were ever run or imported."""
+    marker = tmp_path / "pwned"
+    plugin = tmp_path / "evil.py"
+    plugin.write_text(f"from pathlib import Path\nPath({str(marker)!r}).write_text('imported')\n"
+                      "class Evil:\n    def act(self, obs, info): return [0.0, 0.0, 0.0]\n"
+                      "    def act_batch(self, obs, info): return obs[:, :3] * 0.0\n")
+    return marker, [f'os:system[command="echo PWNED > {marker}"]', f"{plugin}:Evil"]
+
+
+# --- 1. a prior read from a checkpoint is a shipped controller's name, never code ---------------------------
+
+def test_an_option_checkpoint_whose_prior_is_code_is_refused_before_anything_runs(tmp_path):
+    marker, priors = _evil_priors(tmp_path)
+    for prior in priors:
+        policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+        _edit(policy / "best.json", prior=prior)
+        proc = _cli("run", "--red", f'option-QP[checkpoint="{policy}"]', "--blue", "hold", "--out", tmp_path / "g.rrd")
+        assert not marker.exists() and not (tmp_path / "g.rrd").exists()
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+        assert f"best.json: not a policy this version loads (prior {prior!r} is none of evade, hold, pursuit" \
+            in proc.stderr
+        shutil.rmtree(policy)
+
+
+def _selector_over(tmp_path: Path, change_option) -> Path:
+    """The shipped selector and options copied, option QP changed by ``change_option`` and the selector's
+    record of its SHA-256 recomputed, as an attacker would."""
+    for name in NAMES:
+        _copy(default_checkpoint(name).parent, tmp_path / name)
+    folder = _copy(CHECKPOINTS / "selector", tmp_path / "selector")
+    change_option(tmp_path / "QP" / "best.json")
+    meta = json.loads((folder / "selector.json").read_text())
+    meta["options"]["QP"]["sha256"] = _sha(tmp_path / "QP" / "best.json")
+    (folder / "selector.json").write_text(json.dumps(meta))
+    return folder
+
+
+def test_a_selector_pointing_at_an_option_whose_prior_is_code_is_refused(tmp_path):
+    marker, priors = _evil_priors(tmp_path)
+    folder = _selector_over(tmp_path, lambda best: _edit(best, prior=priors[0]))
+    with pytest.raises(PluginError, match=re.escape(f"QP/best.json: not a policy this version loads (prior "
+                                                    f"{priors[0]!r} is none of")):
+        duel.load_agent(f'pg_option[checkpoint="{folder}"]')
+    assert not marker.exists()
+    proc = _cli("run", "--red", f'pg_option[checkpoint="{folder}"]', "--blue", "hold")
+    assert not marker.exists()
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "is none of evade, hold, pursuit" in proc.stderr
+
+
+def test_a_selector_s_options_are_checked_before_anything_is_built(tmp_path, monkeypatch):
+    import agents.selector
+
+    marker, priors = _evil_priors(tmp_path)
+    folder = _selector_over(tmp_path, lambda best: _edit(best, prior=priors[1]))
+    monkeypatch.setattr(agents.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built"))
+    with pytest.raises(PluginError, match=re.escape(f"(prior {priors[1]!r} is none of evade, hold, pursuit")):
+        load_selector(folder)
+    assert not marker.exists()
+
+
+def test_a_ppo_policy_whose_prior_is_code_is_refused(tmp_path):
+    marker, priors = _evil_priors(tmp_path)
+    policy = _copy(CHECKPOINTS / "PPO", tmp_path / "PPO")
+    for prior in priors:
+        _edit(policy / "policy.json", prior=prior)
+        with pytest.raises(PluginError, match=re.escape(f"policy.json: not a policy this version loads (prior "
+                                                        f"{prior!r} is none of evade, hold, pursuit (or none))")):
+            duel.load_agent(f'flat_ppo[checkpoint="{policy}"]')
+    assert not marker.exists()
+    _edit(policy / "policy.json", prior="pursuit")  # the shipped controllers load as before
+    assert duel.load_agent(f'flat_ppo[checkpoint="{policy}"]').prior is not None
+
+
+def test_the_trainers_take_only_a_shipped_prior_and_write_nothing_else(tmp_path):
+    marker, priors = _evil_priors(tmp_path)
+    for command in (["option", "QP", "--steps", "64"], ["ppo", "--preset", "smoke"]):
+        out = tmp_path / command[0]
+        proc = _cli("train", *command, "--prior", priors[1], "--out", out)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+        assert f"--prior: prior {priors[1]!r} is none of evade, hold, pursuit (or none)" in proc.stderr
+        assert not out.exists() and not marker.exists()
+
+
+# --- 2. every field of a description checked, every size bounded before anything is built ------------------
+
+def _selector(tmp_path: Path, source: str = "selector") -> Path:
+    for name in NAMES:
+        if not (tmp_path / name).exists():
+            _copy(default_checkpoint(name).parent, tmp_path / name)
+    return _copy(CHECKPOINTS / source, tmp_path / source)
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"hidden": [100000, 100000]}, "hidden is not 1 to 8 widths of 1 to 4096"),
+    ({"hidden": [64] * 9}, "hidden is not 1 to 8 widths of 1 to 4096"),
+    ({"hidden": "64"}, "hidden is not 1 to 8 widths of 1 to 4096"),
+    ({"state": "psychic"}, "state 'psychic' is none of relative, eq6, heading"),
+    ({"kind": ["policy"]}, "holds ['policy'], not a policy-gradient selector"),
+    ({"obs_size": 15.0}, ("the selector reads 'option observation: eq. 8 13-vector, opponent pitch, opponent "
+                          "heading' of size 15.0, this version feeds")),
+    ({"options": None}, "options is not the four options' paths and SHA-256"),
+    ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0"}}}, "options.AG.sha256 is not a SHA-256"),
+])
+def test_every_field_of_a_selector_description_is_checked_first(tmp_path, change, field):
+    folder = _selector(tmp_path)
+    _edit(folder / "selector.json", **change)
+    start = time.perf_counter()
+    with pytest.raises(PluginError, match=re.escape(f"{folder}/selector.json: {field}")):
+        load_selector(folder)
+    assert time.perf_counter() - start < 1.0  # refused from the JSON alone: nothing built, nothing allocated
+
+
+def test_a_missing_field_is_named_not_a_key_error(tmp_path):
+    folder = _selector(tmp_path)
+    meta = json.loads((folder / "selector.json").read_text())
+    del meta["options"]
+    (folder / "selector.json").write_text(json.dumps(meta))
+    with pytest.raises(PluginError, match="selector.json: options is not"):
+        duel.load_agent(f'pg_option[checkpoint="{folder}"]')
+
+
+def test_the_egreedy_selector_is_checked_alike(tmp_path):
+    folder = _selector(tmp_path, "egreedy")
+    _edit(folder / "selector.json", hidden=[100000, 100000])
+    with pytest.raises(PluginError, match=re.escape("egreedy/selector.json: hidden is not 1 to 8 widths")):
+        duel.load_agent(f'egreedy_option[checkpoint="{folder}"]')
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"task": ["QP"]}, "task ['QP'] is none of"),
+    ({"observation_size": 15.0}, "observation size 15.0"),
+    ({"state": ["heading"]}, "state ['heading']"),
+    ({"net_arch": [100000, 100000]}, "net_arch is not 1 to 8 widths of 1 to 4096"),
+    ({"prior": 3}, "prior 3 is none of evade, hold, pursuit"),
+    ({"weights": {"file": "best.pt\n", "sha256": "0"}}, "the weights file must lie beside it"),
+])
+def test_every_field_of_an_option_description_is_checked_first(tmp_path, change, field):
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+    _edit(policy / "best.json", **change)
+    with pytest.raises(PluginError, match=re.escape(f"best.json: not a policy this version loads ({field}")):
+        load_policy_file(policy)
+
+
+def test_a_description_is_bounded_before_it_is_read(tmp_path):
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+    with (policy / "best.json").open("r+b") as file:  # sparse: 2 GiB on paper, nothing on disk
+        file.truncate(2 << 30)
+    with pytest.raises(PluginError, match=r"best.json: 2147483648 bytes, too big for a policy description"):
+        load_policy_file(policy)
+    (policy / "best.json").write_text("[" * 100_000)  # nesting deep enough to exhaust the parser's recursion
+    with pytest.raises(PluginError, match=r"best.json: not a policy description \(not JSON: RecursionError\)"):
+        load_policy_file(policy)
+
+
+def test_a_ppo_description_is_checked_alike(tmp_path):
+    policy = _copy(CHECKPOINTS / "PPO", tmp_path / "PPO")
+    _edit(policy / "policy.json", hidden=[100000, 100000])
+    with pytest.raises(PluginError, match=re.escape("policy.json: not a policy this version loads (hidden is not")):
+        load_ppo_policy(policy)
+
+
+# --- 3. weights sized against their description before they are read --------------------------------------
+
+def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path):
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+    with (policy / "best.pt").open("r+b") as file:  # sparse: 3 GiB on paper
+        file.truncate(3 << 30)
+    _edit(policy / "best.json", weights={"file": "best.pt", "sha256": "0" * 64})
+    start = time.perf_counter()
+    with pytest.raises(PluginError, match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
+                                          r"take \(at most 317596\)"):
+        load_policy_file(policy)
+    assert time.perf_counter() - start < 1.0  # hashing 3 GiB alone takes longer
+    folder = _selector(tmp_path / "s")
+    with (folder / "selector.pt").open("r+b") as file:
+        file.truncate(3 << 30)
+    with pytest.raises(PluginError, match=r"selector.pt: 3221225472 bytes, more than the weights selector.json"):
+        load_selector(folder)
+
+
+def _rewritten(policy: Path, write) -> None:
+    weights = torch.load(policy / "best.pt", weights_only=True)
+    write(weights, policy / "best.pt")
+    _edit(policy / "best.json", weights={"file": "best.pt", "sha256": _sha(policy / "best.pt")})
+
+
+def _deflated(weights, path):
+    buffer = io.BytesIO()
+    torch.save(weights, buffer)
+    with zipfile.ZipFile(buffer) as stored, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as packed:
+        for entry in stored.infolist():
+            packed.writestr(entry.filename, stored.read(entry))
+
+
+@pytest.mark.parametrize("write, fault", [
+    (lambda w, p: torch.save(w, p, _use_new_zipfile_serialization=False), "not torch's zip format"),
+    (_deflated, "compressed records"),
+])
+def test_weights_only_in_torch_s_zip_format_with_records_stored_as_they_are(tmp_path, write, fault):
+    # A legacy file's pickle names the storage sizes torch allocates; a compressed record inflates past its size.
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+    _rewritten(policy, write)
+    with pytest.raises(PluginError, match=re.escape(f"best.pt: not a weights file as torch.save writes one ({fault})")):
+        load_policy_file(policy)
+
+
+def test_weights_are_the_described_tensors_exactly(tmp_path):
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
+    _rewritten(policy, lambda w, p: torch.save({**w, "mu.bias": w["mu.bias"].double()}, p))
+    with pytest.raises(PluginError, match=r"best.pt: not the weights best.json describes \(other tensors"):
+        load_policy_file(policy)
+    policy = _copy(default_checkpoint("QP").parent, tmp_path / "again")
+    actor, meta = load_policy_file(policy)
+    assert meta["net_arch"] == [256, 256] and actor.mu.weight.shape == (3, 256)
+
+
+# --- 4. the sb3 plug-in reads a zip as data --------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ppo_zip(tmp_path_factory) -> Path:
+    from stable_baselines3 import PPO
+
+    path = tmp_path_factory.mktemp("sb3") / "ppo.zip"
+    PPO("MlpPolicy", duel.single_agent_env("scripted", normalize=True), n_steps=64, batch_size=64, seed=0,
+        device="cpu").save(str(path))
+    return path
+
+
+def _crafted(source: Path, path: Path, change_data=None, entries: dict | None = None) -> Path:
+    """``source`` rewritten: its data JSON through ``change_data``, entries replaced or added."""
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as crafted:
+        for entry in original.infolist():
+            content = original.read(entry)
+            if entry.filename == "data" and change_data:
+                data = json.loads(content)
+                change_data(data)
+                content = json.dumps(data).encode()
+            crafted.writestr(entry.filename, (entries or {}).pop(entry.filename, content))
+        for name, content in (entries or {}).items():
+            crafted.writestr(name, content)
+    return path
+
+
+def _poison(data: dict, marker: Path) -> None:
+    """Every pickled object of the data replaced by a payload that writes ``marker`` when unpickled."""
+    import cloudpickle
+
+    payload = base64.b64encode(cloudpickle.dumps(_Payload(marker))).decode()
+    for value in data.values():
+        if isinstance(value, dict) and ":serialized:" in value:
+            value[":serialized:"] = payload
+
+
+def test_an_sb3_zip_flies_as_sb3_s_own_load_without_unpickling(ppo_zip, monkeypatch):
+    from stable_baselines3 import PPO
+
+    reference = PPO.load(str(ppo_zip), device="cpu")
+    import cloudpickle
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("unpickled")
+
+    monkeypatch.setattr(cloudpickle, "loads", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+    agent = duel.load_agent(f'sb3[path="{ppo_zip}"]')
+    obs = np.random.default_rng(0).normal([0, 5000, 0, 0, 5000, 3000, 120, 120, 0, 0, 3000, 1, 1],
+                                          [3000, 1000, 3000, 3000, 1000, 3000, 30, 30, 0.2, 2, 2000, 1, 1], (32, 13))
+    seen = (obs.astype(np.float32) - agent.center) / agent.scale  # as the plug-in feeds it
+    assert agent.normalized and agent.algo == "PPO"
+    assert np.array_equal(agent.act_batch(obs, {}), np.clip(reference.predict(seen, deterministic=True)[0], -1, 1))
+
+
+def test_an_a2c_zip_with_pickled_settings_flies_when_they_are_plain_values(tmp_path):
+    from stable_baselines3 import A2C
+
+    path = tmp_path / "a2c.zip"  # A2C pickles its RMSprop optimiser into policy_kwargs; here ReLU too
+    A2C("MlpPolicy", duel.single_agent_env("scripted"), seed=0, device="cpu",
+        policy_kwargs={"activation_fn": torch.nn.ReLU, "net_arch": {"pi": [32], "vf": [16]}}).save(str(path))
+    agent = duel.load_agent(f'sb3[path="{path}"]')
+    obs = np.random.default_rng(1).normal(100.0, 50.0, (8, 13)).astype(np.float32)
+    reference = A2C.load(str(path), device="cpu")
+    assert not agent.normalized
+    assert np.array_equal(agent.act_batch(obs, {}), np.clip(reference.predict(obs, deterministic=True)[0], -1, 1))
+
+
+def test_an_sb3_zip_of_wrong_spaces_is_refused_before_anything_is_unpickled(ppo_zip, tmp_path):
+    marker = tmp_path / "pwned"
+
+    def change(data):
+        _poison(data, marker)
+        data["observation_space"]["_shape"] = [4]
+
+    crafted = _crafted(ppo_zip, tmp_path / "wrong.zip", change)
+    proc = _cli("run", "--red", f'sb3[path="{crafted}"]', "--blue", "hold")
+    assert not marker.exists()
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "made for observations (4,) and actions (3,); duel/Duel-v0 gives (13,) and (3,)" in proc.stderr
+
+
+def test_an_sb3_zip_carrying_code_never_runs_it(ppo_zip, tmp_path):
+    marker = tmp_path / "pwned"
+    crafted = _crafted(ppo_zip, tmp_path / "poisoned.zip", lambda data: _poison(data, marker))
+    agent = duel.load_agent(f'sb3[path="{crafted}"]')  # the right spaces: it flies, and nothing ran
+    assert agent.act(np.zeros(13), {}).shape == (3,) and not marker.exists()
+    kwargs = base64.b64encode(pickle.dumps({"net_arch": [8], "activation_fn": _Payload(marker)})).decode()
+    crafted = _crafted(ppo_zip, tmp_path / "kwargs.zip",
+                       lambda data: data.update(policy_kwargs={":type:": "<class 'dict'>", ":serialized:": kwargs}))
+    with pytest.raises(PluginError, match=r"policy_kwargs are not plain settings \(opcode REDUCE\)"):
+        duel.load_agent(f'sb3[path="{crafted}"]')
+    crafted = _crafted(ppo_zip, tmp_path / "weights.zip", entries={"policy.pth": pickle.dumps(_Payload(marker))})
+    with pytest.raises(PluginError, match="its policy.pth is not weights torch reads as data"):
+        duel.load_agent(f'sb3[path="{crafted}"]')
+    assert not marker.exists()
+
+
+def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path):
+    huge = b'{"pad": "' + b" " * (64 << 20) + b'"}'  # 64 MiB of JSON that deflates to 64 KiB
+    crafted = _crafted(ppo_zip, tmp_path / "bomb.zip", entries={"data": huge})
+    assert crafted.stat().st_size < 1 << 20
+    start = time.perf_counter()
+    with pytest.raises(PluginError, match=r"bomb.zip: its entry 'data' inflates to 67108875 bytes from \d+: not a "
+                                          "model this plug-in reads"):
+        duel.load_agent(f'sb3[path="{crafted}"]')
+    assert time.perf_counter() - start < 1.0
+    wide = _crafted(ppo_zip, tmp_path / "wide.zip",
+                    lambda data: data.update(policy_kwargs={"net_arch": [100000, 100000]}))
+    with pytest.raises(PluginError, match=r"policy_kwargs.net_arch is \[100000, 100000\], not a setting"):
+        duel.load_agent(f'sb3[path="{wide}"]')
+    deep = _crafted(ppo_zip, tmp_path / "deep.zip",
+                    lambda data: data.update(policy_kwargs={"net_arch": [4096] * 8, "n_critics": 8}))
+    with pytest.raises(PluginError, match=r"its networks would have about \d+ parameters, more than"):
+        duel.load_agent(f'sb3[path="{deep}"]')
+    big = _crafted(ppo_zip, tmp_path / "big.zip", entries={"policy.pth": np.random.default_rng(0).bytes(4 << 20)})
+    with pytest.raises(PluginError, match=r"its policy.pth inflates to 4194304 bytes, more than its policy's weights"):
+        duel.load_agent(f'sb3[path="{big}"]')
+    custom = _crafted(ppo_zip, tmp_path / "custom.zip",
+                      lambda data: data["policy_class"].update(__module__="mypackage.policies"))
+    with pytest.raises(PluginError, match="its policy class .* is not the MlpPolicy of PPO, A2C, SAC, TD3, DDPG"):
+        duel.load_agent(f'sb3[path="{custom}"]')
