@@ -24,7 +24,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument("--steps", type=int, help="env steps in all (default: the preset's)")
     option.add_argument("--eval-every", type=int, help="env steps between evaluations and checkpoints")
     option.add_argument("--state", choices=STATES, help="what the policy reads: heading (default), relative, or eq6 (the paper's)")
-    option.add_argument("--prior", help="plug-in whose actions the policy corrects, or none (the default)")
+    option.add_argument("--prior", help="the shipped controller whose actions the policy corrects: pursuit, evade, "
+                        "hold, or none (the default)")
     option.add_argument("--demo-steps", type=int, help="env steps flown by the demonstrator into SAC's replay "
                         "buffer before training (default 0)")
     option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")

@@ -27,6 +27,7 @@ import numpy as np
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_policy
 from agents.options import NAMES, OBS_SIZE, OPTION_STEPS, option_ends, option_observation, side_index, situation
+from agents.policy_file import policy_files
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]
 """(option observations (k, 15), the info of those k games) -> option indices (k,) into NAMES."""
@@ -47,6 +48,7 @@ class OptionSet:
         checkpoints = checkpoints or {}
         self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in NAMES]
         self.policies: list[OptionPolicy] = [load_policy(path) for path in self.paths]
+        self.files = [file for path in self.paths for file in policy_files(path, "best.json")]
 
     def fly(self, running: np.ndarray, seen: np.ndarray, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3): game i flies option ``running[i]`` on its option observation ``seen[i]``."""
@@ -70,6 +72,8 @@ class Hierarchy:
                  options: OptionSet | None = None):
         self.choose = choose
         self.options = options or OptionSet(checkpoints)
+        self.files = list(self.options.files)
+        """The data files it flies (:mod:`duel.fingerprint`); a selector adds its own."""
         self.reset(None, None)
 
     def reset(self, side, seed) -> None:

@@ -18,7 +18,7 @@ import torch
 from stable_baselines3 import SAC
 
 from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import OBSERVATION_SIZES, load_policy_file
+from agents.policy_file import OBSERVATION_SIZES, load_policy_file, policy_files
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -98,6 +98,7 @@ class OptionAgent:
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
         self.policy = load_policy(self.checkpoint)
+        self.files = policy_files(self.checkpoint, "best.json")
         self.side = 0
 
     def reset(self, side, seed):

@@ -147,6 +147,14 @@ def read_description(path: Path, check: Callable[[Any], str | None],
     return meta, weights
 
 
+def policy_files(path: str | Path, name: str) -> list[Path]:
+    """A loaded policy's description (``path``, or ``path/name`` for a folder) and its weights file: what a
+    tournament fingerprints (:mod:`duel.fingerprint`), so that a retrained policy never inherits old games."""
+    path = Path(path)
+    path = path / name if path.is_dir() else path
+    return [path, path.with_name(read_json(path)["weights"]["file"])]
+
+
 Tensors = dict[str, tuple[tuple[int, ...], torch.dtype]]
 """A state dict's names and their tensors' shapes and dtypes."""
 

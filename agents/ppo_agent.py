@@ -28,7 +28,7 @@ from torch import nn
 
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
-from agents.policy_file import load_weights, read_description, widths_problem, write_description
+from agents.policy_file import load_weights, policy_files, read_description, widths_problem, write_description
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
@@ -118,6 +118,7 @@ class FlatPPO:
         self.checkpoint = str(checkpoint or CHECKPOINT)
         # Read afresh (a few ms), not cached: a training's evaluations must fly its latest weights.
         self.net, meta = load_policy(self.checkpoint)
+        self.files = policy_files(self.checkpoint, "policy.json")
         self.prior = load_prior(meta["prior"])
         self.side = 0
 

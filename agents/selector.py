@@ -136,6 +136,11 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     return load_weights(_net(meta), weights, described), paths
 
 
+def selector_files(folder: str | Path) -> list[Path]:
+    """A selector folder's own files (its options are the hierarchy's), for :mod:`duel.fingerprint`."""
+    return [Path(folder) / "selector.json", Path(folder) / "selector.pt"]
+
+
 def _net(meta: dict) -> SelectorNet:
     return SelectorNet(tuple(meta["hidden"]), meta["state"])
 
@@ -214,6 +219,7 @@ class PGOption(Hierarchy):
             raise PluginError(f"pg_option: play={self.play!r}; choose {' or '.join(PLAY_MODES)}")
         chooser = SamplingChooser(net) if self.play == "sample" else GreedyChooser(net)
         super().__init__(chooser, dict(zip(NAMES, paths)))
+        self.files += selector_files(checkpoint or DEFAULT_SELECTOR)
         self.selector = net
 
     def reset(self, side, seed) -> None:
@@ -231,4 +237,5 @@ class EGreedyOption(Hierarchy):
     def __init__(self, checkpoint: str | None = None):
         net, paths = load_selector(checkpoint or DEFAULT_EGREEDY, kind="q_values")
         super().__init__(GreedyChooser(net), dict(zip(NAMES, paths)))
+        self.files += selector_files(checkpoint or DEFAULT_EGREEDY)
         self.q_values = net

@@ -44,6 +44,7 @@ from typing import Callable
 
 import numpy as np
 
+from duel import bounds
 from duel.core import Core
 from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space, terminal_rewards
 from duel.errors import ActionError, DuelError
@@ -61,8 +62,7 @@ class BatchEnv:
     def __init__(self, n: int, scenario: str | Scenario = "training", seed: int | None = None,
                  step_reward: StepReward | None = None, starts: StartSampler | None = None,
                  threads: int | None = None, **overrides):
-        if n < 1:
-            raise ValueError(f"n must be at least 1, got {n}")
+        bounds.games(n, "n", most=bounds.MAX_BATCH)
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
         self.step_reward = check_step_reward(step_reward)

@@ -9,6 +9,7 @@ overflow the alarm that enforces it.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 
 from duel.errors import DuelError
@@ -32,9 +33,9 @@ def time_limit(seconds: float, flag: str = "--time-limit") -> float:
 
 def games(count: int, flag: str, least: int = 1, most: int = MAX_GAMES) -> int:
     """A number of games (or episodes, or starts) between ``least`` and ``most``."""
-    if type(count) is not int or not least <= count <= most:
+    if not _whole(count) or not least <= count <= most:
         raise DuelError(f"{flag} {_shown(count)}: must be a whole number from {least:,} to {most:,}")
-    return count
+    return int(count)
 
 
 def scheduled(total: int, flag: str) -> int:
@@ -47,10 +48,14 @@ def scheduled(total: int, flag: str) -> int:
 def workers(count: int, flag: str = "--workers") -> int:
     """Worker processes: at least 1, at most :data:`WORKERS_PER_CORE` per core of this machine."""
     most = WORKERS_PER_CORE * (os.cpu_count() or 1)
-    if type(count) is not int or not 1 <= count <= most:
+    if not _whole(count) or not 1 <= count <= most:
         raise DuelError(f"{flag} {_shown(count)}: must be from 1 to {most} ({WORKERS_PER_CORE} per core on "
                         f"this machine's {os.cpu_count() or 1})")
-    return count
+    return int(count)
+
+
+def _whole(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _shown(value) -> str:

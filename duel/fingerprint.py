@@ -7,7 +7,7 @@ An agent's fingerprint maps each thing it was built from to a hash:
 |---|---|---|
 | ``package NAME`` | a registered name (an entry point) | the distribution's version |
 | ``code PATH`` | a ``file.py:attr`` plug-in, or the ``.py`` files of a module's package when it lives outside ``site-packages`` (an editable install, a checkout) | SHA-256 |
-| ``data PATH`` | every file the agent says it loaded (its ``files`` attribute, an iterable of paths), and every file or folder (its files) a parameter names | SHA-256 |
+| ``data PATH`` | every file the agent says it loaded (its ``files`` attribute, an iterable of paths), or, without that attribute, every file (or folder's files) a parameter names | SHA-256 |
 
 A scenario's fingerprint is the SHA-256 of its validated contents, so that editing its file, or naming
 another file of the same stem, is seen.
@@ -101,7 +101,10 @@ def _package_sources(module: str) -> list[tuple[str, Path]]:
 
 
 def _data_files(spec: AgentSpec, agent: Any) -> list[Path]:
-    named = [Path(p) for p in (getattr(agent, "files", None) or ())]
+    """The files the agent says it loaded; if it says nothing, the files and folders its parameters name."""
+    if getattr(agent, "files", None) is not None:
+        return sorted({Path(p).resolve() for p in agent.files if Path(p).is_file()})
+    named = []
     for value in spec.params.values():
         if isinstance(value, str) and value and len(value) < 4096:
             path = Path(value)

@@ -389,3 +389,9 @@ def test_batch_env_takes_numbers_only(actions, message):
     assert str(caught.value) == message and env.core.steps.tolist() == [0, 0]
     env.step([[[0, 0, 0]] * 2] * 2)  # integers are numbers
     assert env.core.steps.tolist() == [1, 1]
+
+
+@pytest.mark.parametrize("n", [0, -3, 2.5, 10**9])
+def test_a_batch_of_impossible_size_is_one_line_before_anything_is_allocated(n):
+    with pytest.raises(DuelError, match=rf"^n {n}: must be a whole number from 1 to 65,536$"):
+        duel.batch_env(n)

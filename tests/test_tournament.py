@@ -414,3 +414,25 @@ def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_p
         with pytest.raises(DuelError, match=re.escape(message)):
             play_match("pursuit", "hold", "pursued", settings.pop("sprt"), 4, tmp_path, **settings)
     assert play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path) == first  # the same match: resumed as it was
+
+
+def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tmp_path):
+    import torch
+
+    from agents.ppo_agent import load_policy, save_policy
+
+    net, meta = load_policy(ROOT / "agents" / "checkpoints" / "PPO")
+    folder = tmp_path / "ppo"
+    folder.mkdir()
+    save_policy(net, folder / "policy.json", meta["prior"])
+    agent = f'flat_ppo[checkpoint="{folder}"]'
+    out = tmp_path / "out"
+    run(tiny(tmp_path, agent), out)
+    (folder / "last.pt").write_bytes(b"a training's own state: not what the plug-in flies")
+    run(tiny(tmp_path, agent), out)  # resumed: the files it flies did not change
+    with torch.no_grad():
+        next(net.parameters()).add_(0.01)
+    save_policy(net, folder / "policy.json", meta["prior"])  # "retrained"
+    with pytest.raises(DuelError, match=re.escape(f"{agent} changed ({folder / 'policy.json'} changed; "
+                                                  f"{folder / 'policy.pt'} changed)")):
+        run(tiny(tmp_path, agent), out)

@@ -13,7 +13,7 @@ Reward, per learner step: the outcome at the game's end (+1 win, -1 loss,
 potential-based term gamma Phi(s') - Phi(s), Phi = ``shaping_scale`` (q_t - q_m) / pi:
 worth more behind the opponent than in front of it, and leaving the optimum
 unchanged (Ng et al., 1999); ``angle_range`` also counts closing in
-(Phi minus ``shaping_scale`` min(d / 10 km, 1)). ``prior``: the policy's action corrects a plug-in's
+(Phi minus ``shaping_scale`` min(d / 10 km, 1)). ``prior``: the policy's action corrects a shipped controller's
 (action = prior + 2 policy, clipped), as the SAC options may.
 
 ``side``: ``red`` or ``blue`` against ``opponent`` (a comma-separated mix splits
@@ -75,7 +75,7 @@ class PPOConfig:
     shaping: str = setting("angle", "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
                            "angle_range (that minus the range over 10 km, capped at 1)")
     shaping_scale: float = setting(0.1, "weight of the shaping potential")
-    prior: str = setting("none", "plug-in whose actions the policy corrects, or none")
+    prior: str = setting("none", "the shipped controller whose actions the policy corrects: pursuit, evade, hold or none")
     eval_every: int = setting(5_000_000, "env steps between evaluations (and best checkpoints)")
     eval_games: int = setting(200, "games per opponent and scenario in each evaluation")
     eval_opponents: str = setting("scripted,pursuit", "opponents of the evaluations, comma-separated")
