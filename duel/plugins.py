@@ -14,7 +14,9 @@ An agent is any object with
   (an agent that keeps state per game, such as the running option of a
   hierarchy or ``scripted``'s clock and noise, resets those games' rows);
 - optionally an ``option`` attribute (a string, or None), which recordings
-  show as the agent's decision timeline.
+  show as the agent's decision timeline;
+- optionally a ``files`` attribute, the data files it loaded (checkpoints),
+  which tournaments fingerprint (:mod:`duel.fingerprint`).
 
 Agents are named as
 
