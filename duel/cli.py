@@ -394,31 +394,36 @@ def cmd_match(args) -> int:
     with _plugin_output_to_stderr(args.json):
         state = play_match(args.a, args.b, args.scenario, sprt, args.max_games, args.out, args.seed, args.workers,
                            _time_limit(args), report=show, restart=args.restart)
-    verdict = {"H1": f"H1 accepted: {args.a} is ahead by elo1 = {sprt.elo1:g} or more",
-               "H0": f"H0 accepted: {args.a} is not ahead by more than elo0 = {sprt.elo0:g}",
+    verdict = {"H1": f"H1 accepted: {args.a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
+               "H0": f"H0 accepted: {args.a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
                "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})"}[state.decision]
     if args.json:
         print(json.dumps({"sprt": state.decision, "games": state.games, "llr": state.llr,
-                          "bounds": [lower, upper], **state.stats}))
+                          "bounds": [lower, upper], "hypotheses": {"elo0": sprt.elo0, "elo1": sprt.elo1,
+                                                                    "unit": sprt.unit}, **state.stats}))
     else:
-        print(f"{args.a} vs {args.b} on {args.scenario}: {verdict}; {state.games} games, LLR {state.llr:+.2f} "
-              f"({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, pentanomial {state.stats['pentanomial']}")
+        print(f"{args.a} vs {args.b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
+              f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
+              f"pentanomial {state.stats['pentanomial']}")
     return 0
 
 
 def _elo_text(stats: dict) -> str:
-    if stats["elo"] is None:
-        return "Elo undefined"
-    low, high = stats["elo_ci95"]
-    low = "-inf" if low is None else f"{low:+.0f}"
-    high = "+inf" if high is None else f"{high:+.0f}"
-    return f"Elo {stats['elo']:+.0f} [{low}, {high}], LOS {stats['los']:.1%}"
+    """The pair model's estimate with its unit (logistic Elo; normalized Elo, the SPRT's default unit, beside
+    it); a sweep as its one-sided bound."""
+    from duel.paired import elo_text
+
+    if not stats["pairs"]:
+        return "Elo undefined (no complete pair yet)"
+    nelo = "" if stats["sweep"] else f", {stats['nelo']:+.0f} normalized Elo"
+    return f"Elo {elo_text(stats)} (logistic){nelo}, LOS {stats['los']:.1%}"
 
 
 def cmd_standings(args) -> int:
-    from duel.tournament import CONFIG, read_config, read_results
+    from duel.standings import read_games
+    from duel.tournament import CONFIG, read_config
 
-    results = read_results(args.out)
+    results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
     agents = read_config(args.out)["agents"] if (args.out / CONFIG).is_file() else None
     if not results:
         raise DuelError(f"{args.out}: no games played yet")
@@ -429,10 +434,9 @@ def cmd_standings(args) -> int:
 def _write_standings(out: Path, agents, results: list[dict], markdown: bool = False, required: bool = True) -> str:
     """The standings table; also written to ``out/standings.json`` (where ``out`` is read-only and the
     file is not ``required``, the table is only printed)."""
-    from duel.standings import format_table, standings
+    from duel.standings import field, format_table, standings
 
-    # Every agent that played counts, listed in the tournament's order first.
-    agents = list(dict.fromkeys([*(agents or []), *(r[side] for r in results for side in ("red", "blue"))]))
+    agents = field(results, agents)  # every agent that played counts, listed in the tournament's order first
     table = standings(results, agents)
     tmp = out / ".standings.json.tmp"
     try:

@@ -1,30 +1,50 @@
 """Standings of a tournament from its results lines: score, Bradley–Terry Elo with a bootstrap
 interval, the outcome breakdown and the head-to-head matrix.
 
+The games are held as integer arrays (:class:`Games`: agent, scenario, seed
+and outcome codes, red's points), made once from the lines, and every count
+is taken from them with numpy.
+
 The Elo is a Bradley–Terry fit over every game (a draw counts half a win to
-each side), by ``choix.ilsr_pairwise_dense`` with a small regularisation
-(``ALPHA``, a hundredth of a virtual game each way, so that an unbeaten agent
-gets a finite rating), scaled to Elo points (400 / ln 10 per unit of
-log-strength) and centred on the field's mean. Its 95% interval comes from
-refitting on games resampled with replacement.
+each side) plus a prior, by the algorithm of ``choix.ilsr_pairwise_dense``
+(its regularisation ``ALPHA`` too; :func:`bradley_terry_batch`), scaled to Elo points (400 / ln 10 per unit of
+log-strength) and centred on the field's mean. The prior
+(:data:`PRIOR_GAMES`) is a sixth of a game in each of the three results
+(red wins, draw, blue wins) of each colour of every pairing that was played:
+one game a pairing, half a point each way. Its 95% interval is the 2.5–97.5%
+percentile range of 1,000 refits under the Bayesian bootstrap of the games
+(Rubin 1981: each game weighed by an Exp(1) draw), drawn per cell: the games
+of one (red, blue, red's result) cell weigh Gamma(count + prior) together,
+the same draw as their Exp(1) weights summed, with the prior's. Without the
+prior every resample of a sweep is the sweep, and the interval collapses
+onto the estimate. Each refit works on a k × k matrix, all of them at once
+(:func:`bradley_terry_batch`, choix's iteration in numpy). Its coverage,
+simulated: docs/results.md, "Coverage".
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections import Counter
+import re
+import sys
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
 ALPHA = 0.01
 ELO_PER_NAT = 400.0 / math.log(10.0)
 BOOTSTRAP = 1000
+PRIOR_GAMES = 1.0 / 6.0
+"""Pseudo-games the bootstrap adds to each (red, blue, red's result) cell of a pairing that was played."""
 OUTCOME_COLUMNS = {"captures": ("red_capture", "blue_capture"), "mutual": ("mutual_capture",),
                    "collisions": ("collision",), "ground": ("red_ground", "blue_ground", "double_ground"),
                    "timeouts": ("timeout",), "forfeits": ("forfeit",)}
 """Outcome breakdown columns: how each agent's games ended, whoever won them."""
+PENTANOMIAL = ("LL", "LD", "DD", "WL", "WD", "WW")
+_PAIR_CODE = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])
+"""The pentanomial key of a pair from one side's half-points in its two games (0 a loss, 1 a draw, 2 a win)."""
 
 
 @dataclass
@@ -49,84 +69,398 @@ class Standing:
         return record
 
 
-def _games(results: list[dict], agents: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(red index, blue index, red's points: 1 win, 1/2 draw, 0 loss) of every game."""
-    index = {a: i for i, a in enumerate(agents)}
-    red = np.array([index[r["red"]] for r in results], dtype=int)
-    blue = np.array([index[r["blue"]] for r in results], dtype=int)
-    points = np.array([{"red": 1.0, "blue": 0.0}.get(r["winner"], 0.5) for r in results])
-    return red, blue, points
+class _Codes:
+    """Small integers for the distinct values of a column, in the order they are first met."""
+
+    def __init__(self):
+        self.values: list = []
+        self.code: dict = {}
+
+    def __call__(self, column, convert=lambda v: v) -> np.ndarray:
+        """The codes of ``column``; ``convert`` turns a new raw value into the value it stands for."""
+        for raw in set(column) - self.code.keys():
+            value = convert(raw)
+            if value not in self.code:
+                self.code[value] = len(self.values)
+                self.values.append(value)
+            self.code[raw] = self.code[value]
+        return np.fromiter(map(self.code.__getitem__, column), dtype=np.int64, count=len(column))
 
 
-def win_matrix(results: list[dict], agents: list[str], pick: np.ndarray | None = None) -> np.ndarray:
-    """wins[i, j]: games agent i won against agent j, a draw counting half to each.
+@dataclass
+class Games:
+    """Every game of a tournament as arrays, one entry a game, and the values their codes stand for."""
 
-    ``pick`` (indices into ``results``, repeats allowed) counts those games only.
+    agents: list[str]
+    scenarios: list
+    """A scenario code's name (None for lines without one)."""
+    outcomes: list[str]
+    seeds: int
+    """How many distinct seeds there are (codes 0 to seeds − 1)."""
+    red: np.ndarray
+    blue: np.ndarray
+    points: np.ndarray
+    """Red's points in halves: 2 a win, 1 a draw, 0 a loss."""
+    outcome: np.ndarray
+    scenario: np.ndarray
+    seed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.red)
+
+    @classmethod
+    def from_results(cls, results: list[dict]) -> Games:
+        agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
+        half = {"red": 2, "blue": 0, None: 1}
+        return cls._of(agents, scenarios, outcomes, seeds,
+                       agents([r["red"] for r in results]), agents([r["blue"] for r in results]),
+                       np.array([half[r["winner"]] for r in results], dtype=np.int8),
+                       outcomes([r.get("outcome") for r in results]),
+                       scenarios([r.get("scenario") for r in results]), seeds([r.get("seed") for r in results]))
+
+    @classmethod
+    def _of(cls, agents, scenarios, outcomes, seeds, red, blue, points, outcome, scenario, seed) -> Games:
+        return cls(agents.values, scenarios.values, outcomes.values, len(seeds.values), red, blue,
+                   np.asarray(points, dtype=np.int8), outcome, scenario, seed)
+
+    def in_order(self, agents: list[str]) -> Games:
+        """The same games with agent codes the positions in ``agents`` (which lists every agent that played)."""
+        position = {a: i for i, a in enumerate(agents)}
+        recode = np.array([position[a] for a in self.agents], dtype=np.int64)
+        return Games(list(agents), self.scenarios, self.outcomes, self.seeds, recode[self.red] if len(self) else
+                     self.red, recode[self.blue] if len(self) else self.blue, self.points, self.outcome,
+                     self.scenario, self.seed)
+
+
+def _games(results) -> Games:
+    return results if isinstance(results, Games) else Games.from_results(results)
+
+
+def field(results, agents: list[str] | None = None) -> list[str]:
+    """Every agent that played, those of ``agents`` (the tournament's order) first."""
+    games = _games(results)
+    playing = np.union1d(games.red, games.blue)
+    return list(dict.fromkeys([*(agents or []), *(games.agents[i] for i in playing)]))
+
+
+# A results line as duel writes it: json.dumps of red, blue, scenario, seed, outcome, winner, steps, then any
+# other members. Its strings without escapes, its integers plain; any other line is read by json.loads. The
+# groups: the names (few distinct texts), the seed, the ending (few), the rest of the line (few).
+_STRING = rb'"[^"\\\x00-\x1f]*"'
+_LINE = re.compile(rb'^(\{"red": ' + _STRING + rb', "blue": ' + _STRING + rb', "scenario": ' + _STRING
+                   + rb'), "seed": (-?(?:0|[1-9][0-9]{0,17})), ("outcome": ' + _STRING
+                   + rb', "winner": (?:"red"|"blue"|null)), "steps": (?:-?(?:0|[1-9][0-9]*)|null)'
+                   + rb'((?:, [^\n]*)?)\}$', re.MULTILINE)
+_NAMES = re.compile(rb'\{"red": "(.*)", "blue": "(.*)", "scenario": "(.*)"')
+_ENDING = re.compile(rb'"outcome": "(.*)", "winner": (?:"(red|blue)"|null)')
+_CHUNK = 1 << 23
+_KNOWN = {"red", "blue", "scenario", "seed", "outcome", "winner", "steps"}
+
+
+def read_games(out: Path | str, report: bool = True) -> Games:
+    """The games of ``out/results.jsonl`` as :class:`Games`: the same games as
+    :func:`duel.tournament.read_results` (every valid line, each game once, its first line; a torn last line
+    cut off; the lines skipped said on stderr in the same words), without a dict per line.
+
+    Lines as duel writes them are read by one regular expression a few megabytes at a time, each distinct
+    text of their names, ending and rest of the line checked once (the rest as JSON that names none of the
+    fields read; the ending by ``read_results``'s own test); a block holding any other line is read line by
+    line with ``json.loads``, as ``read_results`` does.
     """
-    red, blue, points = _games(results, agents)
-    if pick is not None:
-        red, blue, points = red[pick], blue[pick], points[pick]
-    wins = np.zeros((len(agents), len(agents)))
-    np.add.at(wins, (red, blue), points)
-    np.add.at(wins, (blue, red), 1.0 - points)
-    return wins
+    from duel.tournament import RESULTS, _is_result, read_results
+
+    path = Path(out) / RESULTS
+    if not path.is_file():
+        read_results(out, report)  # its error
+    agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
+    columns: list[list[np.ndarray]] = [[] for _ in range(6)]
+    skipped: list[int] = []
+    names: dict[bytes, tuple[int, int, int]] = {}
+    endings: dict[bytes, tuple[int, int] | None] = {}
+    tails: dict[bytes, bool] = {}
+    half = {"red": 2, "blue": 0, None: 1}
+
+    def tail_ok(tail: bytes) -> bool:
+        if tail not in tails:
+            try:
+                pairs = json.loads(b'{"": 0' + tail + b"}", object_pairs_hook=lambda pairs: pairs)
+                tails[tail] = not _KNOWN.intersection(k for k, _ in pairs[1:])
+            except ValueError:
+                tails[tail] = False
+        return tails[tail]
+
+    def ending(text: bytes) -> tuple[int, int] | None:
+        """(outcome code, red's half-points) of an ending, None where ``_is_result`` refuses it."""
+        if text not in endings:
+            outcome, winner = (v.decode() if v else None for v in _ENDING.fullmatch(text).groups())
+            probe = {"red": "a", "blue": "b", "scenario": "s", "seed": 0, "steps": None, "outcome": outcome,
+                     "winner": winner}
+            endings[text] = (int(outcomes([outcome])[0]), half[winner]) if _is_result(probe) else None
+        return endings[text]
+
+    def fast(found: list[tuple]) -> bool:
+        segment, seed, end, tail = ([m[i] for m in found] for i in range(4))  # zip(*found) is ten times slower
+        distinct_ends = set(end)
+        if not all(map(tail_ok, set(tail))) or any(ending(e) is None for e in distinct_ends):
+            return False
+        for text in set(segment) - names.keys():
+            red, blue, scenario = (v.decode() for v in _NAMES.fullmatch(text).groups())
+            names[text] = (int(agents([red])[0]), int(agents([blue])[0]), int(scenarios([scenario])[0]))
+        pick = _Codes()
+        code = pick(segment)
+        table = np.array([names[v] for v in pick.values], dtype=np.int64).reshape(-1, 3)
+        columns[0].append(table[code, 0])
+        columns[1].append(table[code, 1])
+        columns[4].append(table[code, 2])
+        pick = _Codes()
+        code = pick(end)
+        table = np.array([endings[v] for v in pick.values], dtype=np.int64).reshape(-1, 2)
+        columns[3].append(table[code, 0])
+        columns[2].append(table[code, 1].astype(np.int8))
+        columns[5].append(seeds(seed, int))
+        return True
+
+    def slow(whole: bytes, number: int) -> None:
+        records = []
+        for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
+            try:
+                record = json.loads(line + b"\n")
+            except ValueError:  # UnicodeDecodeError too
+                record = None
+            if _is_result(record):
+                records.append(record)
+            elif line.strip():
+                skipped.append(offset)
+        if records:
+            columns[0].append(agents([r["red"] for r in records]))
+            columns[1].append(agents([r["blue"] for r in records]))
+            columns[2].append(np.array([half[r["winner"]] for r in records], dtype=np.int8))
+            columns[3].append(outcomes([r["outcome"] for r in records]))
+            columns[4].append(scenarios([r["scenario"] for r in records]))
+            columns[5].append(seeds([r["seed"] for r in records]))
+
+    number = 0
+    with path.open("rb") as lines:
+        rest = b""
+        while True:
+            block = lines.read(_CHUNK)
+            data = rest + block
+            end = data.rfind(b"\n") + 1
+            whole, rest = data[:end], data[end:]
+            if whole:
+                count = whole.count(b"\n")
+                try:
+                    whole.decode("utf-8")
+                    found = _LINE.findall(whole)
+                except UnicodeDecodeError:
+                    found = []
+                if len(found) != count or not fast(found):
+                    slow(whole, number)
+                number += count
+            if not block:
+                break  # what is left in ``rest`` is a line torn by a kill mid-write: cut off
+    if skipped and report:
+        shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
+        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})", file=sys.stderr)
+    red, blue, points, outcome, scenario, seed = (np.concatenate(c) if c else np.zeros(0, dtype=np.int64)
+                                                  for c in columns)
+    first = _first_of_each(red, blue, scenario, seed)
+    return Games._of(agents, scenarios, outcomes, seeds, red[first], blue[first], points[first],
+                     outcome[first], scenario[first], seed[first])
+
+
+def _first_of_each(*codes: np.ndarray) -> np.ndarray:
+    """The indices, in order, of the first entry of each distinct tuple of codes (a game's key)."""
+    key = np.zeros(len(codes[0]), dtype=np.int64)
+    span = 1
+    for column in codes:
+        size = int(column.max()) + 1 if len(column) else 1
+        if span * size >= 2 ** 62:
+            _, first = np.unique(np.stack(codes, axis=1), axis=0, return_index=True)
+            return np.sort(first)
+        key = key * size + column
+        span *= size
+    _, first = np.unique(key, return_index=True)
+    return np.sort(first)
+
+
+def win_matrix(results, agents: list[str]) -> np.ndarray:
+    """wins[i, j]: games agent i won against agent j, a draw counting half to each."""
+    return _win_matrix(_games(results).in_order(agents))
+
+
+def _win_matrix(games: Games) -> np.ndarray:
+    k = len(games.agents)
+    cell = games.red * k + games.blue
+    half = games.points / 2.0
+    wins = np.bincount(cell, weights=half, minlength=k * k) + np.bincount(games.blue * k + games.red,
+                                                                           weights=1.0 - half, minlength=k * k)
+    return wins.reshape(k, k)
 
 
 def bradley_terry_elo(wins: np.ndarray) -> np.ndarray:
-    """Elo ratings (field mean 0) from a win matrix, by choix's Bradley–Terry fit."""
-    import choix
-
-    strength = choix.ilsr_pairwise_dense(wins, alpha=ALPHA)
-    return ELO_PER_NAT * (strength - strength.mean())
+    """Elo ratings (field mean 0) from a win matrix: choix's Bradley–Terry fit (:func:`bradley_terry_batch`)."""
+    return bradley_terry_batch(np.asarray(wins, dtype=float)[None])[0]
 
 
-def standings(results: list[dict], agents: list[str] | None = None, seed: int = 0) -> list[Standing]:
-    """Every agent's standing, best Elo first."""
+def bradley_terry_batch(wins: np.ndarray, max_iter: int = 200, tol: float = 1e-8) -> np.ndarray:
+    """Elo ratings (field mean 0) of each of a stack of win matrices (B × k × k), all at once: the iterative
+    Luce spectral ranking of ``choix.ilsr_pairwise_dense`` (its regularisation ``ALPHA``, weights rescaled to
+    mean 1, its convergence test), each step's stationary distributions by one batched linear solve. It gives
+    choix's ratings to 10⁻⁶ Elo (tested) without importing it, which takes most of a second."""
+    batch, k, _ = wins.shape
+    params = np.zeros((batch, k))
+    rhs = np.zeros((batch, k, 1))
+    rhs[:, -1] = k
+    diagonal = np.arange(k)
+    beaten = np.swapaxes(wins, 1, 2)
+    for _ in range(max_iter):
+        weights = np.exp(params)
+        weights *= k / weights.sum(axis=1, keepdims=True)
+        rates = ALPHA + beaten / (weights[:, :, None] + weights[:, None, :])
+        rates[:, diagonal, diagonal] = 0.0
+        rates[:, diagonal, diagonal] = -rates.sum(axis=2)
+        system = np.swapaxes(rates, 1, 2).copy()
+        system[:, -1, :] = 1.0  # the stationary distribution, scaled to sum k
+        following = np.log(np.linalg.solve(system, rhs)[..., 0])
+        following -= following.mean(axis=1, keepdims=True)
+        converged = np.abs(following - params).sum(axis=1) <= tol * k
+        params = following
+        if converged.all():
+            break
+    return ELO_PER_NAT * params
+
+
+def _cells(games: Games) -> np.ndarray:
+    """counts[red · k + blue, red's half-points]: the games of each colour of each pairing by red's result."""
+    k = len(games.agents)
+    return np.bincount((games.red * k + games.blue) * 3 + games.points, minlength=k * k * 3).reshape(k * k, 3)
+
+
+def _weighed_wins(k: int, played: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Win matrices (… × k × k) from the weights (… × cells × 3) of the ``played`` (red · k + blue) cells."""
+    red, blue = np.divmod(played, k)
+    batch = weights.shape[:-2]
+    wins = np.zeros((int(np.prod(batch)), k * k))
+    flat = weights.reshape(len(wins), len(played), 3)
+    np.add.at(wins.T, red * k + blue, (flat @ np.array([0.0, 0.5, 1.0])).T)  # red's share of each cell's games
+    np.add.at(wins.T, blue * k + red, (flat @ np.array([1.0, 0.5, 0.0])).T)
+    return wins.reshape(*batch, k, k)
+
+
+def prior_elo(games: Games) -> np.ndarray:
+    """The Bradley–Terry Elo of the games plus the prior :data:`PRIOR_GAMES` in each cell of a pairing played:
+    the fit at the bootstrap's mean weights, so that the estimate lies inside its interval (a sweep's too)."""
+    cells = _cells(games)
+    played = np.flatnonzero(cells.sum(axis=1))
+    return bradley_terry_elo(_weighed_wins(len(games.agents), played, cells[played] + PRIOR_GAMES))
+
+
+def bootstrap_elo(games: Games, rng: np.random.Generator, resamples: int = BOOTSTRAP) -> np.ndarray:
+    """Elo refits (resamples × k) under the Bayesian bootstrap of the games, drawn per (red, blue, red's
+    result) cell with the prior :data:`PRIOR_GAMES` (module docstring)."""
+    cells = _cells(games)
+    played = np.flatnonzero(cells.sum(axis=1))
+    weights = rng.gamma(cells[played] + PRIOR_GAMES, size=(resamples, len(played), 3))
+    return bradley_terry_batch(_weighed_wins(len(games.agents), played, weights))
+
+
+def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[Standing]:
+    """Every agent's standing, best Elo first; ``results``: the lines (dicts) or :class:`Games`."""
+    games = _games(results)
     if agents is None:
-        agents = sorted({r["red"] for r in results} | {r["blue"] for r in results})
-    # Games finish in an order that depends on the workers: resample them in a fixed one.
-    results = sorted(results, key=lambda r: json.dumps(r, sort_keys=True))
-    elo = bradley_terry_elo(win_matrix(results, agents))
-    rng = np.random.default_rng(seed)
-    samples = np.array([bradley_terry_elo(win_matrix(results, agents, rng.integers(len(results), size=len(results))))
-                        for _ in range(BOOTSTRAP)])
-    low, high = np.percentile(samples, [2.5, 97.5], axis=0)
+        agents = sorted(games.agents[i] for i in np.union1d(games.red, games.blue))
+    games = games.in_order(agents)
+    k = len(agents)
+    elo = prior_elo(games)
+    low, high = np.percentile(bootstrap_elo(games, np.random.default_rng(seed)), [2.5, 97.5], axis=0)
+    sides = np.concatenate([games.red, games.blue])
+    mine = np.concatenate([games.points, 2 - games.points])  # each side's half-points
+    played = np.bincount(sides, minlength=k)
+    won = np.bincount(sides[mine == 2], minlength=k)
+    drawn = np.bincount(sides[mine == 1], minlength=k)
+    ended = np.bincount(sides * len(games.outcomes) + np.concatenate([games.outcome, games.outcome]),
+                        minlength=k * len(games.outcomes)).reshape(k, len(games.outcomes))
+    column = {label: i for i, label in enumerate(games.outcomes)}
+    forfeit = column.get("forfeit", -1)
+    forfeits_lost = np.bincount(sides[(mine == 0) & (np.concatenate([games.outcome, games.outcome]) == forfeit)],
+                                minlength=k)
+    against = _paired(games)
     table = []
     for i, agent in enumerate(agents):
-        mine = [r for r in results if agent in (r["red"], r["blue"])]
-        won = sum(1 for r in mine if r["winner"] and r[r["winner"]] == agent)
-        drawn = sum(1 for r in mine if r["winner"] is None)
-        ended = Counter(r["outcome"] for r in mine)
-        outcomes = {column: sum(ended[o] for o in labels) for column, labels in OUTCOME_COLUMNS.items()}
-        outcomes["forfeits_lost"] = sum(1 for r in mine if r["outcome"] == "forfeit" and r["winner"]
-                                        and r[r["winner"]] != agent)
-        table.append(Standing(agent, len(mine), won, drawn, len(mine) - won - drawn,
-                              (won + drawn / 2) / len(mine) if mine else math.nan,
-                              float(elo[i]), (float(low[i]), float(high[i])), outcomes,
-                              paired_against(results, agent, [a for a in agents if a != agent])))
+        outcomes = {name: int(sum(ended[i, column[o]] for o in labels if o in column))
+                    for name, labels in OUTCOME_COLUMNS.items()}
+        outcomes["forfeits_lost"] = int(forfeits_lost[i])
+        n = int(played[i])
+        table.append(Standing(agent, n, int(won[i]), int(drawn[i]), n - int(won[i]) - int(drawn[i]),
+                              (won[i] + drawn[i] / 2) / n if n else math.nan,
+                              float(elo[i]), (float(low[i]), float(high[i])), outcomes, against[i]))
     return sorted(table, key=lambda s: -s.elo)
 
 
-def paired_against(results: list[dict], agent: str, others: list[str]) -> dict[str, dict]:
-    """Per opponent that ``agent`` met: the pentanomial over colour-swapped pairs (``pentanomial``), the Elo
-    difference with its 95% interval from the pair model, the likelihood of superiority, and the same per
-    scenario (:mod:`duel.paired`)."""
-    from duel.paired import pentanomial, summary
+def pentanomials(games: Games) -> np.ndarray:
+    """counts[i, j, s, key]: agent i's colour-swapped pairs against agent j on scenario code s, by
+    :data:`PENTANOMIAL` key, from i's side (a pair: the two games of a start, one with each colour)."""
+    k, scenarios = len(games.agents), max(len(games.scenarios), 1)
+    counts = np.zeros((k, k, scenarios, len(PENTANOMIAL)), dtype=np.int64)
+    keep = games.red != games.blue
+    red, blue, points = games.red[keep], games.blue[keep], games.points[keep].astype(np.int64)
+    scenario, seed = games.scenario[keep], games.seed[keep]
+    low, high = np.minimum(red, blue), np.maximum(red, blue)
+    order = np.lexsort((seed, scenario, high, low))
+    low, high, red, scenario, seed = low[order], high[order], red[order], scenario[order], seed[order]
+    mine = np.where(red == low, points[order], 2 - points[order])  # the lower code's half-points
+    starts = np.flatnonzero(np.r_[True, (np.diff(low) != 0) | (np.diff(high) != 0) | (np.diff(scenario) != 0)
+                                  | (np.diff(seed) != 0)])
+    sizes = np.diff(np.r_[starts, len(low)])
+    pairs = starts[sizes == 2]
+    pairs = pairs[red[pairs] != red[pairs + 1]]  # both colours, not the same side twice
+    a, b, s = low[pairs], high[pairs], scenario[pairs]
+    np.add.at(counts, (a, b, s, _PAIR_CODE[mine[pairs], mine[pairs + 1]]), 1)
+    np.add.at(counts, (b, a, s, _PAIR_CODE[2 - mine[pairs], 2 - mine[pairs + 1]]), 1)
+    return counts
 
-    out = {}
-    for other in others:
-        mine = [r for r in results if {r["red"], r["blue"]} == {agent, other}]
-        if not mine:
-            continue
-        scenarios = sorted({r["scenario"] for r in mine if "scenario" in r})
-        out[other] = {**summary(pentanomial(mine, agent, other)),
-                      "per_scenario": {s: summary(pentanomial(mine, agent, other, s)) for s in scenarios}}
+
+def _paired(games: Games) -> list[dict[str, dict]]:
+    """Per agent (by code), per opponent it met: :func:`paired_against`'s entries."""
+    from duel.paired import summary
+
+    k = len(games.agents)
+    counts = pentanomials(games)
+    met = np.zeros((k, k, max(len(games.scenarios), 1)), dtype=bool)
+    met[games.red, games.blue, games.scenario] = True
+    met |= np.swapaxes(met, 0, 1)
+    named = sorted((name, code) for code, name in enumerate(games.scenarios) if name is not None)
+    out = []
+    for i in range(k):
+        mine = {}
+        for j in range(k):
+            if j == i or not met[i, j].any():
+                continue
+            as_dict = lambda c: dict(zip(PENTANOMIAL, map(int, c)))
+            mine[games.agents[j]] = {**summary(as_dict(counts[i, j].sum(axis=0))),
+                                     "per_scenario": {name: summary(as_dict(counts[i, j, code]))
+                                                      for name, code in named if met[i, j, code]}}
+        out.append(mine)
     return out
 
 
+def paired_against(results, agent: str, others: list[str]) -> dict[str, dict]:
+    """Per opponent that ``agent`` met: the pentanomial over colour-swapped pairs (``pentanomial``), the Elo
+    difference with its 95% interval from the pair model, the likelihood of superiority, and the same per
+    scenario (:mod:`duel.paired`)."""
+    games = _games(results)
+    agents = field(games, [agent, *others])
+    entries = _paired(games.in_order(agents))[0]
+    return {other: entries[other] for other in others if other in entries}
+
+
 def format_pairs(table: list[Standing], markdown: bool = False) -> str:
-    """Each pair of agents once: the pentanomial (LL LD DD+WL WD WW), the pair model's Elo and LOS."""
-    head = ["pair", "pairs", "LL", "LD", "DD+WL", "WD", "WW", "elo", "elo 95%", "LOS"]
+    """Each pair of agents once: the pentanomial (LL LD DD+WL WD WW), the pair model's Elo (logistic; a sweep
+    as its one-sided bound) and LOS."""
+    from duel.paired import elo_text
+
+    head = ["pair", "pairs", "LL", "LD", "DD+WL", "WD", "WW", "elo (logistic)", "elo 95%", "LOS"]
     rows, seen = [], set()
     for standing in table:
         for other, stats in (standing.against or {}).items():
@@ -135,14 +469,17 @@ def format_pairs(table: list[Standing], markdown: bool = False) -> str:
             seen.add((standing.agent, other))
             p = stats["pentanomial"]
             low, high = stats["elo_ci95"]
-            elo = "n/a" if stats["elo"] is None else f"{stats['elo']:+.0f}"
+            # A sweep's far end is the prior's, not the games': they bound the difference on one side only.
+            low = None if low is None or stats["sweep"] == "lost" else low
+            high = None if high is None or stats["sweep"] == "won" else high
             interval = f"[{'-inf' if low is None else f'{low:+.0f}'}, {'+inf' if high is None else f'{high:+.0f}'}]"
             rows.append([f"{standing.agent} vs {other}", str(stats["pairs"]), str(p["LL"]), str(p["LD"]),
-                         str(p["DD"] + p["WL"]), str(p["WD"]), str(p["WW"]), elo, interval, f"{stats['los']:.1%}"])
+                         str(p["DD"] + p["WL"]), str(p["WD"]), str(p["WW"]), elo_text(stats, interval=False),
+                         interval, f"{stats['los']:.1%}"])
     return _grid(head, rows, markdown)
 
 
-def head_to_head(results: list[dict], agents: list[str]) -> np.ndarray:
+def head_to_head(results, agents: list[str]) -> np.ndarray:
     """score[i, j]: agent i's score (wins + draws / 2) per game against agent j; NaN on the diagonal."""
     wins = win_matrix(results, agents)
     games = wins + wins.T
@@ -152,10 +489,10 @@ def head_to_head(results: list[dict], agents: list[str]) -> np.ndarray:
     return score
 
 
-def format_table(table: list[Standing], results: list[dict], markdown: bool = False) -> str:
+def format_table(table: list[Standing], results, markdown: bool = False) -> str:
     """The standings and the head-to-head matrix, as aligned text or as Markdown."""
     agents = [s.agent for s in table]
-    head = ["#", "agent", "games", "score", "elo", "elo 95%", "W", "D", "L", *OUTCOME_COLUMNS]
+    head = ["#", "agent", "games", "score", "elo (logistic)", "elo 95%", "W", "D", "L", *OUTCOME_COLUMNS]
     rows = [[str(rank), s.agent, str(s.games), f"{s.score:.1%}", f"{s.elo:+.0f}",
              f"[{s.elo_ci95[0]:+.0f}, {s.elo_ci95[1]:+.0f}]", str(s.wins), str(s.draws), str(s.losses),
              *(str(s.outcomes[c]) for c in OUTCOME_COLUMNS)] for rank, s in enumerate(table, 1)]

@@ -1,5 +1,6 @@
 """Paired statistics, the SPRT match and gauntlets."""
 
+import itertools
 import json
 import math
 import re
@@ -7,10 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from duel.errors import DuelError
-from duel.paired import SPRT, pentanomial, summary
+from duel.paired import SPRT, elo_text, pentanomial, summary
 from duel.standings import standings
 from duel.tournament import Tournament, run
 
@@ -46,23 +48,116 @@ def fastchess_llr(counts, elo0, elo1):
     return 0.5 * n * math.log(v0 / v1)
 
 
+def record(LL=0, LD=0, DD=0, WL=0, WD=0, WW=0):
+    return {"LL": LL, "LD": LD, "DD": DD, "WL": WL, "WD": WD, "WW": WW}
+
+
+# The exact generalised LLR, computed once offline by a generic optimiser and not by duel's method: scipy's
+# SLSQP maximising Σ f ln p over the five pair-score probabilities (as log-probabilities, ten starts, the
+# best kept), under Σ p = 1 and the hypothesis (logistic: Σ p x = 1 / (1 + 10^(-elo/400)); normalized:
+# Σ p x - 1/2 = √2 elo ln 10 / 800 · σ(p)), the counts regularised as fishtest does (0 -> 10⁻³);
+# LLR = (regularised pairs) · (max under H1 - max under H0). The optimiser agreed with duel to 10⁻¹⁰.
+EXACT = [  # LL, LD, DD+WL, WD, WW; elo0, elo1; normalized LLR, logistic LLR
+    ("balanced", (10, 20, 40, 20, 10), (0, 20), -0.331093517, -0.549569409),
+    ("just below elo0", (9, 21, 42, 20, 8), (0, 20), -0.564913757, -0.917526692),
+    ("near elo1", (8, 18, 40, 23, 11), (0, 20), 0.496960294, 0.517315489),
+    ("lopsided", (1, 4, 20, 40, 35), (0, 20), 5.454897924, 5.370602714),
+    ("one-sided", (0, 0, 0, 0, 20), (0, 20), 1.560355853, 1.118282447),
+    ("one-sided, lost", (20, 0, 0, 0, 0), (0, 20), -1.692486671, -1.184532854),
+    ("all draws", (0, 0, 30, 0, 0), (0, 20), -0.192718394, -1.768746786),
+    ("199 won, 1 won and drawn", (0, 0, 0, 1, 199), (0, 20), 15.583130809, 11.181792071),
+    # far from the hypotheses the t-value constraint has several stationary points: the scan finds the best
+    ("far: stationary points", (0, 1, 2, 1, 0), (-400, -300), 1.044948027, None),
+    ("far: stationary points", (0, 1, 0, 0, 2), (-400, -300), 0.893739685, None),
+]
+
+
+@pytest.mark.parametrize("name, counts, hypotheses, normalized, logistic", EXACT)
+def test_the_llr_is_the_exact_generalised_likelihood_ratio(name, counts, hypotheses, normalized, logistic):
+    LL, LD, DD, WD, WW = counts
+    for model, expected in (("normalized", normalized), ("logistic", logistic)):
+        if expected is not None:
+            sprt = SPRT(*hypotheses, model=model)
+            assert sprt.llr(record(LL, LD, DD, 0, WD, WW)) == pytest.approx(expected, rel=1e-7, abs=1e-9), model
+            assert sprt.llr(record(LL, LD, DD - DD // 2, DD // 2, WD, WW)) == pytest.approx(expected, rel=1e-7)
+
+
 def test_the_llr_and_the_decisions():
     sprt = SPRT.parse("elo0=0,elo1=20,alpha=0.05,beta=0.05")
     assert sprt.bounds == pytest.approx((math.log(0.05 / 0.95), math.log(0.95 / 0.05)))
-    ahead = {"LL": 5, "LD": 10, "DD": 40, "WL": 10, "WD": 25, "WW": 10}
-    assert sprt.llr(ahead) == pytest.approx(fastchess_llr(ahead, 0, 20), rel=1e-4)  # regularisation aside
+    ahead = record(5, 10, 40, 10, 25, 10)
+    assert sprt.llr(ahead) == pytest.approx(fastchess_llr(ahead, 0, 20), rel=0.02)  # near the hypotheses
     assert sprt.decision(sprt.llr({k: 10 * v for k, v in ahead.items()})) == "H1"
-    even = {"LL": 50, "LD": 100, "DD": 400, "WL": 100, "WD": 100, "WW": 50}
+    even = record(50, 100, 400, 100, 100, 50)
     assert sprt.decision(sprt.llr({k: 5 * v for k, v in even.items()})) == "H0"
-    unbeaten = {"LL": 0, "LD": 0, "DD": 0, "WL": 0, "WD": 0, "WW": 30}
-    assert logistic_decides(unbeaten) == "H1"  # a one-sided record decides
+    assert sprt.llr(record()) == 0.0
     logistic = SPRT.parse("elo0=0,elo1=20,model=logistic")
     assert logistic.llr(ahead) != sprt.llr(ahead)
 
 
-def logistic_decides(counts):
-    sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
-    return sprt.decision(sprt.llr(counts))
+@pytest.mark.parametrize("model, pairs", [("normalized", 17), ("logistic", 23)])
+def test_won_pairs_decide_h1_at_once(model, pairs):
+    """Pursuit against random wins every game: at elo0=0, elo1=50 the normalized test decides within 40 games.
+    The logistic one cannot before 23 pairs: with every pair won its LLR is N ln(s1 / s0) (each hypothesis
+    puts the rest of its mass on the pair score 0), the regularisation aside, and ln(19) / ln(0.5715 / 0.5) is
+    22.04."""
+    sprt = SPRT(0, 50, model=model)
+    decided = next(n for n in range(1, 100) if sprt.decision(sprt.llr(record(WW=n))) == "H1")
+    assert decided == pairs and (model == "logistic" or 2 * decided <= 40)
+    s1 = 1 / (1 + 10 ** (-50 / 400))
+    if model == "logistic":
+        assert sprt.llr(record(WW=22)) == pytest.approx(22 * math.log(s1 / 0.5), rel=1e-3)
+        assert sprt.llr(record(WW=22)) < sprt.bounds[1] < sprt.llr(record(WW=23))
+    # what fastchess's approximation left undecided: 199 won pairs and one won and drawn; a hundred thousand
+    assert sprt.llr(record(WD=1, WW=199)) > 25 and sprt.llr(record(WW=100_000)) > 10_000
+
+
+@pytest.mark.parametrize("model", ["normalized", "logistic"])
+@pytest.mark.parametrize("elo0, elo1", [(0, 20), (0, 50), (-10, 10)])
+def test_a_won_pair_never_lowers_the_llr_and_a_lost_one_never_raises_it(model, elo0, elo1):
+    sprt = SPRT(elo0, elo1, model=model)
+    for total in range(6):
+        for LL, LD, DD, WD in itertools.product(range(total + 1), repeat=4):
+            if LL + LD + DD + WD > total:
+                continue
+            counts = record(LL, LD, DD, 0, WD, total - LL - LD - DD - WD)
+            llr = sprt.llr(counts)
+            assert sprt.llr({**counts, "WW": counts["WW"] + 1}) >= llr - 1e-9, counts
+            assert sprt.llr({**counts, "LL": counts["LL"] + 1}) <= llr + 1e-9, counts
+
+
+def test_the_pair_models_interval_at_the_edges():
+    swept = summary(record(WW=6))
+    low, high = swept["elo_ci95"]
+    assert swept["sweep"] == "won" and 100 < low < swept["elo"] < high < 2000  # finite, of some width
+    assert elo_text(swept) == f"≥ +{low:.0f}" and elo_text(summary(record(LL=6))) == f"≤ -{low:.0f}"
+    same = summary(record(WD=6))  # every pair scored the same: some width all the same
+    assert same["sweep"] is None and same["elo_ci95"][0] < 191 < same["elo_ci95"][1]
+    assert same["elo_ci95"][1] - same["elo_ci95"][0] > 100
+    draws = summary(record(DD=30))
+    assert draws["elo"] == pytest.approx(0, abs=1e-9) and draws["elo_ci95"][0] == pytest.approx(-draws["elo_ci95"][1])
+    assert elo_text(draws) == f"+0 [-{draws['elo_ci95'][1]:.0f}, +{draws['elo_ci95'][1]:.0f}]"
+    assert summary(record())["elo"] is None and elo_text(summary(record())) == "n/a"
+    # a hundred thousand won pairs: still a finite bound, from the prior alone above it
+    big = summary(record(WW=100_000))
+    assert big["elo_ci95"][0] > 1000 and big["elo"] is not None
+
+
+def test_the_pair_models_interval_covers_the_true_difference():
+    """300 simulated matches of 20 pairs at 0 and 400 Elo, independent games: the 95% interval holds the true
+    logistic Elo in 90–99% of them (benchmarks/interval_coverage.py: 10,000 each, 6 to 100 pairs)."""
+    rng = np.random.default_rng(2)
+    keys = ["LL", "LD", "DD", "WL", "WD", "WW"]
+    for elo, draws in ((0.0, 0.2), (400.0, 0.1)):
+        score = 1 / (1 + 10 ** (-elo / 400))
+        p = [1 - score - draws / 2, draws, score - draws / 2]
+        games = rng.choice(3, size=(300, 2, 20), p=p)
+        code = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])[games[:, 0], games[:, 1]]
+        covered = 0
+        for match in code:
+            low, high = summary({k: int((match == i).sum()) for i, k in enumerate(keys)})["elo_ci95"]
+            covered += low <= elo <= high
+        assert 0.90 <= covered / 300 <= 0.99, (elo, covered)
 
 
 @pytest.mark.parametrize("text, message", [
@@ -73,6 +168,8 @@ def logistic_decides(counts):
     ("gamma=1", "'gamma=1' is not one of"),
     ("elo1=lots", "elo1='lots' is not a number"),
     ("model=bayes", "model 'bayes'"),
+    ("elo1=inf", "elo1='inf' is not a finite number"),
+    ("elo0=-5000,model=logistic", "logistic elo0 and elo1 must lie within ±4000"),
 ])
 def test_bad_sprt_bounds_are_one_line(text, message):
     with pytest.raises(DuelError, match=re.escape(message)):
@@ -90,12 +187,16 @@ def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.splitlines()[-1])
     assert result["sprt"] == "H1" and result["games"] < 200 and result["llr"] >= result["bounds"][1]
-    assert "match: " in proc.stderr and "LLR" in proc.stderr
+    assert result["hypotheses"] == {"elo0": 0, "elo1": 50, "unit": "logistic Elo"} and result["elo_unit"] == "logistic"
+    assert "match: " in proc.stderr and "LLR" in proc.stderr and "(logistic)" in proc.stderr
     lines = (tmp_path / "results.jsonl").read_text().splitlines()
     assert len(lines) == result["games"]
     again = duel_cli("match", "pursuit", "hold", "--scenario", "pursued", "--sprt", "elo0=0,elo1=50,model=logistic",
                      "--max-games", "200", "--out", str(tmp_path), "--json")
     assert json.loads(again.stdout.splitlines()[-1]) == result  # decided: nothing more is played
+    text = duel_cli("match", "pursuit", "hold", "--scenario", "pursued", "--sprt", "elo0=0,elo1=50,model=logistic",
+                    "--max-games", "200", "--out", str(tmp_path)).stdout
+    assert "H1 accepted: pursuit is ahead by elo1 = 50 logistic Elo or more" in text and "(logistic)" in text
     assert len((tmp_path / "results.jsonl").read_text().splitlines()) == len(lines)
 
 
@@ -107,6 +208,9 @@ def test_an_undecided_match_stops_at_max_games(tmp_path):
                     "--json")
     result = json.loads(proc.stdout.splitlines()[-1])
     assert result["sprt"] == "inconclusive" and result["games"] == 4 and result["pairs"] == 2
+    text = duel_cli("match", "hold", "random", "--scenario", "pursued", "--max-games", "4", "--out", str(tmp_path))
+    assert "(SPRT elo0 = 0, elo1 = 20 normalized Elo, alpha = 0.05, beta = 0.05): inconclusive" in text.stdout
+    assert "(logistic)" in text.stdout
     assert duel_cli("match", "hold", "random", "--max-games", "3", "--out", str(tmp_path)).returncode == 2
 
 
