@@ -58,6 +58,7 @@ from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, file_digest, load_selector, save_selector
 from agents.selector_env import ChooserGames
 from agents.train.loop import Run
+from duel import bounds
 from duel.scenario import MixedStarts
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
@@ -228,9 +229,11 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
         raise DuelError(f"--ppo-epochs {config.ppo_epochs}, --ppo-clip {config.ppo_clip}: at least 1, above 0")
     if config.reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
-    for name in ("episodes", "games", "batch_episodes", "eval_every", "eval_games"):
+    for name in ("episodes", "batch_episodes", "eval_every"):
         if getattr(config, name) < 1:
             raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
+    for name in ("games", "eval_games"):  # each is one batch of games played at once
+        bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
     return preset, config, None, options
 
 

@@ -33,9 +33,11 @@ more games may use; the games come out the same whatever the number.
 array of game numbers, integers from 0 to n − 1 (negative numbers are refused,
 not counted from the end), or a boolean mask of shape (n,). A bad action
 raises :class:`duel.errors.ActionError` (a ``ValueError``) naming the game and
-side; a bad game number, ``step`` or ``restart`` before ``reset``, or a
-``starts`` function that returns the wrong shape raise :class:`duel.errors.DuelError`,
-and no game is touched.
+side; a bad game number, or ``step`` or ``restart`` before ``reset``, raise
+:class:`duel.errors.DuelError`, and no game is touched. A ``starts`` function
+that returns the wrong shape raises it too, before compiled code reads it; from
+``step``, that is after the games moved (the games it was asked to restart stay
+ended).
 """
 
 from __future__ import annotations

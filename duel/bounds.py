@@ -26,7 +26,7 @@ MAX_BATCH = 65_536
 
 def time_limit(seconds: float, flag: str = "--time-limit") -> float:
     """A decision time limit: more than 0 and at most an hour (so never infinite or NaN)."""
-    if not isinstance(seconds, (int, float)) or isinstance(seconds, bool) or not 0 < seconds <= MAX_TIME_LIMIT_S:
+    if not isinstance(seconds, numbers.Real) or isinstance(seconds, bool) or not 0 < seconds <= MAX_TIME_LIMIT_S:
         raise DuelError(f"{flag} {_shown(seconds)}: must be more than 0 and at most {MAX_TIME_LIMIT_S:g} seconds")
     return float(seconds)
 

@@ -242,7 +242,7 @@ def _plugin_output_to_stderr(enabled: bool):
 def cmd_export(args) -> int:
     from duel.acmi import check_output, export
 
-    check_output(args.out, args.recording)  # first: a folder named x.acmi, or the input itself, is no output
+    check_output(args.out, args.recording)  # before the suffix: a folder is told it is a folder
     if args.out.suffix != ".acmi":
         raise DuelError(f"{args.out}: name the ACMI file with .acmi")
     print(export(args.recording, args.out))

@@ -5,12 +5,16 @@ An agent's fingerprint maps each thing it was built from to a hash:
 
 | key | for | value |
 |---|---|---|
-| ``package NAME`` | a registered name (an entry point) | the distribution's version |
-| ``code PATH`` | a ``file.py:attr`` plug-in, or the ``.py`` files of a module's package when it lives outside ``site-packages`` (an editable install, a checkout) | SHA-256 |
-| ``data PATH`` | every file the agent says it loaded (its ``files`` attribute, an iterable of paths), or, without that attribute, every file (or folder's files) a parameter names | SHA-256 |
+| ``package NAME`` | a registered name (an entry point), or a ``module:attr`` of an installed distribution | the distribution's version |
+| ``code PATH`` | a ``file.py:attr`` plug-in, or the ``.py`` files of a module's package when it lives outside ``site-packages`` (an editable install, a checkout), named from the package down | SHA-256 |
+| ``data PATH`` | every file the agent says it loaded (its ``files`` attribute, a list of paths), or, without that attribute, every file (or folder's files) a parameter names | SHA-256 |
 
-A scenario's fingerprint is the SHA-256 of its validated contents, so that editing its file, or naming
-another file of the same stem, is seen.
+Data files are compared by their contents, not their names: the same checkpoint reached from another
+working folder is the same agent. A scenario's fingerprint is the SHA-256 of its validated contents, so
+that editing its file, or naming another file of the same stem, is seen.
+
+Hashes are kept per process by each file's (size, modification time, inode), so that a worker checking
+what it flies before every game reads a file again only when it changed.
 """
 
 from __future__ import annotations
@@ -18,7 +22,9 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
-from importlib.metadata import entry_points
+import os
+from functools import lru_cache
+from importlib.metadata import entry_points, packages_distributions, version
 from pathlib import Path
 from typing import Any
 
@@ -35,21 +41,18 @@ def agent_fingerprint(spec: str | AgentSpec, agent: Any = None) -> dict[str, str
     """The fingerprint of the agent ``spec`` names; ``agent``, its loaded instance, tells the data files it read."""
     spec = parse_spec(spec) if isinstance(spec, str) else spec
     fingerprint: dict[str, str] = {}
-    target = spec.target
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
-        if entry.name == target:
-            dist = entry.dist
-            fingerprint[f"package {dist.name if dist else '?'}"] = dist.version if dist else "?"
-            target = entry.value
-            break
+    target = _registered().get(spec.target, spec.target)
     module, _, _ = target.rpartition(":")
     if module.endswith(".py"):
-        fingerprint[f"code {module}"] = _sha256(Path(module))
+        fingerprint[f"code {module}"] = file_sha256(module)
     elif module:
-        for name, path in _package_sources(module):
-            fingerprint[f"code {name}"] = _sha256(path)
+        top = module.split(".")[0]
+        for dist, number in _versions(top):
+            fingerprint[f"package {dist}"] = number
+        for name, path in _package_sources(top):
+            fingerprint[f"code {name}"] = file_sha256(path)
     for path in _data_files(spec, agent):
-        fingerprint[f"data {_shown(path)}"] = _sha256(path)
+        fingerprint[f"data {_shown(path)}"] = file_sha256(path)
     return fingerprint
 
 
@@ -59,13 +62,19 @@ def scenario_fingerprint(scenario: str) -> str:
 
 
 def short(fingerprint: dict[str, str] | str) -> str:
-    """Sixteen hex digits standing for a whole fingerprint, for each results line."""
-    text = fingerprint if isinstance(fingerprint, str) else json.dumps(fingerprint, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """Sixteen hex digits standing for a whole fingerprint (data files by contents only), for each results line."""
+    if isinstance(fingerprint, dict):
+        named = {k: v for k, v in fingerprint.items() if not k.startswith("data ")}
+        fingerprint = json.dumps([named, sorted(v for k, v in fingerprint.items() if k.startswith("data "))],
+                                 sort_keys=True)
+    return hashlib.sha256(fingerprint.encode()).hexdigest()[:16]
 
 
 def changes(before: dict[str, str], now: dict[str, str]) -> list[str]:
     """What differs between two agent fingerprints, one phrase each (``agents/x.py changed``)."""
+    moved = set(_data(before).values()) & set(_data(now).values())  # the same contents under another name
+    before = {k: v for k, v in before.items() if v not in moved or not k.startswith("data ")}
+    now = {k: v for k, v in now.items() if v not in moved or not k.startswith("data ")}
     said = []
     for key in sorted(set(before) | set(now)):
         kind, _, what = key.partition(" ")
@@ -78,32 +87,51 @@ def changes(before: dict[str, str], now: dict[str, str]) -> list[str]:
     return said
 
 
-def _package_sources(module: str) -> list[tuple[str, Path]]:
-    """The ``.py`` files of ``module``'s top-level package, unless it is an installed distribution's, each
+def _data(fingerprint: dict[str, str]) -> dict[str, str]:
+    return {k: v for k, v in fingerprint.items() if k.startswith("data ")}
+
+
+@lru_cache(maxsize=1)
+def _registered() -> dict[str, str]:
+    return {entry.name: entry.value for entry in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+@lru_cache(maxsize=64)
+def _versions(top: str) -> tuple[tuple[str, str], ...]:
+    """(distribution, version) of each installed distribution that provides the top-level package ``top``."""
+    return tuple((dist, version(dist)) for dist in sorted(set(packages_distributions().get(top, []))))
+
+
+@lru_cache(maxsize=64)
+def _package_sources(top: str) -> tuple[tuple[str, Path], ...]:
+    """The ``.py`` files of the top-level package ``top``, unless it is an installed distribution's, each
     named from the package down (so that a folder copied to another checkout still matches)."""
     try:
-        spec = importlib.util.find_spec(module.split(".")[0])
+        spec = importlib.util.find_spec(top)
     except (ImportError, ValueError):
-        return []
+        return ()
     if spec is None:
-        return []
+        return ()
     roots = list(spec.submodule_search_locations or [])
     files = [Path(spec.origin)] if not roots and spec.origin and spec.origin.endswith(".py") else []
     if any("site-packages" in Path(root).parts for root in roots + [str(f) for f in files]):
-        return []  # installed: its version says what it is
+        return ()  # installed: its version says what it is
     named = [(f.name, f) for f in files]
     for root in map(Path, roots):
         named.extend((str(p.relative_to(root.parent)), p)
                      for p in sorted(root.rglob("*.py")) if "__pycache__" not in p.parts)
         if len(named) > MAX_CODE_FILES:
-            return []
-    return named
+            return ()
+    return tuple(named)
 
 
 def _data_files(spec: AgentSpec, agent: Any) -> list[Path]:
     """The files the agent says it loaded; if it says nothing, the files and folders its parameters name."""
-    if getattr(agent, "files", None) is not None:
-        return sorted({Path(p).resolve() for p in agent.files if Path(p).is_file()})
+    listed = getattr(agent, "files", None)
+    if listed is not None:
+        if isinstance(listed, (str, bytes, os.PathLike)):
+            listed = [listed]  # one path, not a string of characters
+        return sorted({Path(p).resolve() for p in listed if Path(p).is_file()})
     named = []
     for value in spec.params.values():
         if isinstance(value, str) and value and len(value) < 4096:
@@ -126,12 +154,21 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+_HASHES: dict[tuple, str] = {}
 
 
-__all__ = ["agent_fingerprint", "changes", "scenario_fingerprint", "short"]
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file, in hex, read in 1 MiB blocks (never whole); again only when the file changed."""
+    path = Path(path)
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    if key not in _HASHES:
+        digest = hashlib.sha256()
+        with path.open("rb") as file:
+            for block in iter(lambda: file.read(1 << 20), b""):
+                digest.update(block)
+        _HASHES[key] = digest.hexdigest()
+    return _HASHES[key]
+
+
+__all__ = ["agent_fingerprint", "changes", "file_sha256", "scenario_fingerprint", "short"]

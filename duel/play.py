@@ -12,7 +12,7 @@ import math
 import signal
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
 import numpy as np
@@ -73,6 +73,8 @@ class GameResult:
     trace: Trace | None = None
     error: str | None = None
     """Why the loser forfeited; None otherwise."""
+    players: tuple | None = field(default=None, repr=False, compare=False)
+    """The two :class:`~duel.plugins.Player` that played (their agents as loaded), when it was played here."""
 
     @property
     def title(self) -> str:
@@ -240,10 +242,10 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
     except Forfeit as forfeit:
         winner = "blue" if forfeit.side == "red" else "red"
         return GameResult(seed, players[0].name, players[1].name, env.scenario.name, "forfeit", winner, step,
-                          trace, error=str(forfeit))
+                          trace, error=str(forfeit), players=players)
     info = infos["red"]
     return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
-                      info["outcome"], info["winner"], info["step"], trace)
+                      info["outcome"], info["winner"], info["step"], trace, players=players)
 
 
 def play_many(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int],

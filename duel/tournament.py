@@ -128,21 +128,31 @@ def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | No
     """What this run would change in the folder's tournament, one phrase each; empty if nothing."""
     said = []
     for key, value in json.loads(json.dumps(tournament.identity())).items():
+        if key in NEWER_KEYS and key not in recorded:
+            continue  # a folder from before it was kept: resumed on trust (open_results warns)
         if recorded.get(key) != value:
             said.append(f"{_SHOWN.get(key, key)} {_brief(recorded.get(key))} there, {_brief(value)} now")
     if said or fingerprints is None or "fingerprints" not in recorded:
         return said
-    before = recorded["fingerprints"] if isinstance(recorded["fingerprints"], dict) else {}
+    before = _mapping(recorded["fingerprints"])
     for scenario, now in fingerprints["scenarios"].items():
-        if before.get("scenarios", {}).get(scenario) != now:
+        if _mapping(before.get("scenarios")).get(scenario) != now:
             said.append(f"scenario {scenario} changed")
     for agent, now in fingerprints["agents"].items():
-        then = before.get("agents", {}).get(agent)
-        found = changes(then if isinstance(then, dict) else {}, now)
+        found = changes(_mapping(_mapping(before.get("agents")).get(agent)), now)
         if found:
             shown = "; ".join(found[:3]) + (f"; and {len(found) - 3} more" if len(found) > 3 else "")
             said.append(f"{agent} changed ({shown})")
     return said
+
+
+NEWER_KEYS = ("sprt", "fingerprints")
+"""Keys of ``tournament.json`` that older folders lack: such a folder resumes on trust, with one warning line."""
+
+
+def _mapping(value) -> dict:
+    """A damaged description's field that should be a dict reads as an empty one (so: everything changed)."""
+    return value if isinstance(value, dict) else {}
 
 
 def _brief(value) -> str:
@@ -175,9 +185,10 @@ def open_results(out: Path, tournament: Tournament, fingerprints: dict | None = 
             raise DuelError(f"{out}: its games were played by another tournament ({'; '.join(changed)}); "
                             "--restart plays them again into this folder (the old ones set aside), "
                             "or use another --out")
-        if fingerprints is not None and "fingerprints" not in recorded:
-            print(f"duel: {out}: written before tournaments kept fingerprints of what each agent loads; "
-                  "resuming on trust that nothing changed (--restart to play everything again)", file=sys.stderr)
+        missing = [key for key in NEWER_KEYS if key not in recorded and (key != "sprt" or tournament.sprt)]
+        if fingerprints is not None and missing:
+            print(f"duel: {out}: written before tournaments kept {' and '.join(missing)}; resuming on trust that "
+                  "nothing changed (--restart to play everything again)", file=sys.stderr)
     elif (out / RESULTS).exists():
         raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
     _write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
@@ -296,9 +307,16 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
     Run in a worker (a local process or a Ray task), so on one thread: a second would wait on a core
     another worker holds."""
     set_threads(1)
-    result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
-                       referee=Referee(time_limit_s, acting, since))
+    try:
+        result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
+                           referee=Referee(time_limit_s, acting, since))
+    except DuelError as err:  # outside any side's decision (a scenario or checkpoint gone mid-run): no result
+        return {**asdict(game), "fatal": str(err)}
     line = {**result.as_dict(), **asdict(game)}  # the schedule's spelling, whatever the game calls itself
+    # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its games.
+    line["fingerprints"] = {side: short(agent_fingerprint(name, player.agent))
+                            for side, name, player in zip(SIDES, (game.red, game.blue), result.players)}
+    line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
     if record_dir is not None and result.trace is not None:  # a forfeit in reset leaves nothing to show
         name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
         line["recording"] = str(_write(result, game.scenario, record_dir / name))
@@ -372,6 +390,8 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
     # game's modules once (importing starts no threads), so that a worker forks ready to play.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["duel.tournament"])
+    bounds.workers(workers)
+    bounds.time_limit(time_limit_s, "time limit")
     queue = deque(games)
     failed: set[Game] = set()
     pool = [_Worker(context, time_limit_s, record_dir) for _ in range(min(workers, len(games)))]
@@ -421,9 +441,13 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
 def _once_more(game: Game, why: str, failed: set) -> None:
     """A game that ended with no result is played once more; a second such end stops the run."""
     if game in failed:
-        raise DuelError(f"{game.red} (red) vs {game.blue} (blue) on {game.scenario}, seed {game.seed}: failed "
-                        f"twice outside any side's decision ({why}); the games played so far are kept")
+        raise DuelError(f"{_named(asdict(game))}: failed twice outside any side's decision ({why}); "
+                        "the games played so far are kept")
     failed.add(game)
+
+
+def _named(line: dict) -> str:
+    return f"{line['red']} (red) vs {line['blue']} (blue) on {line['scenario']}, seed {line['seed']}"
 
 
 def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
@@ -517,8 +541,17 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
     finished = len(schedule) - len(missing)
     with (out / RESULTS).open("a") as results:
         for line in lines:
-            line["fingerprints"] = {"red": agent_marks[line["red"]], "blue": agent_marks[line["blue"]],
-                                    "scenario": scenario_marks[line["scenario"]]}
+            if "fatal" in line:
+                raise DuelError(f"{_named(line)}: {line['fatal']}; the games played so far are kept")
+            expected = {"red": agent_marks[line["red"]], "blue": agent_marks[line["blue"]],
+                        "scenario": scenario_marks[line["scenario"]]}
+            played_by = line.setdefault("fingerprints", expected)  # a line the pool wrote for a lost worker: ours
+            if played_by != expected:
+                changed = [line[k] if k != "scenario" else f"scenario {line[k]}" for k in expected
+                           if played_by.get(k) != expected[k]]
+                raise DuelError(f"{', '.join(changed)} changed during the run ({_named(line)} played what is there "
+                                "now); that game is not counted and the folder's earlier games are of the old one: "
+                                "run again with --restart")
             results.write(json.dumps(line) + "\n")
             results.flush()
             os.fsync(results.fileno())

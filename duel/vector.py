@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from duel import bounds
 from duel.batch import BatchEnv
 from duel.core import OBS_SIZE, SIDES
 from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space
@@ -52,6 +53,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
                  threads: int | None = None, **overrides):
         if side not in SIDES:
             raise DuelError(f"side {side!r}: choose red or blue")
+        bounds.games(num_envs, "num_envs", most=bounds.MAX_BATCH)  # named as the caller named it, before BatchEnv's n
         self.num_envs, self.side, self.normalize = num_envs, side, bool(normalize)
         self._me = SIDES.index(side)
         self.games = BatchEnv(num_envs, scenario, threads=threads, **overrides)

@@ -327,7 +327,7 @@ class Straight:
 """
 
 
-def tiny(tmp_path, agent, scenario="pursued"):
+def tiny(agent, scenario="pursued"):
     return Tournament((agent, "hold"), (scenario,), games=1, seed=3)
 
 
@@ -340,25 +340,25 @@ def test_a_changed_plugin_file_scenario_or_data_file_is_refused_naming_it_and_re
     scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
     agent = f'{plugin}:Straight[table="{table}"]'
     out = tmp_path / "out"
-    first = run(tiny(tmp_path, agent, str(scenario)), out)
+    first = run(tiny(agent, str(scenario)), out)
     assert len(first) == 2 and all(len(r["fingerprints"]["red"]) == 16 for r in first)
-    assert run(tiny(tmp_path, agent, str(scenario)), out) == first  # nothing changed: resumed, nothing replayed
+    assert run(tiny(agent, str(scenario)), out) == first  # nothing changed: resumed, nothing replayed
 
     plugin.write_text(PLUGIN.format(gain=0.9))
     with pytest.raises(DuelError, match=re.escape(f"another tournament ({agent} changed ({plugin} changed)); "
                                                   "--restart plays them again")):
-        run(tiny(tmp_path, agent, str(scenario)), out)
+        run(tiny(agent, str(scenario)), out)
     plugin.write_text(PLUGIN.format(gain=0.5))
     table.write_text("0.75")
     with pytest.raises(DuelError, match=re.escape(f"({table} changed)")):
-        run(tiny(tmp_path, agent, str(scenario)), out)
+        run(tiny(agent, str(scenario)), out)
     table.write_text("0.25")
     scenario.write_text(scenario.read_text().replace("max_steps = ", "max_steps = 5 #"))
     with pytest.raises(DuelError, match=re.escape(f"scenario {scenario} changed")):
-        run(tiny(tmp_path, agent, str(scenario)), out)
+        run(tiny(agent, str(scenario)), out)
     assert [json.loads(line) for line in (out / RESULTS).read_text().splitlines()] == first  # nothing lost
 
-    again = run(tiny(tmp_path, agent, str(scenario)), out, restart=True)
+    again = run(tiny(agent, str(scenario)), out, restart=True)
     assert len(again) == 2 and all(r["steps"] <= 5 for r in again)
     aside = [p for p in out.iterdir() if p.name.startswith("replaced-")]
     assert len(aside) == 1 and [json.loads(line) for line in (aside[0] / RESULTS).read_text().splitlines()] == first
@@ -366,12 +366,12 @@ def test_a_changed_plugin_file_scenario_or_data_file_is_refused_naming_it_and_re
 
 def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path, capsys):
     out = tmp_path / "out"
-    first = run(tiny(tmp_path, "pursuit"), out)
+    first = run(tiny("pursuit"), out)
     config = json.loads((out / "tournament.json").read_text())
     del config["fingerprints"]
     (out / "tournament.json").write_text(json.dumps(config))
     capsys.readouterr()
-    assert run(tiny(tmp_path, "pursuit"), out) == first
+    assert run(tiny("pursuit"), out) == first
     warning = capsys.readouterr().err
     assert warning.count("\n") == 1 and "before tournaments kept fingerprints" in warning
     assert "fingerprints" in json.loads((out / "tournament.json").read_text())  # and from now on it has them
@@ -380,21 +380,38 @@ def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path,
 def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_never_a_draw():
     from duel.tournament import Game, play_local
 
-    # The worker raises before either side is called (the scenario is not there): no side can be blamed.
-    broken = Game("hold", "pursuit", "no_such_scenario", 1)
+    # The worker dies while building an agent, before either side is called: no side can be blamed.
+    broken = Game(f"{FAULTY}:DiesLoading", "pursuit", "pursued", 1)
     played = []
-    with pytest.raises(DuelError, match="seed 1: failed twice outside any side's decision \\(its worker died"):
-        for line in play_local([Game("hold", "pursuit", "pursued", 1), broken], 1.0, 1):
+    with pytest.raises(DuelError, match=r"seed 1: failed twice outside any side's decision \(its worker died "
+                                        r"\(exit code 3\)\)"):
+        for line in play_local([Game("hold", "pursuit", "pursued", 1), broken, Game("hold", "pursuit", "pursued", 2)],
+                               1.0, 1):
             played.append(line)
-    assert [r["scenario"] for r in played] == ["pursued"] and played[0]["outcome"] != "forfeit"
+    assert [r["seed"] for r in played] == [1] and played[0]["outcome"] != "forfeit"
+
+
+def test_an_error_outside_the_sides_decisions_stops_the_run_in_one_line_naming_the_game(tmp_path):
+    scenario = tmp_path / "gone.toml"
+    scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
+    out = tmp_path / "out"
+    tournament = Tournament(("hold", "pursuit"), (str(scenario),), games=2, seed=1)
+
+    def vanish(line, done, total):
+        scenario.unlink(missing_ok=True)  # taken away after the first game: the next cannot be set up
+
+    with pytest.raises(DuelError, match=re.escape(f"on {scenario}, seed") + r" \d+: " +
+                       re.escape(f"{scenario}: no such scenario file; the games played so far are kept")):
+        run(tournament, out, progress=vanish)
+    assert len((out / RESULTS).read_text().splitlines()) == 1
 
 
 def test_a_forfeit_line_without_a_winner_is_not_a_result(tmp_path, capsys):
     out = tmp_path / "out"
-    first = run(tiny(tmp_path, "pursuit"), out)
+    first = run(tiny("pursuit"), out)
     void = {**first[0], "outcome": "forfeit", "winner": None, "error": "the worker, between decisions: died"}
     (out / RESULTS).write_text(json.dumps(void) + "\n")
-    again = run(tiny(tmp_path, "pursuit"), out)  # the void game is played again, as if never played
+    again = run(tiny("pursuit"), out)  # the void game is played again, as if never played
     assert sorted(map(json.dumps, again)) == sorted(map(json.dumps, first))
     assert "skipped 1 line(s) that are not results" in capsys.readouterr().err
 
@@ -427,12 +444,53 @@ def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tm
     save_policy(net, folder / "policy.json", meta["prior"])
     agent = f'flat_ppo[checkpoint="{folder}"]'
     out = tmp_path / "out"
-    run(tiny(tmp_path, agent), out)
+    run(tiny(agent), out)
     (folder / "last.pt").write_bytes(b"a training's own state: not what the plug-in flies")
-    run(tiny(tmp_path, agent), out)  # resumed: the files it flies did not change
+    run(tiny(agent), out)  # resumed: the files it flies did not change
     with torch.no_grad():
         next(net.parameters()).add_(0.01)
     save_policy(net, folder / "policy.json", meta["prior"])  # "retrained"
     with pytest.raises(DuelError, match=re.escape(f"{agent} changed ({folder / 'policy.json'} changed; "
                                                   f"{folder / 'policy.pt'} changed)")):
-        run(tiny(tmp_path, agent), out)
+        run(tiny(agent), out)
+
+
+def test_a_match_folder_from_before_the_sprt_was_kept_resumes_with_one_warning(tmp_path, capsys):
+    from duel.match import play_match
+    from duel.paired import SPRT
+
+    sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
+    first = play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path)
+    config = json.loads((tmp_path / "tournament.json").read_text())
+    del config["sprt"], config["fingerprints"]
+    (tmp_path / "tournament.json").write_text(json.dumps(config))
+    capsys.readouterr()
+    assert play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path) == first
+    warning = capsys.readouterr().err
+    assert warning.count("\n") == 1 and "written before tournaments kept sprt and fingerprints" in warning
+
+
+def test_a_damaged_fingerprint_record_reads_as_changed_not_a_traceback(tmp_path):
+    out = tmp_path / "out"
+    run(tiny("pursuit"), out)
+    config = json.loads((out / "tournament.json").read_text())
+    config["fingerprints"] = {"agents": ["not", "a", "dict"], "scenarios": 7}
+    (out / "tournament.json").write_text(json.dumps(config))
+    with pytest.raises(DuelError, match=r"scenario pursued changed; pursuit changed \(.* now used"):
+        run(tiny("pursuit"), out)
+
+
+def test_a_data_file_changed_during_the_run_stops_it_before_that_game_counts(tmp_path):
+    plugin = tmp_path / "mine.py"
+    plugin.write_text(PLUGIN.format(gain=0.5))
+    table = tmp_path / "table.txt"
+    table.write_text("0.25")
+    agent = f'{plugin}:Straight[table="{table}"]'
+    out = tmp_path / "out"
+
+    def retrain(line, done, total):
+        table.write_text("0.75")
+
+    with pytest.raises(DuelError, match=re.escape(f"{agent} changed during the run (")):
+        run(Tournament((agent, "hold"), ("pursued",), games=2, seed=3), out, progress=retrain)
+    assert len((out / RESULTS).read_text().splitlines()) == 1  # the game after the change is not written

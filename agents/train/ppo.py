@@ -37,9 +37,11 @@ import torch
 import duel
 from agents.config import setting
 from agents.options import load_prior, option_observation, prior_problem, with_prior
+from agents.policy_file import widths_problem
 from agents.ppo_agent import PPONet, save_policy
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
+from duel import bounds
 from duel.core import SIDES
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
@@ -112,17 +114,19 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if config.shaping not in SHAPINGS:
         raise DuelError(f"--shaping {config.shaping!r}: choose {' or '.join(SHAPINGS)}")
     check_threads(config.threads, "--threads")
-    for name in ("steps", "games", "rollout", "epochs", "minibatches", "eval_every", "eval_games"):
+    for name in ("steps", "rollout", "epochs", "minibatches", "eval_every"):
         if getattr(config, name) < 1:
             raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be 1 or more")
+    for name in ("games", "eval_games"):  # each is one batch of games played at once
+        bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
     for name, low, high in (("learning_rate", 0.0, 1.0), ("gamma", 0.0, 1.0), ("clip", 0.0, 10.0)):
         if not low < getattr(config, name) <= high:
             raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be above {low:g}, "
                             f"at most {high:g}")
     if not 0.0 <= config.gae_lambda <= 1.0:
         raise DuelError(f"--gae-lambda {config.gae_lambda}: must be within [0, 1]")
-    if not 1 <= len(config.hidden) <= 8 or not all(1 <= width <= 4096 for width in config.hidden):
-        raise DuelError(f"--hidden {config.hidden}: 1 to 8 widths of 1 to 4096")
+    if widths_problem("hidden", list(config.hidden)):  # the loader's own rule: what is saved must load
+        raise DuelError(f"--hidden {config.hidden}: must be 1 to 8 widths of 1 to 4096")
     if config.prior != "none" and prior_problem(config.prior):
         raise DuelError(f"--prior: {prior_problem(config.prior)}")
     samples = config.games * config.rollout * (2 if config.side == "both" else 1)

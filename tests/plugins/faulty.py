@@ -61,6 +61,13 @@ class Dies(Faulty):
         os._exit(3)
 
 
+class DiesLoading:
+    """Ends its process while it is being built, before any side is called: nobody to blame."""
+
+    def __init__(self):
+        os._exit(3)
+
+
 class SlowReset:
     """Takes longer to reset than a decision may take, as loading a checkpoint can: not a fault."""
 
