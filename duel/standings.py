@@ -269,18 +269,26 @@ def read_games(out: Path | str, report: bool = True) -> Games:
                      outcome[first], scenario[first], seed[first])
 
 
-def _first_of_each(*codes: np.ndarray) -> np.ndarray:
-    """The indices, in order, of the first entry of each distinct tuple of codes (a game's key)."""
+def _combined(*codes: np.ndarray) -> np.ndarray | None:
+    """One int64 per entry that orders and tells apart the tuples of codes; None where they do not fit."""
     key = np.zeros(len(codes[0]), dtype=np.int64)
     span = 1
     for column in codes:
         size = int(column.max()) + 1 if len(column) else 1
         if span * size >= 2 ** 62:
-            _, first = np.unique(np.stack(codes, axis=1), axis=0, return_index=True)
-            return np.sort(first)
+            return None
         key = key * size + column
         span *= size
-    _, first = np.unique(key, return_index=True)
+    return key
+
+
+def _first_of_each(*codes: np.ndarray) -> np.ndarray:
+    """The indices, in order, of the first entry of each distinct tuple of codes (a game's key)."""
+    key = _combined(*codes)
+    if key is None:
+        _, first = np.unique(np.stack(codes, axis=1), axis=0, return_index=True)
+    else:
+        _, first = np.unique(key, return_index=True)
     return np.sort(first)
 
 
@@ -407,7 +415,8 @@ def pentanomials(games: Games) -> np.ndarray:
     red, blue, points = games.red[keep], games.blue[keep], games.points[keep].astype(np.int64)
     scenario, seed = games.scenario[keep], games.seed[keep]
     low, high = np.minimum(red, blue), np.maximum(red, blue)
-    order = np.lexsort((seed, scenario, high, low))
+    key = _combined(low, high, scenario, seed)
+    order = np.lexsort((seed, scenario, high, low)) if key is None else np.argsort(key, kind="stable")
     low, high, red, scenario, seed = low[order], high[order], red[order], scenario[order], seed[order]
     mine = np.where(red == low, points[order], 2 - points[order])  # the lower code's half-points
     starts = np.flatnonzero(np.r_[True, (np.diff(low) != 0) | (np.diff(high) != 0) | (np.diff(scenario) != 0)
