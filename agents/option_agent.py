@@ -55,7 +55,8 @@ class OptionPolicy:
 
     Called with observations (k, 13), the info of their games (batch or single)
     and our side (0 red, 1 blue). ``actor`` maps option observations (k, reads)
-    to actions; ``prior`` names the plug-in it corrects (None for none).
+    to actions; ``prior`` names the shipped controller it corrects (one of
+    :data:`agents.options.PRIORS`: pursuit, evade, hold), or is None for none.
     """
 
     def __init__(self, actor, reads: int, prior: str | None = None):

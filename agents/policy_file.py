@@ -24,7 +24,6 @@ layers, the mean, tanh.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import zipfile
@@ -41,6 +40,7 @@ from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
 from duel.errors import PluginError
+from duel.fingerprint import file_sha256
 
 FORMAT, VERSION = "duel-option-policy", 1
 OBSERVATION_SIZES = (OBS_SIZE, 13)
@@ -86,7 +86,7 @@ def write_description(path: Path, weights: dict, meta: dict) -> Path:
     ``path`` (JSON): what :func:`read_description` reads back."""
     weights_path = path.with_suffix(".pt")
     atomic_write(weights_path, lambda p: torch.save(weights, p))
-    meta = {**meta, "weights": {"file": weights_path.name, "sha256": _digest(weights_path)}}
+    meta = {**meta, "weights": {"file": weights_path.name, "sha256": file_sha256(weights_path)}}
     atomic_write(path, lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
     return path
 
@@ -159,11 +159,20 @@ Tensors = dict[str, tuple[tuple[int, ...], torch.dtype]]
 """A state dict's names and their tensors' shapes and dtypes."""
 
 
+def tensors_of(state) -> Tensors | None:
+    """The names, shapes and dtypes of ``state``, a state dict of tensors alone; None for anything else (not a
+    dict, or holding other values): weights are exactly a network's when ``tensors_of`` gives the same for
+    both."""
+    if not isinstance(state, dict) or not all(isinstance(value, torch.Tensor) for value in state.values()):
+        return None
+    return {key: (tuple(value.shape), value.dtype) for key, value in state.items()}
+
+
 def expected_tensors(build: Callable[[dict], nn.Module], meta: dict) -> Tensors:
     """The state dict ``build(meta)`` has, built on torch's meta device: shapes only, no memory."""
     with torch.device("meta"):
         net = build(meta)
-    return {key: (tuple(value.shape), value.dtype) for key, value in net.state_dict().items()}
+    return tensors_of(net.state_dict())
 
 
 def weights_limit(tensors: Tensors) -> int:
@@ -183,7 +192,7 @@ def check_weights_file(weights: Path, tensors: Tensors, described_by: Path, sha2
     if size > limit:
         raise PluginError(f"{weights}: {size} bytes, more than the weights {described_by.name} describes take "
                           f"(at most {limit})")
-    if sha256 is not None and _digest(weights) != sha256:
+    if sha256 is not None and file_sha256(weights) != sha256:
         raise PluginError(f"{weights}: does not match the SHA-256 in {described_by.name} (changed or damaged)")
     problem = torch_zip_problem(weights, limit)
     if problem:
@@ -208,14 +217,11 @@ def torch_zip_problem(source, limit: int) -> str | None:
 def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module:
     """``net`` with the tensors of ``weights`` (read as data only, once :func:`check_weights_file` has passed
     them), which must be exactly its own in names, shapes and dtypes; in eval mode."""
-    expected = {key: (tuple(value.shape), value.dtype) for key, value in net.state_dict().items()}
     try:
         loaded = torch.load(weights, weights_only=True, map_location="cpu")
     except Exception as err:  # noqa: BLE001 - unpickling refused or a damaged zip: an unusable file
         raise PluginError(f"{weights}: not the weights {described_by.name} describes ({type(err).__name__})") from None
-    got = ({key: (tuple(value.shape), value.dtype) for key, value in loaded.items()
-            if isinstance(value, torch.Tensor)} if isinstance(loaded, dict) else None)
-    if got != expected or len(got) != len(loaded):
+    if tensors_of(loaded) != tensors_of(net.state_dict()):
         raise PluginError(f"{weights}: not the weights {described_by.name} describes (other tensors, shapes or types)")
     net.load_state_dict(loaded)
     return net.eval()
@@ -254,11 +260,7 @@ def _check(meta) -> str | None:
     return widths_problem("net_arch", meta.get("net_arch")) or prior_problem(meta.get("prior"))
 
 
-def _digest(path: Path) -> str:
-    with path.open("rb") as file:
-        return hashlib.file_digest(file, "sha256").hexdigest()
-
-
-__all__ = ["OptionActor", "check_policy_file", "check_weights_file", "expected_tensors", "export_policy",
-           "load_policy_file", "load_weights", "read_description", "read_json", "torch_zip_problem",
-           "weights_limit", "write_description"]
+__all__ = ["OBSERVATION_SIZES", "OptionActor", "Tensors", "check_policy_file", "check_weights_file",
+           "expected_tensors", "export_policy", "load_policy_file", "load_weights", "policy_files",
+           "read_description", "read_json", "tensors_of", "torch_zip_problem", "weights_limit", "widths_problem",
+           "write_description"]

@@ -17,8 +17,11 @@ bounds and dtype, the policy's settings) and the weights ``policy.pth`` with
 pickles (A2C's optimizer, an ``activation_fn``) are decoded only when they are
 plain values and names from a closed list (:func:`plain_pickle`); anything else,
 a custom policy or extractor included, is refused in one line. Every size is
-checked before it is read: the zip and its entries, from the zip's directory,
-and the weights against the policy they must fit.
+checked before it is read: the zip and its entries, from the zip's directory
+(a zip64 archive, whose directory another record sizes, is refused: no model
+under :data:`ZIP_LIMIT` is one), and the weights against the policy they must
+fit; and an entry is inflated no further than its declared size, so a header
+that understates it costs nothing.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import pickletools
 import re
 import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -50,16 +54,12 @@ ZIP_LIMIT = 256 << 20
 DATA_LIMIT = 8 << 20
 """Bytes the JSON ``data`` entry may have inflated (SB3 writes about 10 KB)."""
 ENTRIES_LIMIT = 64
+DIRECTORY_LIMIT = 1 << 20
+"""Bytes the zip's central directory may have (SB3 writes under 1 KiB)."""
 RATIO_LIMIT = 100
 """Inflated over compressed size above which an entry of more than 1 MiB is refused: weights barely compress."""
 PARAMETERS_LIMIT = 1 << 26
 """Parameters a policy may have (256 MB of float32), bounded before it is built."""
-
-
-def detect_algorithm(path: Path) -> str:
-    """The algorithm an SB3 zip was saved by, from the JSON in it (nothing is unpickled here)."""
-    with _open(path) as archive:
-        return _policy_class(path, _read_data(path, archive), None)[1]
 
 
 class SB3Agent:
@@ -106,19 +106,26 @@ def _refuse(path: Path, fault: str) -> PluginError:
 
 
 def _open(path: Path) -> zipfile.ZipFile:
-    """The zip, once its size, its entry count and every entry's inflated size are known to be bounded."""
+    """The zip, once its size, its entry count, its directory's size and every entry's declared inflated size
+    and compression are known to be bounded: nothing a zip64 record says is trusted, and no zip64 is opened."""
     size = path.stat().st_size
     if size > ZIP_LIMIT:
         raise _refuse(path, f"{size} bytes, more than an SB3 model this plug-in reads ({ZIP_LIMIT})")
     with path.open("rb") as file:  # the end record first: zipfile would parse a directory of any length
-        file.seek(max(0, size - (1 << 16) - 22))
+        file.seek(max(0, size - (1 << 16) - 22 - 20))  # the longest comment, and a zip64 locator before it
         tail = file.read()
     at = tail.rfind(b"PK\x05\x06")
     if at < 0 or len(tail) - at < 22:
         raise _refuse(path, "not a Stable-Baselines3 model (.zip)")
-    entries, directory = struct.unpack("<10xHI", tail[at:at + 16])
-    if entries > ENTRIES_LIMIT or directory > 1 << 20:
+    disk, first_disk, here, entries, directory, offset = struct.unpack("<4x4H2I", tail[at:at + 20])
+    if (at >= 20 and tail[at - 20:at - 16] == b"PK\x06\x07") or 0xFFFF in (disk, first_disk, here, entries) or (
+            0xFFFFFFFF in (directory, offset)):  # zipfile would take the count and sizes from the zip64 record
+        raise _refuse(path, f"a zip64 archive, which no SB3 model of at most {ZIP_LIMIT} bytes is")
+    if entries > ENTRIES_LIMIT:
         raise _refuse(path, f"{entries} entries in the zip, more than an SB3 model has ({ENTRIES_LIMIT})")
+    if directory > DIRECTORY_LIMIT:
+        raise _refuse(path, f"its central directory has {directory} bytes, more than an SB3 model's "
+                      f"({DIRECTORY_LIMIT})")
     try:
         archive = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, ValueError):
@@ -128,12 +135,32 @@ def _open(path: Path) -> zipfile.ZipFile:
         raise _refuse(path, f"{len(archive.infolist())} entries in the zip, more than an SB3 model has "
                       f"({ENTRIES_LIMIT})")
     for entry in archive.infolist():
+        if entry.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):  # SB3 deflates
+            archive.close()  # zipfile inflates bzip2 and lzma without bounding what one read gives
+            raise _refuse(path, f"its entry {entry.filename!r} is compressed by method {entry.compress_type}, "
+                          "not stored or deflated as SB3 writes it")
         bomb = entry.file_size > 1 << 20 and entry.file_size > RATIO_LIMIT * max(entry.compress_size, 1)
         if entry.file_size > ZIP_LIMIT or bomb:
             archive.close()
             raise _refuse(path, f"its entry {entry.filename!r} inflates to {entry.file_size} bytes from "
                           f"{entry.compress_size}: not a model this plug-in reads")
     return archive
+
+
+def _inflated(path: Path, archive: zipfile.ZipFile, entry: zipfile.ZipInfo) -> bytes:
+    """``entry``'s contents, whose declared size its caller has bounded, inflated no further than that size
+    and a byte: ``archive.read`` would inflate all the entry holds before cutting it to the size its header
+    declares, which a crafted zip understates. Contents of another size or checksum are refused."""
+    try:
+        with archive.open(entry) as stream:
+            content = stream.read(entry.file_size + 1)  # each inflation asks for no more (4 KiB at least)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, NotImplementedError, ValueError) as err:
+        raise _refuse(path, f"its entry {entry.filename!r} does not inflate to the {entry.file_size} bytes its "
+                      f"header declares ({type(err).__name__})") from None
+    if len(content) != entry.file_size:
+        raise _refuse(path, f"its entry {entry.filename!r} inflates to {len(content)} bytes, not the "
+                      f"{entry.file_size} its header declares")
+    return content
 
 
 def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
@@ -145,9 +172,10 @@ def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
     if entry.file_size > DATA_LIMIT:
         raise _refuse(path, f"its data entry inflates to {entry.file_size} bytes, more than an SB3 model's "
                       f"({DATA_LIMIT})")
+    content = _inflated(path, archive, entry)
     try:
-        data = json.loads(archive.read(entry))
-    except (ValueError, RecursionError, zipfile.BadZipFile, OSError):
+        data = json.loads(content)
+    except (ValueError, RecursionError):
         raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not JSON") from None
     if not isinstance(data, dict):
         raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not a JSON object")
@@ -380,7 +408,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     import gymnasium as gym
     import torch
 
-    from agents.policy_file import torch_zip_problem, weights_limit
+    from agents.policy_file import tensors_of, torch_zip_problem, weights_limit
 
     spaces = (gym.spaces.Box(observation.low.astype(observation.dtype), observation.high.astype(observation.dtype),
                              observation.shape, observation.dtype),
@@ -391,7 +419,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     except (TypeError, ValueError, AssertionError) as err:
         raise _refuse(path, f"its policy_kwargs do not build a {policy_class.__name__} "
                       f"({type(err).__name__})") from None
-    expected = {key: (tuple(value.shape), value.dtype) for key, value in policy.state_dict().items()}
+    expected = tensors_of(policy.state_dict())
     limit = weights_limit(expected)
     try:
         entry = archive.getinfo("policy.pth")
@@ -400,7 +428,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     if entry.file_size > limit:
         raise _refuse(path, f"its policy.pth inflates to {entry.file_size} bytes, more than its policy's weights "
                       f"take (at most {limit})")
-    raw = io.BytesIO(archive.read(entry))
+    raw = io.BytesIO(_inflated(path, archive, entry))
     problem = torch_zip_problem(raw, limit)
     try:
         if problem:
@@ -409,9 +437,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
         loaded = torch.load(raw, weights_only=True, map_location="cpu")
     except Exception as err:  # noqa: BLE001 - refused, damaged or a legacy format: all unusable weights
         raise _refuse(path, f"its policy.pth is not weights torch reads as data ({type(err).__name__})") from None
-    got = ({key: (tuple(value.shape), value.dtype) for key, value in loaded.items()
-            if isinstance(value, torch.Tensor)} if isinstance(loaded, dict) else None)
-    if got != expected or len(got) != len(loaded):
+    if tensors_of(loaded) != expected:
         raise _refuse(path, f"its policy.pth does not hold the weights of its {policy_class.__name__} "
                       "(other tensors, shapes or types)")
     policy.load_state_dict(loaded)

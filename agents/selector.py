@@ -23,7 +23,6 @@ with the options it names.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -41,6 +40,7 @@ from agents.options import NAMES, OBS_SIZE, STATES
 from agents.policy_file import (check_policy_file, check_weights_file, expected_tensors, load_weights, read_json,
                                 widths_problem)
 from duel.errors import PluginError
+from duel.fingerprint import file_sha256
 
 DEFAULT_SELECTOR = CHECKPOINTS / "selector"
 LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
@@ -68,8 +68,8 @@ class SelectorNet(nn.Module):
 
 
 def file_digest(path: str | Path) -> str:
-    with Path(path).open("rb") as file:
-        return hashlib.file_digest(file, "sha256").hexdigest()
+    """The file's SHA-256 (:func:`duel.fingerprint.file_sha256`), for :mod:`agents.train_selector`."""
+    return file_sha256(path)
 
 
 def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
@@ -88,7 +88,7 @@ def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str],
             shown = os.path.relpath(path, folder.resolve())
         except ValueError:
             shown = str(path)
-        options[name] = {"path": shown, "sha256": file_digest(path)}
+        options[name] = {"path": shown, "sha256": file_sha256(path)}
     meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(NAMES), "state": net.state,
             "hidden": list(net.hidden), "options": options, **(extra or {})}
     atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
@@ -125,7 +125,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
         if not path.is_file():
             raise PluginError(f"{described}: its option {name} ({path}) is missing")
         check_policy_file(path)
-        if file_digest(path) != entry["sha256"]:
+        if file_sha256(path) != entry["sha256"]:
             raise PluginError(f"{described}: option {name} at {path} is not the one the selector was trained with "
                               "(its SHA-256 differs); retrain the selector on these options")
         paths.append(str(path))

@@ -195,9 +195,10 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
     ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected`` and ``scripted``. ``prior``: the
-    plug-in the policy corrects, ``"none"`` for none; by default the option's own (``Option.prior``).
-    ``demo_steps``, ``demonstrator``: env steps the plug-in flies into the replay buffer before SAC starts
-    (:func:`demonstrate`). A resumed run goes on with the settings it was started with.
+    shipped controller the policy corrects, by name (pursuit, evade, hold: :data:`agents.options.PRIORS`), or
+    ``"none"`` for none; by default the option's own (``Option.prior``).
+    ``demo_steps``, ``demonstrator``: env steps the demonstrator (a plug-in) flies into the replay buffer before
+    SAC starts (:func:`demonstrate`). A resumed run goes on with the settings it was started with.
     """
     option, out = get_option(option).name, Path(out)
     preset, reward_set, opponent, prior, config = _resolve(

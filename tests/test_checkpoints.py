@@ -2,15 +2,17 @@
 sized before they are read, and SB3 zips read without unpickling."""
 
 import base64
+import builtins
 import hashlib
 import io
 import json
+import os
 import pickle
 import re
 import shutil
+import struct
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -56,6 +58,19 @@ def _edit(path: Path, **changes) -> None:
 
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _never_opened(monkeypatch, *paths: Path) -> None:
+    """Opening one of these files (by torch, zipfile, pathlib or a hash) fails the test."""
+    original, guarded_paths = io.open, {path.resolve() for path in paths}
+
+    def guarded(file, *args, **kwargs):
+        if isinstance(file, str | os.PathLike) and Path(file).resolve() in guarded_paths:
+            pytest.fail(f"{file} was opened")
+        return original(file, *args, **kwargs)
+
+    monkeypatch.setattr(io, "open", guarded)
+    monkeypatch.setattr(builtins, "open", guarded)
 
 
 def _evil_priors(tmp_path: Path) -> tuple[Path, list[str]]:
@@ -162,13 +177,16 @@ def _selector(tmp_path: Path, source: str = "selector") -> Path:
     ({"options": None}, "options is not the four options' paths and SHA-256"),
     ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0"}}}, "options.AG.sha256 is not a SHA-256"),
 ])
-def test_every_field_of_a_selector_description_is_checked_first(tmp_path, change, field):
+def test_every_field_of_a_selector_description_is_checked_first(tmp_path, monkeypatch, change, field):
+    import agents.selector
+
     folder = _selector(tmp_path)
     _edit(folder / "selector.json", **change)
-    start = time.perf_counter()
+    # refused from the JSON alone: no other file opened (no option's, no weights), no network built
+    _never_opened(monkeypatch, *(path for path in tmp_path.rglob("*") if path.name != "selector.json"))
+    monkeypatch.setattr(agents.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built"))
     with pytest.raises(PluginError, match=re.escape(f"{folder}/selector.json: {field}")):
         load_selector(folder)
-    assert time.perf_counter() - start < 1.0  # refused from the JSON alone: nothing built, nothing allocated
 
 
 def test_a_missing_field_is_named_not_a_key_error(tmp_path):
@@ -222,19 +240,18 @@ def test_a_ppo_description_is_checked_alike(tmp_path):
 
 # --- 3. weights sized against their description before they are read --------------------------------------
 
-def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path):
+def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path, monkeypatch):
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
     with (policy / "best.pt").open("r+b") as file:  # sparse: 3 GiB on paper
         file.truncate(3 << 30)
     _edit(policy / "best.json", weights={"file": "best.pt", "sha256": "0" * 64})
-    start = time.perf_counter()
-    with pytest.raises(PluginError, match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
-                                          r"take \(at most 317596\)"):
-        load_policy_file(policy)
-    assert time.perf_counter() - start < 1.0  # hashing 3 GiB alone takes longer
     folder = _selector(tmp_path / "s")
     with (folder / "selector.pt").open("r+b") as file:
         file.truncate(3 << 30)
+    _never_opened(monkeypatch, policy / "best.pt", folder / "selector.pt")  # refused by size: never hashed nor read
+    with pytest.raises(PluginError, match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
+                                          r"take \(at most 317596\)"):
+        load_policy_file(policy)
     with pytest.raises(PluginError, match=r"selector.pt: 3221225472 bytes, more than the weights selector.json"):
         load_selector(folder)
 
@@ -374,15 +391,15 @@ def test_an_sb3_zip_carrying_code_never_runs_it(ppo_zip, tmp_path):
     assert not marker.exists()
 
 
-def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path):
+def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path, monkeypatch):
     huge = b'{"pad": "' + b" " * (64 << 20) + b'"}'  # 64 MiB of JSON that deflates to 64 KiB
     crafted = _crafted(ppo_zip, tmp_path / "bomb.zip", entries={"data": huge})
     assert crafted.stat().st_size < 1 << 20
-    start = time.perf_counter()
-    with pytest.raises(PluginError, match=r"bomb.zip: its entry 'data' inflates to 67108875 bytes from \d+: not a "
-                                          "model this plug-in reads"):
-        duel.load_agent(f'sb3[path="{crafted}"]')
-    assert time.perf_counter() - start < 1.0
+    with monkeypatch.context() as patched:  # refused by its directory: no entry inflated
+        patched.setattr(zipfile.ZipFile, "open", lambda *args, **kwargs: pytest.fail("an entry was inflated"))
+        with pytest.raises(PluginError, match=r"bomb.zip: its entry 'data' inflates to 67108875 bytes from \d+: "
+                                              "not a model this plug-in reads"):
+            duel.load_agent(f'sb3[path="{crafted}"]')
     wide = _crafted(ppo_zip, tmp_path / "wide.zip",
                     lambda data: data.update(policy_kwargs={"net_arch": [100000, 100000]}))
     with pytest.raises(PluginError, match=r"policy_kwargs.net_arch is \[100000, 100000\], not a setting"):
@@ -398,3 +415,94 @@ def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path):
                       lambda data: data["policy_class"].update(__module__="mypackage.policies"))
     with pytest.raises(PluginError, match="its policy class .* is not the MlpPolicy of PPO, A2C, SAC, TD3, DDPG"):
         duel.load_agent(f'sb3[path="{custom}"]')
+
+
+def _understated(source: Path, path: Path, name: str, inflated: int, declared: int = 100) -> Path:
+    """``source`` with its entry ``name`` replaced by ``inflated`` zero bytes, deflated, whose local header and
+    central directory both declare ``declared`` bytes inflated: a zip bomb that hides its size."""
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as crafted:
+        for entry in original.infolist():
+            if entry.filename != name:
+                crafted.writestr(entry.filename, original.read(entry))
+                continue
+            with crafted.open(name, "w") as stream:
+                for _ in range(inflated >> 20):
+                    stream.write(bytes(1 << 20))
+    raw = bytearray(path.read_bytes())
+    # (signature, where the inflated size lies, where the name's length lies, where the name starts)
+    for signature, size_at, length_at, name_at in ((b"PK\x03\x04", 22, 26, 30), (b"PK\x01\x02", 24, 28, 46)):
+        at = raw.find(signature)
+        while raw[at + name_at:at + name_at + struct.unpack_from("<H", raw, at + length_at)[0]] != name.encode():
+            at = raw.find(signature, at + 4)
+            assert at >= 0
+        struct.pack_into("<I", raw, at + size_at, declared)
+    path.write_bytes(bytes(raw))
+    return path
+
+
+_PEAK = """
+import json, resource, sys
+import duel
+from duel.errors import PluginError
+duel.load_agent(f'sb3[path="{sys.argv[1]}"]')  # the imports, a policy built, its weights read
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+faults = []
+for path in sys.argv[2:]:
+    try:
+        duel.load_agent(f'sb3[path="{path}"]')
+        faults.append(None)
+    except PluginError as err:
+        faults.append(str(err))
+print(json.dumps([faults, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before]))
+"""
+
+
+def test_an_sb3_zip_whose_headers_understate_an_entry_is_refused_and_never_inflated(ppo_zip, tmp_path):
+    bombs = [_understated(ppo_zip, tmp_path / f"{name}.zip", name, 128 << 20) for name in ("data", "policy.pth")]
+    assert all(bomb.stat().st_size < 1 << 20 for bomb in bombs)
+    with zipfile.ZipFile(bombs[0]) as archive:
+        assert archive.getinfo("data").file_size == 100  # what zipfile, and so the plug-in's checks, are told
+    proc = subprocess.run([sys.executable, "-c", _PEAK, ppo_zip, *bombs], capture_output=True, text=True, cwd=ROOT,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    faults, grown = json.loads(proc.stdout)
+    for bomb, fault in zip(bombs, faults, strict=True):
+        assert fault is not None and "\n" not in fault
+        assert re.fullmatch(rf"sb3: {re.escape(str(bomb))}: its entry '{bomb.stem}' does not inflate to the 100 "
+                            r"bytes its header declares \(BadZipFile\)", fault), fault
+    assert grown < 32 << 10, f"peak memory grew by {grown} KiB reading 128 MiB bombs"  # ru_maxrss is in KiB
+
+
+def _end_record(raw: bytes) -> int:
+    at = raw.rfind(b"PK\x05\x06")
+    assert at == len(raw) - 22
+    return at
+
+
+def test_an_sb3_zip64_archive_is_refused_before_its_directory_is_read(ppo_zip, tmp_path, monkeypatch):
+    path = tmp_path / "zip64.zip"  # zipfile writes a zip64 end record past this many entries
+    with monkeypatch.context() as patched:
+        patched.setattr(zipfile, "ZIP_FILECOUNT_LIMIT", 8)
+        with zipfile.ZipFile(ppo_zip) as original, zipfile.ZipFile(path, "w") as crafted:
+            for entry in original.infolist():
+                crafted.writestr(entry.filename, original.read(entry))
+            for n in range(100):
+                crafted.writestr(f"pad/{n}", b"")
+    raw = bytearray(path.read_bytes())
+    at = _end_record(raw)
+    assert raw[at - 20:at - 16] == b"PK\x06\x07"  # the zip64 locator
+    struct.pack_into("<HH", raw, at + 8, 5, 5)  # the plain end record understates the entries: zipfile reads 107
+    path.write_bytes(bytes(raw))
+    with zipfile.ZipFile(path) as archive:
+        assert len(archive.infolist()) > 100
+    with monkeypatch.context() as patched:  # refused from the end records: zipfile never parses the directory
+        patched.setattr(zipfile, "ZipFile", lambda *args, **kwargs: pytest.fail("the directory was parsed"))
+        with pytest.raises(PluginError, match=re.escape(f"sb3: {path}: a zip64 archive, which no SB3 model of at "
+                                                        "most 268435456 bytes is")):
+            duel.load_agent(f'sb3[path="{path}"]')
+    raw = bytearray(ppo_zip.read_bytes())
+    struct.pack_into("<I", raw, _end_record(raw) + 12, 2 << 20)
+    (tmp_path / "wide.zip").write_bytes(bytes(raw))
+    with pytest.raises(PluginError, match=r"wide.zip: its central directory has 2097152 bytes, more than an SB3 "
+                                          r"model's \(1048576\)"):
+        duel.load_agent(f'sb3[path="{tmp_path / "wide.zip"}"]')
