@@ -67,11 +67,6 @@ class SelectorNet(nn.Module):
         return self.body(self.features(seen))
 
 
-def file_digest(path: str | Path) -> str:
-    """The file's SHA-256 (:func:`duel.fingerprint.file_sha256`), for :mod:`agents.train_selector`."""
-    return file_sha256(path)
-
-
 def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
                   kind: str = "policy") -> None:
     """Write ``selector.pt`` and ``selector.json`` into ``folder``, each through a temporary name.

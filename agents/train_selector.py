@@ -55,10 +55,11 @@ import torch
 from agents.config import atomic_write, setting
 from agents.option_agent import default_checkpoint
 from agents.options import NAMES, REWARD_SETS
-from agents.selector import SelectorNet, file_digest, load_selector, save_selector
+from agents.selector import SelectorNet, load_selector, save_selector
 from agents.selector_env import ChooserGames
 from agents.train.loop import Run
 from duel import bounds
+from duel.fingerprint import file_sha256
 from duel.scenario import MixedStarts
 from duel.errors import DuelError, PluginError
 from duel.play import evaluate
@@ -304,7 +305,7 @@ def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig
         start_from, init_paths = load_selector(init)
     except PluginError as err:
         raise DuelError(f"--init: {err}") from None
-    if [file_digest(p) for p in init_paths] != [file_digest(p) for p in paths]:
+    if [file_sha256(p) for p in init_paths] != [file_sha256(p) for p in paths]:
         raise DuelError(f"--init {init}: that selector was trained on other options than these")
     if start_from.hidden != tuple(config.hidden):
         raise DuelError(f"--init {init}: its hidden layers are {start_from.hidden}, this run's {config.hidden}")
