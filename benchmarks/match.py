@@ -87,8 +87,9 @@ def main() -> None:
     for i, a in enumerate(agents):
         for b in agents[i + 1:]:
             paired = summary(pentanomial(results, a, b))
-            row = {"a": a, "b": b, "pairs": paired["pairs"], "elo": paired["elo"],
-                   "pentanomial_ci95": paired["elo_ci95"], "independent_ci95": independent_interval(results, a, b)}
+            row = {"a": a, "b": b, "pairs": paired["pairs"], "pentanomial": paired["pentanomial"],
+                   "sweep": paired["sweep"], "elo": paired["elo"], "pentanomial_ci95": paired["elo_ci95"],
+                   "independent_ci95": independent_interval(results, a, b)}
             out["intervals"].append(row)
             print(f"{a} vs {b}: Elo {row['elo']}, pairs {row['pentanomial_ci95']}, "
                   f"independent games {row['independent_ci95']}", flush=True)
