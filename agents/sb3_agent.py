@@ -163,16 +163,22 @@ def _inflated(path: Path, archive: zipfile.ZipFile, entry: zipfile.ZipInfo) -> b
     return content
 
 
+def _entry(path: Path, archive: zipfile.ZipFile, name: str, limit: int, missing: str, whose: str) -> bytes:
+    """The entry ``name``, its declared size checked against ``limit`` before it is inflated."""
+    try:
+        entry = archive.getinfo(name)
+    except KeyError:
+        raise _refuse(path, missing) from None
+    if entry.file_size > limit:
+        raise _refuse(path, f"its {name} entry inflates to {entry.file_size} bytes, more than {whose} "
+                      f"(at most {limit})")
+    return _inflated(path, archive, entry)
+
+
 def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
     """The JSON ``data`` entry, bounded before it is read."""
-    try:
-        entry = archive.getinfo("data")
-    except KeyError:
-        raise _refuse(path, "not a Stable-Baselines3 model (.zip): no data entry") from None
-    if entry.file_size > DATA_LIMIT:
-        raise _refuse(path, f"its data entry inflates to {entry.file_size} bytes, more than an SB3 model's "
-                      f"({DATA_LIMIT})")
-    content = _inflated(path, archive, entry)
+    content = _entry(path, archive, "data", DATA_LIMIT, "not a Stable-Baselines3 model (.zip): no data entry",
+                     "an SB3 model's")
     try:
         data = json.loads(content)
     except (ValueError, RecursionError):
@@ -421,14 +427,8 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
                       f"({type(err).__name__})") from None
     expected = tensors_of(policy.state_dict())
     limit = weights_limit(expected)
-    try:
-        entry = archive.getinfo("policy.pth")
-    except KeyError:
-        raise _refuse(path, "no policy.pth (the policy's weights) in the zip") from None
-    if entry.file_size > limit:
-        raise _refuse(path, f"its policy.pth inflates to {entry.file_size} bytes, more than its policy's weights "
-                      f"take (at most {limit})")
-    raw = io.BytesIO(_inflated(path, archive, entry))
+    raw = io.BytesIO(_entry(path, archive, "policy.pth", limit, "no policy.pth (the policy's weights) in the zip",
+                            "its policy's weights take"))
     problem = torch_zip_problem(raw, limit)
     try:
         if problem:

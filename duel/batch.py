@@ -48,7 +48,7 @@ import numpy as np
 
 from duel import bounds
 from duel.core import Core
-from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space, terminal_rewards
+from duel.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space, terminal_rewards
 from duel.errors import ActionError, DuelError
 from duel.physics import jit
 from duel.rules import Outcome
@@ -104,12 +104,7 @@ class BatchEnv:
     def step(self, actions: np.ndarray):
         if not self._started:
             raise DuelError("call reset() before step(): no game has a start yet")
-        if type(actions) is not np.ndarray or actions.dtype.kind != "f":
-            given, actions = actions, numbers(actions)
-            if actions is None:
-                raise ActionError(f"actions are not numbers: {type(given).__name__}"
-                                  + (f" of {given.dtype}" if isinstance(given, np.ndarray) else ""))
-        actions = np.ascontiguousarray(actions, dtype=np.float64)
+        actions = np.ascontiguousarray(batch_numbers(actions), dtype=np.float64)
         if actions.shape != (self.n, 2, 3):
             raise ActionError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
         if not np.isfinite(actions).all():

@@ -130,6 +130,18 @@ def numbers(values) -> np.ndarray | None:
     return array.astype(np.float64, copy=False) if array.dtype.kind in "iuf" else None
 
 
+def batch_numbers(actions) -> np.ndarray:
+    """A batch of actions as floats (as they are, when they already are), or :class:`ActionError` when they
+    are not numbers."""
+    if type(actions) is np.ndarray and actions.dtype.kind == "f":
+        return actions
+    converted = numbers(actions)
+    if converted is None:
+        raise ActionError(f"actions are not numbers: {type(actions).__name__}"
+                          + (f" of {actions.dtype}" if isinstance(actions, np.ndarray) else ""))
+    return converted
+
+
 def check_action(action, side: str) -> list[float]:
     """Three finite floats from ``action``, or :class:`ActionError` naming ``side``."""
     if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind == "f":  # kept cheap

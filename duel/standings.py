@@ -167,7 +167,7 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     fields read; the ending by ``read_results``'s own test); a block holding any other line is read line by
     line with ``json.loads``, as ``read_results`` does.
     """
-    from duel.tournament import RESULTS, _is_result, read_results
+    from duel.tournament import RESULTS, is_result, parse_result, read_results
 
     path = Path(out) / RESULTS
     if not path.is_file():
@@ -190,12 +190,12 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         return tails[tail]
 
     def ending(text: bytes) -> tuple[int, int] | None:
-        """(outcome code, red's half-points) of an ending, None where ``_is_result`` refuses it."""
+        """(outcome code, red's half-points) of an ending, None where ``is_result`` refuses it."""
         if text not in endings:
             outcome, winner = (v.decode() if v else None for v in _ENDING.fullmatch(text).groups())
             probe = {"red": "a", "blue": "b", "scenario": "s", "seed": 0, "steps": None, "outcome": outcome,
                      "winner": winner}
-            endings[text] = (int(outcomes([outcome])[0]), half[winner]) if _is_result(probe) else None
+            endings[text] = (int(outcomes([outcome])[0]), half[winner]) if is_result(probe) else None
         return endings[text]
 
     def fast(found: list[tuple]) -> bool:
@@ -223,11 +223,8 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     def slow(whole: bytes, number: int) -> None:
         records = []
         for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
-            try:
-                record = json.loads(line + b"\n")
-            except ValueError:  # UnicodeDecodeError too
-                record = None
-            if _is_result(record):
+            record = parse_result(line + b"\n")
+            if record is not None:
                 records.append(record)
             elif line.strip():
                 skipped.append(offset)

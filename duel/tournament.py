@@ -263,12 +263,22 @@ def _key(record: dict) -> tuple:
 _OUTCOMES = {*OUTCOME_LABELS, "forfeit"}
 
 
-def _is_result(record) -> bool:
+def is_result(record) -> bool:
     return (isinstance(record, dict) and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
             and type(record.get("seed")) is int and record.get("outcome") in _OUTCOMES
             and record.get("winner") in ("red", "blue", None)
             and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
             and (record.get("steps") is None or type(record.get("steps")) is int))
+
+
+def parse_result(line: bytes) -> dict | None:
+    """One results line as its record, or None if it is not a result (damaged, not UTF-8, not JSON, JSON of
+    another shape)."""
+    try:
+        record = json.loads(line)
+    except ValueError:  # UnicodeDecodeError too
+        return None
+    return record if is_result(record) else None
 
 
 def _parse(path: Path, report: bool = True) -> tuple[list[dict], int]:
@@ -283,11 +293,8 @@ def _parse(path: Path, report: bool = True) -> tuple[list[dict], int]:
             if not line.endswith(b"\n"):
                 break  # torn by a kill mid-write: cut off, so that appending goes on cleanly
             whole += len(line)
-            try:
-                record = json.loads(line)
-            except ValueError:  # UnicodeDecodeError too
-                record = None
-            if _is_result(record):
+            record = parse_result(line)
+            if record is not None:
                 records.append(record)
             elif line.strip():
                 skipped.append(number)
@@ -585,4 +592,5 @@ def record_game(line: dict, path: Path) -> Path:
                   line["scenario"], Path(path))
 
 
-__all__ = ["Game", "Tournament", "open_results", "play_local", "play_ray", "play_refereed", "read_results", "run"]
+__all__ = ["Game", "Tournament", "is_result", "open_results", "parse_result", "play_local", "play_ray", "play_refereed",
+           "read_results", "run"]

@@ -37,7 +37,7 @@ from gymnasium.vector import AutoresetMode
 from duel import bounds
 from duel.batch import BatchEnv
 from duel.core import OBS_SIZE, SIDES
-from duel.env import StepReward, action_space, check_step_reward, numbers, observation_space
+from duel.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space
 from duel.errors import ActionError, DuelError
 from duel.plugins import AgentSpec, BatchPlayer
 from duel.scenario import Scenario
@@ -80,11 +80,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         if self._obs is None:
             raise DuelError("call reset() before step()")
-        if type(actions) is not np.ndarray or actions.dtype.kind != "f":
-            given, actions = actions, numbers(actions)
-            if actions is None:
-                raise ActionError(f"actions are not numbers: {type(given).__name__}"
-                                  + (f" of {given.dtype}" if isinstance(given, np.ndarray) else ""))
+        actions = batch_numbers(actions)
         # Exactly one action per game: numpy would broadcast (3,), (1, 3) or a scalar to every game.
         if actions.shape != self._action_shape:
             raise ActionError(f"actions have shape {actions.shape}, expected {self._action_shape}: one action per game")

@@ -409,7 +409,8 @@ def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path, monkeypatch):
     with pytest.raises(PluginError, match=r"its networks would have about \d+ parameters, more than"):
         duel.load_agent(f'sb3[path="{deep}"]')
     big = _crafted(ppo_zip, tmp_path / "big.zip", entries={"policy.pth": np.random.default_rng(0).bytes(4 << 20)})
-    with pytest.raises(PluginError, match=r"its policy.pth inflates to 4194304 bytes, more than its policy's weights"):
+    with pytest.raises(PluginError, match=r"its policy.pth entry inflates to 4194304 bytes, "
+                                          r"more than its policy.s weights take"):
         duel.load_agent(f'sb3[path="{big}"]')
     custom = _crafted(ppo_zip, tmp_path / "custom.zip",
                       lambda data: data["policy_class"].update(__module__="mypackage.policies"))
