@@ -11,6 +11,20 @@ from agents.options import NAMES, REWARD_SETS, STATES
 
 
 def register(subparsers, common: argparse.ArgumentParser) -> None:
+    exploit = subparsers.add_parser("exploit", parents=[common], help="how beatable an agent is: train a fresh "
+                                    "best response against it (PPO, flat policy) and measure what it wins")
+    exploit.add_argument("agent", help="the agent to exploit: any plug-in spec (pg_option, sb3[path=...], file.py:Class)")
+    exploit.add_argument("--steps", type=int, default=20_000_000, help="env steps of training (default: 20,000,000)")
+    exploit.add_argument("--seed", type=int, default=0)
+    exploit.add_argument("--out", required=True, help="a new folder: the best response (flat_ppo[checkpoint=OUT]), "
+                         "its provenance, TensorBoard logs and exploit.json")
+    exploit.add_argument("--games", type=int, default=512, help="games of the final measure, over both colours "
+                         "and the four scenes, on starts training never saw (default: 512)")
+    exploit.add_argument("--train-games", type=int, help="games played at once in training (default: 1,024)")
+    exploit.add_argument("--rollout", type=int, help="steps of every game between updates (default: 64)")
+    exploit.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
+    exploit.set_defaults(func=cmd_exploit)
+
     train = subparsers.add_parser("train", parents=[common], help="train the learned controllers")
     what = train.add_subparsers(dest="what", required=True)
     option = what.add_parser("option", parents=[common], help="one option policy with SAC")
@@ -86,6 +100,28 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     export.add_argument("task", type=str.upper, choices=(*NAMES, "FLAT"), help="the option it was trained for")
     export.add_argument("--out", help="the .json to write (default: beside the zip, with its name)")
     export.set_defaults(func=cmd_export_policy)
+
+
+def cmd_exploit(args) -> int:
+    from agents.train.exploit import exploit
+
+    from duel.threads import threads
+
+    sizes = {k: v for k, v in (("games", args.train_games), ("rollout", args.rollout)) if v is not None}
+    result = exploit(args.agent, args.steps, args.seed, args.out, args.games, progress=not args.json,
+                     threads=threads(), **sizes)
+    if args.json:
+        print(json.dumps({key: result[key] for key in ("agent", "score", "ci95", "games", "outcomes", "steps",
+                                                          "seed", "wall_time_s", "curve")}))
+    else:
+        low, high = result["ci95"]
+        print(f"best response to {result['agent']} after {result['steps']:,} env steps: score {result['score']:.3f} "
+              f"(95% CI {low:.3f}-{high:.3f}) over {result['games']} games on unseen starts "
+              f"({result['outcomes']['wins']} won, {result['outcomes']['draws']} drawn, "
+              f"{result['outcomes']['losses']} lost); {result['wall_time_s']:.0f} s")
+        print(f"watch it: duel run --red 'flat_ppo[checkpoint=\"{args.out}\"]' --blue '{result['agent']}' "
+              "--out exploit.rrd")
+    return 0
 
 
 def cmd_train_option(args) -> int:

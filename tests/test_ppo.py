@@ -102,7 +102,7 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--preset", "huge"], "unknown preset 'huge'; known: fast, flat_ppo, smoke"),
-    (["--side", "green"], "--side 'green': choose red, blue or both"),
+    (["--side", "green"], "--side 'green': choose red, blue, either or both"),
     (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
     (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
     (["--games", "0"], "--games 0: must be a whole number from 1 to 65,536"),

@@ -70,7 +70,8 @@ class PPOConfig:
     value_coef: float = setting(0.5, "value loss coefficient")
     max_grad_norm: float = setting(0.5, "gradient norm clip")
     hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
-    side: str = setting("red", "the learner's colour: red, blue, or both (self-play)")
+    side: str = setting("red", "the learner's colour: red, blue, either (half its games each, against the "
+                        "opponents), or both (self-play)")
     opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly")
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
     draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
@@ -95,7 +96,7 @@ PRESETS = {"fast": PPOConfig(),
                                  eval_games=100),
            "smoke": PPOConfig(steps=131_072, games=256, rollout=32, eval_every=65_536,
                                                    eval_games=20, eval_scenarios="training")}
-SIDE_CHOICES = ("red", "blue", "both")
+SIDE_CHOICES = ("red", "blue", "either", "both")
 SHAPINGS = ("none", "angle", "angle_range")
 _DRAW = np.array([o is not Outcome.NONE and o.winner is None for o in Outcome])
 _WINNER = np.array([SIDES.index(o.winner) if o.winner else -1 for o in Outcome])  # outcome code -> winning side
@@ -108,7 +109,7 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     config = replace(PRESETS[preset], **overrides)
     if config.side not in SIDE_CHOICES:
-        raise DuelError(f"--side {config.side!r}: choose red, blue or both")
+        raise DuelError(f"--side {config.side!r}: choose red, blue, either or both")
     if config.select_by not in ("worst", "mean"):
         raise DuelError(f"--select-by {config.select_by!r}: choose worst or mean")
     if config.shaping not in SHAPINGS:
@@ -154,30 +155,45 @@ class Games:
         self.config, self.rng = config, np.random.default_rng(seed)
         starts = MixedStarts(config.scenario.split(","))
         self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts, threads=config.threads)
-        self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)]
+        self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)] if config.side in SIDES else [-1]
+        """The learner's sides of every game, in the order of its rows; -1: one side a game, ``side_of``."""
+        half = config.games // 2 if config.side == "either" else config.games * (config.side == "red")
+        self.side_of = (np.arange(config.games) >= half).astype(np.int64)  # the learner's side in each game
         self.prior = load_prior(None if config.prior == "none" else config.prior)
-        groups = np.array_split(np.arange(config.games), len(split_opponents(config.opponent)))
-        self.opponents = [] if config.side == "both" else [
-            (rows, BatchPlayer(spec, SIDES[1 - self.sides[0]], len(rows)))
-            for rows, spec in zip(groups, split_opponents(config.opponent))]
+        self.opponents = [] if config.side == "both" else [  # (its games, its side, the player)
+            (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
+            for side in (0, 1) if (self.side_of == side).any()
+            for rows, spec in zip(np.array_split(np.flatnonzero(self.side_of == side),
+                                                 len(split_opponents(config.opponent))),
+                                  split_opponents(config.opponent))]
         self.obs, self.info = self.env.reset()
-        for rows, player in self.opponents:
+        for rows, _, player in self.opponents:
             player.reset(self._seeds(len(rows)))
         self.actions = np.zeros((config.games, 2, 3))
         self.potential = self._potential(self.obs)
         self.tally = np.zeros(3)  # the learner's wins, draws, losses since the last take_tally
 
     def seen(self) -> np.ndarray:
-        """The learner's option observations (learners, 15), side after side."""
+        """The learner's option observations (learners, 15), side after side (by game where it has one side)."""
+        if self.sides == [-1]:
+            seen = np.empty((self.config.games, 15), dtype=np.float32)
+            for side, rows in self._halves():
+                seen[rows] = option_observation(self.obs[rows, side], _rows(self.info, rows), side)
+            return seen
         return np.concatenate([option_observation(self.obs[:, s], self.info, s) for s in self.sides])
 
     def step(self, policy_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Fly the learner's actions; (rewards (learners,), ended (learners,), outcome codes (games,))."""
         n = self.config.games
-        for k, s in enumerate(self.sides):
-            self.actions[:, s] = with_prior(self.prior, self.obs[:, s], self.info, policy_actions[k * n:(k + 1) * n])
-        for rows, player in self.opponents:
-            other = 1 - self.sides[0]
+        if self.sides == [-1]:
+            for side, rows in self._halves():
+                self.actions[rows, side] = with_prior(self.prior, self.obs[rows, side], _rows(self.info, rows),
+                                                      policy_actions[rows])
+        else:
+            for k, s in enumerate(self.sides):
+                self.actions[:, s] = with_prior(self.prior, self.obs[:, s], self.info,
+                                                policy_actions[k * n:(k + 1) * n])
+        for rows, other, player in self.opponents:
             self.actions[rows, other] = player.act(self.obs[rows, other], _rows(self.info, rows))
         self.obs, rewards, _, _, self.info = self.env.step(self.actions)
         outcome = self.info["outcome"]
@@ -185,12 +201,14 @@ class Games:
         if ended.any():
             winner = _WINNER[outcome[ended]]
             for s in self.sides:
-                self.tally += [(winner == s).sum(), (winner == -1).sum(), (winner == 1 - s).sum()]
-        reward = rewards[:, self.sides].T.copy() + self.config.draw_reward * _DRAW[outcome]
+                mine = self.side_of[ended] if s == -1 else s
+                self.tally += [(winner == mine).sum(), (winner == -1).sum(), (winner == 1 - mine).sum()]
+        reward = (rewards[np.arange(n), self.side_of][None] if self.sides == [-1] else rewards[:, self.sides].T.copy())
+        reward = reward + self.config.draw_reward * _DRAW[outcome]
         after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
         reward += self.config.gamma * after - self.potential
         self.potential = self._potential(self.obs)
-        for rows, player in self.opponents:
+        for rows, _, player in self.opponents:
             restarted = np.flatnonzero(ended[rows])
             if restarted.size:
                 player.reset(self._seeds(restarted.size), games=restarted)
@@ -205,11 +223,16 @@ class Games:
     def _potential(self, obs: np.ndarray) -> np.ndarray:
         if self.config.shaping == "none":
             return np.zeros((len(self.sides), self.config.games))
-        q = obs[:, self.sides, 11:13].astype(np.float64)  # (games, sides, [q_m, q_t])
+        mine = obs[np.arange(len(obs)), self.side_of][:, None] if self.sides == [-1] else obs[:, self.sides]
+        q = mine[..., 11:13].astype(np.float64)  # (games, sides, [q_m, q_t])
         potential = (q[..., 1] - q[..., 0]) / np.pi
         if self.config.shaping == "angle_range":
-            potential -= np.minimum(obs[:, self.sides, 10].astype(np.float64) / 10_000.0, 1.0)
+            potential -= np.minimum(mine[..., 10].astype(np.float64) / 10_000.0, 1.0)
         return (self.config.shaping_scale * potential).T
+
+    def _halves(self):
+        """(the learner's side, its games) for each side it plays in some game."""
+        return [(side, np.flatnonzero(self.side_of == side)) for side in (0, 1) if (self.side_of == side).any()]
 
     def _seeds(self, k: int) -> list[int]:
         return [int(s) for s in self.rng.integers(2**63, size=k)]
