@@ -22,6 +22,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
                          "and the four scenes, on starts training never saw (default: 512)")
     exploit.add_argument("--train-games", type=int, help="games played at once in training (default: 1,024)")
     exploit.add_argument("--rollout", type=int, help="steps of every game between updates (default: 64)")
+    exploit.add_argument("--prior", help="what the best response corrects: pursuit (the default, flat_ppo's "
+                         "recipe), evade, hold, or none (a policy from nothing)")
     exploit.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
     exploit.set_defaults(func=cmd_exploit)
 
@@ -107,7 +109,8 @@ def cmd_exploit(args) -> int:
 
     from duel.threads import threads
 
-    sizes = {k: v for k, v in (("games", args.train_games), ("rollout", args.rollout)) if v is not None}
+    sizes = {k: v for k, v in (("games", args.train_games), ("rollout", args.rollout), ("prior", args.prior))
+             if v is not None}
     result = exploit(args.agent, args.steps, args.seed, args.out, args.games, progress=not args.json,
                      threads=threads(), **sizes)
     if args.json:
