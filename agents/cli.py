@@ -52,7 +52,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     add_flags(option, Preset, skip=FLAGGED)
     option.set_defaults(func=cmd_train_option)
 
-    from agents.train_selector import PRESETS as SELECTOR_PRESETS, SelectorConfig
+    from agents.train_selector import PRESETS as SELECTOR_PRESETS
+    from agents.train_selector import SelectorConfig
 
     selector = what.add_parser("selector", parents=[common], help="the PG-option selector by policy gradient "
                                "(over trained options)")
@@ -77,7 +78,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     add_flags(egreedy, EGreedyConfig)
     egreedy.set_defaults(func=cmd_train_egreedy)
 
-    from agents.train.ppo import PPOConfig, PRESETS as PPO_PRESETS
+    from agents.train.ppo import PRESETS as PPO_PRESETS
+    from agents.train.ppo import PPOConfig
 
     ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
     ppo.add_argument("--preset", help=f"{' or '.join(PPO_PRESETS)} (default: fast); every setting below "
@@ -106,7 +108,6 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
 
 def cmd_exploit(args) -> int:
     from agents.train.exploit import exploit
-
     from duel.threads import threads
 
     sizes = {k: v for k, v in (("games", args.train_games), ("rollout", args.rollout), ("prior", args.prior))
@@ -155,7 +156,6 @@ def cmd_train_selector(args) -> int:
 def cmd_train_ppo(args) -> int:
     from agents.config import overrides
     from agents.train.ppo import PPOConfig, train
-
     from duel.threads import threads
 
     settings = overrides(args, PPOConfig)  # --threads is the duel command's own flag, read here too

@@ -37,8 +37,14 @@ from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
 from agents.option_agent import CHECKPOINTS
 from agents.options import NAMES, OBS_SIZE, STATES
-from agents.policy_file import (check_policy_file, check_weights_file, expected_tensors, load_weights, read_json,
-                                widths_problem)
+from agents.policy_file import (
+    check_policy_file,
+    check_weights_file,
+    expected_tensors,
+    load_weights,
+    read_json,
+    widths_problem,
+)
 from duel.errors import PluginError
 from duel.fingerprint import file_sha256
 

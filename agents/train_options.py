@@ -40,9 +40,9 @@ from stable_baselines3.common.logger import configure
 from agents.config import as_flags, atomic_write, setting
 from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
-from agents.policy_file import export_policy
 from agents.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
+from agents.policy_file import export_policy
 from agents.train.loop import Run
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer

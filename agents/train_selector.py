@@ -59,12 +59,12 @@ from agents.selector import SelectorNet, load_selector, save_selector
 from agents.selector_env import ChooserGames
 from agents.train.loop import Run
 from duel import bounds
-from duel.fingerprint import file_sha256
-from duel.scenario import MixedStarts
 from duel.errors import DuelError, PluginError
+from duel.fingerprint import file_sha256
 from duel.play import evaluate
 from duel.plugins import load_agent, parse_spec
 from duel.rules import Outcome
+from duel.scenario import MixedStarts
 
 CURVE_EVERY = 50
 """Episodes per point of the success curve (the paper's Figure 8)."""

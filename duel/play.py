@@ -21,7 +21,7 @@ from duel import bounds
 from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.env import DuelEnv
 from duel.errors import DecisionOverTime, PluginError, catch_user_interrupt
-from duel.plugins import AgentSpec, Player, parse_spec
+from duel.plugins import AgentSpec, Player
 from duel.rules import OUTCOME_LABELS, Outcome
 from duel.scenario import Scenario, load_scenario
 

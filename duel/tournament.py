@@ -40,10 +40,10 @@ from duel.core import SIDES
 from duel.errors import DuelError
 from duel.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
 from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
-from duel.threads import set_threads
 from duel.plugins import load_agent, parse_spec
 from duel.rules import OUTCOME_LABELS
 from duel.scenario import load_scenario
+from duel.threads import set_threads
 
 RESULTS = "results.jsonl"
 CONFIG = "tournament.json"

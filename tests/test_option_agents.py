@@ -14,8 +14,8 @@ import torch
 
 import duel
 from agents.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
-from agents.policy_file import load_policy_file
 from agents.options import NAMES
+from agents.policy_file import load_policy_file
 from agents.supersuit_vec import sb3_vec_env
 from agents.train_options import task_score
 from duel.errors import PluginError
@@ -50,8 +50,8 @@ def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
     bad.write_bytes(b"not a zip")
     with pytest.raises(PluginError, match="bad.zip: not a readable SAC checkpoint"):
         load_checkpoint(bad)
-    from stable_baselines3 import SAC
     import gymnasium as gym
+    from stable_baselines3 import SAC
     wrong = tmp_path / "wrong.zip"
     SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=0, device="cpu").save(str(wrong))
     with pytest.raises(PluginError, match=r"observation shape \(3,\) and action shape \(1,\) do not match"):
@@ -155,8 +155,8 @@ def test_training_refuses_unknown_names(args, message, tmp_path):
 def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from stable_baselines3 import SAC
 
-    from agents.option_env import OptionVecEnv
     from agents.option_agent import OptionPolicy
+    from agents.option_env import OptionVecEnv
     from agents.train_options import train
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
