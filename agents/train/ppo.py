@@ -39,6 +39,7 @@ from agents.config import setting
 from agents.options import load_prior, option_observation, prior_problem, with_prior
 from agents.policy_file import widths_problem
 from agents.ppo_agent import PPONet, save_policy
+from agents.train import league
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
 from duel import bounds
@@ -51,6 +52,8 @@ from duel.scenario import MixedStarts
 from duel.threads import check_threads, set_threads
 
 EVAL_SEED = 10_000  # evaluation starts are never training starts
+PAYOFF_SEED = 30_000  # nor the league's payoff table's
+LEAGUE = "league"
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,19 @@ class PPOConfig:
     hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
     side: str = setting("red", "the learner's colour: red, blue, either (half its games each, against the "
                         "opponents), or both (self-play)")
-    opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly")
+    opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly; "
+                            "or league: the league's members and the learner's snapshots, drawn by PFSP")
+    league_members: str = setting("scripted,pursuit,evade", "with --opponent league: its fixed members, comma-separated")
+    league_pfsp: str = setting("hard", "with --opponent league: how members are drawn from the learner's recent "
+                               "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform")
+    league_snapshot_every: int = setting(4_000_000, "with --opponent league: env steps between snapshots of the "
+                                         "learner put into the pool (0: none)")
+    league_snapshots: int = setting(4, "with --opponent league: the newest snapshots in the pool")
+    league_payoff_games: int = setting(16, "with --opponent league: games per member, scene and colour of the "
+                                       "payoff table at each evaluation")
+    league_backend: str = setting("batch", "with --opponent league: where the payoff table's games run: batch "
+                                  "(this process, batched), local (the tournament's worker pool) or ray")
+    league_workers: int = setting(2, "with --league-backend local: worker processes")
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
     draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
     shaping: str = setting("angle", "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
@@ -134,12 +149,25 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if samples < 2 * config.minibatches:
         raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
                         "(at least 2 samples each)")
-    for flag, text in (("--opponent", config.opponent), ("--eval-opponents", config.eval_opponents)):
+    if config.opponent == LEAGUE:
+        league.check_weighting(config.league_pfsp)
+        if config.side == "both":
+            raise DuelError("--opponent league: a league plays the learner against others; --side both is self-play")
+        if config.league_backend not in league.BACKENDS:
+            raise DuelError(f"--league-backend {config.league_backend!r}: choose {', '.join(league.BACKENDS)}")
+        for name, low in (("league_snapshot_every", 0), ("league_snapshots", 1), ("league_payoff_games", 1)):
+            if getattr(config, name) < low:
+                raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be {low} or more")
+        bounds.workers(config.league_workers, "--league-workers")
+        if not config.league_members.strip(", "):
+            raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
+    for flag, text in ((("--league-members", config.league_members),) if config.opponent == LEAGUE else (
+            ("--opponent", config.opponent),)) + (("--eval-opponents", config.eval_opponents),):
         try:
             split_opponents(text)
         except PluginError as err:
             raise DuelError(f"{flag}: {err}") from None
-    if config.side != "both" and len(split_opponents(config.opponent)) > config.games:
+    if config.side != "both" and config.opponent != LEAGUE and len(split_opponents(config.opponent)) > config.games:
         raise DuelError(f"--opponent: {len(split_opponents(config.opponent))} opponents for {config.games} games; "
                         "each needs one game at least")
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
@@ -151,7 +179,7 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
 class Games:
     """The batch core's games seen from the learner: its observations in, its rewards and ends out."""
 
-    def __init__(self, config: PPOConfig, seed: int):
+    def __init__(self, config: PPOConfig, seed: int, pool: league.Pool | None = None):
         self.config, self.rng = config, np.random.default_rng(seed)
         starts = MixedStarts(config.scenario.split(","))
         self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts, threads=config.threads)
@@ -160,15 +188,19 @@ class Games:
         half = config.games // 2 if config.side == "either" else config.games * (config.side == "red")
         self.side_of = (np.arange(config.games) >= half).astype(np.int64)  # the learner's side in each game
         self.prior = load_prior(None if config.prior == "none" else config.prior)
-        self.opponents = [] if config.side == "both" else [  # (its games, its side, the player)
-            (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
-            for side in (0, 1) if (self.side_of == side).any()
-            for rows, spec in zip(np.array_split(np.flatnonzero(self.side_of == side),
-                                                 len(split_opponents(config.opponent))),
-                                  split_opponents(config.opponent))]
         self.obs, self.info = self.env.reset()
-        for rows, _, player in self.opponents:
-            player.reset(self._seeds(len(rows)))
+        if pool is not None:  # each colour's games drawing their opponents from the league
+            self.opponents = [(rows, 1 - side, league.LeagueOpponents(pool, SIDES[1 - side], len(rows),
+                                                                       self._seeds(len(rows))))
+                              for side, rows in self._halves()]
+        else:  # (its games, its side, the player)
+            self.opponents = [] if config.side == "both" else [
+                (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
+                for side, games in self._halves()
+                for rows, spec in zip(np.array_split(games, len(split_opponents(config.opponent))),
+                                      split_opponents(config.opponent))]
+            for rows, _, player in self.opponents:
+                player.reset(self._seeds(len(rows)))
         self.actions = np.zeros((config.games, 2, 3))
         self.potential = self._potential(self.obs)
         self.tally = np.zeros(3)  # the learner's wins, draws, losses since the last take_tally
@@ -208,9 +240,12 @@ class Games:
         after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
         reward += self.config.gamma * after - self.potential
         self.potential = self._potential(self.obs)
-        for rows, _, player in self.opponents:
+        for rows, other, player in self.opponents:
             restarted = np.flatnonzero(ended[rows])
             if restarted.size:
+                if isinstance(player, league.LeagueOpponents):
+                    won = _WINNER[outcome[rows[restarted]]]
+                    player.finished(restarted, np.where(won == 1 - other, 1.0, np.where(won == -1, 0.5, 0.0)))
                 player.reset(self._seeds(restarted.size), games=restarted)
         return reward.ravel(), np.tile(ended, len(self.sides)), outcome
 
@@ -262,7 +297,7 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
     """The saved policy's deterministic play on held-out starts: as red against every evaluation opponent
     in every evaluation scenario, and as blue against each. A cell's score is wins + draws / 2 over its games;
     ``score`` is their mean, ``worst_score`` the lowest (a controller is as good as its worst opponent)."""
-    me, cells = f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"'), {}
+    me, cells = _flown(policy), {}
     for opponent in split_opponents(config.eval_opponents):
         for scenario in config.eval_scenarios.split(","):
             for colour, red, blue in (("red", me, opponent), ("blue", opponent, me)):
@@ -309,7 +344,16 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
         net.load_state_dict(last["net"])
         optimiser.load_state_dict(last["optimiser"])
     torch.manual_seed(seed + run.env_steps)
-    games = Games(config, seed + run.env_steps)
+    pool = None
+    if config.opponent == LEAGUE:
+        pool = league.Pool(split_opponents(config.league_members), config.league_pfsp, config.league_snapshots,
+                           seed + run.env_steps)
+        saved = league.read_state(out) if resume else None
+        if saved is not None:
+            pool.load(saved, out / league.STATE)
+    games = Games(config, seed + run.env_steps, pool)
+    snapshot_every = config.league_snapshot_every if pool is not None else 0
+    last_snapshot = run.env_steps
     learners, size = config.games * len(games.sides), net.features.features_dim
     x = torch.zeros((config.rollout, learners, size))
     u, logp = torch.zeros((config.rollout, learners, 3)), torch.zeros((config.rollout, learners))
@@ -332,11 +376,40 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                            advantage.flatten(), (advantage + value).flatten())
             run.advance(config.games * config.rollout, **stats, **games.take_tally(),
                         **{"charts/steps_per_s": run.steps_per_s()})
+            if snapshot_every and run.env_steps // snapshot_every > last_snapshot // snapshot_every:
+                last_snapshot = run.env_steps
+                folder = out / "league" / f"{run.env_steps:012d}"
+                folder.mkdir(parents=True, exist_ok=True)
+                save_policy(net, folder / "policy.json", prior, {"env_steps": run.env_steps})
+                pool.add_snapshot(_flown(folder))
+                league.write_state(out, pool, None, run.env_steps)
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
+                if pool is not None:
+                    _payoff(run, pool, config, out)
                 run.evaluated(score(out / "last_policy.json", config), save_best=lambda: save_policy(
                     net, out / "policy.json", prior, {"env_steps": run.env_steps}))
     return run.record
+
+
+def _flown(policy: Path) -> str:
+    """The plug-in spec that flies a saved policy (a file or its folder)."""
+    return f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"')
+
+
+def _payoff(run: Run, pool: league.Pool, config: PPOConfig, out: Path) -> None:
+    """The learner now against every member of the pool: to TensorBoard and ``league.json``."""
+    members = list(pool.members)
+    table = league.payoff(_flown(out / "last_policy.json"), members, config.eval_scenarios.split(","),
+                          config.league_payoff_games, PAYOFF_SEED, config.league_backend, config.league_workers)
+    for member, probability, recent in zip(members, pool.probabilities(), pool.score):
+        tag = league.tag(member)
+        run.writer.add_scalar(f"league/{tag}/probability", probability, run.env_steps)
+        run.writer.add_scalar(f"league/{tag}/recent_score", recent, run.env_steps)
+        for scene, colours in table[member].items():
+            for colour, value in colours.items():
+                run.writer.add_scalar(f"league/{tag}/{scene}/{colour}", value, run.env_steps)
+    league.write_state(out, pool, table, run.env_steps)
 
 
 def gae(reward, done, value, next_value, gamma: float, lam: float) -> torch.Tensor:

@@ -1,0 +1,231 @@
+"""A league of opponents for a trainer on the batch core: ``--opponent league``.
+
+As AlphaStar's prioritized fictitious self-play (Vinyals et al., 2019): the
+pool holds fixed plug-ins (``league_members``: the shipped opponents or any
+spec) and frozen snapshots of the learner itself, one every
+``league_snapshot_every`` env steps (weights only, in ``OUT/league/``), the
+newest ``league_snapshots`` of them in play. Every game that starts draws its
+opponent from the pool with probability proportional to f(p), where p is the
+learner's recent score against that member (wins + draws / 2, an average over
+about its last ``WINDOW`` games):
+
+| ``league_pfsp`` | f(p) | plays most |
+|---|---|---|
+| ``hard`` | (1 - p)^2 | the members that beat the learner |
+| ``var`` | p (1 - p) | the members it is level with |
+| ``uniform`` | 1 | every member alike |
+
+The learner plays both colours when its trainer's ``side`` is ``either``.
+At every evaluation the trainer writes the payoff table (the learner against
+each member, per scene and colour, on held-out starts) to ``OUT/league.json``
+and TensorBoard (``league/...``); its games are played in this process,
+batched (``league_backend = batch``), or on the tournament's worker pool
+(``local``, ``league_workers`` processes, or ``ray``), one refereed game at a
+time, as a tournament plays them. ``league.json`` also holds the pool and each
+member's recent score, and a resumed run goes on with them.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from agents.config import atomic_write
+from agents.policy_file import read_json
+from duel.errors import DuelError, PluginError
+from duel.plugins import BatchPlayer
+
+WEIGHTINGS = {"hard": lambda p: (1.0 - p) ** 2, "var": lambda p: p * (1.0 - p), "uniform": np.ones_like}
+WINDOW = 256
+"""Games over which a member's recent score is averaged (an exponential average of this reach)."""
+BACKENDS = ("batch", "local", "ray")
+STATE = "league.json"
+TIME_LIMIT_S = 1.0
+"""A side's time per decision in the payoff table's refereed games, as in a tournament."""
+
+
+def tag(spec: str) -> str:
+    """A member's name in TensorBoard: a snapshot as ``self-<env steps>``, a plug-in as its spec."""
+    found = re.search(r"league/(\d+)", spec)
+    return f"self-{int(found.group(1))}" if found else re.sub(r"[^A-Za-z0-9_.=-]+", "_", spec)
+
+
+def check_weighting(name: str) -> None:
+    if name not in WEIGHTINGS:
+        raise DuelError(f"--league-pfsp {name!r}: choose {', '.join(WEIGHTINGS)}")
+
+
+class Pool:
+    """The league's members, the learner's recent score against each, and the draw of opponents."""
+
+    def __init__(self, fixed: list[str], weighting: str, keep: int, seed: int):
+        check_weighting(weighting)
+        if not fixed:
+            raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
+        self.members, self.fixed, self.weighting, self.keep = list(fixed), len(fixed), weighting, keep
+        self.snapshots: list[str] = []  # every snapshot taken, oldest first; the newest ``keep`` are in the pool
+        self.score = np.full(len(fixed), 0.5)
+        self.games = np.zeros(len(fixed))
+        self.rng = np.random.default_rng(seed)
+
+    def probabilities(self) -> np.ndarray:
+        weights = np.asarray(WEIGHTINGS[self.weighting](self.score), dtype=np.float64)
+        # a learner that beats (hard) or sweeps (var) every member keeps playing all of them
+        return weights / weights.sum() if weights.sum() > 1e-12 else np.full(len(weights), 1.0 / len(weights))
+
+    def draw(self, k: int) -> np.ndarray:
+        """k members (indices) for k games that start now."""
+        return self.rng.choice(len(self.members), size=k, p=self.probabilities())
+
+    def record(self, members: np.ndarray, scores: np.ndarray) -> None:
+        """The learner scored ``scores`` (1, 1/2, 0) in games against ``members``."""
+        for m in np.unique(members):
+            mine = scores[members == m]
+            reach = 1.0 - (1.0 - 1.0 / WINDOW) ** mine.size
+            fresh = self.games[m] == 0
+            self.score[m] = mine.mean() if fresh else (1.0 - reach) * self.score[m] + reach * mine.mean()
+            self.games[m] += mine.size
+
+    def add_snapshot(self, spec: str) -> str | None:
+        """Put a snapshot of the learner into the pool; returns the snapshot it replaces, if any."""
+        self.snapshots.append(spec)
+        self.members.append(spec)
+        start = self.score[:self.fixed].mean() if self.fixed else 0.5  # a new self: as hard as the fixed, at first
+        self.score, self.games = np.append(self.score, start), np.append(self.games, 0.0)
+        if len(self.members) - self.fixed <= self.keep:
+            return None
+        gone = self.fixed  # the oldest snapshot in play
+        dropped = self.members.pop(gone)
+        self.score, self.games = np.delete(self.score, gone), np.delete(self.games, gone)
+        return dropped
+
+    def as_dict(self) -> dict:
+        return {"weighting": self.weighting, "keep": self.keep, "fixed": self.members[:self.fixed],
+                "snapshots": self.snapshots, "members": [
+                    {"spec": spec, "recent_score": round(float(s), 4), "games": int(g), "probability": round(float(q), 4)}
+                    for spec, s, g, q in zip(self.members, self.score, self.games, self.probabilities())]}
+
+    def load(self, state: dict, where: Path) -> None:
+        """Go on with a saved pool (``league.json``); a snapshot that no longer loads is one line."""
+        try:
+            members = [m["spec"] for m in state["members"]]
+            score = np.array([float(m["recent_score"]) for m in state["members"]])
+            games = np.array([float(m["games"]) for m in state["members"]])
+            snapshots = [str(s) for s in state["snapshots"]]
+        except (KeyError, TypeError, ValueError):
+            raise DuelError(f"{where}: not a league this version reads") from None
+        if members[:self.fixed] != self.members[:self.fixed]:
+            raise DuelError(f"{where}: its fixed members {members[:self.fixed]} are not this run's")
+        for spec in members[self.fixed:]:
+            try:
+                BatchPlayer(spec, "blue", 1)
+            except PluginError as err:
+                raise DuelError(f"{where}: its snapshot does not load as the learner's kind: {err}") from None
+        self.members, self.snapshots, self.score, self.games = members, snapshots, score, games
+
+
+class LeagueOpponents:
+    """One colour of k games, each flown by the pool member its game drew when it started.
+
+    Every member in play flies all k games at each step (one batched call each) and each game keeps
+    its own member's action: a member's per-game state is reset whenever a game of its starts.
+    """
+
+    def __init__(self, pool: Pool, side: str, k: int, seeds: list[int]):
+        self.pool, self.side, self.k = pool, side, k
+        self.players: dict[str, BatchPlayer] = {}
+        self.member = np.zeros(k, dtype=np.int64)
+        self.spec = np.empty(k, dtype=object)
+        self.reset(seeds)
+
+    def _player(self, spec: str) -> BatchPlayer:
+        if spec not in self.players:
+            self.players[spec] = BatchPlayer(spec, self.side, self.k)
+            self.players[spec].reset([0] * self.k)
+        return self.players[spec]
+
+    def reset(self, seeds: list[int], games: np.ndarray | None = None) -> None:
+        """Games ``games`` (default: all) start: each draws its opponent, whose game is reset with its seed."""
+        games = np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64)
+        self.member[games] = self.pool.draw(games.size)
+        self.spec[games] = [self.pool.members[m] for m in self.member[games]]
+        seeds = np.asarray(seeds)
+        for spec in set(self.spec[games]):
+            mine = self.spec[games] == spec
+            self._player(spec).reset([int(s) for s in seeds[mine]], games=games[mine])
+        for spec in set(self.players) - set(self.spec):  # left the pool and no game of its is still in play
+            del self.players[spec]
+
+    def finished(self, games: np.ndarray, scores: np.ndarray) -> None:
+        """The learner scored ``scores`` in ``games``, which have ended (before they restart)."""
+        members = np.array([self.pool.members.index(s) if s in self.pool.members else -1 for s in self.spec[games]])
+        kept = members >= 0  # a game against a member that left the pool while it was played counts for none
+        self.pool.record(members[kept], np.asarray(scores)[kept])
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        actions = np.empty((self.k, 3))
+        for spec, player in self.players.items():
+            rows = self.spec == spec
+            if rows.any():
+                actions[rows] = player.act(obs, info)[rows]
+        return actions
+
+
+def payoff(learner: str, members: list[str], scenes: list[str], games: int, seed: int, backend: str = "batch",
+           workers: int = 1) -> dict:
+    """The learner's score (wins + draws / 2) against each member, per scene and colour, over ``games`` seeded
+    starts each: ``{member: {scene: {"red": score, "blue": score}}}``."""
+    from duel.play import evaluate, game_seeds
+
+    cells = [(m, s, c) for m in members for s in scenes for c in ("red", "blue")]
+    table: dict = {m: {s: {} for s in scenes} for m in members}
+    if backend == "batch":
+        for member, scene, colour in cells:
+            red, blue = (learner, member) if colour == "red" else (member, learner)
+            outcomes = evaluate(red, blue, scene, games, seed, batch=games).outcomes
+            table[member][scene][colour] = _score(outcomes, colour, games)
+        return table
+    from duel.plugins import parse_spec
+    from duel.tournament import Game, play_local, play_ray
+
+    me, named = str(parse_spec(learner)), {str(parse_spec(m)): m for m in members}  # as results lines spell them
+    schedule = [Game(*((me, str(parse_spec(m))) if c == "red" else (str(parse_spec(m)), me)), s, g)
+                for m, s, c in cells for g in game_seeds(seed, games)]
+    lines = play_local(schedule, TIME_LIMIT_S, workers) if backend == "local" else play_ray(schedule, TIME_LIMIT_S)
+    tally: dict = {}
+    for line in lines:
+        colour = "red" if line["red"] == me else "blue"
+        member = named[line["blue"] if colour == "red" else line["red"]]
+        won = line.get("winner") == colour
+        drawn = line.get("winner") is None
+        tally.setdefault((member, line["scenario"], colour), []).append(1.0 if won else 0.5 if drawn else 0.0)
+    for (member, scene, colour), scores in tally.items():
+        table[member][scene][colour] = float(np.mean(scores))
+    return table
+
+
+def _score(outcomes: dict, colour: str, games: int) -> float:
+    red_won = outcomes["red_capture"] + outcomes["blue_ground"]
+    blue_won = outcomes["blue_capture"] + outcomes["red_ground"]
+    won, lost = (red_won, blue_won) if colour == "red" else (blue_won, red_won)
+    return (won + (games - won - lost) / 2) / games
+
+
+def write_state(out: Path, pool: Pool, table: dict | None, env_steps: int) -> None:
+    state = {"env_steps": env_steps, **pool.as_dict()}
+    previous = read_state(out)
+    state["payoff"] = previous.get("payoff", []) if previous else []
+    if table is not None:
+        state["payoff"].append({"env_steps": env_steps, "table": table})
+    atomic_write(out / STATE, lambda p: p.write_text(json.dumps(state, indent=2) + "\n"))
+
+
+def read_state(out: Path) -> dict | None:
+    path = out / STATE
+    return read_json(path, "league") if path.is_file() else None
+
+
+__all__ = ["BACKENDS", "LeagueOpponents", "Pool", "WEIGHTINGS", "payoff", "read_state", "write_state"]
