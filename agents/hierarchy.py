@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from agents.option_agent import OptionPolicy, default_checkpoint, load_policy
+from agents.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
 from agents.options import NAMES, OBS_SIZE, OPTION_STEPS, option_ends, option_observation, side_index, situation
 from agents.policy_file import policy_files
 
@@ -48,7 +48,7 @@ class OptionSet:
         checkpoints = checkpoints or {}
         self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in NAMES]
         self.policies: list[OptionPolicy] = [load_policy(path) for path in self.paths]
-        self.files = [file for path in self.paths for file in policy_files(path, "best.json")]
+        self.files = [file for path in self.paths for file in policy_files(option_file(path), "best.json")]
 
     def fly(self, running: np.ndarray, seen: np.ndarray, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3): game i flies option ``running[i]`` on its option observation ``seen[i]``."""

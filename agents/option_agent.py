@@ -18,7 +18,12 @@ import torch
 from stable_baselines3 import SAC
 
 from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import OBSERVATION_SIZES, load_policy_file, policy_files
+from agents.policy_file import (OBSERVATION_SIZES, check_policy_file, load_policy_file, policy_files, read_description,
+                                read_json)
+from agents.ppo_agent import FORMAT as PPO_FORMAT
+from agents.ppo_agent import description_problem as ppo_problem
+from agents.ppo_agent import load_policy as load_ppo_policy
+from agents.ppo_agent import net_of as ppo_net
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
@@ -84,9 +89,38 @@ class OptionPolicy:
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
+def option_file(path: str | Path) -> Path:
+    """An option's description: the file, or in a folder its ``best.json`` (SAC) or ``policy.json`` (PPO)."""
+    path = Path(path)
+    if path.is_dir():
+        return path / "best.json" if (path / "best.json").is_file() or not (path / "policy.json").is_file() \
+            else path / "policy.json"
+    return path
+
+
+def is_ppo_option(path: Path) -> bool:
+    """Whether a description is a PPO policy (``duel train ppo --task``) rather than a SAC option's."""
+    meta = read_json(path) if path.suffix == ".json" else None
+    return isinstance(meta, dict) and meta.get("format") == PPO_FORMAT
+
+
+def check_option_file(path: str | Path) -> None:
+    """An option's description and weights checked (:mod:`agents.policy_file`), nothing built or loaded."""
+    path = option_file(path)
+    if is_ppo_option(path):
+        read_description(path, ppo_problem, ppo_net)
+    else:
+        check_policy_file(path)
+
+
 @lru_cache(maxsize=16)
 def load_policy(path: str) -> OptionPolicy:
-    """The option policy of a ``best.json`` (or the folder holding it), loaded once per process, as data."""
+    """The option policy of a description (or the folder holding it), loaded once per process, as data:
+    a SAC option's ``best.json`` or a PPO policy's ``policy.json`` flown as an option."""
+    path = option_file(path)
+    if is_ppo_option(path):
+        net, meta = load_ppo_policy(path)
+        return OptionPolicy(net.play, OBS_SIZE, meta["prior"])
     actor, meta = load_policy_file(path)
     return OptionPolicy(actor, meta["observation_size"], meta["prior"])
 

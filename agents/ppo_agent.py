@@ -95,15 +95,17 @@ def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     path = Path(path)
     if path.is_dir():
         path = path / "policy.json"
-    meta, weights = read_description(path, _check, _net)
-    return load_weights(_net(meta), weights, path), meta
+    meta, weights = read_description(path, description_problem, net_of)
+    return load_weights(net_of(meta), weights, path), meta
 
 
-def _net(meta: dict) -> PPONet:
+def net_of(meta: dict) -> PPONet:
+    """The (untrained) network a description describes."""
     return PPONet(tuple(meta["hidden"]))
 
 
-def _check(meta) -> str | None:
+def description_problem(meta) -> str | None:
+    """Why ``meta`` is no PPO policy description this version loads, or None."""
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         return f"format is not {FORMAT!r}"
     if meta.get("version") != VERSION:

@@ -35,10 +35,9 @@ from torch import nn
 from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
-from agents.option_agent import CHECKPOINTS
+from agents.option_agent import CHECKPOINTS, check_option_file
 from agents.options import NAMES, OBS_SIZE, STATES
 from agents.policy_file import (
-    check_policy_file,
     check_weights_file,
     expected_tensors,
     load_weights,
@@ -125,7 +124,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
         path = Path(entry["path"]) if Path(entry["path"]).is_absolute() else folder / entry["path"]
         if not path.is_file():
             raise PluginError(f"{described}: its option {name} ({path}) is missing")
-        check_policy_file(path)
+        check_option_file(path)
         if file_sha256(path) != entry["sha256"]:
             raise PluginError(f"{described}: option {name} at {path} is not the one the selector was trained with "
                               "(its SHA-256 differs); retrain the selector on these options")

@@ -33,6 +33,7 @@ import numpy as np
 import duel
 from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from agents.options import NAMES, OPTIONS, terms
+from agents.train.league import LeagueOpponents
 from duel.play import agent_seed
 from duel.plugins import BatchPlayer
 from duel.rules import Outcome
@@ -108,12 +109,15 @@ class ChooserGames:
         starts = MixedStarts(scenario.split(","))
         self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
         self.red = Hierarchy(chooser, options=OptionSet(dict(zip(NAMES, option_paths))))
-        self.blue = Opponents(opponents, n)
+        self.blue = opponents if isinstance(opponents, LeagueOpponents) else Opponents(opponents, n)
         self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing
         self.next_episode = first_episode + n
         self.obs, self.info = self.env.reset()
         self.red.reset("red", seed)
-        self.blue.reset(self._blue_seeds())
+        if isinstance(self.blue, LeagueOpponents):
+            self.blue.reset(list(self._blue_seeds()))
+        else:
+            self.blue.reset(self._blue_seeds())
         self.reward_sum = np.zeros(n)
         self.clock = np.zeros(n, dtype=np.int64)
         self._actions = np.zeros((n, 2, 3))
@@ -141,5 +145,9 @@ class ChooserGames:
             self.red.reset_games(ended, None)
             self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
             self.next_episode += ended.size
-            self.blue.reset(self._blue_seeds(), games=ended)
+            if isinstance(self.blue, LeagueOpponents):
+                self.blue.finished(ended, np.where(success, 1.0, np.where(draw, 0.5, 0.0)))
+                self.blue.reset(list(self._blue_seeds()[ended]), games=ended)
+            else:
+                self.blue.reset(self._blue_seeds(), games=ended)
         return Events(*decisions, ended, success, draw, returns, steps)

@@ -53,10 +53,11 @@ import numpy as np
 import torch
 
 from agents.config import atomic_write, setting
-from agents.option_agent import default_checkpoint
+from agents.option_agent import default_checkpoint, option_file
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, load_selector, save_selector
 from agents.selector_env import ChooserGames
+from agents.train import league
 from agents.train.loop import Run
 from duel import bounds
 from duel.errors import DuelError, PluginError
@@ -72,10 +73,12 @@ PAPER_CURVE = (7200, 0.82)
 """Figure 8: the paper's selector settles at about 82% after about 7,200 episodes."""
 EVAL_SEED = 10_000
 """Evaluation games are seeded from here: never a training start (those come from the run's own generator)."""
+PAYOFF_SEED = 30_000
+"""The league's payoff table's games."""
 
 
 @dataclass(frozen=True)
-class SelectorConfig:
+class SelectorConfig(league.LeagueSettings):
     episodes: int = setting(10_000, "training episodes (the paper's rounds), all games together")
     algo: str = setting("reinforce", "the update: reinforce (eq. 15) or ppo (a value head and the clipped "
                         "surrogate, ppo_epochs passes over each batch of episodes)")
@@ -93,7 +96,10 @@ class SelectorConfig:
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
-    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn)")
+    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn), or "
+                            "league: the league's members and the selector's snapshots, drawn by PFSP")
+    league_snapshot_every: int = setting(1_000, "with --opponent league: episodes between snapshots of the "
+                                         "selector (flown as pg_option) put into the pool (0: none)")
     scenario: str = setting("training", "the scenario the games start from, or a comma-separated mix")
     eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
@@ -149,7 +155,7 @@ def option_paths(options: str | Path | None) -> list[str]:
     """The four option checkpoints: ``options/XX/best.json`` for a folder, the shipped ones by default."""
     if options is None:
         return [str(default_checkpoint(name)) for name in NAMES]
-    paths = [Path(options) / name / "best.json" for name in NAMES]
+    paths = [option_file(Path(options) / name) for name in NAMES]  # best.json (SAC) or policy.json (PPO)
     missing = [str(p) for p in paths if not p.is_file()]
     if missing:
         raise DuelError(f"{options}: no option checkpoints at {', '.join(missing)}")
@@ -235,6 +241,8 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
             raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
     for name in ("games", "eval_games"):  # each is one batch of games played at once
         bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
+    if config.opponent == league.LEAGUE:
+        league.check_settings(config)
     return preset, config, None, options
 
 
@@ -249,10 +257,12 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     if resume and init:
         raise DuelError(f"{out}: --init starts a run; --resume goes on from its own last weights")
     preset, config, previous, options = _resolve(preset, overrides, out, resume, options)
+    in_league = config.opponent == league.LEAGUE
+    flag, given = ("--league-members", config.league_members) if in_league else ("--opponent", config.opponent)
     try:
-        opponents = split_opponents(config.opponent)
+        opponents = split_opponents(given)  # a league's fixed members are its evaluation's opponents
     except PluginError as err:
-        raise DuelError(f"--opponent: {err}") from None
+        raise DuelError(f"{flag}: {err}") from None
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
     paths = option_paths(options)
     start_from = _initial_selector(init, paths, config)
@@ -277,7 +287,15 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     if previous is not None:
         learner.load(torch.load(out / "last" / "state.pt", weights_only=True))
     # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
-    games = ChooserGames(SampledChooser(learner.net, learner.generator), paths, opponents, config.games,
+    pool = None
+    if in_league:
+        pool = league.Pool(opponents, config.league_pfsp, config.league_snapshots, seed + learner.episodes)
+        saved = league.read_state(out) if previous is not None else None
+        if saved is not None:
+            pool.load(saved, out / league.STATE)
+    blue = league.LeagueOpponents(pool, "blue", config.games) if pool is not None else opponents
+    every, last_snapshot = (config.league_snapshot_every if pool is not None else 0), learner.episodes
+    games = ChooserGames(SampledChooser(learner.net, learner.generator), paths, blue, config.games,
                          config.scenario, seed=seed + 7919 * learner.episodes, reward_set=config.reward_set,
                          first_episode=learner.episodes, draw_return=config.draw_return)
     episodes = EpisodeLog(config, run.record["curve"], run.writer)
@@ -288,13 +306,27 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
             run.advance(config.games)
             if episodes.record(events, learner) and len(episodes.batch) >= config.batch_episodes:
                 learner.update(episodes.take(), run.writer)
+            if every and learner.episodes // every > last_snapshot // every:
+                last_snapshot = learner.episodes
+                folder = out / "league" / f"{learner.episodes:09d}"
+                save_selector(learner.net, folder, paths)
+                pool.add_snapshot(_flown(folder))
+                league.write_state(out, pool, None, learner.episodes)
             if events.ended.size and run.due(config.eval_every, learner.episodes, config.episodes):
                 save_selector_state(learner, out / "last", paths, True)
+                if pool is not None:
+                    league.report(run, pool, _flown(out / "last"), config.scenario.split(","), config,
+                                  PAYOFF_SEED, learner.episodes)
                 held = tuple(config.held.split(",")) if config.select_by == "success" else ()
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
                 run.evaluated({"episodes": learner.episodes, **score},
                               save_best=lambda: save_selector_state(learner, out, paths, False))
     return run.record
+
+
+def _flown(folder: Path) -> str:
+    """The plug-in spec that flies a saved selector."""
+    return f"pg_option[checkpoint={str(folder)!r}]".replace("'", '"')
 
 
 def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig) -> SelectorNet | None:

@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from agents.config import atomic_write
+from agents.config import atomic_write, setting
 from agents.policy_file import read_json
+from duel import bounds
 from duel.errors import DuelError, PluginError
 from duel.plugins import BatchPlayer
 
@@ -43,8 +45,41 @@ WINDOW = 256
 """Games over which a member's recent score is averaged (an exponential average of this reach)."""
 BACKENDS = ("batch", "local", "ray")
 STATE = "league.json"
+LEAGUE = "league"
+"""The opponent that stands for the league."""
 TIME_LIMIT_S = 1.0
 """A side's time per decision in the payoff table's refereed games, as in a tournament."""
+
+
+@dataclass(frozen=True)
+class LeagueSettings:
+    """A trainer's league settings (its config inherits them); read with ``--opponent league``."""
+
+    league_members: str = setting("scripted,pursuit,evade", "with --opponent league: its fixed members, "
+                                  "comma-separated plug-in specs")
+    league_pfsp: str = setting("hard", "with --opponent league: how members are drawn from the learner's recent "
+                               "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform")
+    league_snapshot_every: int = setting(4_000_000, "with --opponent league: env steps (the selector: episodes) "
+                                         "between snapshots of the learner put into the pool (0: none)")
+    league_snapshots: int = setting(4, "with --opponent league: the newest snapshots in the pool")
+    league_payoff_games: int = setting(16, "with --opponent league: games per member, scene and colour of the "
+                                       "payoff table at each evaluation")
+    league_backend: str = setting("batch", "with --opponent league: where the payoff table's games run: batch "
+                                  "(this process, batched), local (the tournament's worker pool) or ray")
+    league_workers: int = setting(2, "with --league-backend local: worker processes")
+
+
+def check_settings(config: LeagueSettings) -> None:
+    """One line naming the first league setting that cannot run."""
+    check_weighting(config.league_pfsp)
+    if config.league_backend not in BACKENDS:
+        raise DuelError(f"--league-backend {config.league_backend!r}: choose {', '.join(BACKENDS)}")
+    for name, low in (("league_snapshot_every", 0), ("league_snapshots", 1), ("league_payoff_games", 1)):
+        if getattr(config, name) < low:
+            raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be {low} or more")
+    bounds.workers(config.league_workers, "--league-workers")
+    if not config.league_members.strip(", "):
+        raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
 
 
 def tag(spec: str) -> str:
@@ -134,12 +169,11 @@ class LeagueOpponents:
     its own member's action: a member's per-game state is reset whenever a game of its starts.
     """
 
-    def __init__(self, pool: Pool, side: str, k: int, seeds: list[int]):
+    def __init__(self, pool: Pool, side: str, k: int):
         self.pool, self.side, self.k = pool, side, k
         self.players: dict[str, BatchPlayer] = {}
         self.member = np.zeros(k, dtype=np.int64)
-        self.spec = np.empty(k, dtype=object)
-        self.reset(seeds)
+        self.spec = np.full(k, "", dtype=object)  # no game has drawn yet: reset() draws them all
 
     def _player(self, spec: str) -> BatchPlayer:
         if spec not in self.players:
@@ -207,6 +241,22 @@ def payoff(learner: str, members: list[str], scenes: list[str], games: int, seed
     return table
 
 
+def report(run, pool: Pool, learner: str, scenes: list[str], config: LeagueSettings, seed: int, count: int) -> None:
+    """The learner (a plug-in spec) against every member of the pool now: the payoff table, with each member's
+    draw probability and recent score, to TensorBoard (``league/<member>/...`` at ``count``) and ``league.json``."""
+    members = list(pool.members)
+    table = payoff(learner, members, scenes, config.league_payoff_games, seed, config.league_backend,
+                   config.league_workers)
+    for member, probability, recent in zip(members, pool.probabilities(), pool.score):
+        name = tag(member)
+        run.writer.add_scalar(f"league/{name}/probability", probability, count)
+        run.writer.add_scalar(f"league/{name}/recent_score", recent, count)
+        for scene, colours in table[member].items():
+            for colour, value in colours.items():
+                run.writer.add_scalar(f"league/{name}/{scene}/{colour}", value, count)
+    write_state(run.out, pool, table, count)
+
+
 def _score(outcomes: dict, colour: str, games: int) -> float:
     red_won = outcomes["red_capture"] + outcomes["blue_ground"]
     blue_won = outcomes["blue_capture"] + outcomes["red_ground"]
@@ -214,12 +264,14 @@ def _score(outcomes: dict, colour: str, games: int) -> float:
     return (won + (games - won - lost) / 2) / games
 
 
-def write_state(out: Path, pool: Pool, table: dict | None, env_steps: int) -> None:
-    state = {"env_steps": env_steps, **pool.as_dict()}
+def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:
+    """``league.json``: the pool now and every payoff table so far (``count``: the trainer's env steps or
+    episodes)."""
+    state = {"at": count, **pool.as_dict()}
     previous = read_state(out)
     state["payoff"] = previous.get("payoff", []) if previous else []
     if table is not None:
-        state["payoff"].append({"env_steps": env_steps, "table": table})
+        state["payoff"].append({"at": count, "table": table})
     atomic_write(out / STATE, lambda p: p.write_text(json.dumps(state, indent=2) + "\n"))
 
 
@@ -228,4 +280,5 @@ def read_state(out: Path) -> dict | None:
     return read_json(path, "league") if path.is_file() else None
 
 
-__all__ = ["BACKENDS", "LeagueOpponents", "Pool", "WEIGHTINGS", "payoff", "read_state", "write_state"]
+__all__ = ["BACKENDS", "LEAGUE", "LeagueOpponents", "LeagueSettings", "Pool", "WEIGHTINGS", "check_settings", "payoff",
+           "read_state", "report", "write_state"]

@@ -36,7 +36,9 @@ import torch
 
 import duel
 from agents.config import setting
-from agents.options import load_prior, option_observation, prior_problem, with_prior
+from agents.option_env import SituationStarts
+from agents.options import (NAMES, OPTION_STEPS, get_option, load_prior, option_ends, option_observation,
+                            prior_problem, with_prior)
 from agents.policy_file import widths_problem
 from agents.ppo_agent import PPONet, save_policy
 from agents.train import league
@@ -53,11 +55,12 @@ from duel.threads import check_threads, set_threads
 
 EVAL_SEED = 10_000  # evaluation starts are never training starts
 PAYOFF_SEED = 30_000  # nor the league's payoff table's
-LEAGUE = "league"
+LEAGUE = league.LEAGUE
+GAME = "game"
 
 
 @dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(league.LeagueSettings):
     steps: int = setting(30_000_000, "env steps in all (games x steps each)")
     games: int = setting(1024, "games played at once")
     rollout: int = setting(64, "steps of every game between updates")
@@ -75,19 +78,10 @@ class PPOConfig:
     hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
     side: str = setting("red", "the learner's colour: red, blue, either (half its games each, against the "
                         "opponents), or both (self-play)")
+    task: str = setting("game", "what is learnt: game (to win it: the outcome, draw_reward and shaping) or an "
+                        "option, AG, QE, SC or QP (its reward and ends, rules 6-7, from starts in its situation, as red)")
     opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly; "
                             "or league: the league's members and the learner's snapshots, drawn by PFSP")
-    league_members: str = setting("scripted,pursuit,evade", "with --opponent league: its fixed members, comma-separated")
-    league_pfsp: str = setting("hard", "with --opponent league: how members are drawn from the learner's recent "
-                               "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform")
-    league_snapshot_every: int = setting(4_000_000, "with --opponent league: env steps between snapshots of the "
-                                         "learner put into the pool (0: none)")
-    league_snapshots: int = setting(4, "with --opponent league: the newest snapshots in the pool")
-    league_payoff_games: int = setting(16, "with --opponent league: games per member, scene and colour of the "
-                                       "payoff table at each evaluation")
-    league_backend: str = setting("batch", "with --opponent league: where the payoff table's games run: batch "
-                                  "(this process, batched), local (the tournament's worker pool) or ray")
-    league_workers: int = setting(2, "with --league-backend local: worker processes")
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
     draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
     shaping: str = setting("angle", "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
@@ -127,6 +121,11 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
         raise DuelError(f"--side {config.side!r}: choose red, blue, either or both")
     if config.select_by not in ("worst", "mean"):
         raise DuelError(f"--select-by {config.select_by!r}: choose worst or mean")
+    if config.task != GAME and config.task not in NAMES:
+        raise DuelError(f"--task {config.task!r}: choose game or an option ({', '.join(NAMES)})")
+    if config.task != GAME and config.side != "red":
+        raise DuelError(f"--task {config.task}: an option is learnt as red (its starts are red's situation), "
+                        f"not --side {config.side}")
     if config.shaping not in SHAPINGS:
         raise DuelError(f"--shaping {config.shaping!r}: choose {' or '.join(SHAPINGS)}")
     check_threads(config.threads, "--threads")
@@ -150,17 +149,9 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
         raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
                         "(at least 2 samples each)")
     if config.opponent == LEAGUE:
-        league.check_weighting(config.league_pfsp)
         if config.side == "both":
             raise DuelError("--opponent league: a league plays the learner against others; --side both is self-play")
-        if config.league_backend not in league.BACKENDS:
-            raise DuelError(f"--league-backend {config.league_backend!r}: choose {', '.join(league.BACKENDS)}")
-        for name, low in (("league_snapshot_every", 0), ("league_snapshots", 1), ("league_payoff_games", 1)):
-            if getattr(config, name) < low:
-                raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be {low} or more")
-        bounds.workers(config.league_workers, "--league-workers")
-        if not config.league_members.strip(", "):
-            raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
+        league.check_settings(config)
     for flag, text in ((("--league-members", config.league_members),) if config.opponent == LEAGUE else (
             ("--opponent", config.opponent),)) + (("--eval-opponents", config.eval_opponents),):
         try:
@@ -181,26 +172,32 @@ class Games:
 
     def __init__(self, config: PPOConfig, seed: int, pool: league.Pool | None = None):
         self.config, self.rng = config, np.random.default_rng(seed)
-        starts = MixedStarts(config.scenario.split(","))
-        self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts, threads=config.threads)
+        self.option = None if config.task == GAME else get_option(config.task)
+        if self.option is None:
+            starts = MixedStarts(config.scenario.split(","))
+            self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts,
+                                      threads=config.threads)
+        else:
+            self.env = duel.batch_env(config.games, "training", seed=seed, starts=SituationStarts(self.option),
+                                      max_steps=OPTION_STEPS, threads=config.threads)
+            self.running = np.full(config.games, self.option.index)
         self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)] if config.side in SIDES else [-1]
         """The learner's sides of every game, in the order of its rows; -1: one side a game, ``side_of``."""
         half = config.games // 2 if config.side == "either" else config.games * (config.side == "red")
         self.side_of = (np.arange(config.games) >= half).astype(np.int64)  # the learner's side in each game
         self.prior = load_prior(None if config.prior == "none" else config.prior)
         self.obs, self.info = self.env.reset()
-        if pool is not None:  # each colour's games drawing their opponents from the league
-            self.opponents = [(rows, 1 - side, league.LeagueOpponents(pool, SIDES[1 - side], len(rows),
-                                                                       self._seeds(len(rows))))
+        if pool is not None:  # (its games, its side, the player): each colour's games draw from the league
+            self.opponents = [(rows, 1 - side, league.LeagueOpponents(pool, SIDES[1 - side], len(rows)))
                               for side, rows in self._halves()]
-        else:  # (its games, its side, the player)
+        else:
             self.opponents = [] if config.side == "both" else [
                 (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
                 for side, games in self._halves()
                 for rows, spec in zip(np.array_split(games, len(split_opponents(config.opponent))),
                                       split_opponents(config.opponent))]
-            for rows, _, player in self.opponents:
-                player.reset(self._seeds(len(rows)))
+        for rows, _, player in self.opponents:
+            player.reset(self._seeds(len(rows)))
         self.actions = np.zeros((config.games, 2, 3))
         self.potential = self._potential(self.obs)
         self.tally = np.zeros(3)  # the learner's wins, draws, losses since the last take_tally
@@ -227,27 +224,49 @@ class Games:
                                                 policy_actions[k * n:(k + 1) * n])
         for rows, other, player in self.opponents:
             self.actions[rows, other] = player.act(self.obs[rows, other], _rows(self.info, rows))
-        self.obs, rewards, _, _, self.info = self.env.step(self.actions)
+        self.obs, rewards, over, timeout, self.info = self.env.step(self.actions)
         outcome = self.info["outcome"]
-        ended = outcome != 0
-        if ended.any():
-            winner = _WINNER[outcome[ended]]
-            for s in self.sides:
-                mine = self.side_of[ended] if s == -1 else s
-                self.tally += [(winner == mine).sum(), (winner == -1).sum(), (winner == 1 - mine).sum()]
-        reward = (rewards[np.arange(n), self.side_of][None] if self.sides == [-1] else rewards[:, self.sides].T.copy())
-        reward = reward + self.config.draw_reward * _DRAW[outcome]
-        after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
-        reward += self.config.gamma * after - self.potential
-        self.potential = self._potential(self.obs)
+        if self.option is not None:
+            reward, ended, scores = self._option_step(over, timeout, outcome)
+        else:
+            ended = outcome != 0
+            winner = _WINNER[outcome]
+            scores = np.where(winner == self.side_of, 1.0, np.where(winner == -1, 0.5, 0.0))
+            if ended.any():
+                for s in self.sides:
+                    mine = self.side_of[ended] if s == -1 else s
+                    won = winner[ended]
+                    self.tally += [(won == mine).sum(), (won == -1).sum(), (won == 1 - mine).sum()]
+            reward = (rewards[np.arange(n), self.side_of][None] if self.sides == [-1]
+                      else rewards[:, self.sides].T.copy())
+            reward = reward + self.config.draw_reward * _DRAW[outcome]
+            after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
+            reward += self.config.gamma * after - self.potential
+            self.potential = self._potential(self.obs)
         for rows, other, player in self.opponents:
             restarted = np.flatnonzero(ended[rows])
             if restarted.size:
                 if isinstance(player, league.LeagueOpponents):
-                    won = _WINNER[outcome[rows[restarted]]]
-                    player.finished(restarted, np.where(won == 1 - other, 1.0, np.where(won == -1, 0.5, 0.0)))
+                    player.finished(restarted, scores[rows[restarted]])
                 player.reset(self._seeds(restarted.size), games=restarted)
         return reward.ravel(), np.tile(ended, len(self.sides)), outcome
+
+    def _option_step(self, over, timeout, outcome) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """An option's episodes (the learner red): its reward, and each episode's end (success, failure, the
+        game's end or 500 steps), after which the game restarts from a start in the option's situation.
+        The learner's score: 1 a success, 0 a failure, 1/2 neither (500 steps)."""
+        final = self.info["final_obs"][:, 0]
+        captured = outcome == Outcome.RED_CAPTURE
+        success, failure = option_ends(self.running, final, captured)
+        failure = (failure | (over & ~captured)) & ~success  # losing the game fails the option
+        ended = success | failure | over | timeout
+        reward = self.option.reward("corrected", final, success | captured, failure, self.config.gamma)
+        self.tally += [success.sum(), (ended & ~success & ~failure).sum(), failure.sum()]
+        going_on = np.flatnonzero(ended & (outcome == Outcome.NONE))  # the option ended, the game did not
+        if going_on.size:
+            self.obs = self.env.restart(going_on)
+            self.info.update(self.env.state_info())
+        return reward[None], ended, np.where(success, 1.0, np.where(failure, 0.0, 0.5))
 
     def take_tally(self) -> dict:
         """The learner's win, draw and loss rates over the games that ended since the last call."""
@@ -298,6 +317,8 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
     in every evaluation scenario, and as blue against each. A cell's score is wins + draws / 2 over its games;
     ``score`` is their mean, ``worst_score`` the lowest (a controller is as good as its worst opponent)."""
     me, cells = _flown(policy), {}
+    if config.task != GAME:
+        return _task_score(me, config, seed)
     for opponent in split_opponents(config.eval_opponents):
         for scenario in config.eval_scenarios.split(","):
             for colour, red, blue in (("red", me, opponent), ("blue", opponent, me)):
@@ -386,30 +407,31 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
                 if pool is not None:
-                    _payoff(run, pool, config, out)
+                    league.report(run, pool, _flown(out / "last_policy.json"), config.eval_scenarios.split(","),
+                                  config, PAYOFF_SEED, run.env_steps)
                 run.evaluated(score(out / "last_policy.json", config), save_best=lambda: save_policy(
                     net, out / "policy.json", prior, {"env_steps": run.env_steps}))
     return run.record
 
 
+def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
+    """An option's task success against every evaluation opponent, on held-out starts in its situation;
+    ``score`` is the mean, ``worst_score`` the lowest."""
+    from agents.train_options import task_score
+
+    cells = {f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)
+             for opponent in split_opponents(config.eval_opponents)}
+    cells = {key: {"successes": c["successes"], "games": c["episodes"], "score": c["success_rate"]}
+             for key, c in cells.items()}
+    worst = min(cells, key=lambda k: cells[k]["score"])
+    mean = float(np.mean([c["score"] for c in cells.values()]))
+    return {"score": mean, "worst": worst, "worst_score": cells[worst]["score"],
+            "worst_then_mean": cells[worst]["score"] + 1e-3 * mean, "cells": cells}
+
+
 def _flown(policy: Path) -> str:
     """The plug-in spec that flies a saved policy (a file or its folder)."""
     return f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"')
-
-
-def _payoff(run: Run, pool: league.Pool, config: PPOConfig, out: Path) -> None:
-    """The learner now against every member of the pool: to TensorBoard and ``league.json``."""
-    members = list(pool.members)
-    table = league.payoff(_flown(out / "last_policy.json"), members, config.eval_scenarios.split(","),
-                          config.league_payoff_games, PAYOFF_SEED, config.league_backend, config.league_workers)
-    for member, probability, recent in zip(members, pool.probabilities(), pool.score):
-        tag = league.tag(member)
-        run.writer.add_scalar(f"league/{tag}/probability", probability, run.env_steps)
-        run.writer.add_scalar(f"league/{tag}/recent_score", recent, run.env_steps)
-        for scene, colours in table[member].items():
-            for colour, value in colours.items():
-                run.writer.add_scalar(f"league/{tag}/{scene}/{colour}", value, run.env_steps)
-    league.write_state(out, pool, table, run.env_steps)
 
 
 def gae(reward, done, value, next_value, gamma: float, lam: float) -> torch.Tensor:
