@@ -26,6 +26,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from agents.config import atomic_write, git_commit
+from agents.option_agent import option_file
 from agents.options import NAMES
 from duel.errors import DuelError
 
@@ -37,9 +38,15 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
         "QP": {"state": "heading", "total_steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
     },
     "paper": {name: {} for name in NAMES},
+    "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
 }
 """Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
-SELECTOR_STAGES: dict[str, dict] = {"fast": {"opponent": "scripted"}, "paper": {}}
+LEAGUE_OPTION = {"prior": "pursuit", "init_log_std": -1.0, "shaping": "none", "gamma": 0.99, "side": "red",
+                 "opponent": "league", "league_members": "scripted,pursuit,evade", "eval_games": 100,
+                 "eval_opponents": "scripted,pursuit", "select_by": "mean"}
+"""The ``league`` preset's options: each learnt with PPO (``duel train ppo --task``) as a correction to pure
+pursuit, against the league of the fixed opponents and its own snapshots, from starts in its situation."""
+SELECTOR_STAGES: dict[str, dict] = {"fast": {"opponent": "scripted"}, "paper": {}, "league": {}}
 """Per preset, the selector's settings on top of its preset: for ``fast``, those of the shipped first stage
 (``agents/checkpoints/selector_training``): against ``scripted`` alone, which the mix of the preset's
 default did not beat (docs/pg_option.md)."""
@@ -51,7 +58,8 @@ def _option_done(folder: Path, total_steps: int | None) -> bool:
         record = json.loads((folder / "provenance.json").read_text())
     except (FileNotFoundError, ValueError):
         return False
-    return (folder / "best.json").is_file() and record["env_steps"] >= (total_steps or record["config"]["total_steps"])
+    steps = record["config"].get("total_steps", record["config"].get("steps"))  # SAC's, PPO's
+    return option_file(folder).is_file() and record["env_steps"] >= (total_steps or steps)
 
 
 def _train_option(job: tuple) -> dict:
@@ -60,8 +68,18 @@ def _train_option(job: tuple) -> dict:
     from duel.threads import set_threads
 
     set_threads(1)  # one core per option: the two run side by side
-    resume = (Path(folder) / "last.zip").is_file()
     started = time.perf_counter()
+    if preset == "league":
+        from agents.train import ppo
+
+        resume = (Path(folder) / "last.pt").is_file()
+        provenance = (ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+                      if resume else ppo.train(None, seed, folder, progress=False,
+                                               **{**LEAGUE_OPTION, "task": name, **settings}))
+        return {"stage": name, "commands": provenance["commands"],
+                "wall_time_s": round(time.perf_counter() - started, 1),
+                "best_task_success": provenance["best"]["score"]}
+    resume = (Path(folder) / "last.zip").is_file()
     if resume:
         provenance = train(name, seed=seed, out=folder, resume=True, total_steps=settings.get("total_steps"),
                            eval_every=settings.get("eval_every"), progress=False)
@@ -104,7 +122,7 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
 
     stages = option_settings or OPTION_STAGES[preset]
     jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
-            if not _option_done(out / name, settings.get("total_steps"))]
+            if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))]
     if jobs:
         with ProcessPoolExecutor(WORKERS, mp_context=get_context("forkserver")) as pool:
             for result in pool.map(_train_option, jobs):

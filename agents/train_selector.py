@@ -116,6 +116,12 @@ PRESETS = {
     "ppo": SelectorConfig(episodes=6_400, algo="ppo", batch_episodes=64, learning_rate=1e-3, entropy_coef=0.01,
                           decision_discount=0.999, draw_return=-1.5, opponent="scripted,pursuit,evade",
                           eval_every=640),
+    # The league's selector: fast's update, against the league (scripted, pursuit, evade and its own snapshots)
+    # on the paper scenes and the wide starts.
+    "league": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
+                             entropy_coef=0.01, draw_return=-1.5, opponent="league",
+                             scenario="training,active_capture,pursued,open", eval_every=640, eval_games=100,
+                             league_snapshot_every=1_600),
 }
 ALGOS = ("reinforce", "ppo")
 
