@@ -91,8 +91,10 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     ppo.set_defaults(func=cmd_train_ppo)
 
     pipeline = what.add_parser("pg-option", parents=[common], help="the whole PG-option pipeline from nothing: "
-                               "the four options with SAC, then the selector")
-    pipeline.add_argument("--preset", default="fast", help="fast (default) or paper, for every stage")
+                               "the four options (SAC, or PPO with --preset league), then the selector")
+    pipeline.add_argument("--preset", default="fast", help="fast (default), paper, or league (the options by "
+                          "PPO, then the selector, each against a league of the fixed opponents and its own "
+                          "snapshots)")
     pipeline.add_argument("--seed", type=int, default=0)
     pipeline.add_argument("--out", required=True, help="folder: OUT/AG ... OUT/QP, then the selector in OUT/selector")
     pipeline.add_argument("--resume", action="store_true", help="go on with the run in OUT")

@@ -151,3 +151,41 @@ def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_comman
     assert training.success_rate >= 0.85  # pure pursuit, its prior, captures 37% of these games
     as_blue = evaluate("pursuit", "flat_ppo", "pursued", episodes=40, seed=5, batch=40)
     assert as_blue.outcomes["red_capture"] + as_blue.outcomes["blue_ground"] <= 2  # it does not lose to pursuit
+
+
+def test_an_option_task_pays_the_options_reward_and_restarts_a_game_whose_option_ended():
+    from agents.options import get_option, situation, terms
+
+    sc = get_option("SC")
+    games = Games(make_config("smoke", task="SC", opponent="scripted", games=128, shaping="none"), seed=3)
+    assert (situation(games.obs[:, 0]) == sc.index).all()  # every start is in the option's situation
+    low, high = sc.terminal_values("corrected", 0.995)
+    restarted = succeeded = 0
+    for _ in range(60):
+        reward, ended, outcome = games.step(np.zeros((128, 3)))
+        per_step = sc.rewards["corrected"](terms(games.info["final_obs"][:, 0]))
+        assert np.allclose(reward[~ended], per_step[~ended])  # on the way: the per-step reward alone
+        assert (np.isclose(reward[ended] - per_step[ended], high) | np.isclose(reward[ended] - per_step[ended], low)
+                | np.isclose(reward[ended], per_step[ended])).all()  # at the end: success, failure, or 500 steps
+        going_on = ended & (outcome == 0)
+        assert (games.info["step"][going_on] == 0).all()  # a new start, in the situation again
+        assert (situation(games.obs[going_on, 0]) == sc.index).all()
+        restarted += going_on.sum()
+        succeeded += np.isclose(reward[ended] - per_step[ended], high).sum()
+    assert restarted > 10 and succeeded > 5
+
+
+def test_a_hierarchy_flies_a_ppo_option_as_flat_ppo_flies_the_same_policy(tmp_path):
+    from agents.hierarchy import Hierarchy
+    from agents.ppo_agent import FlatPPO
+
+    train(None, 0, tmp_path / "QP", progress=False, task="QP", prior="pursuit", shaping="none",
+          eval_opponents="scripted", **{k: v for k, v in TINY.items() if k != "eval_opponents"})
+    env = duel.batch_env(32, "open", seed=4)
+    obs, info = env.reset()
+    always_qp = Hierarchy(lambda seen, info: np.full(len(seen), 3), {"QP": str(tmp_path / "QP")})
+    always_qp.reset("red", 0)
+    flat = FlatPPO(str(tmp_path / "QP"))
+    flat.reset("red", 0)
+    assert np.array_equal(always_qp.act_batch(obs[:, 0], info), flat.act_batch(obs[:, 0], info))
+    assert tmp_path / "QP" / "policy.pt" in always_qp.files
