@@ -23,7 +23,10 @@ Agents are named as
 - a registered name: an entry point in the group ``duel.agents`` (the shipped
   opponents register themselves this way, exactly as a third-party package would);
 - ``package.module:attr``;
-- ``path/to/file.py:attr``.
+- ``path/to/file.py:attr``;
+- a training's output folder (``runs/br``): the agent that flies what it holds,
+  as a ``duel.folders`` entry point says (``flat_ppo``, ``pg_option``...),
+  given ``checkpoint=`` that folder.
 
 ``attr`` is a class or factory called with the keyword parameters, or a ready
 instance. Parameters can be given inline, ``scripted[noise=0.3,turn_deg=25]``,
@@ -49,6 +52,8 @@ from duel.env import game_info
 from duel.errors import DecisionOverTime, PluginError, UserInterrupt
 
 ENTRY_POINT_GROUP = "duel.agents"
+FOLDER_GROUP = "duel.folders"
+"""Entry points that say which agent flies a training's output folder (``duel run --red runs/br``)."""
 
 
 @runtime_checkable
@@ -160,7 +165,11 @@ def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
     if isinstance(spec, str):
         spec = parse_spec(spec)
     merged = {**spec.params, **params}
-    target = _resolve(spec.target)
+    name = spec.target
+    if ":" not in name and name not in registered() and Path(name).is_dir():
+        name, checkpoint = _folder_agent(Path(name))
+        merged = {"checkpoint": str(checkpoint), **merged}
+    target = _resolve(name)
     if isinstance(target, type) or (callable(target) and not hasattr(target, "act")):
         try:
             agent = target(**merged)
@@ -177,6 +186,16 @@ def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
     if not callable(getattr(agent, "act", None)):
         raise PluginError(f"{spec.target}: has no act(obs, info) method")
     return agent
+
+
+def _folder_agent(folder: Path) -> tuple[str, Path]:
+    """The registered agent that flies a training's output folder, and its checkpoint: asked of every
+    ``duel.folders`` entry point (a function folder -> (name, checkpoint) or None), in name order."""
+    for point in sorted(entry_points(group=FOLDER_GROUP), key=lambda p: p.name):
+        claims = point.load()(folder)
+        if claims is not None:
+            return claims
+    raise PluginError(f"{folder}: a folder no plug-in flies (no policy.json, selector.json or best.json in it)")
 
 
 def _resolve(target: str) -> Any:

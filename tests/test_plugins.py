@@ -163,3 +163,28 @@ def test_batch_player_uses_act_batch_when_offered_and_checks_it(bad_file):
     info = {"state": np.zeros((2, 2, 6)), "capture_timer": np.zeros((2, 2), int), "step": np.zeros(2, int)}
     with pytest.raises(PluginError, match=r"WrongShape \(blue\) in game 0: act returned shape \(2,\)"):
         broken.act(np.zeros((2, 13)), info)
+
+
+@pytest.mark.parametrize("folder, flown_by", [
+    ("agents/checkpoints/PPO", "FlatPPO"),
+    ("agents/checkpoints/selector", "PGOption"),
+    ("agents/checkpoints/egreedy", "EGreedyOption"),
+    ("agents/checkpoints/QP", "OptionQP"),
+    ("agents/checkpoints/FLAT", "FlatSAC"),
+])
+def test_a_training_folder_is_an_agent_flown_by_what_it_holds(folder, flown_by):
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    agent = load_agent(str(root / folder))
+    assert type(agent).__name__ == flown_by
+    assert any(str(f).startswith(str(root / folder)) for f in agent.files)  # its own checkpoint, not the default
+
+
+def test_a_folder_no_plugin_flies_is_one_line(tmp_path):
+    (tmp_path / "notes.txt").write_text("nothing to fly")
+    with pytest.raises(PluginError, match="a folder no plug-in flies"):
+        load_agent(str(tmp_path))
+    (tmp_path / "best.json").write_text('{"task": "XX"}')
+    with pytest.raises(PluginError, match="task 'XX' is none of"):
+        load_agent(str(tmp_path))

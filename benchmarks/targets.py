@@ -1,0 +1,81 @@
+"""A controller against the targets of a shipped pg_option, on seeds no training used.
+
+    .venv/bin/python benchmarks/targets.py AGENT [AGENT ...] [--games 500] [--starts 100] [--results FILE]
+
+For each AGENT (any plug-in spec):
+1. red against ``scripted``: captures over ``--games`` seeded games in each of
+   training, active_capture, pursued and open (the starts of ``duel eval --seed
+   2026``), with Wilson 95% intervals; target >= 99% in each paper scene and
+   >= 97% on open;
+2. colour-swapped against ``pursuit``: each of ``--starts`` starts per paper
+   scene played with AGENT red, then blue (seed 2028); its wins, draws, losses
+   and score; target <= 1% losses.
+
+The exploitability and the matches have their own commands (``benchmarks/exploit.py``, ``duel match``).
+Writes benchmarks/results/targets.json (or ``--results``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from duel.play import game_seeds, play_batch
+from pg_option import wilson
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SCENES = ("training", "active_capture", "pursued", "open")
+PAPER = ("training", "active_capture", "pursued")
+SCRIPTED_SEED, PURSUIT_SEED = 2026, 2028
+
+
+def against_scripted(agent: str, games: int) -> dict:
+    cells = {}
+    for scene in SCENES:
+        played = [r.outcome for r in play_batch(agent, "scripted", scene, game_seeds(SCRIPTED_SEED, games),
+                                                parallel=min(games, 500))]
+        captures = played.count("red_capture")
+        cells[scene] = {"captures": captures, "games": games, "rate": captures / games,
+                        "ci95": wilson(captures, games), "outcomes": {o: played.count(o) for o in sorted(set(played))}}
+    return cells
+
+
+def against_pursuit(agent: str, starts: int) -> dict:
+    cells = {}
+    for scene in PAPER:
+        seeds = game_seeds(PURSUIT_SEED, starts)
+        won = drawn = lost = 0
+        for colour, red, blue in (("red", agent, "pursuit"), ("blue", "pursuit", agent)):
+            for result in play_batch(red, blue, scene, seeds, parallel=starts):
+                won += result.winner == colour
+                drawn += result.winner is None
+                lost += result.winner not in (None, colour)
+        cells[scene] = {"won": won, "drawn": drawn, "lost": lost, "games": 2 * starts,
+                        "score": (won + drawn / 2) / (2 * starts)}
+    return cells
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("agents", nargs="+")
+    parser.add_argument("--games", type=int, default=500)
+    parser.add_argument("--starts", type=int, default=100)
+    parser.add_argument("--results", default=str(RESULTS / "targets.json"))
+    args = parser.parse_args()
+    results = {}
+    for agent in args.agents:
+        started = time.perf_counter()
+        results[agent] = {"scripted": against_scripted(agent, args.games),
+                          "pursuit": against_pursuit(agent, args.starts)}
+        results[agent]["wall_time_s"] = round(time.perf_counter() - started, 1)
+        scripted = ", ".join(f"{s} {c['rate']:.1%}" for s, c in results[agent]["scripted"].items())
+        pursuit = ", ".join(f"{s} {c['won']}W {c['drawn']}D {c['lost']}L" for s, c in results[agent]["pursuit"].items())
+        print(f"{agent}: scripted captured {scripted}; pursuit {pursuit} ({results[agent]['wall_time_s']} s)",
+              flush=True)
+    Path(args.results).write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
