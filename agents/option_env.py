@@ -116,6 +116,53 @@ class SituationStarts:
         return np.concatenate(kept)[:k]
 
 
+class VisitedStarts:
+    """Starts in one option's situation taken from games as they are flown, half of them (``share``); the rest
+    from :class:`SituationStarts`.
+
+    The situations an option meets in play are mostly not the scenes' starts: in the training scene against
+    ``scripted`` the quick pursuit (QP) begins some 8 steps in, and the mutual zone (AG) some 150 steps in.
+    So ``flyer`` (the options' prior) flies red against each of ``opponents`` from every scene's starts, and
+    every ``every``-th state in which red is in the option's situation (above 500 m, more than 1.1 km apart)
+    is kept in a bank that the starts are drawn from.
+    """
+
+    def __init__(self, option: Option, flyer: str, opponents: list[str], scenes: list[str], games: int = 128,
+                 every: int = 10, seed: int = 0, share: float = 0.5):
+        self.situation = SituationStarts(option)
+        self.share = share
+        bank = []
+        for scene in scenes:
+            steps = duel.load_scenario(scene).max_steps
+            for opponent in opponents:
+                env = duel.batch_env(games, scene, seed=seed)
+                obs, info = env.reset()
+                red, blue = BatchPlayer(flyer, "red", games), BatchPlayer(opponent, "blue", games)
+                red.reset(list(range(games)))
+                blue.reset(list(range(games, 2 * games)))
+                actions = np.zeros((games, 2, 3))
+                for t in range(steps):
+                    if t % every == 0:
+                        state = info["state"]
+                        apart = np.linalg.norm(state[:, 1, :3] - state[:, 0, :3], axis=1) > 1100
+                        keep = option.applies(obs[:, 0]) & (state[:, :, 1] > 500).all(axis=1) & apart
+                        bank.append(state[keep].copy())
+                    actions[:, 0], actions[:, 1] = red.act(obs[:, 0], info), blue.act(obs[:, 1], info)
+                    obs, _, _, _, info = env.step(actions)
+                    ended = np.flatnonzero(info["outcome"])
+                    if ended.size:  # a game that ended starts afresh in the batch env: its players too
+                        red.reset([int(g) for g in ended], games=ended)
+                        blue.reset([int(g) for g in ended + games], games=ended)
+        self.bank = np.concatenate(bank) if bank else np.zeros((0, 2, 6))
+
+    def __call__(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        starts = self.situation(rng, k)
+        if len(self.bank):
+            visited = rng.random(k) < self.share
+            starts[visited] = self.bank[rng.integers(len(self.bank), size=int(visited.sum()))]
+        return starts
+
+
 def _observe_red(starts: np.ndarray) -> np.ndarray:
     core = Core(len(starts), duel.Rules(), OPTION_STEPS)
     core.reset(np.arange(len(starts)), starts)

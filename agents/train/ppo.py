@@ -36,7 +36,7 @@ import torch
 
 import duel
 from agents.config import setting
-from agents.option_env import SituationStarts
+from agents.option_env import SituationStarts, VisitedStarts
 from agents.options import (NAMES, OPTION_STEPS, get_option, load_prior, option_ends, option_observation,
                             prior_problem, with_prior)
 from agents.policy_file import widths_problem
@@ -80,6 +80,9 @@ class PPOConfig(league.LeagueSettings):
                         "opponents), or both (self-play)")
     task: str = setting("game", "what is learnt: game (to win it: the outcome, draw_reward and shaping) or an "
                         "option, AG, QE, SC or QP (its reward and ends, rules 6-7, from starts in its situation, as red)")
+    option_starts: str = setting("situation", "with --task: the option's starts, situation (drawn from random "
+                                 "geometry and the scenes' starts) or visited (half of them states met in games "
+                                 "the prior flies from the scenes against the opponents)")
     opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly; "
                             "or league: the league's members and the learner's snapshots, drawn by PFSP")
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
@@ -107,6 +110,7 @@ PRESETS = {"fast": PPOConfig(),
                                                    eval_games=20, eval_scenarios="training")}
 SIDE_CHOICES = ("red", "blue", "either", "both")
 SHAPINGS = ("none", "angle", "angle_range")
+OPTION_STARTS = ("situation", "visited")
 _DRAW = np.array([o is not Outcome.NONE and o.winner is None for o in Outcome])
 _WINNER = np.array([SIDES.index(o.winner) if o.winner else -1 for o in Outcome])  # outcome code -> winning side
 
@@ -126,6 +130,8 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if config.task != GAME and config.side != "red":
         raise DuelError(f"--task {config.task}: an option is learnt as red (its starts are red's situation), "
                         f"not --side {config.side}")
+    if config.option_starts not in OPTION_STARTS:
+        raise DuelError(f"--option-starts {config.option_starts!r}: choose {' or '.join(OPTION_STARTS)}")
     if config.shaping not in SHAPINGS:
         raise DuelError(f"--shaping {config.shaping!r}: choose {' or '.join(SHAPINGS)}")
     check_threads(config.threads, "--threads")
@@ -178,7 +184,11 @@ class Games:
             self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts,
                                       threads=config.threads)
         else:
-            self.env = duel.batch_env(config.games, "training", seed=seed, starts=SituationStarts(self.option),
+            starts = SituationStarts(self.option) if config.option_starts == "situation" else VisitedStarts(
+                self.option, config.prior if config.prior != "none" else "pursuit",
+                split_opponents(config.league_members if config.opponent == LEAGUE else config.opponent),
+                sorted(set(config.scenario.split(","))), seed=seed)
+            self.env = duel.batch_env(config.games, "training", seed=seed, starts=starts,
                                       max_steps=OPTION_STEPS, threads=config.threads)
             self.running = np.full(config.games, self.option.index)
         self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)] if config.side in SIDES else [-1]
