@@ -189,3 +189,19 @@ def test_a_hierarchy_flies_a_ppo_option_as_flat_ppo_flies_the_same_policy(tmp_pa
     flat.reset("red", 0)
     assert np.array_equal(always_qp.act_batch(obs[:, 0], info), flat.act_batch(obs[:, 0], info))
     assert tmp_path / "QP" / "policy.pt" in always_qp.files
+
+
+def test_visited_starts_are_states_met_in_play_in_the_options_situation():
+    from agents.option_env import VisitedStarts, _observe_red
+    from agents.options import get_option, situation
+
+    ag = get_option("AG")
+    starts = VisitedStarts(ag, "pursuit", ["scripted"], ["training"], games=16)
+    assert len(starts.bank) > 0 and (situation(_observe_red(starts.bank)) == ag.index).all()
+    # the training scene's own starts are SC's: every banked state is one flown into
+    assert (situation(_observe_red(duel.load_scenario("training").starts().sample(np.random.default_rng(0), 8)))
+            != ag.index).all()
+    drawn = starts(np.random.default_rng(1), 400)
+    assert (situation(_observe_red(drawn)) == ag.index).all()
+    from_bank = (drawn[:, None] == starts.bank[None]).all(axis=(2, 3)).any(axis=1)
+    assert 0.4 < from_bank.mean() < 0.6  # half from the bank, half from SituationStarts
