@@ -38,11 +38,14 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
         "QP": {"state": "heading", "total_steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
     },
     "paper": {name: {} for name in NAMES},
-    "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
+    "league": {name: {"steps": 4_000_000, "eval_every": 2_000_000} for name in NAMES},
 }
 """Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
+BASE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
+"""The ``league`` preset's base: ``duel train ppo --preset flat_ppo`` for half the shipped policy's steps."""
 LEAGUE_OPTION = {"prior": "pursuit", "init_log_std": -1.0, "shaping": "none", "gamma": 0.99, "side": "red",
-                 "opponent": "league", "league_members": "scripted,pursuit,evade", "eval_games": 100,
+                 "opponent": "league", "league_members": "scripted,pursuit,evade", "league_pfsp": "var",
+                 "option_starts": "visited", "eval_games": 100,
                  "eval_opponents": "scripted,pursuit", "select_by": "mean"}
 """The ``league`` preset's options: each learnt with PPO (``duel train ppo --task``) as a correction to pure
 pursuit, against the league of the fixed opponents and its own snapshots, from starts in its situation."""
@@ -89,13 +92,32 @@ def _train_option(job: tuple) -> dict:
             "best_task_success": provenance["best"]["success_rate"]}
 
 
+def _train_base(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
+    """The ``league`` preset's first stage: one flat PPO policy for the whole game (``flat_ppo``'s recipe, on
+    both cores), which every option then starts from; kept if done, resumed if cut."""
+    from agents.train import ppo
+
+    done = (folder / "provenance.json").is_file() and json.loads(
+        (folder / "provenance.json").read_text())["env_steps"] >= settings["steps"]
+    if not done:
+        started = time.perf_counter()
+        provenance = (ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+                      if (folder / "last.pt").is_file() else
+                      ppo.train("flat_ppo", seed, folder, progress=False, **settings))
+        record["stages"].append({"stage": "base", "commands": provenance["commands"],
+                                 "wall_time_s": round(time.perf_counter() - started, 1),
+                                 "best_score": provenance["best"]["score"]})
+        write()
+    return folder
+
+
 def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg_option",
                  resume: bool = False, option_settings: dict[str, dict] | None = None,
-                 selector_settings: dict | None = None) -> dict:
+                 selector_settings: dict | None = None, base_settings: dict | None = None) -> dict:
     """Train the options, then the selector; returns the pipeline's provenance.
 
-    ``option_settings`` (per option) and ``selector_settings`` replace the
-    preset's settings of a stage (a short run in the tests, say).
+    ``option_settings`` (per option), ``selector_settings`` and ``base_settings`` (the ``league`` preset's
+    first stage) replace the preset's settings of a stage (a short run in the tests, say).
     """
     from agents.train_selector import PRESETS as SELECTOR_PRESETS
     from agents.train_selector import train as train_selector
@@ -121,6 +143,9 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
         atomic_write(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
     stages = option_settings or OPTION_STAGES[preset]
+    if preset == "league":  # the base the options start from, then each option starts from it
+        base = _train_base(out / "base", seed, base_settings or BASE, record, write)
+        stages = {name: {"init": str(base), **settings} for name, settings in stages.items()}
     jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
             if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))]
     if jobs:

@@ -40,7 +40,7 @@ from agents.option_env import SituationStarts, VisitedStarts
 from agents.options import (NAMES, OPTION_STEPS, get_option, load_prior, option_ends, option_observation,
                             prior_problem, with_prior)
 from agents.policy_file import widths_problem
-from agents.ppo_agent import PPONet, save_policy
+from agents.ppo_agent import PPONet, load_policy, save_policy
 from agents.train import league
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
@@ -97,6 +97,8 @@ class PPOConfig(league.LeagueSettings):
     eval_scenarios: str = setting("training,active_capture,pursued,open", "scenarios of the evaluations")
     select_by: str = setting("worst", "what the kept policy maximises: worst (its lowest score over the evaluation "
                              "cells, then the mean) or mean")
+    init: str = setting("", "a PPO policy (policy.json or its folder) whose weights training starts from; its "
+                        "hidden widths and prior must be this run's")
     threads: int = setting(1, "threads for numba and torch (1 unless both cores are this run's alone)")
 
 
@@ -167,6 +169,8 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if config.side != "both" and config.opponent != LEAGUE and len(split_opponents(config.opponent)) > config.games:
         raise DuelError(f"--opponent: {len(split_opponents(config.opponent))} opponents for {config.games} games; "
                         "each needs one game at least")
+    if config.init:
+        _initial(config)
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
     for name in config.eval_scenarios.split(","):
         duel.load_scenario(name)
@@ -356,6 +360,8 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
     config = make_config(preset, **overrides)
     torch.manual_seed(seed)
     net = PPONet(config.hidden)
+    if config.init:
+        net.load_state_dict(_initial(config).state_dict())
     net.log_std.data.fill_(config.init_log_std)
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate, eps=1e-5)
     prior = None if config.prior == "none" else config.prior
@@ -437,6 +443,19 @@ def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
     mean = float(np.mean([c["score"] for c in cells.values()]))
     return {"score": mean, "worst": worst, "worst_score": cells[worst]["score"],
             "worst_then_mean": cells[worst]["score"] + 1e-3 * mean, "cells": cells}
+
+
+def _initial(config: PPOConfig) -> PPONet:
+    """The network of ``--init``, or one line saying why it cannot start this run."""
+    try:
+        start, meta = load_policy(config.init)
+    except PluginError as err:
+        raise DuelError(f"--init: {err}") from None
+    prior = None if config.prior == "none" else config.prior
+    if tuple(meta["hidden"]) != tuple(config.hidden) or meta["prior"] != prior:
+        raise DuelError(f"--init {config.init}: hidden {meta['hidden']} and prior {meta['prior']} are not this "
+                        f"run's ({list(config.hidden)}, {prior})")
+    return start
 
 
 def _flown(policy: Path) -> str:
