@@ -26,7 +26,8 @@ from typing import Callable
 import numpy as np
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
-from agents.options import NAMES, OBS_SIZE, OPTION_STEPS, option_ends, option_observation, side_index, situation
+from agents.options import (NAMES, OBS_SIZE, OPTION_STEPS, WITH_FLAT, option_ends, option_observation, side_index,
+                            situation)
 from agents.policy_file import policy_files
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]
@@ -44,9 +45,10 @@ def take_info(info: dict, rows: np.ndarray) -> dict:
 class OptionSet:
     """The four trained options as one batched controller: every game flies the option it runs."""
 
-    def __init__(self, checkpoints: dict[str, str] | None = None):
+    def __init__(self, checkpoints: dict[str, str] | None = None, names: tuple[str, ...] = NAMES):
         checkpoints = checkpoints or {}
-        self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in NAMES]
+        self.names = names
+        self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in names]
         self.policies: list[OptionPolicy] = [load_policy(path) for path in self.paths]
         self.files = [file for path in self.paths for file in policy_files(option_file(path), "best.json")]
 
@@ -71,7 +73,7 @@ class Hierarchy:
     def __init__(self, choose: Chooser, checkpoints: dict[str, str] | None = None,
                  options: OptionSet | None = None):
         self.choose = choose
-        self.options = options or OptionSet(checkpoints)
+        self.options = options or OptionSet(checkpoints, WITH_FLAT if "FLAT" in (checkpoints or {}) else NAMES)
         self.files = list(self.options.files)
         """The data files it flies (:mod:`duel.fingerprint`); a selector adds its own."""
         self.reset(None, None)
@@ -91,7 +93,7 @@ class Hierarchy:
 
     @property
     def option(self) -> str | None:
-        return None if not len(self.running) or self.running[0] < 0 else NAMES[self.running[0]]
+        return None if not len(self.running) or self.running[0] < 0 else self.options.names[self.running[0]]
 
     def ended(self, seen: np.ndarray) -> np.ndarray:
         """Whether each game's running option has terminated at these observations (Table 1)."""

@@ -268,6 +268,18 @@ FLAT = Option(
 """Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an
 option on the outcome (capture, or losing the game) with QP's per-step rewards as shaping."""
 TASKS: dict[str, Option] = {**OPTIONS, FLAT.name: FLAT}
+WITH_FLAT = (*NAMES, FLAT.name)
+"""A hierarchy's options with a fifth, ``FLAT``: a whole-game policy, which no situation calls for and which
+ends only after 500 steps (or with the game), then the selector chooses again."""
+OPTION_SETS = (NAMES, WITH_FLAT)
+
+
+def option_names(count: int) -> tuple[str, ...]:
+    """The options of a hierarchy of ``count``: the four, or the four and FLAT."""
+    for names in OPTION_SETS:
+        if len(names) == count:
+            return names
+    raise ValueError(f"a hierarchy has {' or '.join(str(len(n)) for n in OPTION_SETS)} options, not {count}")
 
 
 def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

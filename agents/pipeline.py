@@ -1,14 +1,23 @@
 """The whole PG-option pipeline from nothing: ``duel train pg-option --preset fast --seed 0 --out DIR``.
 
-Stage 1 trains the four options with SAC (:mod:`agents.train_options`), two at
-a time, one per core, each with the settings the shipped option was trained
-with; stage 2 trains the selector on them (:mod:`agents.train_selector`) with the
-settings of the shipped selector's first stage (``SELECTOR_STAGES``).
+``fast`` and ``paper``: stage 1 trains the four options with SAC
+(:mod:`agents.train_options`), two at a time, one per core, each with the
+settings the shipped option was trained with; stage 2 trains the selector on
+them (:mod:`agents.train_selector`) with the settings of the shipped
+selector's first stage (``SELECTOR_STAGES``).
+
+``league``: stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
+``flat_ppo``'s recipe on both cores (``FLAT_STAGE``); stage 1 the four options
+with PPO (``duel train ppo --task``), each a correction to pure pursuit
+against a league of ``scripted``, ``pursuit``, ``evade`` and its own
+snapshots, from starts in its situation, half of them met in play
+(``LEAGUE_OPTION``); stage 2 the selector over the five against the same
+league on the paper scenes and ``open`` (``duel train selector --preset league``).
 
 | folder | what |
 |---|---|
-| ``DIR/AG`` ... ``DIR/QP`` | each option's checkpoints and provenance |
-| ``DIR/selector`` | the selector (``pg_option[checkpoint=DIR/selector]`` flies it) |
+| ``DIR/AG`` ... ``DIR/QP`` (and ``DIR/FLAT``) | each option's checkpoints and provenance |
+| ``DIR/selector`` | the selector (``pg_option[checkpoint=DIR/selector]``, or ``DIR`` itself, flies it) |
 | ``DIR/provenance.json`` | every stage's command in order, with its wall time |
 
 Run the same command again with ``--resume`` to go on after an interruption:
@@ -38,17 +47,19 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
         "QP": {"state": "heading", "total_steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
     },
     "paper": {name: {} for name in NAMES},
-    "league": {name: {"steps": 4_000_000, "eval_every": 2_000_000} for name in NAMES},
+    "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
 }
 """Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
-BASE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
-"""The ``league`` preset's base: ``duel train ppo --preset flat_ppo`` for half the shipped policy's steps."""
+FLAT_STAGE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
+"""The ``league`` preset's fifth option: ``duel train ppo --preset flat_ppo`` for half the shipped policy's
+steps (its best evaluation came at 32M)."""
 LEAGUE_OPTION = {"prior": "pursuit", "init_log_std": -1.0, "shaping": "none", "gamma": 0.99, "side": "red",
                  "opponent": "league", "league_members": "scripted,pursuit,evade", "league_pfsp": "var",
                  "option_starts": "visited", "eval_games": 100,
                  "eval_opponents": "scripted,pursuit", "select_by": "mean"}
 """The ``league`` preset's options: each learnt with PPO (``duel train ppo --task``) as a correction to pure
-pursuit, against the league of the fixed opponents and its own snapshots, from starts in its situation."""
+pursuit, against the league of the fixed opponents and its own snapshots (drawn by ``var``: a member it always
+beats, or never can, teaches an option nothing), from starts in its situation, half of them met in play."""
 SELECTOR_STAGES: dict[str, dict] = {"fast": {"opponent": "scripted"}, "paper": {}, "league": {}}
 """Per preset, the selector's settings on top of its preset: for ``fast``, those of the shipped first stage
 (``agents/checkpoints/selector_training``): against ``scripted`` alone, which the mix of the preset's
@@ -92,9 +103,9 @@ def _train_option(job: tuple) -> dict:
             "best_task_success": provenance["best"]["success_rate"]}
 
 
-def _train_base(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
-    """The ``league`` preset's first stage: one flat PPO policy for the whole game (``flat_ppo``'s recipe, on
-    both cores), which every option then starts from; kept if done, resumed if cut."""
+def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
+    """The ``league`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
+    (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
     from agents.train import ppo
 
     done = (folder / "provenance.json").is_file() and json.loads(
@@ -104,7 +115,7 @@ def _train_base(folder: Path, seed: int, settings: dict, record: dict, write) ->
         provenance = (ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
                       if (folder / "last.pt").is_file() else
                       ppo.train("flat_ppo", seed, folder, progress=False, **settings))
-        record["stages"].append({"stage": "base", "commands": provenance["commands"],
+        record["stages"].append({"stage": "FLAT", "commands": provenance["commands"],
                                  "wall_time_s": round(time.perf_counter() - started, 1),
                                  "best_score": provenance["best"]["score"]})
         write()
@@ -113,11 +124,11 @@ def _train_base(folder: Path, seed: int, settings: dict, record: dict, write) ->
 
 def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg_option",
                  resume: bool = False, option_settings: dict[str, dict] | None = None,
-                 selector_settings: dict | None = None, base_settings: dict | None = None) -> dict:
+                 selector_settings: dict | None = None, flat_settings: dict | None = None) -> dict:
     """Train the options, then the selector; returns the pipeline's provenance.
 
-    ``option_settings`` (per option), ``selector_settings`` and ``base_settings`` (the ``league`` preset's
-    first stage) replace the preset's settings of a stage (a short run in the tests, say).
+    ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
+    fifth option) replace the preset's settings of a stage (a short run in the tests, say).
     """
     from agents.train_selector import PRESETS as SELECTOR_PRESETS
     from agents.train_selector import train as train_selector
@@ -143,9 +154,8 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
         atomic_write(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
 
     stages = option_settings or OPTION_STAGES[preset]
-    if preset == "league":  # the base the options start from, then each option starts from it
-        base = _train_base(out / "base", seed, base_settings or BASE, record, write)
-        stages = {name: {"init": str(base), **settings} for name, settings in stages.items()}
+    if preset == "league":  # the fifth option first: a whole-game policy
+        flat = _train_flat(out / "FLAT", seed, flat_settings or FLAT_STAGE, record, write)
     jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
             if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))]
     if jobs:
@@ -155,6 +165,8 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
                 write()
     selector = out / "selector"
     settings = selector_settings or SELECTOR_STAGES[preset]
+    if preset == "league":
+        settings = {**settings, "flat_option": str(flat)}
     episodes = settings.get("episodes", SELECTOR_PRESETS[preset].episodes)
     done = (selector / "provenance.json").is_file() and json.loads(
         (selector / "provenance.json").read_text())["episodes"] >= episodes

@@ -36,7 +36,7 @@ from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
 from agents.option_agent import CHECKPOINTS, check_option_file
-from agents.options import NAMES, OBS_SIZE, STATES
+from agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
 from agents.policy_file import (
     check_weights_file,
     expected_tensors,
@@ -82,14 +82,15 @@ def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str],
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     options = {}
-    for name, path in zip(NAMES, option_paths):
+    names = option_names(len(option_paths))
+    for name, path in zip(names, option_paths):
         path = Path(path).resolve()
         try:
             shown = os.path.relpath(path, folder.resolve())
         except ValueError:
             shown = str(path)
         options[name] = {"path": shown, "sha256": file_sha256(path)}
-    meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(NAMES), "state": net.state,
+    meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(names), "state": net.state,
             "hidden": list(net.hidden), "options": options, **(extra or {})}
     atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
     atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
@@ -119,7 +120,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     if problem:
         raise PluginError(f"{described}: {problem}")
     paths = []
-    for name in NAMES:
+    for name in meta["names"]:
         entry = meta["options"][name]
         path = Path(entry["path"]) if Path(entry["path"]).is_absolute() else folder / entry["path"]
         if not path.is_file():
@@ -142,7 +143,7 @@ def selector_files(folder: str | Path) -> list[Path]:
 
 
 def _net(meta: dict) -> SelectorNet:
-    return SelectorNet(tuple(meta["hidden"]), meta["state"])
+    return SelectorNet(tuple(meta["hidden"]), meta["state"], outputs=len(meta["names"]))
 
 
 def _check(meta, kind: str) -> str | None:
@@ -154,8 +155,9 @@ def _check(meta, kind: str) -> str | None:
     if meta.get("kind") != kind:
         held = KINDS.get(meta["kind"]) if isinstance(meta.get("kind"), str) else None
         return f"holds {held or repr(meta.get('kind'))}, not {KINDS[kind]}"
-    if meta.get("names") != list(NAMES):
-        return f"the selector chooses between {meta.get('names')!r}, this version's options are {list(NAMES)}"
+    if meta.get("names") not in [list(names) for names in OPTION_SETS]:
+        return (f"the selector chooses between {meta.get('names')!r}, this version's options are "
+                f"{' or '.join(str(list(names)) for names in OPTION_SETS)}")
     if not isinstance(meta.get("state"), str) or meta["state"] not in STATES:
         return f"state {meta.get('state')!r} is none of {', '.join(STATES)}"
     problem = widths_problem("hidden", meta.get("hidden"))
@@ -164,7 +166,7 @@ def _check(meta, kind: str) -> str | None:
     options = meta.get("options")
     if not isinstance(options, dict):
         return "options is not the four options' paths and SHA-256"
-    for name in NAMES:
+    for name in meta["names"]:
         entry = options.get(name)
         if not isinstance(entry, dict) or not isinstance(entry.get("path"), str) or not entry["path"].isprintable():
             return f"options.{name}.path is not a path"
@@ -198,7 +200,7 @@ class SamplingChooser:
         with torch.no_grad():
             probs = torch.softmax(self.net(torch.as_tensor(seen)), dim=-1).double().numpy()
         drawn = self.rng.random(len(probs))
-        return np.minimum((probs.cumsum(axis=1) < drawn[:, None]).sum(axis=1), len(NAMES) - 1)
+        return np.minimum((probs.cumsum(axis=1) < drawn[:, None]).sum(axis=1), probs.shape[1] - 1)
 
 
 PLAY_MODES = ("sample", "greedy")
@@ -218,7 +220,7 @@ class PGOption(Hierarchy):
         if self.play not in PLAY_MODES:
             raise PluginError(f"pg_option: play={self.play!r}; choose {' or '.join(PLAY_MODES)}")
         chooser = SamplingChooser(net) if self.play == "sample" else GreedyChooser(net)
-        super().__init__(chooser, dict(zip(NAMES, paths)))
+        super().__init__(chooser, dict(zip(option_names(len(paths)), paths)))
         self.files += selector_files(checkpoint or DEFAULT_SELECTOR)
         self.selector = net
 
@@ -236,6 +238,6 @@ class EGreedyOption(Hierarchy):
 
     def __init__(self, checkpoint: str | None = None):
         net, paths = load_selector(checkpoint or DEFAULT_EGREEDY, kind="q_values")
-        super().__init__(GreedyChooser(net), dict(zip(NAMES, paths)))
+        super().__init__(GreedyChooser(net), dict(zip(option_names(len(paths)), paths)))
         self.files += selector_files(checkpoint or DEFAULT_EGREEDY)
         self.q_values = net

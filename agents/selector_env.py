@@ -32,7 +32,7 @@ import numpy as np
 
 import duel
 from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
-from agents.options import NAMES, OPTIONS, terms
+from agents.options import FLAT, OPTIONS, option_names, terms
 from agents.train.league import LeagueOpponents
 from duel.play import agent_seed
 from duel.plugins import BatchPlayer
@@ -56,7 +56,7 @@ def episode_return(success: np.ndarray, reward_sum: np.ndarray, steps: np.ndarra
 def step_rewards(running: np.ndarray, obs: np.ndarray, reward_set: str) -> np.ndarray:
     """Each game's running option's per-step reward (paper §3.1) at ``obs`` (k, 13+); 0 with no option."""
     rewards = np.zeros(len(running))
-    for index, option in enumerate(OPTIONS.values()):
+    for index, option in enumerate((*OPTIONS.values(), FLAT)):  # FLAT: a fifth option's (QP's terms)
         rows = running == index
         if rows.any():
             rewards[rows] = option.rewards[reward_set](terms(obs[rows]))
@@ -108,7 +108,8 @@ class ChooserGames:
         self.n, self.seed, self.reward_set, self.draw_return = n, seed, reward_set, draw_return
         starts = MixedStarts(scenario.split(","))
         self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
-        self.red = Hierarchy(chooser, options=OptionSet(dict(zip(NAMES, option_paths))))
+        names = option_names(len(option_paths))
+        self.red = Hierarchy(chooser, options=OptionSet(dict(zip(names, option_paths)), names))
         self.blue = opponents if isinstance(opponents, LeagueOpponents) else Opponents(opponents, n)
         self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing
         self.next_episode = first_episode + n

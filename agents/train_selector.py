@@ -53,7 +53,7 @@ import numpy as np
 import torch
 
 from agents.config import atomic_write, setting
-from agents.option_agent import default_checkpoint, option_file
+from agents.option_agent import check_option_file, default_checkpoint, option_file
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, load_selector, save_selector
 from agents.selector_env import ChooserGames
@@ -105,6 +105,8 @@ class SelectorConfig(league.LeagueSettings):
     eval_games: int = setting(200, "games per opponent in each evaluation")
     select_by: str = setting("score", "what the kept checkpoint maximises: score (wins + draws/2) or success "
                              "(captures; a timeout against scripted is then no better than a loss)")
+    flat_option: str = setting("", "a whole-game policy (a PPO or SAC policy, or its folder) flown as a fifth "
+                               "option, FLAT, which runs until the game ends or for 500 steps")
     held: str = setting("pursuit", "opponents that no red can beat, only hold to a draw (pure pursuit ties every "
                         "capture race): with --select-by success a draw against them counts as half a win")
 
@@ -270,10 +272,10 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     except PluginError as err:
         raise DuelError(f"{flag}: {err}") from None
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
-    paths = option_paths(options)
+    paths = option_paths(options) + _flat_option(config.flat_option)
     start_from = _initial_selector(init, paths, config)
     torch.manual_seed(seed)
-    learner = Reinforce(config, seed, start_from)
+    learner = Reinforce(config, seed, start_from, len(paths))
     command = (["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every",
                 str(config.eval_every)] if previous else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
                + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else []))
@@ -330,6 +332,18 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     return run.record
 
 
+def _flat_option(given: str) -> list[str]:
+    """The fifth option's policy (``--flat-option``), checked as data, or none."""
+    if not given:
+        return []
+    path = option_file(given)
+    try:
+        check_option_file(path)
+    except PluginError as err:
+        raise DuelError(f"--flat-option: {err}") from None
+    return [str(path)]
+
+
 def _flown(folder: Path) -> str:
     """The plug-in spec that flies a saved selector."""
     return f"pg_option[checkpoint={str(folder)!r}]".replace("'", '"')
@@ -353,9 +367,9 @@ def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig
 class Reinforce:
     """The selector, its optimiser and sampling generator, the optional critic, and eq. 15's update."""
 
-    def __init__(self, config: SelectorConfig, seed: int, start_from: SelectorNet | None):
+    def __init__(self, config: SelectorConfig, seed: int, start_from: SelectorNet | None, options: int = len(NAMES)):
         self.config = config
-        self.net = SelectorNet(config.hidden)
+        self.net = SelectorNet(config.hidden, outputs=options)
         if start_from is not None:
             self.net.load_state_dict(start_from.state_dict())
         self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)

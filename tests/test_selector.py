@@ -255,6 +255,28 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
     assert len(again["stages"]) == len(record["stages"])  # every stage was done: nothing trained again
 
 
+def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
+    from agents.options import WITH_FLAT
+    from agents.pipeline import run_pipeline
+
+    small = {"steps": 8192, "games": 64, "rollout": 16, "minibatches": 4, "eval_every": 8192, "eval_games": 4,
+             "league_snapshot_every": 4096, "league_payoff_games": 2}
+    flat = {**small, "eval_scenarios": "training", "threads": 1}
+    del flat["league_snapshot_every"], flat["league_payoff_games"]
+    settings = {"episodes": 16, "games": 8, "batch_episodes": 8, "eval_every": 16, "eval_games": 2,
+                "league_snapshot_every": 8, "league_payoff_games": 2, "scenario": "training"}
+    record = run_pipeline("league", 0, tmp_path / "run", option_settings={name: small for name in NAMES},
+                          selector_settings=settings, flat_settings=flat)
+    assert [stage["stage"] for stage in record["stages"]] == ["FLAT", *NAMES, "selector"]
+    assert record["stages"][1]["commands"][0].startswith("duel train ppo") and "--task AG" in record["stages"][1][
+        "commands"][0] and "--opponent league" in record["stages"][1]["commands"][0]
+    net, paths = load_selector(tmp_path / "run" / "selector")
+    assert len(paths) == 5 and paths[-1].endswith("FLAT/policy.json")
+    assert net(torch.zeros(3, 15)).shape == (3, len(WITH_FLAT))
+    assert json.loads((tmp_path / "run" / "selector" / "league.json").read_text())["snapshots"]
+    assert evaluate(str(tmp_path / "run"), "pursuit", episodes=2, batch=2).episodes == 2  # the folder flies
+
+
 def test_shipped_pg_option_captures_scripted_in_the_training_scene():
     # 50 seeded games; docs/pg_option.md has the 500-game figures (97.4% on seeds 2026).
     result = evaluate("pg_option", "scripted", "training", episodes=50, seed=0, batch=50)
