@@ -26,8 +26,16 @@ from typing import Callable
 import numpy as np
 
 from agents.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
-from agents.options import (NAMES, OBS_SIZE, OPTION_STEPS, WITH_FLAT, option_ends, option_observation, side_index,
-                            situation)
+from agents.options import (
+    NAMES,
+    OBS_SIZE,
+    OPTION_STEPS,
+    WITH_FLAT,
+    option_ends,
+    option_observation,
+    side_index,
+    situation,
+)
 from agents.policy_file import policy_files
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]

@@ -18,8 +18,14 @@ import torch
 from stable_baselines3 import SAC
 
 from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import (OBSERVATION_SIZES, check_policy_file, load_policy_file, policy_files, read_description,
-                                read_json)
+from agents.policy_file import (
+    OBSERVATION_SIZES,
+    check_policy_file,
+    load_policy_file,
+    policy_files,
+    read_description,
+    read_json,
+)
 from agents.ppo_agent import FORMAT as PPO_FORMAT
 from agents.ppo_agent import description_problem as ppo_problem
 from agents.ppo_agent import load_policy as load_ppo_policy

@@ -30,12 +30,22 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
 import duel.env
-from agents.options import (GAMMA, NAMES, OBS_SIZE, OPTION_STEPS, Option, get_option, load_prior,
-                             option_ends, option_observation, with_prior)
+from agents.options import (
+    GAMMA,
+    NAMES,
+    OBS_SIZE,
+    OPTION_STEPS,
+    Option,
+    get_option,
+    load_prior,
+    option_ends,
+    option_observation,
+    with_prior,
+)
 from duel.core import Core
 from duel.physics import THETA_MAX
-from duel.plugins import BatchPlayer
 from duel.play import agent_seed
+from duel.plugins import BatchPlayer
 from duel.rules import Outcome
 from duel.scenario import MixedStarts
 

@@ -22,8 +22,9 @@ import json
 import time
 from pathlib import Path
 
-from duel.play import game_seeds, play_batch
 from pg_option import wilson
+
+from duel.play import game_seeds, play_batch
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENES = ("training", "active_capture", "pursued", "open")

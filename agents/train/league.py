@@ -280,5 +280,16 @@ def read_state(out: Path) -> dict | None:
     return read_json(path, "league") if path.is_file() else None
 
 
-__all__ = ["BACKENDS", "LEAGUE", "LeagueOpponents", "LeagueSettings", "Pool", "WEIGHTINGS", "check_settings", "payoff",
-           "read_state", "report", "write_state"]
+__all__ = [
+    "BACKENDS",
+    "LEAGUE",
+    "WEIGHTINGS",
+    "LeagueOpponents",
+    "LeagueSettings",
+    "Pool",
+    "check_settings",
+    "payoff",
+    "read_state",
+    "report",
+    "write_state",
+]

@@ -37,8 +37,16 @@ import torch
 import duel
 from agents.config import setting
 from agents.option_env import SituationStarts, VisitedStarts
-from agents.options import (NAMES, OPTION_STEPS, get_option, load_prior, option_ends, option_observation,
-                            prior_problem, with_prior)
+from agents.options import (
+    NAMES,
+    OPTION_STEPS,
+    get_option,
+    load_prior,
+    option_ends,
+    option_observation,
+    prior_problem,
+    with_prior,
+)
 from agents.policy_file import widths_problem
 from agents.ppo_agent import PPONet, load_policy, save_policy
 from agents.train import league
