@@ -48,6 +48,8 @@ from duel.errors import PluginError
 from duel.fingerprint import file_sha256
 
 DEFAULT_SELECTOR = CHECKPOINTS / "selector"
+PAPER_SELECTOR = CHECKPOINTS / "selector"
+"""The paper preset's selector (REINFORCE against scripted, over the SAC options): ``pg_option_paper``."""
 LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
 """What a selector reads; a checkpoint that says otherwise is refused."""
 
@@ -228,6 +230,13 @@ class PGOption(Hierarchy):
         super().reset(side, seed)
         if isinstance(self.choose, SamplingChooser):
             self.choose.rng = np.random.default_rng(seed)
+
+
+class PGOptionPaper(PGOption):
+    """PG-option as the paper trains it: REINFORCE against scripted over the four SAC options (the paper's row)."""
+
+    def __init__(self, checkpoint: str | None = None, play: str = "greedy"):
+        super().__init__(checkpoint or PAPER_SELECTOR, play)
 
 
 DEFAULT_EGREEDY = CHECKPOINTS / "egreedy"

@@ -249,6 +249,8 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
             raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
     for name in ("games", "eval_games"):  # each is one batch of games played at once
         bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
+    if config.episodes < config.batch_episodes:
+        raise DuelError(f"--episodes {config.episodes}: less than one update ({config.batch_episodes} episodes)")
     if config.opponent == league.LEAGUE:
         league.check_settings(config)
     return preset, config, None, options

@@ -9,7 +9,8 @@ For each AGENT (any plug-in spec):
    >= 97% on open;
 2. colour-swapped against ``pursuit``: each of ``--starts`` starts per paper
    scene played with AGENT red, then blue (seed 2028); its wins, draws, losses
-   and score; target <= 1% losses.
+   and score; target <= 1% losses;
+3. for a hierarchy, the share of the steps each option flew against ``scripted``.
 
 The exploitability and the matches have their own commands (``benchmarks/exploit.py``, ``duel match``).
 Writes benchmarks/results/targets.json (or ``--results``).
@@ -58,6 +59,34 @@ def against_pursuit(agent: str, starts: int) -> dict:
     return cells
 
 
+def option_shares(agent: str, opponent: str = "scripted", games: int = 100) -> dict | None:
+    """For a hierarchy, the share of steps each option flew in ``games`` games per scene against ``opponent``
+    (red); None for any other agent."""
+    import numpy as np
+
+    import duel
+    from duel.plugins import BatchPlayer, load_agent
+
+    if not hasattr(load_agent(agent), "running"):
+        return None
+    shares = {}
+    for scene in SCENES:
+        env = duel.batch_env(games, scene, seed=SCRIPTED_SEED)
+        obs, info = env.reset()
+        red, blue = load_agent(agent), BatchPlayer(opponent, "blue", games)
+        red.reset("red", 0)
+        blue.reset(list(range(games)))
+        playing, flown = np.ones(games, dtype=bool), []
+        while playing.any():
+            actions = np.stack([red.act_batch(obs[:, 0], info), blue.act(obs[:, 1], info)], axis=1)
+            flown.append(red.running[playing].copy())
+            obs, _, _, _, info = env.step(actions)
+            playing &= info["outcome"] == 0
+        counts = np.bincount(np.concatenate(flown), minlength=len(red.options.names))
+        shares[scene] = {name: round(float(c / counts.sum()), 3) for name, c in zip(red.options.names, counts)}
+    return shares
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("agents", nargs="+")
@@ -70,6 +99,7 @@ def main() -> None:
         started = time.perf_counter()
         results[agent] = {"scripted": against_scripted(agent, args.games),
                           "pursuit": against_pursuit(agent, args.starts)}
+        results[agent]["option_shares_vs_scripted"] = option_shares(agent)
         results[agent]["wall_time_s"] = round(time.perf_counter() - started, 1)
         scripted = ", ".join(f"{s} {c['rate']:.1%}" for s, c in results[agent]["scripted"].items())
         pursuit = ", ".join(f"{s} {c['won']}W {c['drawn']}D {c['lost']}L" for s, c in results[agent]["pursuit"].items())

@@ -133,3 +133,17 @@ def test_the_payoff_table_is_the_same_on_the_tournaments_worker_pool_as_batched(
 def test_an_empty_league_is_refused():
     with pytest.raises(DuelError, match="one fixed member"):
         league.Pool([], "hard", 4, 0)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--opponent", "league", "--league-pfsp", "cold"], "--league-pfsp 'cold': choose hard, var, uniform"),
+    (["--opponent", "league", "--league-members", ","], "a league needs one fixed member at least"),
+    (["--episodes", "10"], "--episodes 10: less than one update (64 episodes)"),
+    (["--flat-option", "nowhere"], "--flat-option: nowhere"),
+])
+def test_bad_selector_settings_are_one_line_and_write_nothing(tmp_path, args, message):
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", *args,
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
+    assert not out.exists()

@@ -111,6 +111,11 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
     (["--games", "1", "--rollout", "4", "--minibatches", "8"], "a rollout of 4 samples cannot fill them"),
     (["--games", "2", "--opponent", "scripted,pursuit,evade"], "3 opponents for 2 games"),
     (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
+    (["--steps", "1000"], "--steps 1000: less than one update (1024 games x 64 steps)"),
+    (["--task", "XY"], "--task 'XY': choose game or an option (AG, QE, SC, QP)"),
+    (["--task", "QP", "--side", "either"], "an option is learnt as red"),
+    (["--option-starts", "anywhere"], "--option-starts 'anywhere': choose situation or visited"),
+    (["--init", "nowhere"], "--init: nowhere"),
     (["--scenario", "training,nowhere"], "unknown scenario 'nowhere'"),
 ])
 def test_bad_settings_are_one_line_and_write_nothing(tmp_path, capsys, args, message):

@@ -160,6 +160,9 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
         raise DuelError(f"--hidden {config.hidden}: must be 1 to 8 widths of 1 to 4096")
     if config.prior != "none" and prior_problem(config.prior):
         raise DuelError(f"--prior: {prior_problem(config.prior)}")
+    if config.steps < config.games * config.rollout:
+        raise DuelError(f"--steps {config.steps}: less than one update ({config.games} games x {config.rollout} "
+                        "steps)")
     samples = config.games * config.rollout * (2 if config.side == "both" else 1)
     if samples < 2 * config.minibatches:
         raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
