@@ -3,21 +3,25 @@
 The selector is a small torch network: the option observation (the eq. 8
 13-vector and the opponent's pitch and heading, as the options read it) goes
 through the options' own feature layer (:mod:`agents.features`) and two hidden
-layers to four logits, a softmax over AG, QE, SC, QP. It is asked only when
-the running option has terminated (:class:`agents.hierarchy.Hierarchy`).
+layers to one logit per option, a softmax over AG, QE, SC, QP (and FLAT, a
+whole-game policy, when the selector has a fifth option). It is asked only
+when the running option has terminated (:class:`agents.hierarchy.Hierarchy`).
 
 | | |
 |---|---|
 | input | option observation (15,), physical units; features of order one inside the network |
-| output | logits (4,) over :data:`agents.options.NAMES`; training samples, play takes the most probable (``greedy``, the default) or samples too (``sample``) |
+| output | logits (4,) over :data:`agents.options.NAMES` (or 5, over :data:`agents.options.WITH_FLAT`); training samples, play takes the most probable (``greedy``, the default) or samples too (``sample``) |
 | checkpoint | a folder: ``selector.pt`` (the weights, a plain tensor dict) and ``selector.json`` (layout, options) |
 
-``selector.json`` names the four option checkpoints the selector was trained
+``selector.json`` names the option checkpoints the selector was trained
 with and their SHA-256, so that a selector is never flown on options it did not
 learn to choose between.
 
-Plug-in: ``pg_option`` flies the shipped selector (``agents/checkpoints/selector``)
-on the shipped options; ``pg_option[checkpoint=DIR]`` another selector folder,
+Plug-ins: ``pg_option`` flies the selector of ``duel train pg-option --preset
+league`` (``agents/checkpoints/league/selector``) over its five options (the
+four and FLAT, all PPO, trained in a league); ``pg_option_paper`` the paper
+preset's (``agents/checkpoints/selector``, REINFORCE against ``scripted``) over
+the four SAC options; ``pg_option[checkpoint=DIR]`` another selector folder,
 with the options it names.
 """
 
@@ -47,7 +51,8 @@ from agents.policy_file import (
 from duel.errors import PluginError
 from duel.fingerprint import file_sha256
 
-DEFAULT_SELECTOR = CHECKPOINTS / "selector"
+DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
+"""``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
 PAPER_SELECTOR = CHECKPOINTS / "selector"
 """The paper preset's selector (REINFORCE against scripted, over the SAC options): ``pg_option_paper``."""
 LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
@@ -209,7 +214,7 @@ PLAY_MODES = ("sample", "greedy")
 
 
 class PGOption(Hierarchy):
-    """PG-option: the policy-gradient selector choosing between the four learned options.
+    """PG-option: the policy-gradient selector choosing between learned options, trained in a league.
 
     ``play``: ``greedy`` (the default, as the trainers evaluate) takes the most probable option;
     ``sample`` draws each from the selector's softmax, with a generator seeded at reset (one game per

@@ -55,7 +55,8 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     main(["agents"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "egreedy_option", "evade", "flat_ppo", "flat_sac", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option", "pursuit",
+        "egreedy_option", "evade", "flat_ppo", "flat_sac", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option",
+        "pg_option_paper", "pursuit",
         "random", "rule_option", "sb3", "scripted"]
     scripted = next(line for line in lines if line.startswith("scripted"))
     assert "[programme=[[20,80,0,0]," in scripted and "noise=0.1, engage_deg=30.0, engage_range=3000.0]" in scripted

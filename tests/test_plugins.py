@@ -63,7 +63,7 @@ def test_inline_parameters_are_toml_literals():
 
 @pytest.mark.parametrize("spec, message", [
     ("nosuch", "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
-               "option-QP, option-SC, pg_option, pursuit, random, rule_option, sb3, scripted"),
+               "option-QP, option-SC, pg_option, pg_option_paper, pursuit, random, rule_option, sb3, scripted"),
     ("opponents.nosuch:X", "no module named 'opponents.nosuch'"),
     ("opponents.scripted:Nosuch", "module opponents.scripted has no attribute 'Nosuch'"),
     ("missing/file.py:X", "missing/file.py: no such file"),

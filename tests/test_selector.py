@@ -277,20 +277,37 @@ def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_select
     assert evaluate(str(tmp_path / "run"), "pursuit", episodes=2, batch=2).episodes == 2  # the folder flies
 
 
-def test_shipped_pg_option_captures_scripted_in_the_training_scene():
+def test_the_paper_presets_pg_option_captures_scripted_in_the_training_scene():
     # 50 seeded games; docs/pg_option.md has the 500-game figures (97.4% on seeds 2026).
-    result = evaluate("pg_option", "scripted", "training", episodes=50, seed=0, batch=50)
+    result = evaluate("pg_option_paper", "scripted", "training", episodes=50, seed=0, batch=50)
     assert result.success_rate >= 0.95
 
 
-def test_shipped_selector_provenance_names_its_commands_and_options():
-    from agents.selector import DEFAULT_SELECTOR
+def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scripted():
+    # The league-trained pg_option (docs/pg_option.md: 0 of 600 colour-swapped games won by pursuit but one,
+    # 99.6% and 100% of 500 scripted games in active_capture and pursued); the paper preset's loses 93% to pursuit.
+    seeds = game_seeds(7, 25)
+    held = [r.winner != "blue" for r in play_batch("pg_option", "pursuit", "training", seeds, parallel=25)] + [
+        r.winner != "red" for r in play_batch("pursuit", "pg_option", "training", seeds, parallel=25)]
+    assert sum(held) >= 0.95 * 50
+    assert evaluate("pg_option", "scripted", "active_capture", episodes=50, seed=0, batch=50).success_rate >= 0.95
 
-    provenance = json.loads((DEFAULT_SELECTOR / "provenance.json").read_text())
+
+def test_shipped_selectors_provenance_names_their_commands_and_options():
+    from agents.options import WITH_FLAT
+    from agents.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
+
+    provenance = json.loads((PAPER_SELECTOR / "provenance.json").read_text())
     assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
     assert provenance["best"]["episodes"] <= provenance["episodes"]
+    _, paths = load_selector(PAPER_SELECTOR)
+    assert paths == [str(PAPER_SELECTOR / ".." / name / "best.json") for name in NAMES]
+    pipeline = json.loads((DEFAULT_SELECTOR.parent / "provenance.json").read_text())
+    assert pipeline["command"] == "duel train pg-option --preset league --seed 0 --out runs/pg_league5"
+    assert [stage["stage"] for stage in pipeline["stages"]] == ["FLAT", *NAMES, "selector"]
+    assert pipeline["wall_time_s"] <= 30 * 60
     _, paths = load_selector(DEFAULT_SELECTOR)
-    assert paths == [str(DEFAULT_SELECTOR / ".." / name / "best.json") for name in NAMES]
+    assert paths == [str(DEFAULT_SELECTOR / ".." / name / "policy.json") for name in WITH_FLAT]
 
 
 def test_shipped_egreedy_option_still_scores():
@@ -325,7 +342,7 @@ def test_shipped_flat_sac_still_scores():
 def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
     from duel.play import play_game
 
-    spec = "pg_option[play=\"sample\"]"
+    spec = "pg_option_paper[play=\"sample\"]"
     first, again = (play_game(spec, "scripted", "training", seed=3, record=True) for _ in range(2))
     assert first.trace.options["red"] == again.trace.options["red"] and first.steps == again.steps
     other = play_game(spec, "scripted", "training", seed=4, record=True)
