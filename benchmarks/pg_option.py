@@ -1,4 +1,5 @@
-"""The "PG-option" results: pg_option against its baselines, on seeds no training used.
+"""The "PG-option" results: the paper preset's pg_option (``pg_option_paper``) against its baselines, on seeds
+no training used.
 
     .venv/bin/python benchmarks/pg_option.py [--games 500] [--reds ...] [--blues ...]
 
@@ -30,7 +31,9 @@ from duel.rules import Outcome
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pg_option.json"
 SCENARIOS = ("training", "active_capture", "pursued")
-REDS = ("pg_option", "rule_option", "egreedy_option", "flat_sac", "option-QP", "pursuit")
+PAPER = "pg_option_paper"
+"""The paper preset's controller, which these results measure (``pg_option`` until the league retraining)."""
+REDS = (PAPER, "rule_option", "egreedy_option", "flat_sac", "option-QP", "pursuit")
 BLUES = ("scripted", "pursuit", "evade")
 SEED = 2026
 PAPER_SEQUENCES = {"training": "SC -> QP (~220), capture",
@@ -68,8 +71,8 @@ def table(reds, blues, games: int, scenarios=SCENARIOS) -> list[dict]:
 def mcnemar(reds, games: int = 1000) -> dict:
     captured = {red: np.array(outcomes(red, "scripted", "training", games, seed=SEED + 1)) == "red_capture"
                 for red in reds}
-    best = max((r for r in reds if r != "pg_option"), key=lambda r: captured[r].sum())
-    ours, theirs = captured["pg_option"], captured[best]
+    best = max((r for r in reds if r != PAPER), key=lambda r: captured[r].sum())
+    ours, theirs = captured[PAPER], captured[best]
     only_ours, only_theirs = int((ours & ~theirs).sum()), int((~ours & theirs).sum())
     p = binomtest(only_ours, only_ours + only_theirs).pvalue if only_ours + only_theirs else 1.0
     result = {"games": games, "seed": SEED + 1, "best_baseline": best,
@@ -80,7 +83,7 @@ def mcnemar(reds, games: int = 1000) -> dict:
     return result
 
 
-def colour_swapped(agent: str = "pg_option", opponent: str = "pursuit", starts: int = 100) -> list[dict]:
+def colour_swapped(agent: str = PAPER, opponent: str = "pursuit", starts: int = 100) -> list[dict]:
     rows = []
     for scenario in SCENARIOS:
         as_red = outcomes(agent, opponent, scenario, starts, seed=SEED + 2)
@@ -112,7 +115,7 @@ def option_sequence(options: list) -> list[list]:
 def sequences() -> list[dict]:
     rows = []
     for scenario in SCENARIOS:
-        result = play_game("pg_option", "scripted", scenario, seed=0, record=True)
+        result = play_game(PAPER, "scripted", scenario, seed=0, record=True)
         runs = option_sequence(result.trace.options["red"])
         shown = " -> ".join(f"{o} ({s})" for o, s in runs[:12]) + (" ..." if len(runs) > 12 else "")
         rows.append({"scenario": scenario, "outcome": result.outcome, "steps": result.steps,
@@ -129,7 +132,7 @@ def main() -> None:
     parser.add_argument("--blues", default=",".join(BLUES))
     parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="the table's scenarios")
     parser.add_argument("--only", default="table,mcnemar,match,sequences")
-    parser.add_argument("--match-agent", default="pg_option", help="who plays the colour-swapped match against pursuit")
+    parser.add_argument("--match-agent", default=PAPER, help="who plays the colour-swapped match against pursuit")
     parser.add_argument("--results", default=RESULTS.name, help="file name in benchmarks/results/")
     args = parser.parse_args()
     reds, blues, parts = args.reds.split(","), args.blues.split(","), args.only.split(",")
