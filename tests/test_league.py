@@ -122,12 +122,14 @@ def test_a_selector_league_snapshots_the_selector_as_pg_option(tmp_path):
     BatchPlayer(state["snapshots"][-1], "blue", 2)
 
 
-def test_the_payoff_table_is_the_same_on_the_tournaments_worker_pool_as_batched():
+def test_the_payoff_table_is_the_same_on_the_tournaments_worker_pool_and_on_ray_as_batched():
     members, scenes = ["pursuit", "hold"], ["training"]
     batched = league.payoff("scripted", members, scenes, 6, seed=5)
     pooled = league.payoff("scripted", members, scenes, 6, seed=5, backend="local", workers=2)
     assert batched == pooled
     assert batched["hold"]["training"]["red"] > batched["pursuit"]["training"]["red"]
+    pytest.importorskip("ray")
+    assert league.payoff("scripted", members, scenes, 6, seed=5, backend="ray") == batched
 
 
 def test_an_empty_league_is_refused():
