@@ -41,7 +41,13 @@ def main(argv: list[str] | None = None) -> int:
             raise DuelError(f"--seed {seed}: must be 0 or more")
         set_threads(check_threads(args.threads, "--threads") if hasattr(args, "threads") else threads())
         _check_text(args, sys.argv[1:] if argv is None else argv)
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, not at exit: a reader that stopped early (| head) is caught below
+        return code
+    except BrokenPipeError:
+        # The reader closed the pipe (duel standings | head): stop quietly, as the shell's own tools do.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except DuelError as err:
         if getattr(args, "debug", False):
             raise
@@ -180,10 +186,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out_folder(out: Path) -> None:
+    """Before a game is played: the folders ``out`` needs can be made (its nearest existing one is a folder)."""
+    above = out.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise DuelError(f"--out {out}: {above} is a file, not a folder")
+
+
 def cmd_run(args) -> int:
     scenario = load_scenario(args.scenario)
-    if args.out is not None and not args.out.parent.is_dir():
-        raise DuelError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    if args.out is not None:
+        _check_out_folder(args.out)
     with _plugin_output_to_stderr(args.json):
         result = play_game(plugins.parse_spec(args.red), plugins.parse_spec(args.blue), scenario,
                            args.seed, record=args.out is not None,
@@ -193,6 +208,7 @@ def cmd_run(args) -> int:
     summary = result.as_dict()
     line = f"{result.summary} ({result.red} vs {result.blue}, {result.scenario}, seed {result.seed})"
     if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)  # runs/demo.rrd on a fresh clone: runs/ is made
         if args.out.suffix == ".acmi":
             from duel.acmi import write_acmi
 

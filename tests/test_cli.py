@@ -70,7 +70,7 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
 @pytest.mark.parametrize("args, message", [
     (["run", "--red", "nosuch", "--blue", "hold"], "unknown agent 'nosuch'"),
     (["run", "--red", "hold", "--blue", "hold", "--scenario", "trainig"], "unknown scenario 'trainig'; known:"),
-    (["run", "--red", "hold", "--blue", "hold", "--out", "no/such/dir/x.rrd"], "folder no/such/dir does not exist"),
+    (["run", "--red", "hold", "--blue", "hold", "--out", "README.md/x.rrd"], "README.md is a file, not a folder"),
     (["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"], "--episodes 0: must be a whole number from 1 to"),
     (["eval", "--red", "hold", "--blue", "hold", "--workers", "1000"], "--workers 1000: must be from 1 to"),
     (["eval", "--red", "hold", "--blue", "hold", "--batch", "1000000"], "--batch 1000000: must be a whole number"),
@@ -270,3 +270,20 @@ def test_a_path_that_is_not_utf8_is_one_line_and_nothing_is_written(args, tmp_pa
     assert proc.stderr.endswith(b"\\xff: not valid UTF-8; name it in UTF-8\n") or \
         proc.stderr.endswith(b"\\xff.rrd: not valid UTF-8; name it in UTF-8\n")
     assert proc.stderr.count(b"\n") == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_run_makes_the_folder_its_recording_goes_into(tmp_path, capsys):
+    out = tmp_path / "runs" / "demo.rrd"  # the README's first command, on a fresh clone with no runs/
+    assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
+                 "--out", str(out)]) == 0
+    assert out.is_file() and out.stat().st_size > 1000
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly():
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "agents"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # as `duel agents | head -0` does, before anything is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and err == "", err
