@@ -29,13 +29,13 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from duel.core import SIDES
 from duel.errors import RecordingError
+from duel.files import temporary_beside
 from duel.physics import DT
 
 REFERENCE = (30.0, 45.0)
@@ -83,7 +83,7 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
                      "Type=Air+FixedWing" if step == 0 else "")
             lines.append(f"{_IDS[side]:x},T={t}{extra},IAS={v:.1f}")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = temporary_beside(path)
     except OSError as err:
         raise RecordingError(f"{path}: cannot write in {path.parent} ({err.strerror})") from None
     try:

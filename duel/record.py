@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import uuid
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import rerun.blueprint as rrb
 
 from duel.core import SIDES
 from duel.errors import RecordingError
+from duel.files import temporary_beside
 from duel.physics import DT
 from duel.rules import Rules
 
@@ -91,7 +91,7 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     state = arrays["state"]
     steps = np.arange(len(state))
     times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = temporary_beside(path)
     os.close(fd)
     try:
         with rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:

@@ -277,6 +277,11 @@ def test_run_makes_the_folder_its_recording_goes_into(tmp_path, capsys):
     assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
                  "--out", str(out)]) == 0
     assert out.is_file() and out.stat().st_size > 1000
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask  # as open() would make it, not mkstemp's 0600
+    acmi = tmp_path / "runs" / "demo.acmi"
+    assert main(["export", str(out), str(acmi)]) == 0 and acmi.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 def test_a_reader_that_stops_early_ends_the_command_quietly():
