@@ -148,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     tour.add_argument("--out", type=Path, required=True, help="folder for results.jsonl and standings.json")
     tour.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
     tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
+    tour.add_argument("--json", action="store_true", help="end with one JSON object on stdout: the games, the "
+                      "standings and the highlight's recording")
     tour.add_argument("--highlight", action="store_true",
                       help="record the game most worth watching (the longest capture by the lower-rated side) as OUT/highlight.rrd")
     tour.add_argument("--restart", action="store_true", help="OUT holds games of another tournament, or "
@@ -176,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     stand = sub.add_parser("standings", parents=[common], help="print a tournament's standings")
     stand.add_argument("out", type=Path, help="the tournament's folder")
     stand.add_argument("--markdown", action="store_true", help="as Markdown tables")
+    stand.add_argument("--json", action="store_true", help="one JSON object on stdout: the games and the standings")
     stand.set_defaults(func=cmd_standings)
 
     sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
@@ -378,18 +381,24 @@ def cmd_tournament(args) -> int:
                       starting=report.start, restart=args.restart)
     finally:
         report.close()
-    print(_write_standings(args.out, list(tournament.agents), results))
+    text, table = _write_standings(args.out, list(tournament.agents), results)
+    summary = {"games": len(results), "standings": table, "highlight": None}
+    if not args.json:
+        print(text)
     if args.highlight:
         from duel.tournament import highlight, record_game
 
-        elo = {s["agent"]: s["elo"] for s in json.loads((args.out / "standings.json").read_text())}
-        game = highlight(results, elo)
+        game = highlight(results, {s["agent"]: s["elo"] for s in table})
         if game is not None:
             path = record_game(game, args.out / "highlight.rrd")
-            print(f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
-                  f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
-                  f"after {game['steps']} steps")
-            print(DEMO_HINT.format(path=path))
+            summary["highlight"] = {**game, "recording": str(path)}
+            if not args.json:
+                print(f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
+                      f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
+                      f"after {game['steps']} steps")
+                print(DEMO_HINT.format(path=path))
+    if args.json:
+        print(json.dumps(summary))
     return 0
 
 
@@ -443,26 +452,29 @@ def cmd_standings(args) -> int:
     agents = read_config(args.out)["agents"] if (args.out / CONFIG).is_file() else None
     if not results:
         raise DuelError(f"{args.out}: no games played yet")
-    print(_write_standings(args.out, agents, results, args.markdown, required=False))
+    text, table = _write_standings(args.out, agents, results, args.markdown, required=False)
+    print(json.dumps({"games": len(results), "standings": table}) if args.json else text)
     return 0
 
 
-def _write_standings(out: Path, agents, results: list[dict], markdown: bool = False, required: bool = True) -> str:
-    """The standings table; also written to ``out/standings.json`` (where ``out`` is read-only and the
-    file is not ``required``, the table is only printed)."""
+def _write_standings(out: Path, agents, results: list[dict], markdown: bool = False,
+                     required: bool = True) -> tuple[str, list[dict]]:
+    """The standings as a table to print and as the rows of ``out/standings.json``, which is written too
+    (where ``out`` is read-only and the file is not ``required``, the table is only printed)."""
     from duel.standings import field, format_table, standings
 
     agents = field(results, agents)  # every agent that played counts, listed in the tournament's order first
     table = standings(results, agents)
+    rows = [s.as_dict() for s in table]
     tmp = out / ".standings.json.tmp"
     try:
-        tmp.write_text(json.dumps([s.as_dict() for s in table], indent=2) + "\n")
+        tmp.write_text(json.dumps(rows, indent=2) + "\n")
         os.replace(tmp, out / "standings.json")
     except OSError as err:
         if required:
             raise DuelError(f"{out}: cannot write standings.json ({err.strerror})") from None
         print(f"duel: {out}: standings.json not written ({err.strerror})", file=sys.stderr)
-    return f"{len(results)} games\n" + format_table(table, results, markdown)
+    return f"{len(results)} games\n" + format_table(table, results, markdown), rows
 
 
 class _GameProgress:
