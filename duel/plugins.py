@@ -154,7 +154,8 @@ def parameters(name: str) -> str:
     for parameter in signature.parameters.values():
         if parameter.name == "seed" or parameter.kind in (parameter.VAR_POSITIONAL, parameter.VAR_KEYWORD):
             continue
-        default = ("" if parameter.default is parameter.empty else "=unset" if parameter.default is None
+        unset = "=shipped" if parameter.name == "checkpoint" else "=unset"  # a learned agent's own weights
+        default = ("" if parameter.default is parameter.empty else unset if parameter.default is None
                    else f"={_toml_value(parameter.default)}")
         shown.append(f"{parameter.name}{default}")
     return ", ".join(shown)
