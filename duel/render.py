@@ -13,7 +13,9 @@ running: ``rerun`` or ``duel replay --web``) or, with ``rerun_path``, to a
 from __future__ import annotations
 
 import math
+import socket
 import uuid
+import warnings
 
 import numpy as np
 
@@ -60,6 +62,18 @@ def track_frame(tracks: np.ndarray, size: int = 480) -> np.ndarray:
     return frame
 
 
+VIEWER = ("127.0.0.1", 9876)
+"""Where the Rerun SDK looks for a viewer by default (``rerun+http://127.0.0.1:9876/proxy``)."""
+
+
+def _viewer_listening(timeout_s: float = 0.2) -> bool:
+    try:
+        with socket.create_connection(VIEWER, timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
 class LiveRecording:
     """One game logged step by step to a Rerun viewer (``path`` None) or to the ``.rrd`` file at ``path``."""
 
@@ -69,6 +83,13 @@ class LiveRecording:
         from duel.record import COLORS, blueprint, cone_strips
 
         self.rr = rr
+        self.rec = None
+        if path is None and not _viewer_listening():
+            # Connecting anyway would stall every close for the SDK's 5 s retry, then print gRPC errors.
+            warnings.warn(f"render_mode='rerun': no Rerun viewer at {VIEWER[0]}:{VIEWER[1]}, so nothing is shown; "
+                          "start one (rerun, or duel replay --web) or give rerun_path= to write the game to a file",
+                          stacklevel=2)
+            return
         self.rec = rr.RecordingStream("duel", recording_id=str(uuid.uuid4()))
         if path is None:
             self.rec.connect_grpc(default_blueprint=blueprint())
@@ -87,6 +108,8 @@ class LiveRecording:
         from duel.record import attitude_quaternions
 
         rr, rec = self.rr, self.rec
+        if rec is None:  # no viewer to show it to
+            return
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=step * DT)
         for i, side in enumerate(SIDES):
@@ -101,7 +124,8 @@ class LiveRecording:
             rec.log("log/outcome", rr.TextLog(f"{outcome} at step {step}", level=rr.TextLogLevel.INFO))
 
     def close(self) -> None:
-        self.rec.disconnect()
+        if self.rec is not None:
+            self.rec.disconnect()
 
 
 __all__ = ["RENDER_MODES", "LiveRecording", "check_render_mode", "track_frame"]

@@ -216,3 +216,28 @@ def test_the_single_face_refuses_a_bad_action_before_the_opponent_moves(action, 
     assert Counting.calls == calls and env.game.core.steps[0] == 0
     env.step(np.zeros(3))
     assert Counting.calls == calls + 1
+
+
+def test_the_rerun_mode_with_no_viewer_warns_once_and_does_not_wait_for_one(monkeypatch):
+    import socket
+
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+
+    import duel.render
+
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        closed = probe.getsockname()
+    monkeypatch.setattr(duel.render, "VIEWER", closed)
+    connects = []
+    monkeypatch.setattr("rerun.RecordingStream.connect_grpc", lambda *a, **k: connects.append(a))
+    game = duel.parallel_env("pursued", render_mode="rerun", max_steps=5)
+    with pytest.warns(UserWarning, match=f"no Rerun viewer at 127.0.0.1:{closed[1]}, so nothing is shown"):
+        game.reset(seed=1)
+    while game.agents:
+        game.step({"red": np.zeros(3), "blue": np.zeros(3)})
+    game.close()
+    assert connects == []  # the SDK never tried, so closing never waits its 5 s for a viewer
+    with pytest.warns(UserWarning, match="no Rerun viewer"):
+        check_env(gymnasium.make("duel/Duel-v0", opponent="scripted").unwrapped)  # every render mode, passed
