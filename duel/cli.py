@@ -269,6 +269,8 @@ def cmd_export(args) -> int:
 
 
 def cmd_replay(args) -> int:
+    from urllib.parse import quote
+
     path = check_recording(args.path)
     command = [sys.executable, "-m", "rerun_cli", str(path), "--bind", "127.0.0.1"]
     if args.web:
@@ -283,6 +285,12 @@ def cmd_replay(args) -> int:
     for flag, port in ports.items():
         _check_port_free(port)
         command += [flag, str(port)]
+    if args.web:
+        web, grpc = ports["--web-viewer-port"], ports["--port"]
+        source = quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
+        print(f"the viewer: http://127.0.0.1:{web}/?url={source}  (Ctrl-C ends it)\n"
+              f"from another machine: ssh -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc} THIS-HOST, "
+              "then open the same address there", flush=True)
     return _run_until_done(command)
 
 

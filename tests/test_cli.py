@@ -145,6 +145,8 @@ def test_replay_runs_the_viewer_on_localhost(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1", "--serve-web",
                                              "--web-viewer-port", "9090", "--port", "9876"]
+    assert proc.stdout.startswith("the viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy")
+    assert "ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876" in proc.stdout
 
 
 def test_replay_without_a_display_says_so_at_once_and_suggests_web(tmp_path):
