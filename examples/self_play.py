@@ -13,6 +13,11 @@ import sys
 from stable_baselines3 import PPO
 
 from agents.supersuit_vec import sb3_vec_env
+from duel.threads import set_threads, threads
+
+# torch and numba on one thread unless DUEL_THREADS says more: a thread that shares a busy core waits on it at
+# every step (docs/env.md, "Threads").
+set_threads(threads())
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--steps", type=int, default=200_000)

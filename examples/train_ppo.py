@@ -14,6 +14,11 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import duel  # noqa: F401 - registers duel/Duel-v0
+from duel.threads import set_threads, threads
+
+# torch and numba on one thread unless DUEL_THREADS says more: a thread that shares a busy core waits on it at
+# every step (docs/env.md, "Threads").
+set_threads(threads())
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--steps", type=int, default=200_000)
