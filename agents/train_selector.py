@@ -302,7 +302,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
         pool = league.Pool(opponents, config.league_pfsp, config.league_snapshots, seed + learner.episodes)
         saved = league.read_state(out) if previous is not None else None
         if saved is not None:
-            pool.load(saved, out / league.STATE)
+            pool.load(saved, out / league.STATE, _flown)
     blue = league.LeagueOpponents(pool, "blue", config.games) if pool is not None else opponents
     every, last_snapshot = (config.league_snapshot_every if pool is not None else 0), learner.episodes
     games = ChooserGames(SampledChooser(learner.net, learner.generator), paths, blue, config.games,
@@ -320,7 +320,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
                 last_snapshot = learner.episodes
                 folder = out / "league" / f"{learner.episodes:09d}"
                 save_selector(learner.net, folder, paths)
-                pool.add_snapshot(_flown(folder))
+                pool.add_snapshot(_flown(folder), folder.name)
                 league.write_state(out, pool, None, learner.episodes)
             if events.ended.size and run.due(config.eval_every, learner.episodes, config.episodes):
                 save_selector_state(learner, out / "last", paths, True)

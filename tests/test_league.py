@@ -41,8 +41,9 @@ def test_a_member_every_game_beats_falls_out_of_hard_draws_and_the_newest_snapsh
     pool.record(np.zeros(1, dtype=int), np.zeros(1))  # one loss moves the average by about 1 / WINDOW
     assert pool.score[0] == pytest.approx(1.0 - 1.0 / league.WINDOW)
     for n in range(3):
-        pool.add_snapshot(f"snap{n}")
+        pool.add_snapshot(f"snap{n}", f"{n:012d}")
     assert pool.members == ["scripted", "pursuit", "snap1", "snap2"] and pool.snapshots == ["snap0", "snap1", "snap2"]
+    assert pool.as_dict()["snapshots"] == ["000000000000", "000000000001", "000000000002"]
     assert len(pool.score) == len(pool.games) == 4
 
 
@@ -86,9 +87,9 @@ def test_a_ppo_league_run_snapshots_itself_writes_its_payoff_table_and_resumes_w
     out = tmp_path / "run"
     ppo.train(None, 0, out, progress=False, opponent="league", **SMOKE)
     state = json.loads((out / "league.json").read_text())
-    assert [Path(s.split('"')[1]).name for s in state["snapshots"]] == ["000000032768", "000000065536"]
+    assert state["snapshots"] == ["000000032768", "000000065536"]
     specs = [m["spec"] for m in state["members"]]
-    assert specs == ["scripted", "pursuit", *state["snapshots"]]
+    assert specs[:2] == ["scripted", "pursuit"] and [m["snapshot"] for m in state["members"][2:]] == state["snapshots"]
     assert abs(sum(m["probability"] for m in state["members"]) - 1.0) < 1e-3
     assert sum(m["games"] for m in state["members"]) > 0
     (table,) = state["payoff"]
@@ -97,14 +98,28 @@ def test_a_ppo_league_run_snapshots_itself_writes_its_payoff_table_and_resumes_w
         assert set(cells["training"]) == {"red", "blue"} and all(0 <= v <= 1 for v in cells["training"].values())
     pursuit = table["table"]["pursuit"]["training"]  # a fresh learner never beats pure pursuit in training
     assert pursuit["red"] <= 0.5 and pursuit["blue"] <= 0.5
-    BatchPlayer(state["snapshots"][0], "red", 2)  # a snapshot flies as flat_ppo
+    assert specs[2].startswith("flat_ppo[checkpoint=") and BatchPlayer(specs[2], "red", 2)  # flies as flat_ppo
 
+    # league.json is data: a spec written there is never loaded; the run rebuilds each snapshot from its folder
+    marker = tmp_path / "ran"
+    (tmp_path / "evil.py").write_text(f"open({str(marker)!r}, 'w').write('x')\nclass Evil:\n    pass\n")
+    tampered = {**state, "members": [*state["members"][:2], {**state["members"][2], "spec": f"{tmp_path}/evil.py:Evil"},
+                                     *state["members"][3:]]}
+    (out / "league.json").write_text(json.dumps(tampered))
     ppo.train(seed=0, out=out, resume=True, progress=False, steps=98_304)
     again = json.loads((out / "league.json").read_text())
+    assert not marker.exists() and again["members"][2]["spec"] == specs[2]
     assert again["snapshots"][:2] == state["snapshots"] and len(again["snapshots"]) == 3
     assert [m["games"] for m in again["members"][:2]] >= [m["games"] for m in state["members"][:2]]
 
-    (Path(state["snapshots"][0].split('"')[1]) / "policy.json").write_text('{"format": "something else"}')
+    outside = {**again, "snapshots": ["../../elsewhere", *again["snapshots"][1:]]}
+    (out / "league.json").write_text(json.dumps(outside))
+    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
+                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "a snapshot there is not a folder of OUT/league" in proc.stderr, proc.stderr
+    (out / "league.json").write_text(json.dumps(again))
+
+    (out / "league" / state["snapshots"][0] / "policy.json").write_text('{"format": "something else"}')
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
                            "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
@@ -117,9 +132,10 @@ def test_a_selector_league_snapshots_the_selector_as_pg_option(tmp_path):
                    opponent="league", league_members="scripted,pursuit", league_snapshot_every=64,
                    league_payoff_games=2)
     state = json.loads((out / "league.json").read_text())
-    assert len(state["snapshots"]) == 2 and all(s.startswith("pg_option[checkpoint=") for s in state["snapshots"])
-    assert set(state["payoff"][-1]["table"]) == {"scripted", "pursuit", *state["snapshots"]}
-    BatchPlayer(state["snapshots"][-1], "blue", 2)
+    snapshots = [m["spec"] for m in state["members"][2:]]
+    assert len(state["snapshots"]) == 2 and all(s.startswith("pg_option[checkpoint=") for s in snapshots)
+    assert set(state["payoff"][-1]["table"]) == {"scripted", "pursuit", *snapshots}
+    BatchPlayer(snapshots[-1], "blue", 2)
 
 
 def test_the_payoff_table_is_the_same_on_the_tournaments_worker_pool_and_on_ray_as_batched():

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,6 +103,7 @@ class Pool:
             raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
         self.members, self.fixed, self.weighting, self.keep = list(fixed), len(fixed), weighting, keep
         self.snapshots: list[str] = []  # every snapshot taken, oldest first; the newest ``keep`` are in the pool
+        self.folder_of: dict[str, str] = {}  # a snapshot's spec -> its folder's name in OUT/league
         self.score = np.full(len(fixed), 0.5)
         self.games = np.zeros(len(fixed))
         self.rng = np.random.default_rng(seed)
@@ -124,8 +126,10 @@ class Pool:
             self.score[m] = mine.mean() if fresh else (1.0 - reach) * self.score[m] + reach * mine.mean()
             self.games[m] += mine.size
 
-    def add_snapshot(self, spec: str) -> str | None:
-        """Put a snapshot of the learner into the pool; returns the snapshot it replaces, if any."""
+    def add_snapshot(self, spec: str, folder: str) -> str | None:
+        """Put a snapshot of the learner (flown by ``spec``, saved in ``OUT/league/<folder>``) into the pool;
+        returns the snapshot it replaces, if any."""
+        self.folder_of[spec] = folder
         self.snapshots.append(spec)
         self.members.append(spec)
         start = self.score[:self.fixed].mean() if self.fixed else 0.5  # a new self: as hard as the fixed, at first
@@ -139,27 +143,40 @@ class Pool:
 
     def as_dict(self) -> dict:
         return {"weighting": self.weighting, "keep": self.keep, "fixed": self.members[:self.fixed],
-                "snapshots": self.snapshots, "members": [
-                    {"spec": spec, "recent_score": round(float(s), 4), "games": int(g), "probability": round(float(q), 4)}
+                "snapshots": [self.folder_of[spec] for spec in self.snapshots], "members": [
+                    {"spec": spec, **({"snapshot": self.folder_of[spec]} if spec in self.folder_of else {}),
+                     "recent_score": round(float(s), 4), "games": int(g), "probability": round(float(q), 4)}
                     for spec, s, g, q in zip(self.members, self.score, self.games, self.probabilities())]}
 
-    def load(self, state: dict, where: Path) -> None:
-        """Go on with a saved pool (``league.json``); a snapshot that no longer loads is one line."""
+    def load(self, state: dict, where: Path, flown: Callable[[Path], str]) -> None:
+        """Go on with a saved pool (``league.json`` in ``where``'s folder), or one line saying why not.
+
+        ``league.json`` is data: its specs are never loaded. The fixed members are this run's own, and each
+        snapshot is rebuilt from its folder's name, ``flown(OUT/league/<name>)``, which must load as the
+        learner's kind.
+        """
         try:
-            members = [m["spec"] for m in state["members"]]
-            score = np.array([float(m["recent_score"]) for m in state["members"]])
-            games = np.array([float(m["games"]) for m in state["members"]])
-            snapshots = [str(s) for s in state["snapshots"]]
-        except (KeyError, TypeError, ValueError):
+            entries = state["members"]
+            score = np.array([float(m["recent_score"]) for m in entries])
+            games = np.array([float(m["games"]) for m in entries])
+            names = [m.get("snapshot") for m in entries[self.fixed:]]
+            taken = [str(n) for n in state["snapshots"]]
+        except (KeyError, TypeError, ValueError, AttributeError):
             raise DuelError(f"{where}: not a league this version reads") from None
-        if members[:self.fixed] != self.members[:self.fixed]:
-            raise DuelError(f"{where}: its fixed members {members[:self.fixed]} are not this run's")
-        for spec in members[self.fixed:]:
+        if len(entries) < self.fixed or [m.get("spec") for m in entries[:self.fixed]] != self.members[:self.fixed]:
+            raise DuelError(f"{where}: its fixed members are not this run's {self.members[:self.fixed]}")
+        if not all(isinstance(n, str) and n.isdigit() for n in [*names, *taken]):
+            raise DuelError(f"{where}: a snapshot there is not a folder of OUT/league")
+        folders = {n: flown(where.parent / "league" / n) for n in taken}
+        for name in names:
             try:
-                BatchPlayer(spec, "blue", 1)
+                BatchPlayer(folders.get(name) or flown(where.parent / "league" / name), "blue", 1)
             except PluginError as err:
                 raise DuelError(f"{where}: its snapshot does not load as the learner's kind: {err}") from None
-        self.members, self.snapshots, self.score, self.games = members, snapshots, score, games
+        specs = [folders.get(n) or flown(where.parent / "league" / n) for n in names]
+        self.members, self.score, self.games = self.members[:self.fixed] + specs, score, games
+        self.snapshots = [folders[n] for n in taken]
+        self.folder_of = {spec: name for name, spec in zip([*taken, *names], [*self.snapshots, *specs])}
 
 
 class LeagueOpponents:

@@ -398,7 +398,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                            seed + run.env_steps)
         saved = league.read_state(out) if resume else None
         if saved is not None:
-            pool.load(saved, out / league.STATE)
+            pool.load(saved, out / league.STATE, _flown)
     games = Games(config, seed + run.env_steps, pool)
     snapshot_every = config.league_snapshot_every if pool is not None else 0
     last_snapshot = run.env_steps
@@ -429,7 +429,7 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                 folder = out / "league" / f"{run.env_steps:012d}"
                 folder.mkdir(parents=True, exist_ok=True)
                 save_policy(net, folder / "policy.json", prior, {"env_steps": run.env_steps})
-                pool.add_snapshot(_flown(folder))
+                pool.add_snapshot(_flown(folder), folder.name)
                 league.write_state(out, pool, None, run.env_steps)
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
