@@ -347,8 +347,7 @@ def _flat_option(given: str) -> list[str]:
 
 
 def _flown(folder: Path) -> str:
-    """The plug-in spec that flies a saved selector."""
-    return f"pg_option[checkpoint={str(folder)!r}]".replace("'", '"')
+    return league.flown_by("pg_option", folder)
 
 
 def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig) -> SelectorNet | None:

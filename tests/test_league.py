@@ -78,7 +78,7 @@ def test_every_game_is_flown_by_the_member_it_drew_and_a_restart_draws_again():
 def test_bad_league_settings_are_one_line_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--preset", "smoke", "--opponent",
-                           "league", *args, "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "league", *args, "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
     assert not out.exists()
 
@@ -115,13 +115,13 @@ def test_a_ppo_league_run_snapshots_itself_writes_its_payoff_table_and_resumes_w
     outside = {**again, "snapshots": ["../../elsewhere", *again["snapshots"][1:]]}
     (out / "league.json").write_text(json.dumps(outside))
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
-                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2 and "a snapshot there is not a folder of OUT/league" in proc.stderr, proc.stderr
     (out / "league.json").write_text(json.dumps(again))
 
     (out / "league" / state["snapshots"][0] / "policy.json").write_text('{"format": "something else"}')
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
-                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert "league.json: its snapshot does not load as the learner's kind" in proc.stderr
 
@@ -162,6 +162,6 @@ def test_an_empty_league_is_refused():
 def test_bad_selector_settings_are_one_line_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", *args,
-                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
     assert not out.exists()

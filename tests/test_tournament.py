@@ -180,14 +180,14 @@ def test_the_command_reports_progress_in_plain_lines_and_prints_the_standings(tm
 def test_tournament_and_standings_end_with_one_json_object_when_asked(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios",
                            "pursued", "--games", "1", "--out", str(tmp_path), "--json", "--highlight"],
-                          cwd=ROOT, capture_output=True, text=True)
+                          cwd=ROOT, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)  # the whole of stdout: the table and the hint go unprinted
     assert summary["games"] == 2 and [s["agent"] for s in summary["standings"]] == ["pursuit", "hold"]
     assert summary["standings"] == json.loads((tmp_path / "standings.json").read_text())
     assert Path(summary["highlight"]["recording"]).is_file()
     again = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--json"],
-                           cwd=ROOT, capture_output=True, text=True)
+                           cwd=ROOT, capture_output=True, text=True, check=False)
     assert again.returncode == 0 and json.loads(again.stdout) == {"games": 2, "standings": summary["standings"]}
 
 

@@ -83,6 +83,11 @@ def check_settings(config: LeagueSettings) -> None:
         raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
 
 
+def flown_by(plugin: str, checkpoint: Path) -> str:
+    """The spec that flies a saved checkpoint (a file or its folder) with ``plugin``: ``flat_ppo[checkpoint="..."]``."""
+    return f"{plugin}[checkpoint={str(checkpoint)!r}]".replace("'", '"')
+
+
 def tag(spec: str) -> str:
     """A member's name in TensorBoard: a snapshot as ``self-<env steps>``, a plug-in as its spec."""
     found = re.search(r"league/(\d+)", spec)
@@ -305,6 +310,7 @@ __all__ = [
     "LeagueSettings",
     "Pool",
     "check_settings",
+    "flown_by",
     "payoff",
     "read_state",
     "report",

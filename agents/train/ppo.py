@@ -470,8 +470,7 @@ def _initial(config: PPOConfig) -> PPONet:
 
 
 def _flown(policy: Path) -> str:
-    """The plug-in spec that flies a saved policy (a file or its folder)."""
-    return f"flat_ppo[checkpoint={str(policy)!r}]".replace("'", '"')
+    return league.flown_by("flat_ppo", policy)
 
 
 def gae(reward, done, value, next_value, gamma: float, lam: float) -> torch.Tensor:
