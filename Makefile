@@ -18,11 +18,12 @@ $(RAY_STAMP): $(STAMP) requirements-ray.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-ray.lock
 	rm -f $(VENV)/.ray-* && touch $@
 
-# A short round robin of the shipped agents on the paper's three scenarios; records the game worth watching.
-DEMO_AGENTS := option-QP,pursuit,scripted,evade,random
+# A short round robin of the flagship and the shipped opponents on the paper's three scenarios; records the
+# pg_option game most worth watching, with its option timeline.
+DEMO_AGENTS := pg_option,pursuit,scripted,evade,random
 demo: $(STAMP)
 	@mkdir -p runs && rm -rf runs/demo  # a fresh run: a kept folder would resume games played by older code
-	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight
+	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight pg_option
 	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
 test: $(RAY_STAMP)

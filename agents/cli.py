@@ -7,7 +7,44 @@ import argparse
 import json
 import sys
 
-from agents.options import NAMES, REWARD_SETS, STATES
+from agents.option_names import NAMES, REWARD_SETS, STATES
+
+
+class LazyFlags(argparse.ArgumentParser):
+    """A training command's parser, whose flags (one per field of its settings dataclass) are added when it
+    is used: the dataclasses live beside the trainers, which import torch, and ``duel --help`` must not."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._flags: tuple | None = None
+
+    def flags_from(self, module: str, config: str, skip: str | tuple[str, ...] = (), presets: bool = False) -> None:
+        """Add the flags of ``module.config`` on first use; ``skip``: fields not offered (or the name of the
+        module's tuple of them); ``presets``: first a ``--preset`` naming the module's ``PRESETS``."""
+        self._flags = (module, config, skip, presets)
+
+    def _add_flags(self) -> None:
+        if self._flags is None:
+            return
+        import importlib
+
+        from agents.config import add_flags
+
+        module_name, config, skip, presets = self._flags
+        self._flags = None
+        module = importlib.import_module(module_name)
+        if presets:
+            self.add_argument("--preset", help=f"{', '.join(module.PRESETS)} (default: fast); every setting "
+                              "below defaults to the preset's")
+        add_flags(self, getattr(module, config), skip=getattr(module, skip) if isinstance(skip, str) else skip)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._add_flags()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self) -> str:
+        self._add_flags()
+        return super().format_help()
 
 
 def register(subparsers, common: argparse.ArgumentParser) -> None:
@@ -28,7 +65,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     exploit.set_defaults(func=cmd_exploit)
 
     train = subparsers.add_parser("train", parents=[common], help="train the learned controllers")
-    what = train.add_subparsers(dest="what", required=True)
+    what = train.add_subparsers(dest="what", required=True, parser_class=LazyFlags)
     option = what.add_parser("option", parents=[common], help="one option policy with SAC")
     option.add_argument("option", type=str.upper, choices=(*NAMES, "FLAT"),
                         help="an option, or FLAT: the flat_sac baseline, one policy for the whole game")
@@ -46,28 +83,18 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
                         "buffer before training (default 0)")
     option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
-    from agents.config import add_flags
-    from agents.train_options import FLAGGED, Preset
-
-    add_flags(option, Preset, skip=FLAGGED)
+    option.flags_from("agents.train_options", "Preset", skip="FLAGGED")
     option.set_defaults(func=cmd_train_option)
-
-    from agents.train_selector import PRESETS as SELECTOR_PRESETS
-    from agents.train_selector import SelectorConfig
 
     selector = what.add_parser("selector", parents=[common], help="the PG-option selector by policy gradient "
                                "(over trained options)")
-    selector.add_argument("--preset", help=f"{' or '.join(SELECTOR_PRESETS)} (default: fast); "
-                          "every setting below defaults to the preset's")
     selector.add_argument("--seed", type=int, default=0)
     selector.add_argument("--out", required=True, help="folder for the selector, provenance, curve and TensorBoard")
     selector.add_argument("--options", help="folder holding AG/best.json ... QP/best.json (default: the shipped options)")
     selector.add_argument("--init", help="selector folder whose weights training starts from (same options)")
     selector.add_argument("--resume", action="store_true", help="go on from OUT/last")
-    add_flags(selector, SelectorConfig)
+    selector.flags_from("agents.train_selector", "SelectorConfig", presets=True)
     selector.set_defaults(func=cmd_train_selector)
-
-    from agents.train_egreedy import EGreedyConfig
 
     egreedy = what.add_parser("egreedy", parents=[common], help="the epsilon-greedy option baseline "
                               "(SMDP Q-learning over trained options)")
@@ -75,19 +102,14 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     egreedy.add_argument("--seed", type=int, default=0)
     egreedy.add_argument("--out", required=True, help="folder for the Q-network, provenance and TensorBoard")
     egreedy.add_argument("--options", help="folder holding AG/best.json ... QP/best.json (default: the shipped options)")
-    add_flags(egreedy, EGreedyConfig)
+    egreedy.flags_from("agents.train_egreedy", "EGreedyConfig")
     egreedy.set_defaults(func=cmd_train_egreedy)
 
-    from agents.train.ppo import PRESETS as PPO_PRESETS
-    from agents.train.ppo import PPOConfig
-
     ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
-    ppo.add_argument("--preset", help=f"{' or '.join(PPO_PRESETS)} (default: fast); every setting below "
-                     "defaults to the preset's")
     ppo.add_argument("--seed", type=int, default=0)
     ppo.add_argument("--out", required=True, help="folder for the policy, provenance and TensorBoard")
     ppo.add_argument("--resume", action="store_true", help="go on from OUT/last.pt")
-    add_flags(ppo, PPOConfig, skip=("threads",))  # --threads: the duel command's own, for every command
+    ppo.flags_from("agents.train.ppo", "PPOConfig", skip=("threads",), presets=True)  # --threads: the duel command's own
     ppo.set_defaults(func=cmd_train_ppo)
 
     pipeline = what.add_parser("pg-option", parents=[common], help="the whole PG-option pipeline from nothing: "

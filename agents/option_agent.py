@@ -14,7 +14,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import torch
 from stable_baselines3 import SAC
 
 from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
@@ -30,6 +29,7 @@ from agents.ppo_agent import FORMAT as PPO_FORMAT
 from agents.ppo_agent import description_problem as ppo_problem
 from agents.ppo_agent import load_policy as load_ppo_policy
 from agents.ppo_agent import net_of as ppo_net
+from agents.torch_threads import torch
 from duel.errors import PluginError
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"

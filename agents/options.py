@@ -46,8 +46,10 @@ from typing import Callable
 
 import numpy as np
 
+from agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
 from duel.core import SIDES
 from duel.errors import PluginError
+from duel.rewards import CORRECTED, PAPER, terms
 from duel.rules import Rules, zone_mask
 
 RULES = Rules()
@@ -55,8 +57,6 @@ Q_MAX_DEG = RULES.q_max_deg
 D_MIN, D_MAX = RULES.d_min, RULES.d_max
 OPTION_STEPS = 500
 """Steps after which an option fails (Table 1) and its training episode is truncated."""
-NAMES = ("AG", "QE", "SC", "QP")
-STATES = ("relative", "eq6", "heading")
 OBS_SIZE = 15
 """What an option policy is given: the eq. 8 13-vector, then the opponent's pitch and heading.
 
@@ -87,22 +87,6 @@ def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray
 D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
 
-def terms(obs: np.ndarray) -> dict[str, np.ndarray]:
-    """The reward terms of paper §3.1 (rules §6), from the learner's observation."""
-    d = obs[..., D].astype(np.float64)
-    q_m, q_t = np.degrees(obs[..., Q_M]), np.degrees(obs[..., Q_T])
-    in_range = (D_MIN < d) & (d < D_MAX)
-    return {
-        "R_mq1": -q_m / 180.0,
-        "R_mq2": (q_m < Q_MAX_DEG).astype(np.float64),
-        "R_tq1": -q_t / 180.0,
-        "R_tq2": (q_t < Q_MAX_DEG).astype(np.float64),
-        "R_d1": in_range.astype(np.float64),
-        "R_d2": np.where(in_range, 0.0, -3.0),
-        "R_d3": d / D_MAX,
-    }
-
-
 def zones(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(opponent in our zone, we in its zone), eq. 5 without the timers."""
     return zone_mask(obs[..., Q_M], obs[..., D], RULES), zone_mask(obs[..., Q_T], obs[..., D], RULES)
@@ -113,48 +97,6 @@ def situation(obs: np.ndarray) -> np.ndarray:
     ours, theirs = zones(obs)
     its_advantage = obs[..., Q_T] < obs[..., Q_M]  # a tie is nobody's: it goes to QP
     return np.select([ours & theirs, theirs, ~ours & its_advantage], [0, 1, 2], default=3)
-
-
-# --- paper reward set (rules §6, verbatim) -------------------------------------------------
-
-def _paper_ag(t):
-    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"]) + 0.2 * (t["R_d1"] + t["R_d2"] + t["R_d3"] / 5)
-
-
-def _paper_qe(t):
-    return 0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * (t["R_d1"] + t["R_d3"] / 5)
-
-
-def _paper_sc(t):
-    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * t["R_d3"]
-
-
-def _paper_qp(t):
-    return 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5)
-
-
-# --- corrected reward set -----------------------------------------------------------------
-
-def _corrected_ag(t):
-    # AG's paper form already rewards raising q_t; its R_d3/5 term paid for drifting away,
-    # now capped at D_max so the option keeps the opponent close while it slips off its nose.
-    return (0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"])
-            + 0.2 * (t["R_d1"] + t["R_d2"] + np.minimum(t["R_d3"], 1.0) / 5))
-
-
-def _corrected_qe(t):
-    # Escaping means raising q_t and leaving the zone's range: both QE terms flip sign.
-    return -0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * t["R_d1"] + 0.1 * np.minimum(t["R_d3"], 2.0)
-
-
-def _corrected_sc(t):
-    # The distance term is capped: past D_max running away no longer pays.
-    return 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * np.minimum(t["R_d3"], 1.0)
-
-
-def _corrected_qp(t):
-    # Pursuit must not fly into the opponent's cone on the way: its cone costs what ours pays.
-    return 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5) - 0.5 * t["R_tq2"]
 
 
 GAMMA = 0.99
@@ -242,28 +184,27 @@ def _never(obs):
 
 AG = Option(
     "AG", "advantage game", "leaves the mutual threat zone",
-    {"paper": _paper_ag, "corrected": _corrected_ag},
+    {"paper": PAPER["AG"], "corrected": CORRECTED["AG"]},
     success=lambda obs, _captured: ~zones(obs)[1] & (obs[..., D] <= D_MAX + 1000.0),
     failure=_never)
 QE = Option(
     "QE", "quick escape", "escapes the opponent's zone",
-    {"paper": _paper_qe, "corrected": _corrected_qe},
+    {"paper": PAPER["QE"], "corrected": CORRECTED["QE"]},
     success=_out_of_its_zone, failure=_never)
 SC = Option(
     "SC", "situation change", "reaches an advantage (QP's situation)",
-    {"paper": _paper_sc, "corrected": _corrected_sc},
+    {"paper": PAPER["SC"], "corrected": CORRECTED["SC"]},
     success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone)
 QP = Option(
     "QP", "quick pursuit", "captures",
-    {"paper": _paper_qp, "corrected": _corrected_qp},
+    {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
     success=lambda obs, captured: captured, failure=_in_its_zone)
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
-REWARD_SETS = ("paper", "corrected")
 
 FLAT = Option(
     "FLAT", "whole game", "captures, from the starts of the paper's three scenarios",
-    {"paper": _paper_qp, "corrected": _corrected_qp},
+    {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
     success=lambda obs, captured: captured, failure=_never, whole_game=True)
 """Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an
 option on the outcome (capture, or losing the game) with QP's per-step rewards as shaping."""

@@ -33,12 +33,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from torch import nn
 
 from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
+from agents.torch_threads import torch
 from duel.errors import PluginError
 from duel.fingerprint import file_sha256
 

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import torch
 from torch import nn
 
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
 from agents.policy_file import load_weights, policy_files, read_description, widths_problem, write_description
+from agents.torch_threads import torch
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"

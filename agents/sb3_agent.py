@@ -89,16 +89,59 @@ class SB3Agent:
         self.normalized = bool(np.isinf(observation.low[6]))  # raw speeds are bounded to [40, 200] m/s
         self.center, self.scale = NORMALIZE_CENTER, NORMALIZE_SCALE
         self.deterministic = deterministic
+        self.statistics = _vec_normalize(source)
+        self.files = [str(source)] + ([str(self.statistics.path)] if self.statistics else [])
 
     def act_batch(self, obs, info):
         obs = np.asarray(obs, dtype=np.float32)
         if self.normalized:
             obs = (obs - self.center) / self.scale
+        if self.statistics is not None:
+            obs = self.statistics(obs)
         actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
 
     def act(self, obs, info):
         return self.act_batch(np.asarray(obs)[None], info)[0]
+
+
+class _ObservationStatistics(NamedTuple):
+    """SB3 ``VecNormalize``'s observation statistics, as :func:`duel.sb3.save_normalization` saves them."""
+
+    path: Path
+    mean: np.ndarray
+    std: np.ndarray
+    clip: float
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
+
+
+def _vec_normalize(model: Path) -> _ObservationStatistics | None:
+    """The statistics saved beside ``model``; None if there are none. A model with only a pickled
+    ``VecNormalize`` beside it is refused: flown on raw observations it would fly blind, and the pickle is
+    never loaded."""
+    from duel.sb3 import normalization_path
+
+    path = normalization_path(model)
+    if not path.is_file():
+        pickled = sorted(p.name for p in model.parent.glob("*.pkl") if "normal" in p.name.lower())
+        if pickled:
+            raise _refuse(model, f"{pickled[0]} beside it looks like pickled VecNormalize statistics, which this "
+                          f"plug-in never loads; save them as data with duel.sb3.save_normalization(venv, "
+                          f"{str(model)!r}) (writes {path.name}), or move the .pkl away if the model does not use it")
+        return None
+    try:
+        data = json.loads(path.read_bytes()[:1 << 16])
+        mean, var = (np.asarray(data[key], dtype=np.float64) for key in ("mean", "var"))
+        clip, epsilon = float(data["clip_obs"]), float(data["epsilon"])
+    except (OSError, ValueError, TypeError, KeyError):
+        raise _refuse(path, "not VecNormalize statistics as duel.sb3.save_normalization writes them") from None
+    if data.get("format") != "duel-vecnormalize-1" or mean.shape != (13,) or var.shape != (13,) or not (
+            np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all() and clip > 0 and epsilon > 0):
+        raise _refuse(path, "VecNormalize statistics for 13 observations expected: finite mean, var >= 0, "
+                      "clip_obs > 0, epsilon > 0")
+    return _ObservationStatistics(path, mean.astype(np.float32), np.sqrt(var + epsilon).astype(np.float32), clip)
 
 
 def _refuse(path: Path, fault: str) -> PluginError:
@@ -412,9 +455,9 @@ def _shown(value) -> str:
 def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation: Box, action: Box, kwargs: dict):
     """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
     import gymnasium as gym
-    import torch
 
     from agents.policy_file import tensors_of, torch_zip_problem, weights_limit
+    from agents.torch_threads import torch
 
     spaces = (gym.spaces.Box(observation.low.astype(observation.dtype), observation.high.astype(observation.dtype),
                              observation.shape, observation.dtype),

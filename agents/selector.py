@@ -33,7 +33,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-import torch
 from torch import nn
 
 from agents.config import atomic_write
@@ -48,6 +47,7 @@ from agents.policy_file import (
     read_json,
     widths_problem,
 )
+from agents.torch_threads import torch
 from duel.errors import PluginError
 from duel.fingerprint import file_sha256
 

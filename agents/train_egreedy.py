@@ -29,12 +29,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from agents.config import setting
 from agents.options import NAMES, OBS_SIZE
 from agents.selector import SelectorNet, save_selector
 from agents.selector_env import ChooserGames
+from agents.torch_threads import torch
 from agents.train.loop import Run
 from agents.train_selector import greedy_score, option_paths, split_opponents
 from duel.errors import DuelError, PluginError

@@ -32,7 +32,6 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
@@ -43,6 +42,7 @@ from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
 from agents.policy_file import export_policy
+from agents.torch_threads import torch
 from agents.train.loop import Run
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer

@@ -50,13 +50,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from agents.config import atomic_write, setting
 from agents.option_agent import check_option_file, default_checkpoint, option_file
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, load_selector, save_selector
 from agents.selector_env import ChooserGames
+from agents.torch_threads import torch
 from agents.train import league
 from agents.train.loop import Run
 from duel import bounds

@@ -1,13 +1,35 @@
 """duel: one-on-one UAV pursuit-evasion in 3D (see README.md and docs/rules.md)."""
 
-from duel.batch import BatchEnv, batch_env
-from duel.env import DuelEnv, parallel_env
-from duel.errors import ActionError, DuelError, PluginError, RecordingError, ScenarioError
-from duel.plugins import load_agent
-from duel.rules import Outcome, Rules
-from duel.scenario import Scenario, load_scenario
-from duel.single import SingleAgentEnv, single_agent_env
-from duel.vector import SingleAgentVectorEnv, vector_env
+from importlib import import_module
+
+# Each public name is imported on first use: `duel --help` or `duel standings` must not pay for numba,
+# PettingZoo and Rerun, which only games need.
+_HOMES = {
+    "BatchEnv": "duel.batch", "batch_env": "duel.batch",
+    "DuelEnv": "duel.env", "parallel_env": "duel.env",
+    "ActionError": "duel.errors", "DuelError": "duel.errors", "PluginError": "duel.errors",
+    "RecordingError": "duel.errors", "ScenarioError": "duel.errors",
+    "load_agent": "duel.plugins",
+    "Outcome": "duel.rules", "Rules": "duel.rules",
+    "Scenario": "duel.scenario", "load_scenario": "duel.scenario",
+    "SingleAgentEnv": "duel.single", "single_agent_env": "duel.single",
+    "SingleAgentVectorEnv": "duel.vector", "vector_env": "duel.vector",
+    "sb3_vec_env": "duel.sb3",  # needs Stable-Baselines3
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    if name not in _HOMES:
+        raise AttributeError(f"module 'duel' has no attribute {name!r}")
+    value = getattr(import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
 
 
 def _register() -> None:
@@ -19,10 +41,3 @@ def _register() -> None:
 
 
 _register()
-
-__all__ = [
-    "ActionError", "BatchEnv", "DuelEnv", "DuelError", "Outcome", "PluginError", "RecordingError", "Rules",
-    "Scenario", "ScenarioError", "SingleAgentEnv", "batch_env", "load_agent", "load_scenario", "parallel_env",
-    "SingleAgentVectorEnv", "single_agent_env", "vector_env",
-]
-

@@ -14,7 +14,10 @@
     #0.10
     ...
 
-one frame (``#seconds``) per step of 0.1 s. Positions go from the testbed's
+one frame (``#seconds``) per step of 0.1 s, and at the last one the outcome: a
+``Message`` event with the game's one-line summary, and for each aircraft the
+game ends for (captured, on the ground, collided) a ``Destroyed`` event and its
+removal (``-1``), so Tacview shows who was lost and when. Positions go from the testbed's
 metres (X north, Y up, Z east, about the scenario centre) to degrees of
 longitude and latitude about the fixed reference point :data:`REFERENCE`
 (a local flat-earth map, exact to well under a metre over the tens of
@@ -59,8 +62,16 @@ def to_metres(longitude: np.ndarray, latitude: np.ndarray) -> tuple[np.ndarray, 
     return north, east
 
 
-def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title: str) -> Path:
-    """Write a game's states (T, 2, 6: steps, red/blue, x y z v theta phi) as ACMI text, atomically."""
+LOST = {"red_capture": ("blue",), "blue_capture": ("red",), "mutual_capture": ("red", "blue"),
+        "collision": ("red", "blue"), "red_ground": ("red",), "blue_ground": ("blue",),
+        "double_ground": ("red", "blue"), "timeout": (), "forfeit": ()}
+"""The aircraft each ending takes out of the sky (a timeout or a forfeit: none)."""
+
+
+def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title: str,
+               outcome: str | None = None, summary: str = "") -> Path:
+    """Write a game's states (T, 2, 6: steps, red/blue, x y z v theta phi) as ACMI text, atomically; with
+    its ``outcome`` label, the events of its end (see the module docstring)."""
     path = Path(path)
     check_output(path)
     state = np.asarray(state, dtype=np.float64)
@@ -82,6 +93,11 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
             extra = (f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},"
                      "Type=Air+FixedWing" if step == 0 else "")
             lines.append(f"{_IDS[side]:x},T={t}{extra},IAS={v:.1f}")
+    if outcome is not None:
+        lines.append(f"0,Event=Message|{'|'.join(f'{_IDS[s]:x}' for s in SIDES)}|{_escape(summary or outcome)}")
+        for side in LOST.get(outcome, ()):
+            lines.append(f"0,Event=Destroyed|{_IDS[side]:x}|{_escape(outcome.replace('_', ' '))}")
+        lines += [f"-{_IDS[side]:x}" for side in LOST.get(outcome, ())]
     try:
         fd, tmp = temporary_beside(path)
     except OSError as err:
@@ -120,8 +136,9 @@ def _escape(text: str) -> str:
     return text.replace("\\", "\\\\").replace(",", "\\,").replace("\n", " ")
 
 
-def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
-    """A duel recording's states (T, 2, 6), the two agents' names and its title, from its ``.rrd``.
+def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, str]:
+    """A duel recording's states (T, 2, 6), the two agents' names, its title and its outcome line
+    (``"red wins: red_capture after 212 steps"``; empty if it has none), from its ``.rrd``.
 
     A recording of anything else, even one with ``/world/red`` and ``/world/blue`` entities, raises
     :class:`RecordingError` naming the entity and what it lacks; so do positions or attitudes that are
@@ -131,7 +148,7 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
     from duel.record import read_chunks
 
     rows: dict[tuple[str, str], dict[int, list]] = {}
-    title = ""
+    title = summary = ""
     for chunk in read_chunks(path):  # the blueprint's chunks name no /world or /description entity
         entity = str(chunk.entity_path)
         batch = chunk.to_record_batch()
@@ -139,6 +156,9 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
         if entity == "/description" and "TextDocument:text" in table:
             texts = table["TextDocument:text"].to_pylist()
             title = str(texts[0][0]) if texts and texts[0] else ""
+        if entity == "/log/outcome" and "TextLog:text" in table:
+            texts = table["TextLog:text"].to_pylist()
+            summary = str(texts[-1][0]) if texts and texts[-1] else ""
         if chunk.is_static or "step" not in table:
             continue
         try:
@@ -172,7 +192,13 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str]:
             state[0, i, 3] = step_lengths[0]
     match = re.match(r"(.*) \(red\) vs (.*) \(blue\) on ", title)
     names = {"red": match[1], "blue": match[2]} if match else {"red": "red", "blue": "blue"}
-    return state, names, title
+    return state, names, title, summary
+
+
+def outcome_of(summary: str) -> str | None:
+    """The outcome label in a game's one-line summary (:attr:`duel.play.GameResult.summary`), or None."""
+    match = re.match(r"\S+ wins: (\w+) after \d+ steps", summary)
+    return match[1] if match and match[1] in LOST else None
 
 
 def _track(path, rows: dict, entity: str, column: str, width: int) -> np.ndarray:
@@ -198,8 +224,8 @@ def _track(path, rows: dict, entity: str, column: str, width: int) -> np.ndarray
 def export(rrd: str | Path, acmi: str | Path) -> Path:
     """``duel export``: a recorded game as ACMI text; the output is checked before the recording is read."""
     check_output(acmi, rrd)
-    state, names, title = read_recording(rrd)
-    return write_acmi(acmi, state, names, title)
+    state, names, title, summary = read_recording(rrd)
+    return write_acmi(acmi, state, names, title, outcome_of(summary), summary)
 
 
 __all__ = ["REFERENCE", "check_output", "export", "read_recording", "to_degrees", "to_metres", "write_acmi"]

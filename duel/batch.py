@@ -67,7 +67,7 @@ class BatchEnv:
         bounds.games(n, "n", most=bounds.MAX_BATCH)
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = check_step_reward(step_reward)
+        self.step_reward = check_step_reward(step_reward, self.scenario.game_rules())
         self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps, threads)
         self._sample = starts if starts is not None else self.scenario.starts().sample
         self._own_starts = starts is not None

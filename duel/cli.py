@@ -16,11 +16,10 @@ import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from duel import bounds, plugins
+# Only what every command needs: each command imports its own (numba, Rerun, torch through a plug-in), so
+# that `duel --help`, `duel agents` and `duel standings` start at once.
+from duel import bounds
 from duel.errors import DuelError, catch_termination, catch_user_interrupt
-from duel.play import Referee, evaluate, play_game
-from duel.record import check_recording, write_recording
-from duel.scenario import known_scenarios, load_scenario
 from duel.threads import check_threads, set_threads, threads
 
 DEMO_HINT = "replay it with: duel replay {path}   (no display? add --web and open the printed address)"
@@ -133,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
     ev.add_argument("--batch", type=int, default=0, help="play this many games at once in one process "
                     "(the same games; fastest for agents with act_batch; default: 0, one by one)")
+    ev.add_argument("--plot", type=Path, help="also draw how the games ended, per scenario, as OUT.png or OUT.svg "
+                    "(--scenario may name several, comma-separated)")
     ev.set_defaults(func=cmd_eval)
 
     tour = sub.add_parser("tournament", parents=[common], help="colour-swapped round robin between plug-ins")
@@ -150,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
     tour.add_argument("--json", action="store_true", help="end with one JSON object on stdout: the games, the "
                       "standings and the highlight's recording")
-    tour.add_argument("--highlight", action="store_true",
-                      help="record the game most worth watching (the longest capture by the lower-rated side) as OUT/highlight.rrd")
+    tour.add_argument("--highlight", nargs="?", const=True, default=None, metavar="AGENT",
+                      help="record the game most worth watching (the longest capture by the lower-rated side) as "
+                      "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games")
     tour.add_argument("--restart", action="store_true", help="OUT holds games of another tournament, or "
                       "of agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
     tour.add_argument("--backend", default="local", help="local (default) or ray")
@@ -173,15 +175,25 @@ def build_parser() -> argparse.ArgumentParser:
     match.add_argument("--restart", action="store_true", help="OUT holds another match's games, or games of "
                        "agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
     match.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
+    match.add_argument("--plot", type=Path, help="also draw the LLR path between its bounds and the Elo estimate "
+                       "over the games as OUT.png or OUT.svg")
     match.set_defaults(func=cmd_match)
 
     stand = sub.add_parser("standings", parents=[common], help="print a tournament's standings")
     stand.add_argument("out", type=Path, help="the tournament's folder")
     stand.add_argument("--markdown", action="store_true", help="as Markdown tables")
     stand.add_argument("--json", action="store_true", help="one JSON object on stdout: the games and the standings")
+    stand.add_argument("--plot", type=Path, help="also draw the Elo ratings and the head-to-head scores as "
+                       "OUT.png or OUT.svg")
     stand.set_defaults(func=cmd_standings)
 
     sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
+    check = sub.add_parser("check", parents=[common], help="play an agent against each shipped opponent and "
+                           "report shape, range, speed, determinism and batch problems before it enters anything")
+    check.add_argument("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]")
+    check.add_argument("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)")
+    check.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    check.set_defaults(func=cmd_check)
     sub.add_parser("scenarios", parents=[common], help="list the scenarios").set_defaults(func=cmd_scenarios)
     # Commands of installed packages (training lives in agents/), as plug-ins like the agents.
     for entry in entry_points(group="duel.commands"):
@@ -199,6 +211,11 @@ def _check_out_folder(out: Path) -> None:
 
 
 def cmd_run(args) -> int:
+    from duel import plugins
+    from duel.play import Referee, play_game
+    from duel.record import write_recording
+    from duel.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     if args.out is not None:
         _check_out_folder(args.out)
@@ -216,7 +233,7 @@ def cmd_run(args) -> int:
             from duel.acmi import write_acmi
 
             write_acmi(args.out, result.trace.arrays()["state"], {"red": result.red, "blue": result.blue},
-                       result.title)
+                       result.title, result.outcome, line)
         else:
             write_recording(args.out, result.trace, scenario.game_rules(), result.title, line)
         summary["recording"] = str(args.out)
@@ -270,6 +287,8 @@ def cmd_export(args) -> int:
 
 def cmd_replay(args) -> int:
     from urllib.parse import quote
+
+    from duel.record import check_recording
 
     path = check_recording(args.path)
     command = [sys.executable, "-m", "rerun_cli", str(path), "--bind", "127.0.0.1"]
@@ -331,30 +350,52 @@ def _run_until_done(command: list[str]) -> int:
 
 
 def cmd_eval(args) -> int:
+    from duel import plugins
+    from duel.play import evaluate
+    from duel.scenario import load_scenario
+
     bounds.games(args.episodes, "--episodes")
     bounds.workers(args.workers)
     bounds.games(args.batch, "--batch", least=0, most=bounds.MAX_BATCH)
     red, blue = plugins.parse_spec(args.red), plugins.parse_spec(args.blue)
-    load_scenario(args.scenario)  # a bad scenario fails here, before any game
+    scenarios = split_agents(args.scenario)
+    for scenario in scenarios:  # a bad scenario fails here, before any game
+        load_scenario(scenario)
+    if args.plot is not None:
+        from duel.plots import check_plot_path
+
+        check_plot_path(args.plot)
     time_limit = _time_limit(args)
-    progress = _GameProgress(args.episodes, f"{red} vs {blue}")
-    try:
-        with _plugin_output_to_stderr(args.json):
-            for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
-                plugins.load_agent(spec)
-            result = evaluate(red, blue, args.scenario, args.episodes, args.seed, args.workers,
-                              progress=progress, batch=args.batch, time_limit_s=time_limit, on_hang=_hung)
-    finally:
-        progress.close()
+    results = []
+    for scenario in scenarios:
+        progress = _GameProgress(args.episodes, f"{red} vs {blue}" + (f" on {scenario}" if len(scenarios) > 1 else ""))
+        try:
+            with _plugin_output_to_stderr(args.json):
+                for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
+                    plugins.load_agent(spec)
+                results.append(evaluate(red, blue, scenario, args.episodes, args.seed, args.workers,
+                                        progress=progress, batch=args.batch, time_limit_s=time_limit,
+                                        on_hang=_hung))
+        finally:
+            progress.close()
+    if args.plot is not None:
+        from duel.plots import evaluation_plot
+
+        evaluation_plot([r.as_dict() for r in results], args.plot)
     if args.json:
-        print(json.dumps(result.as_dict()))
+        dicts = [r.as_dict() for r in results]
+        print(json.dumps(dicts[0] if len(dicts) == 1 else {"evaluations": dicts}))
         return 0
-    low, high = result.ci95
-    print(f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, seed {args.seed}")
-    print(f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
-          f"mean length {result.mean_steps:.0f} steps")
-    for outcome, count in result.outcomes.items():
-        print(f"  {outcome:<15} {count}")
+    for result in results:
+        low, high = result.ci95
+        print(f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
+              f"seed {args.seed}")
+        print(f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
+              f"mean length {result.mean_steps:.0f} steps")
+        for outcome, count in result.outcomes.items():
+            print(f"  {outcome:<15} {count}")
+    if args.plot is not None:
+        print(f"plot: {args.plot}")
     return 0
 
 
@@ -373,16 +414,20 @@ def split_agents(text: str) -> list[str]:
 
 
 def cmd_tournament(args) -> int:
+    from duel import plugins
     from duel.tournament import Tournament, run
 
     agents = tuple(args.agents)
     if args.gauntlet is not None:
-        canonical = {str(plugins.parse_spec(agent)) for agent in agents}
-        if str(plugins.parse_spec(args.gauntlet)) in canonical:
+        canonical = {str(plugins.parse_spec(plugins.split_name(agent)[1])) for agent in agents}
+        if str(plugins.parse_spec(plugins.split_name(args.gauntlet, "--gauntlet")[1])) in canonical:
             raise DuelError(f"--gauntlet {args.gauntlet}: also in --agents; a gauntlet plays it against the "
                             "others, never itself")
         agents = (args.gauntlet, *agents)
     tournament = Tournament(agents, tuple(args.scenarios), args.games, args.seed, args.time_limit, args.gauntlet)
+    among = None if args.highlight in (None, True) else args.highlight  # --highlight AGENT: among its games
+    if among is not None and among not in tournament.agents:
+        raise DuelError(f"--highlight {among}: not among the agents ({', '.join(tournament.agents)})")
     report = _TournamentProgress(len(tournament.schedule()))
     try:
         results = run(tournament, args.out, args.workers, args.backend, args.address, args.record, report,
@@ -396,9 +441,10 @@ def cmd_tournament(args) -> int:
     if args.highlight:
         from duel.tournament import highlight, record_game
 
-        game = highlight(results, {s["agent"]: s["elo"] for s in table})
+        game = highlight([r for r in results if among in (None, r["red"], r["blue"])],
+                         {s["agent"]: s["elo"] for s in table})
         if game is not None:
-            path = record_game(game, args.out / "highlight.rrd")
+            path = record_game(game, args.out / "highlight.rrd", tournament.spec)
             summary["highlight"] = {**game, "recording": str(path)}
             if not args.json:
                 print(f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
@@ -413,10 +459,18 @@ def cmd_tournament(args) -> int:
 def cmd_match(args) -> int:
     from duel.match import play_match
     from duel.paired import SPRT
+    from duel.plugins import parse_spec, split_name
+    from duel.scenario import load_scenario
 
+    # As the results and tables name them: the short name, else the spec as the tournament spells it.
+    a, b = (split_name(agent, "agent")[0] or str(parse_spec(agent)) for agent in (args.a, args.b))
     sprt = SPRT.parse(args.sprt)
     lower, upper = sprt.bounds
     load_scenario(args.scenario)
+    if args.plot is not None:
+        from duel.plots import check_plot_path
+
+        check_plot_path(args.plot)
 
     def show(state) -> None:
         pairs = state.stats["pairs"]
@@ -427,17 +481,26 @@ def cmd_match(args) -> int:
     with _plugin_output_to_stderr(args.json):
         state = play_match(args.a, args.b, args.scenario, sprt, args.max_games, args.out, args.seed, args.workers,
                            _time_limit(args), report=show, restart=args.restart)
-    verdict = {"H1": f"H1 accepted: {args.a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
-               "H0": f"H0 accepted: {args.a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
+    verdict = {"H1": f"H1 accepted: {a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
+               "H0": f"H0 accepted: {a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
                "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})"}[state.decision]
     if args.json:
         print(json.dumps({"sprt": state.decision, "games": state.games, "llr": state.llr,
                           "bounds": [lower, upper], "hypotheses": {"elo0": sprt.elo0, "elo1": sprt.elo1,
                                                                     "unit": sprt.unit}, **state.stats}))
     else:
-        print(f"{args.a} vs {args.b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
+        print(f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
               f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
               f"pentanomial {state.stats['pentanomial']}")
+    if args.plot is not None:
+        from duel.match import history
+        from duel.plots import match_plot
+        from duel.standings import read_results
+
+        match_plot(history(read_results(args.out, report=False), a, b, args.scenario, sprt), args.plot,
+                   f"{a} vs {b} on {args.scenario}: {verdict}")
+        if not args.json:
+            print(f"plot: {args.plot}")
     return 0
 
 
@@ -453,15 +516,26 @@ def _elo_text(stats: dict) -> str:
 
 
 def cmd_standings(args) -> int:
-    from duel.standings import read_games
-    from duel.tournament import CONFIG, read_config
+    from duel.standings import CONFIG, read_config, read_games
 
+    if args.plot is not None:
+        from duel.plots import check_plot_path
+
+        check_plot_path(args.plot)
     results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
     agents = read_config(args.out)["agents"] if (args.out / CONFIG).is_file() else None
     if not results:
         raise DuelError(f"{args.out}: no games played yet")
     text, table = _write_standings(args.out, agents, results, args.markdown, required=False)
+    if args.plot is not None:
+        from duel.plots import standings_plot
+        from duel.standings import win_matrix
+
+        wins = win_matrix(results, [row["agent"] for row in table])
+        standings_plot(table, wins, wins + wins.T, args.plot, f"{args.out}: {len(results)} games")
     print(json.dumps({"games": len(results), "standings": table}) if args.json else text)
+    if args.plot is not None and not args.json:
+        print(f"plot: {args.plot}")
     return 0
 
 
@@ -550,17 +624,36 @@ class _TournamentProgress:
 
 
 def cmd_agents(args) -> int:
-    names = sorted(plugins.registered())
+    from duel import plugins
+
+    names = plugins.registered()
     width = max(map(len, names))
-    for name in names:
-        params = plugins.parameters(name)
-        print(f"{name:<{width}}  {plugins.describe(name)}" + (f"  [{params}]" if params else ""))
+    for name in sorted(names):
+        doc, params = plugins.about(name, names)
+        print(f"{name:<{width}}  {doc}" + (f"  [{params}]" if params else ""))
     return 0
 
 
+def cmd_check(args) -> int:
+    from duel.check import check, text
+
+    bounds.games(args.games, "--games", most=20)
+    with _plugin_output_to_stderr(args.json):
+        report = check(args.agent, args.games)
+    if args.json:
+        print(json.dumps({"agent": report.agent, "games": report.games, "problems": report.problems,
+                          "decision_s": {"median": float(sorted(report.decision_s)[len(report.decision_s) // 2]),
+                                         "max": max(report.decision_s)} if report.decision_s else None}))
+    else:
+        print(text(report))
+    return 1 if report.problems else 0
+
+
 def cmd_scenarios(args) -> int:
-    for name in known_scenarios():
-        print(f"{name:<16} {load_scenario(name).description}")
+    from duel import scenarios  # the files' own descriptions: checking them would need numba, playing one does
+
+    for name in scenarios.names():
+        print(f"{name:<16} {scenarios.description(name)}")
     return 0
 
 

@@ -13,7 +13,7 @@ is an array (k, 2, 6) of those, red first.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from duel.errors import DuelError
 from duel.geometry import relate
@@ -58,7 +58,7 @@ def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, 
         _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@jit(parallel=True)
 def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
     for i in prange(state.shape[0]):  # games are independent: the result does not depend on the threads
         _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)

@@ -102,11 +102,11 @@ from pettingzoo import ParallelEnv
 from duel import physics
 from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
 from duel.errors import ActionError, DuelError
-from duel.render import RENDER_MODES, LiveRecording, check_render_mode, track_frame
-from duel.rules import Outcome
+from duel.render import RENDER_MODES, LiveRecording, check_render_mode, game_frame
+from duel.rules import Outcome, Rules
 from duel.scenario import Scenario, load_scenario
 
-StepReward = Callable[[np.ndarray], np.ndarray]
+StepReward = Callable[[np.ndarray], np.ndarray] | str
 
 
 def action_space() -> spaces.Box:
@@ -159,11 +159,19 @@ def check_action(action, side: str) -> list[float]:
     return values.tolist()
 
 
-def check_step_reward(step_reward) -> StepReward | None:
-    """``step_reward`` if it is None or can be called with one argument (the observation array), else
-    :class:`DuelError`: checked when the env is made, not at its first step, which may be hours of setup later."""
+def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | None:
+    """``step_reward`` if it is None or can be called with one argument (the observation array); a shaping
+    name of :data:`duel.rewards.SHAPING` as that set under the game's ``rules``; else :class:`DuelError`:
+    checked when the env is made, not at its first step, which may be hours of setup later."""
     if step_reward is None:
         return None
+    if isinstance(step_reward, str):
+        from duel.rewards import SHAPING, Shaping
+
+        if step_reward not in SHAPING:
+            raise DuelError(f"step_reward {step_reward!r}: no such shaping set; known: {', '.join(SHAPING)} "
+                            "(docs/env.md, \"Shaping\"), or pass a function of an observation array (..., 13)")
+        return Shaping(step_reward, rules=rules or Rules())
     name = getattr(step_reward, "__qualname__", None) or repr(step_reward)
     if not callable(step_reward):
         raise DuelError(f"step_reward {step_reward!r}: not a function; pass a function of an observation "
@@ -211,9 +219,10 @@ class DuelEnv(ParallelEnv):
                  render_mode: str | None = None, rerun_path: str | None = None, **overrides):
         check_render_mode(render_mode)
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = check_step_reward(step_reward)
+        self.step_reward = check_step_reward(step_reward, self.scenario.game_rules())
         self.render_mode, self.rerun_path = render_mode, rerun_path
-        self._tracks: list[np.ndarray] = []
+        self._tracks: list[tuple[np.ndarray, np.ndarray]] = []  # (state, timers) of every step, for rgb_array
+        self._title = ""
         self._live = None
         self.possible_agents = list(SIDES)
         self.agents: list[str] = []
@@ -241,10 +250,10 @@ class DuelEnv(ParallelEnv):
         observations = self._observations()
         if self.render_mode is not None:
             self._tracks = []
+            self._title = f"{self.scenario.name}, seed {seed}"
             if self.render_mode == "rerun":
                 self.close()
-                self._live = LiveRecording(self.scenario.game_rules(), f"{self.scenario.name}, seed {seed}",
-                                           self.rerun_path)
+                self._live = LiveRecording(self.scenario.game_rules(), self._title, self.rerun_path)
             self._render_step(observations)
         return observations, self._infos()
 
@@ -287,7 +296,9 @@ class DuelEnv(ParallelEnv):
             gymnasium_logger.warn("render() without a render_mode: pass render_mode='rgb_array' or 'rerun'")
             return None
         if self.render_mode == "rgb_array" and self._tracks:
-            return track_frame(np.array(self._tracks))
+            states, timers = zip(*self._tracks)
+            return game_frame(np.array(states), np.array(timers), self.scenario.game_rules(), self._title,
+                              self.outcome.label)
         return None
 
     def close(self) -> None:
@@ -298,7 +309,7 @@ class DuelEnv(ParallelEnv):
     def _render_step(self, observations: dict) -> None:
         state = self.core.state[0]
         if self.render_mode == "rgb_array":
-            self._tracks.append(state[:, :3].copy())
+            self._tracks.append((state.copy(), self.core.timers[0].copy()))
         if self._live is not None:
             red, blue = observations["red"], observations["blue"]
             self._live.log(int(self.core.steps[0]), state, float(red[10]), np.array([red[11], blue[11]]),

@@ -40,6 +40,19 @@ def state_of(results: list[dict], a: str, b: str, scenario: str, sprt: SPRT) -> 
     return MatchState(games, llr, sprt.decision(llr), summary(counts))
 
 
+def history(results: list[dict], a: str, b: str, scenario: str, sprt: SPRT) -> list[dict]:
+    """The match after each of its games, in the order they were played (``--plot``): the games, the LLR
+    and its bounds, and the Elo estimate with its interval (None until a pair is complete, or on a sweep)."""
+    mine = [r for r in results if {r["red"], r["blue"]} == {a, b} and r["scenario"] == scenario]
+    lower, upper = sprt.bounds
+    path = []
+    for i in range(1, len(mine) + 1):
+        state = state_of(mine[:i], a, b, scenario, sprt)
+        path.append({"games": i, "llr": state.llr, "lower": lower, "upper": upper, "elo": state.stats["elo"],
+                     "elo_ci95": state.stats["elo_ci95"] or [None, None]})
+    return path
+
+
 def play_match(a: str, b: str, scenario: str, sprt: SPRT, max_games: int, out: str | Path, seed: int = 0,
                workers: int = 1, time_limit_s: float = 1.0,
                report: Callable[[MatchState], None] | None = None, restart: bool = False) -> MatchState:

@@ -13,8 +13,7 @@ exactly these lines; called from Python they behave as ordinary functions.
 from __future__ import annotations
 
 import math
-
-from numba import njit
+import sys
 
 DT = 0.1
 """Seconds per step (paper §4, Table 2)."""
@@ -32,7 +31,56 @@ THETA_MAX_DEG = 60.0
 """Pitch limit, both ways, in degrees (testbed choice, rules §2)."""
 THETA_MAX = math.radians(THETA_MAX_DEG)
 
-jit = njit(cache=True, nogil=True)  # IEEE arithmetic kept: no fastmath, so results are bit-stable
+
+
+class Kernel:
+    """A function compiled by numba on its first call, from Python or from another kernel.
+
+    Importing numba takes most of a second; deferring it to the first call lets the commands that play no
+    game (``duel --help``, ``duel standings``) start at once while every rule keeps one home. The compiled
+    code is numba's own ``njit``: IEEE arithmetic (no fastmath), so results are bit-stable.
+    """
+
+    def __init__(self, function, parallel: bool = False):
+        self.py_func, self.parallel, self._compiled = function, parallel, None
+        self.__name__, self.__qualname__, self.__doc__ = function.__name__, function.__qualname__, function.__doc__
+        self.__module__, self.__wrapped__ = function.__module__, function
+        if "numba" in sys.modules:  # a numba function of someone else's, compiled first, may name this one
+            _let_numba_see_kernels()
+
+    @property
+    def compiled(self):
+        """numba's dispatcher for this function."""
+        if self._compiled is None:
+            from numba import njit
+
+            _let_numba_see_kernels()
+            self._compiled = njit(cache=True, nogil=True, parallel=self.parallel)(self.py_func)
+        return self._compiled
+
+    def __call__(self, *args):
+        return self.compiled(*args)
+
+    def __repr__(self) -> str:
+        return f"<duel kernel {self.__module__}.{self.__qualname__}>"
+
+
+def _let_numba_see_kernels() -> None:
+    """A kernel named inside another compiled function is typed as its dispatcher (numba's extension API),
+    so kernels call kernels as numba functions do, wherever they were defined."""
+    from numba.core import types
+    from numba.extending import typeof_impl
+
+    if Kernel not in typeof_impl.registry:
+        typeof_impl.register(Kernel)(lambda kernel, _context: types.Dispatcher(kernel.compiled))
+
+
+def jit(function=None, *, parallel: bool = False):
+    """``@jit`` or ``@jit(parallel=True)``: compile ``function`` with numba when first called (:class:`Kernel`).
+    The shipped opponents' loops are written so; a plug-in may do the same and call :mod:`duel.steer` in them."""
+    if function is None:
+        return lambda f: Kernel(f, parallel)
+    return Kernel(function, parallel)
 
 
 @jit

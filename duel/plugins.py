@@ -42,13 +42,13 @@ import re
 import sys
 import tomllib
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from duel.env import game_info
 from duel.errors import DecisionOverTime, PluginError, UserInterrupt
 
 ENTRY_POINT_GROUP = "duel.agents"
@@ -129,36 +129,131 @@ def _toml_value(value: Any) -> str:
     return repr(value)
 
 
+_SHORT_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def split_name(entry: str, what: str = "--agents") -> tuple[str | None, str]:
+    """``"ppo=sb3[path=\"m.zip\"]"`` -> ``("ppo", 'sb3[path="m.zip"]')``: an agent entry with the short name
+    it goes by in tables and results; ``(None, entry)`` without one. The name is what comes before an ``=``
+    that precedes any ``[`` (a parameter's ``=`` sits inside the brackets)."""
+    head, sep, spec = entry.strip().partition("=")
+    if not sep or "[" in head:
+        return None, entry.strip()
+    name = head.strip()
+    if not _SHORT_NAME.match(name):
+        raise PluginError(f"{what} {entry}: the short name {name!r} may hold only letters, digits and _ . -")
+    if "=" in spec.partition("[")[0]:
+        raise PluginError(f"{what} {entry}: one short name per agent (NAME=SPEC)")
+    if not spec.strip():
+        raise PluginError(f"{what} {entry}: no agent after the short name {name!r}")
+    return name, spec.strip()
+
+
 def registered() -> dict[str, str]:
     """Registered agent names -> their ``module:attr``."""
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def describe(name: str) -> str:
-    """The first line of a registered agent's docstring (for ``duel agents``)."""
+def about(name: str, names: dict[str, str] | None = None) -> tuple[str, str]:
+    """A registered agent's first docstring line and its parameters with their defaults,
+    ``("Timed manoeuvre...", "noise=0.1, engage_deg=30.0")`` (for ``duel agents``); ``names``:
+    :func:`registered`, when the caller has it."""
     try:
-        doc = inspect.getdoc(_resolve(name)) or ""
+        doc, params = _listing(name, registered() if names is None else names)
     except PluginError as err:
-        return f"(cannot load: {err})"
-    return doc.splitlines()[0] if doc else ""
-
-
-def parameters(name: str) -> str:
-    """A registered agent's parameters with their defaults, ``"noise=0.1, engage_deg=30.0"`` (for ``duel agents``)."""
-    try:
-        target = _resolve(name)
-        signature = inspect.signature(target)
-    except (PluginError, TypeError, ValueError):
-        return ""
+        return f"(cannot load: {err})", ""
     shown = []
-    for parameter in signature.parameters.values():
-        if parameter.name == "seed" or parameter.kind in (parameter.VAR_POSITIONAL, parameter.VAR_KEYWORD):
+    for parameter, default in params:
+        if parameter == "seed":
             continue
-        unset = "=shipped" if parameter.name == "checkpoint" else "=unset"  # a learned agent's own weights
-        default = ("" if parameter.default is parameter.empty else unset if parameter.default is None
-                   else f"={_toml_value(parameter.default)}")
-        shown.append(f"{parameter.name}{default}")
-    return ", ".join(shown)
+        unset = "=shipped" if parameter == "checkpoint" else "=unset"  # a learned agent's own weights
+        shown.append(parameter + ("" if default is _NO_DEFAULT else unset if default is None
+                                  else f"={_toml_value(default)}"))
+    return (doc.splitlines()[0] if doc else ""), ", ".join(shown)
+
+
+_NO_DEFAULT = object()
+
+
+def _listing(name: str, names: dict[str, str]) -> tuple[str, list[tuple[str, Any]]]:
+    """An agent's docstring and keyword parameters, read from its source without importing it where the
+    source says them plainly (``duel agents`` must not start torch for every learned plug-in); imported
+    otherwise."""
+    target = names.get(name, name)
+    module_name, _, attr = target.rpartition(":")
+    try:
+        found = _static_listing(module_name, attr)
+    except Exception:  # noqa: BLE001 - whatever the source hides, importing it tells (or names the fault)
+        found = None
+    if found is not None:
+        return found
+    target = _resolve(name)
+    try:
+        signature = inspect.signature(target)
+    except (TypeError, ValueError):
+        return inspect.getdoc(target) or "", []
+    params = [(p.name, _NO_DEFAULT if p.default is p.empty else p.default) for p in signature.parameters.values()
+              if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    return inspect.getdoc(target) or "", params
+
+
+@lru_cache(maxsize=64)
+def _parsed(path: str):
+    import ast
+
+    return ast.parse(Path(path).read_text(encoding="utf-8"))
+
+
+def _static_listing(module_name: str, attr: str, depth: int = 0):
+    """``(docstring, [(parameter, default)])`` of a class or function from its module's source, or None
+    where only importing can tell (a decorator, a computed default, a base class from elsewhere)."""
+    import ast
+
+    if depth > 8 or module_name.endswith(".py"):
+        return None
+    spec = importlib.util.find_spec(module_name)
+    if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+        return None
+    tree = _parsed(spec.origin)
+    top = {node.name: node for node in tree.body if isinstance(node, (ast.ClassDef, ast.FunctionDef))}
+    constants = {t.id: node.value for node in tree.body if isinstance(node, ast.Assign)
+                 for t in node.targets if isinstance(t, ast.Name)}
+    imported = {(alias.asname or alias.name): (node.module, alias.name) for node in tree.body
+                if isinstance(node, ast.ImportFrom) and node.module and not node.level for alias in node.names}
+
+    def value(node):
+        if isinstance(node, ast.Name) and node.id in constants:
+            node = constants[node.id]
+        return ast.literal_eval(node)
+
+    def signature_of(function: ast.FunctionDef, skip_first: bool):
+        args = function.args
+        positional = [*args.posonlyargs, *args.args][1 if skip_first else 0:]
+        defaults = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [value(d) for d in args.defaults]
+        keyword = [(a.arg, _NO_DEFAULT if d is None else value(d)) for a, d in zip(args.kwonlyargs, args.kw_defaults)]
+        return [(a.arg, d) for a, d in zip(positional, defaults)] + keyword
+
+    node = top.get(attr)
+    if node is None:
+        if attr in imported:
+            return _static_listing(*imported[attr], depth + 1)
+        return None
+    if node.decorator_list:
+        return None
+    doc = ast.get_docstring(node) or ""
+    if isinstance(node, ast.FunctionDef):
+        return doc, signature_of(node, skip_first=False)
+    init = next((n for n in node.body if isinstance(n, ast.FunctionDef) and n.name == "__init__"), None)
+    if init is not None:
+        return doc, signature_of(init, skip_first=True)
+    if not node.bases:
+        return doc, []
+    base = node.bases[0]
+    if len(node.bases) > 1 or not isinstance(base, ast.Name):
+        return None
+    inherited = (_static_listing(module_name, base.id, depth + 1) if base.id in top
+                 else _static_listing(*imported[base.id], depth + 1) if base.id in imported else None)
+    return None if inherited is None else (doc or inherited[0], inherited[1])
 
 
 def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
@@ -372,6 +467,8 @@ class BatchPlayer:
         return actions
 
     def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
+        from duel.env import game_info  # here: listing or naming agents must not start the simulation's imports
+
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]))
         action = np.asarray(_guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one),
                             dtype=np.float64)

@@ -1,8 +1,9 @@
 """Render modes of the envs: ``"rgb_array"`` (a frame of both tracks) and ``"rerun"`` (the game, live).
 
-``rgb_array``: an H×W×3 ``uint8`` picture of the game so far seen from above
-(north up, east right), both tracks and each aircraft's position now, fitted
-to the frame; what Gymnasium's ``RecordVideo`` takes.
+``rgb_array``: a 540×960×3 ``uint8`` picture of the game so far (:func:`game_frame`):
+the view from above with both tracks, cones, a scale bar and a north arrow, the
+altitude profile, the distance and the capture timers; what Gymnasium's
+``RecordVideo`` takes.
 
 ``rerun``: every step is logged as it is played to a Rerun viewer (one already
 running: ``rerun`` or ``duel replay --web``) or, with ``rerun_path``, to a
@@ -24,7 +25,6 @@ from duel.physics import DT
 from duel.rules import Rules
 
 RENDER_MODES = ("rgb_array", "rerun")
-_PAINT = {"red": np.array([230, 60, 50], np.uint8), "blue": np.array([50, 110, 230], np.uint8)}
 
 
 def check_render_mode(render_mode: str | None) -> None:
@@ -34,32 +34,78 @@ def check_render_mode(render_mode: str | None) -> None:
         raise DuelError(f"render_mode {render_mode!r}: choose None, {', '.join(map(repr, RENDER_MODES))}")
 
 
-def track_frame(tracks: np.ndarray, size: int = 480) -> np.ndarray:
-    """Both tracks ``tracks`` (T, 2, 3: steps, red/blue, x y z) from above as a (size, size, 3) uint8 frame."""
-    frame = np.full((size, size, 3), 245, np.uint8)
-    north, east = tracks[:, :, 0], tracks[:, :, 2]
-    low_e, high_e, low_n, high_n = east.min(), east.max(), north.min(), north.max()
-    span = max(high_e - low_e, high_n - low_n, 1000.0) * 1.1
-    mid_e, mid_n = (low_e + high_e) / 2.0, (low_n + high_n) / 2.0
-    margin = 0.05 * size
+def game_frame(states: np.ndarray, timers: np.ndarray, rules: Rules, title: str = "", outcome: str | None = None,
+               size: tuple[int, int] = (960, 540)) -> np.ndarray:
+    """The game so far as a (height, width, 3) uint8 picture a person can read.
 
-    def pixels(e, n):
-        col = margin + (e - mid_e + span / 2.0) / span * (size - 2 * margin)
-        row = margin + (mid_n + span / 2.0 - n) / span * (size - 2 * margin)  # north up
-        return np.clip(row.astype(int), 0, size - 1), np.clip(col.astype(int), 0, size - 1)
+    ``states`` (T, 2, 6) and ``timers`` (T, 2) are every step's state and capture timers. Left, the view from
+    above (north up, east right) with both tracks, each aircraft's threat cone (its nose ± q_max, out to
+    D_max, as seen from above), a scale bar and a north arrow; right, the altitude of both over time; above,
+    the time, the distance and each capture timer against the 21 steps that capture.
+    """
+    import matplotlib
 
-    for i, side in enumerate(SIDES):
-        e, n = east[:, i], north[:, i]
-        if len(e) > 1:  # each segment filled with enough points to look continuous
-            steps = max(2, int(math.ceil(size / max(len(e), 1))) + 1)
-            t = np.linspace(0.0, 1.0, steps)[None, :]
-            e = (e[:-1, None] * (1 - t) + e[1:, None] * t).ravel()
-            n = (n[:-1, None] * (1 - t) + n[1:, None] * t).ravel()
-        rows, cols = pixels(e, n)
-        frame[rows, cols] = _PAINT[side]
-        row, col = pixels(east[-1:, i], north[-1:, i])
-        frame[max(row[0] - 4, 0):row[0] + 5, max(col[0] - 4, 0):col[0] + 5] = _PAINT[side]
-    return frame
+    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Wedge
+
+    states = np.asarray(states, dtype=np.float64)
+    width, height = size
+    figure = Figure(figsize=(width / 100, height / 100), dpi=100)
+    canvas = FigureCanvasAgg(figure)
+    top = figure.add_axes((0.05, 0.08, 0.5, 0.78))
+    side = figure.add_axes((0.64, 0.14, 0.33, 0.66))
+    colours = {"red": "#d43c32", "blue": "#326ee6"}
+    north_km, east_km, up_km = states[:, :, 0] / 1000, states[:, :, 2] / 1000, states[:, :, 1] / 1000
+    reach = rules.d_max / 1000
+    for i, who in enumerate(SIDES):
+        top.plot(east_km[:, i], north_km[:, i], color=colours[who], lw=1.5, label=who)
+        top.plot(east_km[-1, i], north_km[-1, i], "o", color=colours[who], ms=6)
+        heading = math.degrees(states[-1, i, 5])  # from north towards east; matplotlib counts from east anticlockwise
+        centre = 90.0 - heading
+        top.add_patch(Wedge((east_km[-1, i], north_km[-1, i]), reach, centre - rules.q_max_deg, centre + rules.q_max_deg,
+                            width=reach - rules.d_min / 1000, color=colours[who], alpha=0.18, lw=0))
+        seconds = np.arange(len(states)) * DT
+        side.plot(seconds, up_km[:, i], color=colours[who], lw=1.5, label=who)
+    low_e, high_e = east_km.min() - reach, east_km.max() + reach
+    low_n, high_n = north_km.min() - reach, north_km.max() + reach
+    span = max(high_e - low_e, high_n - low_n)
+    mid_e, mid_n = (low_e + high_e) / 2, (low_n + high_n) / 2
+    top.set_xlim(mid_e - span / 2, mid_e + span / 2)
+    top.set_ylim(mid_n - span / 2, mid_n + span / 2)
+    top.set_aspect("equal")
+    top.set_xlabel("east (km)")
+    top.set_ylabel("north (km)")
+    top.grid(alpha=0.3)
+    bar = _scale_km(span)
+    x0, y0 = mid_e - span / 2 + 0.05 * span, mid_n - span / 2 + 0.05 * span
+    top.plot([x0, x0 + bar], [y0, y0], color="black", lw=3)
+    top.text(x0 + bar / 2, y0 + 0.02 * span, f"{bar:g} km", ha="center", va="bottom", fontsize=9)
+    ax, ay = mid_e + span / 2 - 0.07 * span, mid_n + span / 2 - 0.16 * span
+    top.annotate("N", xy=(ax, ay + 0.1 * span), xytext=(ax, ay), ha="center", va="top", fontsize=11, weight="bold",
+                 arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.5})
+    top.legend(loc="upper left", fontsize=9, title=f"shaded: threat zone\n±{rules.q_max_deg:g}°, "
+               f"{rules.d_min / 1000:g}–{rules.d_max / 1000:g} km", title_fontsize=8)
+    side.set_xlabel("time (s)")
+    side.set_ylabel("altitude (km)")
+    side.set_title("altitude", fontsize=10)
+    side.grid(alpha=0.3)
+    distance = float(np.linalg.norm(states[-1, 0, :3] - states[-1, 1, :3]))
+    need = rules.capture_steps
+    head = (f"t = {(len(states) - 1) * DT:.1f} s    distance {distance / 1000:.2f} km    "
+            f"red holds blue {int(timers[-1, 0])}/{need} steps    blue holds red {int(timers[-1, 1])}/{need} steps")
+    figure.text(0.5, 0.955, title, ha="center", va="center", fontsize=11, weight="bold")
+    figure.text(0.5, 0.905, head + (f"    ended: {outcome}" if outcome else ""), ha="center", va="center", fontsize=10)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def _scale_km(span_km: float) -> float:
+    """A round length near a fifth of the view for the scale bar: 1, 2 or 5 times a power of ten km."""
+    target = span_km / 5
+    power = 10 ** math.floor(math.log10(target))
+    return max(m * power for m in (1, 2, 5) if m * power <= target)
 
 
 VIEWER = ("127.0.0.1", 9876)

@@ -40,10 +40,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from duel import physics
+from duel import scenarios as shipped
 from duel.errors import ScenarioError
 from duel.rules import Rules
-
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 # Physical bounds on every number, so that a typo is one line and not NaNs, a numba error or hours of play.
 WORLD_KM = 1000.0
@@ -250,7 +249,7 @@ OVERRIDABLE = ("max_steps", "position_m", *RulesTable.model_fields)
 
 
 def known_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return shipped.names()
 
 
 def load_scenario(scenario: str | Path | Scenario = "training", **overrides: Any) -> Scenario:
@@ -303,7 +302,7 @@ def _find(scenario: str | Path) -> Path:
         if not path.is_file():
             raise ScenarioError(f"{text}: no such scenario file")
         return path
-    path = SCENARIO_DIR / f"{text}.toml"
+    path = shipped.FOLDER / f"{text}.toml"
     if not path.is_file():
         raise ScenarioError(f"unknown scenario {text!r}; known: {', '.join(known_scenarios())}")
     return path

@@ -80,7 +80,7 @@ class SingleAgentEnv(gym.Env):
         self.side, self.normalize = side, bool(normalize)
         self._me, self._them = SIDES.index(side), 1 - SIDES.index(side)
         self.game = DuelEnv(scenario, render_mode=render_mode, rerun_path=rerun_path, **overrides)
-        self.step_reward = check_step_reward(step_reward)
+        self.step_reward = check_step_reward(step_reward, self.game.scenario.game_rules())
         self.opponent = Player(opponent, SIDES[self._them])
         self.action_space = action_space()
         self.observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize

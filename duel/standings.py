@@ -33,6 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
+from duel.errors import DuelError
+from duel.rules import OUTCOME_LABELS
+
+RESULTS = "results.jsonl"
+CONFIG = "tournament.json"
+"""A results folder: the games one JSON line each, and the tournament that played them."""
 ALPHA = 0.01
 ELO_PER_NAT = 400.0 / math.log(10.0)
 BOOTSTRAP = 1000
@@ -157,6 +163,83 @@ _CHUNK = 1 << 23
 _KNOWN = {"red", "blue", "scenario", "seed", "outcome", "winner", "steps"}
 
 
+def read_results(out: Path, report: bool = True) -> list[dict]:
+    """Every valid results line of ``out``, each game once (its first line); ``report``: say on stderr
+    what was skipped."""
+    path = Path(out) / RESULTS
+    if not path.is_file():
+        raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
+    first: dict[tuple, dict] = {}
+    for record in parse_results_file(path, report)[0]:
+        first.setdefault(game_key(record), record)
+    return list(first.values())
+
+
+def game_key(record: dict) -> tuple:
+    """What names a game in a results file: (red, blue, scenario, seed)."""
+    return (record["red"], record["blue"], record["scenario"], record["seed"])
+
+
+_OUTCOMES = {*OUTCOME_LABELS, "forfeit"}
+
+
+def is_result(record) -> bool:
+    return (isinstance(record, dict) and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
+            and type(record.get("seed")) is int and record.get("outcome") in _OUTCOMES
+            and record.get("winner") in ("red", "blue", None)
+            and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
+            and (record.get("steps") is None or type(record.get("steps")) is int))
+
+
+def parse_result(line: bytes) -> dict | None:
+    """One results line as its record, or None if it is not a result (damaged, not UTF-8, not JSON, JSON of
+    another shape)."""
+    try:
+        record = json.loads(line)
+    except ValueError:  # UnicodeDecodeError too
+        return None
+    return record if is_result(record) else None
+
+
+def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int]:
+    """The valid records of a results file, and the bytes to keep (all but a torn last line).
+
+    A line that is not a result (damaged, not UTF-8, not JSON, JSON of another shape) is skipped and
+    reported in one line on stderr; the lines after it still count.
+    """
+    records, whole, skipped = [], 0, []
+    with path.open("rb") as lines:
+        for number, line in enumerate(lines, 1):
+            if not line.endswith(b"\n"):
+                break  # torn by a kill mid-write: cut off, so that appending goes on cleanly
+            whole += len(line)
+            record = parse_result(line)
+            if record is not None:
+                records.append(record)
+            elif line.strip():
+                skipped.append(number)
+    if skipped and report:
+        shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
+        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})",
+              file=sys.stderr)
+    return records, whole
+
+
+def read_config(out: Path) -> dict:
+    """A results folder's ``tournament.json``, or one line saying why it cannot be read."""
+    path = Path(out) / CONFIG
+    try:
+        recorded = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)") from None
+    except (OSError, ValueError) as err:
+        raise DuelError(f"{path}: not a tournament description ({type(err).__name__}); "
+                        "it was damaged: move it away and run the tournament into another --out") from None
+    if not isinstance(recorded, dict) or not isinstance(recorded.get("agents"), list):
+        raise DuelError(f"{path}: not a tournament description (no list of agents)")
+    return recorded
+
+
 def read_games(out: Path | str, report: bool = True) -> Games:
     """The games of ``out/results.jsonl`` as :class:`Games`: the same games as
     :func:`duel.tournament.read_results` (every valid line, each game once, its first line; a torn last line
@@ -167,8 +250,6 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     fields read; the ending by ``read_results``'s own test); a block holding any other line is read line by
     line with ``json.loads``, as ``read_results`` does.
     """
-    from duel.tournament import RESULTS, is_result, parse_result, read_results
-
     path = Path(out) / RESULTS
     if not path.is_file():
         read_results(out, report)  # its error

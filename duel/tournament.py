@@ -29,7 +29,7 @@ import sys
 import time
 from collections import deque
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from itertools import combinations
 from multiprocessing.connection import wait
 from pathlib import Path
@@ -40,13 +40,20 @@ from duel.core import SIDES
 from duel.errors import DuelError
 from duel.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
 from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
-from duel.plugins import load_agent, parse_spec
-from duel.rules import OUTCOME_LABELS
+from duel.plugins import load_agent, parse_spec, split_name
 from duel.scenario import load_scenario
+from duel.standings import (
+    CONFIG,
+    RESULTS,
+    game_key,
+    is_result,
+    parse_result,
+    parse_results_file,
+    read_config,
+    read_results,
+)
 from duel.threads import set_threads
 
-RESULTS = "results.jsonl"
-CONFIG = "tournament.json"
 LOCK = ".lock"
 RESET_LIMIT_S = 120.0
 """A worker whose side has been in ``reset`` this long (untimed: it may load a checkpoint) is killed."""
@@ -60,10 +67,17 @@ class Game:
     blue: str
     scenario: str
     seed: int
+    red_spec: str | None = field(default=None, compare=False)
+    """What red is loaded from, where ``red`` is a short name (else ``red`` itself)."""
+    blue_spec: str | None = field(default=None, compare=False)
 
     @property
     def key(self) -> tuple:
         return (self.red, self.blue, self.scenario, self.seed)
+
+    def named(self) -> dict:
+        """The game as its results line names it."""
+        return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed}
 
 
 @dataclass(frozen=True)
@@ -79,12 +93,27 @@ class Tournament:
     sprt: dict | None = None
     """A match's sequential test (:class:`duel.paired.SPRT` as a dict): a rerun with another one would
     re-decide the same games."""
+    specs: dict | None = None
+    """The plug-in spec of each agent given a short name (``ppo=sb3[path=...]`` in ``agents``); ``agents``
+    then holds the names, which the schedule, the results and the tables use."""
 
     def __post_init__(self):
         # One spelling per agent: the schedule, the results lines and the recordings all key on it.
-        object.__setattr__(self, "agents", tuple(str(parse_spec(agent)) for agent in self.agents))
+        specs = dict(self.specs or {})
+        names = []
+        for entry in self.agents:
+            name, spec = split_name(entry)
+            spec = str(parse_spec(spec))
+            if name is not None:
+                if specs.get(name, spec) != spec:
+                    raise DuelError(f"--agents: the short name {name} is given to {specs[name]} and to {spec}")
+                specs[name] = spec
+            names.append(name or spec)
+        object.__setattr__(self, "agents", tuple(names))
+        object.__setattr__(self, "specs", {name: specs[name] for name in names if name in specs} or None)
         if self.gauntlet is not None:
-            object.__setattr__(self, "gauntlet", str(parse_spec(self.gauntlet)))
+            name, spec = split_name(self.gauntlet, "--gauntlet")
+            object.__setattr__(self, "gauntlet", name or str(parse_spec(spec)))
             if self.gauntlet not in self.agents:
                 raise DuelError(f"--gauntlet {self.gauntlet}: not among the agents")
         object.__setattr__(self, "scenarios", tuple(str(scenario) for scenario in self.scenarios))
@@ -102,7 +131,7 @@ class Tournament:
     def schedule(self) -> list[Game]:
         seeds = game_seeds(self.seed, self.games)
         pairs = [(a, b) for a, b in combinations(self.agents, 2) if self.gauntlet in (None, a, b)]
-        return [Game(red, blue, scenario, seed)
+        return [Game(red, blue, scenario, seed, self.spec(red), self.spec(blue))
                 for scenario in self.scenarios
                 for a, b in pairs
                 for seed in seeds
@@ -112,16 +141,23 @@ class Tournament:
         """Every agent loads and every scenario exists, before any game starts; returns their fingerprints
         (:mod:`duel.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
         scenarios = {scenario: scenario_fingerprint(scenario) for scenario in self.scenarios}
-        agents = {agent: agent_fingerprint(agent, load_agent(parse_spec(agent))) for agent in self.agents}
+        agents = {agent: agent_fingerprint(self.spec(agent), load_agent(parse_spec(self.spec(agent))))
+                  for agent in self.agents}
         return {"agents": agents, "scenarios": scenarios}
 
+    def spec(self, agent: str) -> str:
+        """The plug-in spec an agent of the schedule is loaded from (its short name's, or itself)."""
+        return (self.specs or {}).get(agent, agent)
+
     def identity(self) -> dict:
-        """What a results folder must match to be resumed (the number of games may grow)."""
-        return {key: value for key, value in asdict(self).items() if key != "games"}
+        """What a results folder must match to be resumed (the number of games may grow); a tournament
+        without short names has the identity it had before they existed."""
+        return {key: value for key, value in asdict(self).items()
+                if key != "games" and not (key == "specs" and value is None)}
 
 
 _SHOWN = {"agents": "agents", "scenarios": "scenarios", "seed": "seed", "time_limit_s": "time limit (s)",
-          "gauntlet": "gauntlet", "sprt": "SPRT"}
+          "gauntlet": "gauntlet", "sprt": "SPRT", "specs": "short names"}
 
 
 def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
@@ -146,7 +182,7 @@ def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | No
     return said
 
 
-NEWER_KEYS = ("sprt", "fingerprints")
+NEWER_KEYS = ("sprt", "fingerprints", "specs")
 """Keys of ``tournament.json`` that older folders lack: such a folder resumes on trust, with one warning line."""
 
 
@@ -195,11 +231,11 @@ def open_results(out: Path, tournament: Tournament, fingerprints: dict | None = 
     results = out / RESULTS
     if not results.exists():
         return set()
-    records, whole = _parse(results)
+    records, whole = parse_results_file(results)
     if whole != results.stat().st_size:
         with results.open("r+b") as file:
             file.truncate(whole)
-    return {_key(r) for r in records}
+    return {game_key(r) for r in records}
 
 
 REPLACED = "replaced-"
@@ -229,80 +265,6 @@ def _write_json(path: Path, data) -> None:
     os.replace(tmp, path)
 
 
-def read_config(out: Path) -> dict:
-    """A results folder's ``tournament.json``, or one line saying why it cannot be read."""
-    path = Path(out) / CONFIG
-    try:
-        recorded = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)") from None
-    except (OSError, ValueError) as err:
-        raise DuelError(f"{path}: not a tournament description ({type(err).__name__}); "
-                        "it was damaged: move it away and run the tournament into another --out") from None
-    if not isinstance(recorded, dict) or not isinstance(recorded.get("agents"), list):
-        raise DuelError(f"{path}: not a tournament description (no list of agents)")
-    return recorded
-
-
-def read_results(out: Path, report: bool = True) -> list[dict]:
-    """Every valid results line of ``out``, each game once (its first line); ``report``: say on stderr
-    what was skipped."""
-    path = Path(out) / RESULTS
-    if not path.is_file():
-        raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
-    first: dict[tuple, dict] = {}
-    for record in _parse(path, report)[0]:
-        first.setdefault(_key(record), record)
-    return list(first.values())
-
-
-def _key(record: dict) -> tuple:
-    return (record["red"], record["blue"], record["scenario"], record["seed"])
-
-
-_OUTCOMES = {*OUTCOME_LABELS, "forfeit"}
-
-
-def is_result(record) -> bool:
-    return (isinstance(record, dict) and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
-            and type(record.get("seed")) is int and record.get("outcome") in _OUTCOMES
-            and record.get("winner") in ("red", "blue", None)
-            and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
-            and (record.get("steps") is None or type(record.get("steps")) is int))
-
-
-def parse_result(line: bytes) -> dict | None:
-    """One results line as its record, or None if it is not a result (damaged, not UTF-8, not JSON, JSON of
-    another shape)."""
-    try:
-        record = json.loads(line)
-    except ValueError:  # UnicodeDecodeError too
-        return None
-    return record if is_result(record) else None
-
-
-def _parse(path: Path, report: bool = True) -> tuple[list[dict], int]:
-    """The valid records of a results file, and the bytes to keep (all but a torn last line).
-
-    A line that is not a result (damaged, not UTF-8, not JSON, JSON of another shape) is skipped and
-    reported in one line on stderr; the lines after it still count.
-    """
-    records, whole, skipped = [], 0, []
-    with path.open("rb") as lines:
-        for number, line in enumerate(lines, 1):
-            if not line.endswith(b"\n"):
-                break  # torn by a kill mid-write: cut off, so that appending goes on cleanly
-            whole += len(line)
-            record = parse_result(line)
-            if record is not None:
-                records.append(record)
-            elif line.strip():
-                skipped.append(number)
-    if skipped and report:
-        shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
-        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})",
-              file=sys.stderr)
-    return records, whole
 
 
 # --- playing ------------------------------------------------------------------------------
@@ -315,14 +277,15 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
     another worker holds."""
     set_threads(1)
     try:
-        result = play_game(game.red, game.blue, game.scenario, game.seed, record=record_dir is not None,
+        result = play_game(game.red_spec or game.red, game.blue_spec or game.blue, game.scenario, game.seed,
+                           record=record_dir is not None,
                            referee=Referee(time_limit_s, acting, since))
     except DuelError as err:  # outside any side's decision (a scenario or checkpoint gone mid-run): no result
-        return {**asdict(game), "fatal": str(err)}
-    line = {**result.as_dict(), **asdict(game)}  # the schedule's spelling, whatever the game calls itself
+        return {**game.named(), "fatal": str(err)}
+    line = {**result.as_dict(), **game.named()}  # the schedule's spelling, whatever the game calls itself
     # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its games.
-    line["fingerprints"] = {side: short(agent_fingerprint(name, player.agent))
-                            for side, name, player in zip(SIDES, (game.red, game.blue), result.players)}
+    line["fingerprints"] = {side: short(agent_fingerprint(spec or name, player.agent)) for side, name, spec, player
+                            in zip(SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), result.players)}
     line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
     if record_dir is not None and result.trace is not None:  # a forfeit in reset leaves nothing to show
         name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
@@ -373,7 +336,7 @@ class _Worker:
         if side is None:
             return None
         winner = "blue" if side == "red" else "red"
-        return {**asdict(game), "outcome": "forfeit", "winner": winner, "steps": None,
+        return {**game.named(), "outcome": "forfeit", "winner": winner, "steps": None,
                 "error": f"{getattr(game, side)} ({side}): {why}"}
 
     def stop(self, kill: bool = False) -> None:
@@ -448,7 +411,7 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
 def _once_more(game: Game, why: str, failed: set) -> None:
     """A game that ended with no result is played once more; a second such end stops the run."""
     if game in failed:
-        raise DuelError(f"{_named(asdict(game))}: failed twice outside any side's decision ({why}); "
+        raise DuelError(f"{_named(game.named())}: failed twice outside any side's decision ({why}); "
                         "the games played so far are kept")
     failed.add(game)
 
@@ -566,7 +529,7 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
             if progress is not None:
                 progress(line, finished, len(schedule))
     keys = {game.key for game in schedule}
-    return [r for r in read_results(out, report=False) if _key(r) in keys]  # open_results reported
+    return [r for r in read_results(out, report=False) if game_key(r) in keys]  # open_results reported
 
 
 def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
@@ -586,9 +549,10 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
     return None
 
 
-def record_game(line: dict, path: Path) -> Path:
-    """Play a results line's game again, recorded (the same seed gives the same game)."""
-    return _write(play_game(line["red"], line["blue"], line["scenario"], line["seed"], record=True),
+def record_game(line: dict, path: Path, spec: Callable[[str], str] = str) -> Path:
+    """Play a results line's game again, recorded (the same seed gives the same game); ``spec``: what an agent
+    named in the line is loaded from (:meth:`Tournament.spec`, for short names)."""
+    return _write(play_game(spec(line["red"]), spec(line["blue"]), line["scenario"], line["seed"], record=True),
                   line["scenario"], Path(path))
 
 

@@ -58,7 +58,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         self._me = SIDES.index(side)
         self.games = BatchEnv(num_envs, scenario, threads=threads, **overrides)
         self.opponent = BatchPlayer(opponent, SIDES[1 - self._me], num_envs)
-        self.step_reward = check_step_reward(step_reward)
+        self.step_reward = check_step_reward(step_reward, self.games.scenario.game_rules())
         self.single_action_space = action_space()
         self.single_observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize
                                          else observation_space())

@@ -1,6 +1,14 @@
-"""Train PPO on duel/Duel-v0 against scripted, save it, measure it, enter it in a tournament.
+"""Train your own agent: Stable-Baselines3 PPO against scripted, then measure it and enter it in a tournament.
 
-    .venv/bin/python examples/train_ppo.py --steps 200000 --out runs/ppo
+    .venv/bin/python examples/train_ppo.py --out runs/my-ppo
+
+At the default size it captures most of scripted's games in the training scene after a few minutes on two
+cores (docs/training.md, "Your own agent", has the measured figures). What makes that possible:
+
+- 64 games at once on the batch core (duel.sb3_vec_env), so the env is never what PPO waits for;
+- step_reward="pursuit": quick pursuit's per-step reward of rules §6 (docs/env.md, "Shaping"), which pays
+  for pointing at the opponent and closing to the zone's range long before the first capture;
+- normalize=True: observations of order one.
 """
 
 import argparse
@@ -9,35 +17,43 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium
 from stable_baselines3 import PPO
-from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecMonitor
 
-import duel  # noqa: F401 - registers duel/Duel-v0
+import duel
 from duel.threads import set_threads, threads
 
 # torch and numba on one thread unless DUEL_THREADS says more: a thread that shares a busy core waits on it at
 # every step (docs/env.md, "Threads").
 set_threads(threads())
 
-parser = argparse.ArgumentParser()
-parser.add_argument("--steps", type=int, default=200_000)
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("--steps", type=int, default=1_000_000, help="env steps of training (default: 1,000,000)")
+parser.add_argument("--opponent", default="scripted", help="the plug-in to train against (default: scripted)")
+parser.add_argument("--shaping", default="pursuit", help="the step_reward shaping set (default: pursuit)")
+parser.add_argument("--seed", type=int, default=0)
 parser.add_argument("--out", default=time.strftime("runs/ppo-%Y%m%d-%H%M%S"), help="a new folder for this run")
-parser.add_argument("--games", type=int, default=200)
+parser.add_argument("--games", type=int, default=500, help="seeded games of the final measure (default: 500)")
 args = parser.parse_args()
-if Path(args.out).exists() and any(Path(args.out).iterdir()):
+out = Path(args.out)
+if out.exists() and any(out.iterdir()):
     # A second run into the same folder would overwrite the model while its old tournament games stand.
-    print(f"train_ppo.py: error: --out {args.out}: already holds a run; give each run its own folder", file=sys.stderr)
+    print(f"train_ppo.py: error: --out {out}: already holds a run; give each run its own folder", file=sys.stderr)
     sys.exit(2)
 
-env = make_vec_env(lambda: gymnasium.make("duel/Duel-v0", opponent="scripted", normalize=True), n_envs=8, seed=0)
-model = PPO("MlpPolicy", env, n_steps=256, batch_size=512, seed=0, device="cpu", verbose=0)
+venv = VecMonitor(duel.sb3_vec_env(64, opponent=args.opponent, scenario="training", step_reward=args.shaping,
+                                   normalize=True))
+model = PPO("MlpPolicy", venv, n_steps=64, batch_size=1024, n_epochs=5, gamma=0.995, learning_rate=3e-4,
+            seed=args.seed, device="cpu", verbose=0)
+started = time.perf_counter()
 model.learn(total_timesteps=args.steps, progress_bar=False)
-model.save(f"{args.out}/ppo.zip")
+print(f"trained {args.steps:,} steps in {time.perf_counter() - started:.0f} s", flush=True)
+out.mkdir(parents=True, exist_ok=True)
+model.save(out / "ppo.zip")
 
-me = f'sb3[path="{args.out}/ppo.zip"]'
+me = f'sb3[path="{out}/ppo.zip"]'
 duel_cli = [sys.executable, "-m", "duel.cli"]  # the duel command of this Python
-subprocess.run([*duel_cli, "eval", "--red", me, "--blue", "scripted", "--episodes", str(args.games),
+subprocess.run([*duel_cli, "eval", "--red", me, "--blue", args.opponent, "--episodes", str(args.games),
                 "--seed", "2026", "--batch", "100"], check=True)
-subprocess.run([*duel_cli, "tournament", "--agents", f"{me},pursuit,scripted", "--scenarios", "training",
-                "--games", "2", "--out", f"{args.out}/tournament"], check=True)
+subprocess.run([*duel_cli, "tournament", "--agents", f"ppo={me},pursuit,scripted", "--scenarios", "training",
+                "--games", "2", "--out", str(out / "tournament")], check=True)

@@ -19,11 +19,17 @@ def parse_acmi(text: str) -> dict:
     """A small ACMI 2.2 reader: header properties, object properties, and per frame each object's T."""
     lines = text.splitlines()
     assert lines[0] == "FileType=text/acmi/tacview" and lines[1] == "FileVersion=2.2"
-    header, objects, frames, time = {}, {}, [], None
+    header, objects, frames, time, events, removed = {}, {}, [], None, [], []
     for line in lines[2:]:
         if line.startswith("#"):
             time = float(line[1:])
             frames.append((time, {}))
+            continue
+        if line.startswith("-"):
+            removed.append((time, line[1:]))
+            continue
+        if line.startswith("0,Event="):
+            events.append((time, line[len("0,Event="):].replace("\\,", ",")))
             continue
         ident, _, rest = line.partition(",")
         fields = dict(f.split("=", 1) for f in rest.replace("\\,", "\x00").split(","))
@@ -33,7 +39,7 @@ def parse_acmi(text: str) -> dict:
             continue
         objects.setdefault(ident, {}).update({k: v for k, v in fields.items() if k != "T"})
         frames[-1][1][ident] = [float(x) if x else math.nan for x in fields["T"].split("|")]
-    return {"header": header, "objects": objects, "frames": frames}
+    return {"header": header, "objects": objects, "frames": frames, "events": events, "removed": removed}
 
 
 @pytest.mark.parametrize("via", ["run", "export"])
@@ -64,6 +70,24 @@ def test_the_acmi_tracks_are_the_game_s(via, tmp_path, capsys):
         assert np.abs(t[:, 4] - np.degrees(state[:, side, 4])).max() < 0.01
         heading = np.radians(t[:, 5]) - state[:, side, 5]
         assert np.abs(np.angle(np.exp(1j * heading))).max() < 1e-3
+    # The end, as Tacview shows it: the summary, and the captured aircraft lost and gone at the last frame.
+    end = parsed["frames"][-1][0]
+    assert game.outcome == "red_capture"
+    assert parsed["events"] == [(end, f"Message|1|2|{game.summary} (pursuit vs scripted, pursued, seed 7)"),
+                                (end, "Destroyed|2|red capture")]
+    assert parsed["removed"] == [(end, "2")]
+
+
+@pytest.mark.parametrize("outcome, lost", [("collision", ["1", "2"]), ("timeout", []), ("blue_ground", ["2"]),
+                                           ("mutual_capture", ["1", "2"])])
+def test_each_ending_removes_the_aircraft_it_ends_for(outcome, lost, tmp_path):
+    state = np.zeros((3, 2, 6))
+    state[:, :, 1], state[:, :, 3] = 3000.0, 100.0
+    path = write_acmi(tmp_path / "g.acmi", state, {"red": "a", "blue": "b"}, "a vs b", outcome, "how it ended")
+    parsed = parse_acmi(path.read_text())
+    assert [ident for _, ident in parsed["removed"]] == lost
+    assert parsed["events"][0] == (pytest.approx(0.2), "Message|1|2|how it ended")
+    assert [e.split("|")[1] for _, e in parsed["events"][1:]] == lost
 
 
 def test_export_refuses_what_is_not_a_duel_game(tmp_path, capsys):

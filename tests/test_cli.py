@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from duel.cli import main
@@ -295,3 +296,122 @@ def test_a_reader_that_stops_early_ends_the_command_quietly():
     proc.stdout.close()  # as `duel agents | head -0` does, before anything is written
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141 and err == "", err
+
+
+@pytest.mark.parametrize("command", [["--help"], ["scenarios"], ["agents"], ["standings", "OUT"], ["train", "--help"]])
+def test_commands_that_play_nothing_start_without_numba_torch_or_rerun(command, tmp_path):
+    """Their start-up time is benchmarks/startup.py's; here, that they never load what makes it long."""
+    (tmp_path / "results.jsonl").write_text(json.dumps({"red": "a", "blue": "b", "scenario": "training", "seed": 0,
+                                                        "steps": 5, "outcome": "red_capture", "winner": "red"}) + "\n")
+    argv = [str(tmp_path) if word == "OUT" else word for word in command]
+    probe = ("import sys\nfrom duel.cli import main\ntry:\n    code = main(%r)\nexcept SystemExit as end:\n"
+             "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', 'pydantic', "
+             "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)" % argv)
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                         check=False).stdout
+    assert out.splitlines()[-1] == "LOADED [] 0", out[-500:]
+
+
+def test_agents_listed_from_source_say_what_importing_them_says():
+    """`duel agents` reads docstrings and defaults from the source; importing each one must agree."""
+    import inspect
+
+    from duel import plugins
+
+    names = plugins.registered()
+    for name in names:
+        static = plugins._static_listing(*names[name].split(":"))
+        assert static is not None, name  # every shipped agent is listed without importing it
+        target = plugins._resolve(name)
+        imported = [(p.name, plugins._NO_DEFAULT if p.default is p.empty else p.default)
+                    for p in inspect.signature(target).parameters.values() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        assert static == (inspect.getdoc(target) or "", imported), name
+
+
+def _picture(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def test_plots_of_standings_matches_and_evaluations_are_drawn(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tournament", "--agents", "pursuit,hold,random", "--scenarios", "training", "--games", "2",
+                 "--out", str(out)]) == 0
+    assert main(["standings", str(out), "--plot", str(tmp_path / "standings.png")]) == 0
+    assert main(["match", "pursuit", "hold", "--max-games", "20", "--out", str(tmp_path / "m"),
+                 "--plot", str(tmp_path / "match.svg")]) == 0
+    assert main(["eval", "--red", "pursuit", "--blue", "scripted", "--scenario", "training,pursued",
+                 "--episodes", "20", "--batch", "20", "--plot", str(tmp_path / "eval.png"), "--json"]) == 0
+    printed = capsys.readouterr().out
+    assert [e["scenario"] for e in json.loads(printed.splitlines()[-1])["evaluations"]] == ["training", "pursued"]
+    for name in ("standings.png", "eval.png"):
+        pixels = _picture(tmp_path / name)
+        assert pixels.shape[0] > 300 and pixels.shape[1] > 500
+        colours = np.unique(pixels.reshape(-1, 3) // 32, axis=0)
+        assert len(colours) > 12, name  # drawn: bars, points, a heat map, not a blank page
+    svg = (tmp_path / "match.svg").read_text()
+    assert svg.startswith("<?xml") and svg.count("<path") > 10 and "SPRT" in svg
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["standings", "OUT", "--plot", "nowhere/s.png"], "--plot nowhere/s.png: folder nowhere does not exist"),
+    (["standings", "OUT", "--plot", "s.pdf"], "--plot s.pdf: name the picture .png or .svg"),
+    (["eval", "--red", "hold", "--blue", "hold", "--plot", "notes.txt/e.png"], "notes.txt is a file, not a folder"),
+])
+def test_a_plot_that_cannot_be_written_is_one_line_before_any_game(argv, message, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "t"
+    assert main(["tournament", "--agents", "hold,random", "--scenarios", "training", "--games", "1",
+                 "--out", str(out)]) == 0
+    (tmp_path / "notes.txt").write_text("")
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main([str(out) if word == "OUT" else word for word in argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "t"]
+
+
+CHECKED = '''
+import random
+
+import numpy as np
+
+
+class Loud:
+    def act(self, obs, info):
+        return np.array([5.0, random.random(), 0.0])
+
+
+class Lazy:
+    def act(self, obs, info):
+        return np.array([0.0, 0.0, 0.5])
+
+    def act_batch(self, obs, info):
+        return np.zeros((len(obs), 3))
+
+
+class Tuple:
+    def act(self, obs, info):
+        return (0.0, 0.0)
+'''
+
+
+def test_check_finds_range_determinism_batch_and_shape_problems_and_passes_a_good_agent(tmp_path, capsys):
+    plugin = tmp_path / "checked.py"
+    plugin.write_text(CHECKED)
+    assert main(["check", "pursuit", "--games", "1", "--json"]) == 0
+    good = json.loads(capsys.readouterr().out)
+    assert good["problems"] == [] and len(good["games"]) == 10 and good["decision_s"]["max"] < 1.0
+    assert {g["opponent"] for g in good["games"]} == {"hold", "random", "scripted", "pursuit", "evade"}
+    assert main(["check", f"{plugin}:Loud", "--games", "1"]) == 1
+    loud = capsys.readouterr().out
+    assert "range: " in loud and "outside [-1, 1], the first [5.0," in loud
+    assert "determinism: the same seed played two different games" in loud
+    assert main(["check", f"{plugin}:Lazy", "--games", "1"]) == 1
+    assert "batch: act_batch flies game 0 differently from act" in capsys.readouterr().out
+    assert main(["check", f"{plugin}:Tuple", "--games", "1"]) == 1
+    assert "shape: act returned tuple of shape (2,), expected three numbers" in capsys.readouterr().out
+    assert main(["check", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("duel: error: unknown agent 'nosuch'") and err.count("\n") == 1

@@ -351,7 +351,8 @@ def test_parallel_env_step_takes_a_dict_of_actions(actions, message):
 
 
 @pytest.mark.parametrize("step_reward, message", [
-    ("closeness", "step_reward 'closeness': not a function; pass a function of an observation array (..., 13)"),
+    ("closeness", "step_reward 'closeness': no such shaping set; known: pursuit, escape, advantage, turnaround"),
+    (3.5, "step_reward 3.5: not a function; pass a function of an observation array (..., 13)"),
     (lambda obs, scale: obs[..., 10] * scale, "step_reward <lambda>(obs, scale): it is called with one argument"),
     (lambda: 0.0, "step_reward <lambda>(): it is called with one argument"),
 ])

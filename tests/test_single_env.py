@@ -155,8 +155,12 @@ def test_render_modes_give_frames_and_live_recordings(tmp_path):
     for _ in range(50):
         env.step(np.array([0.3, 0.0, 0.5]))
     frame = env.render()
-    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
-    assert ((frame == [230, 60, 50]).all(axis=2).sum() > 20) and ((frame == [50, 110, 230]).all(axis=2).sum() > 20)
+    assert frame.shape == (540, 960, 3) and frame.dtype == np.uint8
+    red, blue = ((frame == colour).all(axis=2) for colour in ([212, 60, 50], [50, 110, 230]))
+    for track in (red, blue):  # each side's track in the view from above and in the altitude profile
+        assert track[:, :530].sum() > 20 and track[:, 600:].sum() > 20
+    env.step(np.array([0.3, 0.0, 0.5]))
+    assert (env.render() != frame).any(axis=2).sum() > 100  # the frame follows the game
     live = tmp_path / "live.rrd"
     game = duel.parallel_env("pursued", render_mode="rerun", rerun_path=str(live), max_steps=40)
     game.reset(seed=1)
@@ -241,3 +245,87 @@ def test_the_rerun_mode_with_no_viewer_warns_once_and_does_not_wait_for_one(monk
     assert connects == []  # the SDK never tried, so closing never waits its 5 s for a viewer
     with pytest.warns(UserWarning, match="no Rerun viewer"):
         check_env(gymnasium.make("duel/Duel-v0", opponent="scripted").unwrapped)  # every render mode, passed
+
+
+def test_named_shaping_sets_are_the_options_rewards_under_the_games_rules():
+    from duel.rewards import CORRECTED, SCALE, terms
+
+    obs = np.zeros((3, 13), np.float32)
+    obs[:, 10] = [500.0, 2000.0, 5000.0]  # d: too close, in range, too far
+    obs[:, 11] = np.radians([10.0, 25.0, 90.0])  # q_m
+    obs[:, 12] = np.radians([170.0, 15.0, 5.0])  # q_t
+    pursuit = duel.parallel_env(step_reward="pursuit").step_reward
+    # QP corrected: 0.5(R_mq1+R_mq2) + 0.5(R_d1+R_d2/5) - 0.5 R_tq2, by hand for the three rows
+    by_hand = [0.5 * (-10 / 180 + 1) + 0.5 * (0 - 3 / 5) - 0.0,
+               0.5 * (-25 / 180 + 0) + 0.5 * (1 + 0) - 0.5,
+               0.5 * (-90 / 180 + 0) + 0.5 * (0 - 3 / 5) - 0.5]
+    assert np.allclose(pursuit(obs), SCALE * np.array(by_hand))
+    # Under a scenario's own cone (30 degrees) the second row has the opponent in ours.
+    wide = duel.parallel_env(step_reward="pursuit", q_max_deg=30).step_reward
+    assert wide(obs)[1] == pytest.approx(SCALE * (by_hand[1] + 0.5))
+    escape = duel.batch_env(2, step_reward="escape").step_reward
+    assert np.allclose(escape(obs), SCALE * CORRECTED["QE"](terms(obs)))
+    env = gymnasium.make("duel/Duel-v0", step_reward="advantage")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(3))
+    assert reward != 0.0  # the shaping is paid every step, not only at the end
+    with pytest.raises(DuelError, match="step_reward 'chase': no such shaping set; known: pursuit, escape"):
+        duel.vector_env(2, step_reward="chase")
+
+
+def test_the_sb3_vector_face_follows_sb3s_conventions_and_trains_ppo_and_sac(tmp_path):
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from duel.sb3 import normalization_path, save_normalization
+
+    venv = duel.sb3_vec_env(8, opponent="pursuit", scenario="pursued", max_steps=40)
+    venv.seed(7)
+    first = venv.reset()
+    venv.seed(7)
+    assert np.array_equal(first, venv.reset()) and first.shape == (8, 13)
+    ends = []
+    for _ in range(45):
+        obs, rewards, dones, infos = venv.step(np.full((8, 3), 0.3))
+        for i in np.flatnonzero(dones):
+            ends.append(infos[i])
+            assert infos[i]["terminal_observation"].shape == (13,)
+            assert not np.array_equal(infos[i]["terminal_observation"], obs[i])  # obs: the next game's start
+    assert len(ends) >= 8
+    assert all(e["TimeLimit.truncated"] == (e["outcome"] == "timeout") for e in ends)
+    assert all(e["is_success"] == (e["outcome"] in ("red_capture", "blue_ground")) for e in ends)
+    PPO("MlpPolicy", VecMonitor(venv), n_steps=32, batch_size=64, seed=0, device="cpu").learn(512)
+
+    normalized = VecNormalize(duel.sb3_vec_env(4, max_steps=30), norm_reward=False)
+    model = SAC("MlpPolicy", normalized, seed=0, device="cpu", learning_starts=20, buffer_size=500)
+    model.learn(200)
+    model.save(tmp_path / "sac.zip")
+    spec = f'sb3[path="{tmp_path}/sac.zip"]'
+    raw = duel.load_agent(spec)  # no statistics saved yet: flown on raw observations
+    assert raw.statistics is None
+    assert save_normalization(normalized, tmp_path / "sac.zip") == normalization_path(tmp_path / "sac.zip")
+    flown = duel.load_agent(spec)
+    obs = venv.reset()[:4]
+    expected, _ = model.predict(normalized.normalize_obs(obs), deterministic=True)
+    assert np.allclose(flown.act_batch(obs, {}), np.clip(expected, -1, 1), atol=1e-5)
+    assert not np.allclose(raw.act_batch(obs, {}), flown.act_batch(obs, {}), atol=1e-3)
+    assert str(tmp_path / "sac.vecnormalize.json") in flown.files
+
+
+def test_the_sb3_plugin_never_loads_pickled_normalization_and_checks_saved_statistics(tmp_path):
+    import json
+
+    from stable_baselines3 import PPO
+
+    from duel.sb3 import normalization_path
+
+    model = tmp_path / "ppo.zip"
+    PPO("MlpPolicy", duel.sb3_vec_env(2), n_steps=8, batch_size=8, device="cpu").save(model)
+    (tmp_path / "vec_normalize.pkl").write_bytes(b"cos\nsystem\n(S'touch pwned'\ntR.")
+    with pytest.raises(PluginError, match="vec_normalize.pkl beside it looks like pickled VecNormalize"):
+        duel.load_agent(f'sb3[path="{model}"]')
+    assert not (tmp_path / "pwned").exists()
+    normalization_path(model).write_text(json.dumps({"format": "duel-vecnormalize-1", "mean": [0] * 12,
+                                                     "var": [1] * 12, "clip_obs": 10, "epsilon": 1e-8}))
+    with pytest.raises(PluginError, match="statistics for 13 observations expected"):
+        duel.load_agent(f'sb3[path="{model}"]')

@@ -508,3 +508,43 @@ def test_a_data_file_changed_during_the_run_stops_it_before_that_game_counts(tmp
     with pytest.raises(DuelError, match=re.escape(f"{agent} changed during the run (")):
         run(Tournament((agent, "hold"), ("pursued",), games=2, seed=3), out, progress=retrain)
     assert len((out / RESULTS).read_text().splitlines()) == 1  # the game after the change is not written
+
+
+def test_agents_given_short_names_go_by_them_in_results_tables_and_resumes(tmp_path, capsys):
+    from duel.cli import main
+
+    out = tmp_path / "t"
+    agents = 'chase=pursuit,calm=scripted[noise=0.0],hold'
+    assert main(["tournament", "--agents", agents, "--scenarios", "training", "--games", "1", "--out", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert sorted(s["agent"] for s in summary["standings"]) == ["calm", "chase", "hold"]
+    lines = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
+    assert {line["red"] for line in lines} == {"chase", "calm", "hold"} and len(lines) == 6
+    config = json.loads((out / "tournament.json").read_text())
+    assert config["specs"] == {"chase": "pursuit", "calm": "scripted[noise=0.0]"}
+    # The same games as under the full specs: the names change only what tables and lines say.
+    plain = run(Tournament(("pursuit", "scripted[noise=0.0]", "hold"), ("training",), 1), tmp_path / "plain")
+    rename = {"pursuit": "chase", "scripted[noise=0.0]": "calm", "hold": "hold"}
+    assert sorted((rename[r["red"]], rename[r["blue"]], r["seed"], r["outcome"], r["steps"]) for r in plain) == sorted(
+        (r["red"], r["blue"], r["seed"], r["outcome"], r["steps"]) for r in lines)
+    assert main(["tournament", "--agents", agents, "--scenarios", "training", "--games", "1", "--out", str(out)]) == 0
+    assert "resuming: 6 of 6 games already played" in capsys.readouterr().err
+    assert main(["tournament", "--agents", 'chase=evade,calm=scripted[noise=0.0],hold', "--scenarios", "training",
+                 "--games", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "short names chase=pursuit,calm=scripted[noise=0.0] there, chase=evade," in err
+
+
+@pytest.mark.parametrize("agents, message", [
+    ("a=pursuit,a=scripted", "the short name a is given to pursuit and to scripted"),
+    ("a=pursuit,a", "a listed twice"),
+    ("x y=pursuit,hold", "the short name 'x y' may hold only letters, digits and _ . -"),
+    ("a=b=pursuit,hold", "one short name per agent (NAME=SPEC)"),
+])
+def test_bad_short_names_are_one_line_and_nothing_is_written(agents, message, tmp_path, capsys):
+    from duel.cli import main
+
+    assert main(["tournament", "--agents", agents, "--games", "1", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and not (tmp_path / "t").exists()

@@ -32,7 +32,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 
 import duel
 from agents.config import setting
@@ -49,6 +48,7 @@ from agents.options import (
 )
 from agents.policy_file import widths_problem
 from agents.ppo_agent import PPONet, load_policy, save_policy
+from agents.torch_threads import torch
 from agents.train import league
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents

@@ -1,0 +1,202 @@
+"""``duel check AGENT``: a few games against each shipped opponent, and what would go wrong in a tournament.
+
+Before a plug-in is entered anywhere, this plays it as red and as blue against
+``hold``, ``random``, ``scripted``, ``pursuit`` and ``evade`` (two seeds each, on
+the training scenario) and reports, one line per problem:
+
+- **shape**: ``act`` must return three numbers; ``act_batch`` (if any) (k, 3);
+- **range**: each number should lie in [-1, 1] (the core clips what lies outside:
+  an agent that returns ±5 flies as ±1, which usually means a scaling bug);
+- **speed**: each decision against the tournaments' 1-second limit (the slowest
+  seen, and the median);
+- **determinism**: the same seed must play the same game, bit for bit;
+- **batch**: where it has ``act_batch``, the batched games must be the games
+  ``act`` plays one by one.
+
+It also says how each game ended, so a newcomer sees at once how beatable the
+agent is. Exit 0 when nothing is wrong, 1 when something is, 2 when the agent
+cannot be loaded.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from duel.core import SIDES
+from duel.env import DuelEnv
+from duel.play import agent_seed, game_seeds
+from duel.plugins import BatchPlayer, load_agent, parse_spec
+
+OPPONENTS = ("hold", "random", "scripted", "pursuit", "evade")
+BATCH_TOLERANCE_M = 1.0
+"""How far a batched game's aircraft may drift from the one-by-one game's in the first 100 steps."""
+TIME_LIMIT_S = 1.0
+"""What a decision may take in tournaments (``--time-limit``'s default)."""
+
+
+@dataclass
+class Report:
+    agent: str
+    games: list[dict] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    decision_s: list[float] = field(default_factory=list)
+    outside: int = 0
+    """Decisions with a number outside [-1, 1]; ``first_outside`` the first of them."""
+    first_outside: list | None = None
+
+    def problem(self, text: str) -> None:
+        if text not in self.problems:
+            self.problems.append(text)
+
+
+def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Report | None) -> tuple:
+    """One game; returns (outcome, steps, the states of every step). Checks every action when ``report``."""
+    env = DuelEnv("training", max_steps=max_steps)
+    me, them = load_agent(spec), load_agent(opponent)
+    other = SIDES[1 - SIDES.index(side)]
+    for agent, who in ((me, side), (them, other)):
+        if hasattr(agent, "reset"):
+            agent.reset(who, agent_seed(seed, who))
+    obs, infos = env.reset(seed=seed)
+    states = [env.state()]
+    while env.agents:
+        started = time.perf_counter()
+        action = me.act(obs[side], infos[side])
+        took = time.perf_counter() - started
+        if report is not None:
+            report.decision_s.append(took)
+            values = np.asarray(action, dtype=np.float64) if _numeric(action) else None
+            if values is None or values.shape != (3,):
+                report.problem(f"shape: act returned {_what(action)}, expected three numbers")
+                return None, 0, states
+            if not np.isfinite(values).all():
+                report.problem(f"range: act returned a non-finite action {values.tolist()}")
+                return None, 0, states
+            if np.abs(values).max() > 1.0:
+                report.outside += 1
+                report.first_outside = report.first_outside or values.round(3).tolist()
+            action = values
+        actions = {side: action, other: them.act(obs[other], infos[other])}
+        obs, _, _, _, infos = env.step(actions)
+        states.append(env.state())
+    return env.outcome.label, int(env.core.steps[0]), np.array(states)
+
+
+def _numeric(action) -> bool:
+    try:
+        np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _what(action) -> str:
+    shape = getattr(np.asarray(action, dtype=object), "shape", None)
+    return f"{type(action).__name__} of shape {shape}" if shape is not None else type(action).__name__
+
+
+def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
+    """Play and check ``spec`` (see the module docstring). Raises :class:`duel.errors.PluginError` if it
+    cannot be loaded."""
+    load_agent(parse_spec(spec))  # the one-line error comes from here, before any game
+    report = Report(str(parse_spec(spec)))
+    seeds = game_seeds(2026, games)
+    for opponent in OPPONENTS:
+        for side in SIDES:
+            for seed in seeds:
+                outcome, steps, states = _play(spec, opponent, side, seed, max_steps, report)
+                if outcome is None:
+                    return report
+                report.games.append({"opponent": opponent, "side": side, "seed": seed, "outcome": outcome,
+                                     "steps": steps, "won": outcome is not None and _winner(outcome) == side})
+    again = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
+    first = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
+    if again.shape != first.shape or not np.array_equal(again, first):
+        report.problem("determinism: the same seed played two different games (seed its randomness from reset's "
+                       "seed, never from the clock or a global generator)")
+    if report.outside:
+        report.problem(f"range: {report.outside} of {len(report.decision_s)} decisions outside [-1, 1], the first "
+                       f"{report.first_outside} (the core clips them: a scaling bug?)")
+    slowest = max(report.decision_s)
+    if slowest > TIME_LIMIT_S:
+        report.problem(f"speed: a decision took {slowest:.2f} s; tournaments forfeit a side past "
+                       f"{TIME_LIMIT_S:g} s (--time-limit)")
+    _check_batch(spec, seeds, max_steps, report)
+    return report
+
+
+def _winner(outcome: str) -> str | None:
+    from duel.rules import Outcome
+
+    return Outcome[outcome.upper()].winner
+
+
+def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report) -> None:
+    """The first steps of games played batched must be the games played one by one."""
+    from duel.batch import BatchEnv
+
+    if not callable(getattr(load_agent(spec), "act_batch", None)):
+        return
+    steps = min(100, max_steps)
+    env = BatchEnv(len(seeds), "training", max_steps=max_steps, starts=_starts(seeds))
+    players = [BatchPlayer(spec, "red", len(seeds)), BatchPlayer("scripted", "blue", len(seeds))]
+    obs, info = env.reset()
+    for player in players:
+        player.reset([agent_seed(seed, player.side) for seed in seeds])
+    trail = [env.core.state.copy()]
+    actions = np.zeros((len(seeds), 2, 3))
+    try:
+        for _ in range(steps):
+            for i, player in enumerate(players):
+                actions[:, i] = player.act(obs[:, i], info)
+            obs, _, _, _, info = env.step(actions)
+            trail.append(env.core.state.copy())
+    except Exception as err:  # noqa: BLE001 - a plug-in's fault, reported as the line it is
+        report.problem(f"batch: act_batch failed: {err}")
+        return
+    trail = np.array(trail)
+    for g, seed in enumerate(seeds):
+        one = _play(spec, "scripted", "red", seed, max_steps, None)[2]
+        n = min(len(one), steps + 1)
+        # A network's float32 rounding may differ with the batch size (a few micrometres after 100 steps);
+        # more than a metre is another game.
+        apart = np.abs(one[:n, :, :3] - trail[:n, g, :, :3]).max(axis=(1, 2))
+        if (apart > BATCH_TOLERANCE_M).any():
+            step = int(np.argmax(apart > BATCH_TOLERANCE_M))
+            report.problem(f"batch: act_batch flies game {g} differently from act (more than "
+                           f"{BATCH_TOLERANCE_M:g} m apart from step {step} on): each batched row must be the game "
+                           "one instance would play")
+            return
+
+
+def _starts(seeds: list[int]):
+    from duel.scenario import load_scenario
+
+    sampler = load_scenario("training").starts()
+    queue = [sampler.sample(np.random.default_rng(seed), 1)[0] for seed in seeds]
+
+    def starts(_rng, k: int) -> np.ndarray:
+        taken, queue[:] = queue[:k], queue[k:]
+        return np.array(taken + [sampler.nominal] * (k - len(taken)))
+    return starts
+
+
+def text(report: Report) -> str:
+    lines = [f"{report.agent}: {len(report.games)} games against {', '.join(OPPONENTS)} (both colours, training)"]
+    for opponent in OPPONENTS:
+        mine = [g for g in report.games if g["opponent"] == opponent]
+        if mine:
+            ends = ", ".join(sorted({g["outcome"] for g in mine}))
+            lines.append(f"  vs {opponent:<9} won {sum(g['won'] for g in mine)}/{len(mine)}  ({ends})")
+    if report.decision_s:
+        lines.append(f"  decisions: median {statistics.median(report.decision_s) * 1000:.2f} ms, slowest "
+                     f"{max(report.decision_s) * 1000:.1f} ms (limit {TIME_LIMIT_S * 1000:.0f} ms)")
+    lines += [f"  problem: {p}" for p in report.problems] or ["  no problems found"]
+    return "\n".join(lines)
+
+
+__all__ = ["OPPONENTS", "Report", "check", "text"]

@@ -1,0 +1,18 @@
+"""The shipped scenarios, one TOML file each; :mod:`duel.scenario` reads and checks them.
+
+Listing them needs no more than this (``duel scenarios`` starts without the simulation's imports).
+"""
+
+import tomllib
+from pathlib import Path
+
+FOLDER = Path(__file__).resolve().parent
+
+
+def names() -> list[str]:
+    return sorted(p.stem for p in FOLDER.glob("*.toml"))
+
+
+def description(name: str) -> str:
+    """A shipped scenario's one-line description, as its file gives it."""
+    return str(tomllib.loads((FOLDER / f"{name}.toml").read_text(encoding="utf-8")).get("description", ""))
