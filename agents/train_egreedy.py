@@ -118,6 +118,10 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     config = replace(PRESETS[preset], **overrides)
+    for name in ("episodes", "games", "epsilon_episodes", "batch_size", "buffer_size", "target_every",
+                 "eval_every", "eval_games"):
+        if getattr(config, name) < 1:
+            raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
     try:
         opponents = split_opponents(config.opponent)
     except PluginError as err:

@@ -434,7 +434,10 @@ def cmd_tournament(args) -> int:
                       starting=report.start, restart=args.restart)
     finally:
         report.close()
-    text, table = _write_standings(args.out, list(tournament.agents), results)
+    from duel.standings import format_table, read_standings
+
+    standing = read_standings(args.out)  # run() wrote them
+    text, table = f"{len(results)} games\n" + format_table(standing, results), [s.as_dict() for s in standing]
     summary = {"games": len(results), "standings": table, "highlight": None}
     if not args.json:
         print(text)
@@ -543,20 +546,16 @@ def _write_standings(out: Path, agents, results: list[dict], markdown: bool = Fa
                      required: bool = True) -> tuple[str, list[dict]]:
     """The standings as a table to print and as the rows of ``out/standings.json``, which is written too
     (where ``out`` is read-only and the file is not ``required``, the table is only printed)."""
-    from duel.standings import field, format_table, standings
+    from duel.standings import field, format_table, save_standings, standings
 
-    agents = field(results, agents)  # every agent that played counts, listed in the tournament's order first
-    table = standings(results, agents)
-    rows = [s.as_dict() for s in table]
-    tmp = out / ".standings.json.tmp"
     try:
-        tmp.write_text(json.dumps(rows, indent=2) + "\n")
-        os.replace(tmp, out / "standings.json")
+        table = save_standings(out, agents, results)
     except OSError as err:
         if required:
             raise DuelError(f"{out}: cannot write standings.json ({err.strerror})") from None
         print(f"duel: {out}: standings.json not written ({err.strerror})", file=sys.stderr)
-    return f"{len(results)} games\n" + format_table(table, results, markdown), rows
+        table = standings(results, field(results, agents))
+    return f"{len(results)} games\n" + format_table(table, results, markdown), [s.as_dict() for s in table]
 
 
 class _GameProgress:

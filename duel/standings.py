@@ -225,6 +225,25 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
     return records, whole
 
 
+def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
+    """The standings of ``results`` (every agent that played, in ``agents``' order first), written to
+    ``out/standings.json`` through a temporary file; returns them, best first."""
+    import os
+
+    out = Path(out)
+    table = standings(results, field(results, agents))
+    tmp = out / ".standings.json.tmp"
+    tmp.write_text(json.dumps([s.as_dict() for s in table], indent=2) + "\n")
+    os.replace(tmp, out / "standings.json")
+    return table
+
+
+def read_standings(out: Path | str) -> list[Standing]:
+    """The standings :func:`save_standings` wrote to ``out/standings.json``."""
+    rows = json.loads((Path(out) / "standings.json").read_text())
+    return [Standing(**{**row, "elo_ci95": tuple(row["elo_ci95"])}) for row in rows]
+
+
 def read_config(out: Path) -> dict:
     """A results folder's ``tournament.json``, or one line saying why it cannot be read."""
     path = Path(out) / CONFIG

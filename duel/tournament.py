@@ -51,6 +51,7 @@ from duel.standings import (
     parse_results_file,
     read_config,
     read_results,
+    save_standings,
 )
 from duel.threads import set_threads
 
@@ -447,7 +448,8 @@ def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str 
         address: str | None = None, record: bool = False,
         progress: Callable[[dict, int, int], None] | None = None,
         starting: Callable[[int, int], None] | None = None, restart: bool = False) -> list[dict]:
-    """Play the games of ``tournament`` still missing from ``out``; returns every results line.
+    """Play the games of ``tournament`` still missing from ``out``; returns every results line, and writes
+    their standings to ``out/standings.json``.
 
     ``starting(already_played, total)`` is called once before the first game, ``progress(line, done,
     total)`` after each game is written. ``restart``: set the folder's earlier games aside and play them
@@ -460,7 +462,11 @@ def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str 
         bounds.workers(workers)
     fingerprints = tournament.check()
     with results_lock(out):
-        return _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints, restart)
+        results = _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints,
+                       restart)
+        if results:
+            save_standings(out, list(tournament.agents), results)
+        return results
 
 
 @contextmanager

@@ -104,6 +104,13 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     (["tournament", "--agents", "hold,pursuit", "--seed", "-1", "--out", "runs/never"], "--seed -1: must be 0"),
     (["run", "--red", "tests/plugins/faulty.py:Unprintable", "--blue", "hold"],
      "raised _Unprintable: (its message cannot be shown: str() raised)"),
+    (["train", "egreedy", "--epsilon-episodes", "0", "--out", "runs/never"], "--epsilon-episodes must be at least 1"),
+    (["train", "egreedy", "--eval-every", "0", "--out", "runs/never"], "--eval-every must be at least 1, got 0"),
+    (["check", "nosuch"], "unknown agent 'nosuch'"),
+    (["tournament", "--agents", "a=hold,a=pursuit", "--out", "runs/never"], "the short name a is given to hold"),
+    (["tournament", "--agents", "hold,pursuit", "--highlight", "evade", "--out", "runs/never"],
+     "--highlight evade: not among the agents (hold, pursuit)"),
+    (["standings", "runs", "--plot", "runs/never/s.png"], "--plot runs/never/s.png: folder runs/never does not exist"),
 ])
 def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message):
     proc = duel_cmd(*args)

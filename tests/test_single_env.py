@@ -82,6 +82,7 @@ def test_the_ppo_example_trains_saves_evaluates_and_enters_a_tournament(tmp_path
     assert "red success rate" in proc.stdout and (tmp_path / "ppo.zip").is_file()
     lines = (tmp_path / "tournament" / "results.jsonl").read_text().splitlines()
     assert len(lines) == 12 and not any(json.loads(line)["outcome"] == "forfeit" for line in lines)
+    assert {json.loads(line)["red"] for line in lines} == {"ppo", "pursuit", "scripted"}  # its short name
     agent = duel.load_agent(f'sb3[path="{tmp_path}/ppo.zip"]')
     assert agent.normalized  # trained with normalize=True: the plug-in feeds it the same
     assert agent.act(np.zeros(13, np.float32), {}).shape == (3,)

@@ -548,3 +548,15 @@ def test_bad_short_names_are_one_line_and_nothing_is_written(agents, message, tm
     assert main(["tournament", "--agents", agents, "--games", "1", "--out", str(tmp_path / "t")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and not (tmp_path / "t").exists()
+
+
+def test_run_from_python_writes_the_standings_the_command_prints(tmp_path, capsys):
+    from duel.cli import main
+
+    results = run(Tournament(("pursuit", "hold"), ("training",), 2), tmp_path / "py")
+    written = json.loads((tmp_path / "py" / "standings.json").read_text())
+    assert [row["agent"] for row in written] == ["pursuit", "hold"] and sum(r["games"] for r in written) == 8
+    assert written == [s.as_dict() for s in standings(results, ["pursuit", "hold"])]
+    assert main(["tournament", "--agents", "pursuit,hold", "--scenarios", "training", "--games", "2",
+                 "--out", str(tmp_path / "cli"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["standings"] == written
