@@ -26,7 +26,10 @@ demo: $(STAMP)
 	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight pg_option
 	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
+# The linter first: it takes seconds, and a finding fails the run as a test would.
 test: $(RAY_STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 	CI=true $(PY) -m pytest
 
 bench: $(STAMP)

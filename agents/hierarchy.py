@@ -30,6 +30,7 @@ from agents.options import (
     NAMES,
     OBS_SIZE,
     OPTION_STEPS,
+    RULES,
     WITH_FLAT,
     option_ends,
     option_observation,
@@ -37,6 +38,7 @@ from agents.options import (
     situation,
 )
 from agents.policy_file import policy_files
+from duel.rules import Rules
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]
 """(option observations (k, 15), the info of those k games) -> option indices (k,) into NAMES."""
@@ -103,9 +105,10 @@ class Hierarchy:
     def option(self) -> str | None:
         return None if not len(self.running) or self.running[0] < 0 else self.options.names[self.running[0]]
 
-    def ended(self, seen: np.ndarray) -> np.ndarray:
-        """Whether each game's running option has terminated at these observations (Table 1)."""
-        success, failure = option_ends(self.running, seen, np.zeros(len(seen), dtype=bool))
+    def ended(self, seen: np.ndarray, rules: Rules = RULES) -> np.ndarray:
+        """Whether each game's running option has terminated at these observations (Table 1), judged under
+        the game's ``rules``."""
+        success, failure = option_ends(self.running, seen, np.zeros(len(seen), dtype=bool), rules)
         return (self.running < 0) | success | failure | (self.steps >= OPTION_STEPS)
 
     def act_batch(self, obs: np.ndarray, info: dict) -> np.ndarray:
@@ -113,7 +116,7 @@ class Hierarchy:
         if len(self.running) != len(obs):  # the first step of a new batch of games
             self.running, self.steps = np.full(len(obs), -1), np.zeros(len(obs), dtype=np.int64)
         self.seen = seen = option_observation(obs, info, self.side)
-        self.decided = np.flatnonzero(self.ended(seen))
+        self.decided = np.flatnonzero(self.ended(seen, info.get("rules") or RULES))
         if self.decided.size:
             self.running[self.decided] = self.choose(seen[self.decided], take_info(info, self.decided))
             self.steps[self.decided] = 0
@@ -125,8 +128,8 @@ class Hierarchy:
 
 
 def rule_chooser(seen: np.ndarray, info: dict) -> np.ndarray:
-    """The expert rules: the option whose situation each game is in (paper §3.1)."""
-    return situation(seen)
+    """The expert rules: the option whose situation each game is in (paper §3.1), under the game's zone."""
+    return situation(seen, info.get("rules") or RULES)
 
 
 class RuleOption(Hierarchy):

@@ -235,12 +235,12 @@ class OptionGames:
         if self.option.whole_game:
             success, failure = captured, np.zeros_like(captured)
         else:
-            success, failure = option_ends(self._running, final, captured)
+            success, failure = option_ends(self._running, final, captured, info["rules"])
         failure = (failure | (game_over & ~captured)) & ~success  # losing the game fails the option
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
         rewards = self.option.reward(self.reward_set, final, success | captured, failure,  # a win pays as success
-                                     self.gamma)
+                                     self.gamma, info["rules"])
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not

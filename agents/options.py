@@ -87,14 +87,14 @@ def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray
 D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
 
-def zones(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(opponent in our zone, we in its zone), eq. 5 without the timers."""
-    return zone_mask(obs[..., Q_M], obs[..., D], RULES), zone_mask(obs[..., Q_T], obs[..., D], RULES)
+def zones(obs: np.ndarray, rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:
+    """(opponent in our zone, we in its zone), eq. 5 without the timers, under the game's ``rules``."""
+    return zone_mask(obs[..., Q_M], obs[..., D], rules), zone_mask(obs[..., Q_T], obs[..., D], rules)
 
 
-def situation(obs: np.ndarray) -> np.ndarray:
+def situation(obs: np.ndarray, rules: Rules = RULES) -> np.ndarray:
     """Which option's situation each observation is in: an index into :data:`NAMES`."""
-    ours, theirs = zones(obs)
+    ours, theirs = zones(obs, rules)
     its_advantage = obs[..., Q_T] < obs[..., Q_M]  # a tie is nobody's: it goes to QP
     return np.select([ours & theirs, theirs, ~ours & its_advantage], [0, 1, 2], default=3)
 
@@ -152,40 +152,40 @@ class Option:
         return low / (1 - gamma) - TERMINAL_MARGIN, high / (1 - gamma) + TERMINAL_MARGIN
 
     def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray,
-               gamma: float = GAMMA) -> np.ndarray:
+               gamma: float = GAMMA, rules: Rules = RULES) -> np.ndarray:
         """The per-step reward of ``reward_set``.
 
         ``success`` includes winning the game, ``failure`` losing it; the
         ``corrected`` set adds :meth:`terminal_values` (for the discount
         ``gamma`` the policy is trained with) on those steps.
         """
-        reward = self.rewards[reward_set](terms(obs))
+        reward = self.rewards[reward_set](terms(obs, rules))
         if reward_set == "corrected":
             on_failure, on_success = self.terminal_values(reward_set, gamma)
             reward = reward + np.where(success, on_success, np.where(failure, on_failure, 0.0))
         return reward
 
-    def applies(self, obs: np.ndarray) -> np.ndarray:
+    def applies(self, obs: np.ndarray, rules: Rules = RULES) -> np.ndarray:
         """Whether each observation is in this option's situation."""
-        return situation(obs) == self.index
+        return situation(obs, rules) == self.index
 
 
-def _out_of_its_zone(obs, _captured):
-    return ~zones(obs)[1]
+def _out_of_its_zone(obs, _captured, rules=RULES):
+    return ~zones(obs, rules)[1]
 
 
-def _in_its_zone(obs):
-    return zones(obs)[1]
+def _in_its_zone(obs, rules=RULES):
+    return zones(obs, rules)[1]
 
 
-def _never(obs):
+def _never(obs, rules=RULES):
     return np.zeros(obs.shape[:-1], dtype=bool)
 
 
 AG = Option(
     "AG", "advantage game", "leaves the mutual threat zone",
     {"paper": PAPER["AG"], "corrected": CORRECTED["AG"]},
-    success=lambda obs, _captured: ~zones(obs)[1] & (obs[..., D] <= D_MAX + 1000.0),
+    success=lambda obs, _captured, rules=RULES: ~zones(obs, rules)[1] & (obs[..., D] <= rules.d_max + 1000.0),
     failure=_never)
 QE = Option(
     "QE", "quick escape", "escapes the opponent's zone",
@@ -194,18 +194,18 @@ QE = Option(
 SC = Option(
     "SC", "situation change", "reaches an advantage (QP's situation)",
     {"paper": PAPER["SC"], "corrected": CORRECTED["SC"]},
-    success=lambda obs, _captured: situation(obs) == 3, failure=_in_its_zone)
+    success=lambda obs, _captured, rules=RULES: situation(obs, rules) == 3, failure=_in_its_zone)
 QP = Option(
     "QP", "quick pursuit", "captures",
     {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured: captured, failure=_in_its_zone)
+    success=lambda obs, captured, rules=RULES: captured, failure=_in_its_zone)
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 
 FLAT = Option(
     "FLAT", "whole game", "captures, from the starts of the paper's three scenarios",
     {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured: captured, failure=_never, whole_game=True)
+    success=lambda obs, captured, rules=RULES: captured, failure=_never, whole_game=True)
 """Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an
 option on the outcome (capture, or losing the game) with QP's per-step rewards as shaping."""
 TASKS: dict[str, Option] = {**OPTIONS, FLAT.name: FLAT}
@@ -223,12 +223,14 @@ def option_names(count: int) -> tuple[str, ...]:
     raise ValueError(f"a hierarchy has {' or '.join(str(len(n)) for n in OPTION_SETS)} options, not {count}")
 
 
-def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray,
+                rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:
     """Table 1 (rules §7) for games that each run their own option: (success, failure), bool (k,).
 
     ``running`` (k,) is each game's option (an index into :data:`NAMES`; -1 for
     none, which neither succeeds nor fails), ``obs`` (k, 13 or more) the
-    observation after the step, ``captured`` (k,) whether we captured on it.
+    observation after the step, ``captured`` (k,) whether we captured on it, ``rules``
+    the game's (its zone: a scenario may widen the cone).
     A success on the same step as a failure counts as a success. The 500-step
     limit (:data:`OPTION_STEPS`) is the caller's: a truncation for an option's
     training, a failure for the hierarchy. The hierarchy, the selector's
@@ -240,8 +242,8 @@ def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray) -> t
     for index, option in enumerate(OPTIONS.values()):
         rows = running == index
         if rows.any():
-            success[rows] = option.success(obs[rows], captured[rows])
-            failure[rows] = option.failure(obs[rows])
+            success[rows] = option.success(obs[rows], captured[rows], rules)
+            failure[rows] = option.failure(obs[rows], rules)
     return success, failure & ~success
 
 

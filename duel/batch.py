@@ -156,8 +156,8 @@ class BatchEnv:
 
     def state_info(self) -> dict:
         """``state``, ``capture_timer`` and ``step`` of every game now (see the table above)."""
-        return {"state": self.core.state.copy(),
-                "capture_timer": self.core.timers.copy(), "step": self.core.steps.copy()}
+        return {"state": self.core.state.copy(), "capture_timer": self.core.timers.copy(),
+                "step": self.core.steps.copy(), "rules": self.core.rules}
 
 
 def game_numbers(games, n: int, what: str) -> np.ndarray:

@@ -70,8 +70,9 @@ at each reset, drawn from the env's seeded generator.
 ``infos[side]`` (one dict per side, the same content) holds ``outcome`` (None while playing, else the label above),
 ``winner`` (``"red"``, ``"blue"`` or None), ``step``, ``red`` and ``blue``
 (dicts of x, y, z, v, theta, phi: the full kinematic state, as from a ground
-command centre) and ``capture_timer`` (``{"red": steps, "blue": steps}``: how
-long each side has held the other in its zone).
+command centre), ``capture_timer`` (``{"red": steps, "blue": steps}``: how
+long each side has held the other in its zone) and ``rules`` (the game's
+:class:`duel.rules.Rules`: the zone an agent should judge by).
 
 ### Rendering
 ``render_mode=None`` (the default), ``"rgb_array"`` (``render()`` returns an
@@ -103,7 +104,7 @@ from duel import physics
 from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
 from duel.errors import ActionError, DuelError
 from duel.render import RENDER_MODES, LiveRecording, check_render_mode, game_frame
-from duel.rules import Outcome, Rules
+from duel.rules import DEFAULT_RULES, Outcome, Rules
 from duel.scenario import Scenario, load_scenario
 
 StepReward = Callable[[np.ndarray], np.ndarray] | str
@@ -188,8 +189,10 @@ def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | N
     return step_reward
 
 
-def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE) -> dict:
-    """The per-side info dict of one game (see "Infos" above) from its state (2, 6) and timers (2,)."""
+def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE,
+              rules: Rules | None = None) -> dict:
+    """The per-side info dict of one game (see "Infos" above) from its state (2, 6), timers (2,) and the
+    game's :class:`duel.rules.Rules`."""
     red, blue = state.tolist()
     red_timer, blue_timer = timers.tolist()
     return {
@@ -199,6 +202,7 @@ def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome
         "red": dict(zip(STATE_FIELDS, red)),
         "blue": dict(zip(STATE_FIELDS, blue)),
         "capture_timer": {"red": red_timer, "blue": blue_timer},
+        "rules": rules or DEFAULT_RULES,
     }
 
 
@@ -320,7 +324,8 @@ class DuelEnv(ParallelEnv):
         return {"red": obs[0], "blue": obs[1]}
 
     def _infos(self) -> dict[str, dict]:
-        red = game_info(self.core.state[0], self.core.timers[0], int(self.core.steps[0]), self.outcome)
+        red = game_info(self.core.state[0], self.core.timers[0], int(self.core.steps[0]), self.outcome,
+                        self.core.rules)
         # One dict per side: wrappers (SuperSuit) write a side's own terminal_observation into it.
         return {"red": red, "blue": {**red}}
 

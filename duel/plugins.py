@@ -469,7 +469,7 @@ class BatchPlayer:
     def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
         from duel.env import game_info  # here: listing or naming agents must not start the simulation's imports
 
-        one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]))
+        one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
         action = np.asarray(_guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one),
                             dtype=np.float64)
         if action.shape != (3,):

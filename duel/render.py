@@ -174,4 +174,4 @@ class LiveRecording:
             self.rec.disconnect()
 
 
-__all__ = ["RENDER_MODES", "LiveRecording", "check_render_mode", "track_frame"]
+__all__ = ["RENDER_MODES", "LiveRecording", "check_render_mode", "game_frame"]

@@ -366,3 +366,31 @@ def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
     resumed = train("QP", out=tmp_path, resume=True, progress=False)  # neither --steps nor --eval-every
     assert resumed["config"]["total_steps"] == 64 and resumed["config"]["eval_every"] == 32
     assert resumed["env_steps"] == 64  # nothing left to train: the preset's 180,000 steps were not taken up
+
+
+def test_a_scenarios_wider_cone_reaches_the_hierarchy_that_judges_the_zone():
+    """A q_max_deg = 30 scenario: rule_option decides by the 30° cone the game judges, not the default 20°."""
+    from duel.rules import Rules
+    from agents.options import situation
+
+    wide, default = Rules(q_max_deg=30.0), Rules()
+    decisions = differing = 0
+    for seed in range(12):
+        env = duel.parallel_env("training", q_max_deg=30.0)
+        agent, opponent = duel.load_agent("rule_option"), duel.load_agent("scripted")
+        agent.reset("red", seed)
+        opponent.reset("blue", seed)
+        obs, infos = env.reset(seed=seed)
+        assert infos["red"]["rules"] == wide
+        while env.agents:
+            action = agent.act(obs["red"], infos["red"])
+            if agent.decided.size:
+                decisions += 1
+                assert agent.option == NAMES[int(situation(agent.seen, wide)[0])]
+                differing += int(situation(agent.seen, wide)[0] != situation(agent.seen, default)[0])
+            obs, _, _, _, infos = env.step({"red": action, "blue": opponent.act(obs["blue"], infos["blue"])})
+        if differing:
+            break
+    assert decisions > 0 and differing > 0  # at least one choice the 20° cone would have made otherwise
+    batch = duel.batch_env(2, "training", q_max_deg=30.0)
+    assert batch.reset()[1]["rules"] == wide

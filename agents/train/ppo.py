@@ -282,10 +282,11 @@ class Games:
         The learner's score: 1 a success, 0 a failure, 1/2 neither (500 steps)."""
         final = self.info["final_obs"][:, 0]
         captured = outcome == Outcome.RED_CAPTURE
-        success, failure = option_ends(self.running, final, captured)
+        success, failure = option_ends(self.running, final, captured, self.info["rules"])
         failure = (failure | (over & ~captured)) & ~success  # losing the game fails the option
         ended = success | failure | over | timeout
-        reward = self.option.reward("corrected", final, success | captured, failure, self.config.gamma)
+        reward = self.option.reward("corrected", final, success | captured, failure, self.config.gamma,
+                                    self.info["rules"])
         self.tally += [success.sum(), (ended & ~success & ~failure).sum(), failure.sum()]
         going_on = np.flatnonzero(ended & (outcome == Outcome.NONE))  # the option ended, the game did not
         if going_on.size:
