@@ -12,11 +12,12 @@ import argparse
 import dataclasses
 import os
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 
-def setting(default: Any, help: str) -> Any:  # noqa: A002 - argparse's word
+def setting(default: Any, help: str) -> Any:
     """A dataclass field with its one-line doc."""
     return dataclasses.field(default=default, metadata={"help": help})
 

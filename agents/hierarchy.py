@@ -21,7 +21,7 @@ handed to the options too) and their rows of the info. Three ship:
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -77,7 +77,7 @@ class OptionPolicy:
         self.prior: Controller | None = load_prior(prior)
 
     @classmethod
-    def of_model(cls, model: SAC) -> "OptionPolicy":
+    def of_model(cls, model: SAC) -> OptionPolicy:
         """The policy of an SB3 model in training (its prior: the model's ``option_prior`` attribute)."""
         actor = model.policy.actor
         return cls(lambda seen: actor(seen, deterministic=True), model.observation_space.shape[0],

@@ -41,8 +41,8 @@ Reward sets, per step (swappable by name, :data:`REWARD_SETS`):
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

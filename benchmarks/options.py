@@ -22,8 +22,8 @@ import numpy as np
 
 import duel
 from agents.option_agent import default_checkpoint
-from agents.options import NAMES, OPTIONS
 from agents.option_env import OptionGames
+from agents.options import NAMES, OPTIONS
 from agents.train_options import EVAL_SEED, QUICK_STEPS, task_score
 from duel.play import evaluate
 
@@ -84,7 +84,7 @@ def main() -> None:
             results[f"{red} vs scripted"] = result.as_dict()
             low, high = result.ci95
             print(f"{red} (red) vs scripted, training, {args.games} games: captures {result.success_rate:.1%} "
-                  f"[{low:.1%}, {high:.1%}]  {dict((k, v) for k, v in result.outcomes.items() if v)}")
+                  f"[{low:.1%}, {high:.1%}]  { {k: v for k, v in result.outcomes.items() if v} }")
     (RESULTS.parent / args.results).write_text(json.dumps(results, indent=1) + "\n")
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,7 @@ def main() -> None:
     print(f"\nboth lost within 0.5 s: {lost_at_once.sum()} of {len(lost_at_once)}")
     print("| q_t at the start | starts | option-QP | pursuit |\n|---|---|---|---|")
     results["by_start_q_t"] = []
-    for low, high in zip(ASPECT_BINS, ASPECT_BINS[1:]):
+    for low, high in pairwise(ASPECT_BINS):
         chosen = (start_q_t >= low) & (start_q_t < high) & ~lost_at_once
         row = {"q_t_deg": [low, high], "starts": int(chosen.sum()),
                **{name: float(run["success"][chosen].mean()) for name, run in merged.items()}}

@@ -17,9 +17,9 @@ import itertools
 import numpy as np
 
 import duel
+from duel.cli import split_agents
 from duel.play import play_game
 from duel.rules import zone_mask
-from duel.cli import split_agents
 
 
 def main() -> None:

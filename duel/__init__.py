@@ -17,7 +17,7 @@ _HOMES = {
     "sb3_vec_env": "duel.sb3",  # needs Stable-Baselines3
 }
 
-__all__ = sorted(_HOMES)
+__all__ = sorted(_HOMES)  # noqa: PLE0605 - the table of lazy names is the list
 
 
 def __getattr__(name: str):

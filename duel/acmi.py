@@ -87,7 +87,7 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
     for step in range(len(state)):
         lines.append(f"#{step * DT:.2f}")
         for i, side in enumerate(SIDES):
-            x, y, z, v, theta, phi = state[step, i]
+            _north, y, _east, v, theta, phi = state[step, i]
             t = (f"{longitude[step, i]:.7f}|{latitude[step, i]:.7f}|{y:.1f}|0|{math.degrees(theta):.2f}|"
                  f"{math.degrees(phi) % 360.0:.2f}")
             extra = (f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},"

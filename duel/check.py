@@ -108,7 +108,7 @@ def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
     for opponent in OPPONENTS:
         for side in SIDES:
             for seed in seeds:
-                outcome, steps, states = _play(spec, opponent, side, seed, max_steps, report)
+                outcome, steps, _ = _play(spec, opponent, side, seed, max_steps, report)
                 if outcome is None:
                     return report
                 report.games.append({"opponent": opponent, "side": side, "seed": seed, "outcome": outcome,

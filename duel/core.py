@@ -207,4 +207,4 @@ class Core:
         return out
 
 
-__all__ = ["Core", "OBS_FIELDS", "OBS_SIZE", "META_STATE_INDEX", "SIDES", "STATE_FIELDS", "split_snapshots"]
+__all__ = ["META_STATE_INDEX", "OBS_FIELDS", "OBS_SIZE", "SIDES", "STATE_FIELDS", "Core", "split_snapshots"]

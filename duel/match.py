@@ -11,9 +11,9 @@ stops may move by a pair or two.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 from duel import bounds
 from duel.errors import DuelError

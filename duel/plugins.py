@@ -75,7 +75,7 @@ class AgentSpec:
         return f"{self.target}[{inner}]"
 
 
-_SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.S)
+_SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.DOTALL)
 
 
 def parse_spec(text: str) -> AgentSpec:
@@ -331,7 +331,7 @@ def _import_file(path: Path):
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-    except BaseException as err:  # noqa: BLE001
+    except BaseException as err:
         del sys.modules[name]
         if isinstance(err, PASS_THROUGH):
             raise
@@ -388,7 +388,7 @@ def _guarded(who: str, what: str, fn, *args):
         return fn(*args)
     except PASS_THROUGH:
         raise
-    except BaseException as err:  # noqa: BLE001
+    except BaseException as err:
         raise PluginError(f"{who}: {what} raised {describe_fault(err)}") from err
 
 

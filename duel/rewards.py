@@ -13,7 +13,7 @@ fixed (docs/rules.md §6 says which and why). :data:`SHAPING` names the correcte
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from duel.physics import DT
-from duel.steer import D, PHI, V, V_T, X_M, X_T, Y_T, Z_M, Z_T, aim_at, heading_control, speed_control
+from duel.steer import PHI, V_T, X_M, X_T, Y_T, Z_M, Z_T, D, V, aim_at, heading_control, speed_control
 
 
 class Weave:

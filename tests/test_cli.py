@@ -311,9 +311,9 @@ def test_commands_that_play_nothing_start_without_numba_torch_or_rerun(command, 
     (tmp_path / "results.jsonl").write_text(json.dumps({"red": "a", "blue": "b", "scenario": "training", "seed": 0,
                                                         "steps": 5, "outcome": "red_capture", "winner": "red"}) + "\n")
     argv = [str(tmp_path) if word == "OUT" else word for word in command]
-    probe = ("import sys\nfrom duel.cli import main\ntry:\n    code = main(%r)\nexcept SystemExit as end:\n"
+    probe = (f"import sys\nfrom duel.cli import main\ntry:\n    code = main({argv!r})\nexcept SystemExit as end:\n"
              "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', 'pydantic', "
-             "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)" % argv)
+             "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)")
     out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120,
                          check=False).stdout
     assert out.splitlines()[-1] == "LOADED [] 0", out[-500:]

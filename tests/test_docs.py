@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SNIPPETS = [(page, i, code) for page in PAGES
-            for i, code in enumerate(re.findall(r"```python\n(.*?)```", page.read_text(), re.S))]
+            for i, code in enumerate(re.findall(r"```python\n(.*?)```", page.read_text(), re.DOTALL))]
 
 
 @pytest.mark.parametrize("page, index, code", SNIPPETS,

@@ -370,8 +370,8 @@ def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
 
 def test_a_scenarios_wider_cone_reaches_the_hierarchy_that_judges_the_zone():
     """A q_max_deg = 30 scenario: rule_option decides by the 30° cone the game judges, not the default 20°."""
-    from duel.rules import Rules
     from agents.options import situation
+    from duel.rules import Rules
 
     wide, default = Rules(q_max_deg=30.0), Rules()
     decisions = differing = 0

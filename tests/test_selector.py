@@ -131,8 +131,8 @@ def _saved_selector(tmp_path):
 def test_a_saved_selector_loads_and_flies_with_its_options(tmp_path):
     folder = _saved_selector(tmp_path)
     net, paths = load_selector(folder)
-    assert paths == [str(p) for p in map(lambda p: (folder / json.loads((folder / "selector.json").read_text())
-                                                             ["options"][p]["path"]), NAMES)]
+    recorded = json.loads((folder / "selector.json").read_text())["options"]
+    assert paths == [str(folder / recorded[name]["path"]) for name in NAMES]
     agent = duel.load_agent(f'pg_option[checkpoint="{folder}"]')
     result = evaluate(f'pg_option[checkpoint="{folder}"]', "scripted", "training", episodes=2, seed=0, batch=2)
     assert sum(result.outcomes.values()) == 2 and agent.option is None

@@ -401,7 +401,7 @@ def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_
                                         r"\(exit code 3\)\)"):
         for line in play_local([Game("hold", "pursuit", "pursued", 1), broken, Game("hold", "pursuit", "pursued", 2)],
                                1.0, 1):
-            played.append(line)
+            played.append(line)  # noqa: PERF402 - the lines yielded before the failure are what the test reads
     assert [r["seed"] for r in played] == [1] and played[0]["outcome"] != "forfeit"
 
 

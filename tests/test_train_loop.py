@@ -24,9 +24,8 @@ def test_evaluations_come_every_n_env_steps_and_at_the_end_and_the_best_is_kept(
         scores = iter([0.2, 0.5, 0.1, 0.4])
         while run.env_steps < 100:
             run.advance(10)
-            if run.due(30):
-                if run.evaluated({"score": next(scores)}):
-                    kept.append(run.env_steps)
+            if run.due(30) and run.evaluated({"score": next(scores)}):
+                kept.append(run.env_steps)
     record = json.loads((tmp_path / "run" / "provenance.json").read_text())
     assert [e["env_steps"] for e in record["evaluations"]] == [30, 60, 90, 100]
     assert kept == [30, 60] and record["best"]["env_steps"] == 60 and record["best"]["score"] == 0.5
@@ -39,10 +38,9 @@ def test_ctrl_c_saves_the_last_state_and_the_provenance_and_a_resume_goes_on(tmp
     saved = []
     run = Run("toy", Toy(), tmp_path / "run", command=[], resume=False, total_steps=100, progress=False,
               save_last=lambda: saved.append(run.env_steps))
-    with pytest.raises(UserInterrupt):
-        with run:
-            run.advance(40)
-            raise UserInterrupt
+    with pytest.raises(UserInterrupt), run:
+        run.advance(40)
+        raise UserInterrupt
     record = json.loads((tmp_path / "run" / "provenance.json").read_text())
     assert saved == [40] and record["interrupted_at_env_steps"] == 40 and record["env_steps"] == 40
     again = Run("toy", Toy(), tmp_path / "run", command=["--resume"], resume=True, total_steps=100, progress=False)
