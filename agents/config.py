@@ -45,8 +45,9 @@ def add_flags(parser: argparse.ArgumentParser, config_class: type, skip: tuple[s
         kind = type(f.default)
         flag, doc = "--" + f.name.replace("_", "-"), f.metadata.get("help", "")
         if kind is bool:  # --flag alone turns it on; --flag false (as the provenance spells it) too
-            parser.add_argument(flag, dest=f.name, type=_parse_bool, nargs="?", const=True, default=None,
-                                metavar="true|false", help=doc)
+            parser.add_argument(
+                flag, dest=f.name, type=_parse_bool, nargs="?", const=True, default=None, metavar="true|false", help=doc
+            )
             continue
         parse = {tuple: _parse_tuple}.get(kind, kind)
         parser.add_argument(flag, dest=f.name, type=parse, default=None, metavar=f.name.upper(), help=doc)
@@ -54,8 +55,11 @@ def add_flags(parser: argparse.ArgumentParser, config_class: type, skip: tuple[s
 
 def overrides(args: argparse.Namespace, config_class: type) -> dict[str, Any]:
     """The fields given on the command line (not None)."""
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(config_class)
-            if getattr(args, f.name, None) is not None}
+    return {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(config_class)
+        if getattr(args, f.name, None) is not None
+    }
 
 
 def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
@@ -65,8 +69,13 @@ def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
         if f.name in skip:
             continue
         value = getattr(config, f.name)
-        text = ",".join(map(str, value)) if isinstance(value, tuple) else str(value).lower() if isinstance(
-            value, bool) else str(value)
+        text = (
+            ",".join(map(str, value))
+            if isinstance(value, tuple)
+            else str(value).lower()
+            if isinstance(value, bool)
+            else str(value)
+        )
         flags += ["--" + f.name.replace("_", "-"), text]
     return flags
 
@@ -81,7 +90,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 def git_commit() -> str:
     """The commit the code runs at, for provenance ("unknown" outside a git checkout)."""
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).parent).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

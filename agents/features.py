@@ -43,8 +43,7 @@ class OptionFeatures(BaseFeaturesExtractor):
             raise ValueError(f"unknown option state {state!r}; known: {', '.join(STATES)}")
         # eq6 and relative read only the 13-vector: checkpoints from before the attitude was added have just that
         if observation_space.shape not in ([(OBS_SIZE,)] if state == "heading" else [(OBS_SIZE,), (13,)]):
-            raise ValueError(f"expected an option observation of shape ({OBS_SIZE},), "
-                             f"got {observation_space.shape}")
+            raise ValueError(f"expected an option observation of shape ({OBS_SIZE},), got {observation_space.shape}")
         super().__init__(observation_space, {"eq6": 10, "relative": 12, "heading": 15}[state])
         self.state = state
         self.register_buffer("meta", torch.tensor(META_STATE_INDEX))
@@ -61,17 +60,31 @@ class OptionFeatures(BaseFeaturesExtractor):
         forward = (ct * cp, st, ct * sp)  # the velocity direction of eq. 4
         right = (-sp, torch.zeros_like(sp), cp)  # horizontal, 90 degrees clockwise of the heading
         up = (-st * cp, ct, -st * sp)
+
         def dot(vector, axis):
             return vector[..., 0:1] * axis[0] + vector[..., 1:2] * axis[1] + vector[..., 2:3] * axis[2]
+
         features = [
-            dot(rel, forward) / 3000.0, dot(rel, up) / 3000.0, dot(rel, right) / 3000.0,
-            obs[..., 10:11] / 3000.0 - 1.0, obs[..., 11:13] / (math.pi / 2) - 1.0,
-            (obs[..., 6:8] - 120.0) / 80.0, (obs[..., 1:2] - 5000.0) / 5000.0,
-            theta, cp, sp,
+            dot(rel, forward) / 3000.0,
+            dot(rel, up) / 3000.0,
+            dot(rel, right) / 3000.0,
+            obs[..., 10:11] / 3000.0 - 1.0,
+            obs[..., 11:13] / (math.pi / 2) - 1.0,
+            (obs[..., 6:8] - 120.0) / 80.0,
+            (obs[..., 1:2] - 5000.0) / 5000.0,
+            theta,
+            cp,
+            sp,
         ]
         if self.state == "heading":
             their_theta, their_phi = obs[..., 13:14], obs[..., 14:15]
-            flight = torch.cat([torch.cos(their_theta) * torch.cos(their_phi), torch.sin(their_theta),
-                                torch.cos(their_theta) * torch.sin(their_phi)], dim=-1)
+            flight = torch.cat(
+                [
+                    torch.cos(their_theta) * torch.cos(their_phi),
+                    torch.sin(their_theta),
+                    torch.cos(their_theta) * torch.sin(their_phi),
+                ],
+                dim=-1,
+            )
             features += [dot(flight, forward), dot(flight, up), dot(flight, right)]
         return torch.cat(features, dim=-1)

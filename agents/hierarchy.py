@@ -48,8 +48,10 @@ def take_info(info: dict, rows: np.ndarray) -> dict:
     """The info of games ``rows`` only: a batch info's per-game arrays are sliced, a single game's is kept."""
     if "state" not in info:
         return info
-    return {key: value[rows] if isinstance(value, np.ndarray) and value.ndim and len(value) == len(info["state"])
-            else value for key, value in info.items()}
+    return {
+        key: value[rows] if isinstance(value, np.ndarray) and value.ndim and len(value) == len(info["state"]) else value
+        for key, value in info.items()
+    }
 
 
 class OptionSet:
@@ -80,8 +82,7 @@ class Hierarchy:
     selector's training records).
     """
 
-    def __init__(self, choose: Chooser, checkpoints: dict[str, str] | None = None,
-                 options: OptionSet | None = None):
+    def __init__(self, choose: Chooser, checkpoints: dict[str, str] | None = None, options: OptionSet | None = None):
         self.choose = choose
         self.options = options or OptionSet(checkpoints, WITH_FLAT if "FLAT" in (checkpoints or {}) else NAMES)
         self.files = list(self.options.files)

@@ -53,8 +53,10 @@ def load_checkpoint(path: str | Path, env=None) -> SAC:
     except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
         raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
     if model.observation_space.shape not in OBSERVATION_SHAPES or model.action_space.shape != (3,):
-        raise PluginError(f"{path}: observation shape {model.observation_space.shape} and action shape "
-                          f"{model.action_space.shape} do not match an option's ({OBS_SIZE},) and (3,)")
+        raise PluginError(
+            f"{path}: observation shape {model.observation_space.shape} and action shape "
+            f"{model.action_space.shape} do not match an option's ({OBS_SIZE},) and (3,)"
+        )
     return model
 
 
@@ -80,8 +82,11 @@ class OptionPolicy:
     def of_model(cls, model: SAC) -> OptionPolicy:
         """The policy of an SB3 model in training (its prior: the model's ``option_prior`` attribute)."""
         actor = model.policy.actor
-        return cls(lambda seen: actor(seen, deterministic=True), model.observation_space.shape[0],
-                   getattr(model, "option_prior", None))
+        return cls(
+            lambda seen: actor(seen, deterministic=True),
+            model.observation_space.shape[0],
+            getattr(model, "option_prior", None),
+        )
 
     def __call__(self, obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray:
         obs = np.asarray(obs)
@@ -91,7 +96,7 @@ class OptionPolicy:
         """Actions (k, 3) from option observations ``seen`` (k, 15) already built; ``obs`` and
         ``info`` (the eq. 8 rows and their games' info) serve only a prior."""
         with torch.no_grad():
-            own = self.actor(torch.as_tensor(seen[:, :self.reads])).numpy()
+            own = self.actor(torch.as_tensor(seen[:, : self.reads])).numpy()
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
@@ -99,8 +104,11 @@ def option_file(path: str | Path) -> Path:
     """An option's description: the file, or in a folder its ``best.json`` (SAC) or ``policy.json`` (PPO)."""
     path = Path(path)
     if path.is_dir():
-        return path / "best.json" if (path / "best.json").is_file() or not (path / "policy.json").is_file() \
+        return (
+            path / "best.json"
+            if (path / "best.json").is_file() or not (path / "policy.json").is_file()
             else path / "policy.json"
+        )
     return path
 
 

@@ -83,6 +83,7 @@ def _unit(theta, phi):
 
 def random_geometry(rng: np.random.Generator, k: int) -> np.ndarray:
     """k starts (k, 2, 6) spread over every relative geometry, biased towards the threat cones."""
+
     def off_nose(size):  # half near the 20 deg cone, half anywhere
         return np.where(rng.random(size) < 0.5, rng.uniform(0, math.radians(30), size), rng.uniform(0, math.pi, size))
 
@@ -137,8 +138,17 @@ class VisitedStarts:
     is kept in a bank that the starts are drawn from.
     """
 
-    def __init__(self, option: Option, flyer: str, opponents: list[str], scenes: list[str], games: int = 128,
-                 every: int = 10, seed: int = 0, share: float = 0.5):
+    def __init__(
+        self,
+        option: Option,
+        flyer: str,
+        opponents: list[str],
+        scenes: list[str],
+        games: int = 128,
+        every: int = 10,
+        seed: int = 0,
+        share: float = 0.5,
+    ):
         self.situation = SituationStarts(option)
         self.share = share
         bank = []
@@ -186,8 +196,16 @@ class OptionGames:
     the prior's; without one (the default) they are flown as they are.
     """
 
-    def __init__(self, option: str | Option, n: int, opponent: str = "scripted", reward_set: str = "corrected",
-                 seed: int | None = None, prior: str | None = None, gamma: float = GAMMA):
+    def __init__(
+        self,
+        option: str | Option,
+        n: int,
+        opponent: str = "scripted",
+        reward_set: str = "corrected",
+        seed: int | None = None,
+        prior: str | None = None,
+        gamma: float = GAMMA,
+    ):
         self.option = get_option(option) if isinstance(option, str) else option
         self.gamma = gamma
         self.prior = load_prior(prior)
@@ -196,10 +214,11 @@ class OptionGames:
         self.reward_set = reward_set
         self.n = n
         self.opponent = opponent
-        self.env = (duel.batch_env(n, "training", seed=seed, starts=MixedStarts(list(PAPER_SCENARIOS)))
-                    if self.option.whole_game else
-                    duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option),
-                                   max_steps=OPTION_STEPS))
+        self.env = (
+            duel.batch_env(n, "training", seed=seed, starts=MixedStarts(list(PAPER_SCENARIOS)))
+            if self.option.whole_game
+            else duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option), max_steps=OPTION_STEPS)
+        )
         self.blue = BatchPlayer(opponent, "blue", n)
         self._running = np.full(n, self.option.index if self.option.name in NAMES else -1)
         self.seed(seed)
@@ -239,8 +258,14 @@ class OptionGames:
         failure = (failure | (game_over & ~captured)) & ~success  # losing the game fails the option
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
-        rewards = self.option.reward(self.reward_set, final, success | captured, failure,  # a win pays as success
-                                     self.gamma, info["rules"])
+        rewards = self.option.reward(
+            self.reward_set,
+            final,
+            success | captured,
+            failure,  # a win pays as success
+            self.gamma,
+            info["rules"],
+        )
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not
@@ -249,8 +274,12 @@ class OptionGames:
                 info.update(self.env.state_info())
             self.blue.reset(self._next_seeds(ended.size), games=ended)
         self.obs, self.info = obs, info
-        ends = {"final_obs": option_observation(final, {"state": info["final_state"]}),
-                "success": success, "failure": failure, "outcome": outcome}
+        ends = {
+            "final_obs": option_observation(final, {"state": info["final_state"]}),
+            "success": success,
+            "failure": failure,
+            "outcome": outcome,
+        }
         return option_observation(obs[:, 0], info), rewards.astype(np.float32), terminated, truncated, ends
 
 
@@ -259,8 +288,14 @@ class OptionEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, option: str = "QP", opponent: str = "scripted", reward_set: str = "corrected",
-                 prior: str | None = None, gamma: float = GAMMA):
+    def __init__(
+        self,
+        option: str = "QP",
+        opponent: str = "scripted",
+        reward_set: str = "corrected",
+        prior: str | None = None,
+        gamma: float = GAMMA,
+    ):
         self.games = OptionGames(option, 1, opponent, reward_set, prior=prior, gamma=gamma)
         self.observation_space = observation_space()
         self.action_space = action_space()
@@ -276,14 +311,18 @@ class OptionEnv(gym.Env):
     def step(self, action):
         obs, reward, terminated, truncated, ends = self.games.step(np.asarray(action, dtype=np.float64)[None])
         self._obs = obs  # the next episode's start, should reset() be called without a seed
-        info = {"success": bool(ends["success"][0]), "failure": bool(ends["failure"][0]),
-                "outcome": Outcome(int(ends["outcome"][0])).label}
+        info = {
+            "success": bool(ends["success"][0]),
+            "failure": bool(ends["failure"][0]),
+            "outcome": Outcome(int(ends["outcome"][0])).label,
+        }
         return ends["final_obs"][0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
 for _name in NAMES:  # as training sees them, on the option's prior (none for the shipped options)
-    gym.register(f"duel/Option-{_name}-v0", entry_point=OptionEnv,
-                 kwargs={"option": _name, "prior": get_option(_name).prior})
+    gym.register(
+        f"duel/Option-{_name}-v0", entry_point=OptionEnv, kwargs={"option": _name, "prior": get_option(_name).prior}
+    )
 
 
 class OptionVecEnv(VecEnv):
@@ -295,9 +334,16 @@ class OptionVecEnv(VecEnv):
     ``seed(s)`` takes effect at the next ``reset()``.
     """
 
-    def __init__(self, option: str | Option, n_envs: int, opponent: str = "scripted",
-                 reward_set: str = "corrected", seed: int | None = None, prior: str | None = None,
-                 gamma: float = GAMMA):
+    def __init__(
+        self,
+        option: str | Option,
+        n_envs: int,
+        opponent: str = "scripted",
+        reward_set: str = "corrected",
+        seed: int | None = None,
+        prior: str | None = None,
+        gamma: float = GAMMA,
+    ):
         self.games = OptionGames(option, n_envs, opponent, reward_set, seed, prior, gamma)
         self.render_mode = None
         super().__init__(n_envs, observation_space(), action_space())
@@ -322,8 +368,12 @@ class OptionVecEnv(VecEnv):
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
-            infos[i] = {"terminal_observation": ends["final_obs"][i], "TimeLimit.truncated": bool(truncated[i]),
-                        "success": bool(ends["success"][i]), "is_success": bool(ends["success"][i])}
+            infos[i] = {
+                "terminal_observation": ends["final_obs"][i],
+                "TimeLimit.truncated": bool(truncated[i]),
+                "success": bool(ends["success"][i]),
+                "is_success": bool(ends["success"][i]),
+            }
         return obs, rewards, dones, infos
 
     def close(self) -> None:

@@ -83,6 +83,8 @@ def opponent_attitude(info: dict, side: int) -> np.ndarray:
 def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray:
     """Observations (k, 13) and the info of their games -> what an option policy reads (k, 15)."""
     return np.concatenate([obs, opponent_attitude(info, side)], axis=-1).astype(np.float32)
+
+
 """What an option's network reads from the observation (agents.features)."""
 D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
@@ -151,8 +153,15 @@ class Option:
         low, high = reward_bounds(self.rewards[reward_set])
         return low / (1 - gamma) - TERMINAL_MARGIN, high / (1 - gamma) + TERMINAL_MARGIN
 
-    def reward(self, reward_set: str, obs: np.ndarray, success: np.ndarray, failure: np.ndarray,
-               gamma: float = GAMMA, rules: Rules = RULES) -> np.ndarray:
+    def reward(
+        self,
+        reward_set: str,
+        obs: np.ndarray,
+        success: np.ndarray,
+        failure: np.ndarray,
+        gamma: float = GAMMA,
+        rules: Rules = RULES,
+    ) -> np.ndarray:
         """The per-step reward of ``reward_set``.
 
         ``success`` includes winning the game, ``failure`` losing it; the
@@ -183,29 +192,49 @@ def _never(obs, rules=RULES):
 
 
 AG = Option(
-    "AG", "advantage game", "leaves the mutual threat zone",
+    "AG",
+    "advantage game",
+    "leaves the mutual threat zone",
     {"paper": PAPER["AG"], "corrected": CORRECTED["AG"]},
     success=lambda obs, _captured, rules=RULES: ~zones(obs, rules)[1] & (obs[..., D] <= rules.d_max + 1000.0),
-    failure=_never)
+    failure=_never,
+)
 QE = Option(
-    "QE", "quick escape", "escapes the opponent's zone",
+    "QE",
+    "quick escape",
+    "escapes the opponent's zone",
     {"paper": PAPER["QE"], "corrected": CORRECTED["QE"]},
-    success=_out_of_its_zone, failure=_never)
+    success=_out_of_its_zone,
+    failure=_never,
+)
 SC = Option(
-    "SC", "situation change", "reaches an advantage (QP's situation)",
+    "SC",
+    "situation change",
+    "reaches an advantage (QP's situation)",
     {"paper": PAPER["SC"], "corrected": CORRECTED["SC"]},
-    success=lambda obs, _captured, rules=RULES: situation(obs, rules) == 3, failure=_in_its_zone)
+    success=lambda obs, _captured, rules=RULES: situation(obs, rules) == 3,
+    failure=_in_its_zone,
+)
 QP = Option(
-    "QP", "quick pursuit", "captures",
+    "QP",
+    "quick pursuit",
+    "captures",
     {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured, rules=RULES: captured, failure=_in_its_zone)
+    success=lambda obs, captured, rules=RULES: captured,
+    failure=_in_its_zone,
+)
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 
 FLAT = Option(
-    "FLAT", "whole game", "captures, from the starts of the paper's three scenarios",
+    "FLAT",
+    "whole game",
+    "captures, from the starts of the paper's three scenarios",
     {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured, rules=RULES: captured, failure=_never, whole_game=True)
+    success=lambda obs, captured, rules=RULES: captured,
+    failure=_never,
+    whole_game=True,
+)
 """Not an option: the ``flat_sac`` baseline's task, one SAC policy for the whole game, trained like an
 option on the outcome (capture, or losing the game) with QP's per-step rewards as shaping."""
 TASKS: dict[str, Option] = {**OPTIONS, FLAT.name: FLAT}
@@ -223,8 +252,9 @@ def option_names(count: int) -> tuple[str, ...]:
     raise ValueError(f"a hierarchy has {' or '.join(str(len(n)) for n in OPTION_SETS)} options, not {count}")
 
 
-def option_ends(running: np.ndarray, obs: np.ndarray, captured: np.ndarray,
-                rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:
+def option_ends(
+    running: np.ndarray, obs: np.ndarray, captured: np.ndarray, rules: Rules = RULES
+) -> tuple[np.ndarray, np.ndarray]:
     """Table 1 (rules §7) for games that each run their own option: (success, failure), bool (k,).
 
     ``running`` (k,) is each game's option (an index into :data:`NAMES`; -1 for

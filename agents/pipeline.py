@@ -53,10 +53,20 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
 FLAT_STAGE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
 """The ``league`` preset's fifth option: ``duel train ppo --preset flat_ppo`` for half the shipped policy's
 steps (its best evaluation came at 32M)."""
-LEAGUE_OPTION = {"prior": "pursuit", "init_log_std": -1.0, "shaping": "none", "gamma": 0.99, "side": "red",
-                 "opponent": "league", "league_members": "scripted,pursuit,evade", "league_pfsp": "var",
-                 "option_starts": "visited", "eval_games": 100,
-                 "eval_opponents": "scripted,pursuit", "select_by": "mean"}
+LEAGUE_OPTION = {
+    "prior": "pursuit",
+    "init_log_std": -1.0,
+    "shaping": "none",
+    "gamma": 0.99,
+    "side": "red",
+    "opponent": "league",
+    "league_members": "scripted,pursuit,evade",
+    "league_pfsp": "var",
+    "option_starts": "visited",
+    "eval_games": 100,
+    "eval_opponents": "scripted,pursuit",
+    "select_by": "mean",
+}
 """The ``league`` preset's options: each learnt with PPO (``duel train ppo --task``) as a correction to pure
 pursuit, against the league of the fixed opponents and its own snapshots (drawn by ``var``: a member it always
 beats, or never can, teaches an option nothing), from starts in its situation, half of them met in play."""
@@ -87,20 +97,36 @@ def _train_option(job: tuple) -> dict:
         from agents.train import ppo
 
         resume = (Path(folder) / "last.pt").is_file()
-        provenance = (ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
-                      if resume else ppo.train(None, seed, folder, progress=False,
-                                               **{**LEAGUE_OPTION, "task": name, **settings}))
-        return {"stage": name, "commands": provenance["commands"],
-                "wall_time_s": round(time.perf_counter() - started, 1),
-                "best_task_success": provenance["best"]["score"]}
+        provenance = (
+            ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+            if resume
+            else ppo.train(None, seed, folder, progress=False, **{**LEAGUE_OPTION, "task": name, **settings})
+        )
+        return {
+            "stage": name,
+            "commands": provenance["commands"],
+            "wall_time_s": round(time.perf_counter() - started, 1),
+            "best_task_success": provenance["best"]["score"],
+        }
     resume = (Path(folder) / "last.zip").is_file()
     if resume:
-        provenance = train(name, seed=seed, out=folder, resume=True, total_steps=settings.get("total_steps"),
-                           eval_every=settings.get("eval_every"), progress=False)
+        provenance = train(
+            name,
+            seed=seed,
+            out=folder,
+            resume=True,
+            total_steps=settings.get("total_steps"),
+            eval_every=settings.get("eval_every"),
+            progress=False,
+        )
     else:
         provenance = train(name, preset, seed, folder, progress=False, **settings)
-    return {"stage": name, "commands": provenance["commands"], "wall_time_s": round(time.perf_counter() - started, 1),
-            "best_task_success": provenance["best"]["success_rate"]}
+    return {
+        "stage": name,
+        "commands": provenance["commands"],
+        "wall_time_s": round(time.perf_counter() - started, 1),
+        "best_task_success": provenance["best"]["success_rate"],
+    }
 
 
 def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
@@ -108,23 +134,37 @@ def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) ->
     (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
     from agents.train import ppo
 
-    done = (folder / "provenance.json").is_file() and json.loads(
-        (folder / "provenance.json").read_text())["env_steps"] >= settings["steps"]
+    done = (folder / "provenance.json").is_file() and json.loads((folder / "provenance.json").read_text())[
+        "env_steps"
+    ] >= settings["steps"]
     if not done:
         started = time.perf_counter()
-        provenance = (ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
-                      if (folder / "last.pt").is_file() else
-                      ppo.train("flat_ppo", seed, folder, progress=False, **settings))
-        record["stages"].append({"stage": "FLAT", "commands": provenance["commands"],
-                                 "wall_time_s": round(time.perf_counter() - started, 1),
-                                 "best_score": provenance["best"]["score"]})
+        provenance = (
+            ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+            if (folder / "last.pt").is_file()
+            else ppo.train("flat_ppo", seed, folder, progress=False, **settings)
+        )
+        record["stages"].append(
+            {
+                "stage": "FLAT",
+                "commands": provenance["commands"],
+                "wall_time_s": round(time.perf_counter() - started, 1),
+                "best_score": provenance["best"]["score"],
+            }
+        )
         write()
     return folder
 
 
-def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg_option",
-                 resume: bool = False, option_settings: dict[str, dict] | None = None,
-                 selector_settings: dict | None = None, flat_settings: dict | None = None) -> dict:
+def run_pipeline(
+    preset: str = "fast",
+    seed: int = 0,
+    out: str | Path = "runs/pg_option",
+    resume: bool = False,
+    option_settings: dict[str, dict] | None = None,
+    selector_settings: dict | None = None,
+    flat_settings: dict | None = None,
+) -> dict:
     """Train the options, then the selector; returns the pipeline's provenance.
 
     ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
@@ -140,12 +180,24 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
         raise DuelError(f"{out} is not empty: pass --resume to go on with the run in it, or name a new folder")
     out.mkdir(parents=True, exist_ok=True)
     record_path = out / "provenance.json"
-    record = json.loads(record_path.read_text()) if record_path.is_file() else {
-        "command": shlex.join(["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]),
-        "preset": preset, "seed": seed, "stages": [], "wall_time_s": 0.0}
+    record = (
+        json.loads(record_path.read_text())
+        if record_path.is_file()
+        else {
+            "command": shlex.join(
+                ["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]
+            ),
+            "preset": preset,
+            "seed": seed,
+            "stages": [],
+            "wall_time_s": 0.0,
+        }
+    )
     if record["preset"] != preset or record["seed"] != seed:
-        raise DuelError(f"{out} holds a run with --preset {record['preset']} --seed {record['seed']}; "
-                        "--resume goes on with the same")
+        raise DuelError(
+            f"{out} holds a run with --preset {record['preset']} --seed {record['seed']}; "
+            "--resume goes on with the same"
+        )
     started = time.perf_counter() - record["wall_time_s"]
 
     def write() -> None:
@@ -156,8 +208,11 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
     stages = option_settings or OPTION_STAGES[preset]
     if preset == "league":  # the fifth option first: a whole-game policy
         flat = _train_flat(out / "FLAT", seed, flat_settings or FLAT_STAGE, record, write)
-    jobs = [(name, preset, seed, str(out / name), settings) for name, settings in stages.items()
-            if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))]
+    jobs = [
+        (name, preset, seed, str(out / name), settings)
+        for name, settings in stages.items()
+        if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))
+    ]
     if jobs:
         with ProcessPoolExecutor(WORKERS, mp_context=get_context("forkserver")) as pool:
             for result in pool.map(_train_option, jobs):
@@ -168,15 +223,24 @@ def run_pipeline(preset: str = "fast", seed: int = 0, out: str | Path = "runs/pg
     if preset == "league":
         settings = {**settings, "flat_option": str(flat)}
     episodes = settings.get("episodes", SELECTOR_PRESETS[preset].episodes)
-    done = (selector / "provenance.json").is_file() and json.loads(
-        (selector / "provenance.json").read_text())["episodes"] >= episodes
+    done = (selector / "provenance.json").is_file() and json.loads((selector / "provenance.json").read_text())[
+        "episodes"
+    ] >= episodes
     if not done:
         began = time.perf_counter()
         resuming = (selector / "last" / "state.pt").is_file()
-        provenance = (train_selector(seed=seed, out=selector, resume=True, progress=False) if resuming else
-                      train_selector(preset, seed, selector, options=str(out), progress=False, **settings))
-        record["stages"].append({"stage": "selector", "commands": provenance["commands"],
-                                 "wall_time_s": round(time.perf_counter() - began, 1),
-                                 "best_success": provenance["best"]["success_rate"]})
+        provenance = (
+            train_selector(seed=seed, out=selector, resume=True, progress=False)
+            if resuming
+            else train_selector(preset, seed, selector, options=str(out), progress=False, **settings)
+        )
+        record["stages"].append(
+            {
+                "stage": "selector",
+                "commands": provenance["commands"],
+                "wall_time_s": round(time.perf_counter() - began, 1),
+                "best_success": provenance["best"]["success_rate"],
+            }
+        )
     write()
     return record

@@ -72,9 +72,18 @@ def export_policy(model, path: str | Path, task: str) -> Path:
     features = actor.features_extractor
     observation_size = int(model.observation_space.shape[0])
     net_arch = [m.out_features for m in actor.latent_pi if isinstance(m, nn.Linear)]
-    weights = {k: v for k, v in actor.state_dict().items() if k.split(".")[0] in ("features_extractor", "latent_pi", "mu")}
-    meta = {"format": FORMAT, "version": VERSION, "task": task, "observation_size": observation_size,
-            "state": features.state, "net_arch": net_arch, "prior": getattr(model, "option_prior", None)}
+    weights = {
+        k: v for k, v in actor.state_dict().items() if k.split(".")[0] in ("features_extractor", "latent_pi", "mu")
+    }
+    meta = {
+        "format": FORMAT,
+        "version": VERSION,
+        "task": task,
+        "observation_size": observation_size,
+        "state": features.state,
+        "net_arch": net_arch,
+        "prior": getattr(model, "option_prior", None),
+    }
     problem = _check(meta)
     if problem:  # what is written is what the loaders accept
         raise PluginError(f"{path}: not written, the policy is none this version loads ({problem})")
@@ -97,9 +106,11 @@ def load_policy_file(path: str | Path) -> tuple[OptionActor, dict]:
     if path.is_dir():
         path = path / "best.json"
     if path.suffix == ".zip":
-        raise PluginError(f"{path}: an SB3 training checkpoint, which unpickles (it can run code) and is "
-                          "not loaded as a policy; use the best.json written beside it, or convert a zip you "
-                          "trust with: duel train export-policy ZIP TASK")
+        raise PluginError(
+            f"{path}: an SB3 training checkpoint, which unpickles (it can run code) and is "
+            "not loaded as a policy; use the best.json written beside it, or convert a zip you "
+            "trust with: duel train export-policy ZIP TASK"
+        )
     meta, weights = read_description(path, _check, _actor)
     return load_weights(_actor(meta), weights, path), meta
 
@@ -131,8 +142,9 @@ def read_json(path: Path, what: str = "policy description") -> Any:
         raise PluginError(f"{path}: not a {what} (not JSON: {type(err).__name__})") from None
 
 
-def read_description(path: Path, check: Callable[[Any], str | None],
-                     build: Callable[[dict], nn.Module]) -> tuple[dict, Path]:
+def read_description(
+    path: Path, check: Callable[[Any], str | None], build: Callable[[dict], nn.Module]
+) -> tuple[dict, Path]:
     """A policy description (JSON) that ``check`` accepts, and its weights file beside it, which must be no
     bigger than the tensors of ``build(description)`` need and match the SHA-256 the description records; or
     one line naming the file and the fault. Nothing is read from the weights before their size is checked."""
@@ -190,8 +202,9 @@ def check_weights_file(weights: Path, tensors: Tensors, described_by: Path, sha2
     limit = weights_limit(tensors)
     size = weights.stat().st_size
     if size > limit:
-        raise PluginError(f"{weights}: {size} bytes, more than the weights {described_by.name} describes take "
-                          f"(at most {limit})")
+        raise PluginError(
+            f"{weights}: {size} bytes, more than the weights {described_by.name} describes take (at most {limit})"
+        )
     if sha256 is not None and file_sha256(weights) != sha256:
         raise PluginError(f"{weights}: does not match the SHA-256 in {described_by.name} (changed or damaged)")
     problem = torch_zip_problem(weights, limit)
@@ -229,8 +242,11 @@ def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module
 
 def _check_weights(meta: dict) -> str | None:
     weights = meta.get("weights")
-    if not isinstance(weights, dict) or not isinstance(weights.get("file"), str) or not isinstance(
-            weights.get("sha256"), str):
+    if (
+        not isinstance(weights, dict)
+        or not isinstance(weights.get("file"), str)
+        or not isinstance(weights.get("sha256"), str)
+    ):
         return "no weights file and SHA-256"
     if Path(weights["file"]).name != weights["file"] or not weights["file"].isprintable():
         return "the weights file must lie beside it"
@@ -239,8 +255,11 @@ def _check_weights(meta: dict) -> str | None:
 
 def widths_problem(name: str, widths) -> str | None:
     """Why ``widths`` are no hidden layers (1 to 8 widths of 1 to 4096), or None."""
-    if not isinstance(widths, list) or not 1 <= len(widths) <= 8 or not all(
-            type(w) is int and 1 <= w <= 4096 for w in widths):
+    if (
+        not isinstance(widths, list)
+        or not 1 <= len(widths) <= 8
+        or not all(type(w) is int and 1 <= w <= 4096 for w in widths)
+    ):
         return f"{name} is not 1 to 8 widths of 1 to 4096"
     return None
 
@@ -254,13 +273,31 @@ def _check(meta) -> str | None:
         return f"task {meta.get('task')!r} is none of {', '.join(TASKS)}"
     if type(meta.get("observation_size")) is not int or meta["observation_size"] not in OBSERVATION_SIZES:
         return f"observation size {meta.get('observation_size')!r}, expected one of {OBSERVATION_SIZES}"
-    if not isinstance(meta.get("state"), str) or meta["state"] not in STATES or (
-            meta["state"] == "heading" and meta["observation_size"] != OBS_SIZE):
+    if (
+        not isinstance(meta.get("state"), str)
+        or meta["state"] not in STATES
+        or (meta["state"] == "heading" and meta["observation_size"] != OBS_SIZE)
+    ):
         return f"state {meta.get('state')!r}"
     return widths_problem("net_arch", meta.get("net_arch")) or prior_problem(meta.get("prior"))
 
 
-__all__ = ["OBSERVATION_SIZES", "OptionActor", "Tensors", "check_policy_file", "check_weights_file",
-           "expected_tensors", "export_policy", "load_policy_file", "load_weights", "policy_files",
-           "read_description", "read_json", "tensors_of", "torch_zip_problem", "weights_limit", "widths_problem",
-           "write_description"]
+__all__ = [
+    "OBSERVATION_SIZES",
+    "OptionActor",
+    "Tensors",
+    "check_policy_file",
+    "check_weights_file",
+    "expected_tensors",
+    "export_policy",
+    "load_policy_file",
+    "load_weights",
+    "policy_files",
+    "read_description",
+    "read_json",
+    "tensors_of",
+    "torch_zip_problem",
+    "weights_limit",
+    "widths_problem",
+    "write_description",
+]

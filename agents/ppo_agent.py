@@ -37,7 +37,7 @@ CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
 def _mlp(width: int, hidden: tuple[int, ...], out: int, last_gain: float) -> nn.Sequential:
     layers = []
     for size in hidden:
-        layers += [_init(nn.Linear(width, size), 2 ** 0.5), nn.Tanh()]
+        layers += [_init(nn.Linear(width, size), 2**0.5), nn.Tanh()]
         width = size
     return nn.Sequential(*layers, _init(nn.Linear(width, out), last_gain))
 
@@ -69,7 +69,7 @@ class PPONet(nn.Module):
             batch_mean, batch_var, n = features.mean(0), features.var(0, unbiased=False), features.shape[0]
             delta, total = batch_mean - self.mean, self.count + n
             self.mean += delta * n / total
-            self.var.copy_((self.var * self.count + batch_var * n + delta ** 2 * self.count * n / total) / total)
+            self.var.copy_((self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total)
             self.count.copy_(total)
         return ((features - self.mean) / torch.sqrt(self.var + 1e-8)).clamp(-5.0, 5.0)
 
@@ -86,8 +86,11 @@ class PPONet(nn.Module):
 
 def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | None = None) -> Path:
     """Write ``net`` as ``path`` (a .json) and its weights (.pt beside it), data only."""
-    return write_description(Path(path), net.state_dict(), {
-        "format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior, **(about or {})})
+    return write_description(
+        Path(path),
+        net.state_dict(),
+        {"format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior, **(about or {})},
+    )
 
 
 def load_policy(path: str | Path) -> tuple[PPONet, dict]:

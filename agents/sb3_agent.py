@@ -79,10 +79,15 @@ class SB3Agent:
             observation = _box(source, data, "observation_space")
             action = _box(source, data, "action_space")
             if observation.shape != (13,) or action.shape != (3,):
-                raise PluginError(f"sb3: {source}: made for observations {observation.shape} and actions "
-                                  f"{action.shape}; duel/Duel-v0 gives (13,) and (3,)")
-            if not np.isfinite(action.low).all() or not np.isfinite(action.high).all() or not (
-                    action.low < action.high).all():
+                raise PluginError(
+                    f"sb3: {source}: made for observations {observation.shape} and actions "
+                    f"{action.shape}; duel/Duel-v0 gives (13,) and (3,)"
+                )
+            if (
+                not np.isfinite(action.low).all()
+                or not np.isfinite(action.high).all()
+                or not (action.low < action.high).all()
+            ):
                 raise PluginError(f"sb3: {source}: action_space bounds are not finite intervals")
             kwargs = _policy_kwargs(source, data, policy_class)
             self.policy = _build(source, archive, policy_class, observation, action, kwargs)
@@ -127,20 +132,29 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
     if not path.is_file():
         pickled = sorted(p.name for p in model.parent.glob("*.pkl") if "normal" in p.name.lower())
         if pickled:
-            raise _refuse(model, f"{pickled[0]} beside it looks like pickled VecNormalize statistics, which this "
-                          f"plug-in never loads; save them as data with duel.sb3.save_normalization(venv, "
-                          f"{str(model)!r}) (writes {path.name}), or move the .pkl away if the model does not use it")
+            raise _refuse(
+                model,
+                f"{pickled[0]} beside it looks like pickled VecNormalize statistics, which this "
+                f"plug-in never loads; save them as data with duel.sb3.save_normalization(venv, "
+                f"{str(model)!r}) (writes {path.name}), or move the .pkl away if the model does not use it",
+            )
         return None
     try:
-        data = json.loads(path.read_bytes()[:1 << 16])
+        data = json.loads(path.read_bytes()[: 1 << 16])
         mean, var = (np.asarray(data[key], dtype=np.float64) for key in ("mean", "var"))
         clip, epsilon = float(data["clip_obs"]), float(data["epsilon"])
     except (OSError, ValueError, TypeError, KeyError):
         raise _refuse(path, "not VecNormalize statistics as duel.sb3.save_normalization writes them") from None
-    if data.get("format") != "duel-vecnormalize-1" or mean.shape != (13,) or var.shape != (13,) or not (
-            np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all() and clip > 0 and epsilon > 0):
-        raise _refuse(path, "VecNormalize statistics for 13 observations expected: finite mean, var >= 0, "
-                      "clip_obs > 0, epsilon > 0")
+    if (
+        data.get("format") != "duel-vecnormalize-1"
+        or mean.shape != (13,)
+        or var.shape != (13,)
+        or not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all() and clip > 0 and epsilon > 0)
+    ):
+        raise _refuse(
+            path,
+            "VecNormalize statistics for 13 observations expected: finite mean, var >= 0, clip_obs > 0, epsilon > 0",
+        )
     return _ObservationStatistics(path, mean.astype(np.float32), np.sqrt(var + epsilon).astype(np.float32), clip)
 
 
@@ -160,33 +174,44 @@ def _open(path: Path) -> zipfile.ZipFile:
     at = tail.rfind(b"PK\x05\x06")
     if at < 0 or len(tail) - at < 22:
         raise _refuse(path, "not a Stable-Baselines3 model (.zip)")
-    disk, first_disk, here, entries, directory, offset = struct.unpack("<4x4H2I", tail[at:at + 20])
-    if (at >= 20 and tail[at - 20:at - 16] == b"PK\x06\x07") or 0xFFFF in (disk, first_disk, here, entries) or (
-            0xFFFFFFFF in (directory, offset)):  # zipfile would take the count and sizes from the zip64 record
+    disk, first_disk, here, entries, directory, offset = struct.unpack("<4x4H2I", tail[at : at + 20])
+    if (
+        (at >= 20 and tail[at - 20 : at - 16] == b"PK\x06\x07")
+        or 0xFFFF in (disk, first_disk, here, entries)
+        or (0xFFFFFFFF in (directory, offset))
+    ):  # zipfile would take the count and sizes from the zip64 record
         raise _refuse(path, f"a zip64 archive, which no SB3 model of at most {ZIP_LIMIT} bytes is")
     if entries > ENTRIES_LIMIT:
         raise _refuse(path, f"{entries} entries in the zip, more than an SB3 model has ({ENTRIES_LIMIT})")
     if directory > DIRECTORY_LIMIT:
-        raise _refuse(path, f"its central directory has {directory} bytes, more than an SB3 model's "
-                      f"({DIRECTORY_LIMIT})")
+        raise _refuse(
+            path, f"its central directory has {directory} bytes, more than an SB3 model's ({DIRECTORY_LIMIT})"
+        )
     try:
         archive = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, ValueError):
         raise _refuse(path, "not a Stable-Baselines3 model (.zip)") from None
     if len(archive.infolist()) > ENTRIES_LIMIT:
         archive.close()
-        raise _refuse(path, f"{len(archive.infolist())} entries in the zip, more than an SB3 model has "
-                      f"({ENTRIES_LIMIT})")
+        raise _refuse(
+            path, f"{len(archive.infolist())} entries in the zip, more than an SB3 model has ({ENTRIES_LIMIT})"
+        )
     for entry in archive.infolist():
         if entry.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):  # SB3 deflates
             archive.close()  # zipfile inflates bzip2 and lzma without bounding what one read gives
-            raise _refuse(path, f"its entry {entry.filename!r} is compressed by method {entry.compress_type}, "
-                          "not stored or deflated as SB3 writes it")
+            raise _refuse(
+                path,
+                f"its entry {entry.filename!r} is compressed by method {entry.compress_type}, "
+                "not stored or deflated as SB3 writes it",
+            )
         bomb = entry.file_size > 1 << 20 and entry.file_size > RATIO_LIMIT * max(entry.compress_size, 1)
         if entry.file_size > ZIP_LIMIT or bomb:
             archive.close()
-            raise _refuse(path, f"its entry {entry.filename!r} inflates to {entry.file_size} bytes from "
-                          f"{entry.compress_size}: not a model this plug-in reads")
+            raise _refuse(
+                path,
+                f"its entry {entry.filename!r} inflates to {entry.file_size} bytes from "
+                f"{entry.compress_size}: not a model this plug-in reads",
+            )
     return archive
 
 
@@ -198,11 +223,17 @@ def _inflated(path: Path, archive: zipfile.ZipFile, entry: zipfile.ZipInfo) -> b
         with archive.open(entry) as stream:
             content = stream.read(entry.file_size + 1)  # each inflation asks for no more (4 KiB at least)
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, NotImplementedError, ValueError) as err:
-        raise _refuse(path, f"its entry {entry.filename!r} does not inflate to the {entry.file_size} bytes its "
-                      f"header declares ({type(err).__name__})") from None
+        raise _refuse(
+            path,
+            f"its entry {entry.filename!r} does not inflate to the {entry.file_size} bytes its "
+            f"header declares ({type(err).__name__})",
+        ) from None
     if len(content) != entry.file_size:
-        raise _refuse(path, f"its entry {entry.filename!r} inflates to {len(content)} bytes, not the "
-                      f"{entry.file_size} its header declares")
+        raise _refuse(
+            path,
+            f"its entry {entry.filename!r} inflates to {len(content)} bytes, not the "
+            f"{entry.file_size} its header declares",
+        )
     return content
 
 
@@ -213,15 +244,17 @@ def _entry(path: Path, archive: zipfile.ZipFile, name: str, limit: int, missing:
     except KeyError:
         raise _refuse(path, missing) from None
     if entry.file_size > limit:
-        raise _refuse(path, f"its {name} entry inflates to {entry.file_size} bytes, more than {whose} "
-                      f"(at most {limit})")
+        raise _refuse(
+            path, f"its {name} entry inflates to {entry.file_size} bytes, more than {whose} (at most {limit})"
+        )
     return _inflated(path, archive, entry)
 
 
 def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
     """The JSON ``data`` entry, bounded before it is read."""
-    content = _entry(path, archive, "data", DATA_LIMIT, "not a Stable-Baselines3 model (.zip): no data entry",
-                     "an SB3 model's")
+    content = _entry(
+        path, archive, "data", DATA_LIMIT, "not a Stable-Baselines3 model (.zip): no data entry", "an SB3 model's"
+    )
     try:
         data = json.loads(content)
     except (ValueError, RecursionError):
@@ -239,12 +272,18 @@ def _policy_class(path: Path, data: dict, algo: str | None) -> tuple[type, str]:
     the pickled class: its module and the name its ``__init__`` is defined under."""
     stored = data.get("policy_class")
     module = stored.get("__module__") if isinstance(stored, dict) else None
-    init = _INIT.match(stored.get("__init__", "")) if isinstance(stored, dict) and isinstance(
-        stored.get("__init__"), str) else None
+    init = (
+        _INIT.match(stored.get("__init__", ""))
+        if isinstance(stored, dict) and isinstance(stored.get("__init__"), str)
+        else None
+    )
     key = (module, init[1] if init else None)
     if key not in POLICIES:
-        raise _refuse(path, f"its policy class ({module!r}, {key[1]!r}) is not the MlpPolicy of "
-                      f"{', '.join(ALGORITHMS)}: a custom policy, which only unpickling could build")
+        raise _refuse(
+            path,
+            f"its policy class ({module!r}, {key[1]!r}) is not the MlpPolicy of "
+            f"{', '.join(ALGORITHMS)}: a custom policy, which only unpickling could build",
+        )
     algorithms = POLICIES[key]
     if algo is not None and algo.upper() not in algorithms:
         raise _refuse(path, f"algo={algo!r}, but the zip holds a policy of {' or '.join(algorithms)}")
@@ -264,16 +303,20 @@ def _box(path: Path, data: dict, key: str) -> Box:
     if not isinstance(stored, dict) or "spaces.box.Box" not in str(stored.get(":type:", "")):
         raise _refuse(path, f"its {key} is not a Box")
     shape = stored.get("_shape", stored.get("shape"))
-    if not isinstance(shape, list) or not 1 <= len(shape) <= 4 or not all(
-            type(n) is int and 1 <= n <= 1 << 16 for n in shape):
+    if (
+        not isinstance(shape, list)
+        or not 1 <= len(shape) <= 4
+        or not all(type(n) is int and 1 <= n <= 1 << 16 for n in shape)
+    ):
         raise _refuse(path, f"its {key} has no shape")
     shape = tuple(shape)
     if shape not in ((13,), (3,)):  # refused by its caller, which names both shapes
         return Box(shape, np.zeros(0), np.zeros(0), np.dtype(np.float32))
     try:
         dtype = np.dtype(str(stored.get("dtype")))
-        low, high = (np.array([float(x) for x in str(stored.get(end, "")).strip("[]").split()])
-                     for end in ("low", "high"))
+        low, high = (
+            np.array([float(x) for x in str(stored.get(end, "")).strip("[]").split()]) for end in ("low", "high")
+        )
     except (TypeError, ValueError):
         raise _refuse(path, f"its {key} bounds or dtype are not numbers") from None
     if dtype.kind != "f" or low.shape != shape or high.shape != shape or np.isnan(low).any() or np.isnan(high).any():
@@ -288,10 +331,40 @@ class Name(NamedTuple):
     name: str
 
 
-_PLAIN = {"PROTO", "FRAME", "STOP", "MARK", "EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "NONE", "NEWTRUE", "NEWFALSE",
-          "SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "BININT", "BININT1", "BININT2", "LONG1", "BINFLOAT",
-          "MEMOIZE", "BINPUT", "LONG_BINPUT", "BINGET", "LONG_BINGET", "APPEND", "APPENDS", "SETITEM", "SETITEMS",
-          "TUPLE", "TUPLE1", "TUPLE2", "TUPLE3", "STACK_GLOBAL"}
+_PLAIN = {
+    "PROTO",
+    "FRAME",
+    "STOP",
+    "MARK",
+    "EMPTY_DICT",
+    "EMPTY_LIST",
+    "EMPTY_TUPLE",
+    "NONE",
+    "NEWTRUE",
+    "NEWFALSE",
+    "SHORT_BINUNICODE",
+    "BINUNICODE",
+    "BINUNICODE8",
+    "BININT",
+    "BININT1",
+    "BININT2",
+    "LONG1",
+    "BINFLOAT",
+    "MEMOIZE",
+    "BINPUT",
+    "LONG_BINPUT",
+    "BINGET",
+    "LONG_BINGET",
+    "APPEND",
+    "APPENDS",
+    "SETITEM",
+    "SETITEMS",
+    "TUPLE",
+    "TUPLE1",
+    "TUPLE2",
+    "TUPLE3",
+    "STACK_GLOBAL",
+}
 
 
 def plain_pickle(raw: bytes) -> Any:
@@ -320,8 +393,16 @@ def plain_pickle(raw: bytes) -> Any:
             if code == "MARK":
                 marks.append(len(stack))
             elif code in ("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "NONE", "NEWTRUE", "NEWFALSE"):
-                stack.append({"EMPTY_DICT": {}, "EMPTY_LIST": [], "EMPTY_TUPLE": (), "NONE": None,
-                              "NEWTRUE": True, "NEWFALSE": False}[code])
+                stack.append(
+                    {
+                        "EMPTY_DICT": {},
+                        "EMPTY_LIST": [],
+                        "EMPTY_TUPLE": (),
+                        "NONE": None,
+                        "NEWTRUE": True,
+                        "NEWFALSE": False,
+                    }[code]
+                )
             elif code in ("MEMOIZE", "BINPUT", "LONG_BINPUT"):
                 memo[len(memo) if code == "MEMOIZE" else arg] = stack[-1]
             elif code in ("BINGET", "LONG_BINGET"):
@@ -370,8 +451,10 @@ def _of(value, kind: type):
 def _activations() -> dict[Name, type]:
     from torch import nn
 
-    return {Name("torch.nn.modules.activation", cls.__name__): cls
-            for cls in (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus, nn.Mish)}
+    return {
+        Name("torch.nn.modules.activation", cls.__name__): cls
+        for cls in (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus, nn.Mish)
+    }
 
 
 def _flatten() -> type:
@@ -380,8 +463,15 @@ def _flatten() -> type:
     return FlattenExtractor
 
 
-_FLAGS = ("use_sde", "full_std", "use_expln", "squash_output", "ortho_init", "share_features_extractor",
-          "normalize_images")
+_FLAGS = (
+    "use_sde",
+    "full_std",
+    "use_expln",
+    "squash_output",
+    "ortho_init",
+    "share_features_extractor",
+    "normalize_images",
+)
 _NUMBERS = ("log_std_init", "clip_mean")
 _TRAINING_ONLY = ("optimizer_class", "optimizer_kwargs")  # what the optimiser was: nothing a policy flies with
 _FLATTEN = Name("stable_baselines3.common.torch_layers", "FlattenExtractor")
@@ -394,8 +484,11 @@ def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
         try:
             stored = plain_pickle(base64.b64decode(str(stored[":serialized:"]), validate=True))
         except ValueError as err:
-            raise _refuse(path, f"its policy_kwargs are not plain settings ({err}): only unpickling, which "
-                          "runs what the zip holds, could read them") from None
+            raise _refuse(
+                path,
+                f"its policy_kwargs are not plain settings ({err}): only unpickling, which "
+                "runs what the zip holds, could read them",
+            ) from None
     if not isinstance(stored, dict) or not all(isinstance(key, str) for key in stored):
         raise _refuse(path, "its policy_kwargs are not settings by name")
     kwargs: dict[str, Any] = {}
@@ -409,8 +502,9 @@ def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
         elif key == "n_critics":
             ok = type(value) is int and 1 <= value <= 8
         elif key == "net_arch":
-            ok = _widths(value) or (isinstance(value, dict) and set(value) <= {"pi", "vf", "qf"}
-                                     and all(_widths(v) for v in value.values()))
+            ok = _widths(value) or (
+                isinstance(value, dict) and set(value) <= {"pi", "vf", "qf"} and all(_widths(v) for v in value.values())
+            )
         elif key == "activation_fn":
             ok = isinstance(value, Name) and value in _activations()
             value = _activations()[value] if ok else value
@@ -428,12 +522,21 @@ def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
         if type(data["use_sde"]) is not bool:
             raise _refuse(path, "its use_sde is not true or false")
         kwargs["use_sde"] = data["use_sde"]  # the on-policy algorithms hand it to the policy themselves
-    arch = kwargs.get("net_arch", [64, 64] if policy_class.__name__ == "ActorCriticPolicy" else [400, 300]
-                      if policy_class.__name__ == "TD3Policy" else [256, 256])
+    arch = kwargs.get(
+        "net_arch",
+        [64, 64]
+        if policy_class.__name__ == "ActorCriticPolicy"
+        else [400, 300]
+        if policy_class.__name__ == "TD3Policy"
+        else [256, 256],
+    )
     parameters = _parameters(arch) * (2 + 2 * kwargs.get("n_critics", 2))
     if parameters > PARAMETERS_LIMIT:
-        raise _refuse(path, f"its networks would have about {parameters} parameters, more than this plug-in "
-                      f"builds ({PARAMETERS_LIMIT})")
+        raise _refuse(
+            path,
+            f"its networks would have about {parameters} parameters, more than this plug-in "
+            f"builds ({PARAMETERS_LIMIT})",
+        )
     return kwargs
 
 
@@ -459,19 +562,33 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     from agents.policy_file import tensors_of, torch_zip_problem, weights_limit
     from agents.torch_threads import torch
 
-    spaces = (gym.spaces.Box(observation.low.astype(observation.dtype), observation.high.astype(observation.dtype),
-                             observation.shape, observation.dtype),
-              gym.spaces.Box(action.low.astype(action.dtype), action.high.astype(action.dtype), action.shape,
-                             action.dtype))
+    spaces = (
+        gym.spaces.Box(
+            observation.low.astype(observation.dtype),
+            observation.high.astype(observation.dtype),
+            observation.shape,
+            observation.dtype,
+        ),
+        gym.spaces.Box(action.low.astype(action.dtype), action.high.astype(action.dtype), action.shape, action.dtype),
+    )
     try:
         policy = policy_class(*spaces, lambda _: 0.0, **kwargs)
     except (TypeError, ValueError, AssertionError) as err:
-        raise _refuse(path, f"its policy_kwargs do not build a {policy_class.__name__} "
-                      f"({type(err).__name__})") from None
+        raise _refuse(
+            path, f"its policy_kwargs do not build a {policy_class.__name__} ({type(err).__name__})"
+        ) from None
     expected = tensors_of(policy.state_dict())
     limit = weights_limit(expected)
-    raw = io.BytesIO(_entry(path, archive, "policy.pth", limit, "no policy.pth (the policy's weights) in the zip",
-                            "its policy's weights take"))
+    raw = io.BytesIO(
+        _entry(
+            path,
+            archive,
+            "policy.pth",
+            limit,
+            "no policy.pth (the policy's weights) in the zip",
+            "its policy's weights take",
+        )
+    )
     problem = torch_zip_problem(raw, limit)
     try:
         if problem:
@@ -481,8 +598,10 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     except Exception as err:  # noqa: BLE001 - refused, damaged or a legacy format: all unusable weights
         raise _refuse(path, f"its policy.pth is not weights torch reads as data ({type(err).__name__})") from None
     if tensors_of(loaded) != expected:
-        raise _refuse(path, f"its policy.pth does not hold the weights of its {policy_class.__name__} "
-                      "(other tensors, shapes or types)")
+        raise _refuse(
+            path,
+            f"its policy.pth does not hold the weights of its {policy_class.__name__} (other tensors, shapes or types)",
+        )
     policy.load_state_dict(loaded)
     policy.set_training_mode(False)
     return policy

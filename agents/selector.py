@@ -79,8 +79,9 @@ class SelectorNet(nn.Module):
         return self.body(self.features(seen))
 
 
-def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None,
-                  kind: str = "policy") -> None:
+def save_selector(
+    net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None, kind: str = "policy"
+) -> None:
     """Write ``selector.pt`` and ``selector.json`` into ``folder``, each through a temporary name.
 
     ``option_paths`` are stored relative to ``folder`` when they lie beside it,
@@ -97,14 +98,24 @@ def save_selector(net: SelectorNet, folder: str | Path, option_paths: list[str],
         except ValueError:
             shown = str(path)
         options[name] = {"path": shown, "sha256": file_sha256(path)}
-    meta = {"kind": kind, "layout": LAYOUT, "obs_size": OBS_SIZE, "names": list(names), "state": net.state,
-            "hidden": list(net.hidden), "options": options, **(extra or {})}
+    meta = {
+        "kind": kind,
+        "layout": LAYOUT,
+        "obs_size": OBS_SIZE,
+        "names": list(names),
+        "state": net.state,
+        "hidden": list(net.hidden),
+        "options": options,
+        **(extra or {}),
+    }
     atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
     atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
 
 
-KINDS = {"policy": "a policy-gradient selector (duel train selector)",
-         "q_values": "an option Q-network (duel train egreedy)"}
+KINDS = {
+    "policy": "a policy-gradient selector (duel train selector)",
+    "q_values": "an option Q-network (duel train egreedy)",
+}
 
 
 def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet, list[str]]:
@@ -134,8 +145,10 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
             raise PluginError(f"{described}: its option {name} ({path}) is missing")
         check_option_file(path)
         if file_sha256(path) != entry["sha256"]:
-            raise PluginError(f"{described}: option {name} at {path} is not the one the selector was trained with "
-                              "(its SHA-256 differs); retrain the selector on these options")
+            raise PluginError(
+                f"{described}: option {name} at {path} is not the one the selector was trained with "
+                "(its SHA-256 differs); retrain the selector on these options"
+            )
         paths.append(str(path))
     weights = folder / "selector.pt"
     if not weights.is_file():
@@ -158,13 +171,17 @@ def _check(meta, kind: str) -> str | None:
     if not isinstance(meta, dict):
         return "not a selector description (not a JSON object)"
     if meta.get("layout") != LAYOUT or meta.get("obs_size") != OBS_SIZE or type(meta.get("obs_size")) is not int:
-        return f"the selector reads {meta.get('layout')!r} of size {meta.get('obs_size')!r}, this version feeds {LAYOUT!r}"
+        return (
+            f"the selector reads {meta.get('layout')!r} of size {meta.get('obs_size')!r}, this version feeds {LAYOUT!r}"
+        )
     if meta.get("kind") != kind:
         held = KINDS.get(meta["kind"]) if isinstance(meta.get("kind"), str) else None
         return f"holds {held or repr(meta.get('kind'))}, not {KINDS[kind]}"
     if meta.get("names") not in [list(names) for names in OPTION_SETS]:
-        return (f"the selector chooses between {meta.get('names')!r}, this version's options are "
-                f"{' or '.join(str(list(names)) for names in OPTION_SETS)}")
+        return (
+            f"the selector chooses between {meta.get('names')!r}, this version's options are "
+            f"{' or '.join(str(list(names)) for names in OPTION_SETS)}"
+        )
     if not isinstance(meta.get("state"), str) or meta["state"] not in STATES:
         return f"state {meta.get('state')!r} is none of {', '.join(STATES)}"
     problem = widths_problem("hidden", meta.get("hidden"))

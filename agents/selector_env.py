@@ -45,8 +45,13 @@ DRAWS = [int(o) for o in Outcome if o is not Outcome.NONE and o.winner is None]
 """Outcome codes of games nobody won."""
 
 
-def episode_return(success: np.ndarray, reward_sum: np.ndarray, steps: np.ndarray, draw: np.ndarray | None = None,
-                   draw_return: float = FAILURE_RETURN) -> np.ndarray:
+def episode_return(
+    success: np.ndarray,
+    reward_sum: np.ndarray,
+    steps: np.ndarray,
+    draw: np.ndarray | None = None,
+    draw_return: float = FAILURE_RETURN,
+) -> np.ndarray:
     """Eq. 9 per game: r(tau)/total_steps on a capture, -3 otherwise; ``draw_return`` for the games
     in ``draw`` (no winner), which eq. 9 counts as failures (its default)."""
     failed = np.where(draw, draw_return, FAILURE_RETURN) if draw is not None else FAILURE_RETURN
@@ -102,9 +107,18 @@ class Events:
 class ChooserGames:
     """n whole games of red's hierarchy, choosing with ``chooser``, against ``opponents`` (see the module doc)."""
 
-    def __init__(self, chooser: Chooser, option_paths: list[str], opponents: list[str], n: int,
-                 scenario: str = "training", seed: int = 0, reward_set: str = "paper", first_episode: int = 0,
-                 draw_return: float = FAILURE_RETURN):
+    def __init__(
+        self,
+        chooser: Chooser,
+        option_paths: list[str],
+        opponents: list[str],
+        n: int,
+        scenario: str = "training",
+        seed: int = 0,
+        reward_set: str = "paper",
+        first_episode: int = 0,
+        draw_return: float = FAILURE_RETURN,
+    ):
         self.n, self.seed, self.reward_set, self.draw_return = n, seed, reward_set, draw_return
         starts = MixedStarts(scenario.split(","))
         self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)

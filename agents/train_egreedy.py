@@ -56,8 +56,9 @@ class EGreedyConfig:
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
     opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix")
-    scenario: str = setting("training,active_capture,pursued", "the scenario the games start from, or a "
-                            "comma-separated mix")
+    scenario: str = setting(
+        "training,active_capture,pursued", "the scenario the games start from, or a comma-separated mix"
+    )
     eval_every: int = setting(640, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
 
@@ -107,19 +108,39 @@ class Replay:
 
     def sample(self, rng: np.random.Generator, k: int):
         i = rng.integers(min(self.count, self.size), size=k)
-        return (torch.as_tensor(self.s[i]), torch.as_tensor(self.g[i]), torch.as_tensor(self.r[i]),
-                torch.as_tensor(self.s2[i]), torch.as_tensor(self.tau[i]), torch.as_tensor(self.end[i]))
+        return (
+            torch.as_tensor(self.s[i]),
+            torch.as_tensor(self.g[i]),
+            torch.as_tensor(self.r[i]),
+            torch.as_tensor(self.s2[i]),
+            torch.as_tensor(self.tau[i]),
+            torch.as_tensor(self.end[i]),
+        )
 
 
-def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egreedy", options: str | None = None,
-          progress: bool = True, **overrides) -> dict:
+def train(
+    preset: str | None = None,
+    seed: int = 0,
+    out: str | Path = "runs/egreedy",
+    options: str | None = None,
+    progress: bool = True,
+    **overrides,
+) -> dict:
     """Train the ε-greedy baseline; returns the provenance written beside it."""
     out, preset = Path(out), preset or "fast"
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     config = replace(PRESETS[preset], **overrides)
-    for name in ("episodes", "games", "epsilon_episodes", "batch_size", "buffer_size", "target_every",
-                 "eval_every", "eval_games"):
+    for name in (
+        "episodes",
+        "games",
+        "epsilon_episodes",
+        "batch_size",
+        "buffer_size",
+        "target_every",
+        "eval_every",
+        "eval_games",
+    ):
         if getattr(config, name) < 1:
             raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
     try:
@@ -127,26 +148,48 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
     except PluginError as err:
         raise DuelError(f"--opponent: {err}") from None
     paths = option_paths(options)
-    run = Run("egreedy", config, out, command=["--preset", preset, "--seed", str(seed), "--out", str(out)]
-              + (["--options", str(options)] if options else []), resume=False, total_steps=None, progress=progress,
-              count_key="episodes")
-    run.record.update(preset=preset, seed=seed, options=options, option_checkpoints=paths,
-                      checkpoint="selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)")
+    run = Run(
+        "egreedy",
+        config,
+        out,
+        command=["--preset", preset, "--seed", str(seed), "--out", str(out)]
+        + (["--options", str(options)] if options else []),
+        resume=False,
+        total_steps=None,
+        progress=progress,
+        count_key="episodes",
+    )
+    run.record.update(
+        preset=preset,
+        seed=seed,
+        options=options,
+        option_checkpoints=paths,
+        checkpoint="selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)",
+    )
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = SelectorNet(config.hidden)
     target = copy.deepcopy(net)
     optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
     chooser = EpsilonGreedy(net, rng)
-    games = ChooserGames(chooser, paths, opponents, config.games, config.scenario, seed=seed,
-                         reward_set=config.reward_set, draw_return=config.draw_return)
+    games = ChooserGames(
+        chooser,
+        paths,
+        opponents,
+        config.games,
+        config.scenario,
+        seed=seed,
+        reward_set=config.reward_set,
+        draw_return=config.draw_return,
+    )
     replay = Replay(config.buffer_size)
     last = [None] * config.games  # each game's latest decision: (seen, option, clock)
     episodes = updates = 0
     with run:
         while episodes < config.episodes:
             chooser.epsilon = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * min(
-                1.0, episodes / config.epsilon_episodes)
+                1.0, episodes / config.epsilon_episodes
+            )
             events = games.step()
             replay.add_decisions(events, last)
             if replay.count >= config.batch_size:
@@ -158,12 +201,16 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/egre
             run.advance(config.games)
             if run.due(config.eval_every, episodes, config.episodes):
                 save_selector(net, out / "last", paths, {"trained_episodes": episodes}, kind="q_values")
-                score = greedy_score(out / "last", opponents, config.scenario, config.eval_games,
-                                     plugin="egreedy_option")
+                score = greedy_score(
+                    out / "last", opponents, config.scenario, config.eval_games, plugin="egreedy_option"
+                )
                 run.record.update(episodes=episodes, gradient_steps=updates)
-                run.evaluated({"episodes": episodes, "epsilon": chooser.epsilon, **score},
-                              save_best=lambda done=episodes: save_selector(net, out, paths,
-                                                                            {"trained_episodes": done}, kind="q_values"))
+                run.evaluated(
+                    {"episodes": episodes, "epsilon": chooser.epsilon, **score},
+                    save_best=lambda done=episodes: save_selector(
+                        net, out, paths, {"trained_episodes": done}, kind="q_values"
+                    ),
+                )
     return run.record
 
 
@@ -171,7 +218,7 @@ def q_learning_step(net: SelectorNet, target: SelectorNet, optimiser, batch, gam
     """One SMDP Q-learning step: Q(s, g) towards R at a game's end, else gamma^tau max_g' Q_target(s', g')."""
     s, g, r, s2, tau, end = batch
     with torch.no_grad():
-        y = torch.where(end, r, gamma ** tau * target(s2).max(dim=-1).values)
+        y = torch.where(end, r, gamma**tau * target(s2).max(dim=-1).values)
     q = net(s).gather(1, g[:, None])[:, 0]
     loss = torch.nn.functional.smooth_l1_loss(q, y)
     optimiser.zero_grad()

@@ -75,12 +75,34 @@ FLAGGED = ("state", "total_steps", "eval_every", "demo_steps", "demonstrator")
 
 
 PRESETS = {
-    "paper": Preset(n_envs=1, batch_size=64, train_freq=1, gradient_steps=1, learning_rate=3e-4,
-                    total_steps=200_000, eval_every=20_000),
-    "fast": Preset(n_envs=32, batch_size=256, train_freq=1, gradient_steps=4, learning_rate=1e-3,
-                   total_steps=300_000, eval_every=30_000),
-    "flat": Preset(n_envs=64, batch_size=256, train_freq=1, gradient_steps=1, learning_rate=1e-3,
-                   buffer_size=1_000_000, total_steps=3_000_000, eval_every=500_000),
+    "paper": Preset(
+        n_envs=1,
+        batch_size=64,
+        train_freq=1,
+        gradient_steps=1,
+        learning_rate=3e-4,
+        total_steps=200_000,
+        eval_every=20_000,
+    ),
+    "fast": Preset(
+        n_envs=32,
+        batch_size=256,
+        train_freq=1,
+        gradient_steps=4,
+        learning_rate=1e-3,
+        total_steps=300_000,
+        eval_every=30_000,
+    ),
+    "flat": Preset(
+        n_envs=64,
+        batch_size=256,
+        train_freq=1,
+        gradient_steps=1,
+        learning_rate=1e-3,
+        buffer_size=1_000_000,
+        total_steps=3_000_000,
+        eval_every=500_000,
+    ),
 }
 EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
 QUICK_STEPS = 5
@@ -92,8 +114,9 @@ def plugin_policy(spec: str, n: int, seed: int) -> Controller:
     return player.act
 
 
-def play_task(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
-              opponent: str = "scripted") -> dict[str, np.ndarray]:
+def play_task(
+    option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED, opponent: str = "scripted"
+) -> dict[str, np.ndarray]:
     """Fly ``episodes`` seeded starts of the option's task once each; per episode, how it went.
 
     ``policy`` is a batched controller (an :class:`~agents.option_agent.OptionPolicy`)
@@ -108,8 +131,12 @@ def play_task(option: str, policy: Controller | str, episodes: int = 200, seed: 
         policy = plugin_policy(policy, episodes, seed)
     start_obs = games.reset()
     done = np.zeros(episodes, dtype=bool)
-    played = {"success": np.zeros(episodes, dtype=bool), "failure": np.zeros(episodes, dtype=bool),
-              "steps": np.zeros(episodes, dtype=int), "outcome": np.zeros(episodes, dtype=int)}
+    played = {
+        "success": np.zeros(episodes, dtype=bool),
+        "failure": np.zeros(episodes, dtype=bool),
+        "steps": np.zeros(episodes, dtype=int),
+        "outcome": np.zeros(episodes, dtype=int),
+    }
     step = 0
     while not done.all():
         _, _, terminated, truncated, ends = games.step(policy(games.obs[:, 0], games.info))
@@ -122,8 +149,9 @@ def play_task(option: str, policy: Controller | str, episodes: int = 200, seed: 
     return {"start_obs": start_obs, **played}
 
 
-def task_score(option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED,
-               opponent: str = "scripted") -> dict:
+def task_score(
+    option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED, opponent: str = "scripted"
+) -> dict:
     """The option's task success over ``episodes`` seeded starts in its own situation (:func:`play_task`).
 
     Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``,
@@ -137,9 +165,13 @@ def task_score(option: str, policy: Controller | str, episodes: int = 200, seed:
     success = played["success"]
     quick = played["failure"] & (played["steps"] <= QUICK_STEPS)
     ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
-    return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
-            "episodes": episodes, "successes": int(success.sum()),
-            "quick_failures": np.flatnonzero(quick).tolist()}
+    return {
+        "success_rate": float(success.mean()),
+        "ci95": [float(ci.low), float(ci.high)],
+        "episodes": episodes,
+        "successes": int(success.sum()),
+        "quick_failures": np.flatnonzero(quick).tolist(),
+    }
 
 
 def demonstrate(model: SAC, env: OptionVecEnv, flyer: Controller, steps: int, seed: int) -> None:
@@ -187,11 +219,23 @@ def _save(model: SAC, out: Path, name: str, task: str) -> None:
         atomic_write(out / "last_buffer.pkl", lambda p: model.save_replay_buffer(str(p)))
 
 
-def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path = "runs/option",
-          resume: bool = False, reward_set: str | None = None, opponent: str | None = None,
-          total_steps: int | None = None, eval_every: int | None = None, state: str | None = None,
-          prior: str | None = None, demo_steps: int | None = None, demonstrator: str | None = None,
-          progress: bool = True, **settings) -> dict:
+def train(
+    option: str,
+    preset: str | None = None,
+    seed: int = 0,
+    out: str | Path = "runs/option",
+    resume: bool = False,
+    reward_set: str | None = None,
+    opponent: str | None = None,
+    total_steps: int | None = None,
+    eval_every: int | None = None,
+    state: str | None = None,
+    prior: str | None = None,
+    demo_steps: int | None = None,
+    demonstrator: str | None = None,
+    progress: bool = True,
+    **settings,
+) -> dict:
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
     ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected`` and ``scripted``. ``prior``: the
@@ -202,14 +246,37 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
     """
     option, out = get_option(option).name, Path(out)
     preset, reward_set, opponent, prior, config = _resolve(
-        option, out, resume, dict(preset=preset, reward_set=reward_set, opponent=opponent, prior=prior),
-        dict(total_steps=total_steps, eval_every=eval_every, state=state, demo_steps=demo_steps,
-             demonstrator=demonstrator), settings)
-    demonstrator_flies = (plugin_policy(config.demonstrator, config.n_envs, seed)
-                          if config.demo_steps and not resume else None)
-    command = (["option", option, "--out", str(out), "--steps", str(config.total_steps), "--eval-every",
-                str(config.eval_every), "--resume"] if resume else _command(option, preset, config, seed, out,
-                                                                           reward_set, opponent, prior))
+        option,
+        out,
+        resume,
+        dict(preset=preset, reward_set=reward_set, opponent=opponent, prior=prior),
+        dict(
+            total_steps=total_steps,
+            eval_every=eval_every,
+            state=state,
+            demo_steps=demo_steps,
+            demonstrator=demonstrator,
+        ),
+        settings,
+    )
+    demonstrator_flies = (
+        plugin_policy(config.demonstrator, config.n_envs, seed) if config.demo_steps and not resume else None
+    )
+    command = (
+        [
+            "option",
+            option,
+            "--out",
+            str(out),
+            "--steps",
+            str(config.total_steps),
+            "--eval-every",
+            str(config.eval_every),
+            "--resume",
+        ]
+        if resume
+        else _command(option, preset, config, seed, out, reward_set, opponent, prior)
+    )
     model = None
 
     def save_last():  # on Ctrl-C / SIGTERM: the zip and the provenance at the same env step
@@ -217,12 +284,28 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
             run.advance(model.num_timesteps - run.env_steps)
             _save(model, out, "last", option)
 
-    run = Run("option", config, out, command=command[1:], resume=resume, total_steps=config.total_steps,
-              progress=progress, save_last=save_last, score_key="success_rate", flags=False)
-    run.record.update(option=option, preset=preset, seed=seed, reward_set=reward_set, opponent=opponent,
-                      prior=prior, checkpoint="best.json + best.pt: the policy of the evaluation with the highest "
-                      "task success", resumed="commands: the run's start, then each --resume, which went on from "
-                      "resumed_at_env_steps")
+    run = Run(
+        "option",
+        config,
+        out,
+        command=command[1:],
+        resume=resume,
+        total_steps=config.total_steps,
+        progress=progress,
+        save_last=save_last,
+        score_key="success_rate",
+        flags=False,
+    )
+    run.record.update(
+        option=option,
+        preset=preset,
+        seed=seed,
+        reward_set=reward_set,
+        opponent=opponent,
+        prior=prior,
+        checkpoint="best.json + best.pt: the policy of the evaluation with the highest task success",
+        resumed="commands: the run's start, then each --resume, which went on from resumed_at_env_steps",
+    )
     run.record.setdefault("resumed_at_env_steps", [])
     torch.manual_seed(seed)
     env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
@@ -251,12 +334,26 @@ def train(option: str, preset: str | None = None, seed: int = 0, out: str | Path
 
 def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
     model = SAC(
-        "MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
-        gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
-        ent_coef=config.ent_coef, target_entropy=config.target_entropy, seed=seed, device="cpu",
-        policy_kwargs={"features_extractor_class": OptionFeatures,
-                       "features_extractor_kwargs": {"state": config.state}, "net_arch": list(config.net_arch)})
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.tau,
+        gamma=config.gamma,
+        train_freq=config.train_freq,
+        gradient_steps=config.gradient_steps,
+        ent_coef=config.ent_coef,
+        target_entropy=config.target_entropy,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={
+            "features_extractor_class": OptionFeatures,
+            "features_extractor_kwargs": {"state": config.state},
+            "net_arch": list(config.net_arch),
+        },
+    )
     model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
     return model
 
@@ -264,8 +361,10 @@ def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
 def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, settings: dict):
     """(preset, reward_set, opponent, prior, config) a run goes on with (a resumed one: its own), checked."""
     if resume and (flagged["demo_steps"] or flagged["demonstrator"]):
-        raise DuelError(f"{out}: demonstrations fill the replay buffer before training starts; "
-                        "--resume goes on without them (leave out --demo-steps and --demonstrator)")
+        raise DuelError(
+            f"{out}: demonstrations fill the replay buffer before training starts; "
+            "--resume goes on without them (leave out --demo-steps and --demonstrator)"
+        )
     if resume:
         if not (out / "last.zip").is_file():
             raise DuelError(f"{out}/last.zip: nothing to resume from")
@@ -273,8 +372,10 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
         for key, value in chosen.items():
             if value is not None and value != (recorded[key] or "none"):
                 flag = "--" + key.replace("_", "-")
-                raise DuelError(f"{out} was trained with {flag} {recorded[key] or 'none'}; --resume goes on with "
-                                f"the same settings (leave out {flag})")
+                raise DuelError(
+                    f"{out} was trained with {flag} {recorded[key] or 'none'}; --resume goes on with "
+                    f"the same settings (leave out {flag})"
+                )
         preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
         flagged["state"] = flagged["state"] or recorded["config"]["state"]
         # The run's own length and evaluation period, unless given again.
@@ -293,29 +394,56 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
     if reward_set not in REWARD_SETS:
         raise DuelError(f"unknown reward set {reward_set!r}; known: {', '.join(REWARD_SETS)}")
     if resume and settings:
-        raise DuelError(f"{out}: --resume goes on with the run's own settings (leave out "
-                        f"{', '.join('--' + k.replace('_', '-') for k in settings)})")
+        raise DuelError(
+            f"{out}: --resume goes on with the run's own settings (leave out "
+            f"{', '.join('--' + k.replace('_', '-') for k in settings)})"
+        )
     if resume:  # the recorded config holds the settings given at the start on top of the preset
-        settings = {f.name: recorded["config"][f.name] for f in fields(Preset)
-                    if f.name not in FLAGGED and f.name in recorded["config"]}
+        settings = {
+            f.name: recorded["config"][f.name]
+            for f in fields(Preset)
+            if f.name not in FLAGGED and f.name in recorded["config"]
+        }
         settings["net_arch"] = tuple(settings.get("net_arch", PRESETS[preset].net_arch))
     config = replace(PRESETS[preset], **settings, **{k: v for k, v in flagged.items() if v is not None})
     if prior_problem(prior):
         raise DuelError(f"--prior: {prior_problem(prior)}")
     if config.demo_steps and prior is not None:
-        raise DuelError(f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
-                        "on a prior learns corrections to it (pass --prior none)")
+        raise DuelError(
+            f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
+            "on a prior learns corrections to it (pass --prior none)"
+        )
     return preset, reward_set, opponent, prior, config
 
 
 def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> list[str]:
     """The command line that starts this run, every setting spelled out (after ``duel train``)."""
-    return (["option", option, "--preset", preset, "--seed", str(seed),
-             "--out", str(out), "--reward-set", reward_set, "--opponent", opponent,
-             "--steps", str(config.total_steps), "--eval-every", str(config.eval_every),
-             "--state", config.state, "--prior", prior or "none"]
-            + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator]
-               if config.demo_steps else []) + as_flags(config, skip=FLAGGED))
+    return (
+        [
+            "option",
+            option,
+            "--preset",
+            preset,
+            "--seed",
+            str(seed),
+            "--out",
+            str(out),
+            "--reward-set",
+            reward_set,
+            "--opponent",
+            opponent,
+            "--steps",
+            str(config.total_steps),
+            "--eval-every",
+            str(config.eval_every),
+            "--state",
+            config.state,
+            "--prior",
+            prior or "none",
+        ]
+        + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator] if config.demo_steps else [])
+        + as_flags(config, skip=FLAGGED)
+    )
 
 
 __all__ = ["NAMES", "PRESETS", "Preset", "play_task", "task_score", "train"]

@@ -80,8 +80,11 @@ PAYOFF_SEED = 30_000
 @dataclass(frozen=True)
 class SelectorConfig(league.LeagueSettings):
     episodes: int = setting(10_000, "training episodes (the paper's rounds), all games together")
-    algo: str = setting("reinforce", "the update: reinforce (eq. 15) or ppo (a value head and the clipped "
-                        "surrogate, ppo_epochs passes over each batch of episodes)")
+    algo: str = setting(
+        "reinforce",
+        "the update: reinforce (eq. 15) or ppo (a value head and the clipped "
+        "surrogate, ppo_epochs passes over each batch of episodes)",
+    )
     ppo_epochs: int = setting(4, "with --algo ppo: passes over each batch")
     ppo_clip: float = setting(0.2, "with --algo ppo: the surrogate's clip range")
     games: int = setting(64, "games played at once")
@@ -89,47 +92,97 @@ class SelectorConfig(league.LeagueSettings):
     learning_rate: float = setting(1e-3, "Adam's step size")
     baseline: bool = setting(False, "subtract the mean return of the last 1,000 episodes from each return")
     entropy_coef: float = setting(0.0, "weight of the selector's entropy in the loss")
-    value_baseline: bool = setting(False, "subtract a learnt value of each decision's state instead "
-                                   "(a critic regressed on the returns)")
-    decision_discount: float = setting(1.0, "each decision's return is R times this to the power of the steps "
-                                       "left in the game (1: eq. 15, every decision gets R)")
+    value_baseline: bool = setting(
+        False, "subtract a learnt value of each decision's state instead (a critic regressed on the returns)"
+    )
+    decision_discount: float = setting(
+        1.0,
+        "each decision's return is R times this to the power of the steps "
+        "left in the game (1: eq. 15, every decision gets R)",
+    )
     hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
-    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix (games are dealt out in turn), or "
-                            "league: the league's members and the selector's snapshots, drawn by PFSP")
-    league_snapshot_every: int = setting(1_000, "with --opponent league: episodes between snapshots of the "
-                                         "selector (flown as pg_option) put into the pool (0: none)")
+    opponent: str = setting(
+        "scripted",
+        "blue plug-in, or a comma-separated mix (games are dealt out in turn), or "
+        "league: the league's members and the selector's snapshots, drawn by PFSP",
+    )
+    league_snapshot_every: int = setting(
+        1_000,
+        "with --opponent league: episodes between snapshots of the "
+        "selector (flown as pg_option) put into the pool (0: none)",
+    )
     scenario: str = setting("training", "the scenario the games start from, or a comma-separated mix")
     eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
     eval_games: int = setting(200, "games per opponent in each evaluation")
-    select_by: str = setting("score", "what the kept checkpoint maximises: score (wins + draws/2) or success "
-                             "(captures; a timeout against scripted is then no better than a loss)")
-    flat_option: str = setting("", "a whole-game policy (a PPO or SAC policy, or its folder) flown as a fifth "
-                               "option, FLAT, which runs until the game ends or for 500 steps")
-    held: str = setting("pursuit", "opponents that no red can beat, only hold to a draw (pure pursuit ties every "
-                        "capture race): with --select-by success a draw against them counts as half a win")
+    select_by: str = setting(
+        "score",
+        "what the kept checkpoint maximises: score (wins + draws/2) or success "
+        "(captures; a timeout against scripted is then no better than a loss)",
+    )
+    flat_option: str = setting(
+        "",
+        "a whole-game policy (a PPO or SAC policy, or its folder) flown as a fifth "
+        "option, FLAT, which runs until the game ends or for 500 steps",
+    )
+    held: str = setting(
+        "pursuit",
+        "opponents that no red can beat, only hold to a draw (pure pursuit ties every "
+        "capture race): with --select-by success a draw against them counts as half a win",
+    )
 
 
 PRESETS = {
     "paper": SelectorConfig(),
-    "fast": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
-                           entropy_coef=0.01, draw_return=-1.5, opponent="scripted,pursuit,evade", eval_every=640),
-    "ppo": SelectorConfig(episodes=6_400, algo="ppo", batch_episodes=64, learning_rate=1e-3, entropy_coef=0.01,
-                          decision_discount=0.999, draw_return=-1.5, opponent="scripted,pursuit,evade",
-                          eval_every=640),
+    "fast": SelectorConfig(
+        episodes=6_400,
+        batch_episodes=64,
+        learning_rate=3e-3,
+        baseline=True,
+        entropy_coef=0.01,
+        draw_return=-1.5,
+        opponent="scripted,pursuit,evade",
+        eval_every=640,
+    ),
+    "ppo": SelectorConfig(
+        episodes=6_400,
+        algo="ppo",
+        batch_episodes=64,
+        learning_rate=1e-3,
+        entropy_coef=0.01,
+        decision_discount=0.999,
+        draw_return=-1.5,
+        opponent="scripted,pursuit,evade",
+        eval_every=640,
+    ),
     # The league's selector: fast's update, against the league (scripted, pursuit, evade and its own snapshots)
     # on the paper scenes and the wide starts.
-    "league": SelectorConfig(episodes=6_400, batch_episodes=64, learning_rate=3e-3, baseline=True,
-                             entropy_coef=0.01, draw_return=-1.5, opponent="league",
-                             scenario="training,active_capture,pursued,open", eval_every=640, eval_games=100,
-                             league_snapshot_every=1_600),
+    "league": SelectorConfig(
+        episodes=6_400,
+        batch_episodes=64,
+        learning_rate=3e-3,
+        baseline=True,
+        entropy_coef=0.01,
+        draw_return=-1.5,
+        opponent="league",
+        scenario="training,active_capture,pursued,open",
+        eval_every=640,
+        eval_games=100,
+        league_snapshot_every=1_600,
+    ),
 }
 ALGOS = ("reinforce", "ppo")
 
 
-def reinforce_loss(net: SelectorNet, seen: torch.Tensor, chosen: torch.Tensor, advantage: torch.Tensor,
-                   episodes: int, entropy_coef: float) -> tuple[torch.Tensor, float]:
+def reinforce_loss(
+    net: SelectorNet,
+    seen: torch.Tensor,
+    chosen: torch.Tensor,
+    advantage: torch.Tensor,
+    episodes: int,
+    entropy_coef: float,
+) -> tuple[torch.Tensor, float]:
     """Eq. 15 as a loss: -(1/episodes) sum_i log pi(g_i|s_i) A_i - c * mean entropy; and the entropy."""
     log_probs = torch.log_softmax(net(seen), dim=-1)
     chosen_log_prob = log_probs.gather(1, chosen[:, None])[:, 0]
@@ -170,8 +223,9 @@ def option_paths(options: str | Path | None) -> list[str]:
     return [str(p) for p in paths]
 
 
-def greedy_score(folder: Path, opponents: list[str], scenario: str, games: int, plugin: str = "pg_option",
-                 held: tuple[str, ...] = ()) -> dict:
+def greedy_score(
+    folder: Path, opponents: list[str], scenario: str, games: int, plugin: str = "pg_option", held: tuple[str, ...] = ()
+) -> dict:
     """The chooser in ``folder`` flown greedily by ``plugin``: red's success over ``games`` seeded games per
     opponent and scenario (of a comma-separated mix), and their means.
 
@@ -181,17 +235,30 @@ def greedy_score(folder: Path, opponents: list[str], scenario: str, games: int, 
     per_opponent = {}
     for spec in opponents:
         for name in scenario.split(","):
-            result = evaluate(f"{plugin}[checkpoint={json.dumps(str(folder))}]", spec, name, games,
-                              seed=EVAL_SEED, batch=min(games, 100))
+            result = evaluate(
+                f"{plugin}[checkpoint={json.dumps(str(folder))}]",
+                spec,
+                name,
+                games,
+                seed=EVAL_SEED,
+                batch=min(games, 100),
+            )
             draws = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner is None)
             wins = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner == "red")
             key = spec if "," not in scenario else f"{spec} on {name}"
             score = (wins + draws / 2) / games
-            per_opponent[key] = {"success_rate": score if spec in held else result.success_rate, "score": score,
-                                 "outcomes": result.outcomes}
-    return {"success_rate": float(np.mean([v["success_rate"] for v in per_opponent.values()])),
-            "score": float(np.mean([v["score"] for v in per_opponent.values()])),
-            "per_opponent": per_opponent, "games": games, "seed": EVAL_SEED}
+            per_opponent[key] = {
+                "success_rate": score if spec in held else result.success_rate,
+                "score": score,
+                "outcomes": result.outcomes,
+            }
+    return {
+        "success_rate": float(np.mean([v["success_rate"] for v in per_opponent.values()])),
+        "score": float(np.mean([v["score"] for v in per_opponent.values()])),
+        "per_opponent": per_opponent,
+        "games": games,
+        "seed": EVAL_SEED,
+    }
 
 
 def plot_curve(curve: list[dict], path: Path, title: str) -> None:
@@ -205,10 +272,14 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     ax.plot([p["episodes"] for p in curve], [p["success_rate"] for p in curve], lw=1.2, label="this run")
     episodes, level = PAPER_CURVE
     ax.axhline(level, color="grey", ls="--", lw=1)
-    ax.plot([episodes], [level], "o", color="black", label=f"paper, Figure 8: about {level:.0%} "
-            f"after about {episodes:,} episodes")
-    ax.set(xlabel="training episodes", ylabel=f"success rate (per {CURVE_EVERY} episodes)", ylim=(0, 1.02),
-           title=title)
+    ax.plot(
+        [episodes],
+        [level],
+        "o",
+        color="black",
+        label=f"paper, Figure 8: about {level:.0%} after about {episodes:,} episodes",
+    )
+    ax.set(xlabel="training episodes", ylabel=f"success rate (per {CURVE_EVERY} episodes)", ylim=(0, 1.02), title=title)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     atomic_write(path, lambda p: fig.savefig(p, format="png"))
@@ -227,10 +298,12 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
             raise DuelError(f"{out}: nothing to resume from (no provenance.json and last/state.pt)") from None
         given = {k: v for k, v in overrides.items() if k not in ("episodes", "eval_every")}
         if preset is not None or given or options is not None:
-            raise DuelError(f"{out}: --resume goes on with the run's own settings; give only --episodes "
-                            "or --eval-every")
-        config = replace(SelectorConfig(**{**previous["config"], "hidden": tuple(previous["config"]["hidden"])}),
-                         **overrides)
+            raise DuelError(
+                f"{out}: --resume goes on with the run's own settings; give only --episodes or --eval-every"
+            )
+        config = replace(
+            SelectorConfig(**{**previous["config"], "hidden": tuple(previous["config"]["hidden"])}), **overrides
+        )
         return previous["preset"], config, previous, previous.get("options")
     preset = preset or "fast"
     if preset not in PRESETS:
@@ -256,8 +329,16 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
     return preset, config, None, options
 
 
-def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/selector", resume: bool = False,
-          options: str | None = None, init: str | None = None, progress: bool = True, **overrides) -> dict:
+def train(
+    preset: str | None = None,
+    seed: int = 0,
+    out: str | Path = "runs/selector",
+    resume: bool = False,
+    options: str | None = None,
+    init: str | None = None,
+    progress: bool = True,
+    **overrides,
+) -> dict:
     """Train a selector; returns the provenance written beside it. ``overrides``: SelectorConfig fields.
 
     ``init``: a selector folder whose weights the training starts from (a selector trained on other
@@ -278,21 +359,42 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
     start_from = _initial_selector(init, paths, config)
     torch.manual_seed(seed)
     learner = Reinforce(config, seed, start_from, len(paths))
-    command = (["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every",
-                str(config.eval_every)] if previous else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
-               + (["--options", str(options)] if options else []) + (["--init", str(init)] if init else []))
+    command = (
+        ["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every", str(config.eval_every)]
+        if previous
+        else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
+        + (["--options", str(options)] if options else [])
+        + (["--init", str(init)] if init else [])
+    )
+
     def save_last():
         save_selector_state(learner, out / "last", paths, True)
         run.record["episodes"] = learner.episodes
         if run.record["curve"]:
             plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
 
-    run = Run("selector", config, out, command=command, resume=previous is not None, total_steps=None,
-              progress=progress, save_last=save_last, count_key="episodes",
-              score_key="success_rate" if config.select_by == "success" else "score", flags=previous is None)
-    run.record.update(preset=preset, seed=seed, options=options, init=previous.get("init") if previous else init,
-                      option_checkpoints=paths, checkpoint=f"selector.pt: the evaluation with the highest mean "
-                      f"greedy {config.select_by} over the opponents and scenarios")
+    run = Run(
+        "selector",
+        config,
+        out,
+        command=command,
+        resume=previous is not None,
+        total_steps=None,
+        progress=progress,
+        save_last=save_last,
+        count_key="episodes",
+        score_key="success_rate" if config.select_by == "success" else "score",
+        flags=previous is None,
+    )
+    run.record.update(
+        preset=preset,
+        seed=seed,
+        options=options,
+        init=previous.get("init") if previous else init,
+        option_checkpoints=paths,
+        checkpoint=f"selector.pt: the evaluation with the highest mean "
+        f"greedy {config.select_by} over the opponents and scenarios",
+    )
     run.record.setdefault("curve", [])
     if previous is not None:
         learner.load(torch.load(out / "last" / "state.pt", weights_only=True))
@@ -305,9 +407,17 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
             pool.load(saved, out / league.STATE, _flown)
     blue = league.LeagueOpponents(pool, "blue", config.games) if pool is not None else opponents
     every, last_snapshot = (config.league_snapshot_every if pool is not None else 0), learner.episodes
-    games = ChooserGames(SampledChooser(learner.net, learner.generator), paths, blue, config.games,
-                         config.scenario, seed=seed + 7919 * learner.episodes, reward_set=config.reward_set,
-                         first_episode=learner.episodes, draw_return=config.draw_return)
+    games = ChooserGames(
+        SampledChooser(learner.net, learner.generator),
+        paths,
+        blue,
+        config.games,
+        config.scenario,
+        seed=seed + 7919 * learner.episodes,
+        reward_set=config.reward_set,
+        first_episode=learner.episodes,
+        draw_return=config.draw_return,
+    )
     episodes = EpisodeLog(config, run.record["curve"], run.writer)
     with run:
         while learner.episodes < config.episodes:
@@ -325,12 +435,21 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/sele
             if events.ended.size and run.due(config.eval_every, learner.episodes, config.episodes):
                 save_selector_state(learner, out / "last", paths, True)
                 if pool is not None:
-                    league.report(run, pool, _flown(out / "last"), config.scenario.split(","), config,
-                                  PAYOFF_SEED, learner.episodes)
+                    league.report(
+                        run,
+                        pool,
+                        _flown(out / "last"),
+                        config.scenario.split(","),
+                        config,
+                        PAYOFF_SEED,
+                        learner.episodes,
+                    )
                 held = tuple(config.held.split(",")) if config.select_by == "success" else ()
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
-                run.evaluated({"episodes": learner.episodes, **score},
-                              save_best=lambda: save_selector_state(learner, out, paths, False))
+                run.evaluated(
+                    {"episodes": learner.episodes, **score},
+                    save_best=lambda: save_selector_state(learner, out, paths, False),
+                )
     return run.record
 
 
@@ -376,8 +495,9 @@ class Reinforce:
         self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(seed)
         self.critic = SelectorNet(config.hidden, outputs=1) if config.value_baseline or config.algo == "ppo" else None
-        self.critic_optimiser = (torch.optim.Adam(self.critic.parameters(), lr=config.learning_rate)
-                                 if self.critic else None)
+        self.critic_optimiser = (
+            torch.optim.Adam(self.critic.parameters(), lr=config.learning_rate) if self.critic else None
+        )
         self.episodes, self.env_steps, self.recent = 0, 0, []
 
     def update(self, batch: list[tuple[list, list]], writer) -> None:
@@ -402,7 +522,7 @@ class Reinforce:
         loss.backward()
         self.optimiser.step()
         writer.add_scalar("train/entropy", entropy, self.episodes)
-        writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch):])), self.episodes)
+        writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch) :])), self.episodes)
 
     def _ppo(self, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
         """PPO over options: each decision's return is its game's eq. 9 return discounted by gamma^tau over the
@@ -428,9 +548,14 @@ class Reinforce:
         writer.add_scalar("train/value_loss", float(value_loss.detach()), self.episodes)
 
     def state(self) -> dict:
-        state = {"net": self.net.state_dict(), "optimiser": self.optimiser.state_dict(),
-                 "generator": self.generator.get_state(), "episodes": self.episodes, "env_steps": self.env_steps,
-                 "recent": torch.tensor(self.recent[-1000:])}
+        state = {
+            "net": self.net.state_dict(),
+            "optimiser": self.optimiser.state_dict(),
+            "generator": self.generator.get_state(),
+            "episodes": self.episodes,
+            "env_steps": self.env_steps,
+            "recent": torch.tensor(self.recent[-1000:]),
+        }
         if self.critic is not None:
             state.update(critic=self.critic.state_dict(), critic_optimiser=self.critic_optimiser.state_dict())
         return state

@@ -30,15 +30,40 @@ def main() -> None:
     rows = []
     for agent in LEARNED:
         started = time.perf_counter()
-        out = subprocess.run([DUEL, "eval", "--red", agent, "--blue", "scripted", "--episodes", str(args.episodes),
-                              "--batch", "100", "--json"], capture_output=True, text=True, check=True).stdout
+        out = subprocess.run(
+            [
+                DUEL,
+                "eval",
+                "--red",
+                agent,
+                "--blue",
+                "scripted",
+                "--episodes",
+                str(args.episodes),
+                "--batch",
+                "100",
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         wall = time.perf_counter() - started
         result = json.loads(out)
-        rows.append({"agent": agent, "episodes": args.episodes, "wall_s": round(wall, 1),
-                     "games_per_s": round(args.episodes / wall, 1), "success_rate": result["success_rate"],
-                     "mean_steps": result["mean_steps"]})
-        print(f"{agent:<16} {wall:6.1f} s  {args.episodes / wall:6.1f} games/s  success {result['success_rate']:.1%}",
-              flush=True)
+        rows.append(
+            {
+                "agent": agent,
+                "episodes": args.episodes,
+                "wall_s": round(wall, 1),
+                "games_per_s": round(args.episodes / wall, 1),
+                "success_rate": result["success_rate"],
+                "mean_steps": result["mean_steps"],
+            }
+        )
+        print(
+            f"{agent:<16} {wall:6.1f} s  {args.episodes / wall:6.1f} games/s  success {result['success_rate']:.1%}",
+            flush=True,
+        )
     from duel.play import evaluate
 
     profile = cProfile.Profile()

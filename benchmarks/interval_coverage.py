@@ -56,14 +56,25 @@ def bt_interval(games: np.ndarray, rng: np.random.Generator) -> tuple[float, flo
     red = np.r_[np.zeros(games.shape[1], dtype=np.int64), np.ones(games.shape[1], dtype=np.int64)]
     points = np.r_[games[0], 2 - games[1]]  # red's half-points
     n = len(red)
-    table = Games(["A", "B"], ["s"], ["timeout"], n, red, 1 - red, points.astype(np.int8),
-                  np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.arange(n))
+    table = Games(
+        ["A", "B"],
+        ["s"],
+        ["timeout"],
+        n,
+        red,
+        1 - red,
+        points.astype(np.int8),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.arange(n),
+    )
     low, high = np.percentile(bootstrap_elo(table, rng)[:, 0], [2.5, 97.5])
     return float(low), float(high)
 
 
-def simulate(pairs: int, elo: float, draws: float, matches: int, rng: np.random.Generator,
-             bradley_terry: bool = True) -> dict:
+def simulate(
+    pairs: int, elo: float, draws: float, matches: int, rng: np.random.Generator, bradley_terry: bool = True
+) -> dict:
     p = probabilities(elo, draws)
     # A's half-points (0, 1, 2) in each of its two games of each pair, red then blue
     games = rng.choice(3, size=(matches, 2, pairs), p=p)
@@ -71,10 +82,15 @@ def simulate(pairs: int, elo: float, draws: float, matches: int, rng: np.random.
     records = np.stack([(code == c).sum(axis=1) for c in range(6)], axis=1)
     truth = elo_of_score(p @ np.array([0.0, 0.5, 1.0]))
     bounds = np.array([pair_interval(tuple(int(v) for v in r)) for r in records])
-    row = {"pairs": pairs, "elo": elo, "draws": round(draws, 4), "matches": matches,
-           "sweeps": float((records[:, 5] == pairs).mean()),
-           "pair_coverage": float(((bounds[:, 0] <= truth) & (truth <= bounds[:, 1])).mean()),
-           "pair_median_width": float(np.median(bounds[:, 1] - bounds[:, 0]))}
+    row = {
+        "pairs": pairs,
+        "elo": elo,
+        "draws": round(draws, 4),
+        "matches": matches,
+        "sweeps": float((records[:, 5] == pairs).mean()),
+        "pair_coverage": float(((bounds[:, 0] <= truth) & (truth <= bounds[:, 1])).mean()),
+        "pair_median_width": float(np.median(bounds[:, 1] - bounds[:, 0])),
+    }
     if bradley_terry:
         bt = np.array([bt_interval(g, rng) for g in games])
         row["bt_coverage"] = float(((bt[:, 0] <= truth / 2) & (truth / 2 <= bt[:, 1])).mean())
@@ -89,19 +105,31 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     rows = []
-    print("| pairs | true Elo | sweeps | pair model covers | its median width | Bradley–Terry covers "
-          "| its median width (A's rating) |\n|---|---|---|---|---|---|---|")
+    print(
+        "| pairs | true Elo | sweeps | pair model covers | its median width | Bradley–Terry covers "
+        "| its median width (A's rating) |\n|---|---|---|---|---|---|---|"
+    )
     for pairs in PAIRS:
         for elo, draws in cases():
             started = time.perf_counter()
             row = simulate(pairs, elo, draws, args.matches, rng)
             row["wall_time_s"] = round(time.perf_counter() - started, 1)
             rows.append(row)
-            print(f"| {pairs} | {elo:+.0f} | {row['sweeps']:.1%} | {row['pair_coverage']:.1%} | "
-                  f"{row['pair_median_width']:.0f} | {row['bt_coverage']:.1%} | {row['bt_median_width']:.0f} |",
-                  flush=True)
-    RESULTS.write_text(json.dumps({"command": f"python benchmarks/interval_coverage.py --matches {args.matches} "
-                                              f"--seed {args.seed}", "rows": rows}, indent=2) + "\n")
+            print(
+                f"| {pairs} | {elo:+.0f} | {row['sweeps']:.1%} | {row['pair_coverage']:.1%} | "
+                f"{row['pair_median_width']:.0f} | {row['bt_coverage']:.1%} | {row['bt_median_width']:.0f} |",
+                flush=True,
+            )
+    RESULTS.write_text(
+        json.dumps(
+            {
+                "command": f"python benchmarks/interval_coverage.py --matches {args.matches} --seed {args.seed}",
+                "rows": rows,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
 
 
 if __name__ == "__main__":

@@ -64,35 +64,60 @@ def main() -> None:
     parser.add_argument("--max-games", type=int, default=1000)
     args = parser.parse_args()
     out = {"sprt": "elo0=0,elo1=20,alpha=0.05,beta=0.05", "matches": [], "intervals": []}
-    for (a, b), model in [(pair, model) for model in ("normalized", "logistic")
-                          for pair in (("rule_option", "option-QP"), ("option-QP", SELF))]:
+    for (a, b), model in [
+        (pair, model)
+        for model in ("normalized", "logistic")
+        for pair in (("rule_option", "option-QP"), ("option-QP", SELF))
+    ]:
         sprt = SPRT(model=model)
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()
             state = play_match(a, b, "training", sprt, args.max_games, folder, seed=0, workers=args.workers)
             counts = state.stats["pentanomial"]
-            row = {"a": a, "b": b, "model": model, "scenario": "training", "decision": state.decision,
-                   "games": state.games,
-                   "llr": round(state.llr, 3), "elo": state.stats["elo"], "elo_ci95": state.stats["elo_ci95"],
-                   "pentanomial": counts,
-                   "fixed_size_games": fixed_size_games(sprt, counts),
-                   "wall_time_s": round(time.perf_counter() - started, 1)}
+            row = {
+                "a": a,
+                "b": b,
+                "model": model,
+                "scenario": "training",
+                "decision": state.decision,
+                "games": state.games,
+                "llr": round(state.llr, 3),
+                "elo": state.stats["elo"],
+                "elo_ci95": state.stats["elo_ci95"],
+                "pentanomial": counts,
+                "fixed_size_games": fixed_size_games(sprt, counts),
+                "wall_time_s": round(time.perf_counter() - started, 1),
+            }
         out["matches"].append(row)
-        print(f"{a} vs {b}, {model}: {row['decision']} after {row['games']} games (a fixed-size test: "
-              f"{row['fixed_size_games']}), Elo {row['elo']}, {row['wall_time_s']} s", flush=True)
+        print(
+            f"{a} vs {b}, {model}: {row['decision']} after {row['games']} games (a fixed-size test: "
+            f"{row['fixed_size_games']}), Elo {row['elo']}, {row['wall_time_s']} s",
+            flush=True,
+        )
     agents = ("option-QP", "pursuit", "scripted", "evade", "random")
     with tempfile.TemporaryDirectory() as folder:
-        results = run(Tournament(agents, ("training", "active_capture", "pursued"), games=2, seed=0), folder,
-                      workers=args.workers)
+        results = run(
+            Tournament(agents, ("training", "active_capture", "pursued"), games=2, seed=0), folder, workers=args.workers
+        )
     for i, a in enumerate(agents):
-        for b in agents[i + 1:]:
+        for b in agents[i + 1 :]:
             paired = summary(pentanomial(results, a, b))
-            row = {"a": a, "b": b, "pairs": paired["pairs"], "pentanomial": paired["pentanomial"],
-                   "sweep": paired["sweep"], "elo": paired["elo"], "pentanomial_ci95": paired["elo_ci95"],
-                   "independent_ci95": independent_interval(results, a, b)}
+            row = {
+                "a": a,
+                "b": b,
+                "pairs": paired["pairs"],
+                "pentanomial": paired["pentanomial"],
+                "sweep": paired["sweep"],
+                "elo": paired["elo"],
+                "pentanomial_ci95": paired["elo_ci95"],
+                "independent_ci95": independent_interval(results, a, b),
+            }
             out["intervals"].append(row)
-            print(f"{a} vs {b}: Elo {row['elo']}, pairs {row['pentanomial_ci95']}, "
-                  f"independent games {row['independent_ci95']}", flush=True)
+            print(
+                f"{a} vs {b}: Elo {row['elo']}, pairs {row['pentanomial_ci95']}, "
+                f"independent games {row['independent_ci95']}",
+                flush=True,
+            )
     out["command"] = f"python benchmarks/match.py --workers {args.workers} --max-games {args.max_games}"
     RESULTS.write_text(json.dumps(out, indent=2) + "\n")
 

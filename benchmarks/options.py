@@ -60,31 +60,45 @@ def main() -> None:
     parser.add_argument("--results", default=RESULTS.name, help="file name in benchmarks/results/")
     args = parser.parse_args()
     results = {}
-    print(f"| option | task | option | random | {'/'.join(sorted(set(BEST_SCRIPTED.values())))} | "
-          "ceiling (1 - lost in 0.5 s by all three and every bang-bang control) |")
+    print(
+        f"| option | task | option | random | {'/'.join(sorted(set(BEST_SCRIPTED.values())))} | "
+        "ceiling (1 - lost in 0.5 s by all three and every bang-bang control) |"
+    )
     print("|---|---|---|---|---|---|")
     for name in NAMES:
         if not default_checkpoint(name).is_file():
             print(f"| {name} | {OPTIONS[name].task} | (no checkpoint) | | | |")
             continue
         agent = duel.load_agent(f"option-{name}")
-        scores = {policy: task_score(name, flyer, args.episodes, opponent=args.opponent)
-                  for policy, flyer in (("option", agent.act_batch), ("random", "random"),
-                                        (BEST_SCRIPTED[name], BEST_SCRIPTED[name]))}
+        scores = {
+            policy: task_score(name, flyer, args.episodes, opponent=args.opponent)
+            for policy, flyer in (
+                ("option", agent.act_batch),
+                ("random", "random"),
+                (BEST_SCRIPTED[name], BEST_SCRIPTED[name]),
+            )
+        }
         # Episodes every policy and every constant control failed within 0.5 s were lost at the start.
-        forced = set.intersection(*(set(score["quick_failures"]) for score in scores.values()),
-                                  lost_under_every_bang_bang_control(name, args.episodes, args.opponent))
+        forced = set.intersection(
+            *(set(score["quick_failures"]) for score in scores.values()),
+            lost_under_every_bang_bang_control(name, args.episodes, args.opponent),
+        )
         scores["ceiling"] = 1.0 - len(forced) / args.episodes
         results[name] = scores
-        print(f"| {name} | {OPTIONS[name].task} | {cell(scores['option'])} | {cell(scores['random'])} | "
-              f"{BEST_SCRIPTED[name]} {cell(scores[BEST_SCRIPTED[name]])} | {scores['ceiling']:.1%} |", flush=True)
+        print(
+            f"| {name} | {OPTIONS[name].task} | {cell(scores['option'])} | {cell(scores['random'])} | "
+            f"{BEST_SCRIPTED[name]} {cell(scores[BEST_SCRIPTED[name]])} | {scores['ceiling']:.1%} |",
+            flush=True,
+        )
     if default_checkpoint("QP").is_file() and args.games:
         for red in ("option-QP", "pursuit"):
             result = evaluate(red, "scripted", "training", episodes=args.games, seed=0, workers=2)
             results[f"{red} vs scripted"] = result.as_dict()
             low, high = result.ci95
-            print(f"{red} (red) vs scripted, training, {args.games} games: captures {result.success_rate:.1%} "
-                  f"[{low:.1%}, {high:.1%}]  { {k: v for k, v in result.outcomes.items() if v} }")
+            print(
+                f"{red} (red) vs scripted, training, {args.games} games: captures {result.success_rate:.1%} "
+                f"[{low:.1%}, {high:.1%}]  { {k: v for k, v in result.outcomes.items() if v} }"
+            )
     (RESULTS.parent / args.results).write_text(json.dumps(results, indent=1) + "\n")
 
 

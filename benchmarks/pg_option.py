@@ -36,9 +36,11 @@ PAPER = "pg_option_paper"
 REDS = (PAPER, "rule_option", "egreedy_option", "flat_sac", "option-QP", "pursuit")
 BLUES = ("scripted", "pursuit", "evade")
 SEED = 2026
-PAPER_SEQUENCES = {"training": "SC -> QP (~220), capture",
-                   "active_capture": "QP -> SC (~200) -> QP (~830), capture",
-                   "pursued": "SC -> AG (~220) -> QP (~1100), capture"}
+PAPER_SEQUENCES = {
+    "training": "SC -> QP (~220), capture",
+    "active_capture": "QP -> SC (~200) -> QP (~830), capture",
+    "pursued": "SC -> AG (~220) -> QP (~1100), capture",
+}
 
 
 def wilson(successes: int, games: int) -> list[float]:
@@ -58,28 +60,49 @@ def table(reds, blues, games: int, scenarios=SCENARIOS) -> list[dict]:
                 started = time.perf_counter()
                 played = outcomes(red, blue, scenario, games)
                 captures = played.count("red_capture")
-                rows.append({"red": red, "blue": blue, "scenario": scenario, "games": games,
-                             "success_rate": captures / games, "ci95": wilson(captures, games),
-                             "outcomes": {o: played.count(o) for o in sorted(set(played))},
-                             "wall_time_s": round(time.perf_counter() - started, 1)})
+                rows.append(
+                    {
+                        "red": red,
+                        "blue": blue,
+                        "scenario": scenario,
+                        "games": games,
+                        "success_rate": captures / games,
+                        "ci95": wilson(captures, games),
+                        "outcomes": {o: played.count(o) for o in sorted(set(played))},
+                        "wall_time_s": round(time.perf_counter() - started, 1),
+                    }
+                )
                 low, high = rows[-1]["ci95"]
-                print(f"| {scenario} | {blue} | {red} | {captures / games:.1%} [{low:.1%}, {high:.1%}] | "
-                      f"{rows[-1]['outcomes']} |", flush=True)
+                print(
+                    f"| {scenario} | {blue} | {red} | {captures / games:.1%} [{low:.1%}, {high:.1%}] | "
+                    f"{rows[-1]['outcomes']} |",
+                    flush=True,
+                )
     return rows
 
 
 def mcnemar(reds, games: int = 1000) -> dict:
-    captured = {red: np.array(outcomes(red, "scripted", "training", games, seed=SEED + 1)) == "red_capture"
-                for red in reds}
+    captured = {
+        red: np.array(outcomes(red, "scripted", "training", games, seed=SEED + 1)) == "red_capture" for red in reds
+    }
     best = max((r for r in reds if r != PAPER), key=lambda r: captured[r].sum())
     ours, theirs = captured[PAPER], captured[best]
     only_ours, only_theirs = int((ours & ~theirs).sum()), int((~ours & theirs).sum())
     p = binomtest(only_ours, only_ours + only_theirs).pvalue if only_ours + only_theirs else 1.0
-    result = {"games": games, "seed": SEED + 1, "best_baseline": best,
-              "success": {r: float(captured[r].mean()) for r in reds},
-              "pg_option_only": only_ours, "baseline_only": only_theirs, "p_value": float(p)}
-    print(f"McNemar on {games} training starts vs scripted: pg_option {ours.mean():.1%}, {best} {theirs.mean():.1%}, "
-          f"won by pg_option only {only_ours}, by {best} only {only_theirs}, exact p = {p:.2g}", flush=True)
+    result = {
+        "games": games,
+        "seed": SEED + 1,
+        "best_baseline": best,
+        "success": {r: float(captured[r].mean()) for r in reds},
+        "pg_option_only": only_ours,
+        "baseline_only": only_theirs,
+        "p_value": float(p),
+    }
+    print(
+        f"McNemar on {games} training starts vs scripted: pg_option {ours.mean():.1%}, {best} {theirs.mean():.1%}, "
+        f"won by pg_option only {only_ours}, by {best} only {only_theirs}, exact p = {p:.2g}",
+        flush=True,
+    )
     return result
 
 
@@ -89,17 +112,32 @@ def colour_swapped(agent: str = PAPER, opponent: str = "pursuit", starts: int = 
         as_red = outcomes(agent, opponent, scenario, starts, seed=SEED + 2)
         as_blue = outcomes(opponent, agent, scenario, starts, seed=SEED + 2)
         wins = sum(Outcome[o.upper()].winner == "red" for o in as_red) + sum(
-            Outcome[o.upper()].winner == "blue" for o in as_blue)
+            Outcome[o.upper()].winner == "blue" for o in as_blue
+        )
         losses = sum(Outcome[o.upper()].winner == "blue" for o in as_red) + sum(
-            Outcome[o.upper()].winner == "red" for o in as_blue)
+            Outcome[o.upper()].winner == "red" for o in as_blue
+        )
         games = 2 * starts
         draws = games - wins - losses
-        rows.append({"agent": agent, "scenario": scenario, "opponent": opponent, "games": games, "wins": wins, "draws": draws,
-                     "losses": losses, "score": (wins + draws / 2) / games,
-                     "as_red": {o: as_red.count(o) for o in sorted(set(as_red))},
-                     "as_blue": {o: as_blue.count(o) for o in sorted(set(as_blue))}})
-        print(f"{agent} vs {opponent} on {scenario}, {games} games colour-swapped: {wins} W {draws} D {losses} L, "
-              f"score {rows[-1]['score']:.1%}", flush=True)
+        rows.append(
+            {
+                "agent": agent,
+                "scenario": scenario,
+                "opponent": opponent,
+                "games": games,
+                "wins": wins,
+                "draws": draws,
+                "losses": losses,
+                "score": (wins + draws / 2) / games,
+                "as_red": {o: as_red.count(o) for o in sorted(set(as_red))},
+                "as_blue": {o: as_blue.count(o) for o in sorted(set(as_blue))},
+            }
+        )
+        print(
+            f"{agent} vs {opponent} on {scenario}, {games} games colour-swapped: {wins} W {draws} D {losses} L, "
+            f"score {rows[-1]['score']:.1%}",
+            flush=True,
+        )
     return rows
 
 
@@ -118,10 +156,21 @@ def sequences() -> list[dict]:
         result = play_game(PAPER, "scripted", scenario, seed=0, record=True)
         runs = option_sequence(result.trace.options["red"])
         shown = " -> ".join(f"{o} ({s})" for o, s in runs[:12]) + (" ..." if len(runs) > 12 else "")
-        rows.append({"scenario": scenario, "outcome": result.outcome, "steps": result.steps,
-                     "switches": len(runs) - 1, "sequence": runs, "paper": PAPER_SEQUENCES[scenario]})
-        print(f"{scenario}: {result.outcome} at step {result.steps}, {len(runs) - 1} switches: {shown}; "
-              f"paper: {PAPER_SEQUENCES[scenario]}", flush=True)
+        rows.append(
+            {
+                "scenario": scenario,
+                "outcome": result.outcome,
+                "steps": result.steps,
+                "switches": len(runs) - 1,
+                "sequence": runs,
+                "paper": PAPER_SEQUENCES[scenario],
+            }
+        )
+        print(
+            f"{scenario}: {result.outcome} at step {result.steps}, {len(runs) - 1} switches: {shown}; "
+            f"paper: {PAPER_SEQUENCES[scenario]}",
+            flush=True,
+        )
     return rows
 
 
@@ -148,8 +197,7 @@ def main() -> None:
     if "sequences" in parts:
         results["sequences"] = sequences()
     results["wall_time_s"] = round(time.perf_counter() - started, 1)
-    results["command"] = "python benchmarks/pg_option.py " + " ".join(
-        f"--{k} {v}" for k, v in vars(args).items())
+    results["command"] = "python benchmarks/pg_option.py " + " ".join(f"--{k} {v}" for k, v in vars(args).items())
     path.write_text(json.dumps(results, indent=2) + "\n")
 
 

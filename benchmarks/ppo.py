@@ -30,12 +30,24 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--loaded", action="store_true")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as out, (Load() if args.loaded else contextlib.nullcontext()):
-        record = train("fast", 0, Path(out) / "ppo", progress=False, steps=args.steps, eval_every=args.steps,
-                       eval_games=10, eval_scenarios="training", eval_opponents="pursuit", threads=args.threads)
+    with tempfile.TemporaryDirectory() as out, Load() if args.loaded else contextlib.nullcontext():
+        record = train(
+            "fast",
+            0,
+            Path(out) / "ppo",
+            progress=False,
+            steps=args.steps,
+            eval_every=args.steps,
+            eval_games=10,
+            eval_scenarios="training",
+            eval_opponents="pursuit",
+            threads=args.threads,
+        )
     speed = record["evaluations"][-1]["training_steps_per_s"]
-    print(f"PPO flat, {args.steps:,} env steps, {args.threads} thread(s), {'loaded' if args.loaded else 'quiet'}: "
-          f"{speed:,.0f} env steps/s end to end   target 100,000: {speed / 1e5:.2f}x")
+    print(
+        f"PPO flat, {args.steps:,} env steps, {args.threads} thread(s), {'loaded' if args.loaded else 'quiet'}: "
+        f"{speed:,.0f} env steps/s end to end   target 100,000: {speed / 1e5:.2f}x"
+    )
 
 
 if __name__ == "__main__":

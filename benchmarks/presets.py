@@ -29,10 +29,30 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def run(option: str, preset: str, seed: int, args) -> dict:
     out = Path(args.out) / f"{preset}_{option}_seed{seed}"
     steps = args.fast_steps if preset == "fast" and args.fast_steps else args.steps
-    command = [sys.executable, "-m", "duel.cli", "train", "option", option, "--preset", preset, "--seed", str(seed),
-               "--out", str(out), "--steps", str(steps), "--eval-every", str(args.eval_every)]
-    subprocess.run(command, check=True, env={**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
-                   stdout=subprocess.DEVNULL)
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "train",
+        "option",
+        option,
+        "--preset",
+        preset,
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        "--steps",
+        str(steps),
+        "--eval-every",
+        str(args.eval_every),
+    ]
+    subprocess.run(
+        command,
+        check=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
+        stdout=subprocess.DEVNULL,
+    )
     return json.loads((out / "provenance.json").read_text())
 
 
@@ -59,11 +79,14 @@ def main() -> None:
             for seed in seeds:
                 p = provenances[option, preset, seed]
                 results[f"{preset}_{option}_seed{seed}"] = {
-                    key: p[key] for key in ("command", "git_commit", "env_steps", "gradient_steps", "wall_time_s",
-                                            "evaluations")}
+                    key: p[key]
+                    for key in ("command", "git_commit", "env_steps", "gradient_steps", "wall_time_s", "evaluations")
+                }
                 scores = " / ".join(f"{e['success_rate']:.0%} ({e['env_steps']:,})" for e in p["evaluations"])
-                print(f"| {option} | {preset} | {seed} | {scores} | {p['gradient_steps']:,} | "
-                      f"{p['wall_time_s']:.0f} s |", flush=True)
+                print(
+                    f"| {option} | {preset} | {seed} | {scores} | {p['gradient_steps']:,} | {p['wall_time_s']:.0f} s |",
+                    flush=True,
+                )
     (RESULTS / args.results).write_text(json.dumps(results, indent=2) + "\n")
 
 

@@ -33,8 +33,12 @@ ASPECT_BINS = (0, 30, 60, 90, 180)  # q_t at the start, degrees
 
 def rate(success: np.ndarray) -> dict:
     ci = binomtest(int(success.sum()), len(success)).proportion_ci(0.95, method="wilson")
-    return {"success_rate": float(success.mean()), "ci95": [float(ci.low), float(ci.high)],
-            "successes": int(success.sum()), "episodes": len(success)}
+    return {
+        "success_rate": float(success.mean()),
+        "ci95": [float(ci.low), float(ci.high)],
+        "successes": int(success.sum()),
+        "episodes": len(success),
+    }
 
 
 def main() -> None:
@@ -48,41 +52,52 @@ def main() -> None:
     runs: dict[str, list[dict]] = {"option-QP": [], "pursuit": []}
     results: dict = {"checkpoint": args.checkpoint, "episodes": args.episodes, "sets": {}}
     for seed in map(int, args.seeds.split(",")):
-        played = {name: play_task("QP", policy, args.episodes, seed)
-                  for name, policy in (("option-QP", option), ("pursuit", "pursuit"))}
+        played = {
+            name: play_task("QP", policy, args.episodes, seed)
+            for name, policy in (("option-QP", option), ("pursuit", "pursuit"))
+        }
         results["sets"][seed] = {name: rate(run["success"]) for name, run in played.items()}
         # Paired on the same starts: only the starts one wins and the other loses tell them apart (McNemar).
         only_option = int((played["option-QP"]["success"] & ~played["pursuit"]["success"]).sum())
         only_pursuit = int((played["pursuit"]["success"] & ~played["option-QP"]["success"]).sum())
         p_value = binomtest(only_option, only_option + only_pursuit).pvalue if only_option + only_pursuit else 1.0
-        results["sets"][seed]["won_by_one_only"] = {"option-QP": only_option, "pursuit": only_pursuit,
-                                                    "mcnemar_p": float(p_value)}
+        results["sets"][seed]["won_by_one_only"] = {
+            "option-QP": only_option,
+            "pursuit": only_pursuit,
+            "mcnemar_p": float(p_value),
+        }
         for name, run in played.items():
             runs[name].append(run)
             score = results["sets"][seed][name]
-            print(f"seed {seed}: {name:9s} {score['success_rate']:.1%} "
-                  f"[{score['ci95'][0]:.1%}, {score['ci95'][1]:.1%}]")
-        print(f"seed {seed}: won by option-QP only {only_option}, by pursuit only {only_pursuit} "
-              f"(McNemar p = {p_value:.3f})")
-    merged = {name: {key: np.concatenate([run[key] for run in sets]) for key in sets[0]}
-              for name, sets in runs.items()}
-    lost_at_once = np.logical_and.reduce([~run["success"] & (run["steps"] <= QUICK_STEPS)
-                                          for run in merged.values()])
+            print(
+                f"seed {seed}: {name:9s} {score['success_rate']:.1%} [{score['ci95'][0]:.1%}, {score['ci95'][1]:.1%}]"
+            )
+        print(
+            f"seed {seed}: won by option-QP only {only_option}, by pursuit only {only_pursuit} "
+            f"(McNemar p = {p_value:.3f})"
+        )
+    merged = {name: {key: np.concatenate([run[key] for run in sets]) for key in sets[0]} for name, sets in runs.items()}
+    lost_at_once = np.logical_and.reduce([~run["success"] & (run["steps"] <= QUICK_STEPS) for run in merged.values()])
     start_q_t = np.degrees(merged["pursuit"]["start_obs"][:, Q_T])
     print(f"\nboth lost within 0.5 s: {lost_at_once.sum()} of {len(lost_at_once)}")
     print("| q_t at the start | starts | option-QP | pursuit |\n|---|---|---|---|")
     results["by_start_q_t"] = []
     for low, high in pairwise(ASPECT_BINS):
         chosen = (start_q_t >= low) & (start_q_t < high) & ~lost_at_once
-        row = {"q_t_deg": [low, high], "starts": int(chosen.sum()),
-               **{name: float(run["success"][chosen].mean()) for name, run in merged.items()}}
+        row = {
+            "q_t_deg": [low, high],
+            "starts": int(chosen.sum()),
+            **{name: float(run["success"][chosen].mean()) for name, run in merged.items()},
+        }
         results["by_start_q_t"].append(row)
         print(f"| {low}-{high} deg | {row['starts']} | {row['option-QP']:.1%} | {row['pursuit']:.1%} |")
     results["later_failures"] = {}
     for name, run in merged.items():
         later = ~run["success"] & ~lost_at_once
-        ends = {Outcome(code).label if code else "entered its zone": int(count)
-                for code, count in zip(*np.unique(run["outcome"][later], return_counts=True))}
+        ends = {
+            Outcome(code).label if code else "entered its zone": int(count)
+            for code, count in zip(*np.unique(run["outcome"][later], return_counts=True))
+        }
         results["later_failures"][name] = ends
         print(f"{name} later failures: {ends}")
     (RESULTS.parent / args.results).write_text(json.dumps(results, indent=1) + "\n")

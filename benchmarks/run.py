@@ -118,9 +118,11 @@ class Load:
     tournament's second worker or a trainer."""
 
     def __enter__(self):
-        code = ("import duel, numpy as np\n"
-                "e = duel.batch_env(1024, seed=1); e.reset(); a = np.zeros((1024, 2, 3))\n"
-                "while True: e.step(a)\n")
+        code = (
+            "import duel, numpy as np\n"
+            "e = duel.batch_env(1024, seed=1); e.reset(); a = np.zeros((1024, 2, 3))\n"
+            "while True: e.step(a)\n"
+        )
         self.process = subprocess.Popen([sys.executable, "-c", code])
         time.sleep(3.0)  # its imports and compilation done: it is stepping
         return self
@@ -137,8 +139,10 @@ def threads_table(repeats: int) -> None:
             for threads in (1, 2):
                 step = batch_env_rate(1024, 300, repeats, threads)
                 vector = vector_env_rate(1024, "scripted", 100, repeats, threads)
-                print(f"{label:<6} threads={threads}: batch_env n=1024 {step:,.0f} env-steps/s; "
-                      f"vector vs scripted n=1024 {vector:,.0f} env-steps/s (target 2,000,000: {vector / 2e6:.2f}x)")
+                print(
+                    f"{label:<6} threads={threads}: batch_env n=1024 {step:,.0f} env-steps/s; "
+                    f"vector vs scripted n=1024 {vector:,.0f} env-steps/s (target 2,000,000: {vector / 2e6:.2f}x)"
+                )
 
 
 def main() -> None:
@@ -155,11 +159,15 @@ def main() -> None:
     for opponent in ("pursuit", "scripted", "evade"):  # every shipped opponent has act_batch
         single = single_env_rate(opponent, 5_000, r)
         rates = [vector_env_rate(n, opponent, steps, r) for n, steps in ((64, 300), (1024, 30))]
-        print(f"duel/Duel-v0 against {opponent}: single {single:,.0f} steps/s ({single / pz:.2f}x ParallelEnv); "
-              f"vector n=64 {rates[0]:,.0f}, n=1024 {rates[1]:,.0f} env-steps/s")
+        print(
+            f"duel/Duel-v0 against {opponent}: single {single:,.0f} steps/s ({single / pz:.2f}x ParallelEnv); "
+            f"vector n=64 {rates[0]:,.0f}, n=1024 {rates[1]:,.0f} env-steps/s"
+        )
     plain, recorded, first, steps = game_times(r)
-    print(f"{steps}-step game (hold vs scripted, active_capture): {plain * 1000:.0f} ms plain, "
-          f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}   target <= +10%")
+    print(
+        f"{steps}-step game (hold vs scripted, active_capture): {plain * 1000:.0f} ms plain, "
+        f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}   target <= +10%"
+    )
     print(f"  (the first recording in a process also pays rerun's one-off start-up: {first * 1000:.0f} ms)")
     threads_table(r)
 

@@ -29,8 +29,11 @@ RESULTS = Path(__file__).resolve().parent / "results" / "standings.json"
 AGENTS = ("option-QP", "pursuit", "scripted", "evade", "random")
 STRENGTH = {"option-QP": 150.0, "pursuit": 650.0, "scripted": -200.0, "evade": -230.0, "random": -370.0}
 SCENARIOS = ("training", "active_capture", "pursued")
-ENDINGS = {"red": ("red_capture", "blue_ground"), "blue": ("blue_capture", "red_ground"),
-           None: ("timeout", "timeout", "mutual_capture", "collision", "double_ground")}
+ENDINGS = {
+    "red": ("red_capture", "blue_ground"),
+    "blue": ("blue_capture", "red_ground"),
+    None: ("timeout", "timeout", "mutual_capture", "collision", "double_ground"),
+}
 
 
 def _print(name: str) -> str:
@@ -45,37 +48,59 @@ def write_tournament(out: Path, lines: int, seed: int = 0) -> None:
     pairs = list(combinations(AGENTS, 2))
     games = max(lines // (2 * len(pairs) * len(SCENARIOS)), 1)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "tournament.json").write_text(json.dumps(
-        {"agents": list(AGENTS), "scenarios": list(SCENARIOS), "games": games, "seed": seed, "time_limit_s": 1.0,
-         "gauntlet": None}, indent=2) + "\n")
-    starts = rng.integers(0, 2 ** 32, size=(len(SCENARIOS), games))
+    (out / "tournament.json").write_text(
+        json.dumps(
+            {
+                "agents": list(AGENTS),
+                "scenarios": list(SCENARIOS),
+                "games": games,
+                "seed": seed,
+                "time_limit_s": 1.0,
+                "gauntlet": None,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    starts = rng.integers(0, 2**32, size=(len(SCENARIOS), games))
     with (out / "results.jsonl").open("w") as results:
         for g in range(games):
             for s, scenario in enumerate(SCENARIOS):
                 for a, b in pairs:
                     for red, blue in ((a, b), (b, a)):
                         gap = (STRENGTH[red] - STRENGTH[blue]) / 400.0
-                        win = 1.0 / (1.0 + 10.0 ** -gap)
+                        win = 1.0 / (1.0 + 10.0**-gap)
                         draw = 0.25 * min(win, 1.0 - win) * 2.0
                         u = rng.random()
                         winner = "red" if u < win - draw / 2 else "blue" if u < 1.0 - draw / 2 else None
-                        line = {"red": red, "blue": blue, "scenario": scenario, "seed": int(starts[s, g]),
-                                "outcome": str(rng.choice(ENDINGS[winner])), "winner": winner,
-                                "steps": int(rng.integers(50, 2000)), "error": None,
-                                "fingerprints": {"red": _print(red), "blue": _print(blue),
-                                                 "scenario": _print(scenario)}}
+                        line = {
+                            "red": red,
+                            "blue": blue,
+                            "scenario": scenario,
+                            "seed": int(starts[s, g]),
+                            "outcome": str(rng.choice(ENDINGS[winner])),
+                            "winner": winner,
+                            "steps": int(rng.integers(50, 2000)),
+                            "error": None,
+                            "fingerprints": {"red": _print(red), "blue": _print(blue), "scenario": _print(scenario)},
+                        }
                         if rng.random() < 1e-4:
                             loser = "blue" if winner == "red" else "red"
-                            line.update(outcome="forfeit", winner="red" if loser == "blue" else "blue", steps=None,
-                                        error=f"{line[loser]} ({loser}): act took longer than 1 s")
+                            line.update(
+                                outcome="forfeit",
+                                winner="red" if loser == "blue" else "blue",
+                                steps=None,
+                                error=f"{line[loser]} ({loser}): act took longer than 1 s",
+                            )
                         results.write(json.dumps(line) + "\n")
 
 
 def measure(out: Path) -> tuple[float, float]:
     """(wall seconds, peak resident MiB) of one `duel standings out` in a fresh process."""
     started = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "standings", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "duel.cli", "standings", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - started
     if os.waitstatus_to_exitcode(status) != 0:
@@ -98,15 +123,27 @@ def main() -> None:
                 write_tournament(out, size)
             lines = sum(1 for _ in (out / "results.jsonl").open("rb"))
             runs = [measure(out) for _ in range(args.repeats)]
-            row = {"results": lines, "bytes": (out / "results.jsonl").stat().st_size,
-                   "wall_s": [round(w, 2) for w, _ in runs], "peak_rss_mib": [round(m, 1) for _, m in runs],
-                   "median_wall_s": round(statistics.median(w for w, _ in runs), 2),
-                   "median_peak_rss_mib": round(statistics.median(m for _, m in runs), 1)}
+            row = {
+                "results": lines,
+                "bytes": (out / "results.jsonl").stat().st_size,
+                "wall_s": [round(w, 2) for w, _ in runs],
+                "peak_rss_mib": [round(m, 1) for _, m in runs],
+                "median_wall_s": round(statistics.median(w for w, _ in runs), 2),
+                "median_peak_rss_mib": round(statistics.median(m for _, m in runs), 1),
+            }
             rows.append(row)
-            print(f"{lines:>9,} results: {row['median_wall_s']:.2f} s, {row['median_peak_rss_mib']:.0f} MiB peak "
-                  f"(runs {row['wall_s']})", flush=True)
-    RESULTS.write_text(json.dumps({"command": f"python benchmarks/standings.py --sizes {args.sizes} "
-                                              f"--repeats {args.repeats}", "rows": rows}, indent=2) + "\n")
+            print(
+                f"{lines:>9,} results: {row['median_wall_s']:.2f} s, {row['median_peak_rss_mib']:.0f} MiB peak "
+                f"(runs {row['wall_s']})",
+                flush=True,
+            )
+    RESULTS.write_text(
+        json.dumps(
+            {"command": f"python benchmarks/standings.py --sizes {args.sizes} --repeats {args.repeats}", "rows": rows},
+            indent=2,
+        )
+        + "\n"
+    )
 
 
 if __name__ == "__main__":

@@ -38,8 +38,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp())
-    subprocess.run([DUEL, "tournament", "--agents", "hold,random", "--games", "5", "--out",
-                    str(out)], stdout=subprocess.DEVNULL, check=True)  # a results folder for `standings`
+    subprocess.run(
+        [DUEL, "tournament", "--agents", "hold,random", "--games", "5", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        check=True,
+    )  # a results folder for `standings`
     rows = []
     for loaded in (False, True):
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if loaded else None
@@ -49,8 +52,10 @@ def main() -> None:
                 shown = "duel " + " ".join("DIR" if word == "OUT" else word for word in command)
                 rows.append({"command": shown, "loaded": loaded, "median_s": round(seconds(argv, args.repeats), 3)})
                 target = "target 0.5 s" if COMMANDS.index(command) < TARGETED else "imports torch: no target"
-                print(f"{shown:<28} {'loaded' if loaded else 'quiet':<7} {rows[-1]['median_s']:.2f} s ({target})",
-                      flush=True)
+                print(
+                    f"{shown:<28} {'loaded' if loaded else 'quiet':<7} {rows[-1]['median_s']:.2f} s ({target})",
+                    flush=True,
+                )
         finally:
             if busy is not None:
                 busy.kill()

@@ -36,11 +36,18 @@ SCRIPTED_SEED, PURSUIT_SEED = 2026, 2028
 def against_scripted(agent: str, games: int) -> dict:
     cells = {}
     for scene in SCENES:
-        played = [r.outcome for r in play_batch(agent, "scripted", scene, game_seeds(SCRIPTED_SEED, games),
-                                                parallel=min(games, 500))]
+        played = [
+            r.outcome
+            for r in play_batch(agent, "scripted", scene, game_seeds(SCRIPTED_SEED, games), parallel=min(games, 500))
+        ]
         captures = played.count("red_capture")
-        cells[scene] = {"captures": captures, "games": games, "rate": captures / games,
-                        "ci95": wilson(captures, games), "outcomes": {o: played.count(o) for o in sorted(set(played))}}
+        cells[scene] = {
+            "captures": captures,
+            "games": games,
+            "rate": captures / games,
+            "ci95": wilson(captures, games),
+            "outcomes": {o: played.count(o) for o in sorted(set(played))},
+        }
     return cells
 
 
@@ -54,8 +61,13 @@ def against_pursuit(agent: str, starts: int) -> dict:
                 won += result.winner == colour
                 drawn += result.winner is None
                 lost += result.winner not in (None, colour)
-        cells[scene] = {"won": won, "drawn": drawn, "lost": lost, "games": 2 * starts,
-                        "score": (won + drawn / 2) / (2 * starts)}
+        cells[scene] = {
+            "won": won,
+            "drawn": drawn,
+            "lost": lost,
+            "games": 2 * starts,
+            "score": (won + drawn / 2) / (2 * starts),
+        }
     return cells
 
 
@@ -97,14 +109,17 @@ def main() -> None:
     results = {}
     for agent in args.agents:
         started = time.perf_counter()
-        results[agent] = {"scripted": against_scripted(agent, args.games),
-                          "pursuit": against_pursuit(agent, args.starts)}
+        results[agent] = {
+            "scripted": against_scripted(agent, args.games),
+            "pursuit": against_pursuit(agent, args.starts),
+        }
         results[agent]["option_shares_vs_scripted"] = option_shares(agent)
         results[agent]["wall_time_s"] = round(time.perf_counter() - started, 1)
         scripted = ", ".join(f"{s} {c['rate']:.1%}" for s, c in results[agent]["scripted"].items())
         pursuit = ", ".join(f"{s} {c['won']}W {c['drawn']}D {c['lost']}L" for s, c in results[agent]["pursuit"].items())
-        print(f"{agent}: scripted captured {scripted}; pursuit {pursuit} ({results[agent]['wall_time_s']} s)",
-              flush=True)
+        print(
+            f"{agent}: scripted captured {scripted}; pursuit {pursuit} ({results[agent]['wall_time_s']} s)", flush=True
+        )
     Path(args.results).write_text(json.dumps(results, indent=2) + "\n")
 
 

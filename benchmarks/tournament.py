@@ -51,9 +51,13 @@ def main() -> None:
             reference = lines
     median = {name: statistics.median(t) for name, t in times.items()}
     for name, seconds in median.items():
-        print(f"{name:<17} {games / seconds:6.2f} games/s  ({games} games in {seconds:.1f} s, median of {args.repeats})")
-    print(f"2 workers / 1 worker: {median['local, 1 worker'] / median['local, 2 workers']:.2f}x   "
-          f"ray / local (2 each): {median['ray, 2 CPUs'] / median['local, 2 workers']:.2f}x the time")
+        print(
+            f"{name:<17} {games / seconds:6.2f} games/s  ({games} games in {seconds:.1f} s, median of {args.repeats})"
+        )
+    print(
+        f"2 workers / 1 worker: {median['local, 1 worker'] / median['local, 2 workers']:.2f}x   "
+        f"ray / local (2 each): {median['ray, 2 CPUs'] / median['local, 2 workers']:.2f}x the time"
+    )
 
 
 if __name__ == "__main__":

@@ -26,8 +26,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--games", type=int, default=20)
     parser.add_argument("--reds", default="pursuit,random,evade,option-QP,rule_option")
-    parser.add_argument("--blues", default="scripted,scripted[engage_range=inf]",
-                        help="blue plug-ins, split on the commas outside [...]")
+    parser.add_argument(
+        "--blues",
+        default="scripted,scripted[engage_range=inf]",
+        help="blue plug-ins, split on the commas outside [...]",
+    )
     args = parser.parse_args()
     rules = duel.load_scenario("training").game_rules()
     print("| blue | red | games | steps | red-only zone steps | red captures | blue's largest q_m in range (deg) |")

@@ -5,15 +5,24 @@ from importlib import import_module
 # Each public name is imported on first use: `duel --help` or `duel standings` must not pay for numba,
 # PettingZoo and Rerun, which only games need.
 _HOMES = {
-    "BatchEnv": "duel.batch", "batch_env": "duel.batch",
-    "DuelEnv": "duel.env", "parallel_env": "duel.env",
-    "ActionError": "duel.errors", "DuelError": "duel.errors", "PluginError": "duel.errors",
-    "RecordingError": "duel.errors", "ScenarioError": "duel.errors",
+    "BatchEnv": "duel.batch",
+    "batch_env": "duel.batch",
+    "DuelEnv": "duel.env",
+    "parallel_env": "duel.env",
+    "ActionError": "duel.errors",
+    "DuelError": "duel.errors",
+    "PluginError": "duel.errors",
+    "RecordingError": "duel.errors",
+    "ScenarioError": "duel.errors",
     "load_agent": "duel.plugins",
-    "Outcome": "duel.rules", "Rules": "duel.rules",
-    "Scenario": "duel.scenario", "load_scenario": "duel.scenario",
-    "SingleAgentEnv": "duel.single", "single_agent_env": "duel.single",
-    "SingleAgentVectorEnv": "duel.vector", "vector_env": "duel.vector",
+    "Outcome": "duel.rules",
+    "Rules": "duel.rules",
+    "Scenario": "duel.scenario",
+    "load_scenario": "duel.scenario",
+    "SingleAgentEnv": "duel.single",
+    "single_agent_env": "duel.single",
+    "SingleAgentVectorEnv": "duel.vector",
+    "vector_env": "duel.vector",
     "sb3_vec_env": "duel.sb3",  # needs Stable-Baselines3
 }
 
@@ -36,8 +45,11 @@ def _register() -> None:
     import gymnasium
 
     if "duel/Duel-v0" not in gymnasium.registry:
-        gymnasium.register("duel/Duel-v0", entry_point="duel.single:SingleAgentEnv",
-                           vector_entry_point="duel.vector:SingleAgentVectorEnv")
+        gymnasium.register(
+            "duel/Duel-v0",
+            entry_point="duel.single:SingleAgentEnv",
+            vector_entry_point="duel.vector:SingleAgentVectorEnv",
+        )
 
 
 _register()

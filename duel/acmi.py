@@ -62,14 +62,28 @@ def to_metres(longitude: np.ndarray, latitude: np.ndarray) -> tuple[np.ndarray, 
     return north, east
 
 
-LOST = {"red_capture": ("blue",), "blue_capture": ("red",), "mutual_capture": ("red", "blue"),
-        "collision": ("red", "blue"), "red_ground": ("red",), "blue_ground": ("blue",),
-        "double_ground": ("red", "blue"), "timeout": (), "forfeit": ()}
+LOST = {
+    "red_capture": ("blue",),
+    "blue_capture": ("red",),
+    "mutual_capture": ("red", "blue"),
+    "collision": ("red", "blue"),
+    "red_ground": ("red",),
+    "blue_ground": ("blue",),
+    "double_ground": ("red", "blue"),
+    "timeout": (),
+    "forfeit": (),
+}
 """The aircraft each ending takes out of the sky (a timeout or a forfeit: none)."""
 
 
-def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title: str,
-               outcome: str | None = None, summary: str = "") -> Path:
+def write_acmi(
+    path: str | Path,
+    state: np.ndarray,
+    names: dict[str, str],
+    title: str,
+    outcome: str | None = None,
+    summary: str = "",
+) -> Path:
     """Write a game's states (T, 2, 6: steps, red/blue, x y z v theta phi) as ACMI text, atomically; with
     its ``outcome`` label, the events of its end (see the module docstring)."""
     path = Path(path)
@@ -80,18 +94,29 @@ def write_acmi(path: str | Path, state: np.ndarray, names: dict[str, str], title
     if not np.isfinite(state).all():  # Tacview would read "nan" as a missing value and the track as broken
         step, side = np.argwhere(~np.isfinite(state))[0][:2]
         raise RecordingError(f"{path}: {SIDES[side]}'s state at step {step} is not finite; nothing written")
-    lines = ["FileType=text/acmi/tacview", "FileVersion=2.2", f"0,ReferenceTime={REFERENCE_TIME}",
-             f"0,ReferenceLongitude={REFERENCE[0]:g}", f"0,ReferenceLatitude={REFERENCE[1]:g}",
-             f"0,Title={_escape(title)}", "0,DataSource=duel"]
+    lines = [
+        "FileType=text/acmi/tacview",
+        "FileVersion=2.2",
+        f"0,ReferenceTime={REFERENCE_TIME}",
+        f"0,ReferenceLongitude={REFERENCE[0]:g}",
+        f"0,ReferenceLatitude={REFERENCE[1]:g}",
+        f"0,Title={_escape(title)}",
+        "0,DataSource=duel",
+    ]
     longitude, latitude = to_degrees(state[:, :, 0], state[:, :, 2])
     for step in range(len(state)):
         lines.append(f"#{step * DT:.2f}")
         for i, side in enumerate(SIDES):
             _north, y, _east, v, theta, phi = state[step, i]
-            t = (f"{longitude[step, i]:.7f}|{latitude[step, i]:.7f}|{y:.1f}|0|{math.degrees(theta):.2f}|"
-                 f"{math.degrees(phi) % 360.0:.2f}")
-            extra = (f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},"
-                     "Type=Air+FixedWing" if step == 0 else "")
+            t = (
+                f"{longitude[step, i]:.7f}|{latitude[step, i]:.7f}|{y:.1f}|0|{math.degrees(theta):.2f}|"
+                f"{math.degrees(phi) % 360.0:.2f}"
+            )
+            extra = (
+                f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},Type=Air+FixedWing"
+                if step == 0
+                else ""
+            )
             lines.append(f"{_IDS[side]:x},T={t}{extra},IAS={v:.1f}")
     if outcome is not None:
         lines.append(f"0,Event=Message|{'|'.join(f'{_IDS[s]:x}' for s in SIDES)}|{_escape(summary or outcome)}")
@@ -164,15 +189,18 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
         try:
             steps = table["step"].cast(pa.int64()).to_pylist()
         except pa.ArrowException:
-            raise RecordingError(f"{path}: not a duel game: the step timeline of {entity} is not a count of steps"
-                                 ) from None
+            raise RecordingError(
+                f"{path}: not a duel game: the step timeline of {entity} is not a count of steps"
+            ) from None
         for column in ("Points3D:positions", "Transform3D:quaternion"):
             if column in table:
                 rows.setdefault((entity, column), {}).update(zip(steps, table[column].to_pylist()))
     tracks = {}
     for side in SIDES:
-        tracks[side] = (_track(path, rows, f"/world/{side}", "Points3D:positions", 3),
-                        _track(path, rows, f"/world/{side}/cone", "Transform3D:quaternion", 4))
+        tracks[side] = (
+            _track(path, rows, f"/world/{side}", "Points3D:positions", 3),
+            _track(path, rows, f"/world/{side}/cone", "Transform3D:quaternion", 4),
+        )
     counts = {len(track) for pair in tracks.values() for track in pair}
     if len(counts) > 1:
         raise RecordingError(f"{path}: not a duel game: its tracks have different lengths ({sorted(counts)} steps)")
@@ -212,8 +240,9 @@ def _track(path, rows: dict, entity: str, column: str, width: int) -> np.ndarray
     out = np.empty((len(values), width))
     for step, value in values.items():
         if not value or len(value) != 1 or value[0] is None or len(value[0]) != width:
-            raise RecordingError(f"{path}: not a duel game: {entity} {column} at step {step} is not one point "
-                                 f"of {width} numbers")
+            raise RecordingError(
+                f"{path}: not a duel game: {entity} {column} at step {step} is not one point of {width} numbers"
+            )
         out[step] = value[0]
     if not np.isfinite(out).all():
         step = int(np.argwhere(~np.isfinite(out))[0][0])

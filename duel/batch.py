@@ -61,9 +61,16 @@ StartSampler = Callable[[np.random.Generator, int], np.ndarray]
 class BatchEnv:
     __doc__ = __doc__
 
-    def __init__(self, n: int, scenario: str | Scenario = "training", seed: int | None = None,
-                 step_reward: StepReward | None = None, starts: StartSampler | None = None,
-                 threads: int | None = None, **overrides):
+    def __init__(
+        self,
+        n: int,
+        scenario: str | Scenario = "training",
+        seed: int | None = None,
+        step_reward: StepReward | None = None,
+        starts: StartSampler | None = None,
+        threads: int | None = None,
+        **overrides,
+    ):
         bounds.games(n, "n", most=bounds.MAX_BATCH)
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
@@ -156,8 +163,12 @@ class BatchEnv:
 
     def state_info(self) -> dict:
         """``state``, ``capture_timer`` and ``step`` of every game now (see the table above)."""
-        return {"state": self.core.state.copy(), "capture_timer": self.core.timers.copy(),
-                "step": self.core.steps.copy(), "rules": self.core.rules}
+        return {
+            "state": self.core.state.copy(),
+            "capture_timer": self.core.timers.copy(),
+            "step": self.core.steps.copy(),
+            "rules": self.core.rules,
+        }
 
 
 def game_numbers(games, n: int, what: str) -> np.ndarray:
@@ -194,8 +205,11 @@ def _shown(values: np.ndarray) -> str:
 def _stacked(space, n: int):
     from gymnasium.spaces import Box
 
-    return Box(np.broadcast_to(space.low, (n, 2, *space.shape)), np.broadcast_to(space.high, (n, 2, *space.shape)),
-               dtype=space.dtype)
+    return Box(
+        np.broadcast_to(space.low, (n, 2, *space.shape)),
+        np.broadcast_to(space.high, (n, 2, *space.shape)),
+        dtype=space.dtype,
+    )
 
 
 @jit
@@ -213,8 +227,14 @@ def _score(outcome, steps, table, rewards, terminated, truncated, episode_steps)
 _TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 
-def batch_env(n: int, scenario: str | Scenario = "training", seed: int | None = None,
-              step_reward: StepReward | None = None, starts: StartSampler | None = None,
-              threads: int | None = None, **overrides) -> BatchEnv:
+def batch_env(
+    n: int,
+    scenario: str | Scenario = "training",
+    seed: int | None = None,
+    step_reward: StepReward | None = None,
+    starts: StartSampler | None = None,
+    threads: int | None = None,
+    **overrides,
+) -> BatchEnv:
     """n games at once; see :class:`BatchEnv`."""
     return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, starts=starts, threads=threads, **overrides)

@@ -49,8 +49,10 @@ def workers(count: int, flag: str = "--workers") -> int:
     """Worker processes: at least 1, at most :data:`WORKERS_PER_CORE` per core of this machine."""
     most = WORKERS_PER_CORE * (os.cpu_count() or 1)
     if not _whole(count) or not 1 <= count <= most:
-        raise DuelError(f"{flag} {_shown(count)}: must be from 1 to {most} ({WORKERS_PER_CORE} per core on "
-                        f"this machine's {os.cpu_count() or 1})")
+        raise DuelError(
+            f"{flag} {_shown(count)}: must be from 1 to {most} ({WORKERS_PER_CORE} per core on "
+            f"this machine's {os.cpu_count() or 1})"
+        )
     return int(count)
 
 
@@ -64,5 +66,13 @@ def _shown(value) -> str:
     return f"{value:g}" if isinstance(value, float) else repr(value) if not isinstance(value, int) else str(value)
 
 
-__all__ = ["MAX_BATCH", "MAX_GAMES", "MAX_TIME_LIMIT_S", "WORKERS_PER_CORE", "games", "scheduled",
-           "time_limit", "workers"]
+__all__ = [
+    "MAX_BATCH",
+    "MAX_GAMES",
+    "MAX_TIME_LIMIT_S",
+    "WORKERS_PER_CORE",
+    "games",
+    "scheduled",
+    "time_limit",
+    "workers",
+]

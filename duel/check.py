@@ -111,20 +111,33 @@ def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
                 outcome, steps, _ = _play(spec, opponent, side, seed, max_steps, report)
                 if outcome is None:
                     return report
-                report.games.append({"opponent": opponent, "side": side, "seed": seed, "outcome": outcome,
-                                     "steps": steps, "won": outcome is not None and _winner(outcome) == side})
+                report.games.append(
+                    {
+                        "opponent": opponent,
+                        "side": side,
+                        "seed": seed,
+                        "outcome": outcome,
+                        "steps": steps,
+                        "won": outcome is not None and _winner(outcome) == side,
+                    }
+                )
     again = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
     first = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
     if again.shape != first.shape or not np.array_equal(again, first):
-        report.problem("determinism: the same seed played two different games (seed its randomness from reset's "
-                       "seed, never from the clock or a global generator)")
+        report.problem(
+            "determinism: the same seed played two different games (seed its randomness from reset's "
+            "seed, never from the clock or a global generator)"
+        )
     if report.outside:
-        report.problem(f"range: {report.outside} of {len(report.decision_s)} decisions outside [-1, 1], the first "
-                       f"{report.first_outside} (the core clips them: a scaling bug?)")
+        report.problem(
+            f"range: {report.outside} of {len(report.decision_s)} decisions outside [-1, 1], the first "
+            f"{report.first_outside} (the core clips them: a scaling bug?)"
+        )
     slowest = max(report.decision_s)
     if slowest > TIME_LIMIT_S:
-        report.problem(f"speed: a decision took {slowest:.2f} s; tournaments forfeit a side past "
-                       f"{TIME_LIMIT_S:g} s (--time-limit)")
+        report.problem(
+            f"speed: a decision took {slowest:.2f} s; tournaments forfeit a side past {TIME_LIMIT_S:g} s (--time-limit)"
+        )
     _check_batch(spec, seeds, max_steps, report)
     return report
 
@@ -167,9 +180,11 @@ def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report) ->
         apart = np.abs(one[:n, :, :3] - trail[:n, g, :, :3]).max(axis=(1, 2))
         if (apart > BATCH_TOLERANCE_M).any():
             step = int(np.argmax(apart > BATCH_TOLERANCE_M))
-            report.problem(f"batch: act_batch flies game {g} differently from act (more than "
-                           f"{BATCH_TOLERANCE_M:g} m apart from step {step} on): each batched row must be the game "
-                           "one instance would play")
+            report.problem(
+                f"batch: act_batch flies game {g} differently from act (more than "
+                f"{BATCH_TOLERANCE_M:g} m apart from step {step} on): each batched row must be the game "
+                "one instance would play"
+            )
             return
 
 
@@ -182,6 +197,7 @@ def _starts(seeds: list[int]):
     def starts(_rng, k: int) -> np.ndarray:
         taken, queue[:] = queue[:k], queue[k:]
         return np.array(taken + [sampler.nominal] * (k - len(taken)))
+
     return starts
 
 
@@ -193,8 +209,10 @@ def text(report: Report) -> str:
             ends = ", ".join(sorted({g["outcome"] for g in mine}))
             lines.append(f"  vs {opponent:<9} won {sum(g['won'] for g in mine)}/{len(mine)}  ({ends})")
     if report.decision_s:
-        lines.append(f"  decisions: median {statistics.median(report.decision_s) * 1000:.2f} ms, slowest "
-                     f"{max(report.decision_s) * 1000:.1f} ms (limit {TIME_LIMIT_S * 1000:.0f} ms)")
+        lines.append(
+            f"  decisions: median {statistics.median(report.decision_s) * 1000:.2f} ms, slowest "
+            f"{max(report.decision_s) * 1000:.1f} ms (limit {TIME_LIMIT_S * 1000:.0f} ms)"
+        )
     lines += [f"  problem: {p}" for p in report.problems] or ["  no problems found"]
     return "\n".join(lines)
 

@@ -89,29 +89,42 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     # SUPPRESS: a subcommand's default must not undo a --debug given before it.
-    common.add_argument("--threads", type=int, default=argparse.SUPPRESS, metavar="N",
-                        help="threads for numba and torch in this process (default: DUEL_THREADS or 1; "
-                        "more pays only on cores nothing else uses)")
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help="show tracebacks instead of one-line errors")
-    parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.",
-                                     parents=[common])
+    common.add_argument(
+        "--threads",
+        type=int,
+        default=argparse.SUPPRESS,
+        metavar="N",
+        help="threads for numba and torch in this process (default: DUEL_THREADS or 1; "
+        "more pays only on cores nothing else uses)",
+    )
+    common.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks instead of one-line errors"
+    )
+    parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.", parents=[common])
     parser.add_argument("--version", action="version", version=f"duel {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def game_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--red", required=True, help="red agent: NAME, module:attr or file.py:attr, "
-                       "optionally NAME[key=value,...]")
+        p.add_argument(
+            "--red", required=True, help="red agent: NAME, module:attr or file.py:attr, optionally NAME[key=value,...]"
+        )
         p.add_argument("--blue", required=True, help="blue agent, as --red")
         p.add_argument("--scenario", default="training", help="scenario name or .toml path (default: training)")
         p.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
         p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-        p.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take; a side "
-                       "slower than that forfeits, an error here (default: 1, as in tournaments)")
+        p.add_argument(
+            "--time-limit",
+            type=float,
+            default=1.0,
+            help="seconds a decision may take; a side "
+            "slower than that forfeits, an error here (default: 1, as in tournaments)",
+        )
 
     run = sub.add_parser("run", parents=[common], help="play one game")
     game_args(run)
-    run.add_argument("--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)")
+    run.add_argument(
+        "--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)"
+    )
     run.set_defaults(func=cmd_run)
 
     export = sub.add_parser("export", parents=[common], help="a recorded game (.rrd) as Tacview ACMI 2.2 text (.acmi)")
@@ -122,40 +135,77 @@ def build_parser() -> argparse.ArgumentParser:
     replay = sub.add_parser("replay", parents=[common], help="open a recording in the Rerun viewer")
     replay.add_argument("path", type=Path)
     replay.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead")
-    replay.add_argument("--port", type=int, help="the viewer's port (with --web: the web page's, and the data's "
-                        "is the next one; default: 9090 and 9876)")
+    replay.add_argument(
+        "--port",
+        type=int,
+        help="the viewer's port (with --web: the web page's, and the data's is the next one; default: 9090 and 9876)",
+    )
     replay.set_defaults(func=cmd_replay)
 
     ev = sub.add_parser("eval", parents=[common], help="red's success rate over many seeded games")
     game_args(ev)
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
-    ev.add_argument("--batch", type=int, default=0, help="play this many games at once in one process "
-                    "(the same games; fastest for agents with act_batch; default: 0, one by one)")
-    ev.add_argument("--plot", type=Path, help="also draw how the games ended, per scenario, as OUT.png or OUT.svg "
-                    "(--scenario may name several, comma-separated)")
+    ev.add_argument(
+        "--batch",
+        type=int,
+        default=0,
+        help="play this many games at once in one process "
+        "(the same games; fastest for agents with act_batch; default: 0, one by one)",
+    )
+    ev.add_argument(
+        "--plot",
+        type=Path,
+        help="also draw how the games ended, per scenario, as OUT.png or OUT.svg "
+        "(--scenario may name several, comma-separated)",
+    )
     ev.set_defaults(func=cmd_eval)
 
     tour = sub.add_parser("tournament", parents=[common], help="colour-swapped round robin between plug-ins")
-    tour.add_argument("--agents", required=True, type=split_agents,
-                      help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade")
+    tour.add_argument(
+        "--agents",
+        required=True,
+        type=split_agents,
+        help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade",
+    )
     tour.add_argument("--gauntlet", help="an agent that plays each of --agents, which do not play each other")
-    tour.add_argument("--scenarios", default="training,active_capture,pursued", type=split_agents,
-                      help="comma-separated scenarios (default: the paper's three)")
-    tour.add_argument("--games", type=int, default=10, help="seeded starts per pair and scenario, each played "
-                      "twice with the colours swapped (default: 10)")
+    tour.add_argument(
+        "--scenarios",
+        default="training,active_capture,pursued",
+        type=split_agents,
+        help="comma-separated scenarios (default: the paper's three)",
+    )
+    tour.add_argument(
+        "--games",
+        type=int,
+        default=10,
+        help="seeded starts per pair and scenario, each played twice with the colours swapped (default: 10)",
+    )
     tour.add_argument("--seed", type=int, default=0)
     tour.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
     tour.add_argument("--out", type=Path, required=True, help="folder for results.jsonl and standings.json")
     tour.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
     tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
-    tour.add_argument("--json", action="store_true", help="end with one JSON object on stdout: the games, the "
-                      "standings and the highlight's recording")
-    tour.add_argument("--highlight", nargs="?", const=True, default=None, metavar="AGENT",
-                      help="record the game most worth watching (the longest capture by the lower-rated side) as "
-                      "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games")
-    tour.add_argument("--restart", action="store_true", help="OUT holds games of another tournament, or "
-                      "of agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
+    tour.add_argument(
+        "--json",
+        action="store_true",
+        help="end with one JSON object on stdout: the games, the standings and the highlight's recording",
+    )
+    tour.add_argument(
+        "--highlight",
+        nargs="?",
+        const=True,
+        default=None,
+        metavar="AGENT",
+        help="record the game most worth watching (the longest capture by the lower-rated side) as "
+        "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games",
+    )
+    tour.add_argument(
+        "--restart",
+        action="store_true",
+        help="OUT holds games of another tournament, or "
+        "of agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh",
+    )
     tour.add_argument("--backend", default="local", help="local (default) or ray")
     tour.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     tour.set_defaults(func=cmd_tournament)
@@ -164,32 +214,47 @@ def build_parser() -> argparse.ArgumentParser:
     match.add_argument("a", help="the first agent (its Elo is reported against the second)")
     match.add_argument("b", help="the second agent")
     match.add_argument("--scenario", default="training", help="scenario name or .toml path (default: training)")
-    match.add_argument("--sprt", default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
-                       help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
-                            "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)")
+    match.add_argument(
+        "--sprt",
+        default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
+        help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
+        "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)",
+    )
     match.add_argument("--max-games", type=int, default=1000, help="stop here if undecided (default: 1000)")
     match.add_argument("--seed", type=int, default=0)
     match.add_argument("--workers", type=int, default=1)
     match.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
     match.add_argument("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)")
-    match.add_argument("--restart", action="store_true", help="OUT holds another match's games, or games of "
-                       "agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh")
+    match.add_argument(
+        "--restart",
+        action="store_true",
+        help="OUT holds another match's games, or games of "
+        "agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh",
+    )
     match.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
-    match.add_argument("--plot", type=Path, help="also draw the LLR path between its bounds and the Elo estimate "
-                       "over the games as OUT.png or OUT.svg")
+    match.add_argument(
+        "--plot",
+        type=Path,
+        help="also draw the LLR path between its bounds and the Elo estimate over the games as OUT.png or OUT.svg",
+    )
     match.set_defaults(func=cmd_match)
 
     stand = sub.add_parser("standings", parents=[common], help="print a tournament's standings")
     stand.add_argument("out", type=Path, help="the tournament's folder")
     stand.add_argument("--markdown", action="store_true", help="as Markdown tables")
     stand.add_argument("--json", action="store_true", help="one JSON object on stdout: the games and the standings")
-    stand.add_argument("--plot", type=Path, help="also draw the Elo ratings and the head-to-head scores as "
-                       "OUT.png or OUT.svg")
+    stand.add_argument(
+        "--plot", type=Path, help="also draw the Elo ratings and the head-to-head scores as OUT.png or OUT.svg"
+    )
     stand.set_defaults(func=cmd_standings)
 
     sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
-    check = sub.add_parser("check", parents=[common], help="play an agent against each shipped opponent and "
-                           "report shape, range, speed, determinism and batch problems before it enters anything")
+    check = sub.add_parser(
+        "check",
+        parents=[common],
+        help="play an agent against each shipped opponent and "
+        "report shape, range, speed, determinism and batch problems before it enters anything",
+    )
     check.add_argument("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]")
     check.add_argument("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)")
     check.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -220,9 +285,14 @@ def cmd_run(args) -> int:
     if args.out is not None:
         _check_out_folder(args.out)
     with _plugin_output_to_stderr(args.json):
-        result = play_game(plugins.parse_spec(args.red), plugins.parse_spec(args.blue), scenario,
-                           args.seed, record=args.out is not None,
-                           referee=Referee(_time_limit(args), on_hang=_hung))
+        result = play_game(
+            plugins.parse_spec(args.red),
+            plugins.parse_spec(args.blue),
+            scenario,
+            args.seed,
+            record=args.out is not None,
+            referee=Referee(_time_limit(args), on_hang=_hung),
+        )
     if result.outcome == "forfeit":
         raise DuelError(result.error)
     summary = result.as_dict()
@@ -232,8 +302,14 @@ def cmd_run(args) -> int:
         if args.out.suffix == ".acmi":
             from duel.acmi import write_acmi
 
-            write_acmi(args.out, result.trace.arrays()["state"], {"red": result.red, "blue": result.blue},
-                       result.title, result.outcome, line)
+            write_acmi(
+                args.out,
+                result.trace.arrays()["state"],
+                {"red": result.red, "blue": result.blue},
+                result.title,
+                result.outcome,
+                line,
+            )
         else:
             write_recording(args.out, result.trace, scenario.game_rules(), result.title, line)
         summary["recording"] = str(args.out)
@@ -298,8 +374,7 @@ def cmd_replay(args) -> int:
         command.append("--serve-web")
     else:
         if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise DuelError(f"no display to open the viewer on (DISPLAY is unset); "
-                            f"use: duel replay {path} --web")
+            raise DuelError(f"no display to open the viewer on (DISPLAY is unset); use: duel replay {path} --web")
         ports = {"--port": args.port} if args.port is not None else {}
     for flag, port in ports.items():
         _check_port_free(port)
@@ -307,9 +382,12 @@ def cmd_replay(args) -> int:
     if args.web:
         web, grpc = ports["--web-viewer-port"], ports["--port"]
         source = quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
-        print(f"the viewer: http://127.0.0.1:{web}/?url={source}  (Ctrl-C ends it)\n"
-              f"from another machine: ssh -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc} THIS-HOST, "
-              "then open the same address there", flush=True)
+        print(
+            f"the viewer: http://127.0.0.1:{web}/?url={source}  (Ctrl-C ends it)\n"
+            f"from another machine: ssh -L {web}:127.0.0.1:{web} -L {grpc}:127.0.0.1:{grpc} THIS-HOST, "
+            "then open the same address there",
+            flush=True,
+        )
     return _run_until_done(command)
 
 
@@ -322,8 +400,9 @@ def _check_port_free(port: int) -> None:
         try:
             probe.bind(("127.0.0.1", port))
         except OSError:
-            raise DuelError(f"port {port} on 127.0.0.1 is in use (another viewer?); pass --port with a free "
-                            "one") from None
+            raise DuelError(
+                f"port {port} on 127.0.0.1 is in use (another viewer?); pass --port with a free one"
+            ) from None
 
 
 def _run_until_done(command: list[str]) -> int:
@@ -373,9 +452,20 @@ def cmd_eval(args) -> int:
             with _plugin_output_to_stderr(args.json):
                 for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
                     plugins.load_agent(spec)
-                results.append(evaluate(red, blue, scenario, args.episodes, args.seed, args.workers,
-                                        progress=progress, batch=args.batch, time_limit_s=time_limit,
-                                        on_hang=_hung))
+                results.append(
+                    evaluate(
+                        red,
+                        blue,
+                        scenario,
+                        args.episodes,
+                        args.seed,
+                        args.workers,
+                        progress=progress,
+                        batch=args.batch,
+                        time_limit_s=time_limit,
+                        on_hang=_hung,
+                    )
+                )
         finally:
             progress.close()
     if args.plot is not None:
@@ -388,10 +478,14 @@ def cmd_eval(args) -> int:
         return 0
     for result in results:
         low, high = result.ci95
-        print(f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
-              f"seed {args.seed}")
-        print(f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
-              f"mean length {result.mean_steps:.0f} steps")
+        print(
+            f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
+            f"seed {args.seed}"
+        )
+        print(
+            f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
+            f"mean length {result.mean_steps:.0f} steps"
+        )
         for outcome, count in result.outcomes.items():
             print(f"  {outcome:<15} {count}")
     if args.plot is not None:
@@ -421,8 +515,9 @@ def cmd_tournament(args) -> int:
     if args.gauntlet is not None:
         canonical = {str(plugins.parse_spec(plugins.split_name(agent)[1])) for agent in agents}
         if str(plugins.parse_spec(plugins.split_name(args.gauntlet, "--gauntlet")[1])) in canonical:
-            raise DuelError(f"--gauntlet {args.gauntlet}: also in --agents; a gauntlet plays it against the "
-                            "others, never itself")
+            raise DuelError(
+                f"--gauntlet {args.gauntlet}: also in --agents; a gauntlet plays it against the others, never itself"
+            )
         agents = (args.gauntlet, *agents)
     tournament = Tournament(agents, tuple(args.scenarios), args.games, args.seed, args.time_limit, args.gauntlet)
     among = None if args.highlight in (None, True) else args.highlight  # --highlight AGENT: among its games
@@ -430,8 +525,17 @@ def cmd_tournament(args) -> int:
         raise DuelError(f"--highlight {among}: not among the agents ({', '.join(tournament.agents)})")
     report = _TournamentProgress(len(tournament.schedule()))
     try:
-        results = run(tournament, args.out, args.workers, args.backend, args.address, args.record, report,
-                      starting=report.start, restart=args.restart)
+        results = run(
+            tournament,
+            args.out,
+            args.workers,
+            args.backend,
+            args.address,
+            args.record,
+            report,
+            starting=report.start,
+            restart=args.restart,
+        )
     finally:
         report.close()
     from duel.standings import format_table, read_standings
@@ -444,15 +548,18 @@ def cmd_tournament(args) -> int:
     if args.highlight:
         from duel.tournament import highlight, record_game
 
-        game = highlight([r for r in results if among in (None, r["red"], r["blue"])],
-                         {s["agent"]: s["elo"] for s in table})
+        game = highlight(
+            [r for r in results if among in (None, r["red"], r["blue"])], {s["agent"]: s["elo"] for s in table}
+        )
         if game is not None:
             path = record_game(game, args.out / "highlight.rrd", tournament.spec)
             summary["highlight"] = {**game, "recording": str(path)}
             if not args.json:
-                print(f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
-                      f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
-                      f"after {game['steps']} steps")
+                print(
+                    f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
+                    f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
+                    f"after {game['steps']} steps"
+                )
                 print(DEMO_HINT.format(path=path))
     if args.json:
         print(json.dumps(summary))
@@ -478,30 +585,61 @@ def cmd_match(args) -> int:
     def show(state) -> None:
         pairs = state.stats["pairs"]
         if state.decision != "inconclusive" or (pairs and pairs % 10 == 0 and state.games % 2 == 0):
-            print(f"match: {state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), "
-                  f"{_elo_text(state.stats)}", file=sys.stderr, flush=True)
+            print(
+                f"match: {state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), "
+                f"{_elo_text(state.stats)}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     with _plugin_output_to_stderr(args.json):
-        state = play_match(args.a, args.b, args.scenario, sprt, args.max_games, args.out, args.seed, args.workers,
-                           _time_limit(args), report=show, restart=args.restart)
-    verdict = {"H1": f"H1 accepted: {a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
-               "H0": f"H0 accepted: {a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
-               "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})"}[state.decision]
+        state = play_match(
+            args.a,
+            args.b,
+            args.scenario,
+            sprt,
+            args.max_games,
+            args.out,
+            args.seed,
+            args.workers,
+            _time_limit(args),
+            report=show,
+            restart=args.restart,
+        )
+    verdict = {
+        "H1": f"H1 accepted: {a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
+        "H0": f"H0 accepted: {a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
+        "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})",
+    }[state.decision]
     if args.json:
-        print(json.dumps({"sprt": state.decision, "games": state.games, "llr": state.llr,
-                          "bounds": [lower, upper], "hypotheses": {"elo0": sprt.elo0, "elo1": sprt.elo1,
-                                                                    "unit": sprt.unit}, **state.stats}))
+        print(
+            json.dumps(
+                {
+                    "sprt": state.decision,
+                    "games": state.games,
+                    "llr": state.llr,
+                    "bounds": [lower, upper],
+                    "hypotheses": {"elo0": sprt.elo0, "elo1": sprt.elo1, "unit": sprt.unit},
+                    **state.stats,
+                }
+            )
+        )
     else:
-        print(f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
-              f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
-              f"pentanomial {state.stats['pentanomial']}")
+        print(
+            f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
+            f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
+            f"pentanomial {state.stats['pentanomial']}"
+        )
     if args.plot is not None:
         from duel.match import history
         from duel.plots import match_plot
         from duel.standings import read_results
 
-        match_plot(history(read_results(args.out, report=False), a, b, args.scenario, sprt), args.plot,
-                   f"{a} vs {b} on {args.scenario}: {verdict}")
+        match_plot(
+            history(read_results(args.out, report=False), a, b, args.scenario, sprt),
+            args.plot,
+            f"{a} vs {b} on {args.scenario}: {verdict}",
+        )
         if not args.json:
             print(f"plot: {args.plot}")
     return 0
@@ -542,8 +680,9 @@ def cmd_standings(args) -> int:
     return 0
 
 
-def _write_standings(out: Path, agents, results: list[dict], markdown: bool = False,
-                     required: bool = True) -> tuple[str, list[dict]]:
+def _write_standings(
+    out: Path, agents, results: list[dict], markdown: bool = False, required: bool = True
+) -> tuple[str, list[dict]]:
     """The standings as a table to print and as the rows of ``out/standings.json``, which is written too
     (where ``out`` is read-only and the file is not ``required``, the table is only printed)."""
     from duel.standings import field, format_table, save_standings, standings
@@ -575,8 +714,9 @@ class _GameProgress:
             self.bar.update()
         elif self.done == self.total or self.done % max(1, self.total // 10) == 0:
             rate = self.done / max(time.perf_counter() - self.started, 1e-9)
-            print(f"eval: {self.done}/{self.total} games, {rate:.1f} games/s ({self.what})", file=sys.stderr,
-                  flush=True)
+            print(
+                f"eval: {self.done}/{self.total} games, {rate:.1f} games/s ({self.what})", file=sys.stderr, flush=True
+            )
 
     def close(self) -> None:
         if self.bar is not None:
@@ -640,9 +780,21 @@ def cmd_check(args) -> int:
     with _plugin_output_to_stderr(args.json):
         report = check(args.agent, args.games)
     if args.json:
-        print(json.dumps({"agent": report.agent, "games": report.games, "problems": report.problems,
-                          "decision_s": {"median": float(sorted(report.decision_s)[len(report.decision_s) // 2]),
-                                         "max": max(report.decision_s)} if report.decision_s else None}))
+        print(
+            json.dumps(
+                {
+                    "agent": report.agent,
+                    "games": report.games,
+                    "problems": report.problems,
+                    "decision_s": {
+                        "median": float(sorted(report.decision_s)[len(report.decision_s) // 2]),
+                        "max": max(report.decision_s),
+                    }
+                    if report.decision_s
+                    else None,
+                }
+            )
+        )
     else:
         print(text(report))
     return 1 if report.problems else 0

@@ -43,13 +43,24 @@ def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps,
     for side in range(2):
         s, a = state[i, side], actions[i, side]
         s[0], s[1], s[2], s[3], s[4], s[5], u[i, side, 0], u[i, side, 1], u[i, side, 2] = advance(
-            s[0], s[1], s[2], s[3], s[4], s[5], a[0], a[1], a[2])
+            s[0], s[1], s[2], s[3], s[4], s[5], a[0], a[1], a[2]
+        )
     _relate_game(i, state, u, dist, q)
     for side in range(2):  # consecutive in-zone steps; any step outside resets to 0
         timers[i, side] = timers[i, side] + 1 if in_zone(q[i, side], dist[i], d_min, d_max, q_max) else 0
     steps[i] += 1
-    outcome[i] = judge(dist[i], state[i, 0, 1], state[i, 1, 1], timers[i, 0], timers[i, 1], steps[i],
-                       max_steps, d_min, capture_steps, ground)
+    outcome[i] = judge(
+        dist[i],
+        state[i, 0, 1],
+        state[i, 1, 1],
+        timers[i, 0],
+        timers[i, 1],
+        steps[i],
+        max_steps,
+        d_min,
+        capture_steps,
+        ground,
+    )
 
 
 @jit
@@ -121,8 +132,12 @@ SNAPSHOT_SIZE = 17
 def split_snapshots(table: np.ndarray) -> dict[str, np.ndarray]:
     """Rows written by :meth:`Core.snapshot` (T, 17) as ``state`` (T, 2, 6), ``d`` (T,),
     ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
-    return {"state": table[:, :12].reshape(-1, 2, 6), "d": table[:, 12], "q": table[:, 13:15],
-            "timers": table[:, 15:17].astype(np.int64)}
+    return {
+        "state": table[:, :12].reshape(-1, 2, 6),
+        "d": table[:, 12],
+        "q": table[:, 13:15],
+        "timers": table[:, 15:17].astype(np.int64),
+    }
 
 
 class Core:
@@ -165,13 +180,13 @@ class Core:
             index = index.astype(np.int64)
         starts = np.ascontiguousarray(starts, dtype=np.float64)
         if index.ndim != 1 or starts.shape != (index.shape[0], 2, 6):
-            raise DuelError(f"game indices of shape {index.shape} with starts of shape {starts.shape}: "
-                            f"expected (k,) and (k, 2, 6)")
+            raise DuelError(
+                f"game indices of shape {index.shape} with starts of shape {starts.shape}: expected (k,) and (k, 2, 6)"
+            )
         bad = _first_out_of_range(index, self.n)
         if bad >= 0:
             raise DuelError(f"game index {index[bad]} is out of range for {self.n} games (0 to {self.n - 1})")
-        _reset_games(index, starts, self.state, self.direction, self.timers, self.steps, self.d, self.q,
-                     self.outcome)
+        _reset_games(index, starts, self.state, self.direction, self.timers, self.steps, self.d, self.q, self.outcome)
 
     def step(self, actions: np.ndarray) -> np.ndarray:
         """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``."""
@@ -181,8 +196,18 @@ class Core:
         if self.parallel:
             apply_numba(self.threads)
             step = _step_parallel
-        step(self.state, self.direction, self.timers, self.steps, self.d, self.q, actions,
-                   self.outcome, self.max_steps, self._rules)
+        step(
+            self.state,
+            self.direction,
+            self.timers,
+            self.steps,
+            self.d,
+            self.q,
+            actions,
+            self.outcome,
+            self.max_steps,
+            self._rules,
+        )
         return self.outcome
 
     def snapshot(self, out: np.ndarray) -> None:
@@ -200,8 +225,9 @@ class Core:
         if rows is None:
             rows = self._all
         elif type(rows) is not np.ndarray or rows.dtype != np.int64 or rows.ndim != 1:
-            raise DuelError(f"rows must be a 1-D int64 array of game indices, got {np.asarray(rows).dtype} "
-                            f"{np.shape(rows)}")
+            raise DuelError(
+                f"rows must be a 1-D int64 array of game indices, got {np.asarray(rows).dtype} {np.shape(rows)}"
+            )
         if not _observe(rows, self.state, self.d, self.q, out):
             raise DuelError(f"rows {rows.tolist()}: a game index out of range for {self.n} games")
         return out

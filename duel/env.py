@@ -137,8 +137,10 @@ def batch_numbers(actions) -> np.ndarray:
         return actions
     converted = numbers(actions)
     if converted is None:
-        raise ActionError(f"actions are not numbers: {type(actions).__name__}"
-                          + (f" of {actions.dtype}" if isinstance(actions, np.ndarray) else ""))
+        raise ActionError(
+            f"actions are not numbers: {type(actions).__name__}"
+            + (f" of {actions.dtype}" if isinstance(actions, np.ndarray) else "")
+        )
     return converted
 
 
@@ -169,13 +171,17 @@ def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | N
         from duel.rewards import SHAPING, Shaping
 
         if step_reward not in SHAPING:
-            raise DuelError(f"step_reward {step_reward!r}: no such shaping set; known: {', '.join(SHAPING)} "
-                            "(docs/env.md, \"Shaping\"), or pass a function of an observation array (..., 13)")
+            raise DuelError(
+                f"step_reward {step_reward!r}: no such shaping set; known: {', '.join(SHAPING)} "
+                '(docs/env.md, "Shaping"), or pass a function of an observation array (..., 13)'
+            )
         return Shaping(step_reward, rules=rules or Rules())
     name = getattr(step_reward, "__qualname__", None) or repr(step_reward)
     if not callable(step_reward):
-        raise DuelError(f"step_reward {step_reward!r}: not a function; pass a function of an observation "
-                        "array (..., 13) returning (...)")
+        raise DuelError(
+            f"step_reward {step_reward!r}: not a function; pass a function of an observation "
+            "array (..., 13) returning (...)"
+        )
     try:
         signature = inspect.signature(step_reward)
     except (TypeError, ValueError):  # some builtins have no signature to read: they are taken as given
@@ -183,13 +189,15 @@ def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | N
     try:
         signature.bind(np.empty((0, OBS_SIZE), dtype=np.float32))
     except TypeError:
-        raise DuelError(f"step_reward {name}{signature}: it is called with one argument, an observation "
-                        "array (..., 13)") from None
+        raise DuelError(
+            f"step_reward {name}{signature}: it is called with one argument, an observation array (..., 13)"
+        ) from None
     return step_reward
 
 
-def game_info(state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE,
-              rules: Rules | None = None) -> dict:
+def game_info(
+    state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE, rules: Rules | None = None
+) -> dict:
     """The per-side info dict of one game (see "Infos" above) from its state (2, 6), timers (2,) and the
     game's :class:`duel.rules.Rules`."""
     red, blue = state.tolist()
@@ -211,15 +219,22 @@ def terminal_rewards(outcome: Outcome) -> tuple[float, float]:
 
 
 _TERMINAL_REWARDS = tuple(
-    (0.0, 0.0) if o.winner is None else (1.0, -1.0) if o.winner == "red" else (-1.0, 1.0) for o in Outcome)
+    (0.0, 0.0) if o.winner is None else (1.0, -1.0) if o.winner == "red" else (-1.0, 1.0) for o in Outcome
+)
 
 
 class DuelEnv(ParallelEnv):
     __doc__ = __doc__
     metadata = {"name": "duel_v0", "render_modes": list(RENDER_MODES), "render_fps": round(1 / physics.DT)}
 
-    def __init__(self, scenario: str | Scenario = "training", step_reward: StepReward | None = None,
-                 render_mode: str | None = None, rerun_path: str | None = None, **overrides):
+    def __init__(
+        self,
+        scenario: str | Scenario = "training",
+        step_reward: StepReward | None = None,
+        render_mode: str | None = None,
+        rerun_path: str | None = None,
+        **overrides,
+    ):
         check_render_mode(render_mode)
         self.scenario = load_scenario(scenario, **overrides)
         self.step_reward = check_step_reward(step_reward, self.scenario.game_rules())
@@ -290,8 +305,13 @@ class DuelEnv(ParallelEnv):
             self._render_step(observations)
         if outcome is not Outcome.NONE:
             self.agents = []
-        return (observations, {"red": red_reward, "blue": blue_reward},
-                {"red": terminated, "blue": terminated}, {"red": truncated, "blue": truncated}, infos)
+        return (
+            observations,
+            {"red": red_reward, "blue": blue_reward},
+            {"red": terminated, "blue": terminated},
+            {"red": truncated, "blue": truncated},
+            infos,
+        )
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the frame of both tracks so far; ``rerun``: nothing (every step is already logged)."""
@@ -300,8 +320,9 @@ class DuelEnv(ParallelEnv):
             return None
         if self.render_mode == "rgb_array" and self._tracks:
             states, timers = zip(*self._tracks)
-            return game_frame(np.array(states), np.array(timers), self.scenario.game_rules(), self._title,
-                              self.outcome.label)
+            return game_frame(
+                np.array(states), np.array(timers), self.scenario.game_rules(), self._title, self.outcome.label
+            )
         return None
 
     def close(self) -> None:
@@ -315,16 +336,21 @@ class DuelEnv(ParallelEnv):
             self._tracks.append((state.copy(), self.core.timers[0].copy()))
         if self._live is not None:
             red, blue = observations["red"], observations["blue"]
-            self._live.log(int(self.core.steps[0]), state, float(red[10]), np.array([red[11], blue[11]]),
-                           self.core.timers[0], self.outcome.label)
+            self._live.log(
+                int(self.core.steps[0]),
+                state,
+                float(red[10]),
+                np.array([red[11], blue[11]]),
+                self.core.timers[0],
+                self.outcome.label,
+            )
 
     def _observations(self) -> dict[str, np.ndarray]:
         obs = self.core.observe(self._obs)[0].copy()  # a fresh array each step: callers may keep it
         return {"red": obs[0], "blue": obs[1]}
 
     def _infos(self) -> dict[str, dict]:
-        red = game_info(self.core.state[0], self.core.timers[0], int(self.core.steps[0]), self.outcome,
-                        self.core.rules)
+        red = game_info(self.core.state[0], self.core.timers[0], int(self.core.steps[0]), self.outcome, self.core.rules)
         # One dict per side: wrappers (SuperSuit) write a side's own terminal_observation into it.
         return {"red": red, "blue": {**red}}
 
@@ -336,8 +362,9 @@ class DuelEnv(ParallelEnv):
 def _check_agents(actions) -> None:
     """:class:`ActionError` unless ``actions`` is a mapping whose keys are agents of the game."""
     if not isinstance(actions, Mapping):
-        raise ActionError(f"step takes a dict {{agent: action}} for the agents red and blue, "
-                          f"got {type(actions).__name__}")
+        raise ActionError(
+            f"step takes a dict {{agent: action}} for the agents red and blue, got {type(actions).__name__}"
+        )
     stranger = next((agent for agent in actions if agent not in SIDES), None)
     if stranger is not None:
         raise ActionError(f"{stranger!r}: not an agent of this game (the agents are red and blue)")
@@ -347,7 +374,12 @@ _FIRST = np.zeros(1, dtype=np.int64)
 _OUTCOMES = tuple(Outcome)  # code -> member, faster than Outcome(code) in the per-step loop
 
 
-def parallel_env(scenario: str | Scenario = "training", step_reward: StepReward | None = None,
-                 render_mode: str | None = None, rerun_path: str | None = None, **overrides) -> DuelEnv:
+def parallel_env(
+    scenario: str | Scenario = "training",
+    step_reward: StepReward | None = None,
+    render_mode: str | None = None,
+    rerun_path: str | None = None,
+    **overrides,
+) -> DuelEnv:
     """The PettingZoo ParallelEnv of one duel; see :class:`DuelEnv` for its manual."""
     return DuelEnv(scenario, step_reward=step_reward, render_mode=render_mode, rerun_path=rerun_path, **overrides)

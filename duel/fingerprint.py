@@ -65,8 +65,9 @@ def short(fingerprint: dict[str, str] | str) -> str:
     """Sixteen hex digits standing for a whole fingerprint (data files by contents only), for each results line."""
     if isinstance(fingerprint, dict):
         named = {k: v for k, v in fingerprint.items() if not k.startswith("data ")}
-        fingerprint = json.dumps([named, sorted(v for k, v in fingerprint.items() if k.startswith("data "))],
-                                 sort_keys=True)
+        fingerprint = json.dumps(
+            [named, sorted(v for k, v in fingerprint.items() if k.startswith("data "))], sort_keys=True
+        )
     return hashlib.sha256(fingerprint.encode()).hexdigest()[:16]
 
 
@@ -118,8 +119,9 @@ def _package_sources(top: str) -> tuple[tuple[str, Path], ...]:
         return ()  # installed: its version says what it is
     named = [(f.name, f) for f in files]
     for root in map(Path, roots):
-        named.extend((str(p.relative_to(root.parent)), p)
-                     for p in sorted(root.rglob("*.py")) if "__pycache__" not in p.parts)
+        named.extend(
+            (str(p.relative_to(root.parent)), p) for p in sorted(root.rglob("*.py")) if "__pycache__" not in p.parts
+        )
         if len(named) > MAX_CODE_FILES:
             return ()
     return tuple(named)

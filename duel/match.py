@@ -48,14 +48,32 @@ def history(results: list[dict], a: str, b: str, scenario: str, sprt: SPRT) -> l
     path = []
     for i in range(1, len(mine) + 1):
         state = state_of(mine[:i], a, b, scenario, sprt)
-        path.append({"games": i, "llr": state.llr, "lower": lower, "upper": upper, "elo": state.stats["elo"],
-                     "elo_ci95": state.stats["elo_ci95"] or [None, None]})
+        path.append(
+            {
+                "games": i,
+                "llr": state.llr,
+                "lower": lower,
+                "upper": upper,
+                "elo": state.stats["elo"],
+                "elo_ci95": state.stats["elo_ci95"] or [None, None],
+            }
+        )
     return path
 
 
-def play_match(a: str, b: str, scenario: str, sprt: SPRT, max_games: int, out: str | Path, seed: int = 0,
-               workers: int = 1, time_limit_s: float = 1.0,
-               report: Callable[[MatchState], None] | None = None, restart: bool = False) -> MatchState:
+def play_match(
+    a: str,
+    b: str,
+    scenario: str,
+    sprt: SPRT,
+    max_games: int,
+    out: str | Path,
+    seed: int = 0,
+    workers: int = 1,
+    time_limit_s: float = 1.0,
+    report: Callable[[MatchState], None] | None = None,
+    restart: bool = False,
+) -> MatchState:
     """Play (or resume) the match in ``out``; returns where it stands when it stops.
 
     The folder is checked as a tournament's is (its agents, what they load, the scenario, seed, time limit

@@ -99,8 +99,14 @@ def pentanomial(results: list[dict], a: str, b: str, scenario: str | None = None
         if len(games) != 2 or {g["red"] for g in games} != {a, b}:
             continue
         points = sorted(game_points(g, a) for g in games)
-        key = {(0.0, 0.0): "LL", (0.0, 0.5): "LD", (0.5, 0.5): "DD", (0.0, 1.0): "WL",
-               (0.5, 1.0): "WD", (1.0, 1.0): "WW"}[tuple(points)]
+        key = {
+            (0.0, 0.0): "LL",
+            (0.0, 0.5): "LD",
+            (0.5, 0.5): "DD",
+            (0.0, 1.0): "WL",
+            (0.5, 1.0): "WD",
+            (1.0, 1.0): "WW",
+        }[tuple(points)]
         counts[key] += 1
     return counts
 
@@ -251,18 +257,18 @@ def _scan_t_value(frequencies: list[float], ref: float, t: float) -> list[float]
     x = np.array(SCORES)
     f = np.array(frequencies)
     mu = np.linspace(ref, 1.0, SCAN + 2)[1:-1] if t > 0 else np.linspace(0.0, ref, SCAN + 2)[1:-1]
-    m2 = mu ** 2 + ((mu - ref) / t) ** 2
+    m2 = mu**2 + ((mu - ref) / t) ** 2
     node = np.clip(np.floor(mu * 4.0).astype(int), 0, 3)
     hull = x[node] ** 2 + (x[node] + x[node + 1]) * (mu - x[node])  # the least m₂ of a mean μ on the scores
     inside = (m2 < mu - 1e-9) & (m2 > hull + 1e-9)
     if not inside.any():
         return None
     mu, m2 = mu[inside], m2[inside]
-    g0, g1 = x - mu[:, None], x ** 2 - m2[:, None]
+    g0, g1 = x - mu[:, None], x**2 - m2[:, None]
     l0, l1 = np.zeros(len(mu)), np.zeros(len(mu))
     for _ in range(30):
         d = 1.0 + l0[:, None] * g0 + l1[:, None] * g1
-        w, w2 = f / d, f / d ** 2
+        w, w2 = f / d, f / d**2
         r0, r1 = (w * g0).sum(axis=1), (w * g1).sum(axis=1)  # minus the gradient of −Σ f ln d
         h00, h01, h11 = (w2 * g0 * g0).sum(axis=1), (w2 * g0 * g1).sum(axis=1), (w2 * g1 * g1).sum(axis=1)
         det = h00 * h11 - h01 * h01 + 1e-300
@@ -312,8 +318,17 @@ def summary(counts: dict[str, int]) -> dict:
     ``"lost"`` where every one was lost, else None. The estimates take :data:`PRIOR` on each pair score."""
     pairs, mean, _ = moments(counts)
     if not pairs:
-        return {"pentanomial": counts, "pairs": 0, "score": None, "elo": None, "elo_ci95": None, "nelo": None,
-                "los": None, "sweep": None, "elo_unit": "logistic"}
+        return {
+            "pentanomial": counts,
+            "pairs": 0,
+            "score": None,
+            "elo": None,
+            "elo_ci95": None,
+            "nelo": None,
+            "los": None,
+            "sweep": None,
+            "elo_unit": "logistic",
+        }
     smoothed = [n + PRIOR for n in five(counts)]
     total = sum(smoothed)
     centre = sum(n * x for n, x in zip(smoothed, SCORES)) / total
@@ -322,10 +337,17 @@ def summary(counts: dict[str, int]) -> dict:
     se = math.sqrt(variance / total)
     los = 0.5 * (1.0 + math.erf((centre - 0.5) / (se * math.sqrt(2.0))))
     sweep = "won" if counts["WW"] == pairs else "lost" if counts["LL"] == pairs else None
-    return {"pentanomial": counts, "pairs": pairs, "score": mean, "elo": _finite(elo_of_score(centre)),
-            "elo_ci95": [_finite(elo_of_score(low)), _finite(elo_of_score(high))],
-            "nelo": (centre - 0.5) / math.sqrt(2.0 * variance) * NELO_PER_T, "los": los, "sweep": sweep,
-            "elo_unit": "logistic"}
+    return {
+        "pentanomial": counts,
+        "pairs": pairs,
+        "score": mean,
+        "elo": _finite(elo_of_score(centre)),
+        "elo_ci95": [_finite(elo_of_score(low)), _finite(elo_of_score(high))],
+        "nelo": (centre - 0.5) / math.sqrt(2.0 * variance) * NELO_PER_T,
+        "los": los,
+        "sweep": sweep,
+        "elo_unit": "logistic",
+    }
 
 
 def _finite(value: float) -> float | None:
@@ -391,8 +413,7 @@ class SPRT:
         return "normalized Elo" if self.model == "normalized" else "logistic Elo"
 
     def describe(self) -> str:
-        return (f"elo0 = {self.elo0:g}, elo1 = {self.elo1:g} {self.unit}, alpha = {self.alpha:g}, "
-                f"beta = {self.beta:g}")
+        return f"elo0 = {self.elo0:g}, elo1 = {self.elo1:g} {self.unit}, alpha = {self.alpha:g}, beta = {self.beta:g}"
 
     @property
     def bounds(self) -> tuple[float, float]:
@@ -422,5 +443,19 @@ def _llr(sprt: SPRT, counts: tuple[float, ...]) -> float:
     return total * sum(f * math.log(b / a) for f, a, b in zip(frequencies, p0, p1))
 
 
-__all__ = ["PAIR_SCORES", "PRIOR", "SCORES", "SPRT", "elo_of_score", "elo_text", "five", "game_points",
-           "mle_expected", "mle_t_value", "moments", "pentanomial", "secular", "summary"]
+__all__ = [
+    "PAIR_SCORES",
+    "PRIOR",
+    "SCORES",
+    "SPRT",
+    "elo_of_score",
+    "elo_text",
+    "five",
+    "game_points",
+    "mle_expected",
+    "mle_t_value",
+    "moments",
+    "pentanomial",
+    "secular",
+    "summary",
+]

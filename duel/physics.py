@@ -32,7 +32,6 @@ THETA_MAX_DEG = 60.0
 THETA_MAX = math.radians(THETA_MAX_DEG)
 
 
-
 class Kernel:
     """A function compiled by numba on its first call, from Python or from another kernel.
 

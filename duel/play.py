@@ -87,8 +87,16 @@ class GameResult:
         return f"{self.winner or 'nobody'} wins: {self.outcome} after {self.steps} steps"
 
     def as_dict(self) -> dict:
-        return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
-                "outcome": self.outcome, "winner": self.winner, "steps": self.steps, "error": self.error}
+        return {
+            "red": self.red,
+            "blue": self.blue,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "outcome": self.outcome,
+            "winner": self.winner,
+            "steps": self.steps,
+            "error": self.error,
+        }
 
 
 class Forfeit(Exception):
@@ -116,8 +124,9 @@ class Referee:
     side for a worker that dies or hangs.
     """
 
-    def __init__(self, time_limit_s: float = 1.0, acting=None, since=None,
-                 on_hang: Callable[[str], None] | None = None):
+    def __init__(
+        self, time_limit_s: float = 1.0, acting=None, since=None, on_hang: Callable[[str], None] | None = None
+    ):
         self.time_limit_s = bounds.time_limit(time_limit_s, "time_limit_s")
         self.acting, self.since = acting, since
         self.on_hang = on_hang
@@ -149,8 +158,10 @@ class Referee:
             calling = self._calling_now
             if calling is not None and time.perf_counter() - calling[1] > self.time_limit_s + HANG_GRACE_S:
                 player = calling[0]
-                self.on_hang(f"{player.name} ({player.side}): act did not return within the "
-                             f"{self.time_limit_s:g} s decision time limit, nor when interrupted")
+                self.on_hang(
+                    f"{player.name} ({player.side}): act did not return within the "
+                    f"{self.time_limit_s:g} s decision time limit, nor when interrupted"
+                )
                 return
 
     def _calling(self, player: Player | None, untimed: bool = False) -> None:
@@ -216,8 +227,14 @@ class _Unrefereed:
         return player.act(obs, info, step)
 
 
-def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario = "training",
-              seed: int = 0, record: bool = False, referee: Referee | None = None) -> GameResult:
+def play_game(
+    red: str | AgentSpec,
+    blue: str | AgentSpec,
+    scenario: str | Scenario = "training",
+    seed: int = 0,
+    record: bool = False,
+    referee: Referee | None = None,
+) -> GameResult:
     """One whole game. Raises :class:`duel.errors.PluginError` if a plug-in fails,
     unless a ``referee`` makes the failing side forfeit (outcome ``"forfeit"``)."""
     env = DuelEnv(scenario)
@@ -241,16 +258,41 @@ def play_game(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
                     trace.add(env.core)
     except Forfeit as forfeit:
         winner = "blue" if forfeit.side == "red" else "red"
-        return GameResult(seed, players[0].name, players[1].name, env.scenario.name, "forfeit", winner, step,
-                          trace, error=str(forfeit), players=players)
+        return GameResult(
+            seed,
+            players[0].name,
+            players[1].name,
+            env.scenario.name,
+            "forfeit",
+            winner,
+            step,
+            trace,
+            error=str(forfeit),
+            players=players,
+        )
     info = infos["red"]
-    return GameResult(seed, players[0].name, players[1].name, env.scenario.name,
-                      info["outcome"], info["winner"], info["step"], trace, players=players)
+    return GameResult(
+        seed,
+        players[0].name,
+        players[1].name,
+        env.scenario.name,
+        info["outcome"],
+        info["winner"],
+        info["step"],
+        trace,
+        players=players,
+    )
 
 
-def play_many(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int],
-              workers: int = 1, time_limit_s: float | None = None,
-              on_hang: Callable[[str], None] | None = None) -> Iterator[GameResult]:
+def play_many(
+    red: str | AgentSpec,
+    blue: str | AgentSpec,
+    scenario: str | Scenario,
+    seeds: list[int],
+    workers: int = 1,
+    time_limit_s: float | None = None,
+    on_hang: Callable[[str], None] | None = None,
+) -> Iterator[GameResult]:
     """Play one game per seed; results in seed order. With ``workers`` > 1, in that many processes.
 
     ``time_limit_s``: each decision's limit, past which the side forfeits (None: no limit, in this process;
@@ -277,13 +319,22 @@ def play_many(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scena
         finished[index_of[line["seed"]].pop(0)] = line
         while waiting is not None and waiting in finished:
             line = finished.pop(waiting)
-            yield GameResult(line["seed"], line["red"], line["blue"], name,
-                             line["outcome"], line["winner"], line["steps"], error=line["error"])
+            yield GameResult(
+                line["seed"],
+                line["red"],
+                line["blue"],
+                name,
+                line["outcome"],
+                line["winner"],
+                line["steps"],
+                error=line["error"],
+            )
             waiting = next(order, None)
 
 
-def play_batch(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int],
-               parallel: int = 64) -> Iterator[GameResult]:
+def play_batch(
+    red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int], parallel: int = 64
+) -> Iterator[GameResult]:
     """The games of :func:`play_many`, up to ``parallel`` at once on :func:`duel.batch_env`; results in seed order.
 
     Every game has the start and agent seeds :func:`play_game` gives it, so a
@@ -328,14 +379,22 @@ def play_batch(red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scen
             ended = slot_game[slot]
             if ended is not None:
                 outcome = Outcome(int(info["outcome"][slot]))
-                finished[ended] = GameResult(seeds[ended], players[0].name, players[1].name, scenario.name,
-                                             outcome.label, outcome.winner, int(info["episode_steps"][slot]))
+                finished[ended] = GameResult(
+                    seeds[ended],
+                    players[0].name,
+                    players[1].name,
+                    scenario.name,
+                    outcome.label,
+                    outcome.winner,
+                    int(info["episode_steps"][slot]),
+                )
             slot_game[slot] = game
         restarted = [(slot, slot_game[slot]) for slot in done if slot_game[slot] is not None]
         if restarted:
             for player in players:
-                player.reset([agent_seed(seeds[g], player.side) for _, g in restarted],
-                             games=[slot for slot, _ in restarted])
+                player.reset(
+                    [agent_seed(seeds[g], player.side) for _, g in restarted], games=[slot for slot, _ in restarted]
+                )
         while emitted in finished:
             yield finished.pop(emitted)
             emitted += 1
@@ -370,15 +429,31 @@ class Evaluation:
         return (float(interval.low), float(interval.high))
 
     def as_dict(self) -> dict:
-        return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed,
-                "episodes": self.episodes, "success_rate": self.success_rate, "ci95": list(self.ci95),
-                "outcomes": self.outcomes, "mean_steps": self.mean_steps}
+        return {
+            "red": self.red,
+            "blue": self.blue,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "success_rate": self.success_rate,
+            "ci95": list(self.ci95),
+            "outcomes": self.outcomes,
+            "mean_steps": self.mean_steps,
+        }
 
 
-def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episodes: int = 100,
-             seed: int = 0, workers: int = 1,
-             progress: Callable[[GameResult], None] | None = None, batch: int = 0,
-             time_limit_s: float | None = None, on_hang: Callable[[str], None] | None = None) -> Evaluation:
+def evaluate(
+    red: str,
+    blue: str,
+    scenario: str | Scenario = "training",
+    episodes: int = 100,
+    seed: int = 0,
+    workers: int = 1,
+    progress: Callable[[GameResult], None] | None = None,
+    batch: int = 0,
+    time_limit_s: float | None = None,
+    on_hang: Callable[[str], None] | None = None,
+) -> Evaluation:
     """Play ``episodes`` seeded games and count their outcomes; with ``batch`` > 0, that many
     at once in this process (:func:`play_batch`) instead of one by one in ``workers``.
 
@@ -394,8 +469,11 @@ def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episode
     total_steps = 0
     red_name = blue_name = None
     seeds = game_seeds(seed, episodes)
-    games = (play_batch(red, blue, scenario, seeds, batch) if batch > 0
-             else play_many(red, blue, given if workers > 1 else scenario, seeds, workers, time_limit_s, on_hang))
+    games = (
+        play_batch(red, blue, scenario, seeds, batch)
+        if batch > 0
+        else play_many(red, blue, given if workers > 1 else scenario, seeds, workers, time_limit_s, on_hang)
+    )
     for result in games:
         if result.outcome == "forfeit":
             raise PluginError(result.error)
@@ -404,5 +482,6 @@ def evaluate(red: str, blue: str, scenario: str | Scenario = "training", episode
         red_name, blue_name = result.red, result.blue
         if progress is not None:
             progress(result)
-    return Evaluation(red_name, blue_name, scenario.name, seed, episodes, outcomes,
-                      total_steps / episodes if episodes else math.nan)
+    return Evaluation(
+        red_name, blue_name, scenario.name, seed, episodes, outcomes, total_steps / episodes if episodes else math.nan
+    )

@@ -61,8 +61,7 @@ def _save(figure, path: Path) -> Path:
     return path
 
 
-def standings_plot(table: list[dict], wins: np.ndarray, games: np.ndarray, path: str | Path,
-                   title: str = "") -> Path:
+def standings_plot(table: list[dict], wins: np.ndarray, games: np.ndarray, path: str | Path, title: str = "") -> Path:
     """``table``: standings rows (``agent``, ``elo``, ``elo_ci95``), best first; ``wins[i, j]`` the points
     agent i took from agent j and ``games[i, j]`` their games, in the table's order."""
     path = check_plot_path(path)
@@ -148,8 +147,14 @@ def evaluation_plot(evaluations: list[dict], path: str | Path, title: str = "") 
         shares = np.array([evaluation["outcomes"].get(o, 0) / total for o in outcomes])
         low, high = np.array([wilson(evaluation["outcomes"].get(o, 0), total) for o in outcomes]).T
         x = np.arange(len(outcomes)) + (s - (len(evaluations) - 1) / 2) * width
-        axes.bar(x, shares, width, yerr=[shares - low, high - shares], capsize=3,
-                 label=f"{evaluation['scenario']} ({total} games)")
+        axes.bar(
+            x,
+            shares,
+            width,
+            yerr=[shares - low, high - shares],
+            capsize=3,
+            label=f"{evaluation['scenario']} ({total} games)",
+        )
     axes.set_xticks(range(len(outcomes)), outcomes, rotation=20)
     axes.set_ylim(0, 1)
     axes.set_ylabel("share of games (95% Wilson interval)")

@@ -82,8 +82,10 @@ def parse_spec(text: str) -> AgentSpec:
     """``"scripted[noise=0.3]"`` -> ``AgentSpec("scripted", {"noise": 0.3})``."""
     match = _SPEC.match(text.strip())
     if not match:
-        raise PluginError(f"{text!r}: not an agent name (expected NAME, module:attr or file.py:attr, "
-                          "optionally followed by [key=value,...])")
+        raise PluginError(
+            f"{text!r}: not an agent name (expected NAME, module:attr or file.py:attr, "
+            "optionally followed by [key=value,...])"
+        )
     params: dict[str, Any] = {}
     for item in _split_params(match["params"] or ""):
         key, sep, value = item.partition("=")
@@ -167,8 +169,9 @@ def about(name: str, names: dict[str, str] | None = None) -> tuple[str, str]:
         if parameter == "seed":
             continue
         unset = "=shipped" if parameter == "checkpoint" else "=unset"  # a learned agent's own weights
-        shown.append(parameter + ("" if default is _NO_DEFAULT else unset if default is None
-                                  else f"={_toml_value(default)}"))
+        shown.append(
+            parameter + ("" if default is _NO_DEFAULT else unset if default is None else f"={_toml_value(default)}")
+        )
     return (doc.splitlines()[0] if doc else ""), ", ".join(shown)
 
 
@@ -192,8 +195,11 @@ def _listing(name: str, names: dict[str, str]) -> tuple[str, list[tuple[str, Any
         signature = inspect.signature(target)
     except (TypeError, ValueError):
         return inspect.getdoc(target) or "", []
-    params = [(p.name, _NO_DEFAULT if p.default is p.empty else p.default) for p in signature.parameters.values()
-              if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    params = [
+        (p.name, _NO_DEFAULT if p.default is p.empty else p.default)
+        for p in signature.parameters.values()
+        if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    ]
     return inspect.getdoc(target) or "", params
 
 
@@ -216,10 +222,19 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
         return None
     tree = _parsed(spec.origin)
     top = {node.name: node for node in tree.body if isinstance(node, (ast.ClassDef, ast.FunctionDef))}
-    constants = {t.id: node.value for node in tree.body if isinstance(node, ast.Assign)
-                 for t in node.targets if isinstance(t, ast.Name)}
-    imported = {(alias.asname or alias.name): (node.module, alias.name) for node in tree.body
-                if isinstance(node, ast.ImportFrom) and node.module and not node.level for alias in node.names}
+    constants = {
+        t.id: node.value
+        for node in tree.body
+        if isinstance(node, ast.Assign)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    imported = {
+        (alias.asname or alias.name): (node.module, alias.name)
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level
+        for alias in node.names
+    }
 
     def value(node):
         if isinstance(node, ast.Name) and node.id in constants:
@@ -228,7 +243,7 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
 
     def signature_of(function: ast.FunctionDef, skip_first: bool):
         args = function.args
-        positional = [*args.posonlyargs, *args.args][1 if skip_first else 0:]
+        positional = [*args.posonlyargs, *args.args][1 if skip_first else 0 :]
         defaults = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [value(d) for d in args.defaults]
         keyword = [(a.arg, _NO_DEFAULT if d is None else value(d)) for a, d in zip(args.kwonlyargs, args.kw_defaults)]
         return [(a.arg, d) for a, d in zip(positional, defaults)] + keyword
@@ -251,8 +266,13 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
     base = node.bases[0]
     if len(node.bases) > 1 or not isinstance(base, ast.Name):
         return None
-    inherited = (_static_listing(module_name, base.id, depth + 1) if base.id in top
-                 else _static_listing(*imported[base.id], depth + 1) if base.id in imported else None)
+    inherited = (
+        _static_listing(module_name, base.id, depth + 1)
+        if base.id in top
+        else _static_listing(*imported[base.id], depth + 1)
+        if base.id in imported
+        else None
+    )
     return None if inherited is None else (doc or inherited[0], inherited[1])
 
 
@@ -301,8 +321,9 @@ def _resolve(target: str) -> Any:
     module_name, sep, attr = target.rpartition(":")
     if not sep:
         known = ", ".join(sorted(names)) or "none"
-        raise PluginError(f"unknown agent {target!r}; registered: {known}; "
-                          "or name one as module:attr or path/to/file.py:attr")
+        raise PluginError(
+            f"unknown agent {target!r}; registered: {known}; or name one as module:attr or path/to/file.py:attr"
+        )
     if module_name.endswith(".py"):
         module = _import_file(Path(module_name))
     else:
@@ -367,14 +388,17 @@ class Player:
         try:
             action = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
-            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned "
-                              f"{type(action).__name__}, not numbers") from None
+            raise PluginError(
+                f"{self.name} ({self.side}) at step {step}: act returned {type(action).__name__}, not numbers"
+            ) from None
         if action.shape != (3,):
-            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned shape "
-                              f"{action.shape}, expected (3,)")
+            raise PluginError(
+                f"{self.name} ({self.side}) at step {step}: act returned shape {action.shape}, expected (3,)"
+            )
         if not np.isfinite(action).all():
-            raise PluginError(f"{self.name} ({self.side}) at step {step}: act returned a "
-                              f"non-finite action {action.tolist()}")
+            raise PluginError(
+                f"{self.name} ({self.side}) at step {step}: act returned a non-finite action {action.tolist()}"
+            )
         return action
 
 
@@ -441,9 +465,13 @@ class BatchPlayer:
                     _guarded(who, "reset", reset, self.side, int(seeds[0]))
             reset_games = getattr(self.agents[0], "reset_games", None)
             if reset_games is not None:
-                _guarded(who, "reset_games", reset_games,
-                         np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64),
-                         [int(s) for s in seeds])
+                _guarded(
+                    who,
+                    "reset_games",
+                    reset_games,
+                    np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64),
+                    [int(s) for s in seeds],
+                )
             return
         games = range(self.k) if games is None else games
         for g, seed in zip(games, seeds):
@@ -454,13 +482,16 @@ class BatchPlayer:
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
         if self.batched:
-            actions = np.asarray(_guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch,
-                                          obs, info), dtype=np.float64)
+            actions = np.asarray(
+                _guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch, obs, info),
+                dtype=np.float64,
+            )
         else:
             actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
         if actions.shape != (self.k, 3):
-            raise PluginError(f"{self.name} ({self.side}): act_batch returned shape {actions.shape}, "
-                              f"expected {(self.k, 3)}")
+            raise PluginError(
+                f"{self.name} ({self.side}): act_batch returned shape {actions.shape}, expected {(self.k, 3)}"
+            )
         if not np.isfinite(actions).all():
             game = int(np.argwhere(~np.isfinite(actions).all(axis=1))[0, 0])
             raise PluginError(f"{self.name} ({self.side}): non-finite action in game {game}")
@@ -470,8 +501,11 @@ class BatchPlayer:
         from duel.env import game_info  # here: listing or naming agents must not start the simulation's imports
 
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
-        action = np.asarray(_guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one),
-                            dtype=np.float64)
+        action = np.asarray(
+            _guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one), dtype=np.float64
+        )
         if action.shape != (3,):
-            raise PluginError(f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)")
+            raise PluginError(
+                f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)"
+            )
         return action

@@ -103,21 +103,34 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
                 color = COLORS[side]
                 positions = state[:, i, :3]
                 rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
-                rec.log(f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]),
-                        static=True)
+                rec.log(
+                    f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]), static=True
+                )
                 rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
-                rec.send_columns(f"world/{side}/cone", times, rr.Transform3D.columns(
-                    translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])))
-                rec.log(f"world/tracks/{side}", rr.LineStrips3D([positions.astype(np.float32)], colors=[color], radii=[10.0]),
-                        static=True)
+                rec.send_columns(
+                    f"world/{side}/cone",
+                    times,
+                    rr.Transform3D.columns(
+                        translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
+                    ),
+                )
+                rec.log(
+                    f"world/tracks/{side}",
+                    rr.LineStrips3D([positions.astype(np.float32)], colors=[color], radii=[10.0]),
+                    static=True,
+                )
                 if side in trace.options:
                     _send_options(rec, side, trace.options[side], steps)
             # One entity per metric, one series per side (red first), as one column each.
             colors = [COLORS[side] for side in SIDES]
-            for entity, values in (("metrics/distance", arrays["d"][:, None]),
-                                   ("metrics/q_m", np.degrees(arrays["q"])),
-                                   ("metrics/capture_timer", arrays["timers"].astype(np.float64))):
-                rec.send_columns(entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values)))
+            for entity, values in (
+                ("metrics/distance", arrays["d"][:, None]),
+                ("metrics/q_m", np.degrees(arrays["q"])),
+                ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
+            ):
+                rec.send_columns(
+                    entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
+                )
                 if values.shape[1] == 2:
                     rec.log(entity, rr.SeriesLines(colors=colors, names=list(SIDES)), static=True)
             last = int(steps[-1])
@@ -138,9 +151,11 @@ def _send_options(rec: rr.RecordingStream, side: str, options: list, steps: np.n
     values = sorted(set(labels))
     rec.log(f"option/{side}", rr.StateConfiguration(values=values, labels=values), static=True)
     idx = np.asarray(changes)
-    rec.send_columns(f"option/{side}",
-                     [rr.TimeColumn("step", sequence=steps[idx]), rr.TimeColumn("sim_time", duration=steps[idx] * DT)],
-                     rr.StateChange.columns(state=[labels[i] for i in changes]))
+    rec.send_columns(
+        f"option/{side}",
+        [rr.TimeColumn("step", sequence=steps[idx]), rr.TimeColumn("sim_time", duration=steps[idx] * DT)],
+        rr.StateChange.columns(state=[labels[i] for i in changes]),
+    )
 
 
 def check_recording(path: str | Path) -> Path:

@@ -34,8 +34,14 @@ def check_render_mode(render_mode: str | None) -> None:
         raise DuelError(f"render_mode {render_mode!r}: choose None, {', '.join(map(repr, RENDER_MODES))}")
 
 
-def game_frame(states: np.ndarray, timers: np.ndarray, rules: Rules, title: str = "", outcome: str | None = None,
-               size: tuple[int, int] = (960, 540)) -> np.ndarray:
+def game_frame(
+    states: np.ndarray,
+    timers: np.ndarray,
+    rules: Rules,
+    title: str = "",
+    outcome: str | None = None,
+    size: tuple[int, int] = (960, 540),
+) -> np.ndarray:
     """The game so far as a (height, width, 3) uint8 picture a person can read.
 
     ``states`` (T, 2, 6) and ``timers`` (T, 2) are every step's state and capture timers. Left, the view from
@@ -64,8 +70,18 @@ def game_frame(states: np.ndarray, timers: np.ndarray, rules: Rules, title: str 
         top.plot(east_km[-1, i], north_km[-1, i], "o", color=colours[who], ms=6)
         heading = math.degrees(states[-1, i, 5])  # from north towards east; matplotlib counts from east anticlockwise
         centre = 90.0 - heading
-        top.add_patch(Wedge((east_km[-1, i], north_km[-1, i]), reach, centre - rules.q_max_deg, centre + rules.q_max_deg,
-                            width=reach - rules.d_min / 1000, color=colours[who], alpha=0.18, lw=0))
+        top.add_patch(
+            Wedge(
+                (east_km[-1, i], north_km[-1, i]),
+                reach,
+                centre - rules.q_max_deg,
+                centre + rules.q_max_deg,
+                width=reach - rules.d_min / 1000,
+                color=colours[who],
+                alpha=0.18,
+                lw=0,
+            )
+        )
         seconds = np.arange(len(states)) * DT
         side.plot(seconds, up_km[:, i], color=colours[who], lw=1.5, label=who)
     low_e, high_e = east_km.min() - reach, east_km.max() + reach
@@ -83,18 +99,32 @@ def game_frame(states: np.ndarray, timers: np.ndarray, rules: Rules, title: str 
     top.plot([x0, x0 + bar], [y0, y0], color="black", lw=3)
     top.text(x0 + bar / 2, y0 + 0.02 * span, f"{bar:g} km", ha="center", va="bottom", fontsize=9)
     ax, ay = mid_e + span / 2 - 0.07 * span, mid_n + span / 2 - 0.16 * span
-    top.annotate("N", xy=(ax, ay + 0.1 * span), xytext=(ax, ay), ha="center", va="top", fontsize=11, weight="bold",
-                 arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.5})
-    top.legend(loc="upper left", fontsize=9, title=f"shaded: threat zone\n±{rules.q_max_deg:g}°, "
-               f"{rules.d_min / 1000:g}–{rules.d_max / 1000:g} km", title_fontsize=8)
+    top.annotate(
+        "N",
+        xy=(ax, ay + 0.1 * span),
+        xytext=(ax, ay),
+        ha="center",
+        va="top",
+        fontsize=11,
+        weight="bold",
+        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.5},
+    )
+    top.legend(
+        loc="upper left",
+        fontsize=9,
+        title=f"shaded: threat zone\n±{rules.q_max_deg:g}°, {rules.d_min / 1000:g}–{rules.d_max / 1000:g} km",
+        title_fontsize=8,
+    )
     side.set_xlabel("time (s)")
     side.set_ylabel("altitude (km)")
     side.set_title("altitude", fontsize=10)
     side.grid(alpha=0.3)
     distance = float(np.linalg.norm(states[-1, 0, :3] - states[-1, 1, :3]))
     need = rules.capture_steps
-    head = (f"t = {(len(states) - 1) * DT:.1f} s    distance {distance / 1000:.2f} km    "
-            f"red holds blue {int(timers[-1, 0])}/{need} steps    blue holds red {int(timers[-1, 1])}/{need} steps")
+    head = (
+        f"t = {(len(states) - 1) * DT:.1f} s    distance {distance / 1000:.2f} km    "
+        f"red holds blue {int(timers[-1, 0])}/{need} steps    blue holds red {int(timers[-1, 1])}/{need} steps"
+    )
     figure.text(0.5, 0.955, title, ha="center", va="center", fontsize=11, weight="bold")
     figure.text(0.5, 0.905, head + (f"    ended: {outcome}" if outcome else ""), ha="center", va="center", fontsize=10)
     canvas.draw()
@@ -132,9 +162,11 @@ class LiveRecording:
         self.rec = None
         if path is None and not _viewer_listening():
             # Connecting anyway would stall every close for the SDK's 5 s retry, then print gRPC errors.
-            warnings.warn(f"render_mode='rerun': no Rerun viewer at {VIEWER[0]}:{VIEWER[1]}, so nothing is shown; "
-                          "start one (rerun, or duel replay --web) or give rerun_path= to write the game to a file",
-                          stacklevel=2)
+            warnings.warn(
+                f"render_mode='rerun': no Rerun viewer at {VIEWER[0]}:{VIEWER[1]}, so nothing is shown; "
+                "start one (rerun, or duel replay --web) or give rerun_path= to write the game to a file",
+                stacklevel=2,
+            )
             return
         self.rec = rr.RecordingStream("duel", recording_id=str(uuid.uuid4()))
         if path is None:
@@ -144,12 +176,22 @@ class LiveRecording:
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
         self.rec.log("description", rr.TextDocument(title), static=True)
         for side in SIDES:
-            self.rec.log(f"world/{side}/cone", rr.LineStrips3D(cone_strips(rules), colors=[COLORS[side]], radii=[8.0]),
-                         static=True)
+            self.rec.log(
+                f"world/{side}/cone",
+                rr.LineStrips3D(cone_strips(rules), colors=[COLORS[side]], radii=[8.0]),
+                static=True,
+            )
         self.colors = COLORS
 
-    def log(self, step: int, state: np.ndarray, distance: float, q: np.ndarray, timers: np.ndarray,
-            outcome: str | None = None) -> None:
+    def log(
+        self,
+        step: int,
+        state: np.ndarray,
+        distance: float,
+        q: np.ndarray,
+        timers: np.ndarray,
+        outcome: str | None = None,
+    ) -> None:
         """Step ``step``: both aircraft's ``state`` (2, 6), d, each side's q_m (2,) and capture timer (2,)."""
         from duel.record import attitude_quaternions
 
@@ -159,10 +201,13 @@ class LiveRecording:
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=step * DT)
         for i, side in enumerate(SIDES):
-            rec.log(f"world/{side}", rr.Points3D([state[i, :3]], colors=[self.colors[side]], radii=[60.0],
-                                                 labels=[side]))
-            rec.log(f"world/{side}/cone", rr.Transform3D(
-                translation=state[i, :3], quaternion=attitude_quaternions(state[i, 4], state[i, 5])))
+            rec.log(
+                f"world/{side}", rr.Points3D([state[i, :3]], colors=[self.colors[side]], radii=[60.0], labels=[side])
+            )
+            rec.log(
+                f"world/{side}/cone",
+                rr.Transform3D(translation=state[i, :3], quaternion=attitude_quaternions(state[i, 4], state[i, 5])),
+            )
         rec.log("metrics/distance", rr.Scalars([distance]))
         rec.log("metrics/q_m", rr.Scalars(np.degrees(q)))
         rec.log("metrics/capture_timer", rr.Scalars(timers.astype(np.float64)))

@@ -42,8 +42,11 @@ def terms(obs: np.ndarray, rules: Rules = DEFAULT_RULES) -> dict[str, np.ndarray
 Terms = dict[str, np.ndarray]
 
 PAPER: dict[str, Callable[[Terms], np.ndarray]] = {
-    "AG": lambda t: 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"])
-    + 0.2 * (t["R_d1"] + t["R_d2"] + t["R_d3"] / 5),
+    "AG": lambda t: (
+        0.4 * (t["R_mq1"] + t["R_mq2"])
+        - 0.4 * (t["R_tq1"] + t["R_tq2"])
+        + 0.2 * (t["R_d1"] + t["R_d2"] + t["R_d3"] / 5)
+    ),
     "QE": lambda t: 0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * (t["R_d1"] + t["R_d3"] / 5),
     "SC": lambda t: 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * t["R_d3"],
     "QP": lambda t: 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5),
@@ -53,13 +56,17 @@ PAPER: dict[str, Callable[[Terms], np.ndarray]] = {
 CORRECTED: dict[str, Callable[[Terms], np.ndarray]] = {
     # AG's paper form already rewards raising q_t; its R_d3/5 term paid for drifting away, now capped at
     # D_max so the option keeps the opponent close while it slips off its nose.
-    "AG": lambda t: 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.4 * (t["R_tq1"] + t["R_tq2"])
-    + 0.2 * (t["R_d1"] + t["R_d2"] + np.minimum(t["R_d3"], 1.0) / 5),
+    "AG": lambda t: (
+        0.4 * (t["R_mq1"] + t["R_mq2"])
+        - 0.4 * (t["R_tq1"] + t["R_tq2"])
+        + 0.2 * (t["R_d1"] + t["R_d2"] + np.minimum(t["R_d3"], 1.0) / 5)
+    ),
     # Escaping means raising q_t and leaving the zone's range: both QE terms flip sign.
     "QE": lambda t: -0.5 * (t["R_tq1"] + t["R_tq2"]) - 0.5 * t["R_d1"] + 0.1 * np.minimum(t["R_d3"], 2.0),
     # The distance term is capped: past D_max running away no longer pays.
-    "SC": lambda t: 0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"])
-    + 0.4 * np.minimum(t["R_d3"], 1.0),
+    "SC": lambda t: (
+        0.4 * (t["R_mq1"] + t["R_mq2"]) - 0.2 * (t["R_tq1"] + t["R_tq2"]) + 0.4 * np.minimum(t["R_d3"], 1.0)
+    ),
     # Pursuit must not fly into the opponent's cone on the way: its cone costs what ours pays.
     "QP": lambda t: 0.5 * (t["R_mq1"] + t["R_mq2"]) + 0.5 * (t["R_d1"] + t["R_d2"] / 5) - 0.5 * t["R_tq2"],
 }
@@ -85,4 +92,3 @@ class Shaping:
 
     def __repr__(self) -> str:
         return f"Shaping({self.name!r}, scale={self.scale:g})"
-

@@ -45,6 +45,7 @@ _WINNERS = {
 }
 OUTCOME_LABELS = tuple(o.label for o in Outcome if o is not Outcome.NONE)
 
+
 @dataclass(frozen=True)
 class Rules:
     """The threat-zone parameters of eq. 5 and the switches of rules §4.

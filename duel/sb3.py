@@ -73,8 +73,12 @@ class SB3VecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
             outcome = int(ends["outcome"][i])
-            infos[i] = {"terminal_observation": ends["final_obs"][i], "TimeLimit.truncated": bool(truncated[i]),
-                        "outcome": _LABELS[outcome], "is_success": Outcome(outcome).winner == self.games.side}
+            infos[i] = {
+                "terminal_observation": ends["final_obs"][i],
+                "TimeLimit.truncated": bool(truncated[i]),
+                "outcome": _LABELS[outcome],
+                "is_success": Outcome(outcome).winner == self.games.side,
+            }
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -98,11 +102,20 @@ class SB3VecEnv(VecEnv):
         return [indices] if isinstance(indices, int) else list(indices)
 
 
-def sb3_vec_env(num_envs: int, opponent="scripted", scenario="training", side: str = "red", step_reward=None,
-                normalize: bool = False, threads: int | None = None, **overrides) -> SB3VecEnv:
+def sb3_vec_env(
+    num_envs: int,
+    opponent="scripted",
+    scenario="training",
+    side: str = "red",
+    step_reward=None,
+    normalize: bool = False,
+    threads: int | None = None,
+    **overrides,
+) -> SB3VecEnv:
     """``num_envs`` games against ``opponent`` as an SB3 ``VecEnv``; arguments as for :func:`duel.vector_env`."""
-    return SB3VecEnv(SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, threads,
-                                          **overrides))
+    return SB3VecEnv(
+        SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, threads, **overrides)
+    )
 
 
 def save_normalization(vec_normalize, model_path: str | Path) -> Path:
@@ -112,12 +125,18 @@ def save_normalization(vec_normalize, model_path: str | Path) -> Path:
     not reach a flying agent. Returns the file written.
     """
     if not getattr(vec_normalize, "norm_obs", False):
-        raise DuelError("save_normalization: this VecNormalize does not normalize observations; the model "
-                        "reads them raw and needs no statistics")
+        raise DuelError(
+            "save_normalization: this VecNormalize does not normalize observations; the model "
+            "reads them raw and needs no statistics"
+        )
     stats = vec_normalize.obs_rms
-    data = {"format": "duel-vecnormalize-1", "mean": np.asarray(stats.mean, dtype=float).tolist(),
-            "var": np.asarray(stats.var, dtype=float).tolist(), "clip_obs": float(vec_normalize.clip_obs),
-            "epsilon": float(vec_normalize.epsilon)}
+    data = {
+        "format": "duel-vecnormalize-1",
+        "mean": np.asarray(stats.mean, dtype=float).tolist(),
+        "var": np.asarray(stats.var, dtype=float).tolist(),
+        "clip_obs": float(vec_normalize.clip_obs),
+        "epsilon": float(vec_normalize.epsilon),
+    }
     path = normalization_path(model_path)
     fd, tmp = temporary_beside(path)
     with os.fdopen(fd, "w") as file:

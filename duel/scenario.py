@@ -108,10 +108,19 @@ class Randomize(BaseModel):
 
     def drawn(self) -> dict[str, tuple[float, float]]:
         """The quantities drawn at each reset, in SI units (m, rad, m/s)."""
-        scale = {"range_km": 1000.0, "height_km": 1000.0, "bearing_deg": math.pi / 180, "yaw_deg": math.pi / 180,
-                 "pitch_deg": math.pi / 180, "speed": 1.0}
-        return {name: (span[0] * scale[name], span[1] * scale[name])
-                for name in DRAWN if (span := getattr(self, name)) is not None}
+        scale = {
+            "range_km": 1000.0,
+            "height_km": 1000.0,
+            "bearing_deg": math.pi / 180,
+            "yaw_deg": math.pi / 180,
+            "pitch_deg": math.pi / 180,
+            "speed": 1.0,
+        }
+        return {
+            name: (span[0] * scale[name], span[1] * scale[name])
+            for name in DRAWN
+            if (span := getattr(self, name)) is not None
+        }
 
 
 DRAWN = ("range_km", "bearing_deg", "height_km", "yaw_deg", "pitch_deg", "speed")
@@ -155,7 +164,8 @@ class Scenario(BaseModel):
         if gap <= self.rules.d_min:
             raise ValueError(
                 f"the aircraft can start {max(gap, 0.0):.0f} m apart, closer than d_min = {self.rules.d_min:.0f} m "
-                f"(position_m = {spread:.0f} moves each coordinate of both)")
+                f"(position_m = {spread:.0f} moves each coordinate of both)"
+            )
         if self.rules.ground:
             for side in ("red", "blue"):
                 height = drawn["height_km"][0] if "height_km" in drawn else getattr(self, side).position_km[1] * 1000.0
@@ -201,8 +211,10 @@ class Starts:
 
     def _draw(self, rng: np.random.Generator, starts: np.ndarray) -> None:
         k, drawn = len(starts), self.drawn
+
         def uniform(name, *shape):
             return rng.uniform(*drawn[name], size=(k, *shape))
+
         if "height_km" in drawn:
             starts[:, :, 1] = uniform("height_km", 2)
         if "range_km" in drawn or "bearing_deg" in drawn:
@@ -228,8 +240,9 @@ class MixedStarts:
         first = scenarios[0]
         for other in scenarios[1:]:
             if other.game_rules() != first.game_rules() or other.max_steps != first.max_steps:
-                raise ScenarioError(f"scenarios {first.name} and {other.name} have other rules or game lengths: "
-                                "a mix must share them")
+                raise ScenarioError(
+                    f"scenarios {first.name} and {other.name} have other rules or game lengths: a mix must share them"
+                )
         self.scenario = first
         self.starts = [scenario.starts() for scenario in scenarios]
 
@@ -269,8 +282,9 @@ def load_scenario(scenario: str | Path | Scenario = "training", **overrides: Any
         where = str(path)
         try:
             if path.stat().st_size > MAX_FILE_BYTES:
-                raise ScenarioError(f"{where}: {path.stat().st_size:,} bytes, too big for a scenario file "
-                                    f"(at most {MAX_FILE_BYTES:,})")
+                raise ScenarioError(
+                    f"{where}: {path.stat().st_size:,} bytes, too big for a scenario file (at most {MAX_FILE_BYTES:,})"
+                )
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"{where}: not valid TOML: {err}") from None

@@ -61,10 +61,27 @@ from duel.play import agent_seed
 from duel.plugins import AgentSpec, Player
 from duel.scenario import Scenario
 
-NORMALIZE_CENTER = np.array([0.0, 5000.0, 0.0, 0.0, 5000.0, 0.0, 120.0, 120.0, 0.0, 0.0, 3000.0,
-                             math.pi / 2, math.pi / 2], dtype=np.float32)
-NORMALIZE_SCALE = np.array([10000.0, 5000.0, 10000.0, 10000.0, 5000.0, 10000.0, 80.0, 80.0, math.pi / 3, math.pi,
-                            3000.0, math.pi / 2, math.pi / 2], dtype=np.float32)
+NORMALIZE_CENTER = np.array(
+    [0.0, 5000.0, 0.0, 0.0, 5000.0, 0.0, 120.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2], dtype=np.float32
+)
+NORMALIZE_SCALE = np.array(
+    [
+        10000.0,
+        5000.0,
+        10000.0,
+        10000.0,
+        5000.0,
+        10000.0,
+        80.0,
+        80.0,
+        math.pi / 3,
+        math.pi,
+        3000.0,
+        math.pi / 2,
+        math.pi / 2,
+    ],
+    dtype=np.float32,
+)
 """``normalize=True``: observation -> (observation - center) / scale."""
 
 
@@ -72,9 +89,17 @@ class SingleAgentEnv(gym.Env):
     __doc__ = __doc__
     metadata = DuelEnv.metadata
 
-    def __init__(self, opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
-                 side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
-                 render_mode: str | None = None, rerun_path: str | None = None, **overrides):
+    def __init__(
+        self,
+        opponent: str | AgentSpec = "scripted",
+        scenario: str | Scenario = "training",
+        side: str = "red",
+        step_reward: StepReward | None = None,
+        normalize: bool = False,
+        render_mode: str | None = None,
+        rerun_path: str | None = None,
+        **overrides,
+    ):
         if side not in SIDES:
             raise DuelError(f"side {side!r}: choose red or blue")
         self.side, self.normalize = side, bool(normalize)
@@ -83,8 +108,9 @@ class SingleAgentEnv(gym.Env):
         self.step_reward = check_step_reward(step_reward, self.game.scenario.game_rules())
         self.opponent = Player(opponent, SIDES[self._them])
         self.action_space = action_space()
-        self.observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize
-                                  else observation_space())
+        self.observation_space = (
+            gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize else observation_space()
+        )
         self.render_mode = render_mode
         self._seen: dict | None = None
 
@@ -105,13 +131,13 @@ class SingleAgentEnv(gym.Env):
         them = SIDES[self._them]
         theirs = self.opponent.act(self._seen["obs"][them], self._seen["infos"][them], self.game.core.steps[0] + 1)
         observations, rewards, terminated, truncated, infos = self.game._play(
-            *((mine, theirs) if self._me == 0 else (theirs, mine)))  # Player.act has checked theirs
+            *((mine, theirs) if self._me == 0 else (theirs, mine))
+        )  # Player.act has checked theirs
         self._seen = {"obs": observations, "infos": infos}
         reward = rewards[self.side]
         if self.step_reward is not None:
             reward += float(self.step_reward(observations[self.side]))
-        return (self._observe(observations), reward, terminated[self.side], truncated[self.side],
-                infos[self.side])
+        return (self._observe(observations), reward, terminated[self.side], truncated[self.side], infos[self.side])
 
     def render(self):
         """As :meth:`duel.env.DuelEnv.render`: a frame for ``rgb_array``, nothing for ``rerun``."""
@@ -125,9 +151,16 @@ class SingleAgentEnv(gym.Env):
         return (obs - NORMALIZE_CENTER) / NORMALIZE_SCALE if self.normalize else obs
 
 
-def single_agent_env(opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
-                     side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
-                     render_mode: str | None = None, rerun_path: str | None = None, **overrides) -> SingleAgentEnv:
+def single_agent_env(
+    opponent: str | AgentSpec = "scripted",
+    scenario: str | Scenario = "training",
+    side: str = "red",
+    step_reward: StepReward | None = None,
+    normalize: bool = False,
+    render_mode: str | None = None,
+    rerun_path: str | None = None,
+    **overrides,
+) -> SingleAgentEnv:
     """A Gymnasium env of one side of the game; see :class:`SingleAgentEnv` for its manual."""
     return SingleAgentEnv(opponent, scenario, side, step_reward, normalize, render_mode, rerun_path, **overrides)
 

@@ -44,9 +44,14 @@ ELO_PER_NAT = 400.0 / math.log(10.0)
 BOOTSTRAP = 1000
 PRIOR_GAMES = 1.0 / 6.0
 """Pseudo-games the bootstrap adds to each (red, blue, red's result) cell of a pairing that was played."""
-OUTCOME_COLUMNS = {"captures": ("red_capture", "blue_capture"), "mutual": ("mutual_capture",),
-                   "collisions": ("collision",), "ground": ("red_ground", "blue_ground", "double_ground"),
-                   "timeouts": ("timeout",), "forfeits": ("forfeit",)}
+OUTCOME_COLUMNS = {
+    "captures": ("red_capture", "blue_capture"),
+    "mutual": ("mutual_capture",),
+    "collisions": ("collision",),
+    "ground": ("red_ground", "blue_ground", "double_ground"),
+    "timeouts": ("timeout",),
+    "forfeits": ("forfeit",),
+}
 """Outcome breakdown columns: how each agent's games ended, whoever won them."""
 PENTANOMIAL = ("LL", "LD", "DD", "WL", "WD", "WW")
 _PAIR_CODE = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])
@@ -118,24 +123,50 @@ class Games:
     def from_results(cls, results: list[dict]) -> Games:
         agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
         half = {"red": 2, "blue": 0, None: 1}
-        return cls._of(agents, scenarios, outcomes, seeds,
-                       agents([r["red"] for r in results]), agents([r["blue"] for r in results]),
-                       np.array([half[r["winner"]] for r in results], dtype=np.int8),
-                       outcomes([r.get("outcome") for r in results]),
-                       scenarios([r.get("scenario") for r in results]), seeds([r.get("seed") for r in results]))
+        return cls._of(
+            agents,
+            scenarios,
+            outcomes,
+            seeds,
+            agents([r["red"] for r in results]),
+            agents([r["blue"] for r in results]),
+            np.array([half[r["winner"]] for r in results], dtype=np.int8),
+            outcomes([r.get("outcome") for r in results]),
+            scenarios([r.get("scenario") for r in results]),
+            seeds([r.get("seed") for r in results]),
+        )
 
     @classmethod
     def _of(cls, agents, scenarios, outcomes, seeds, red, blue, points, outcome, scenario, seed) -> Games:
-        return cls(agents.values, scenarios.values, outcomes.values, len(seeds.values), red, blue,
-                   np.asarray(points, dtype=np.int8), outcome, scenario, seed)
+        return cls(
+            agents.values,
+            scenarios.values,
+            outcomes.values,
+            len(seeds.values),
+            red,
+            blue,
+            np.asarray(points, dtype=np.int8),
+            outcome,
+            scenario,
+            seed,
+        )
 
     def in_order(self, agents: list[str]) -> Games:
         """The same games with agent codes the positions in ``agents`` (which lists every agent that played)."""
         position = {a: i for i, a in enumerate(agents)}
         recode = np.array([position[a] for a in self.agents], dtype=np.int64)
-        return Games(list(agents), self.scenarios, self.outcomes, self.seeds, recode[self.red] if len(self) else
-                     self.red, recode[self.blue] if len(self) else self.blue, self.points, self.outcome,
-                     self.scenario, self.seed)
+        return Games(
+            list(agents),
+            self.scenarios,
+            self.outcomes,
+            self.seeds,
+            recode[self.red] if len(self) else self.red,
+            recode[self.blue] if len(self) else self.blue,
+            self.points,
+            self.outcome,
+            self.scenario,
+            self.seed,
+        )
 
 
 def _games(results) -> Games:
@@ -153,10 +184,19 @@ def field(results, agents: list[str] | None = None) -> list[str]:
 # other members. Its strings without escapes, its integers plain; any other line is read by json.loads. The
 # groups: the names (few distinct texts), the seed, the ending (few), the rest of the line (few).
 _STRING = rb'"[^"\\\x00-\x1f]*"'
-_LINE = re.compile(rb'^(\{"red": ' + _STRING + rb', "blue": ' + _STRING + rb', "scenario": ' + _STRING
-                   + rb'), "seed": (-?(?:0|[1-9][0-9]{0,17})), ("outcome": ' + _STRING
-                   + rb', "winner": (?:"red"|"blue"|null)), "steps": (?:-?(?:0|[1-9][0-9]*)|null)'
-                   + rb'((?:, [^\n]*)?)\}$', re.MULTILINE)
+_LINE = re.compile(
+    rb'^(\{"red": '
+    + _STRING
+    + rb', "blue": '
+    + _STRING
+    + rb', "scenario": '
+    + _STRING
+    + rb'), "seed": (-?(?:0|[1-9][0-9]{0,17})), ("outcome": '
+    + _STRING
+    + rb', "winner": (?:"red"|"blue"|null)), "steps": (?:-?(?:0|[1-9][0-9]*)|null)'
+    + rb"((?:, [^\n]*)?)\}$",
+    re.MULTILINE,
+)
 _NAMES = re.compile(rb'\{"red": "(.*)", "blue": "(.*)", "scenario": "(.*)"')
 _ENDING = re.compile(rb'"outcome": "(.*)", "winner": (?:"(red|blue)"|null)')
 _CHUNK = 1 << 23
@@ -184,11 +224,15 @@ _OUTCOMES = {*OUTCOME_LABELS, "forfeit"}
 
 
 def is_result(record) -> bool:
-    return (isinstance(record, dict) and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
-            and type(record.get("seed")) is int and record.get("outcome") in _OUTCOMES
-            and record.get("winner") in ("red", "blue", None)
-            and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
-            and (record.get("steps") is None or type(record.get("steps")) is int))
+    return (
+        isinstance(record, dict)
+        and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
+        and type(record.get("seed")) is int
+        and record.get("outcome") in _OUTCOMES
+        and record.get("winner") in ("red", "blue", None)
+        and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
+        and (record.get("steps") is None or type(record.get("steps")) is int)
+    )
 
 
 def parse_result(line: bytes) -> dict | None:
@@ -220,8 +264,7 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
                 skipped.append(number)
     if skipped and report:
         shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
-        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})",
-              file=sys.stderr)
+        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})", file=sys.stderr)
     return records, whole
 
 
@@ -252,8 +295,10 @@ def read_config(out: Path) -> dict:
     except FileNotFoundError:
         raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)") from None
     except (OSError, ValueError) as err:
-        raise DuelError(f"{path}: not a tournament description ({type(err).__name__}); "
-                        "it was damaged: move it away and run the tournament into another --out") from None
+        raise DuelError(
+            f"{path}: not a tournament description ({type(err).__name__}); "
+            "it was damaged: move it away and run the tournament into another --out"
+        ) from None
     if not isinstance(recorded, dict) or not isinstance(recorded.get("agents"), list):
         raise DuelError(f"{path}: not a tournament description (no list of agents)")
     return recorded
@@ -293,8 +338,15 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         """(outcome code, red's half-points) of an ending, None where ``is_result`` refuses it."""
         if text not in endings:
             outcome, winner = (v.decode() if v else None for v in _ENDING.fullmatch(text).groups())
-            probe = {"red": "a", "blue": "b", "scenario": "s", "seed": 0, "steps": None, "outcome": outcome,
-                     "winner": winner}
+            probe = {
+                "red": "a",
+                "blue": "b",
+                "scenario": "s",
+                "seed": 0,
+                "steps": None,
+                "outcome": outcome,
+                "winner": winner,
+            }
             endings[text] = (int(outcomes([outcome])[0]), half[winner]) if is_result(probe) else None
         return endings[text]
 
@@ -359,11 +411,22 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     if skipped and report:
         shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
         print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})", file=sys.stderr)
-    red, blue, points, outcome, scenario, seed = (np.concatenate(c) if c else np.zeros(0, dtype=np.int64)
-                                                  for c in columns)
+    red, blue, points, outcome, scenario, seed = (
+        np.concatenate(c) if c else np.zeros(0, dtype=np.int64) for c in columns
+    )
     first = _first_of_each(red, blue, scenario, seed)
-    return Games._of(agents, scenarios, outcomes, seeds, red[first], blue[first], points[first],
-                     outcome[first], scenario[first], seed[first])
+    return Games._of(
+        agents,
+        scenarios,
+        outcomes,
+        seeds,
+        red[first],
+        blue[first],
+        points[first],
+        outcome[first],
+        scenario[first],
+        seed[first],
+    )
 
 
 def _combined(*codes: np.ndarray) -> np.ndarray | None:
@@ -372,7 +435,7 @@ def _combined(*codes: np.ndarray) -> np.ndarray | None:
     span = 1
     for column in codes:
         size = int(column.max()) + 1 if len(column) else 1
-        if span * size >= 2 ** 62:
+        if span * size >= 2**62:
             return None
         key = key * size + column
         span *= size
@@ -398,8 +461,9 @@ def _win_matrix(games: Games) -> np.ndarray:
     k = len(games.agents)
     cell = games.red * k + games.blue
     half = games.points / 2.0
-    wins = np.bincount(cell, weights=half, minlength=k * k) + np.bincount(games.blue * k + games.red,
-                                                                           weights=1.0 - half, minlength=k * k)
+    wins = np.bincount(cell, weights=half, minlength=k * k) + np.bincount(
+        games.blue * k + games.red, weights=1.0 - half, minlength=k * k
+    )
     return wins.reshape(k, k)
 
 
@@ -484,22 +548,37 @@ def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[S
     played = np.bincount(sides, minlength=k)
     won = np.bincount(sides[mine == 2], minlength=k)
     drawn = np.bincount(sides[mine == 1], minlength=k)
-    ended = np.bincount(sides * len(games.outcomes) + np.concatenate([games.outcome, games.outcome]),
-                        minlength=k * len(games.outcomes)).reshape(k, len(games.outcomes))
+    ended = np.bincount(
+        sides * len(games.outcomes) + np.concatenate([games.outcome, games.outcome]), minlength=k * len(games.outcomes)
+    ).reshape(k, len(games.outcomes))
     column = {label: i for i, label in enumerate(games.outcomes)}
     forfeit = column.get("forfeit", -1)
-    forfeits_lost = np.bincount(sides[(mine == 0) & (np.concatenate([games.outcome, games.outcome]) == forfeit)],
-                                minlength=k)
+    forfeits_lost = np.bincount(
+        sides[(mine == 0) & (np.concatenate([games.outcome, games.outcome]) == forfeit)], minlength=k
+    )
     against = _paired(games)
     table = []
     for i, agent in enumerate(agents):
-        outcomes = {name: int(sum(ended[i, column[o]] for o in labels if o in column))
-                    for name, labels in OUTCOME_COLUMNS.items()}
+        outcomes = {
+            name: int(sum(ended[i, column[o]] for o in labels if o in column))
+            for name, labels in OUTCOME_COLUMNS.items()
+        }
         outcomes["forfeits_lost"] = int(forfeits_lost[i])
         n = int(played[i])
-        table.append(Standing(agent, n, int(won[i]), int(drawn[i]), n - int(won[i]) - int(drawn[i]),
-                              (won[i] + drawn[i] / 2) / n if n else math.nan,
-                              float(elo[i]), (float(low[i]), float(high[i])), outcomes, against[i]))
+        table.append(
+            Standing(
+                agent,
+                n,
+                int(won[i]),
+                int(drawn[i]),
+                n - int(won[i]) - int(drawn[i]),
+                (won[i] + drawn[i] / 2) / n if n else math.nan,
+                float(elo[i]),
+                (float(low[i]), float(high[i])),
+                outcomes,
+                against[i],
+            )
+        )
     return sorted(table, key=lambda s: -s.elo)
 
 
@@ -516,8 +595,9 @@ def pentanomials(games: Games) -> np.ndarray:
     order = np.lexsort((seed, scenario, high, low)) if key is None else np.argsort(key, kind="stable")
     low, high, red, scenario, seed = low[order], high[order], red[order], scenario[order], seed[order]
     mine = np.where(red == low, points[order], 2 - points[order])  # the lower code's half-points
-    starts = np.flatnonzero(np.r_[True, (np.diff(low) != 0) | (np.diff(high) != 0) | (np.diff(scenario) != 0)
-                                  | (np.diff(seed) != 0)])
+    starts = np.flatnonzero(
+        np.r_[True, (np.diff(low) != 0) | (np.diff(high) != 0) | (np.diff(scenario) != 0) | (np.diff(seed) != 0)]
+    )
     sizes = np.diff(np.r_[starts, len(low)])
     pairs = starts[sizes == 2]
     pairs = pairs[red[pairs] != red[pairs + 1]]  # both colours, not the same side twice
@@ -544,9 +624,10 @@ def _paired(games: Games) -> list[dict[str, dict]]:
             if j == i or not met[i, j].any():
                 continue
             as_dict = lambda c: dict(zip(PENTANOMIAL, map(int, c)))
-            mine[games.agents[j]] = {**summary(as_dict(counts[i, j].sum(axis=0))),
-                                     "per_scenario": {name: summary(as_dict(counts[i, j, code]))
-                                                      for name, code in named if met[i, j, code]}}
+            mine[games.agents[j]] = {
+                **summary(as_dict(counts[i, j].sum(axis=0))),
+                "per_scenario": {name: summary(as_dict(counts[i, j, code])) for name, code in named if met[i, j, code]},
+            }
         out.append(mine)
     return out
 
@@ -579,9 +660,20 @@ def format_pairs(table: list[Standing], markdown: bool = False) -> str:
             low = None if low is None or stats["sweep"] == "lost" else low
             high = None if high is None or stats["sweep"] == "won" else high
             interval = f"[{'-inf' if low is None else f'{low:+.0f}'}, {'+inf' if high is None else f'{high:+.0f}'}]"
-            rows.append([f"{standing.agent} vs {other}", str(stats["pairs"]), str(p["LL"]), str(p["LD"]),
-                         str(p["DD"] + p["WL"]), str(p["WD"]), str(p["WW"]), elo_text(stats, interval=False),
-                         interval, f"{stats['los']:.1%}"])
+            rows.append(
+                [
+                    f"{standing.agent} vs {other}",
+                    str(stats["pairs"]),
+                    str(p["LL"]),
+                    str(p["LD"]),
+                    str(p["DD"] + p["WL"]),
+                    str(p["WD"]),
+                    str(p["WW"]),
+                    elo_text(stats, interval=False),
+                    interval,
+                    f"{stats['los']:.1%}",
+                ]
+            )
     return _grid(head, rows, markdown)
 
 
@@ -599,14 +691,31 @@ def format_table(table: list[Standing], results, markdown: bool = False) -> str:
     """The standings and the head-to-head matrix, as aligned text or as Markdown."""
     agents = [s.agent for s in table]
     head = ["#", "agent", "games", "score", "elo (logistic)", "elo 95%", "W", "D", "L", *OUTCOME_COLUMNS]
-    rows = [[str(rank), s.agent, str(s.games), f"{s.score:.1%}", f"{s.elo:+.0f}",
-             f"[{s.elo_ci95[0]:+.0f}, {s.elo_ci95[1]:+.0f}]", str(s.wins), str(s.draws), str(s.losses),
-             *(str(s.outcomes[c]) for c in OUTCOME_COLUMNS)] for rank, s in enumerate(table, 1)]
+    rows = [
+        [
+            str(rank),
+            s.agent,
+            str(s.games),
+            f"{s.score:.1%}",
+            f"{s.elo:+.0f}",
+            f"[{s.elo_ci95[0]:+.0f}, {s.elo_ci95[1]:+.0f}]",
+            str(s.wins),
+            str(s.draws),
+            str(s.losses),
+            *(str(s.outcomes[c]) for c in OUTCOME_COLUMNS),
+        ]
+        for rank, s in enumerate(table, 1)
+    ]
     score = head_to_head(results, agents)
     h2h_head = ["score of row vs column", *agents]
     h2h = [[a, *("-" if math.isnan(v) else f"{v:.0%}" for v in score[i])] for i, a in enumerate(agents)]
-    return (_grid(head, rows, markdown) + "\n\n" + _grid(h2h_head, h2h, markdown)
-            + "\n\ncolour-swapped pairs (row agent's results)\n" + format_pairs(table, markdown))
+    return (
+        _grid(head, rows, markdown)
+        + "\n\n"
+        + _grid(h2h_head, h2h, markdown)
+        + "\n\ncolour-swapped pairs (row agent's results)\n"
+        + format_pairs(table, markdown)
+    )
 
 
 def _grid(head: list[str], rows: list[list[str]], markdown: bool) -> str:
@@ -615,5 +724,9 @@ def _grid(head: list[str], rows: list[list[str]], markdown: bool) -> str:
         return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
     widths = [max(len(cell) for cell in column) for column in zip(head, *rows)]
     left = {0, head.index("agent")} if "agent" in head else {0}  # names read from the left, numbers from the right
-    return "\n".join("  ".join(cell.ljust(w) if j in left else cell.rjust(w) for j, (cell, w) in enumerate(zip(row, widths)))
-                     .rstrip() for row in [head, *rows])
+    return "\n".join(
+        "  ".join(
+            cell.ljust(w) if j in left else cell.rjust(w) for j, (cell, w) in enumerate(zip(row, widths))
+        ).rstrip()
+        for row in [head, *rows]
+    )

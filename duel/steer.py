@@ -60,6 +60,7 @@ def aim_at(obs, x, y, z):
 # The same controls for one game's float64 numbers, compiled, so that a batched agent's numba loop over its
 # games calls exactly the lines its single-game act calls (see opponents/scripted.py).
 
+
 @jit
 def turn_to(phi, target_phi):
     """Compiled :func:`heading_control` of one game."""

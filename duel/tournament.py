@@ -132,18 +132,22 @@ class Tournament:
     def schedule(self) -> list[Game]:
         seeds = game_seeds(self.seed, self.games)
         pairs = [(a, b) for a, b in combinations(self.agents, 2) if self.gauntlet in (None, a, b)]
-        return [Game(red, blue, scenario, seed, self.spec(red), self.spec(blue))
-                for scenario in self.scenarios
-                for a, b in pairs
-                for seed in seeds
-                for red, blue in ((a, b), (b, a))]
+        return [
+            Game(red, blue, scenario, seed, self.spec(red), self.spec(blue))
+            for scenario in self.scenarios
+            for a, b in pairs
+            for seed in seeds
+            for red, blue in ((a, b), (b, a))
+        ]
 
     def check(self) -> dict:
         """Every agent loads and every scenario exists, before any game starts; returns their fingerprints
         (:mod:`duel.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
         scenarios = {scenario: scenario_fingerprint(scenario) for scenario in self.scenarios}
-        agents = {agent: agent_fingerprint(self.spec(agent), load_agent(parse_spec(self.spec(agent))))
-                  for agent in self.agents}
+        agents = {
+            agent: agent_fingerprint(self.spec(agent), load_agent(parse_spec(self.spec(agent))))
+            for agent in self.agents
+        }
         return {"agents": agents, "scenarios": scenarios}
 
     def spec(self, agent: str) -> str:
@@ -153,12 +157,22 @@ class Tournament:
     def identity(self) -> dict:
         """What a results folder must match to be resumed (the number of games may grow); a tournament
         without short names has the identity it had before they existed."""
-        return {key: value for key, value in asdict(self).items()
-                if key != "games" and not (key == "specs" and value is None)}
+        return {
+            key: value
+            for key, value in asdict(self).items()
+            if key != "games" and not (key == "specs" and value is None)
+        }
 
 
-_SHOWN = {"agents": "agents", "scenarios": "scenarios", "seed": "seed", "time_limit_s": "time limit (s)",
-          "gauntlet": "gauntlet", "sprt": "SPRT", "specs": "short names"}
+_SHOWN = {
+    "agents": "agents",
+    "scenarios": "scenarios",
+    "seed": "seed",
+    "time_limit_s": "time limit (s)",
+    "gauntlet": "gauntlet",
+    "sprt": "SPRT",
+    "specs": "short names",
+}
 
 
 def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
@@ -200,8 +214,9 @@ def _brief(value) -> str:
     return str(value)
 
 
-def open_results(out: Path, tournament: Tournament, fingerprints: dict | None = None,
-                 restart: bool = False) -> set[tuple]:
+def open_results(
+    out: Path, tournament: Tournament, fingerprints: dict | None = None, restart: bool = False
+) -> set[tuple]:
     """Prepare ``out`` for ``tournament``; returns the keys of the games already played.
 
     A folder whose tournament differs (its agents, scenarios, seed, time limit, test, or what an agent or
@@ -219,13 +234,18 @@ def open_results(out: Path, tournament: Tournament, fingerprints: dict | None = 
         recorded = read_config(out)
         changed = _differences(recorded, tournament, fingerprints)
         if changed:
-            raise DuelError(f"{out}: its games were played by another tournament ({'; '.join(changed)}); "
-                            "--restart plays them again into this folder (the old ones set aside), "
-                            "or use another --out")
+            raise DuelError(
+                f"{out}: its games were played by another tournament ({'; '.join(changed)}); "
+                "--restart plays them again into this folder (the old ones set aside), "
+                "or use another --out"
+            )
         missing = [key for key in NEWER_KEYS if key not in recorded and (key != "sprt" or tournament.sprt)]
         if fingerprints is not None and missing:
-            print(f"duel: {out}: written before tournaments kept {' and '.join(missing)}; resuming on trust that "
-                  "nothing changed (--restart to play everything again)", file=sys.stderr)
+            print(
+                f"duel: {out}: written before tournaments kept {' and '.join(missing)}; resuming on trust that "
+                "nothing changed (--restart to play everything again)",
+                file=sys.stderr,
+            )
     elif (out / RESULTS).exists():
         raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
     _write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
@@ -266,27 +286,34 @@ def _write_json(path: Path, data) -> None:
     os.replace(tmp, path)
 
 
-
-
 # --- playing ------------------------------------------------------------------------------
 
-def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None,
-                  since=None) -> dict:
+
+def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None, since=None) -> dict:
     """One game under a :class:`~duel.play.Referee`; its results line (and its recording).
 
     Run in a worker (a local process or a Ray task), so on one thread: a second would wait on a core
     another worker holds."""
     set_threads(1)
     try:
-        result = play_game(game.red_spec or game.red, game.blue_spec or game.blue, game.scenario, game.seed,
-                           record=record_dir is not None,
-                           referee=Referee(time_limit_s, acting, since))
+        result = play_game(
+            game.red_spec or game.red,
+            game.blue_spec or game.blue,
+            game.scenario,
+            game.seed,
+            record=record_dir is not None,
+            referee=Referee(time_limit_s, acting, since),
+        )
     except DuelError as err:  # outside any side's decision (a scenario or checkpoint gone mid-run): no result
         return {**game.named(), "fatal": str(err)}
     line = {**result.as_dict(), **game.named()}  # the schedule's spelling, whatever the game calls itself
     # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its games.
-    line["fingerprints"] = {side: short(agent_fingerprint(spec or name, player.agent)) for side, name, spec, player
-                            in zip(SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), result.players)}
+    line["fingerprints"] = {
+        side: short(agent_fingerprint(spec or name, player.agent))
+        for side, name, spec, player in zip(
+            SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), result.players
+        )
+    }
     line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
     if record_dir is not None and result.trace is not None:  # a forfeit in reset leaves nothing to show
         name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
@@ -319,8 +346,9 @@ class _Worker:
         self.conn, child = context.Pipe()
         self.acting = context.Value("b", -1, lock=False)
         self.since = context.Value("d", 0.0, lock=False)
-        self.process = context.Process(target=_serve, daemon=True,
-                                       args=(child, self.acting, self.since, time_limit_s, record_dir))
+        self.process = context.Process(
+            target=_serve, daemon=True, args=(child, self.acting, self.since, time_limit_s, record_dir)
+        )
         self.process.start()
         child.close()
         self.game: Game | None = None
@@ -337,8 +365,13 @@ class _Worker:
         if side is None:
             return None
         winner = "blue" if side == "red" else "red"
-        return {**game.named(), "outcome": "forfeit", "winner": winner, "steps": None,
-                "error": f"{getattr(game, side)} ({side}): {why}"}
+        return {
+            **game.named(),
+            "outcome": "forfeit",
+            "winner": winner,
+            "steps": None,
+            "error": f"{getattr(game, side)} ({side}): {why}",
+        }
 
     def stop(self, kill: bool = False) -> None:
         if kill:
@@ -354,8 +387,7 @@ class _Worker:
             self.process.join()
 
 
-def play_local(games: list[Game], time_limit_s: float, workers: int,
-               record_dir: Path | None = None) -> Iterator[dict]:
+def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir: Path | None = None) -> Iterator[dict]:
     """Results lines of ``games``, as they finish, from ``workers`` processes that get replaced if they die."""
     # forkserver: workers never inherit numba's or rerun's threads from this process. The server imports the
     # game's modules once (importing starts no threads), so that a worker forks ready to play.
@@ -388,11 +420,16 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
                         continue
                 calling = worker.acting.value
                 hung = calling >= 0 and time.time() - worker.since.value > (
-                    time_limit_s + HANG_GRACE_S if calling < 2 else RESET_LIMIT_S)
+                    time_limit_s + HANG_GRACE_S if calling < 2 else RESET_LIMIT_S
+                )
                 if not worker.process.is_alive() or hung:
-                    why = (f"its worker died (exit code {worker.process.exitcode})" if not hung
-                           else f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed"
-                           if calling < 2 else f"reset ran past {RESET_LIMIT_S:g} s, worker killed")
+                    why = (
+                        f"its worker died (exit code {worker.process.exitcode})"
+                        if not hung
+                        else f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed"
+                        if calling < 2
+                        else f"reset ran past {RESET_LIMIT_S:g} s, worker killed"
+                    )
                     game = worker.game
                     worker.stop(kill=True)
                     line = worker.blame(why)
@@ -412,8 +449,10 @@ def play_local(games: list[Game], time_limit_s: float, workers: int,
 def _once_more(game: Game, why: str, failed: set) -> None:
     """A game that ended with no result is played once more; a second such end stops the run."""
     if game in failed:
-        raise DuelError(f"{_named(game.named())}: failed twice outside any side's decision ({why}); "
-                        "the games played so far are kept")
+        raise DuelError(
+            f"{_named(game.named())}: failed twice outside any side's decision ({why}); "
+            "the games played so far are kept"
+        )
     failed.add(game)
 
 
@@ -421,8 +460,9 @@ def _named(line: dict) -> str:
     return f"{line['red']} (red) vs {line['blue']} (blue) on {line['scenario']}, seed {line['seed']}"
 
 
-def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
-             record_dir: Path | None = None) -> Iterator[dict]:
+def play_ray(
+    games: list[Game], time_limit_s: float, address: str | None = None, record_dir: Path | None = None
+) -> Iterator[dict]:
     """Results lines of ``games`` as they finish, each game a Ray task (``pip install .[ray]``)."""
     try:
         import ray
@@ -444,10 +484,17 @@ def play_ray(games: list[Game], time_limit_s: float, address: str | None = None,
                 pending[task.remote(game, time_limit_s, record_dir)] = game
 
 
-def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str = "local",
-        address: str | None = None, record: bool = False,
-        progress: Callable[[dict, int, int], None] | None = None,
-        starting: Callable[[int, int], None] | None = None, restart: bool = False) -> list[dict]:
+def run(
+    tournament: Tournament,
+    out: str | Path,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    record: bool = False,
+    progress: Callable[[dict, int, int], None] | None = None,
+    starting: Callable[[int, int], None] | None = None,
+    restart: bool = False,
+) -> list[dict]:
     """Play the games of ``tournament`` still missing from ``out``; returns every results line, and writes
     their standings to ``out/standings.json``.
 
@@ -462,8 +509,7 @@ def run(tournament: Tournament, out: str | Path, workers: int = 1, backend: str 
         bounds.workers(workers)
     fingerprints = tournament.check()
     with results_lock(out):
-        results = _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints,
-                       restart)
+        results = _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints, restart)
         if results:
             save_standings(out, list(tournament.agents), results)
         return results
@@ -485,8 +531,9 @@ def results_lock(out: Path):
         except BlockingIOError:
             lock.seek(0)
             holder = lock.read().strip() or "another process"
-            raise DuelError(f"{out}: another run is playing into this folder ({holder}); "
-                            "wait for it to finish or use another --out") from None
+            raise DuelError(
+                f"{out}: another run is playing into this folder ({holder}); wait for it to finish or use another --out"
+            ) from None
         lock.seek(0)
         lock.truncate()
         lock.write(f"pid {os.getpid()}, started {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
@@ -497,8 +544,7 @@ def results_lock(out: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints,
-         restart) -> list[dict]:
+def _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints, restart) -> list[dict]:
     done = open_results(out, tournament, fingerprints, restart)
     agent_marks = {agent: short(fp) for agent, fp in fingerprints["agents"].items()}
     scenario_marks = {scenario: short(fp) for scenario, fp in fingerprints["scenarios"].items()}
@@ -519,15 +565,23 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
         for line in lines:
             if "fatal" in line:
                 raise DuelError(f"{_named(line)}: {line['fatal']}; the games played so far are kept")
-            expected = {"red": agent_marks[line["red"]], "blue": agent_marks[line["blue"]],
-                        "scenario": scenario_marks[line["scenario"]]}
+            expected = {
+                "red": agent_marks[line["red"]],
+                "blue": agent_marks[line["blue"]],
+                "scenario": scenario_marks[line["scenario"]],
+            }
             played_by = line.setdefault("fingerprints", expected)  # a line the pool wrote for a lost worker: ours
             if played_by != expected:
-                changed = [line[k] if k != "scenario" else f"scenario {line[k]}" for k in expected
-                           if played_by.get(k) != expected[k]]
-                raise DuelError(f"{', '.join(changed)} changed during the run ({_named(line)} played what is there "
-                                "now); that game is not counted and the folder's earlier games are of the old one: "
-                                "run again with --restart")
+                changed = [
+                    line[k] if k != "scenario" else f"scenario {line[k]}"
+                    for k in expected
+                    if played_by.get(k) != expected[k]
+                ]
+                raise DuelError(
+                    f"{', '.join(changed)} changed during the run ({_named(line)} played what is there "
+                    "now); that game is not counted and the folder's earlier games are of the old one: "
+                    "run again with --restart"
+                )
             results.write(json.dumps(line) + "\n")
             results.flush()
             os.fsync(results.fileno())
@@ -541,6 +595,7 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
 def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
     """The game most worth watching: the longest capture by the lower-rated side (an upset),
     else the longest capture, else the longest game that did not end in a forfeit."""
+
     def capture(r):
         return r["outcome"] in ("red_capture", "blue_capture")
 
@@ -548,8 +603,11 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
         loser = "blue" if r["winner"] == "red" else "red"
         return capture(r) and elo[r[r["winner"]]] < elo[r[loser]]
 
-    for pool in ([r for r in results if upset(r)], [r for r in results if capture(r)],
-                 [r for r in results if r["outcome"] != "forfeit"]):
+    for pool in (
+        [r for r in results if upset(r)],
+        [r for r in results if capture(r)],
+        [r for r in results if r["outcome"] != "forfeit"],
+    ):
         if pool:
             return max(pool, key=lambda r: r["steps"])
     return None
@@ -558,9 +616,22 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
 def record_game(line: dict, path: Path, spec: Callable[[str], str] = str) -> Path:
     """Play a results line's game again, recorded (the same seed gives the same game); ``spec``: what an agent
     named in the line is loaded from (:meth:`Tournament.spec`, for short names)."""
-    return _write(play_game(spec(line["red"]), spec(line["blue"]), line["scenario"], line["seed"], record=True),
-                  line["scenario"], Path(path))
+    return _write(
+        play_game(spec(line["red"]), spec(line["blue"]), line["scenario"], line["seed"], record=True),
+        line["scenario"],
+        Path(path),
+    )
 
 
-__all__ = ["Game", "Tournament", "is_result", "open_results", "parse_result", "play_local", "play_ray", "play_refereed",
-           "read_results", "run"]
+__all__ = [
+    "Game",
+    "Tournament",
+    "is_result",
+    "open_results",
+    "parse_result",
+    "play_local",
+    "play_ray",
+    "play_refereed",
+    "read_results",
+    "run",
+]

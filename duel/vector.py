@@ -48,9 +48,17 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
     __doc__ = __doc__
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int, opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
-                 side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
-                 threads: int | None = None, **overrides):
+    def __init__(
+        self,
+        num_envs: int,
+        opponent: str | AgentSpec = "scripted",
+        scenario: str | Scenario = "training",
+        side: str = "red",
+        step_reward: StepReward | None = None,
+        normalize: bool = False,
+        threads: int | None = None,
+        **overrides,
+    ):
         if side not in SIDES:
             raise DuelError(f"side {side!r}: choose red or blue")
         bounds.games(num_envs, "num_envs", most=bounds.MAX_BATCH)  # named as the caller named it, before BatchEnv's n
@@ -60,8 +68,9 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         self.opponent = BatchPlayer(opponent, SIDES[1 - self._me], num_envs)
         self.step_reward = check_step_reward(step_reward, self.games.scenario.game_rules())
         self.single_action_space = action_space()
-        self.single_observation_space = (gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize
-                                         else observation_space())
+        self.single_observation_space = (
+            gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize else observation_space()
+        )
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.render_mode = None
@@ -97,8 +106,12 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         ended = self._info["outcome"] != 0
         if ended.any():
             self.opponent.reset(self._seeds(int(ended.sum())), games=np.flatnonzero(ended))
-        infos = {"final_obs": self._observe_side(final), "_final_obs": ended, "outcome": self._info["outcome"],
-                 "episode_steps": self._info["episode_steps"]}
+        infos = {
+            "final_obs": self._observe_side(final),
+            "_final_obs": ended,
+            "outcome": self._info["outcome"],
+            "episode_steps": self._info["episode_steps"],
+        }
         return self._observe(self._obs), reward, terminated, truncated, infos
 
     def _seeds(self, k: int) -> list[int]:
@@ -111,9 +124,16 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         return (obs - NORMALIZE_CENTER) / NORMALIZE_SCALE if self.normalize else obs  # float32 throughout
 
 
-def vector_env(num_envs: int, opponent: str | AgentSpec = "scripted", scenario: str | Scenario = "training",
-               side: str = "red", step_reward: StepReward | None = None, normalize: bool = False,
-               threads: int | None = None, **overrides) -> SingleAgentVectorEnv:
+def vector_env(
+    num_envs: int,
+    opponent: str | AgentSpec = "scripted",
+    scenario: str | Scenario = "training",
+    side: str = "red",
+    step_reward: StepReward | None = None,
+    normalize: bool = False,
+    threads: int | None = None,
+    **overrides,
+) -> SingleAgentVectorEnv:
     """``num_envs`` games of one side against a plug-in, as a Gymnasium VectorEnv; see :class:`SingleAgentVectorEnv`."""
     return SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, threads, **overrides)
 

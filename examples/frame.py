@@ -17,7 +17,8 @@ blue.reset("blue", 7)
 obs, infos = env.reset(seed=7)
 for _ in range(250):
     obs, rewards, terminations, truncations, infos = env.step(
-        {"red": red.act(obs["red"], infos["red"]), "blue": blue.act(obs["blue"], infos["blue"])})
+        {"red": red.act(obs["red"], infos["red"]), "blue": blue.act(obs["blue"], infos["blue"])}
+    )
     if not env.agents:
         break
 Image.fromarray(env.render()).save(out)

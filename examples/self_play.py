@@ -31,5 +31,20 @@ model.learn(total_timesteps=args.steps)
 model.save(f"{args.out}/self_play.zip")
 
 me = f'sb3[path="{args.out}/self_play.zip"]'
-subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", f"{me},pursuit,scripted",
-                "--scenarios", "training", "--games", "2", "--out", f"{args.out}/tournament"], check=True)
+subprocess.run(
+    [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        f"{me},pursuit,scripted",
+        "--scenarios",
+        "training",
+        "--games",
+        "2",
+        "--out",
+        f"{args.out}/tournament",
+    ],
+    check=True,
+)

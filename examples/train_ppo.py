@@ -41,10 +41,21 @@ if out.exists() and any(out.iterdir()):
     print(f"train_ppo.py: error: --out {out}: already holds a run; give each run its own folder", file=sys.stderr)
     sys.exit(2)
 
-venv = VecMonitor(duel.sb3_vec_env(64, opponent=args.opponent, scenario="training", step_reward=args.shaping,
-                                   normalize=True))
-model = PPO("MlpPolicy", venv, n_steps=64, batch_size=1024, n_epochs=5, gamma=0.995, learning_rate=3e-4,
-            seed=args.seed, device="cpu", verbose=0)
+venv = VecMonitor(
+    duel.sb3_vec_env(64, opponent=args.opponent, scenario="training", step_reward=args.shaping, normalize=True)
+)
+model = PPO(
+    "MlpPolicy",
+    venv,
+    n_steps=64,
+    batch_size=1024,
+    n_epochs=5,
+    gamma=0.995,
+    learning_rate=3e-4,
+    seed=args.seed,
+    device="cpu",
+    verbose=0,
+)
 started = time.perf_counter()
 model.learn(total_timesteps=args.steps, progress_bar=False)
 print(f"trained {args.steps:,} steps in {time.perf_counter() - started:.0f} s", flush=True)
@@ -53,7 +64,35 @@ model.save(out / "ppo.zip")
 
 me = f'sb3[path="{out}/ppo.zip"]'
 duel_cli = [sys.executable, "-m", "duel.cli"]  # the duel command of this Python
-subprocess.run([*duel_cli, "eval", "--red", me, "--blue", args.opponent, "--episodes", str(args.games),
-                "--seed", "2026", "--batch", "100"], check=True)
-subprocess.run([*duel_cli, "tournament", "--agents", f"ppo={me},pursuit,scripted", "--scenarios", "training",
-                "--games", "2", "--out", str(out / "tournament")], check=True)
+subprocess.run(
+    [
+        *duel_cli,
+        "eval",
+        "--red",
+        me,
+        "--blue",
+        args.opponent,
+        "--episodes",
+        str(args.games),
+        "--seed",
+        "2026",
+        "--batch",
+        "100",
+    ],
+    check=True,
+)
+subprocess.run(
+    [
+        *duel_cli,
+        "tournament",
+        "--agents",
+        f"ppo={me},pursuit,scripted",
+        "--scenarios",
+        "training",
+        "--games",
+        "2",
+        "--out",
+        str(out / "tournament"),
+    ],
+    check=True,
+)

@@ -48,8 +48,9 @@ def fly(obs, clock, noise, programme, engage, engage_range, out):
 class Scripted:
     """Timed manoeuvre programme plus control noise; engages an enemy near its nose."""
 
-    def __init__(self, programme=PROGRAMME, noise: float = 0.1, engage_deg: float = 30.0,
-                 engage_range: float = 3000.0, seed=None):
+    def __init__(
+        self, programme=PROGRAMME, noise: float = 0.1, engage_deg: float = 30.0, engage_range: float = 3000.0, seed=None
+    ):
         self.programme = np.array([tuple(map(float, leg)) for leg in programme]).reshape(-1, 4)
         if not len(self.programme) or (self.programme[:, 0] <= 0).any():
             raise ValueError("programme: legs of [seconds > 0, speed, pitch_deg, turn_deg_s]")

@@ -17,8 +17,16 @@ def aircraft(x_km, y_km, z_km, speed=100.0, pitch_deg=0.0, yaw_deg=0.0) -> dict:
 
 
 def make_scenario(red: dict, blue: dict, max_steps: int = 2000, **rules) -> Scenario:
-    return Scenario.model_validate({"name": "test", "description": "built by a test", "max_steps": max_steps,
-                                    "red": red, "blue": blue, "rules": rules})
+    return Scenario.model_validate(
+        {
+            "name": "test",
+            "description": "built by a test",
+            "max_steps": max_steps,
+            "red": red,
+            "blue": blue,
+            "rules": rules,
+        }
+    )
 
 
 HOLD = np.zeros(3, np.float32)

@@ -29,7 +29,7 @@ def parse_acmi(text: str) -> dict:
             removed.append((time, line[1:]))
             continue
         if line.startswith("0,Event="):
-            events.append((time, line[len("0,Event="):].replace("\\,", ",")))
+            events.append((time, line[len("0,Event=") :].replace("\\,", ",")))
             continue
         ident, _, rest = line.partition(",")
         fields = dict(f.split("=", 1) for f in rest.replace("\\,", "\x00").split(","))
@@ -49,12 +49,44 @@ def test_the_acmi_tracks_are_the_game_s(via, tmp_path, capsys):
     state = game.trace.arrays()["state"]
     acmi = tmp_path / "game.acmi"
     if via == "run":
-        assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
-                     "--out", str(acmi)]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--red",
+                    "pursuit",
+                    "--blue",
+                    "scripted",
+                    "--scenario",
+                    "pursued",
+                    "--seed",
+                    "7",
+                    "--out",
+                    str(acmi),
+                ]
+            )
+            == 0
+        )
     else:
         rrd = tmp_path / "game.rrd"
-        assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
-                     "--out", str(rrd)]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--red",
+                    "pursuit",
+                    "--blue",
+                    "scripted",
+                    "--scenario",
+                    "pursued",
+                    "--seed",
+                    "7",
+                    "--out",
+                    str(rrd),
+                ]
+            )
+            == 0
+        )
         assert main(["export", str(rrd), str(acmi)]) == 0
     parsed = parse_acmi(acmi.read_text())
     assert parsed["header"]["ReferenceLongitude"] == f"{REFERENCE[0]:g}" and "ReferenceTime" in parsed["header"]
@@ -73,13 +105,17 @@ def test_the_acmi_tracks_are_the_game_s(via, tmp_path, capsys):
     # The end, as Tacview shows it: the summary, and the captured aircraft lost and gone at the last frame.
     end = parsed["frames"][-1][0]
     assert game.outcome == "red_capture"
-    assert parsed["events"] == [(end, f"Message|1|2|{game.summary} (pursuit vs scripted, pursued, seed 7)"),
-                                (end, "Destroyed|2|red capture")]
+    assert parsed["events"] == [
+        (end, f"Message|1|2|{game.summary} (pursuit vs scripted, pursued, seed 7)"),
+        (end, "Destroyed|2|red capture"),
+    ]
     assert parsed["removed"] == [(end, "2")]
 
 
-@pytest.mark.parametrize("outcome, lost", [("collision", ["1", "2"]), ("timeout", []), ("blue_ground", ["2"]),
-                                           ("mutual_capture", ["1", "2"])])
+@pytest.mark.parametrize(
+    "outcome, lost",
+    [("collision", ["1", "2"]), ("timeout", []), ("blue_ground", ["2"]), ("mutual_capture", ["1", "2"])],
+)
 def test_each_ending_removes_the_aircraft_it_ends_for(outcome, lost, tmp_path):
     state = np.zeros((3, 2, 6))
     state[:, :, 1], state[:, :, 3] = 3000.0, 100.0
@@ -118,8 +154,14 @@ def duel_layout(positions=None, steps=None, cones=SIDES, timeline="step", points
             column = rr.Points3D.columns(positions=np.repeat(positions[side], points, axis=0))
             rec.send_columns(f"world/{side}", times, column.partition([points] * len(rows)))
             if side in cones:
-                rec.send_columns(f"world/{side}/cone", times, rr.Transform3D.columns(
-                    translation=positions[side], quaternion=np.tile([0.0, 0.0, 0.0, 1.0], (len(rows), 1))))
+                rec.send_columns(
+                    f"world/{side}/cone",
+                    times,
+                    rr.Transform3D.columns(
+                        translation=positions[side], quaternion=np.tile([0.0, 0.0, 0.0, 1.0], (len(rows), 1))
+                    ),
+                )
+
     return log
 
 
@@ -129,17 +171,29 @@ def with_nan(side, step):
     return positions
 
 
-@pytest.mark.parametrize("log, message", [
-    (duel_layout(timeline="frame"), "not a duel game: /world/red has no Points3D:positions on a step timeline"),
-    (duel_layout(cones=("red",)), "not a duel game: /world/blue/cone has no Transform3D:quaternion on a step "
-                                  "timeline"),
-    (duel_layout(steps={"red": [0, 1, 3], "blue": [0, 1, 2]}),
-     "not a duel game: /world/red has no Points3D:positions at step 2"),
-    (duel_layout(points=2), "not a duel game: /world/red Points3D:positions at step 0 is not one point of 3 numbers"),
-    (duel_layout(positions={"red": np.zeros((3, 3)), "blue": np.zeros((2, 3))}),
-     "not a duel game: its tracks have different lengths ([2, 3] steps)"),
-    (duel_layout(positions=with_nan("blue", 1)), "/world/blue Points3D:positions at step 1 is not finite"),
-])
+@pytest.mark.parametrize(
+    "log, message",
+    [
+        (duel_layout(timeline="frame"), "not a duel game: /world/red has no Points3D:positions on a step timeline"),
+        (
+            duel_layout(cones=("red",)),
+            "not a duel game: /world/blue/cone has no Transform3D:quaternion on a step timeline",
+        ),
+        (
+            duel_layout(steps={"red": [0, 1, 3], "blue": [0, 1, 2]}),
+            "not a duel game: /world/red has no Points3D:positions at step 2",
+        ),
+        (
+            duel_layout(points=2),
+            "not a duel game: /world/red Points3D:positions at step 0 is not one point of 3 numbers",
+        ),
+        (
+            duel_layout(positions={"red": np.zeros((3, 3)), "blue": np.zeros((2, 3))}),
+            "not a duel game: its tracks have different lengths ([2, 3] steps)",
+        ),
+        (duel_layout(positions=with_nan("blue", 1)), "/world/blue Points3D:positions at step 1 is not finite"),
+    ],
+)
 def test_export_refuses_recordings_that_are_not_duel_games_in_one_line(log, message, tmp_path, capsys):
     rrd = write_rrd(tmp_path / "other.rrd", log)
     before = rrd.read_bytes()
@@ -152,8 +206,12 @@ def test_export_refuses_recordings_that_are_not_duel_games_in_one_line(log, mess
 @pytest.fixture
 def recorded(tmp_path):
     rrd = tmp_path / "g.rrd"
-    assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
-                 "--out", str(rrd)]) == 0
+    assert (
+        main(
+            ["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7", "--out", str(rrd)]
+        )
+        == 0
+    )
     return rrd
 
 
@@ -164,11 +222,15 @@ def test_export_never_writes_over_its_input_or_into_a_folder(recorded, tmp_path,
     (tmp_path / "link.acmi").symlink_to(as_acmi)
     (tmp_path / "folder.acmi").mkdir()
     (tmp_path / "folder").mkdir()
-    for out, message in ((as_acmi, "is the recording being exported; name another file for the ACMI text"),
-                         (tmp_path / "link.acmi", "is the recording being exported"),
-                         (tmp_path / "folder.acmi", f"is a folder; name the ACMI file to write, e.g. "
-                                                    f"{tmp_path / 'folder.acmi' / 'game.acmi'}"),
-                         (tmp_path / "folder", "is a folder; name the ACMI file to write")):
+    for out, message in (
+        (as_acmi, "is the recording being exported; name another file for the ACMI text"),
+        (tmp_path / "link.acmi", "is the recording being exported"),
+        (
+            tmp_path / "folder.acmi",
+            f"is a folder; name the ACMI file to write, e.g. {tmp_path / 'folder.acmi' / 'game.acmi'}",
+        ),
+        (tmp_path / "folder", "is a folder; name the ACMI file to write"),
+    ):
         assert main(["export", str(as_acmi), str(out)]) == 2
         err = capsys.readouterr().err
         assert err.startswith(f"duel: error: {out}: {message}") and err.count("\n") == 1

@@ -43,8 +43,14 @@ class _Payload:
 
 
 def _cli(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "duel.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "duel.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        check=False,
+    )
 
 
 def _copy(source: Path, folder: Path) -> Path:
@@ -77,13 +83,16 @@ def _evil_priors(tmp_path: Path) -> tuple[Path, list[str]]:
     """A marker file and prior fields that would create it if they were ever run or imported."""
     marker = tmp_path / "pwned"
     plugin = tmp_path / "evil.py"
-    plugin.write_text(f"from pathlib import Path\nPath({str(marker)!r}).write_text('imported')\n"
-                      "class Evil:\n    def act(self, obs, info): return [0.0, 0.0, 0.0]\n"
-                      "    def act_batch(self, obs, info): return obs[:, :3] * 0.0\n")
+    plugin.write_text(
+        f"from pathlib import Path\nPath({str(marker)!r}).write_text('imported')\n"
+        "class Evil:\n    def act(self, obs, info): return [0.0, 0.0, 0.0]\n"
+        "    def act_batch(self, obs, info): return obs[:, :3] * 0.0\n"
+    )
     return marker, [f'os:system[command="echo PWNED > {marker}"]', f"{plugin}:Evil"]
 
 
 # --- 1. a prior read from a checkpoint is a shipped controller's name, never code ---------------------------
+
 
 def test_an_option_checkpoint_whose_prior_is_code_is_refused_before_anything_runs(tmp_path):
     marker, priors = _evil_priors(tmp_path)
@@ -93,8 +102,10 @@ def test_an_option_checkpoint_whose_prior_is_code_is_refused_before_anything_run
         proc = _cli("run", "--red", f'option-QP[checkpoint="{policy}"]', "--blue", "hold", "--out", tmp_path / "g.rrd")
         assert not marker.exists() and not (tmp_path / "g.rrd").exists()
         assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
-        assert f"best.json: not a policy this version loads (prior {prior!r} is none of evade, hold, pursuit" \
+        assert (
+            f"best.json: not a policy this version loads (prior {prior!r} is none of evade, hold, pursuit"
             in proc.stderr
+        )
         shutil.rmtree(policy)
 
 
@@ -114,8 +125,9 @@ def _selector_over(tmp_path: Path, change_option) -> Path:
 def test_a_selector_pointing_at_an_option_whose_prior_is_code_is_refused(tmp_path):
     marker, priors = _evil_priors(tmp_path)
     folder = _selector_over(tmp_path, lambda best: _edit(best, prior=priors[0]))
-    with pytest.raises(PluginError, match=re.escape(f"QP/best.json: not a policy this version loads (prior "
-                                                    f"{priors[0]!r} is none of")):
+    with pytest.raises(
+        PluginError, match=re.escape(f"QP/best.json: not a policy this version loads (prior {priors[0]!r} is none of")
+    ):
         duel.load_agent(f'pg_option[checkpoint="{folder}"]')
     assert not marker.exists()
     proc = _cli("run", "--red", f'pg_option[checkpoint="{folder}"]', "--blue", "hold")
@@ -139,8 +151,13 @@ def test_a_ppo_policy_whose_prior_is_code_is_refused(tmp_path):
     policy = _copy(CHECKPOINTS / "PPO", tmp_path / "PPO")
     for prior in priors:
         _edit(policy / "policy.json", prior=prior)
-        with pytest.raises(PluginError, match=re.escape(f"policy.json: not a policy this version loads (prior "
-                                                        f"{prior!r} is none of evade, hold, pursuit (or none))")):
+        with pytest.raises(
+            PluginError,
+            match=re.escape(
+                f"policy.json: not a policy this version loads (prior "
+                f"{prior!r} is none of evade, hold, pursuit (or none))"
+            ),
+        ):
             duel.load_agent(f'flat_ppo[checkpoint="{policy}"]')
     assert not marker.exists()
     _edit(policy / "policy.json", prior="pursuit")  # the shipped controllers load as before
@@ -159,6 +176,7 @@ def test_the_trainers_take_only_a_shipped_prior_and_write_nothing_else(tmp_path)
 
 # --- 2. every field of a description checked, every size bounded before anything is built ------------------
 
+
 def _selector(tmp_path: Path, source: str = "selector") -> Path:
     for name in NAMES:
         if not (tmp_path / name).exists():
@@ -166,17 +184,25 @@ def _selector(tmp_path: Path, source: str = "selector") -> Path:
     return _copy(CHECKPOINTS / source, tmp_path / source)
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"hidden": [100000, 100000]}, "hidden is not 1 to 8 widths of 1 to 4096"),
-    ({"hidden": [64] * 9}, "hidden is not 1 to 8 widths of 1 to 4096"),
-    ({"hidden": "64"}, "hidden is not 1 to 8 widths of 1 to 4096"),
-    ({"state": "psychic"}, "state 'psychic' is none of relative, eq6, heading"),
-    ({"kind": ["policy"]}, "holds ['policy'], not a policy-gradient selector"),
-    ({"obs_size": 15.0}, ("the selector reads 'option observation: eq. 8 13-vector, opponent pitch, opponent "
-                          "heading' of size 15.0, this version feeds")),
-    ({"options": None}, "options is not the four options' paths and SHA-256"),
-    ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0"}}}, "options.AG.sha256 is not a SHA-256"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"hidden": [100000, 100000]}, "hidden is not 1 to 8 widths of 1 to 4096"),
+        ({"hidden": [64] * 9}, "hidden is not 1 to 8 widths of 1 to 4096"),
+        ({"hidden": "64"}, "hidden is not 1 to 8 widths of 1 to 4096"),
+        ({"state": "psychic"}, "state 'psychic' is none of relative, eq6, heading"),
+        ({"kind": ["policy"]}, "holds ['policy'], not a policy-gradient selector"),
+        (
+            {"obs_size": 15.0},
+            (
+                "the selector reads 'option observation: eq. 8 13-vector, opponent pitch, opponent "
+                "heading' of size 15.0, this version feeds"
+            ),
+        ),
+        ({"options": None}, "options is not the four options' paths and SHA-256"),
+        ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0"}}}, "options.AG.sha256 is not a SHA-256"),
+    ],
+)
 def test_every_field_of_a_selector_description_is_checked_first(tmp_path, monkeypatch, change, field):
     import agents.selector
 
@@ -205,14 +231,17 @@ def test_the_egreedy_selector_is_checked_alike(tmp_path):
         duel.load_agent(f'egreedy_option[checkpoint="{folder}"]')
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"task": ["QP"]}, "task ['QP'] is none of"),
-    ({"observation_size": 15.0}, "observation size 15.0"),
-    ({"state": ["heading"]}, "state ['heading']"),
-    ({"net_arch": [100000, 100000]}, "net_arch is not 1 to 8 widths of 1 to 4096"),
-    ({"prior": 3}, "prior 3 is none of evade, hold, pursuit"),
-    ({"weights": {"file": "best.pt\n", "sha256": "0"}}, "the weights file must lie beside it"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"task": ["QP"]}, "task ['QP'] is none of"),
+        ({"observation_size": 15.0}, "observation size 15.0"),
+        ({"state": ["heading"]}, "state ['heading']"),
+        ({"net_arch": [100000, 100000]}, "net_arch is not 1 to 8 widths of 1 to 4096"),
+        ({"prior": 3}, "prior 3 is none of evade, hold, pursuit"),
+        ({"weights": {"file": "best.pt\n", "sha256": "0"}}, "the weights file must lie beside it"),
+    ],
+)
 def test_every_field_of_an_option_description_is_checked_first(tmp_path, change, field):
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
     _edit(policy / "best.json", **change)
@@ -240,6 +269,7 @@ def test_a_ppo_description_is_checked_alike(tmp_path):
 
 # --- 3. weights sized against their description before they are read --------------------------------------
 
+
 def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path, monkeypatch):
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
     with (policy / "best.pt").open("r+b") as file:  # sparse: 3 GiB on paper
@@ -249,8 +279,11 @@ def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path,
     with (folder / "selector.pt").open("r+b") as file:
         file.truncate(3 << 30)
     _never_opened(monkeypatch, policy / "best.pt", folder / "selector.pt")  # refused by size: never hashed nor read
-    with pytest.raises(PluginError, match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
-                                          r"take \(at most 317596\)"):
+    with pytest.raises(
+        PluginError,
+        match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
+        r"take \(at most 317596\)",
+    ):
         load_policy_file(policy)
     with pytest.raises(PluginError, match=r"selector.pt: 3221225472 bytes, more than the weights selector.json"):
         load_selector(folder)
@@ -270,10 +303,13 @@ def _deflated(weights, path):
             packed.writestr(entry.filename, stored.read(entry))
 
 
-@pytest.mark.parametrize("write, fault", [
-    (lambda w, p: torch.save(w, p, _use_new_zipfile_serialization=False), "not torch's zip format"),
-    (_deflated, "compressed records"),
-])
+@pytest.mark.parametrize(
+    "write, fault",
+    [
+        (lambda w, p: torch.save(w, p, _use_new_zipfile_serialization=False), "not torch's zip format"),
+        (_deflated, "compressed records"),
+    ],
+)
 def test_weights_only_in_torch_s_zip_format_with_records_stored_as_they_are(tmp_path, write, fault):
     # A legacy file's pickle names the storage sizes torch allocates; a compressed record inflates past its size.
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
@@ -294,13 +330,15 @@ def test_weights_are_the_described_tensors_exactly(tmp_path):
 
 # --- 4. the sb3 plug-in reads a zip as data --------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def ppo_zip(tmp_path_factory) -> Path:
     from stable_baselines3 import PPO
 
     path = tmp_path_factory.mktemp("sb3") / "ppo.zip"
-    PPO("MlpPolicy", duel.single_agent_env("scripted", normalize=True), n_steps=64, batch_size=64, seed=0,
-        device="cpu").save(str(path))
+    PPO(
+        "MlpPolicy", duel.single_agent_env("scripted", normalize=True), n_steps=64, batch_size=64, seed=0, device="cpu"
+    ).save(str(path))
     return path
 
 
@@ -341,8 +379,11 @@ def test_an_sb3_zip_flies_as_sb3_s_own_load_without_unpickling(ppo_zip, monkeypa
     monkeypatch.setattr(cloudpickle, "loads", refuse)
     monkeypatch.setattr(pickle, "loads", refuse)
     agent = duel.load_agent(f'sb3[path="{ppo_zip}"]')
-    obs = np.random.default_rng(0).normal([0, 5000, 0, 0, 5000, 3000, 120, 120, 0, 0, 3000, 1, 1],
-                                          [3000, 1000, 3000, 3000, 1000, 3000, 30, 30, 0.2, 2, 2000, 1, 1], (32, 13))
+    obs = np.random.default_rng(0).normal(
+        [0, 5000, 0, 0, 5000, 3000, 120, 120, 0, 0, 3000, 1, 1],
+        [3000, 1000, 3000, 3000, 1000, 3000, 30, 30, 0.2, 2, 2000, 1, 1],
+        (32, 13),
+    )
     seen = (obs.astype(np.float32) - agent.center) / agent.scale  # as the plug-in feeds it
     assert agent.normalized and agent.algo == "PPO"
     assert np.array_equal(agent.act_batch(obs, {}), np.clip(reference.predict(seen, deterministic=True)[0], -1, 1))
@@ -352,8 +393,13 @@ def test_an_a2c_zip_with_pickled_settings_flies_when_they_are_plain_values(tmp_p
     from stable_baselines3 import A2C
 
     path = tmp_path / "a2c.zip"  # A2C pickles its RMSprop optimiser into policy_kwargs; here ReLU too
-    A2C("MlpPolicy", duel.single_agent_env("scripted"), seed=0, device="cpu",
-        policy_kwargs={"activation_fn": torch.nn.ReLU, "net_arch": {"pi": [32], "vf": [16]}}).save(str(path))
+    A2C(
+        "MlpPolicy",
+        duel.single_agent_env("scripted"),
+        seed=0,
+        device="cpu",
+        policy_kwargs={"activation_fn": torch.nn.ReLU, "net_arch": {"pi": [32], "vf": [16]}},
+    ).save(str(path))
     agent = duel.load_agent(f'sb3[path="{path}"]')
     obs = np.random.default_rng(1).normal(100.0, 50.0, (8, 13)).astype(np.float32)
     reference = A2C.load(str(path), device="cpu")
@@ -381,8 +427,11 @@ def test_an_sb3_zip_carrying_code_never_runs_it(ppo_zip, tmp_path):
     agent = duel.load_agent(f'sb3[path="{crafted}"]')  # the right spaces: it flies, and nothing ran
     assert agent.act(np.zeros(13), {}).shape == (3,) and not marker.exists()
     kwargs = base64.b64encode(pickle.dumps({"net_arch": [8], "activation_fn": _Payload(marker)})).decode()
-    crafted = _crafted(ppo_zip, tmp_path / "kwargs.zip",
-                       lambda data: data.update(policy_kwargs={":type:": "<class 'dict'>", ":serialized:": kwargs}))
+    crafted = _crafted(
+        ppo_zip,
+        tmp_path / "kwargs.zip",
+        lambda data: data.update(policy_kwargs={":type:": "<class 'dict'>", ":serialized:": kwargs}),
+    )
     with pytest.raises(PluginError, match=r"policy_kwargs are not plain settings \(opcode REDUCE\)"):
         duel.load_agent(f'sb3[path="{crafted}"]')
     crafted = _crafted(ppo_zip, tmp_path / "weights.zip", entries={"policy.pth": pickle.dumps(_Payload(marker))})
@@ -397,23 +446,32 @@ def test_an_sb3_zip_is_sized_before_it_is_read(ppo_zip, tmp_path, monkeypatch):
     assert crafted.stat().st_size < 1 << 20
     with monkeypatch.context() as patched:  # refused by its directory: no entry inflated
         patched.setattr(zipfile.ZipFile, "open", lambda *args, **kwargs: pytest.fail("an entry was inflated"))
-        with pytest.raises(PluginError, match=r"bomb.zip: its entry 'data' inflates to 67108875 bytes from \d+: "
-                                              "not a model this plug-in reads"):
+        with pytest.raises(
+            PluginError,
+            match=r"bomb.zip: its entry 'data' inflates to 67108875 bytes from \d+: "
+            "not a model this plug-in reads",
+        ):
             duel.load_agent(f'sb3[path="{crafted}"]')
-    wide = _crafted(ppo_zip, tmp_path / "wide.zip",
-                    lambda data: data.update(policy_kwargs={"net_arch": [100000, 100000]}))
+    wide = _crafted(
+        ppo_zip, tmp_path / "wide.zip", lambda data: data.update(policy_kwargs={"net_arch": [100000, 100000]})
+    )
     with pytest.raises(PluginError, match=r"policy_kwargs.net_arch is \[100000, 100000\], not a setting"):
         duel.load_agent(f'sb3[path="{wide}"]')
-    deep = _crafted(ppo_zip, tmp_path / "deep.zip",
-                    lambda data: data.update(policy_kwargs={"net_arch": [4096] * 8, "n_critics": 8}))
+    deep = _crafted(
+        ppo_zip, tmp_path / "deep.zip", lambda data: data.update(policy_kwargs={"net_arch": [4096] * 8, "n_critics": 8})
+    )
     with pytest.raises(PluginError, match=r"its networks would have about \d+ parameters, more than"):
         duel.load_agent(f'sb3[path="{deep}"]')
     big = _crafted(ppo_zip, tmp_path / "big.zip", entries={"policy.pth": np.random.default_rng(0).bytes(4 << 20)})
-    with pytest.raises(PluginError, match=r"its policy.pth entry inflates to 4194304 bytes, "
-                                          r"more than its policy.s weights take"):
+    with pytest.raises(
+        PluginError,
+        match=r"its policy.pth entry inflates to 4194304 bytes, "
+        r"more than its policy.s weights take",
+    ):
         duel.load_agent(f'sb3[path="{big}"]')
-    custom = _crafted(ppo_zip, tmp_path / "custom.zip",
-                      lambda data: data["policy_class"].update(__module__="mypackage.policies"))
+    custom = _crafted(
+        ppo_zip, tmp_path / "custom.zip", lambda data: data["policy_class"].update(__module__="mypackage.policies")
+    )
     with pytest.raises(PluginError, match="its policy class .* is not the MlpPolicy of PPO, A2C, SAC, TD3, DDPG"):
         duel.load_agent(f'sb3[path="{custom}"]')
 
@@ -433,7 +491,7 @@ def _understated(source: Path, path: Path, name: str, inflated: int, declared: i
     # (signature, where the inflated size lies, where the name's length lies, where the name starts)
     for signature, size_at, length_at, name_at in ((b"PK\x03\x04", 22, 26, 30), (b"PK\x01\x02", 24, 28, 46)):
         at = raw.find(signature)
-        while raw[at + name_at:at + name_at + struct.unpack_from("<H", raw, at + length_at)[0]] != name.encode():
+        while raw[at + name_at : at + name_at + struct.unpack_from("<H", raw, at + length_at)[0]] != name.encode():
             at = raw.find(signature, at + 4)
             assert at >= 0
         struct.pack_into("<I", raw, at + size_at, declared)
@@ -463,14 +521,23 @@ def test_an_sb3_zip_whose_headers_understate_an_entry_is_refused_and_never_infla
     assert all(bomb.stat().st_size < 1 << 20 for bomb in bombs)
     with zipfile.ZipFile(bombs[0]) as archive:
         assert archive.getinfo("data").file_size == 100  # what zipfile, and so the plug-in's checks, are told
-    proc = subprocess.run([sys.executable, "-c", _PEAK, ppo_zip, *bombs], capture_output=True, text=True, cwd=ROOT,
-                          timeout=300, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-c", _PEAK, ppo_zip, *bombs],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     faults, grown = json.loads(proc.stdout)
     for bomb, fault in zip(bombs, faults, strict=True):
         assert fault is not None and "\n" not in fault
-        assert re.fullmatch(rf"sb3: {re.escape(str(bomb))}: its entry '{bomb.stem}' does not inflate to the 100 "
-                            r"bytes its header declares \(BadZipFile\)", fault), fault
+        assert re.fullmatch(
+            rf"sb3: {re.escape(str(bomb))}: its entry '{bomb.stem}' does not inflate to the 100 "
+            r"bytes its header declares \(BadZipFile\)",
+            fault,
+        ), fault
     assert grown < 32 << 10, f"peak memory grew by {grown} KiB reading 128 MiB bombs"  # ru_maxrss is in KiB
 
 
@@ -491,19 +558,24 @@ def test_an_sb3_zip64_archive_is_refused_before_its_directory_is_read(ppo_zip, t
                 crafted.writestr(f"pad/{n}", b"")
     raw = bytearray(path.read_bytes())
     at = _end_record(raw)
-    assert raw[at - 20:at - 16] == b"PK\x06\x07"  # the zip64 locator
+    assert raw[at - 20 : at - 16] == b"PK\x06\x07"  # the zip64 locator
     struct.pack_into("<HH", raw, at + 8, 5, 5)  # the plain end record understates the entries: zipfile reads 107
     path.write_bytes(bytes(raw))
     with zipfile.ZipFile(path) as archive:
         assert len(archive.infolist()) > 100
     with monkeypatch.context() as patched:  # refused from the end records: zipfile never parses the directory
         patched.setattr(zipfile, "ZipFile", lambda *args, **kwargs: pytest.fail("the directory was parsed"))
-        with pytest.raises(PluginError, match=re.escape(f"sb3: {path}: a zip64 archive, which no SB3 model of at "
-                                                        "most 268435456 bytes is")):
+        with pytest.raises(
+            PluginError,
+            match=re.escape(f"sb3: {path}: a zip64 archive, which no SB3 model of at most 268435456 bytes is"),
+        ):
             duel.load_agent(f'sb3[path="{path}"]')
     raw = bytearray(ppo_zip.read_bytes())
     struct.pack_into("<I", raw, _end_record(raw) + 12, 2 << 20)
     (tmp_path / "wide.zip").write_bytes(bytes(raw))
-    with pytest.raises(PluginError, match=r"wide.zip: its central directory has 2097152 bytes, more than an SB3 "
-                                          r"model's \(1048576\)"):
+    with pytest.raises(
+        PluginError,
+        match=r"wide.zip: its central directory has 2097152 bytes, more than an SB3 "
+        r"model's \(1048576\)",
+    ):
         duel.load_agent(f'sb3[path="{tmp_path / "wide.zip"}"]')

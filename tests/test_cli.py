@@ -15,8 +15,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def duel_cmd(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True,
-                          cwd=ROOT, env={**os.environ, **(env or {})}, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "duel.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, **(env or {})},
+        timeout=120,
+    )
 
 
 def test_run_prints_winner_outcome_and_steps(capsys):
@@ -31,6 +37,7 @@ def test_run_json_is_exactly_one_object(capsys):
     assert {"outcome", "winner", "steps", "seed"} <= set(result) and result["seed"] == 4
     # The same game again, through the library: identical.
     from duel.play import play_game
+
     again = play_game("pursuit", "scripted", "training", seed=4)
     assert (again.outcome, again.steps) == (result["outcome"], result["steps"])
 
@@ -56,9 +63,23 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     main(["agents"])
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "egreedy_option", "evade", "flat_ppo", "flat_sac", "hold", "option-AG", "option-QE", "option-QP", "option-SC", "pg_option",
-        "pg_option_paper", "pursuit",
-        "random", "rule_option", "sb3", "scripted"]
+        "egreedy_option",
+        "evade",
+        "flat_ppo",
+        "flat_sac",
+        "hold",
+        "option-AG",
+        "option-QE",
+        "option-QP",
+        "option-SC",
+        "pg_option",
+        "pg_option_paper",
+        "pursuit",
+        "random",
+        "rule_option",
+        "sb3",
+        "scripted",
+    ]
     scripted = next(line for line in lines if line.startswith("scripted"))
     assert "[programme=[[20,80,0,0]," in scripted and "noise=0.1, engage_deg=30.0, engage_range=3000.0]" in scripted
     assert "[path, algo=unset, deterministic=true]" in next(line for line in lines if line.startswith("sb3"))
@@ -69,49 +90,86 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
     assert "Table 4" in lines[3]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["run", "--red", "nosuch", "--blue", "hold"], "unknown agent 'nosuch'"),
-    (["run", "--red", "hold", "--blue", "hold", "--scenario", "trainig"], "unknown scenario 'trainig'; known:"),
-    (["run", "--red", "hold", "--blue", "hold", "--out", "README.md/x.rrd"], "README.md is a file, not a folder"),
-    (["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"], "--episodes 0: must be a whole number from 1 to"),
-    (["eval", "--red", "hold", "--blue", "hold", "--workers", "1000"], "--workers 1000: must be from 1 to"),
-    (["eval", "--red", "hold", "--blue", "hold", "--batch", "1000000"], "--batch 1000000: must be a whole number"),
-    (["eval", "--red", "hold", "--blue", "hold", "--time-limit", "inf"], "--time-limit inf: must be more than 0"),
-    (["tournament", "--agents", "hold,pursuit", "--time-limit", "inf", "--out", "runs/never"],
-     "--time-limit inf: must be more than 0 and at most 3600 seconds"),
-    (["tournament", "--agents", "hold,pursuit", "--time-limit", "1e308", "--out", "runs/never"], "--time-limit 1e+308"),
-    (["tournament", "--agents", "hold,pursuit", "--time-limit", "nan", "--out", "runs/never"], "--time-limit nan"),
-    (["tournament", "--agents", "hold,pursuit", "--games", "1000000000", "--out", "runs/never"],
-     "--games 1000000000: must be a whole number from 1 to 1,000,000"),
-    (["tournament", "--agents", "hold,pursuit,random", "--games", "200000", "--out", "runs/never"],
-     "--games 200000: schedules 3,600,000 games; at most 1,000,000 in one run"),
-    (["tournament", "--agents", "hold,pursuit", "--workers", "1000", "--out", "runs/never"],
-     "--workers 1000: must be from 1 to"),
-    (["match", "hold", "pursuit", "--time-limit", "inf", "--out", "runs/never"], "--time-limit inf"),
-    (["match", "hold", "pursuit", "--max-games", "3", "--out", "runs/never"], "--max-games 3: must be an even"),
-    (["match", "hold", "pursuit", "--max-games", "10000000", "--out", "runs/never"], "--max-games 10000000: must be"),
-    (["match", "hold", "pursuit", "--workers", "0", "--out", "runs/never"], "--workers 0: must be from 1 to"),
-    (["eval", "--red", "missing.py:X", "--blue", "hold"], "missing.py: no such file"),
-    (["replay", "nothing.rrd"], "nothing.rrd: no such file"),
-    (["replay", "pyproject.toml"], "pyproject.toml: not a Rerun recording"),
-    (["run", "--red", "tests/plugins/faulty.py:Exits", "--blue", "hold"], "(red): act at step 3 raised SystemExit: 0"),
-    (["eval", "--red", "hold", "--blue", "tests/plugins/faulty.py:Interrupts", "--episodes", "2"],
-     "(blue): act at step 3 raised KeyboardInterrupt"),
-    (["run", "--red", "hold", "--blue", "hold", "--seed", "-1"], "--seed -1: must be 0 or more"),
-    (["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "1", "--out", "/proc/duel"],
-     "/proc/duel: No such file or directory"),
-    (["eval", "--red", "hold", "--blue", "hold", "--seed", "-5"], "--seed -5: must be 0 or more"),
-    (["tournament", "--agents", "hold,pursuit", "--seed", "-1", "--out", "runs/never"], "--seed -1: must be 0"),
-    (["run", "--red", "tests/plugins/faulty.py:Unprintable", "--blue", "hold"],
-     "raised _Unprintable: (its message cannot be shown: str() raised)"),
-    (["train", "egreedy", "--epsilon-episodes", "0", "--out", "runs/never"], "--epsilon-episodes must be at least 1"),
-    (["train", "egreedy", "--eval-every", "0", "--out", "runs/never"], "--eval-every must be at least 1, got 0"),
-    (["check", "nosuch"], "unknown agent 'nosuch'"),
-    (["tournament", "--agents", "a=hold,a=pursuit", "--out", "runs/never"], "the short name a is given to hold"),
-    (["tournament", "--agents", "hold,pursuit", "--highlight", "evade", "--out", "runs/never"],
-     "--highlight evade: not among the agents (hold, pursuit)"),
-    (["standings", "runs", "--plot", "runs/never/s.png"], "--plot runs/never/s.png: folder runs/never does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "--red", "nosuch", "--blue", "hold"], "unknown agent 'nosuch'"),
+        (["run", "--red", "hold", "--blue", "hold", "--scenario", "trainig"], "unknown scenario 'trainig'; known:"),
+        (["run", "--red", "hold", "--blue", "hold", "--out", "README.md/x.rrd"], "README.md is a file, not a folder"),
+        (
+            ["eval", "--red", "hold", "--blue", "hold", "--episodes", "0"],
+            "--episodes 0: must be a whole number from 1 to",
+        ),
+        (["eval", "--red", "hold", "--blue", "hold", "--workers", "1000"], "--workers 1000: must be from 1 to"),
+        (["eval", "--red", "hold", "--blue", "hold", "--batch", "1000000"], "--batch 1000000: must be a whole number"),
+        (["eval", "--red", "hold", "--blue", "hold", "--time-limit", "inf"], "--time-limit inf: must be more than 0"),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--time-limit", "inf", "--out", "runs/never"],
+            "--time-limit inf: must be more than 0 and at most 3600 seconds",
+        ),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--time-limit", "1e308", "--out", "runs/never"],
+            "--time-limit 1e+308",
+        ),
+        (["tournament", "--agents", "hold,pursuit", "--time-limit", "nan", "--out", "runs/never"], "--time-limit nan"),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--games", "1000000000", "--out", "runs/never"],
+            "--games 1000000000: must be a whole number from 1 to 1,000,000",
+        ),
+        (
+            ["tournament", "--agents", "hold,pursuit,random", "--games", "200000", "--out", "runs/never"],
+            "--games 200000: schedules 3,600,000 games; at most 1,000,000 in one run",
+        ),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--workers", "1000", "--out", "runs/never"],
+            "--workers 1000: must be from 1 to",
+        ),
+        (["match", "hold", "pursuit", "--time-limit", "inf", "--out", "runs/never"], "--time-limit inf"),
+        (["match", "hold", "pursuit", "--max-games", "3", "--out", "runs/never"], "--max-games 3: must be an even"),
+        (
+            ["match", "hold", "pursuit", "--max-games", "10000000", "--out", "runs/never"],
+            "--max-games 10000000: must be",
+        ),
+        (["match", "hold", "pursuit", "--workers", "0", "--out", "runs/never"], "--workers 0: must be from 1 to"),
+        (["eval", "--red", "missing.py:X", "--blue", "hold"], "missing.py: no such file"),
+        (["replay", "nothing.rrd"], "nothing.rrd: no such file"),
+        (["replay", "pyproject.toml"], "pyproject.toml: not a Rerun recording"),
+        (
+            ["run", "--red", "tests/plugins/faulty.py:Exits", "--blue", "hold"],
+            "(red): act at step 3 raised SystemExit: 0",
+        ),
+        (
+            ["eval", "--red", "hold", "--blue", "tests/plugins/faulty.py:Interrupts", "--episodes", "2"],
+            "(blue): act at step 3 raised KeyboardInterrupt",
+        ),
+        (["run", "--red", "hold", "--blue", "hold", "--seed", "-1"], "--seed -1: must be 0 or more"),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "1", "--out", "/proc/duel"],
+            "/proc/duel: No such file or directory",
+        ),
+        (["eval", "--red", "hold", "--blue", "hold", "--seed", "-5"], "--seed -5: must be 0 or more"),
+        (["tournament", "--agents", "hold,pursuit", "--seed", "-1", "--out", "runs/never"], "--seed -1: must be 0"),
+        (
+            ["run", "--red", "tests/plugins/faulty.py:Unprintable", "--blue", "hold"],
+            "raised _Unprintable: (its message cannot be shown: str() raised)",
+        ),
+        (
+            ["train", "egreedy", "--epsilon-episodes", "0", "--out", "runs/never"],
+            "--epsilon-episodes must be at least 1",
+        ),
+        (["train", "egreedy", "--eval-every", "0", "--out", "runs/never"], "--eval-every must be at least 1, got 0"),
+        (["check", "nosuch"], "unknown agent 'nosuch'"),
+        (["tournament", "--agents", "a=hold,a=pursuit", "--out", "runs/never"], "the short name a is given to hold"),
+        (
+            ["tournament", "--agents", "hold,pursuit", "--highlight", "evade", "--out", "runs/never"],
+            "--highlight evade: not among the agents (hold, pursuit)",
+        ),
+        (
+            ["standings", "runs", "--plot", "runs/never/s.png"],
+            "--plot runs/never/s.png: folder runs/never does not exist",
+        ),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message):
     proc = duel_cmd(*args)
     assert not (ROOT / "runs" / "never").exists()  # refused before anything is written
@@ -151,9 +209,19 @@ def test_replay_runs_the_viewer_on_localhost(tmp_path):
     assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1"]
     proc = duel_cmd("replay", str(rrd), "--web", env={"RERUN_CLI_PATH": str(viewer), "DISPLAY": ""})
     assert proc.returncode == 0, proc.stderr
-    assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1", "--serve-web",
-                                             "--web-viewer-port", "9090", "--port", "9876"]
-    assert proc.stdout.startswith("the viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy")
+    assert argv_file.read_text().split() == [
+        str(rrd),
+        "--bind",
+        "127.0.0.1",
+        "--serve-web",
+        "--web-viewer-port",
+        "9090",
+        "--port",
+        "9876",
+    ]
+    assert proc.stdout.startswith(
+        "the viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy"
+    )
     assert "ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876" in proc.stdout
 
 
@@ -161,27 +229,49 @@ def test_replay_without_a_display_says_so_at_once_and_suggests_web(tmp_path):
     rrd = tmp_path / "game.rrd"
     main(["run", "--red", "hold", "--blue", "hold", "--out", str(rrd)])
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "replay", str(rrd)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=10)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "replay", str(rrd)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=10,
+    )
     assert proc.returncode == 2 and "no display" in proc.stderr and "--web" in proc.stderr
 
 
 def test_example_opponent_from_the_readme_plays(capsys):
-    assert main(["run", "--red", "examples/weave.py:Weave[amplitude_deg=30]", "--blue", "scripted",
-                 "--scenario", "pursued", "--json"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--red",
+                "examples/weave.py:Weave[amplitude_deg=30]",
+                "--blue",
+                "scripted",
+                "--scenario",
+                "pursued",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["outcome"] == "red_capture"
 
 
 def test_the_agents_page_shows_the_example_opponent_as_it_is_in_the_file():
     source = (ROOT / "examples" / "weave.py").read_text()
-    code = source[source.index("import math"):]
+    code = source[source.index("import math") :]
     assert code.strip() in (ROOT / "docs" / "agents.md").read_text()
 
 
-@pytest.mark.parametrize("args", [
-    ["run", "--red", "tests/plugins/faulty.py:Chatty", "--blue", "hold", "--scenario", "pursued"],
-    ["eval", "--red", "hold", "--blue", "tests/plugins/faulty.py:Chatty", "--episodes", "2", "--workers", "2"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--red", "tests/plugins/faulty.py:Chatty", "--blue", "hold", "--scenario", "pursued"],
+        ["eval", "--red", "hold", "--blue", "tests/plugins/faulty.py:Chatty", "--episodes", "2", "--workers", "2"],
+    ],
+)
 def test_json_output_is_one_object_even_when_a_plugin_prints(args):
     proc = duel_cmd(*args, "--json")
     assert proc.returncode == 0, proc.stderr
@@ -189,21 +279,68 @@ def test_json_output_is_one_object_even_when_a_plugin_prints(args):
     assert "chatty: thinking" in proc.stderr and "chatty: fd 1" in proc.stderr
 
 
-@pytest.mark.parametrize("args, message", [
-    (["run", "--red", "tests/plugins/faulty.py:Slow", "--blue", "hold", "--time-limit", "0.3"],
-     "(red) at step 3: act exceeded the 0.3 s decision time limit"),
-    (["run", "--red", "hold", "--blue", "tests/plugins/faulty.py:Hangs", "--time-limit", "0.3"],
-     "(blue): act did not return within the 0.3 s decision time limit, nor when interrupted"),
-    (["eval", "--red", "tests/plugins/faulty.py:Hangs", "--blue", "hold", "--episodes", "2", "--time-limit", "0.3"],
-     "(red): act did not return within the 0.3 s decision time limit"),
-    (["eval", "--red", "tests/plugins/faulty.py:Dies", "--blue", "hold", "--episodes", "3", "--workers", "2"],
-     "(red): its worker died (exit code 3)"),
-    (["eval", "--red", "hold", "--blue", "tests/plugins/faulty.py:Segfaults", "--episodes", "3", "--workers", "2"],
-     "(blue): its worker died (exit code -11)"),
-    (["eval", "--red", "tests/plugins/faulty.py:Hangs", "--blue", "hold", "--episodes", "2", "--workers", "2",
-      "--time-limit", "0.3"], "(red): unresponsive past the 0.3 s decision time limit, worker killed"),
-    (["run", "--red", "hold", "--blue", "hold", "--time-limit", "0"], "--time-limit 0: must be more than 0"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (
+            ["run", "--red", "tests/plugins/faulty.py:Slow", "--blue", "hold", "--time-limit", "0.3"],
+            "(red) at step 3: act exceeded the 0.3 s decision time limit",
+        ),
+        (
+            ["run", "--red", "hold", "--blue", "tests/plugins/faulty.py:Hangs", "--time-limit", "0.3"],
+            "(blue): act did not return within the 0.3 s decision time limit, nor when interrupted",
+        ),
+        (
+            [
+                "eval",
+                "--red",
+                "tests/plugins/faulty.py:Hangs",
+                "--blue",
+                "hold",
+                "--episodes",
+                "2",
+                "--time-limit",
+                "0.3",
+            ],
+            "(red): act did not return within the 0.3 s decision time limit",
+        ),
+        (
+            ["eval", "--red", "tests/plugins/faulty.py:Dies", "--blue", "hold", "--episodes", "3", "--workers", "2"],
+            "(red): its worker died (exit code 3)",
+        ),
+        (
+            [
+                "eval",
+                "--red",
+                "hold",
+                "--blue",
+                "tests/plugins/faulty.py:Segfaults",
+                "--episodes",
+                "3",
+                "--workers",
+                "2",
+            ],
+            "(blue): its worker died (exit code -11)",
+        ),
+        (
+            [
+                "eval",
+                "--red",
+                "tests/plugins/faulty.py:Hangs",
+                "--blue",
+                "hold",
+                "--episodes",
+                "2",
+                "--workers",
+                "2",
+                "--time-limit",
+                "0.3",
+            ],
+            "(red): unresponsive past the 0.3 s decision time limit, worker killed",
+        ),
+        (["run", "--red", "hold", "--blue", "hold", "--time-limit", "0"], "--time-limit 0: must be more than 0"),
+    ],
+)
 def test_run_and_eval_are_refereed_and_a_fault_is_one_line(args, message):
     proc = duel_cmd(*args)
     assert proc.returncode == 2, proc.stderr
@@ -215,9 +352,11 @@ def test_replay_refuses_damaged_and_foreign_recordings(tmp_path):
     rrd = tmp_path / "game.rrd"
     assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
     data = rrd.read_bytes()
-    cases = {"truncated.rrd": (data[: len(data) // 2], "damaged or truncated"),
-             "garbage.rrd": (b"RRF2" + bytes(range(256)) * 20, "damaged or truncated"),
-             "short.rrd": (b"RRF", "not a Rerun recording")}
+    cases = {
+        "truncated.rrd": (data[: len(data) // 2], "damaged or truncated"),
+        "garbage.rrd": (b"RRF2" + bytes(range(256)) * 20, "damaged or truncated"),
+        "short.rrd": (b"RRF", "not a Rerun recording"),
+    }
     for name, (content, message) in cases.items():
         (tmp_path / name).write_bytes(content)
         proc = duel_cmd("replay", str(tmp_path / name), "--web")
@@ -249,8 +388,12 @@ def test_replay_refuses_a_busy_port_and_ends_its_viewer_with_it(tmp_path):
     viewer = tmp_path / "viewer.sh"
     viewer.write_text(f"#!/bin/sh\necho $$ > {pid_file}\nexec sleep 60\n")
     viewer.chmod(0o755)
-    replay = subprocess.Popen([sys.executable, "-m", "duel.cli", "replay", str(rrd), "--web"], cwd=ROOT,
-                              env={**os.environ, "RERUN_CLI_PATH": str(viewer)}, stderr=subprocess.PIPE)
+    replay = subprocess.Popen(
+        [sys.executable, "-m", "duel.cli", "replay", str(rrd), "--web"],
+        cwd=ROOT,
+        env={**os.environ, "RERUN_CLI_PATH": str(viewer)},
+        stderr=subprocess.PIPE,
+    )
     deadline = time.time() + 30
     while not pid_file.exists() and time.time() < deadline:
         time.sleep(0.1)
@@ -269,24 +412,43 @@ def test_eval_reports_progress_in_plain_lines_off_a_terminal():
     assert json.loads(proc.stdout)["episodes"] == 10
 
 
-@pytest.mark.parametrize("args", [
-    [b"run", b"--red", b"pursuit", b"--blue", b"hold", b"--scenario", b"pursued", b"--out", b"OUT/\xff.rrd"],
-    [b"tournament", b"--agents", b"pursuit,hold", b"--scenarios", b"pursued", b"--games", b"1", b"--out", b"OUT/\xff"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        [b"run", b"--red", b"pursuit", b"--blue", b"hold", b"--scenario", b"pursued", b"--out", b"OUT/\xff.rrd"],
+        [
+            b"tournament",
+            b"--agents",
+            b"pursuit,hold",
+            b"--scenarios",
+            b"pursued",
+            b"--games",
+            b"1",
+            b"--out",
+            b"OUT/\xff",
+        ],
+    ],
+)
 def test_a_path_that_is_not_utf8_is_one_line_and_nothing_is_written(args, tmp_path):
     args = [arg.replace(b"OUT", os.fsencode(tmp_path)) for arg in args]
-    proc = subprocess.run([os.fsencode(sys.executable), b"-m", b"duel.cli", *args], capture_output=True, cwd=ROOT,
-                          timeout=120)
+    proc = subprocess.run(
+        [os.fsencode(sys.executable), b"-m", b"duel.cli", *args], capture_output=True, cwd=ROOT, timeout=120
+    )
     assert proc.returncode == 2 and proc.stdout == b""
-    assert proc.stderr.endswith(b"\\xff: not valid UTF-8; name it in UTF-8\n") or \
-        proc.stderr.endswith(b"\\xff.rrd: not valid UTF-8; name it in UTF-8\n")
+    assert proc.stderr.endswith(b"\\xff: not valid UTF-8; name it in UTF-8\n") or proc.stderr.endswith(
+        b"\\xff.rrd: not valid UTF-8; name it in UTF-8\n"
+    )
     assert proc.stderr.count(b"\n") == 1 and list(tmp_path.iterdir()) == []
 
 
 def test_run_makes_the_folder_its_recording_goes_into(tmp_path, capsys):
     out = tmp_path / "runs" / "demo.rrd"  # the README's first command, on a fresh clone with no runs/
-    assert main(["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            ["run", "--red", "pursuit", "--blue", "scripted", "--scenario", "pursued", "--seed", "7", "--out", str(out)]
+        )
+        == 0
+    )
     assert out.is_file() and out.stat().st_size > 1000
     mask = os.umask(0)
     os.umask(mask)
@@ -298,8 +460,9 @@ def test_run_makes_the_folder_its_recording_goes_into(tmp_path, capsys):
 def test_a_reader_that_stops_early_ends_the_command_quietly():
     import subprocess
 
-    proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "agents"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "duel.cli", "agents"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     proc.stdout.close()  # as `duel agents | head -0` does, before anything is written
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141 and err == "", err
@@ -308,14 +471,29 @@ def test_a_reader_that_stops_early_ends_the_command_quietly():
 @pytest.mark.parametrize("command", [["--help"], ["scenarios"], ["agents"], ["standings", "OUT"], ["train", "--help"]])
 def test_commands_that_play_nothing_start_without_numba_torch_or_rerun(command, tmp_path):
     """Their start-up time is benchmarks/startup.py's; here, that they never load what makes it long."""
-    (tmp_path / "results.jsonl").write_text(json.dumps({"red": "a", "blue": "b", "scenario": "training", "seed": 0,
-                                                        "steps": 5, "outcome": "red_capture", "winner": "red"}) + "\n")
+    (tmp_path / "results.jsonl").write_text(
+        json.dumps(
+            {
+                "red": "a",
+                "blue": "b",
+                "scenario": "training",
+                "seed": 0,
+                "steps": 5,
+                "outcome": "red_capture",
+                "winner": "red",
+            }
+        )
+        + "\n"
+    )
     argv = [str(tmp_path) if word == "OUT" else word for word in command]
-    probe = (f"import sys\nfrom duel.cli import main\ntry:\n    code = main({argv!r})\nexcept SystemExit as end:\n"
-             "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', 'pydantic', "
-             "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)")
-    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                         check=False).stdout
+    probe = (
+        f"import sys\nfrom duel.cli import main\ntry:\n    code = main({argv!r})\nexcept SystemExit as end:\n"
+        "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', 'pydantic', "
+        "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False
+    ).stdout
     assert out.splitlines()[-1] == "LOADED [] 0", out[-500:]
 
 
@@ -330,8 +508,11 @@ def test_agents_listed_from_source_say_what_importing_them_says():
         static = plugins._static_listing(*names[name].split(":"))
         assert static is not None, name  # every shipped agent is listed without importing it
         target = plugins._resolve(name)
-        imported = [(p.name, plugins._NO_DEFAULT if p.default is p.empty else p.default)
-                    for p in inspect.signature(target).parameters.values() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        imported = [
+            (p.name, plugins._NO_DEFAULT if p.default is p.empty else p.default)
+            for p in inspect.signature(target).parameters.values()
+            if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        ]
         assert static == (inspect.getdoc(target) or "", imported), name
 
 
@@ -343,13 +524,60 @@ def _picture(path: Path) -> np.ndarray:
 
 def test_plots_of_standings_matches_and_evaluations_are_drawn(tmp_path, capsys):
     out = tmp_path / "t"
-    assert main(["tournament", "--agents", "pursuit,hold,random", "--scenarios", "training", "--games", "2",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "tournament",
+                "--agents",
+                "pursuit,hold,random",
+                "--scenarios",
+                "training",
+                "--games",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert main(["standings", str(out), "--plot", str(tmp_path / "standings.png")]) == 0
-    assert main(["match", "pursuit", "hold", "--max-games", "20", "--out", str(tmp_path / "m"),
-                 "--plot", str(tmp_path / "match.svg")]) == 0
-    assert main(["eval", "--red", "pursuit", "--blue", "scripted", "--scenario", "training,pursued",
-                 "--episodes", "20", "--batch", "20", "--plot", str(tmp_path / "eval.png"), "--json"]) == 0
+    assert (
+        main(
+            [
+                "match",
+                "pursuit",
+                "hold",
+                "--max-games",
+                "20",
+                "--out",
+                str(tmp_path / "m"),
+                "--plot",
+                str(tmp_path / "match.svg"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "eval",
+                "--red",
+                "pursuit",
+                "--blue",
+                "scripted",
+                "--scenario",
+                "training,pursued",
+                "--episodes",
+                "20",
+                "--batch",
+                "20",
+                "--plot",
+                str(tmp_path / "eval.png"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert [e["scenario"] for e in json.loads(printed.splitlines()[-1])["evaluations"]] == ["training", "pursued"]
     for name in ("standings.png", "eval.png"):
@@ -361,15 +589,20 @@ def test_plots_of_standings_matches_and_evaluations_are_drawn(tmp_path, capsys):
     assert svg.startswith("<?xml") and svg.count("<path") > 10 and "SPRT" in svg
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["standings", "OUT", "--plot", "nowhere/s.png"], "--plot nowhere/s.png: folder nowhere does not exist"),
-    (["standings", "OUT", "--plot", "s.pdf"], "--plot s.pdf: name the picture .png or .svg"),
-    (["eval", "--red", "hold", "--blue", "hold", "--plot", "notes.txt/e.png"], "notes.txt is a file, not a folder"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["standings", "OUT", "--plot", "nowhere/s.png"], "--plot nowhere/s.png: folder nowhere does not exist"),
+        (["standings", "OUT", "--plot", "s.pdf"], "--plot s.pdf: name the picture .png or .svg"),
+        (["eval", "--red", "hold", "--blue", "hold", "--plot", "notes.txt/e.png"], "notes.txt is a file, not a folder"),
+    ],
+)
 def test_a_plot_that_cannot_be_written_is_one_line_before_any_game(argv, message, tmp_path, capsys, monkeypatch):
     out = tmp_path / "t"
-    assert main(["tournament", "--agents", "hold,random", "--scenarios", "training", "--games", "1",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["tournament", "--agents", "hold,random", "--scenarios", "training", "--games", "1", "--out", str(out)])
+        == 0
+    )
     (tmp_path / "notes.txt").write_text("")
     monkeypatch.chdir(tmp_path)
     capsys.readouterr()
@@ -379,7 +612,7 @@ def test_a_plot_that_cannot_be_written_is_one_line_before_any_game(argv, message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "t"]
 
 
-CHECKED = '''
+CHECKED = """
 import random
 
 import numpy as np
@@ -401,7 +634,7 @@ class Lazy:
 class Tuple:
     def act(self, obs, info):
         return (0.0, 0.0)
-'''
+"""
 
 
 def test_check_finds_range_determinism_batch_and_shape_problems_and_passes_a_good_agent(tmp_path, capsys):

@@ -9,12 +9,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-SNIPPETS = [(page, i, code) for page in PAGES
-            for i, code in enumerate(re.findall(r"```python\n(.*?)```", page.read_text(), re.DOTALL))]
+SNIPPETS = [
+    (page, i, code)
+    for page in PAGES
+    for i, code in enumerate(re.findall(r"```python\n(.*?)```", page.read_text(), re.DOTALL))
+]
 
 
-@pytest.mark.parametrize("page, index, code", SNIPPETS,
-                         ids=[f"{page.relative_to(ROOT)}[{i}]" for page, i, _ in SNIPPETS])
+@pytest.mark.parametrize(
+    "page, index, code", SNIPPETS, ids=[f"{page.relative_to(ROOT)}[{i}]" for page, i, _ in SNIPPETS]
+)
 def test_a_python_snippet_runs(page, index, code):
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{page.name} snippet {index}:\n{proc.stderr[-2000:]}"

@@ -46,7 +46,16 @@ def test_spaces_are_built_once_and_match_the_spec():
     assert env.action_space("red").shape == (3,) and env.action_space("red").dtype == np.float32
     assert env.observation_space("blue").shape == (13,)
     assert len(OBS_FIELDS) == 13 and [OBS_FIELDS[i] for i in META_STATE_INDEX] == [
-        "x_m", "y_m", "z_m", "v", "theta", "phi", "d", "q_m", "q_t"]
+        "x_m",
+        "y_m",
+        "z_m",
+        "v",
+        "theta",
+        "phi",
+        "d",
+        "q_m",
+        "q_t",
+    ]
 
 
 def test_observation_is_eq8_from_each_side():
@@ -191,12 +200,15 @@ def test_step_reward_is_added_every_step_on_both_faces():
     assert b_rewards == pytest.approx(-b_obs[..., 10] / 1000.0)
 
 
-@pytest.mark.parametrize("bad, message", [
-    (np.array([0.0, np.nan, 0.0], np.float32), "blue: action is not finite"),
-    (np.array([0.0, np.inf, 0.0]), "blue: action is not finite"),
-    (np.zeros(2), r"blue: action has shape \(2,\)"),
-    ("left", "blue: action is not numeric"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.array([0.0, np.nan, 0.0], np.float32), "blue: action is not finite"),
+        (np.array([0.0, np.inf, 0.0]), "blue: action is not finite"),
+        (np.zeros(2), r"blue: action has shape \(2,\)"),
+        ("left", "blue: action is not numeric"),
+    ],
+)
 def test_bad_actions_name_the_side_and_leave_the_state_alone(bad, message):
     env = duel.parallel_env()
     env.reset(seed=0)
@@ -330,16 +342,22 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
     ]
 
 
-@pytest.mark.parametrize("actions, message", [
-    ([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], "step takes a dict {agent: action} for the agents red and blue, got list"),
-    ((HOLD, HOLD), "step takes a dict {agent: action} for the agents red and blue, got tuple"),
-    ({"red": HOLD}, "blue: no action given"),
-    ({"red": HOLD, "blue": HOLD, "green": HOLD}, "'green': not an agent of this game (the agents are red and blue)"),
-    ({"red": HOLD, "blue": [0.0, "up", 0.0]}, "blue: action is not numeric"),
-    ({"red": HOLD, "blue": ["0", "0", "0"]}, "blue: action is not numeric"),
-    ({"red": [True, False, True], "blue": HOLD}, "red: action is not numeric"),
-    ({"red": np.zeros((1, 3)), "blue": HOLD}, r"red: action has shape (1, 3), expected (3,)"),
-])
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        ([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], "step takes a dict {agent: action} for the agents red and blue, got list"),
+        ((HOLD, HOLD), "step takes a dict {agent: action} for the agents red and blue, got tuple"),
+        ({"red": HOLD}, "blue: no action given"),
+        (
+            {"red": HOLD, "blue": HOLD, "green": HOLD},
+            "'green': not an agent of this game (the agents are red and blue)",
+        ),
+        ({"red": HOLD, "blue": [0.0, "up", 0.0]}, "blue: action is not numeric"),
+        ({"red": HOLD, "blue": ["0", "0", "0"]}, "blue: action is not numeric"),
+        ({"red": [True, False, True], "blue": HOLD}, "red: action is not numeric"),
+        ({"red": np.zeros((1, 3)), "blue": HOLD}, r"red: action has shape (1, 3), expected (3,)"),
+    ],
+)
 def test_parallel_env_step_takes_a_dict_of_actions(actions, message):
     env = duel.parallel_env()
     env.reset(seed=0)
@@ -350,18 +368,23 @@ def test_parallel_env_step_takes_a_dict_of_actions(actions, message):
     assert np.array_equal(env.state(), before) and env.core.steps[0] == 0
 
 
-@pytest.mark.parametrize("step_reward, message", [
-    ("closeness", "step_reward 'closeness': no such shaping set; known: pursuit, escape, advantage, turnaround"),
-    (3.5, "step_reward 3.5: not a function; pass a function of an observation array (..., 13)"),
-    (lambda obs, scale: obs[..., 10] * scale, "step_reward <lambda>(obs, scale): it is called with one argument"),
-    (lambda: 0.0, "step_reward <lambda>(): it is called with one argument"),
-])
+@pytest.mark.parametrize(
+    "step_reward, message",
+    [
+        ("closeness", "step_reward 'closeness': no such shaping set; known: pursuit, escape, advantage, turnaround"),
+        (3.5, "step_reward 3.5: not a function; pass a function of an observation array (..., 13)"),
+        (lambda obs, scale: obs[..., 10] * scale, "step_reward <lambda>(obs, scale): it is called with one argument"),
+        (lambda: 0.0, "step_reward <lambda>(): it is called with one argument"),
+    ],
+)
 @pytest.mark.parametrize("face", ["parallel", "single", "batch", "vector"])
 def test_step_reward_is_checked_when_the_env_is_made(face, step_reward, message):
-    make = {"parallel": lambda: duel.parallel_env(step_reward=step_reward),
-            "single": lambda: duel.single_agent_env("hold", step_reward=step_reward),
-            "batch": lambda: duel.batch_env(2, step_reward=step_reward),
-            "vector": lambda: duel.vector_env(2, "hold", step_reward=step_reward)}[face]
+    make = {
+        "parallel": lambda: duel.parallel_env(step_reward=step_reward),
+        "single": lambda: duel.single_agent_env("hold", step_reward=step_reward),
+        "batch": lambda: duel.batch_env(2, step_reward=step_reward),
+        "vector": lambda: duel.vector_env(2, "hold", step_reward=step_reward),
+    }[face]
     with pytest.raises(DuelError) as caught:
         make()
     assert str(caught.value).startswith(message)
@@ -377,11 +400,14 @@ def test_step_rewards_of_one_argument_are_taken_in_every_form():
         assert duel.batch_env(1, step_reward=step_reward).step_reward is step_reward
 
 
-@pytest.mark.parametrize("actions, message", [
-    (np.full((2, 2, 3), "0.5"), "actions are not numbers: ndarray of <U3"),
-    (np.zeros((2, 2, 3), bool), "actions are not numbers: ndarray of bool"),
-    ([[[0, 0, None]] * 2] * 2, "actions are not numbers: list"),
-])
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        (np.full((2, 2, 3), "0.5"), "actions are not numbers: ndarray of <U3"),
+        (np.zeros((2, 2, 3), bool), "actions are not numbers: ndarray of bool"),
+        ([[[0, 0, None]] * 2] * 2, "actions are not numbers: list"),
+    ],
+)
 def test_batch_env_takes_numbers_only(actions, message):
     env = duel.batch_env(2)
     env.reset(seed=0)

@@ -15,16 +15,28 @@ from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = {"steps": 65_536, "games": 64, "rollout": 32, "minibatches": 4, "eval_every": 65_536, "eval_games": 8,
-         "eval_scenarios": "training", "league_members": "scripted,pursuit", "league_snapshot_every": 32_768,
-         "league_payoff_games": 4}
+SMOKE = {
+    "steps": 65_536,
+    "games": 64,
+    "rollout": 32,
+    "minibatches": 4,
+    "eval_every": 65_536,
+    "eval_games": 8,
+    "eval_scenarios": "training",
+    "league_members": "scripted,pursuit",
+    "league_snapshot_every": 32_768,
+    "league_payoff_games": 4,
+}
 
 
-@pytest.mark.parametrize("weighting, expected", [
-    ("hard", [0.81, 0.25, 0.01]),   # (1 - p)^2
-    ("var", [0.09, 0.25, 0.09]),    # p (1 - p)
-    ("uniform", [1.0, 1.0, 1.0]),
-])
+@pytest.mark.parametrize(
+    "weighting, expected",
+    [
+        ("hard", [0.81, 0.25, 0.01]),  # (1 - p)^2
+        ("var", [0.09, 0.25, 0.09]),  # p (1 - p)
+        ("uniform", [1.0, 1.0, 1.0]),
+    ],
+)
 def test_pfsp_draws_each_member_by_its_weighting_of_the_learners_recent_score(weighting, expected):
     pool = league.Pool(["scripted", "pursuit", "evade"], weighting, keep=2, seed=0)
     pool.score[:] = [0.1, 0.5, 0.9]
@@ -67,18 +79,40 @@ def test_every_game_is_flown_by_the_member_it_drew_and_a_restart_draws_again():
     assert pool.games.sum() == 32
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--league-pfsp", "harder"], "--league-pfsp 'harder': choose hard, var, uniform"),
-    (["--league-members", ""], "a league needs one fixed member at least"),
-    (["--league-members", "nosuch"], "--league-members: unknown agent 'nosuch'"),
-    (["--league-backend", "cloud"], "--league-backend 'cloud': choose batch, local, ray"),
-    (["--league-snapshots", "0"], "--league-snapshots 0: must be 1 or more"),
-    (["--side", "both"], "--side both is self-play"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--league-pfsp", "harder"], "--league-pfsp 'harder': choose hard, var, uniform"),
+        (["--league-members", ""], "a league needs one fixed member at least"),
+        (["--league-members", "nosuch"], "--league-members: unknown agent 'nosuch'"),
+        (["--league-backend", "cloud"], "--league-backend 'cloud': choose batch, local, ray"),
+        (["--league-snapshots", "0"], "--league-snapshots 0: must be 1 or more"),
+        (["--side", "both"], "--side both is self-play"),
+    ],
+)
 def test_bad_league_settings_are_one_line_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--preset", "smoke", "--opponent",
-                           "league", *args, "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "train",
+            "ppo",
+            "--preset",
+            "smoke",
+            "--opponent",
+            "league",
+            *args,
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
     assert not out.exists()
 
@@ -103,8 +137,14 @@ def test_a_ppo_league_run_snapshots_itself_writes_its_payoff_table_and_resumes_w
     # league.json is data: a spec written there is never loaded; the run rebuilds each snapshot from its folder
     marker = tmp_path / "ran"
     (tmp_path / "evil.py").write_text(f"open({str(marker)!r}, 'w').write('x')\nclass Evil:\n    pass\n")
-    tampered = {**state, "members": [*state["members"][:2], {**state["members"][2], "spec": f"{tmp_path}/evil.py:Evil"},
-                                     *state["members"][3:]]}
+    tampered = {
+        **state,
+        "members": [
+            *state["members"][:2],
+            {**state["members"][2], "spec": f"{tmp_path}/evil.py:Evil"},
+            *state["members"][3:],
+        ],
+    }
     (out / "league.json").write_text(json.dumps(tampered))
     ppo.train(seed=0, out=out, resume=True, progress=False, steps=98_304)
     again = json.loads((out / "league.json").read_text())
@@ -114,23 +154,46 @@ def test_a_ppo_league_run_snapshots_itself_writes_its_payoff_table_and_resumes_w
 
     outside = {**again, "snapshots": ["../../elsewhere", *again["snapshots"][1:]]}
     (out / "league.json").write_text(json.dumps(outside))
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
-                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out), "--steps", "131072"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 2 and "a snapshot there is not a folder of OUT/league" in proc.stderr, proc.stderr
     (out / "league.json").write_text(json.dumps(again))
 
     (out / "league" / state["snapshots"][0] / "policy.json").write_text('{"format": "something else"}')
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out),
-                           "--steps", "131072"], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "ppo", "--resume", "--out", str(out), "--steps", "131072"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert "league.json: its snapshot does not load as the learner's kind" in proc.stderr
 
 
 def test_a_selector_league_snapshots_the_selector_as_pg_option(tmp_path):
     out = tmp_path / "selector"
-    train_selector("fast", 0, out, progress=False, episodes=128, eval_every=128, eval_games=4, games=16,
-                   opponent="league", league_members="scripted,pursuit", league_snapshot_every=64,
-                   league_payoff_games=2)
+    train_selector(
+        "fast",
+        0,
+        out,
+        progress=False,
+        episodes=128,
+        eval_every=128,
+        eval_games=4,
+        games=16,
+        opponent="league",
+        league_members="scripted,pursuit",
+        league_snapshot_every=64,
+        league_payoff_games=2,
+    )
     state = json.loads((out / "league.json").read_text())
     snapshots = [m["spec"] for m in state["members"][2:]]
     assert len(state["snapshots"]) == 2 and all(s.startswith("pg_option[checkpoint=") for s in snapshots)
@@ -153,15 +216,24 @@ def test_an_empty_league_is_refused():
         league.Pool([], "hard", 4, 0)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--opponent", "league", "--league-pfsp", "cold"], "--league-pfsp 'cold': choose hard, var, uniform"),
-    (["--opponent", "league", "--league-members", ","], "a league needs one fixed member at least"),
-    (["--episodes", "10"], "--episodes 10: less than one update (64 episodes)"),
-    (["--flat-option", "nowhere"], "--flat-option: nowhere"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--opponent", "league", "--league-pfsp", "cold"], "--league-pfsp 'cold': choose hard, var, uniform"),
+        (["--opponent", "league", "--league-members", ","], "a league needs one fixed member at least"),
+        (["--episodes", "10"], "--episodes 10: less than one update (64 episodes)"),
+        (["--flat-option", "nowhere"], "--flat-option: nowhere"),
+    ],
+)
 def test_bad_selector_settings_are_one_line_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", *args,
-                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", *args, "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
     assert not out.exists()

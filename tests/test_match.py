@@ -24,11 +24,17 @@ def line(red, blue, seed, winner, scenario="s"):
 
 
 def test_pentanomial_counts_each_colour_swapped_pair_once():
-    results = [line("A", "B", 1, "red"), line("B", "A", 1, "blue"),      # A wins both: WW
-               line("A", "B", 2, "red"), line("B", "A", 2, "red"),       # one each: WL
-               line("A", "B", 3, None), line("B", "A", 3, None),         # DD
-               line("A", "B", 4, None), line("B", "A", 4, "red"),        # a draw and a loss: LD
-               line("A", "B", 5, "blue")]                                # half a pair: not counted
+    results = [
+        line("A", "B", 1, "red"),
+        line("B", "A", 1, "blue"),  # A wins both: WW
+        line("A", "B", 2, "red"),
+        line("B", "A", 2, "red"),  # one each: WL
+        line("A", "B", 3, None),
+        line("B", "A", 3, None),  # DD
+        line("A", "B", 4, None),
+        line("B", "A", 4, "red"),  # a draw and a loss: LD
+        line("A", "B", 5, "blue"),
+    ]  # half a pair: not counted
     counts = pentanomial(results, "A", "B")
     assert counts == {"LL": 0, "LD": 1, "DD": 1, "WL": 1, "WD": 0, "WW": 1}
     stats = summary(counts)
@@ -160,30 +166,46 @@ def test_the_pair_models_interval_covers_the_true_difference():
         assert 0.90 <= covered / 300 <= 0.99, (elo, covered)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("elo0=20,elo1=0", "elo0 (20) must be below elo1 (0)"),
-    ("elo0=5,elo1=5", "must be below"),
-    ("alpha=0", "alpha = 0 must lie strictly between 0 and 1"),
-    ("beta=1.5", "beta = 1.5 must lie"),
-    ("gamma=1", "'gamma=1' is not one of"),
-    ("elo1=lots", "elo1='lots' is not a number"),
-    ("model=bayes", "model 'bayes'"),
-    ("elo1=inf", "elo1='inf' is not a finite number"),
-    ("elo0=-5000,model=logistic", "logistic elo0 and elo1 must lie within ±4000"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("elo0=20,elo1=0", "elo0 (20) must be below elo1 (0)"),
+        ("elo0=5,elo1=5", "must be below"),
+        ("alpha=0", "alpha = 0 must lie strictly between 0 and 1"),
+        ("beta=1.5", "beta = 1.5 must lie"),
+        ("gamma=1", "'gamma=1' is not one of"),
+        ("elo1=lots", "elo1='lots' is not a number"),
+        ("model=bayes", "model 'bayes'"),
+        ("elo1=inf", "elo1='inf' is not a finite number"),
+        ("elo0=-5000,model=logistic", "logistic elo0 and elo1 must lie within ±4000"),
+    ],
+)
 def test_bad_sprt_bounds_are_one_line(text, message):
     with pytest.raises(DuelError, match=re.escape(message)):
         SPRT.parse(text)
 
 
 def duel_cli(*args):
-    return subprocess.run([sys.executable, "-m", "duel.cli", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "duel.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
 
 
 def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path):
-    proc = duel_cli("match", "pursuit", "hold", "--scenario", "pursued", "--sprt", "elo0=0,elo1=50,model=logistic",
-                    "--max-games", "200", "--out", str(tmp_path), "--json")
+    proc = duel_cli(
+        "match",
+        "pursuit",
+        "hold",
+        "--scenario",
+        "pursued",
+        "--sprt",
+        "elo0=0,elo1=50,model=logistic",
+        "--max-games",
+        "200",
+        "--out",
+        str(tmp_path),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.splitlines()[-1])
     assert result["sprt"] == "H1" and result["games"] < 200 and result["llr"] >= result["bounds"][1]
@@ -191,21 +213,46 @@ def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path):
     assert "match: " in proc.stderr and "LLR" in proc.stderr and "(logistic)" in proc.stderr
     lines = (tmp_path / "results.jsonl").read_text().splitlines()
     assert len(lines) == result["games"]
-    again = duel_cli("match", "pursuit", "hold", "--scenario", "pursued", "--sprt", "elo0=0,elo1=50,model=logistic",
-                     "--max-games", "200", "--out", str(tmp_path), "--json")
+    again = duel_cli(
+        "match",
+        "pursuit",
+        "hold",
+        "--scenario",
+        "pursued",
+        "--sprt",
+        "elo0=0,elo1=50,model=logistic",
+        "--max-games",
+        "200",
+        "--out",
+        str(tmp_path),
+        "--json",
+    )
     assert json.loads(again.stdout.splitlines()[-1]) == result  # decided: nothing more is played
-    text = duel_cli("match", "pursuit", "hold", "--scenario", "pursued", "--sprt", "elo0=0,elo1=50,model=logistic",
-                    "--max-games", "200", "--out", str(tmp_path)).stdout
+    text = duel_cli(
+        "match",
+        "pursuit",
+        "hold",
+        "--scenario",
+        "pursued",
+        "--sprt",
+        "elo0=0,elo1=50,model=logistic",
+        "--max-games",
+        "200",
+        "--out",
+        str(tmp_path),
+    ).stdout
     assert "H1 accepted: pursuit is ahead by elo1 = 50 logistic Elo or more" in text and "(logistic)" in text
     assert len((tmp_path / "results.jsonl").read_text().splitlines()) == len(lines)
 
 
 def test_an_undecided_match_stops_at_max_games(tmp_path):
-    proc = duel_cli("match", "hold", "hold[]", "--scenario", "training", "--max-games", "4", "--out", str(tmp_path),
-                    "--json")
+    proc = duel_cli(
+        "match", "hold", "hold[]", "--scenario", "training", "--max-games", "4", "--out", str(tmp_path), "--json"
+    )
     assert proc.returncode == 2 and "listed twice" in proc.stderr  # the same agent, spelt twice
-    proc = duel_cli("match", "hold", "random", "--scenario", "pursued", "--max-games", "4", "--out", str(tmp_path),
-                    "--json")
+    proc = duel_cli(
+        "match", "hold", "random", "--scenario", "pursued", "--max-games", "4", "--out", str(tmp_path), "--json"
+    )
     result = json.loads(proc.stdout.splitlines()[-1])
     assert result["sprt"] == "inconclusive" and result["games"] == 4 and result["pairs"] == 2
     text = duel_cli("match", "hold", "random", "--scenario", "pursued", "--max-games", "4", "--out", str(tmp_path))

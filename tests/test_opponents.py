@@ -139,12 +139,16 @@ def test_eval_batch_and_the_vector_face_fly_the_opponent_as_one_instance_per_gam
 
     one_by_one = f"tests/plugins/one_by_one.py:{name}"
     batched = evaluate("pursuit", name, "training", episodes=100, seed=3, batch=40)
-    assert batched.as_dict()["outcomes"] == evaluate("pursuit", one_by_one, "training", episodes=100, seed=3,
-                                                     batch=40).outcomes
+    assert (
+        batched.as_dict()["outcomes"]
+        == evaluate("pursuit", one_by_one, "training", episodes=100, seed=3, batch=40).outcomes
+    )
     assert batched.outcomes == evaluate("pursuit", name, "training", episodes=100, seed=3).outcomes
     assert batched.mean_steps == evaluate("pursuit", name, "training", episodes=100, seed=3).mean_steps
-    together, apart = (duel.vector_env(16, name, "training", max_steps=300),
-                      duel.vector_env(16, one_by_one, "training", max_steps=300))
+    together, apart = (
+        duel.vector_env(16, name, "training", max_steps=300),
+        duel.vector_env(16, one_by_one, "training", max_steps=300),
+    )
     assert together.opponent.batched and not apart.opponent.batched
     a, _ = together.reset(seed=9)
     b, _ = apart.reset(seed=9)

@@ -52,12 +52,17 @@ def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
         load_checkpoint(bad)
     import gymnasium as gym
     from stable_baselines3 import SAC
+
     wrong = tmp_path / "wrong.zip"
     SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=0, device="cpu").save(str(wrong))
     with pytest.raises(PluginError, match=r"observation shape \(3,\) and action shape \(1,\) do not match"):
         load_checkpoint(wrong)
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "train", "export-policy", str(wrong), "QP"],
-                          capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "export-policy", str(wrong), "QP"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "do not match" in proc.stderr
 
 
@@ -79,8 +84,12 @@ def test_a_checkpoint_that_carries_code_never_runs_it(tmp_path):
     crafted = tmp_path / "best.zip"  # SB3's format: a zip whose "data" unpickles
     with zipfile.ZipFile(crafted, "w") as archive:
         archive.writestr("data", pickle.dumps(_Payload(marker)))
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "run", "--red", f"option-QP[checkpoint={crafted}]",
-                           "--blue", "hold"], capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "run", "--red", f"option-QP[checkpoint={crafted}]", "--blue", "hold"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
     assert "an SB3 training checkpoint, which unpickles" in proc.stderr and not marker.exists()
     # A policy file whose weights are a pickle with a payload: torch's weights-only loader refuses it.
@@ -101,18 +110,24 @@ def _policy_copy(tmp_path) -> Path:
     return folder
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda f: (f / "best.json").write_text("{nope"), "not a policy description"),
-    (lambda f: (f / "best.json").write_text("[1, 2]"), "format is not 'duel-option-policy'"),
-    (lambda f: _edit(f, task="XX"), "task 'XX' is none of"),
-    (lambda f: _edit(f, observation_size=99), "observation size 99"),
-    (lambda f: _edit(f, net_arch=[10 ** 9]), "net_arch is not"),
-    (lambda f: _edit(f, weights={"file": "../../etc/passwd", "sha256": "0"}), "must lie beside it"),
-    (lambda f: (f / "best.pt").unlink(), "weights file best.pt is missing"),
-    (lambda f: (f / "best.pt").write_bytes(b"changed"), "does not match the SHA-256"),
-    (lambda f: _edit(f, net_arch=[64, 64]), "best.pt: 286424 bytes, more than the weights best.json describes take"),
-    (lambda f: _edit(f, net_arch=[256, 256, 256]), "best.pt: not the weights best.json describes"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda f: (f / "best.json").write_text("{nope"), "not a policy description"),
+        (lambda f: (f / "best.json").write_text("[1, 2]"), "format is not 'duel-option-policy'"),
+        (lambda f: _edit(f, task="XX"), "task 'XX' is none of"),
+        (lambda f: _edit(f, observation_size=99), "observation size 99"),
+        (lambda f: _edit(f, net_arch=[10**9]), "net_arch is not"),
+        (lambda f: _edit(f, weights={"file": "../../etc/passwd", "sha256": "0"}), "must lie beside it"),
+        (lambda f: (f / "best.pt").unlink(), "weights file best.pt is missing"),
+        (lambda f: (f / "best.pt").write_bytes(b"changed"), "does not match the SHA-256"),
+        (
+            lambda f: _edit(f, net_arch=[64, 64]),
+            "best.pt: 286424 bytes, more than the weights best.json describes take",
+        ),
+        (lambda f: _edit(f, net_arch=[256, 256, 256]), "best.pt: not the weights best.json describes"),
+    ],
+)
 def test_a_damaged_policy_file_is_one_line(tmp_path, damage, message):
     folder = _policy_copy(tmp_path)
     damage(folder)
@@ -129,8 +144,17 @@ def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_p
     from agents.option_agent import OptionPolicy
     from agents.train_options import train
 
-    train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, n_envs=4, learning_starts=16,
-          eval_episodes=2, progress=False)  # one evaluation: best and last are the same weights
+    train(
+        "QP",
+        seed=0,
+        out=tmp_path,
+        total_steps=64,
+        eval_every=64,
+        n_envs=4,
+        learning_starts=16,
+        eval_episodes=2,
+        progress=False,
+    )  # one evaluation: best and last are the same weights
     assert sorted(p.name for p in tmp_path.glob("best*")) == ["best.json", "best.pt"]
     model = OptionPolicy.of_model(load_checkpoint(tmp_path / "last.zip"))
     data = load_policy(str(tmp_path / "best.json"))
@@ -139,13 +163,18 @@ def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_p
         assert torch.equal(model.actor(seen), data.actor(seen))
 
 
-@pytest.mark.parametrize("args, message", [
-    (["train", "option", "XX", "--out", "x"], "invalid choice: 'XX'"),
-    (["train", "option", "QP", "--preset", "slow", "--out", "x"], "unknown preset 'slow'; known: paper, fast"),
-    (["train", "option", "QP", "--demo-steps", "64", "--prior", "pursuit", "--out", "x"],
-     "--demo-steps with --prior pursuit: demonstrations are actions to fly"),
-    (["train", "option", "QP", "--demo-steps", "64", "--demonstrator", "nosuch", "--out", "x"], "nosuch"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["train", "option", "XX", "--out", "x"], "invalid choice: 'XX'"),
+        (["train", "option", "QP", "--preset", "slow", "--out", "x"], "unknown preset 'slow'; known: paper, fast"),
+        (
+            ["train", "option", "QP", "--demo-steps", "64", "--prior", "pursuit", "--out", "x"],
+            "--demo-steps with --prior pursuit: demonstrations are actions to fly",
+        ),
+        (["train", "option", "QP", "--demo-steps", "64", "--demonstrator", "nosuch", "--out", "x"], "nosuch"),
+    ],
+)
 def test_training_refuses_unknown_names(args, message, tmp_path):
     args = [a if a != "x" else str(tmp_path / "out") for a in args]
     proc = subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True, cwd=ROOT)
@@ -160,19 +189,31 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from agents.train_options import train
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
-    first = train("QP", "fast", seed=0, out=tmp_path, total_steps=3_000, eval_every=3_000, prior="none", reward_set="paper",
-                  progress=False)
-    provenance = train("QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True,
-                       progress=False)
+    first = train(
+        "QP",
+        "fast",
+        seed=0,
+        out=tmp_path,
+        total_steps=3_000,
+        eval_every=3_000,
+        prior="none",
+        reward_set="paper",
+        progress=False,
+    )
+    provenance = train(
+        "QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True, progress=False
+    )
     assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
     assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
     assert len(provenance["evaluations"]) == 2 and provenance["resumed_at_env_steps"] == [first["env_steps"]]
     trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
-    untrained = SAC("MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu",
-                    policy_kwargs=trained.policy_kwargs)
+    untrained = SAC(
+        "MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu", policy_kwargs=trained.policy_kwargs
+    )
     assert provenance["prior"] is None and "--prior none" in provenance["command"]
     assert provenance["reward_set"] == "paper"  # the resume went on with the run's own settings
     from duel.errors import DuelError
+
     with pytest.raises(DuelError, match="was trained with --reward-set paper; --resume goes on with the same"):
         train("QP", out=tmp_path, total_steps=9_000, resume=True, reward_set="corrected", progress=False)
     after, before = mean_q_m(OptionPolicy.of_model(trained)), mean_q_m(OptionPolicy.of_model(untrained))
@@ -185,10 +226,27 @@ def test_ctrl_c_saves_and_exits(tmp_path):
 
     # A suite started in the background inherits SIGINT ignored, and Python then keeps ignoring it:
     # give the trainer the disposition a terminal's Ctrl-C meets.
-    proc = subprocess.Popen([sys.executable, "-m", "duel.cli", "train", "option", "QE", "--out", str(tmp_path),
-                             "--steps", "200000", "--eval-every", "1500"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "train",
+            "option",
+            "QE",
+            "--out",
+            str(tmp_path),
+            "--steps",
+            "200000",
+            "--eval-every",
+            "1500",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 120
     while not (tmp_path / "provenance.json").exists() and time.time() < deadline:
         time.sleep(0.5)
@@ -336,8 +394,9 @@ def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, mon
         return real_task_score(option, policy, 8, seed, opponent)
 
     monkeypatch.setattr(training, "task_score", recording_task_score)
-    provenance = training.train("SC", seed=0, out=tmp_path, total_steps=64, eval_every=64, opponent="hold",
-                                progress=False)
+    provenance = training.train(
+        "SC", seed=0, out=tmp_path, total_steps=64, eval_every=64, opponent="hold", progress=False
+    )
     assert met == ["hold"] and provenance["opponent"] == "hold"
 
 
@@ -355,14 +414,25 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
     resumed = train("QP", out=tmp_path, total_steps=128, eval_every=32, resume=True, progress=False)
     # Every invocation, as it was given: the start keeps its own --steps and --eval-every.
     assert resumed["command"] == provenance["command"] and resumed["commands"] == [
-        provenance["command"], f"duel train option QP --out {tmp_path} --steps 128 --eval-every 32 --resume"]
+        provenance["command"],
+        f"duel train option QP --out {tmp_path} --steps 128 --eval-every 32 --resume",
+    ]
 
 
 def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
     from agents.train_options import train
 
-    train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=32, n_envs=4, learning_starts=16,
-          eval_episodes=2, progress=False)
+    train(
+        "QP",
+        seed=0,
+        out=tmp_path,
+        total_steps=64,
+        eval_every=32,
+        n_envs=4,
+        learning_starts=16,
+        eval_episodes=2,
+        progress=False,
+    )
     resumed = train("QP", out=tmp_path, resume=True, progress=False)  # neither --steps nor --eval-every
     assert resumed["config"]["total_steps"] == 64 and resumed["config"]["eval_every"] == 32
     assert resumed["env_steps"] == 64  # nothing left to train: the preset's 180,000 steps were not taken up

@@ -20,15 +20,18 @@ def obs13(q_m_deg, q_t_deg, d):
     return obs
 
 
-@pytest.mark.parametrize("q_m, q_t, d, expected", [
-    (10, 10, 2000, "AG"),   # both in each other's zone
-    (60, 10, 2000, "QE"),   # we are in its zone only
-    (90, 40, 5000, "SC"),   # neither, it points at us more
-    (40, 90, 5000, "QP"),   # neither, we point at it more
-    (10, 90, 2000, "QP"),   # it is in our zone, we are not in its: converting a capture
-    (10, 10, 4000, "QP"),   # out of range: neither zone; q_m = q_t is no advantage for it
-    (10, 10, 900, "QP"),
-])
+@pytest.mark.parametrize(
+    "q_m, q_t, d, expected",
+    [
+        (10, 10, 2000, "AG"),  # both in each other's zone
+        (60, 10, 2000, "QE"),  # we are in its zone only
+        (90, 40, 5000, "SC"),  # neither, it points at us more
+        (40, 90, 5000, "QP"),  # neither, we point at it more
+        (10, 90, 2000, "QP"),  # it is in our zone, we are not in its: converting a capture
+        (10, 10, 4000, "QP"),  # out of range: neither zone; q_m = q_t is no advantage for it
+        (10, 10, 900, "QP"),
+    ],
+)
 def test_situations(q_m, q_t, d, expected):
     assert NAMES[situation(obs13(q_m, q_t, d))] == expected
 
@@ -94,6 +97,7 @@ def test_starts_are_in_the_option_situation(name):
 def test_starts_mix_paper_scenarios_with_random_geometry():
     starts = SituationStarts(get_option("SC"), paper_share=1.0)(np.random.default_rng(1), 32)
     import duel
+
     table = np.stack([duel.load_scenario(s).nominal_start() for s in ("training", "active_capture", "pursued")])
     offsets = np.abs(starts[:, None, :, :3] - table[None, :, :, :3]).max(axis=(2, 3)).min(axis=1)
     assert (offsets <= 1000).all()  # every start is a paper table start, randomised
@@ -167,7 +171,6 @@ def test_vec_env_is_seeded_and_flags_truncations_with_final_observations():
     assert not np.array_equal(final, obs[0])  # the game restarted
 
 
-
 def test_a_zero_correction_on_the_pursuit_prior_flies_pursuit_exactly():
     on_prior = OptionGames("QP", 8, opponent="scripted", seed=4, prior="pursuit")
     plain = OptionGames("QP", 8, opponent="scripted", seed=4)
@@ -183,9 +186,11 @@ def test_a_zero_correction_on_the_pursuit_prior_flies_pursuit_exactly():
 def test_a_prior_is_a_shipped_controller_by_name_never_a_plugin_to_import(tmp_path):
     marker = tmp_path / "imported"
     plugin = tmp_path / "evil.py"
-    plugin.write_text(f"from pathlib import Path\nPath({str(marker)!r}).write_text('x')\n"
-                      "class Evil:\n    def act(self, obs, info): return [0, 0, 0]\n"
-                      "    def act_batch(self, obs, info): return obs[:, :3] * 0\n")
+    plugin.write_text(
+        f"from pathlib import Path\nPath({str(marker)!r}).write_text('x')\n"
+        "class Evil:\n    def act(self, obs, info): return [0, 0, 0]\n"
+        "    def act_batch(self, obs, info): return obs[:, :3] * 0\n"
+    )
     for name in (f"{plugin}:Evil", "os:system[command='true']", "scripted", "pursuit[close_m=1]"):
         with pytest.raises(PluginError, match=re.escape(f"prior {name!r} is none of evade, hold, pursuit (or none)")):
             load_prior(name)

@@ -63,8 +63,9 @@ def test_actions_beyond_one_are_clipped_to_one():
     assert unit[3:] == pytest.approx((110.0, -4 * DEG, 10 * DEG))
 
 
-@pytest.mark.parametrize("phi_deg, a_phi, expected_deg", [
-    (175, 1, -175), (-175, -1, 175), (170, 1, 180), (-170, -1, 180), (0, -1, -10)])
+@pytest.mark.parametrize(
+    "phi_deg, a_phi, expected_deg", [(175, 1, -175), (-175, -1, 175), (170, 1, 180), (-170, -1, 180), (0, -1, -10)]
+)
 def test_heading_wraps_to_minus_180_exclusive_plus_180_inclusive(phi_deg, a_phi, expected_deg):
     phi = fly((0.0, 500.0, 0.0, 100.0, 0.0, phi_deg * DEG), (0, 0, a_phi))[5]
     assert phi == pytest.approx(expected_deg * DEG)
@@ -79,9 +80,13 @@ def test_wrap_angle_handles_any_angle():
 
 
 states = st.tuples(
-    st.floats(-1e5, 1e5), st.floats(0, 2e4), st.floats(-1e5, 1e5),
-    st.floats(physics.V_MIN, physics.V_MAX), st.floats(-physics.THETA_MAX, physics.THETA_MAX),
-    st.floats(-math.pi, math.pi, exclude_min=True))
+    st.floats(-1e5, 1e5),
+    st.floats(0, 2e4),
+    st.floats(-1e5, 1e5),
+    st.floats(physics.V_MIN, physics.V_MAX),
+    st.floats(-physics.THETA_MAX, physics.THETA_MAX),
+    st.floats(-math.pi, math.pi, exclude_min=True),
+)
 actions = st.tuples(*[st.floats(-5, 5)] * 3)
 
 

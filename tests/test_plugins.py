@@ -9,7 +9,7 @@ from duel.play import evaluate, game_seeds, play_game
 from duel.plugins import AgentSpec, load_agent, parse_spec, registered
 from opponents.scripted import Scripted
 
-BAD_AGENTS = '''
+BAD_AGENTS = """
 import numpy as np
 
 class Raises:
@@ -30,7 +30,7 @@ class NoAct:
     pass
 
 ready = Raises()
-'''
+"""
 
 
 @pytest.fixture
@@ -61,15 +61,21 @@ def test_inline_parameters_are_toml_literals():
     assert parse_spec("evade[name=fast,flag=true]").params == {"name": "fast", "flag": True}
 
 
-@pytest.mark.parametrize("spec, message", [
-    ("nosuch", "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
-               "option-QP, option-SC, pg_option, pg_option_paper, pursuit, random, rule_option, sb3, scripted"),
-    ("opponents.nosuch:X", "no module named 'opponents.nosuch'"),
-    ("opponents.scripted:Nosuch", "module opponents.scripted has no attribute 'Nosuch'"),
-    ("missing/file.py:X", "missing/file.py: no such file"),
-    ("scripted[wings=2]", "bad parameters {'wings': 2}"),
-    ("scripted[noise]", "parameter 'noise' is not key=value"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        (
+            "nosuch",
+            "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
+            "option-QP, option-SC, pg_option, pg_option_paper, pursuit, random, rule_option, sb3, scripted",
+        ),
+        ("opponents.nosuch:X", "no module named 'opponents.nosuch'"),
+        ("opponents.scripted:Nosuch", "module opponents.scripted has no attribute 'Nosuch'"),
+        ("missing/file.py:X", "missing/file.py: no such file"),
+        ("scripted[wings=2]", "bad parameters {'wings': 2}"),
+        ("scripted[noise]", "parameter 'noise' is not key=value"),
+    ],
+)
 def test_loading_errors_name_the_culprit(spec, message):
     with pytest.raises(PluginError, match=message.replace("[", r"\[").replace("(", r"\(")):
         load_agent(spec)
@@ -83,11 +89,14 @@ def test_objects_without_act_and_instances_with_parameters_are_refused(bad_file)
     assert load_agent(f"{bad_file}:ready").act(np.zeros(13), {"step": 0}).shape == (3,)
 
 
-@pytest.mark.parametrize("attr, message", [
-    ("Raises", r"Raises \(red\): act at step 6 raised RuntimeError: boom"),
-    ("WrongShape", r"WrongShape \(red\) at step 1: act returned shape \(2,\), expected \(3,\)"),
-    ("NotFinite", r"NotFinite \(red\) at step 4: act returned a non-finite action"),
-])
+@pytest.mark.parametrize(
+    "attr, message",
+    [
+        ("Raises", r"Raises \(red\): act at step 6 raised RuntimeError: boom"),
+        ("WrongShape", r"WrongShape \(red\) at step 1: act returned shape \(2,\), expected \(3,\)"),
+        ("NotFinite", r"NotFinite \(red\) at step 4: act returned a non-finite action"),
+    ],
+)
 def test_misbehaving_act_names_plugin_side_and_step(bad_file, attr, message):
     with pytest.raises(PluginError, match=message):
         play_game(f"{bad_file}:{attr}", "hold", "training", seed=0)
@@ -165,13 +174,16 @@ def test_batch_player_uses_act_batch_when_offered_and_checks_it(bad_file):
         broken.act(np.zeros((2, 13)), info)
 
 
-@pytest.mark.parametrize("folder, flown_by", [
-    ("agents/checkpoints/PPO", "FlatPPO"),
-    ("agents/checkpoints/selector", "PGOption"),
-    ("agents/checkpoints/egreedy", "EGreedyOption"),
-    ("agents/checkpoints/QP", "OptionQP"),
-    ("agents/checkpoints/FLAT", "FlatSAC"),
-])
+@pytest.mark.parametrize(
+    "folder, flown_by",
+    [
+        ("agents/checkpoints/PPO", "FlatPPO"),
+        ("agents/checkpoints/selector", "PGOption"),
+        ("agents/checkpoints/egreedy", "EGreedyOption"),
+        ("agents/checkpoints/QP", "OptionQP"),
+        ("agents/checkpoints/FLAT", "FlatSAC"),
+    ],
+)
 def test_a_training_folder_is_an_agent_flown_by_what_it_holds(folder, flown_by):
     from pathlib import Path
 

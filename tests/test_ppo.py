@@ -12,8 +12,9 @@ from agents.train.ppo import Games, gae, make_config, train
 from duel.cli import main
 from duel.errors import DuelError, PluginError
 
-TINY = dict(steps=4096, games=64, rollout=16, eval_every=4096, eval_games=4, eval_scenarios="training",
-            eval_opponents="pursuit")
+TINY = dict(
+    steps=4096, games=64, rollout=16, eval_every=4096, eval_games=4, eval_scenarios="training", eval_opponents="pursuit"
+)
 
 
 def test_gae_matches_a_hand_computed_rollout():
@@ -30,8 +31,9 @@ def test_gae_matches_a_hand_computed_rollout():
 
 
 def test_the_learner_gets_the_outcome_the_draw_reward_and_telescoping_shaping():
-    config = make_config("smoke", games=8, opponent="hold", scenario="training", draw_reward=-0.25,
-                         shaping="angle", shaping_scale=0.5)
+    config = make_config(
+        "smoke", games=8, opponent="hold", scenario="training", draw_reward=-0.25, shaping="angle", shaping_scale=0.5
+    )
     games = Games(config, seed=0)
     games.env.core.max_steps = 30  # every game times out together: a draw for all
     start = games.potential.copy()
@@ -47,7 +49,7 @@ def test_the_learner_gets_the_outcome_the_draw_reward_and_telescoping_shaping():
     discounted = np.zeros(8)
     for t in range(30):
         reward, _, _ = games2.step(np.zeros((8, 3)))
-        discounted += g ** t * (reward - (t == 29) * -0.25)
+        discounted += g**t * (reward - (t == 29) * -0.25)
     assert np.allclose(discounted, -start[0])
 
 
@@ -100,24 +102,27 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
         load_policy(out)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--preset", "huge"], "unknown preset 'huge'; known: fast, flat_ppo, smoke"),
-    (["--side", "green"], "--side 'green': choose red, blue, either or both"),
-    (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
-    (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
-    (["--games", "0"], "--games 0: must be a whole number from 1 to 65,536"),
-    (["--eval-games", "70000"], "--eval-games 70000: must be a whole number from 1 to 65,536"),
-    (["--learning-rate", "-1"], "--learning-rate -1.0: must be above 0"),
-    (["--games", "1", "--rollout", "4", "--minibatches", "8"], "a rollout of 4 samples cannot fill them"),
-    (["--games", "2", "--opponent", "scripted,pursuit,evade"], "3 opponents for 2 games"),
-    (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
-    (["--steps", "1000"], "--steps 1000: less than one update (1024 games x 64 steps)"),
-    (["--task", "XY"], "--task 'XY': choose game or an option (AG, QE, SC, QP)"),
-    (["--task", "QP", "--side", "either"], "an option is learnt as red"),
-    (["--option-starts", "anywhere"], "--option-starts 'anywhere': choose situation or visited"),
-    (["--init", "nowhere"], "--init: nowhere"),
-    (["--scenario", "training,nowhere"], "unknown scenario 'nowhere'"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--preset", "huge"], "unknown preset 'huge'; known: fast, flat_ppo, smoke"),
+        (["--side", "green"], "--side 'green': choose red, blue, either or both"),
+        (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
+        (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
+        (["--games", "0"], "--games 0: must be a whole number from 1 to 65,536"),
+        (["--eval-games", "70000"], "--eval-games 70000: must be a whole number from 1 to 65,536"),
+        (["--learning-rate", "-1"], "--learning-rate -1.0: must be above 0"),
+        (["--games", "1", "--rollout", "4", "--minibatches", "8"], "a rollout of 4 samples cannot fill them"),
+        (["--games", "2", "--opponent", "scripted,pursuit,evade"], "3 opponents for 2 games"),
+        (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
+        (["--steps", "1000"], "--steps 1000: less than one update (1024 games x 64 steps)"),
+        (["--task", "XY"], "--task 'XY': choose game or an option (AG, QE, SC, QP)"),
+        (["--task", "QP", "--side", "either"], "an option is learnt as red"),
+        (["--option-starts", "anywhere"], "--option-starts 'anywhere': choose situation or visited"),
+        (["--init", "nowhere"], "--init: nowhere"),
+        (["--scenario", "training,nowhere"], "unknown scenario 'nowhere'"),
+    ],
+)
 def test_bad_settings_are_one_line_and_write_nothing(tmp_path, capsys, args, message):
     out = tmp_path / "ppo"
     assert main(["train", "ppo", "--out", str(out), *args]) == 2
@@ -170,8 +175,11 @@ def test_an_option_task_pays_the_options_reward_and_restarts_a_game_whose_option
         reward, ended, outcome = games.step(np.zeros((128, 3)))
         per_step = sc.rewards["corrected"](terms(games.info["final_obs"][:, 0]))
         assert np.allclose(reward[~ended], per_step[~ended])  # on the way: the per-step reward alone
-        assert (np.isclose(reward[ended] - per_step[ended], high) | np.isclose(reward[ended] - per_step[ended], low)
-                | np.isclose(reward[ended], per_step[ended])).all()  # at the end: success, failure, or 500 steps
+        assert (
+            np.isclose(reward[ended] - per_step[ended], high)
+            | np.isclose(reward[ended] - per_step[ended], low)
+            | np.isclose(reward[ended], per_step[ended])
+        ).all()  # at the end: success, failure, or 500 steps
         going_on = ended & (outcome == 0)
         assert (games.info["step"][going_on] == 0).all()  # a new start, in the situation again
         assert (situation(games.obs[going_on, 0]) == sc.index).all()
@@ -184,8 +192,17 @@ def test_a_hierarchy_flies_a_ppo_option_as_flat_ppo_flies_the_same_policy(tmp_pa
     from agents.hierarchy import Hierarchy
     from agents.ppo_agent import FlatPPO
 
-    train(None, 0, tmp_path / "QP", progress=False, task="QP", prior="pursuit", shaping="none",
-          eval_opponents="scripted", **{k: v for k, v in TINY.items() if k != "eval_opponents"})
+    train(
+        None,
+        0,
+        tmp_path / "QP",
+        progress=False,
+        task="QP",
+        prior="pursuit",
+        shaping="none",
+        eval_opponents="scripted",
+        **{k: v for k, v in TINY.items() if k != "eval_opponents"},
+    )
     env = duel.batch_env(32, "open", seed=4)
     obs, info = env.reset()
     always_qp = Hierarchy(lambda seen, info: np.full(len(seen), 3), {"QP": str(tmp_path / "QP")})
@@ -204,8 +221,9 @@ def test_visited_starts_are_states_met_in_play_in_the_options_situation():
     starts = VisitedStarts(ag, "pursuit", ["scripted"], ["training"], games=16)
     assert len(starts.bank) > 0 and (situation(_observe_red(starts.bank)) == ag.index).all()
     # the training scene's own starts are SC's: every banked state is one flown into
-    assert (situation(_observe_red(duel.load_scenario("training").starts().sample(np.random.default_rng(0), 8)))
-            != ag.index).all()
+    assert (
+        situation(_observe_red(duel.load_scenario("training").starts().sample(np.random.default_rng(0), 8))) != ag.index
+    ).all()
     drawn = starts(np.random.default_rng(1), 400)
     assert (situation(_observe_red(drawn)) == ag.index).all()
     from_bank = (drawn[:, None] == starts.bank[None]).all(axis=(2, 3)).any(axis=1)

@@ -86,25 +86,42 @@ def test_timeout_is_a_truncation_not_a_termination():
     assert all(h[0] is None for h in history[:-1])
 
 
-@pytest.mark.parametrize("d, red_y, blue_y, red_timer, blue_timer, steps, expected", [
-    (900, -5, -5, 21, 21, 2000, Outcome.COLLISION),     # collision before everything
-    (2000, -5, -5, 21, 21, 2000, Outcome.DOUBLE_GROUND),  # ground before capture
-    (2000, 0, 50, 21, 0, 2000, Outcome.RED_GROUND),      # Y <= 0 counts, even capturing
-    (2000, 50, -1, 0, 21, 10, Outcome.BLUE_GROUND),
-    (2000, 50, 50, 21, 21, 2000, Outcome.MUTUAL_CAPTURE),  # capture before timeout
-    (2000, 50, 50, 21, 20, 2000, Outcome.RED_CAPTURE),
-    (2000, 50, 50, 3, 21, 10, Outcome.BLUE_CAPTURE),
-    (2000, 50, 50, 20, 20, 2000, Outcome.TIMEOUT),
-    (2000, 50, 50, 20, 20, 1999, Outcome.NONE),
-])
+@pytest.mark.parametrize(
+    "d, red_y, blue_y, red_timer, blue_timer, steps, expected",
+    [
+        (900, -5, -5, 21, 21, 2000, Outcome.COLLISION),  # collision before everything
+        (2000, -5, -5, 21, 21, 2000, Outcome.DOUBLE_GROUND),  # ground before capture
+        (2000, 0, 50, 21, 0, 2000, Outcome.RED_GROUND),  # Y <= 0 counts, even capturing
+        (2000, 50, -1, 0, 21, 10, Outcome.BLUE_GROUND),
+        (2000, 50, 50, 21, 21, 2000, Outcome.MUTUAL_CAPTURE),  # capture before timeout
+        (2000, 50, 50, 21, 20, 2000, Outcome.RED_CAPTURE),
+        (2000, 50, 50, 3, 21, 10, Outcome.BLUE_CAPTURE),
+        (2000, 50, 50, 20, 20, 2000, Outcome.TIMEOUT),
+        (2000, 50, 50, 20, 20, 1999, Outcome.NONE),
+    ],
+)
 def test_rules_are_checked_in_spec_order(d, red_y, blue_y, red_timer, blue_timer, steps, expected):
     rules = Rules()
-    got = judge(float(d), float(red_y), float(blue_y), red_timer, blue_timer, steps, 2000, rules.d_min,
-                rules.capture_steps, rules.ground)
+    got = judge(
+        float(d),
+        float(red_y),
+        float(blue_y),
+        red_timer,
+        blue_timer,
+        steps,
+        2000,
+        rules.d_min,
+        rules.capture_steps,
+        rules.ground,
+    )
     assert got == expected and type(got) is Outcome
 
 
 def test_outcome_labels_and_winners():
     assert Outcome.RED_CAPTURE.label == "red_capture" and Outcome.NONE.label is None
     assert {o.label: o.winner for o in Outcome if o.winner} == {
-        "red_capture": "red", "blue_ground": "red", "blue_capture": "blue", "red_ground": "blue"}
+        "red_capture": "red",
+        "blue_ground": "red",
+        "blue_capture": "blue",
+        "red_ground": "blue",
+    }

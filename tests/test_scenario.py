@@ -31,11 +31,14 @@ def write(tmp_path, text, name="mine.toml"):
     return path
 
 
-@pytest.mark.parametrize("name, red, blue", [
-    ("training", (2, 3.5, -3, 2, 50, 70), (-3.5, 3, 2, 1, -40, 75)),
-    ("active_capture", (2, 2, 3, 2, 50, 70), (-2, 9, 3.5, 1, -40, 80)),
-    ("pursued", (2.1, 2.9, 3.0, 2, 50, 70), (-1.8, 8.7, 3.6, 1, 70, 90)),
-])
+@pytest.mark.parametrize(
+    "name, red, blue",
+    [
+        ("training", (2, 3.5, -3, 2, 50, 70), (-3.5, 3, 2, 1, -40, 75)),
+        ("active_capture", (2, 2, 3, 2, 50, 70), (-2, 9, 3.5, 1, -40, 80)),
+        ("pursued", (2.1, 2.9, 3.0, 2, 50, 70), (-1.8, 8.7, 3.6, 1, 70, 90)),
+    ],
+)
 def test_shipped_scenarios_are_the_paper_tables(name, red, blue):
     scenario = load_scenario(name)
     assert scenario.max_steps == 2000 and scenario.randomize.position_m == 1000
@@ -43,8 +46,9 @@ def test_shipped_scenarios_are_the_paper_tables(name, red, blue):
         x, y, z, pitch, yaw, speed = row
         expected = [x * 1000, y * 1000, z * 1000, speed, math.radians(pitch), math.radians(yaw)]
         assert getattr(scenario, side).state() == pytest.approx(expected)
-    assert np.allclose(scenario.sample_starts(np.random.default_rng(0), 3)[:, :, 3:],
-                       scenario.nominal_start()[None, :, 3:])
+    assert np.allclose(
+        scenario.sample_starts(np.random.default_rng(0), 3)[:, :, 3:], scenario.nominal_start()[None, :, 3:]
+    )
 
 
 def test_known_scenarios_and_paths(tmp_path):
@@ -68,33 +72,48 @@ def test_rules_table_in_a_file(tmp_path):
     assert not scenario.game_rules().ground and scenario.game_rules().q_max == pytest.approx(math.radians(30))
 
 
-@pytest.mark.parametrize("text, message", [
-    ("name = ", "not valid TOML"),
-    (GOOD.replace('description = "a test scenario"\n', ""), "missing key 'description'"),
-    ("colour = 'red'\n" + GOOD, "unknown key 'colour'"),
-    (GOOD.replace("[blue]", "[blue]\nwings = 2"), "unknown key 'blue.wings'"),
-    (GOOD.replace("speed = 100\n[blue]", "speed = '100'\n[blue]"), "red.speed: Input should be a valid number"),
-    (GOOD.replace("speed = 100\n[blue]", "speed = nan\n[blue]"), "red.speed: Input should be a finite number"),
-    (GOOD.replace("speed = 100\n[blue]", "speed = inf\n[blue]"), "red.speed: Input should be a finite number"),
-    (GOOD.replace("speed = 100\n[blue]", "speed = 250\n[blue]"), "red.speed: Input should be less than or equal to 200"),
-    (GOOD.replace("speed = 100\n[blue]", "speed = 30\n[blue]"), "red.speed: Input should be greater than or equal to 40"),
-    (GOOD.replace("pitch_deg = 0\nyaw_deg = 180", "pitch_deg = 75\nyaw_deg = 180"), "blue.pitch_deg: Input should be less than or equal to 60"),
-    (GOOD.replace("[5, 3, 0]", "[5, 3]"), "blue.position_km: List should have at least 3 items"),
-    (GOOD.replace("[5, 3, 0]", "[0.5, 3, 0]"), "closer than d_min"),
-    (GOOD + "[randomize]\nposition_m = 1500\n", "closer than d_min"),
-    (GOOD.replace("[0, 3, 0]", "[0, -1, 0]"), "red can start at height"),
-    ("max_steps = 0\n" + GOOD, "max_steps: Input should be greater than 0"),
-    (GOOD + "[rules]\nground = 1\n", "rules.ground: Input should be a valid boolean"),
-    (GOOD + "[rules]\nd_max = 500\n", "d_max (500.0) must exceed d_min"),
-    (GOOD + "[randomize]\nspeed = [200, 60]\n", "randomize.speed: min 200 is above max 60"),
-    (GOOD + "[randomize]\nspeed = [30, 60]\n", "randomize.speed.0: Input should be greater than or equal to 40"),
-    (GOOD + "[randomize]\npitch_deg = [-70, 0]\n", "randomize.pitch_deg.0: Input should be greater than or equal to -60"),
-    (GOOD + "[randomize]\nyaw_deg = [0, 270]\n", "randomize.yaw_deg.1: Input should be less than or equal to 180"),
-    (GOOD + "[randomize]\nrange_km = [3]\n", "randomize.range_km: List should have at least 2 items"),
-    (GOOD + "[randomize]\nrange_km = [0.1, 5]\n", "closer than d_min"),
-    (GOOD + "[randomize]\nheight_km = [0, 5]\n", "red can start at height 0 m"),
-    (GOOD + "[randomize]\nwind = [0, 5]\n", "unknown key 'randomize.wind'"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("name = ", "not valid TOML"),
+        (GOOD.replace('description = "a test scenario"\n', ""), "missing key 'description'"),
+        ("colour = 'red'\n" + GOOD, "unknown key 'colour'"),
+        (GOOD.replace("[blue]", "[blue]\nwings = 2"), "unknown key 'blue.wings'"),
+        (GOOD.replace("speed = 100\n[blue]", "speed = '100'\n[blue]"), "red.speed: Input should be a valid number"),
+        (GOOD.replace("speed = 100\n[blue]", "speed = nan\n[blue]"), "red.speed: Input should be a finite number"),
+        (GOOD.replace("speed = 100\n[blue]", "speed = inf\n[blue]"), "red.speed: Input should be a finite number"),
+        (
+            GOOD.replace("speed = 100\n[blue]", "speed = 250\n[blue]"),
+            "red.speed: Input should be less than or equal to 200",
+        ),
+        (
+            GOOD.replace("speed = 100\n[blue]", "speed = 30\n[blue]"),
+            "red.speed: Input should be greater than or equal to 40",
+        ),
+        (
+            GOOD.replace("pitch_deg = 0\nyaw_deg = 180", "pitch_deg = 75\nyaw_deg = 180"),
+            "blue.pitch_deg: Input should be less than or equal to 60",
+        ),
+        (GOOD.replace("[5, 3, 0]", "[5, 3]"), "blue.position_km: List should have at least 3 items"),
+        (GOOD.replace("[5, 3, 0]", "[0.5, 3, 0]"), "closer than d_min"),
+        (GOOD + "[randomize]\nposition_m = 1500\n", "closer than d_min"),
+        (GOOD.replace("[0, 3, 0]", "[0, -1, 0]"), "red can start at height"),
+        ("max_steps = 0\n" + GOOD, "max_steps: Input should be greater than 0"),
+        (GOOD + "[rules]\nground = 1\n", "rules.ground: Input should be a valid boolean"),
+        (GOOD + "[rules]\nd_max = 500\n", "d_max (500.0) must exceed d_min"),
+        (GOOD + "[randomize]\nspeed = [200, 60]\n", "randomize.speed: min 200 is above max 60"),
+        (GOOD + "[randomize]\nspeed = [30, 60]\n", "randomize.speed.0: Input should be greater than or equal to 40"),
+        (
+            GOOD + "[randomize]\npitch_deg = [-70, 0]\n",
+            "randomize.pitch_deg.0: Input should be greater than or equal to -60",
+        ),
+        (GOOD + "[randomize]\nyaw_deg = [0, 270]\n", "randomize.yaw_deg.1: Input should be less than or equal to 180"),
+        (GOOD + "[randomize]\nrange_km = [3]\n", "randomize.range_km: List should have at least 2 items"),
+        (GOOD + "[randomize]\nrange_km = [0.1, 5]\n", "closer than d_min"),
+        (GOOD + "[randomize]\nheight_km = [0, 5]\n", "red can start at height 0 m"),
+        (GOOD + "[randomize]\nwind = [0, 5]\n", "unknown key 'randomize.wind'"),
+    ],
+)
 def test_bad_scenario_files_get_one_line_naming_the_file_and_fault(tmp_path, text, message):
     path = write(tmp_path, text)
     with pytest.raises(ScenarioError) as err:
@@ -104,7 +123,9 @@ def test_bad_scenario_files_get_one_line_naming_the_file_and_fault(tmp_path, tex
 
 
 def test_unknown_scenario_name_lists_the_known_ones():
-    with pytest.raises(ScenarioError, match="unknown scenario 'trainig'; known: active_capture, open, pursued, training"):
+    with pytest.raises(
+        ScenarioError, match="unknown scenario 'trainig'; known: active_capture, open, pursued, training"
+    ):
         load_scenario("trainig")
     with pytest.raises(ScenarioError, match="no such scenario file"):
         load_scenario("missing/file.toml")

@@ -7,8 +7,8 @@ import pytest
 from duel.cli import main
 
 HEAD = 'name = "fuzz"\ndescription = "a scenario file under attack"\n'
-RED = '[red]\nposition_km = [2.0, 3.5, -3.0]\npitch_deg = 2.0\nyaw_deg = 50.0\nspeed = 70.0\n'
-BLUE = '[blue]\nposition_km = [-3.5, 3.0, 2.0]\npitch_deg = 1.0\nyaw_deg = -40.0\nspeed = 75.0\n'
+RED = "[red]\nposition_km = [2.0, 3.5, -3.0]\npitch_deg = 2.0\nyaw_deg = 50.0\nspeed = 70.0\n"
+BLUE = "[blue]\nposition_km = [-3.5, 3.0, 2.0]\npitch_deg = 1.0\nyaw_deg = -40.0\nspeed = 75.0\n"
 GOOD = HEAD + RED + BLUE
 
 
@@ -142,10 +142,13 @@ def test_a_hostile_scenario_file_is_one_line_and_exit_2(kind, tmp_path, capsys):
     assert captured.out == "" and not out.exists()
 
 
-@pytest.mark.parametrize("kind, make", [
-    ("a folder", lambda p: p.mkdir()),
-    ("a missing file", lambda p: None),
-])
+@pytest.mark.parametrize(
+    "kind, make",
+    [
+        ("a folder", lambda p: p.mkdir()),
+        ("a missing file", lambda p: None),
+    ],
+)
 def test_a_path_that_is_not_a_file_is_one_line(kind, make, tmp_path, capsys):
     path = tmp_path / "fuzz.toml"
     make(path)

@@ -41,9 +41,9 @@ def test_option_ends_applies_each_games_own_option():
             assert not success[i] and not failure[i]
             continue
         option = OPTIONS[NAMES[running[i]]]
-        expected_success = bool(option.success(seen[i:i + 1], captured[i:i + 1])[0])
+        expected_success = bool(option.success(seen[i : i + 1], captured[i : i + 1])[0])
         assert success[i] == expected_success
-        assert failure[i] == (bool(option.failure(seen[i:i + 1])[0]) and not expected_success)
+        assert failure[i] == (bool(option.failure(seen[i : i + 1])[0]) and not expected_success)
 
 
 def test_hierarchy_restarting_one_game_keeps_the_others_running_option():
@@ -71,7 +71,7 @@ def test_a_batch_of_games_chooses_as_each_game_alone():
     together.act_batch(raw, {"state": state})
     for i in range(8):
         alone = Hierarchy(rule_chooser)
-        alone.act_batch(raw[i:i + 1], {"state": state[i:i + 1]})
+        alone.act_batch(raw[i : i + 1], {"state": state[i : i + 1]})
         assert alone.running[0] == together.running[i]
 
 
@@ -105,7 +105,10 @@ def test_episode_return_is_eq_9():
     plain = episode_return(success, np.array([50.0, 10.0, 10.0]), np.array([100, 10, 10]))
     assert plain.tolist() == [0.5, FAILURE_RETURN, FAILURE_RETURN]
     assert episode_return(success, np.array([50.0, 10.0, 10.0]), np.array([100, 10, 10]), draw, -1.5).tolist() == [
-        0.5, -1.5, FAILURE_RETURN]
+        0.5,
+        -1.5,
+        FAILURE_RETURN,
+    ]
 
 
 def test_reinforce_step_raises_the_probability_of_options_with_high_returns():
@@ -138,16 +141,34 @@ def test_a_saved_selector_loads_and_flies_with_its_options(tmp_path):
     assert sum(result.outcomes.values()) == 2 and agent.option is None
 
 
-@pytest.mark.parametrize("break_it, message", [
-    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
-                                                            "layout": "eq. 6 9-vector"})), "this version feeds"),
-    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
-                                                            "names": ["A", "B"]})), "chooses between"),
-    (lambda f: (f / "selector.json").write_text(json.dumps({**json.loads((f / "selector.json").read_text()),
-                                                            "kind": "q_values"})), "not a policy-gradient selector"),
-    (lambda f: (f / "selector.pt").write_bytes(b"not torch"), "selector.pt: not a weights file as torch.save writes"),
-    (lambda f: (f / "selector.json").unlink(), "no selector.json"),
-])
+@pytest.mark.parametrize(
+    "break_it, message",
+    [
+        (
+            lambda f: (f / "selector.json").write_text(
+                json.dumps({**json.loads((f / "selector.json").read_text()), "layout": "eq. 6 9-vector"})
+            ),
+            "this version feeds",
+        ),
+        (
+            lambda f: (f / "selector.json").write_text(
+                json.dumps({**json.loads((f / "selector.json").read_text()), "names": ["A", "B"]})
+            ),
+            "chooses between",
+        ),
+        (
+            lambda f: (f / "selector.json").write_text(
+                json.dumps({**json.loads((f / "selector.json").read_text()), "kind": "q_values"})
+            ),
+            "not a policy-gradient selector",
+        ),
+        (
+            lambda f: (f / "selector.pt").write_bytes(b"not torch"),
+            "selector.pt: not a weights file as torch.save writes",
+        ),
+        (lambda f: (f / "selector.json").unlink(), "no selector.json"),
+    ],
+)
 def test_a_selector_that_does_not_fit_is_refused_in_one_line(tmp_path, break_it, message):
     folder = _saved_selector(tmp_path)
     break_it(folder)
@@ -183,10 +204,36 @@ def test_chooser_games_report_every_decision_and_end():
 
 
 def _train(out, *extra):
-    return subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--preset", "fast", "--seed", "1",
-                           "--out", str(out), "--episodes", "96", "--games", "32", "--batch-episodes", "32",
-                           "--eval-every", "64", "--eval-games", "8", "--opponent", "scripted", *extra],
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "train",
+            "selector",
+            "--preset",
+            "fast",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+            "--episodes",
+            "96",
+            "--games",
+            "32",
+            "--batch-episodes",
+            "32",
+            "--eval-every",
+            "64",
+            "--eval-games",
+            "8",
+            "--opponent",
+            "scripted",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+    )
 
 
 def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_path):
@@ -197,8 +244,11 @@ def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_p
     assert provenance["episodes"] >= 64 and provenance["curve"][0]["episodes"] == 50
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG" and (out / "last" / "state.pt").is_file()
     assert json.loads((out / "selector.json").read_text())["layout"] == LAYOUT
-    resumed = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume",
-                              "--episodes", "192"], capture_output=True, text=True)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume", "--episodes", "192"],
+        capture_output=True,
+        text=True,
+    )
     assert resumed.returncode == 0, resumed.stderr
     provenance = json.loads((out / "provenance.json").read_text())
     assert provenance["episodes"] >= 192 and len(provenance["commands"]) == 2
@@ -214,23 +264,41 @@ def test_the_same_seed_trains_the_same_selector(tmp_path):
     assert all(torch.equal(a[key], b[key]) for key in a)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--preset", "nosuch"], "unknown preset 'nosuch'"),
-    (["--opponent", "scripted,nosuch"], "unknown agent 'nosuch'"),
-    (["--options", "/nonexistent"], "no option checkpoints"),
-    (["--resume"], "nothing to resume from"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--preset", "nosuch"], "unknown preset 'nosuch'"),
+        (["--opponent", "scripted,nosuch"], "unknown agent 'nosuch'"),
+        (["--options", "/nonexistent"], "no option checkpoints"),
+        (["--resume"], "nothing to resume from"),
+    ],
+)
 def test_train_selector_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
     out = tmp_path / "sel"
-    done = subprocess.run([sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), *args],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), *args],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
     assert not out.exists()
 
 
 def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "duel.cli", "run", "--red", f'pg_option[checkpoint="{tmp_path}/x"]',
-                           "--blue", "scripted"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "run",
+            "--red",
+            f'pg_option[checkpoint="{tmp_path}/x"]',
+            "--blue",
+            "scripted",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 2 and "no such selector folder" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
 
@@ -239,10 +307,18 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
     from agents.pipeline import run_pipeline
     from duel.errors import DuelError
 
-    tiny = {name: {"total_steps": 64, "eval_every": 64, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
-            for name in NAMES}
-    settings = {"episodes": 16, "games": 8, "batch_episodes": 8, "eval_every": 16, "eval_games": 4,
-                "opponent": "scripted"}
+    tiny = {
+        name: {"total_steps": 64, "eval_every": 64, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
+        for name in NAMES
+    }
+    settings = {
+        "episodes": 16,
+        "games": 8,
+        "batch_episodes": 8,
+        "eval_every": 16,
+        "eval_games": 4,
+        "opponent": "scripted",
+    }
     record = run_pipeline("fast", 0, tmp_path / "run", option_settings=tiny, selector_settings=settings)
     assert [stage["stage"] for stage in record["stages"]] == [*NAMES, "selector"]
     assert all(stage["commands"][0].startswith("duel train") for stage in record["stages"])
@@ -259,17 +335,42 @@ def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_select
     from agents.options import WITH_FLAT
     from agents.pipeline import run_pipeline
 
-    small = {"steps": 8192, "games": 64, "rollout": 16, "minibatches": 4, "eval_every": 8192, "eval_games": 4,
-             "league_snapshot_every": 4096, "league_payoff_games": 2}
+    small = {
+        "steps": 8192,
+        "games": 64,
+        "rollout": 16,
+        "minibatches": 4,
+        "eval_every": 8192,
+        "eval_games": 4,
+        "league_snapshot_every": 4096,
+        "league_payoff_games": 2,
+    }
     flat = {**small, "eval_scenarios": "training", "threads": 1}
     del flat["league_snapshot_every"], flat["league_payoff_games"]
-    settings = {"episodes": 16, "games": 8, "batch_episodes": 8, "eval_every": 16, "eval_games": 2,
-                "league_snapshot_every": 8, "league_payoff_games": 2, "scenario": "training"}
-    record = run_pipeline("league", 0, tmp_path / "run", option_settings={name: small for name in NAMES},
-                          selector_settings=settings, flat_settings=flat)
+    settings = {
+        "episodes": 16,
+        "games": 8,
+        "batch_episodes": 8,
+        "eval_every": 16,
+        "eval_games": 2,
+        "league_snapshot_every": 8,
+        "league_payoff_games": 2,
+        "scenario": "training",
+    }
+    record = run_pipeline(
+        "league",
+        0,
+        tmp_path / "run",
+        option_settings={name: small for name in NAMES},
+        selector_settings=settings,
+        flat_settings=flat,
+    )
     assert [stage["stage"] for stage in record["stages"]] == ["FLAT", *NAMES, "selector"]
-    assert record["stages"][1]["commands"][0].startswith("duel train ppo") and "--task AG" in record["stages"][1][
-        "commands"][0] and "--opponent league" in record["stages"][1]["commands"][0]
+    assert (
+        record["stages"][1]["commands"][0].startswith("duel train ppo")
+        and "--task AG" in record["stages"][1]["commands"][0]
+        and "--opponent league" in record["stages"][1]["commands"][0]
+    )
     net, paths = load_selector(tmp_path / "run" / "selector")
     assert len(paths) == 5 and paths[-1].endswith("FLAT/policy.json")
     assert net(torch.zeros(3, 15)).shape == (3, len(WITH_FLAT))
@@ -288,7 +389,8 @@ def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scr
     # 99.6% and 100% of 500 scripted games in active_capture and pursued); the paper preset's loses 93% to pursuit.
     seeds = game_seeds(7, 25)
     held = [r.winner != "blue" for r in play_batch("pg_option", "pursuit", "training", seeds, parallel=25)] + [
-        r.winner != "red" for r in play_batch("pursuit", "pg_option", "training", seeds, parallel=25)]
+        r.winner != "red" for r in play_batch("pursuit", "pg_option", "training", seeds, parallel=25)
+    ]
     assert sum(held) >= 0.95 * 50
     assert evaluate("pg_option", "scripted", "active_capture", episodes=50, seed=0, batch=50).success_rate >= 0.95
 
@@ -312,8 +414,10 @@ def test_shipped_selectors_provenance_names_their_commands_and_options():
 
 def test_shipped_egreedy_option_still_scores():
     # 50 seeded games per scene (measured when shipped: 34%, 20%, 66%); a broken checkpoint or option set scores 0.
-    rates = [evaluate("egreedy_option", "scripted", scenario, episodes=50, seed=0, batch=50).success_rate
-             for scenario in ("training", "pursued")]
+    rates = [
+        evaluate("egreedy_option", "scripted", scenario, episodes=50, seed=0, batch=50).success_rate
+        for scenario in ("training", "pursued")
+    ]
     assert rates[0] >= 0.2 and rates[1] >= 0.5
 
 
@@ -333,7 +437,9 @@ def test_a_boolean_setting_is_a_switch_and_also_takes_the_provenance_spelling():
 
 def test_shipped_flat_sac_still_scores():
     # 50 seeded games; docs/pg_option.md has the 500-game figures (98.4% on seeds 2026).
-    provenance = json.loads((Path(__file__).resolve().parent.parent / "agents/checkpoints/FLAT/provenance.json").read_text())
+    provenance = json.loads(
+        (Path(__file__).resolve().parent.parent / "agents/checkpoints/FLAT/provenance.json").read_text()
+    )
     assert provenance["env_steps"] == 3_893_248 and provenance["commands"][0].startswith("duel train option FLAT")
     result = evaluate("flat_sac", "scripted", "training", episodes=50, seed=0, batch=50)
     assert result.success_rate >= 0.9
@@ -342,7 +448,7 @@ def test_shipped_flat_sac_still_scores():
 def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
     from duel.play import play_game
 
-    spec = "pg_option_paper[play=\"sample\"]"
+    spec = 'pg_option_paper[play="sample"]'
     first, again = (play_game(spec, "scripted", "training", seed=3, record=True) for _ in range(2))
     assert first.trace.options["red"] == again.trace.options["red"] and first.steps == again.steps
     other = play_game(spec, "scripted", "training", seed=4, record=True)
@@ -355,8 +461,18 @@ def test_ppo_over_options_trains_a_selector_with_a_value_head(tmp_path):
     from agents.train_selector import train
 
     out = tmp_path / "ppo"
-    record = train("ppo", 2, out, progress=False, episodes=48, games=16, batch_episodes=16, eval_every=48,
-                   eval_games=4, opponent="scripted")
+    record = train(
+        "ppo",
+        2,
+        out,
+        progress=False,
+        episodes=48,
+        games=16,
+        batch_episodes=16,
+        eval_every=48,
+        eval_games=4,
+        opponent="scripted",
+    )
     assert record["config"]["algo"] == "ppo" and record["episodes"] >= 48 and record["trainer"] == "selector"
     state = torch.load(out / "last" / "state.pt", weights_only=True)
     assert "critic" in state  # the value head trained beside the selector

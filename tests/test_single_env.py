@@ -41,8 +41,9 @@ def test_rewards_end_and_truncation():
     lost = play_out(duel.single_agent_env("pursuit", "training", side="red"), 0)
     timeout = play_out(duel.single_agent_env("hold", "training", max_steps=5), 0)
     assert timeout[1] == 5 and timeout[4] and not timeout[3] and timeout[2]["outcome"] == "timeout"
-    shaped = play_out(duel.single_agent_env("hold", "training", max_steps=5,
-                                            step_reward=lambda obs: obs[..., 6] / 100.0), 0)
+    shaped = play_out(
+        duel.single_agent_env("hold", "training", max_steps=5, step_reward=lambda obs: obs[..., 6] / 100.0), 0
+    )
     assert shaped[0] > 0.0
     assert lost[3] and lost[2]["winner"] == "blue" and lost[0] == -1.0  # pursuit captures a red flying straight
 
@@ -59,11 +60,14 @@ def test_normalized_observations_are_of_order_one():
     assert np.abs(np.array(seen)).max() < 3.0 and env.observation_space.contains(obs)
 
 
-@pytest.mark.parametrize("kwargs, error, message", [
-    ({"side": "green"}, DuelError, "side 'green': choose red or blue"),
-    ({"opponent": "nosuch"}, PluginError, "unknown agent 'nosuch'"),
-    ({"scenario": "trainig"}, DuelError, "unknown scenario 'trainig'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"side": "green"}, DuelError, "side 'green': choose red or blue"),
+        ({"opponent": "nosuch"}, PluginError, "unknown agent 'nosuch'"),
+        ({"scenario": "trainig"}, DuelError, "unknown scenario 'trainig'"),
+    ],
+)
 def test_bad_arguments_are_one_line(kwargs, error, message):
     with pytest.raises(error, match=message):
         duel.single_agent_env(**kwargs)
@@ -76,8 +80,13 @@ def test_the_ppo_example_trains_saves_evaluates_and_enters_a_tournament(tmp_path
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    proc = subprocess.run([sys.executable, "examples/train_ppo.py", "--steps", "512", "--games", "2",
-                           "--out", str(tmp_path)], cwd=root, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "examples/train_ppo.py", "--steps", "512", "--games", "2", "--out", str(tmp_path)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "red success rate" in proc.stdout and (tmp_path / "ppo.zip").is_file()
     lines = (tmp_path / "tournament" / "results.jsonl").read_text().splitlines()
@@ -86,10 +95,16 @@ def test_the_ppo_example_trains_saves_evaluates_and_enters_a_tournament(tmp_path
     agent = duel.load_agent(f'sb3[path="{tmp_path}/ppo.zip"]')
     assert agent.normalized  # trained with normalize=True: the plug-in feeds it the same
     assert agent.act(np.zeros(13, np.float32), {}).shape == (3,)
-    again = subprocess.run([sys.executable, "examples/train_ppo.py", "--steps", "512", "--out", str(tmp_path)],
-                           cwd=root, capture_output=True, text=True, timeout=600)
-    assert again.returncode == 2 and again.stderr == (f"train_ppo.py: error: --out {tmp_path}: already holds a run; "
-                                                      "give each run its own folder\n")
+    again = subprocess.run(
+        [sys.executable, "examples/train_ppo.py", "--steps", "512", "--out", str(tmp_path)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert again.returncode == 2 and again.stderr == (
+        f"train_ppo.py: error: --out {tmp_path}: already holds a run; give each run its own folder\n"
+    )
 
 
 def test_the_sb3_plugin_refuses_models_it_cannot_fly(tmp_path):
@@ -107,8 +122,14 @@ def test_the_sb3_plugin_refuses_models_it_cannot_fly(tmp_path):
 
 
 def test_the_vector_face_replays_from_a_seed_and_reports_what_ended():
-    envs = gymnasium.make_vec("duel/Duel-v0", num_envs=16, vectorization_mode="vector_entry_point",
-                              opponent="scripted", scenario="pursued", max_steps=300)
+    envs = gymnasium.make_vec(
+        "duel/Duel-v0",
+        num_envs=16,
+        vectorization_mode="vector_entry_point",
+        opponent="scripted",
+        scenario="pursued",
+        max_steps=300,
+    )
     assert envs.single_observation_space.shape == (13,) and envs.action_space.shape == (16, 3)
 
     def run(seed):
@@ -139,8 +160,13 @@ def test_the_self_play_example_trains_both_sides_and_enters_a_tournament(tmp_pat
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    proc = subprocess.run([sys.executable, "examples/self_play.py", "--steps", "512", "--out", str(tmp_path)],
-                          cwd=root, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "examples/self_play.py", "--steps", "512", "--out", str(tmp_path)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     lines = [json.loads(line) for line in (tmp_path / "tournament" / "results.jsonl").read_text().splitlines()]
     assert len(lines) == 12 and not any(r["outcome"] == "forfeit" for r in lines)
@@ -184,17 +210,20 @@ class Counting:
         return np.zeros(3)
 
 
-@pytest.mark.parametrize("actions, message", [
-    (np.zeros(3), r"actions have shape (3,), expected (4, 3): one action per game"),
-    (np.zeros((1, 3)), r"actions have shape (1, 3), expected (4, 3): one action per game"),
-    (0.5, r"actions have shape (), expected (4, 3): one action per game"),
-    (np.zeros((4, 1)), r"actions have shape (4, 1), expected (4, 3): one action per game"),
-    (np.zeros((4, 2, 3)), r"actions have shape (4, 2, 3), expected (4, 3): one action per game"),
-    ([[0, 0, 0]] * 3, r"actions have shape (3, 3), expected (4, 3): one action per game"),
-    ([[0, "up", 0]] * 4, "actions are not numbers: list"),
-    (np.full((4, 3), "0"), "actions are not numbers: ndarray of <U1"),
-    (np.array([[0, 0, 0]] * 3 + [[0, np.inf, 0]]), "game 3: action is not finite: [0.0, inf, 0.0]"),
-])
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        (np.zeros(3), r"actions have shape (3,), expected (4, 3): one action per game"),
+        (np.zeros((1, 3)), r"actions have shape (1, 3), expected (4, 3): one action per game"),
+        (0.5, r"actions have shape (), expected (4, 3): one action per game"),
+        (np.zeros((4, 1)), r"actions have shape (4, 1), expected (4, 3): one action per game"),
+        (np.zeros((4, 2, 3)), r"actions have shape (4, 2, 3), expected (4, 3): one action per game"),
+        ([[0, 0, 0]] * 3, r"actions have shape (3, 3), expected (4, 3): one action per game"),
+        ([[0, "up", 0]] * 4, "actions are not numbers: list"),
+        (np.full((4, 3), "0"), "actions are not numbers: ndarray of <U1"),
+        (np.array([[0, 0, 0]] * 3 + [[0, np.inf, 0]]), "game 3: action is not finite: [0.0, inf, 0.0]"),
+    ],
+)
 def test_the_vector_face_takes_exactly_one_finite_action_per_game(actions, message):
     envs = duel.vector_env(4, opponent="tests.test_single_env:Counting")
     envs.reset(seed=0)
@@ -207,11 +236,14 @@ def test_the_vector_face_takes_exactly_one_finite_action_per_game(actions, messa
     assert Counting.calls == calls + 4 and envs.games.core.steps.tolist() == [1, 1, 1, 1]
 
 
-@pytest.mark.parametrize("action, message", [
-    (np.array([0.0, np.nan, 0.0]), "red: action is not finite"),
-    (np.zeros(2), r"red: action has shape \(2,\), expected \(3,\)"),
-    ("up", "red: action is not numeric"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.array([0.0, np.nan, 0.0]), "red: action is not finite"),
+        (np.zeros(2), r"red: action has shape \(2,\), expected \(3,\)"),
+        ("up", "red: action is not numeric"),
+    ],
+)
 def test_the_single_face_refuses_a_bad_action_before_the_opponent_moves(action, message):
     env = duel.single_agent_env("tests.test_single_env:Counting")
     env.reset(seed=0)
@@ -257,9 +289,11 @@ def test_named_shaping_sets_are_the_options_rewards_under_the_games_rules():
     obs[:, 12] = np.radians([170.0, 15.0, 5.0])  # q_t
     pursuit = duel.parallel_env(step_reward="pursuit").step_reward
     # QP corrected: 0.5(R_mq1+R_mq2) + 0.5(R_d1+R_d2/5) - 0.5 R_tq2, by hand for the three rows
-    by_hand = [0.5 * (-10 / 180 + 1) + 0.5 * (0 - 3 / 5) - 0.0,
-               0.5 * (-25 / 180 + 0) + 0.5 * (1 + 0) - 0.5,
-               0.5 * (-90 / 180 + 0) + 0.5 * (0 - 3 / 5) - 0.5]
+    by_hand = [
+        0.5 * (-10 / 180 + 1) + 0.5 * (0 - 3 / 5) - 0.0,
+        0.5 * (-25 / 180 + 0) + 0.5 * (1 + 0) - 0.5,
+        0.5 * (-90 / 180 + 0) + 0.5 * (0 - 3 / 5) - 0.5,
+    ]
     assert np.allclose(pursuit(obs), SCALE * np.array(by_hand))
     # Under a scenario's own cone (30 degrees) the second row has the opponent in ours.
     wide = duel.parallel_env(step_reward="pursuit", q_max_deg=30).step_reward
@@ -326,7 +360,10 @@ def test_the_sb3_plugin_never_loads_pickled_normalization_and_checks_saved_stati
     with pytest.raises(PluginError, match="vec_normalize.pkl beside it looks like pickled VecNormalize"):
         duel.load_agent(f'sb3[path="{model}"]')
     assert not (tmp_path / "pwned").exists()
-    normalization_path(model).write_text(json.dumps({"format": "duel-vecnormalize-1", "mean": [0] * 12,
-                                                     "var": [1] * 12, "clip_obs": 10, "epsilon": 1e-8}))
+    normalization_path(model).write_text(
+        json.dumps(
+            {"format": "duel-vecnormalize-1", "mean": [0] * 12, "var": [1] * 12, "clip_obs": 10, "epsilon": 1e-8}
+        )
+    )
     with pytest.raises(PluginError, match="statistics for 13 observations expected"):
         duel.load_agent(f'sb3[path="{model}"]')

@@ -24,8 +24,11 @@ from duel.standings import (
 from duel.tournament import read_results
 
 AGENTS = ["ann", "bob", "cy", "dee"]
-ENDINGS = {"red": ["red_capture", "blue_ground", "forfeit"], "blue": ["blue_capture", "red_ground", "forfeit"],
-           None: ["timeout", "mutual_capture", "collision", "double_ground"]}
+ENDINGS = {
+    "red": ["red_capture", "blue_ground", "forfeit"],
+    "blue": ["blue_capture", "red_ground", "forfeit"],
+    None: ["timeout", "mutual_capture", "collision", "double_ground"],
+}
 
 
 def random_results(seed: int, games: int = 400) -> list[dict]:
@@ -36,8 +39,16 @@ def random_results(seed: int, games: int = 400) -> list[dict]:
     for _ in range(games):
         red, blue = rng.sample(AGENTS, 2)
         winner = rng.choice(["red", "blue", None])
-        line = {"red": red, "blue": blue, "scenario": rng.choice(["s1", "s2"]), "seed": rng.randrange(12),
-                "outcome": rng.choice(ENDINGS[winner]), "winner": winner, "steps": rng.randrange(100), "error": None}
+        line = {
+            "red": red,
+            "blue": blue,
+            "scenario": rng.choice(["s1", "s2"]),
+            "seed": rng.randrange(12),
+            "outcome": rng.choice(ENDINGS[winner]),
+            "winner": winner,
+            "steps": rng.randrange(100),
+            "error": None,
+        }
         lines.append(line)
         if rng.random() < 0.6:
             lines.append({**line, "red": blue, "blue": red, "winner": rng.choice(["red", "blue", None])})
@@ -64,16 +75,29 @@ def reference(results: list[dict], agents: list[str]) -> dict:
             if other == agent or not games:
                 continue
             scenarios = sorted({r["scenario"] for r in games if "scenario" in r})
-            against[other] = (pentanomial(games, agent, other),
-                              {s: pentanomial(games, agent, other, s) for s in scenarios})
+            against[other] = (
+                pentanomial(games, agent, other),
+                {s: pentanomial(games, agent, other, s) for s in scenarios},
+            )
         out[agent] = (len(mine), won, drawn, len(mine) - won - drawn, outcomes, against)
     return out
 
 
 def exact(table) -> dict:
-    return {s.agent: (s.games, s.wins, s.draws, s.losses, s.outcomes,
-                      {o: (v["pentanomial"], {k: w["pentanomial"] for k, w in v["per_scenario"].items()})
-                       for o, v in s.against.items()}) for s in table}
+    return {
+        s.agent: (
+            s.games,
+            s.wins,
+            s.draws,
+            s.losses,
+            s.outcomes,
+            {
+                o: (v["pentanomial"], {k: w["pentanomial"] for k, w in v["per_scenario"].items()})
+                for o, v in s.against.items()
+            },
+        )
+        for s in table
+    }
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -82,10 +106,22 @@ def test_the_counts_equal_a_slow_reference(seed):
     table = standings(results, AGENTS)
     assert exact(table) == reference(results, AGENTS)
     assert all(s.score == pytest.approx((s.wins + s.draws / 2) / s.games) for s in table)
-    slow = np.array([[sum((r["winner"] is None) * 0.5 + (r["winner"] is not None and r[r["winner"]] == a)
-                          for r in results if r["red"] in (a, b) and r["blue"] in (a, b) and a != b)
-                      / max(1, sum(1 for r in results if {r["red"], r["blue"]} == {a, b})) if a != b else np.nan
-                      for b in AGENTS] for a in AGENTS])
+    slow = np.array(
+        [
+            [
+                sum(
+                    (r["winner"] is None) * 0.5 + (r["winner"] is not None and r[r["winner"]] == a)
+                    for r in results
+                    if r["red"] in (a, b) and r["blue"] in (a, b) and a != b
+                )
+                / max(1, sum(1 for r in results if {r["red"], r["blue"]} == {a, b}))
+                if a != b
+                else np.nan
+                for b in AGENTS
+            ]
+            for a in AGENTS
+        ]
+    )
     np.testing.assert_allclose(head_to_head(results, AGENTS), slow)
     shuffled = random.Random(9).sample(results, len(results))
     assert [s.as_dict() for s in standings(shuffled, AGENTS)] == [s.as_dict() for s in table]  # order-free
@@ -97,35 +133,57 @@ def write(path, lines: list[bytes]) -> None:
 
 
 def canonical(**fields) -> bytes:
-    line = {"red": "ann", "blue": "bob", "scenario": "s1", "seed": 3, "outcome": "red_capture", "winner": "red",
-            "steps": 10, "error": None, "fingerprints": {"red": "ab", "blue": "cd", "scenario": "ef"}, **fields}
+    line = {
+        "red": "ann",
+        "blue": "bob",
+        "scenario": "s1",
+        "seed": 3,
+        "outcome": "red_capture",
+        "winner": "red",
+        "steps": 10,
+        "error": None,
+        "fingerprints": {"red": "ab", "blue": "cd", "scenario": "ef"},
+        **fields,
+    }
     return (json.dumps(line) + "\n").encode()
 
 
 def same_games(a: Games, b: Games) -> None:
     def rows(g):
-        return [(g.agents[r], g.agents[bl], p, g.outcomes[o], g.scenarios[s]) for r, bl, p, o, s in
-                zip(g.red, g.blue, g.points, g.outcome, g.scenario)]
+        return [
+            (g.agents[r], g.agents[bl], p, g.outcomes[o], g.scenarios[s])
+            for r, bl, p, o, s in zip(g.red, g.blue, g.points, g.outcome, g.scenario)
+        ]
+
     assert rows(a) == rows(b) and len(a) == len(b)
 
 
 @pytest.mark.parametrize("chunk", [64, 1 << 23])
 def test_read_games_reads_what_read_results_reads(tmp_path, capsys, monkeypatch, chunk):
     monkeypatch.setattr(st, "_CHUNK", chunk)  # 64 bytes: every line crosses a block's edge
-    lines = [canonical(), canonical(seed=4, winner=None, outcome="timeout"),
-             canonical(red="bob", blue="ann", winner="blue", outcome="blue_capture"),
-             canonical(red="bob", blue="ann"),                                   # the same game again: not kept
-             canonical(red="é\u00e9", seed=5),                                   # UTF-8 names
-             canonical(red='a"b', seed=6),                                       # an escape: json.loads reads it
-             canonical(seed=7, extra=[1, {"x": None}]),                          # other members are ignored
-             canonical(seed=8, error="ann (red): act raised", outcome="forfeit", winner="blue"),
-             canonical(seed=9, outcome="forfeit", winner=None),                  # a forfeit is never a draw
-             canonical(seed=10, outcome="eaten"),                                # not an outcome
-             canonical(seed=123456789012345678901234567890),                     # a seed beyond 64 bits
-             canonical(seed=11)[:-2] + b', "red": "cy"}\n',                      # red again, later: json's last wins
-             b"\n", b"   \n", b'{"red": "ann"\n', b"\xff\xfe not utf-8\n", b"[1, 2]\n",
-             canonical(seed=12, steps=None), canonical(seed=13)[:-2] + b" }\n",
-             canonical(seed=14)[:-1] + b"\r\n", canonical(seed=15)[:-1]]           # the last one torn: cut off
+    lines = [
+        canonical(),
+        canonical(seed=4, winner=None, outcome="timeout"),
+        canonical(red="bob", blue="ann", winner="blue", outcome="blue_capture"),
+        canonical(red="bob", blue="ann"),  # the same game again: not kept
+        canonical(red="é\u00e9", seed=5),  # UTF-8 names
+        canonical(red='a"b', seed=6),  # an escape: json.loads reads it
+        canonical(seed=7, extra=[1, {"x": None}]),  # other members are ignored
+        canonical(seed=8, error="ann (red): act raised", outcome="forfeit", winner="blue"),
+        canonical(seed=9, outcome="forfeit", winner=None),  # a forfeit is never a draw
+        canonical(seed=10, outcome="eaten"),  # not an outcome
+        canonical(seed=123456789012345678901234567890),  # a seed beyond 64 bits
+        canonical(seed=11)[:-2] + b', "red": "cy"}\n',  # red again, later: json's last wins
+        b"\n",
+        b"   \n",
+        b'{"red": "ann"\n',
+        b"\xff\xfe not utf-8\n",
+        b"[1, 2]\n",
+        canonical(seed=12, steps=None),
+        canonical(seed=13)[:-2] + b" }\n",
+        canonical(seed=14)[:-1] + b"\r\n",
+        canonical(seed=15)[:-1],
+    ]  # the last one torn: cut off
     write(tmp_path, lines)
     games = read_games(tmp_path)
     said = capsys.readouterr().err
@@ -158,7 +216,7 @@ def test_the_batched_fit_is_choix():
         wins = rng.gamma(rng.uniform(0.05, 5.0, size=(50, k, k)))
         wins[:, np.arange(k), np.arange(k)] = 0.0
         wins[:5, 0, 1:] *= 100.0  # near sweeps
-        wins[5:10, 1:, 0] = 0.0   # an unbeaten agent
+        wins[5:10, 1:, 0] = 0.0  # an unbeaten agent
         fitted = bradley_terry_batch(wins)
         for w, elo in zip(wins, fitted):
             strength = choix.ilsr_pairwise_dense(w, alpha=st.ALPHA)
@@ -166,9 +224,11 @@ def test_the_batched_fit_is_choix():
 
 
 def sweep(games: int) -> list[dict]:
-    return [{"red": a, "blue": b, "scenario": "s", "seed": i, "outcome": o, "winner": w}
-            for i in range(games // 2) for a, b, w, o in (("A", "B", "red", "red_capture"),
-                                                         ("B", "A", "blue", "blue_capture"))]
+    return [
+        {"red": a, "blue": b, "scenario": "s", "seed": i, "outcome": o, "winner": w}
+        for i in range(games // 2)
+        for a, b, w, o in (("A", "B", "red", "red_capture"), ("B", "A", "blue", "blue_capture"))
+    ]
 
 
 def test_a_sweep_has_an_interval_of_some_width_around_its_estimate():
@@ -202,8 +262,18 @@ def test_the_bootstrap_interval_covers_the_true_rating():
             a = rng.choice(3, size=40, p=p)  # A's half-points, red in the first 20 games
             red = np.r_[np.zeros(20, dtype=np.int64), np.ones(20, dtype=np.int64)]
             points = np.where(red == 0, a, 2 - a).astype(np.int8)
-            games = Games(["A", "B"], ["s"], ["timeout"], 40, red, 1 - red, points, np.zeros(40, dtype=np.int64),
-                          np.zeros(40, dtype=np.int64), np.arange(40))
+            games = Games(
+                ["A", "B"],
+                ["s"],
+                ["timeout"],
+                40,
+                red,
+                1 - red,
+                points,
+                np.zeros(40, dtype=np.int64),
+                np.zeros(40, dtype=np.int64),
+                np.arange(40),
+            )
             low, high = np.percentile(bootstrap_elo(games, rng, 400)[:, 0], [2.5, 97.5])
             covered += low <= elo / 2 <= high
         assert 0.88 <= covered / 200 <= 0.99, (elo, covered)

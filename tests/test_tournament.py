@@ -31,10 +31,12 @@ def test_every_pair_plays_every_start_twice_with_colours_swapped(tmp_path):
     assert len(results) == 3 * 2 * 2
     starts = Counter((frozenset((r["red"], r["blue"])), r["seed"]) for r in results)
     assert set(starts.values()) == {2} and len(starts) == 6
-    assert all(Counter(r["red"] for r in results)[a] == Counter(r["blue"] for r in results)[a] == 4
-               for a in SMALL.agents)
-    assert {tuple(sorted(r)) for r in results} == {tuple(sorted(
-        ["red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error", "fingerprints"]))}
+    assert all(
+        Counter(r["red"] for r in results)[a] == Counter(r["blue"] for r in results)[a] == 4 for a in SMALL.agents
+    )
+    assert {tuple(sorted(r)) for r in results} == {
+        tuple(sorted(["red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error", "fingerprints"]))
+    }
 
 
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
@@ -44,8 +46,24 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
 
 
 def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
-    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "pursuit,scripted,evade",
-               "--scenarios", "training", "--games", "8", "--seed", "1", "--workers", "2", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "pursuit,scripted,evade",
+        "--scenarios",
+        "training",
+        "--games",
+        "8",
+        "--seed",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path),
+    ]
     proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     results = tmp_path / RESULTS
     deadline = time.time() + 120
@@ -70,12 +88,28 @@ def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
 
 def test_a_folder_of_another_tournament_is_refused(tmp_path):
     run(SMALL, tmp_path)
-    other = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios", "pursued",
-             "--games", "2", "--seed", "5", "--out", str(tmp_path)]
+    other = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "hold,pursuit",
+        "--scenarios",
+        "pursued",
+        "--games",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        str(tmp_path),
+    ]
     proc = subprocess.run(other, cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert ("played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios pursued "
-            "there, pursued now" not in proc.stderr)  # only what differs is named
+    assert (
+        "played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios pursued "
+        "there, pursued now" not in proc.stderr
+    )  # only what differs is named
     assert "(agents hold,pursuit,random there, hold,pursuit now; seed 5 there, 5 now" not in proc.stderr
     assert "another tournament (agents hold,pursuit,random there, hold,pursuit now)" in proc.stderr
     assert "--restart" in proc.stderr
@@ -88,18 +122,21 @@ def test_a_folder_of_another_tournament_is_refused(tmp_path):
         run(SMALL, tmp_path / RESULTS)
 
 
-@pytest.mark.parametrize("fault, error", [
-    ("Raises", "act at step 3 raised RuntimeError: boom"),
-    ("NaN", "non-finite action"),
-    ("WrongShape", "act returned shape (2,), expected (3,)"),
-    ("Slow", "at step 3: act exceeded the 0.3 s decision time limit"),
-    ("Swallows", "at step 3: act exceeded the 0.3 s decision time limit"),
-    ("Hangs", "unresponsive past the 0.3 s decision time limit, worker killed"),
-    ("Dies", "its worker died (exit code 3)"),
-    ("Exits", "act at step 3 raised SystemExit: 0"),
-    ("Interrupts", "act at step 3 raised KeyboardInterrupt"),
-    ("Unprintable", "act at step 3 raised _Unprintable: (its message cannot be shown: str() raised)"),
-])
+@pytest.mark.parametrize(
+    "fault, error",
+    [
+        ("Raises", "act at step 3 raised RuntimeError: boom"),
+        ("NaN", "non-finite action"),
+        ("WrongShape", "act returned shape (2,), expected (3,)"),
+        ("Slow", "at step 3: act exceeded the 0.3 s decision time limit"),
+        ("Swallows", "at step 3: act exceeded the 0.3 s decision time limit"),
+        ("Hangs", "unresponsive past the 0.3 s decision time limit, worker killed"),
+        ("Dies", "its worker died (exit code 3)"),
+        ("Exits", "act at step 3 raised SystemExit: 0"),
+        ("Interrupts", "act at step 3 raised KeyboardInterrupt"),
+        ("Unprintable", "act at step 3 raised _Unprintable: (its message cannot be shown: str() raised)"),
+    ],
+)
 def test_a_faulty_plugin_forfeits_its_games_and_the_tournament_goes_on(fault, error, tmp_path):
     faulty = f"{FAULTY}:{fault}"
     tournament = Tournament((faulty, "hold", "pursuit"), ("training",), games=1, seed=2, time_limit_s=0.3)
@@ -120,7 +157,8 @@ def test_elo_of_a_small_case_by_hand():
     # A beats B 3 times in 4: Bradley-Terry gives P(A beats B) = 3/4, so the gap is 400 log10(3) = 190.8 Elo
     # (a little less for the regularisation); a draw counts half a win each way.
     games = [{"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture"}] * 3 + [
-        {"red": "A", "blue": "B", "winner": "blue", "outcome": "blue_capture"}]
+        {"red": "A", "blue": "B", "winner": "blue", "outcome": "blue_capture"}
+    ]
     elo = bradley_terry_elo(win_matrix(games, ["A", "B"]))
     assert elo[0] - elo[1] == pytest.approx(400 * math.log10(3), abs=3) and elo.sum() == pytest.approx(0)
     drawn = [{"red": "A", "blue": "B", "winner": None, "outcome": "timeout"}] * 2
@@ -146,9 +184,11 @@ def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
 def test_the_highlight_is_the_longest_upset_capture():
     from duel.tournament import highlight
 
-    games = [{"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture", "steps": 100},
-             {"red": "B", "blue": "A", "winner": "red", "outcome": "red_capture", "steps": 50},
-             {"red": "B", "blue": "A", "winner": "blue", "outcome": "red_ground", "steps": 900}]
+    games = [
+        {"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture", "steps": 100},
+        {"red": "B", "blue": "A", "winner": "red", "outcome": "red_capture", "steps": 50},
+        {"red": "B", "blue": "A", "winner": "blue", "outcome": "red_ground", "steps": 900},
+    ]
     assert highlight(games, {"A": 100.0, "B": -100.0})["steps"] == 50  # B over A: the upset
     assert highlight(games[:1], {"A": 100.0, "B": -100.0})["steps"] == 100
 
@@ -159,35 +199,98 @@ def test_record_writes_every_game_and_highlight_replays_one(tmp_path):
     tournament = Tournament(("hold", "pursuit"), ("pursued",), games=1, seed=3)
     results = run(tournament, tmp_path, workers=2, record=True)
     assert len(results) == 2 and all(check_recording(Path(r["recording"])) for r in results)
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios",
-                           "pursued", "--games", "1", "--seed", "3", "--out", str(tmp_path), "--highlight"],
-                          cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "tournament",
+            "--agents",
+            "hold,pursuit",
+            "--scenarios",
+            "pursued",
+            "--games",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--highlight",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0 and "duel replay" in proc.stdout and check_recording(tmp_path / "highlight.rrd")
 
 
 def test_the_command_reports_progress_in_plain_lines_and_prints_the_standings(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit[close_m=1500.0]",
-                           "--scenarios", "pursued", "--games", "1", "--out", str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "tournament",
+            "--agents",
+            "hold,pursuit[close_m=1500.0]",
+            "--scenarios",
+            "pursued",
+            "--games",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "tournament: 2/2 games" in proc.stderr and "leader pursuit[close_m=1500.0]" in proc.stderr
     assert proc.stdout.startswith("2 games") and "score of row vs column" in proc.stdout
-    again = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--markdown"],
-                           cwd=ROOT, capture_output=True, text=True)
+    again = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--markdown"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert again.returncode == 0 and "| 1 | pursuit[close_m=1500.0] | 2 |" in again.stdout
 
 
 def test_tournament_and_standings_end_with_one_json_object_when_asked(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios",
-                           "pursued", "--games", "1", "--out", str(tmp_path), "--json", "--highlight"],
-                          cwd=ROOT, capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "duel.cli",
+            "tournament",
+            "--agents",
+            "hold,pursuit",
+            "--scenarios",
+            "pursued",
+            "--games",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--highlight",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)  # the whole of stdout: the table and the hint go unprinted
     assert summary["games"] == 2 and [s["agent"] for s in summary["standings"]] == ["pursuit", "hold"]
     assert summary["standings"] == json.loads((tmp_path / "standings.json").read_text())
     assert Path(summary["highlight"]["recording"]).is_file()
-    again = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--json"],
-                           cwd=ROOT, capture_output=True, text=True, check=False)
+    again = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert again.returncode == 0 and json.loads(again.stdout) == {"games": 2, "standings": summary["standings"]}
 
 
@@ -195,7 +298,10 @@ def test_agent_lists_split_outside_brackets_only():
     from duel.cli import split_agents
 
     assert split_agents("scripted[noise=0.2,engage_deg=20.0], hold,pursuit") == [
-        "scripted[noise=0.2,engage_deg=20.0]", "hold", "pursuit"]
+        "scripted[noise=0.2,engage_deg=20.0]",
+        "hold",
+        "pursuit",
+    ]
     with pytest.raises(DuelError, match="at least two agents"):
         Tournament(("hold",), ("pursued",), 1)
     with pytest.raises(DuelError, match="hold listed twice"):
@@ -204,8 +310,7 @@ def test_agent_lists_split_outside_brackets_only():
 
 def test_a_slow_reset_is_not_a_fault(tmp_path):
     slow = f"{FAULTY}:SlowReset"
-    results = run(Tournament((slow, "hold"), ("pursued",), games=1, seed=2, time_limit_s=0.3),
-                  tmp_path, workers=2)
+    results = run(Tournament((slow, "hold"), ("pursued",), games=1, seed=2, time_limit_s=0.3), tmp_path, workers=2)
     assert len(results) == 2 and all(r["outcome"] != "forfeit" for r in results)
 
 
@@ -213,8 +318,21 @@ def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(
     scenario = tmp_path / "mine.toml"
     scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,scripted[noise=3e-1]",
-               "--scenarios", str(scenario), "--games", "1", "--out", str(out), "--record"]
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "hold,scripted[noise=3e-1]",
+        "--scenarios",
+        str(scenario),
+        "--games",
+        "1",
+        "--out",
+        str(out),
+        "--record",
+    ]
     first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr
     lines = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
@@ -224,8 +342,9 @@ def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(
     again = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     assert again.returncode == 0, again.stderr
     assert (out / RESULTS).read_text().count("\n") == 2
-    standing = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(out)], cwd=ROOT,
-                              capture_output=True, text=True)
+    standing = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "standings", str(out)], cwd=ROOT, capture_output=True, text=True
+    )
     assert standing.returncode == 0 and standing.stdout.startswith("2 games"), standing.stderr
     with pytest.raises(DuelError, match="listed twice"):
         Tournament(("scripted[noise=0.3]", "scripted[noise=3e-1]"), ("training",), 1)
@@ -234,8 +353,20 @@ def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(
 def test_a_second_run_into_a_folder_in_use_is_refused_naming_the_first(tmp_path):
     from duel.tournament import results_lock
 
-    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios",
-               "pursued", "--games", "1", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "hold,pursuit",
+        "--scenarios",
+        "pursued",
+        "--games",
+        "1",
+        "--out",
+        str(tmp_path),
+    ]
     with results_lock(tmp_path):
         refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
         with pytest.raises(DuelError, match=f"another run is playing into this folder \\(pid {os.getpid()}"):
@@ -250,8 +381,16 @@ def test_damaged_results_lines_are_skipped_reported_and_never_replay_a_game(tmp_
     tournament = Tournament(("hold", "pursuit"), ("pursued",), games=3, seed=4)
     clean = run(tournament, tmp_path)
     lines = (tmp_path / RESULTS).read_bytes().splitlines(keepends=True)
-    damaged = [lines[0], b"\xff\xfe not utf-8\n", b'{"foo": 1}\n', lines[1], b"null\n", b"[1, 2]\n",
-               b"garbage {\n", *lines[2:4]]  # games 5 and 6 lost, the rest kept
+    damaged = [
+        lines[0],
+        b"\xff\xfe not utf-8\n",
+        b'{"foo": 1}\n',
+        lines[1],
+        b"null\n",
+        b"[1, 2]\n",
+        b"garbage {\n",
+        *lines[2:4],
+    ]  # games 5 and 6 lost, the rest kept
     (tmp_path / RESULTS).write_bytes(b"".join(damaged))
     capsys.readouterr()
     resumed = run(tournament, tmp_path)
@@ -260,8 +399,9 @@ def test_damaged_results_lines_are_skipped_reported_and_never_replay_a_game(tmp_
     assert keyed(resumed) == keyed(clean)
     assert (tmp_path / RESULTS).read_bytes().count(b"\n") == len(damaged) + 2  # only the 2 lost games replayed
     (tmp_path / "tournament.json").write_text("{ not json")
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
+    )
     skipped, error = proc.stderr.splitlines()  # the damaged results lines, then the damaged description
     assert proc.returncode == 2 and "skipped 5 line(s)" in skipped
     assert "tournament.json: not a tournament description (JSONDecodeError)" in error
@@ -278,8 +418,22 @@ def test_duplicate_lines_count_once_in_the_standings(tmp_path):
 
 
 def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path):
-    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "pursuit,scripted,evade",
-               "--scenarios", "training", "--games", "40", "--workers", "2", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "pursuit,scripted,evade",
+        "--scenarios",
+        "training",
+        "--games",
+        "40",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path),
+    ]
     proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     results = tmp_path / RESULTS
     deadline = time.time() + 120
@@ -297,22 +451,39 @@ def test_standings_print_where_standings_json_cannot_be_written(tmp_path):
     run(Tournament(("hold", "pursuit"), ("pursued",), games=1), tmp_path)
     (tmp_path / "standings.json").unlink(missing_ok=True)
     (tmp_path / ".standings.json.tmp").mkdir()  # writing it fails, as in a read-only folder (even for root)
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
+    )
     assert proc.returncode == 0 and proc.stdout.startswith("2 games"), proc.stderr
     assert "standings.json not written" in proc.stderr and not (tmp_path / "standings.json").exists()
 
 
 def test_a_resumed_tournament_says_what_it_keeps_and_rates_only_the_games_played_now(tmp_path):
-    command = [sys.executable, "-m", "duel.cli", "tournament", "--agents", "hold,pursuit", "--scenarios", "pursued",
-               "--games", "1", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        "-m",
+        "duel.cli",
+        "tournament",
+        "--agents",
+        "hold,pursuit",
+        "--scenarios",
+        "pursued",
+        "--games",
+        "1",
+        "--out",
+        str(tmp_path),
+    ]
     first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     assert first.returncode == 0 and "resuming" not in first.stderr
-    more = subprocess.run(command[:-4] + ["--games", "3", "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
-                          text=True)
+    more = subprocess.run(
+        command[:-4] + ["--games", "3", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
+    )
     assert more.returncode == 0 and "resuming: 2 of 6 games already played" in more.stderr, more.stderr
-    rates = [float(line.split(" games, ")[1].split()[0]) for line in more.stderr.splitlines()
-             if line.startswith("tournament:")]
+    rates = [
+        float(line.split(" games, ")[1].split()[0])
+        for line in more.stderr.splitlines()
+        if line.startswith("tournament:")
+    ]
     assert rates and max(rates) < 1000  # games per second of this run, not of a clock started at its first game
 
 
@@ -359,8 +530,10 @@ def test_a_changed_plugin_file_scenario_or_data_file_is_refused_naming_it_and_re
     assert run(tiny(agent, str(scenario)), out) == first  # nothing changed: resumed, nothing replayed
 
     plugin.write_text(PLUGIN.format(gain=0.9))
-    with pytest.raises(DuelError, match=re.escape(f"another tournament ({agent} changed ({plugin} changed)); "
-                                                  "--restart plays them again")):
+    with pytest.raises(
+        DuelError,
+        match=re.escape(f"another tournament ({agent} changed ({plugin} changed)); --restart plays them again"),
+    ):
         run(tiny(agent, str(scenario)), out)
     plugin.write_text(PLUGIN.format(gain=0.5))
     table.write_text("0.75")
@@ -397,10 +570,14 @@ def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_
     # The worker dies while building an agent, before either side is called: no side can be blamed.
     broken = Game(f"{FAULTY}:DiesLoading", "pursuit", "pursued", 1)
     played = []
-    with pytest.raises(DuelError, match=r"seed 1: failed twice outside any side's decision \(its worker died "
-                                        r"\(exit code 3\)\)"):
-        for line in play_local([Game("hold", "pursuit", "pursued", 1), broken, Game("hold", "pursuit", "pursued", 2)],
-                               1.0, 1):
+    with pytest.raises(
+        DuelError,
+        match=r"seed 1: failed twice outside any side's decision \(its worker died "
+        r"\(exit code 3\)\)",
+    ):
+        for line in play_local(
+            [Game("hold", "pursuit", "pursued", 1), broken, Game("hold", "pursuit", "pursued", 2)], 1.0, 1
+        ):
             played.append(line)  # noqa: PERF402 - the lines yielded before the failure are what the test reads
     assert [r["seed"] for r in played] == [1] and played[0]["outcome"] != "forfeit"
 
@@ -414,8 +591,12 @@ def test_an_error_outside_the_sides_decisions_stops_the_run_in_one_line_naming_t
     def vanish(line, done, total):
         scenario.unlink(missing_ok=True)  # taken away after the first game: the next cannot be set up
 
-    with pytest.raises(DuelError, match=re.escape(f"on {scenario}, seed") + r" \d+: " +
-                       re.escape(f"{scenario}: no such scenario file; the games played so far are kept")):
+    with pytest.raises(
+        DuelError,
+        match=re.escape(f"on {scenario}, seed")
+        + r" \d+: "
+        + re.escape(f"{scenario}: no such scenario file; the games played so far are kept"),
+    ):
         run(tournament, out, progress=vanish)
     assert len((out / RESULTS).read_text().splitlines()) == 1
 
@@ -437,10 +618,14 @@ def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_p
     sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
     first = play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path)
     assert first.games == 4
-    for change, message in [({"seed": 5}, "seed 0 there, 5 now"),
-                            ({"time_limit_s": 3.0}, "time limit (s) 1.0 there, 3.0 now"),
-                            ({"sprt": SPRT.parse("elo0=0,elo1=20")}, "SPRT elo0=0.0,elo1=50.0,alpha=0.05,beta=0.05,"
-                                                                     "model=logistic there, elo0=0.0,elo1=20.0")]:
+    for change, message in [
+        ({"seed": 5}, "seed 0 there, 5 now"),
+        ({"time_limit_s": 3.0}, "time limit (s) 1.0 there, 3.0 now"),
+        (
+            {"sprt": SPRT.parse("elo0=0,elo1=20")},
+            "SPRT elo0=0.0,elo1=50.0,alpha=0.05,beta=0.05,model=logistic there, elo0=0.0,elo1=20.0",
+        ),
+    ]:
         settings = {"seed": 0, "time_limit_s": 1.0, "sprt": sprt, **change}
         with pytest.raises(DuelError, match=re.escape(message)):
             play_match("pursuit", "hold", "pursued", settings.pop("sprt"), 4, tmp_path, **settings)
@@ -464,8 +649,10 @@ def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tm
     with torch.no_grad():
         next(net.parameters()).add_(0.01)
     save_policy(net, folder / "policy.json", meta["prior"])  # "retrained"
-    with pytest.raises(DuelError, match=re.escape(f"{agent} changed ({folder / 'policy.json'} changed; "
-                                                  f"{folder / 'policy.pt'} changed)")):
+    with pytest.raises(
+        DuelError,
+        match=re.escape(f"{agent} changed ({folder / 'policy.json'} changed; {folder / 'policy.pt'} changed)"),
+    ):
         run(tiny(agent), out)
 
 
@@ -514,9 +701,11 @@ def test_agents_given_short_names_go_by_them_in_results_tables_and_resumes(tmp_p
     from duel.cli import main
 
     out = tmp_path / "t"
-    agents = 'chase=pursuit,calm=scripted[noise=0.0],hold'
-    assert main(["tournament", "--agents", agents, "--scenarios", "training", "--games", "1", "--out", str(out),
-                 "--json"]) == 0
+    agents = "chase=pursuit,calm=scripted[noise=0.0],hold"
+    assert (
+        main(["tournament", "--agents", agents, "--scenarios", "training", "--games", "1", "--out", str(out), "--json"])
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert sorted(s["agent"] for s in summary["standings"]) == ["calm", "chase", "hold"]
     lines = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
@@ -527,21 +716,39 @@ def test_agents_given_short_names_go_by_them_in_results_tables_and_resumes(tmp_p
     plain = run(Tournament(("pursuit", "scripted[noise=0.0]", "hold"), ("training",), 1), tmp_path / "plain")
     rename = {"pursuit": "chase", "scripted[noise=0.0]": "calm", "hold": "hold"}
     assert sorted((rename[r["red"]], rename[r["blue"]], r["seed"], r["outcome"], r["steps"]) for r in plain) == sorted(
-        (r["red"], r["blue"], r["seed"], r["outcome"], r["steps"]) for r in lines)
+        (r["red"], r["blue"], r["seed"], r["outcome"], r["steps"]) for r in lines
+    )
     assert main(["tournament", "--agents", agents, "--scenarios", "training", "--games", "1", "--out", str(out)]) == 0
     assert "resuming: 6 of 6 games already played" in capsys.readouterr().err
-    assert main(["tournament", "--agents", 'chase=evade,calm=scripted[noise=0.0],hold', "--scenarios", "training",
-                 "--games", "1", "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "tournament",
+                "--agents",
+                "chase=evade,calm=scripted[noise=0.0],hold",
+                "--scenarios",
+                "training",
+                "--games",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "short names chase=pursuit,calm=scripted[noise=0.0] there, chase=evade," in err
 
 
-@pytest.mark.parametrize("agents, message", [
-    ("a=pursuit,a=scripted", "the short name a is given to pursuit and to scripted"),
-    ("a=pursuit,a", "a listed twice"),
-    ("x y=pursuit,hold", "the short name 'x y' may hold only letters, digits and _ . -"),
-    ("a=b=pursuit,hold", "one short name per agent (NAME=SPEC)"),
-])
+@pytest.mark.parametrize(
+    "agents, message",
+    [
+        ("a=pursuit,a=scripted", "the short name a is given to pursuit and to scripted"),
+        ("a=pursuit,a", "a listed twice"),
+        ("x y=pursuit,hold", "the short name 'x y' may hold only letters, digits and _ . -"),
+        ("a=b=pursuit,hold", "one short name per agent (NAME=SPEC)"),
+    ],
+)
 def test_bad_short_names_are_one_line_and_nothing_is_written(agents, message, tmp_path, capsys):
     from duel.cli import main
 
@@ -557,6 +764,21 @@ def test_run_from_python_writes_the_standings_the_command_prints(tmp_path, capsy
     written = json.loads((tmp_path / "py" / "standings.json").read_text())
     assert [row["agent"] for row in written] == ["pursuit", "hold"] and sum(r["games"] for r in written) == 8
     assert written == [s.as_dict() for s in standings(results, ["pursuit", "hold"])]
-    assert main(["tournament", "--agents", "pursuit,hold", "--scenarios", "training", "--games", "2",
-                 "--out", str(tmp_path / "cli"), "--json"]) == 0
+    assert (
+        main(
+            [
+                "tournament",
+                "--agents",
+                "pursuit,hold",
+                "--scenarios",
+                "training",
+                "--games",
+                "2",
+                "--out",
+                str(tmp_path / "cli"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["standings"] == written

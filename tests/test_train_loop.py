@@ -17,8 +17,7 @@ class Toy:
 
 
 def test_evaluations_come_every_n_env_steps_and_at_the_end_and_the_best_is_kept(tmp_path):
-    run = Run("toy", Toy(), tmp_path / "run", command=["--seed", "1"], resume=False, total_steps=100,
-              progress=False)
+    run = Run("toy", Toy(), tmp_path / "run", command=["--seed", "1"], resume=False, total_steps=100, progress=False)
     kept = []
     with run:
         scores = iter([0.2, 0.5, 0.1, 0.4])
@@ -36,8 +35,16 @@ def test_evaluations_come_every_n_env_steps_and_at_the_end_and_the_best_is_kept(
 
 def test_ctrl_c_saves_the_last_state_and_the_provenance_and_a_resume_goes_on(tmp_path):
     saved = []
-    run = Run("toy", Toy(), tmp_path / "run", command=[], resume=False, total_steps=100, progress=False,
-              save_last=lambda: saved.append(run.env_steps))
+    run = Run(
+        "toy",
+        Toy(),
+        tmp_path / "run",
+        command=[],
+        resume=False,
+        total_steps=100,
+        progress=False,
+        save_last=lambda: saved.append(run.env_steps),
+    )
     with pytest.raises(UserInterrupt), run:
         run.advance(40)
         raise UserInterrupt

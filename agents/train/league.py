@@ -56,17 +56,28 @@ TIME_LIMIT_S = 1.0
 class LeagueSettings:
     """A trainer's league settings (its config inherits them); read with ``--opponent league``."""
 
-    league_members: str = setting("scripted,pursuit,evade", "with --opponent league: its fixed members, "
-                                  "comma-separated plug-in specs")
-    league_pfsp: str = setting("hard", "with --opponent league: how members are drawn from the learner's recent "
-                               "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform")
-    league_snapshot_every: int = setting(4_000_000, "with --opponent league: env steps (the selector: episodes) "
-                                         "between snapshots of the learner put into the pool (0: none)")
+    league_members: str = setting(
+        "scripted,pursuit,evade", "with --opponent league: its fixed members, comma-separated plug-in specs"
+    )
+    league_pfsp: str = setting(
+        "hard",
+        "with --opponent league: how members are drawn from the learner's recent "
+        "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform",
+    )
+    league_snapshot_every: int = setting(
+        4_000_000,
+        "with --opponent league: env steps (the selector: episodes) "
+        "between snapshots of the learner put into the pool (0: none)",
+    )
     league_snapshots: int = setting(4, "with --opponent league: the newest snapshots in the pool")
-    league_payoff_games: int = setting(16, "with --opponent league: games per member, scene and colour of the "
-                                       "payoff table at each evaluation")
-    league_backend: str = setting("batch", "with --opponent league: where the payoff table's games run: batch "
-                                  "(this process, batched), local (the tournament's worker pool) or ray")
+    league_payoff_games: int = setting(
+        16, "with --opponent league: games per member, scene and colour of the payoff table at each evaluation"
+    )
+    league_backend: str = setting(
+        "batch",
+        "with --opponent league: where the payoff table's games run: batch "
+        "(this process, batched), local (the tournament's worker pool) or ray",
+    )
     league_workers: int = setting(2, "with --league-backend local: worker processes")
 
 
@@ -137,7 +148,7 @@ class Pool:
         self.folder_of[spec] = folder
         self.snapshots.append(spec)
         self.members.append(spec)
-        start = self.score[:self.fixed].mean() if self.fixed else 0.5  # a new self: as hard as the fixed, at first
+        start = self.score[: self.fixed].mean() if self.fixed else 0.5  # a new self: as hard as the fixed, at first
         self.score, self.games = np.append(self.score, start), np.append(self.games, 0.0)
         if len(self.members) - self.fixed <= self.keep:
             return None
@@ -147,11 +158,22 @@ class Pool:
         return dropped
 
     def as_dict(self) -> dict:
-        return {"weighting": self.weighting, "keep": self.keep, "fixed": self.members[:self.fixed],
-                "snapshots": [self.folder_of[spec] for spec in self.snapshots], "members": [
-                    {"spec": spec, **({"snapshot": self.folder_of[spec]} if spec in self.folder_of else {}),
-                     "recent_score": round(float(s), 4), "games": int(g), "probability": round(float(q), 4)}
-                    for spec, s, g, q in zip(self.members, self.score, self.games, self.probabilities())]}
+        return {
+            "weighting": self.weighting,
+            "keep": self.keep,
+            "fixed": self.members[: self.fixed],
+            "snapshots": [self.folder_of[spec] for spec in self.snapshots],
+            "members": [
+                {
+                    "spec": spec,
+                    **({"snapshot": self.folder_of[spec]} if spec in self.folder_of else {}),
+                    "recent_score": round(float(s), 4),
+                    "games": int(g),
+                    "probability": round(float(q), 4),
+                }
+                for spec, s, g, q in zip(self.members, self.score, self.games, self.probabilities())
+            ],
+        }
 
     def load(self, state: dict, where: Path, flown: Callable[[Path], str]) -> None:
         """Go on with a saved pool (``league.json`` in ``where``'s folder), or one line saying why not.
@@ -164,12 +186,12 @@ class Pool:
             entries = state["members"]
             score = np.array([float(m["recent_score"]) for m in entries])
             games = np.array([float(m["games"]) for m in entries])
-            names = [m.get("snapshot") for m in entries[self.fixed:]]
+            names = [m.get("snapshot") for m in entries[self.fixed :]]
             taken = [str(n) for n in state["snapshots"]]
         except (KeyError, TypeError, ValueError, AttributeError):
             raise DuelError(f"{where}: not a league this version reads") from None
-        if len(entries) < self.fixed or [m.get("spec") for m in entries[:self.fixed]] != self.members[:self.fixed]:
-            raise DuelError(f"{where}: its fixed members are not this run's {self.members[:self.fixed]}")
+        if len(entries) < self.fixed or [m.get("spec") for m in entries[: self.fixed]] != self.members[: self.fixed]:
+            raise DuelError(f"{where}: its fixed members are not this run's {self.members[: self.fixed]}")
         if not all(isinstance(n, str) and n.isdigit() for n in [*names, *taken]):
             raise DuelError(f"{where}: a snapshot there is not a folder of OUT/league")
         folders = {n: flown(where.parent / "league" / n) for n in taken}
@@ -179,7 +201,7 @@ class Pool:
             except PluginError as err:
                 raise DuelError(f"{where}: its snapshot does not load as the learner's kind: {err}") from None
         specs = [folders.get(n) or flown(where.parent / "league" / n) for n in names]
-        self.members, self.score, self.games = self.members[:self.fixed] + specs, score, games
+        self.members, self.score, self.games = self.members[: self.fixed] + specs, score, games
         self.snapshots = [folders[n] for n in taken]
         self.folder_of = {spec: name for name, spec in zip([*taken, *names], [*self.snapshots, *specs])}
 
@@ -230,8 +252,9 @@ class LeagueOpponents:
         return actions
 
 
-def payoff(learner: str, members: list[str], scenes: list[str], games: int, seed: int, backend: str = "batch",
-           workers: int = 1) -> dict:
+def payoff(
+    learner: str, members: list[str], scenes: list[str], games: int, seed: int, backend: str = "batch", workers: int = 1
+) -> dict:
     """The learner's score (wins + draws / 2) against each member, per scene and colour, over ``games`` seeded
     starts each: ``{member: {scene: {"red": score, "blue": score}}}``."""
     from duel.play import evaluate, game_seeds
@@ -248,8 +271,11 @@ def payoff(learner: str, members: list[str], scenes: list[str], games: int, seed
     from duel.tournament import Game, play_local, play_ray
 
     me, named = str(parse_spec(learner)), {str(parse_spec(m)): m for m in members}  # as results lines spell them
-    schedule = [Game(*((me, str(parse_spec(m))) if c == "red" else (str(parse_spec(m)), me)), s, g)
-                for m, s, c in cells for g in game_seeds(seed, games)]
+    schedule = [
+        Game(*((me, str(parse_spec(m))) if c == "red" else (str(parse_spec(m)), me)), s, g)
+        for m, s, c in cells
+        for g in game_seeds(seed, games)
+    ]
     lines = play_local(schedule, TIME_LIMIT_S, workers) if backend == "local" else play_ray(schedule, TIME_LIMIT_S)
     tally: dict = {}
     for line in lines:
@@ -267,8 +293,9 @@ def report(run, pool: Pool, learner: str, scenes: list[str], config: LeagueSetti
     """The learner (a plug-in spec) against every member of the pool now: the payoff table, with each member's
     draw probability and recent score, to TensorBoard (``league/<member>/...`` at ``count``) and ``league.json``."""
     members = list(pool.members)
-    table = payoff(learner, members, scenes, config.league_payoff_games, seed, config.league_backend,
-                   config.league_workers)
+    table = payoff(
+        learner, members, scenes, config.league_payoff_games, seed, config.league_backend, config.league_workers
+    )
     for member, probability, recent in zip(members, pool.probabilities(), pool.score):
         name = tag(member)
         run.writer.add_scalar(f"league/{name}/probability", probability, count)

@@ -40,16 +40,30 @@ class Run:
     that gives its own count to :meth:`due`); a resumed run goes on from its last evaluation's.
     """
 
-    def __init__(self, trainer: str, config: Any, out: str | Path, *, command: list[str], resume: bool,
-                 total_steps: int | None, progress: bool = True, save_last: Callable[[], None] | None = None,
-                 score_key: str = "score", flags: bool = True, count_key: str = "env_steps"):
+    def __init__(
+        self,
+        trainer: str,
+        config: Any,
+        out: str | Path,
+        *,
+        command: list[str],
+        resume: bool,
+        total_steps: int | None,
+        progress: bool = True,
+        save_last: Callable[[], None] | None = None,
+        score_key: str = "score",
+        flags: bool = True,
+        count_key: str = "env_steps",
+    ):
         self.trainer, self.config, self.out = trainer, config, Path(out)
         self.total_steps, self.score_key, self.save_last = total_steps, score_key, save_last
         # flags=False: a resumed run that goes on with its own settings is spelled as typed
         self.command = shlex.join(["duel", "train", trainer, *command, *(as_flags(config) if flags else [])])
         if not resume and (self.out / PROVENANCE).exists():
-            raise DuelError(f"{self.out}: holds a run already ({PROVENANCE}); add --resume to go on with it, "
-                            "or choose another --out")
+            raise DuelError(
+                f"{self.out}: holds a run already ({PROVENANCE}); add --resume to go on with it, "
+                "or choose another --out"
+            )
         self.record = previous_record(self.out, trainer) if resume else {}
         self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
@@ -83,8 +97,14 @@ class Run:
         if self._progress and sys.stderr.isatty():
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total_steps, initial=self.env_steps, unit="step", unit_scale=True,
-                             desc=self.trainer, smoothing=0.1)
+            self._bar = tqdm(
+                total=self.total_steps,
+                initial=self.env_steps,
+                unit="step",
+                unit_scale=True,
+                desc=self.trainer,
+                smoothing=0.1,
+            )
         return self
 
     def __exit__(self, kind, error, trace) -> None:
@@ -123,8 +143,12 @@ class Run:
     def evaluated(self, score: dict, save_best: Callable[[], None] | None = None) -> bool:
         """Record an evaluation; if it is the best so far, ``save_best()``. Then ``save_last()`` and the
         provenance, in that order, so that the record never names files not yet written."""
-        entry = {"env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
-                 "training_steps_per_s": round(self._speed, 1), **score}
+        entry = {
+            "env_steps": self.env_steps,
+            "wall_time_s": self.wall_time_s,
+            "training_steps_per_s": round(self._speed, 1),
+            **score,
+        }
         self.record["evaluations"].append(entry)
         for name, value in score.items():
             if isinstance(value, (int, float)):
@@ -137,14 +161,21 @@ class Run:
         if self.save_last is not None:
             self.save_last()
         if self._bar is None and self._progress:
-            print(f"[{self.trainer}] {self.env_steps:,} env steps, {self.score_key} {score[self.score_key]:.3f}, "
-                  f"{self.steps_per_s():,.0f} steps/s, {self.wall_time_s:.0f} s", file=sys.stderr, flush=True)
+            print(
+                f"[{self.trainer}] {self.env_steps:,} env steps, {self.score_key} {score[self.score_key]:.3f}, "
+                f"{self.steps_per_s():,.0f} steps/s, {self.wall_time_s:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
         self.write()
         return best
 
     def write(self) -> None:
-        self.record.update(env_steps=self.env_steps, wall_time_s=self.wall_time_s,
-                           env_steps_per_s=round(self.env_steps / max(self.wall_time_s, 1e-9), 1))
+        self.record.update(
+            env_steps=self.env_steps,
+            wall_time_s=self.wall_time_s,
+            env_steps_per_s=round(self.env_steps / max(self.wall_time_s, 1e-9), 1),
+        )
         atomic_write(self.out / PROVENANCE, lambda p: p.write_text(json.dumps(self.record, indent=2) + "\n"))
 
 

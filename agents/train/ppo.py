@@ -79,45 +79,77 @@ class PPOConfig(league.LeagueSettings):
     gae_lambda: float = setting(0.95, "GAE's lambda")
     clip: float = setting(0.2, "the surrogate's clip range")
     entropy: float = setting(0.0, "entropy bonus coefficient")
-    init_log_std: float = setting(0.0, "the Gaussian's log std at the start (lower: explore closer to the mean, "
-                                  "or to the prior's flight)")
+    init_log_std: float = setting(
+        0.0, "the Gaussian's log std at the start (lower: explore closer to the mean, or to the prior's flight)"
+    )
     value_coef: float = setting(0.5, "value loss coefficient")
     max_grad_norm: float = setting(0.5, "gradient norm clip")
     hidden: tuple = setting((64, 64), "hidden widths of actor and critic, comma-separated")
-    side: str = setting("red", "the learner's colour: red, blue, either (half its games each, against the "
-                        "opponents), or both (self-play)")
-    task: str = setting("game", "what is learnt: game (to win it: the outcome, draw_reward and shaping) or an "
-                        "option, AG, QE, SC or QP (its reward and ends, rules 6-7, from starts in its situation, as red)")
-    option_starts: str = setting("situation", "with --task: the option's starts, situation (drawn from random "
-                                 "geometry and the scenes' starts) or visited (half of them states met in games "
-                                 "the prior flies from the scenes against the opponents)")
-    opponent: str = setting("scripted,pursuit", "opponent plug-in(s), comma-separated; the games split evenly; "
-                            "or league: the league's members and the learner's snapshots, drawn by PFSP")
+    side: str = setting(
+        "red",
+        "the learner's colour: red, blue, either (half its games each, against the opponents), or both (self-play)",
+    )
+    task: str = setting(
+        "game",
+        "what is learnt: game (to win it: the outcome, draw_reward and shaping) or an "
+        "option, AG, QE, SC or QP (its reward and ends, rules 6-7, from starts in its situation, as red)",
+    )
+    option_starts: str = setting(
+        "situation",
+        "with --task: the option's starts, situation (drawn from random "
+        "geometry and the scenes' starts) or visited (half of them states met in games "
+        "the prior flies from the scenes against the opponents)",
+    )
+    opponent: str = setting(
+        "scripted,pursuit",
+        "opponent plug-in(s), comma-separated; the games split evenly; "
+        "or league: the league's members and the learner's snapshots, drawn by PFSP",
+    )
     scenario: str = setting("open,training,active_capture,pursued", "scenario or comma-separated mix of the starts")
     draw_reward: float = setting(-0.5, "reward of a draw (mutual capture, collision, timeout...)")
-    shaping: str = setting("angle", "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
-                           "angle_range (that minus the range over 10 km, capped at 1)")
+    shaping: str = setting(
+        "angle",
+        "per-step shaping: none, angle (potential (q_t - q_m) / pi) or "
+        "angle_range (that minus the range over 10 km, capped at 1)",
+    )
     shaping_scale: float = setting(0.1, "weight of the shaping potential")
-    prior: str = setting("none", "the shipped controller whose actions the policy corrects: pursuit, evade, hold or none")
+    prior: str = setting(
+        "none", "the shipped controller whose actions the policy corrects: pursuit, evade, hold or none"
+    )
     eval_every: int = setting(5_000_000, "env steps between evaluations (and best checkpoints)")
     eval_games: int = setting(200, "games per opponent and scenario in each evaluation")
     eval_opponents: str = setting("scripted,pursuit", "opponents of the evaluations, comma-separated")
     eval_scenarios: str = setting("training,active_capture,pursued,open", "scenarios of the evaluations")
-    select_by: str = setting("worst", "what the kept policy maximises: worst (its lowest score over the evaluation "
-                             "cells, then the mean) or mean")
-    init: str = setting("", "a PPO policy (policy.json or its folder) whose weights training starts from; its "
-                        "hidden widths and prior must be this run's")
+    select_by: str = setting(
+        "worst",
+        "what the kept policy maximises: worst (its lowest score over the evaluation cells, then the mean) or mean",
+    )
+    init: str = setting(
+        "",
+        "a PPO policy (policy.json or its folder) whose weights training starts from; its "
+        "hidden widths and prior must be this run's",
+    )
     threads: int = setting(1, "threads for numba and torch (1 unless both cores are this run's alone)")
 
 
-PRESETS = {"fast": PPOConfig(),
-           # The shipped flat_ppo: a correction to pure pursuit, scripted weighted 2:1 and the training scene 2:1.
-           "flat_ppo": PPOConfig(steps=64_000_000, prior="pursuit", init_log_std=-1.0, shaping="angle_range",
-                                 shaping_scale=0.3, opponent="scripted,scripted,pursuit",
-                                 scenario="training,training,open,active_capture,pursued", eval_every=16_000_000,
-                                 eval_games=100),
-           "smoke": PPOConfig(steps=131_072, games=256, rollout=32, eval_every=65_536,
-                                                   eval_games=20, eval_scenarios="training")}
+PRESETS = {
+    "fast": PPOConfig(),
+    # The shipped flat_ppo: a correction to pure pursuit, scripted weighted 2:1 and the training scene 2:1.
+    "flat_ppo": PPOConfig(
+        steps=64_000_000,
+        prior="pursuit",
+        init_log_std=-1.0,
+        shaping="angle_range",
+        shaping_scale=0.3,
+        opponent="scripted,scripted,pursuit",
+        scenario="training,training,open,active_capture,pursued",
+        eval_every=16_000_000,
+        eval_games=100,
+    ),
+    "smoke": PPOConfig(
+        steps=131_072, games=256, rollout=32, eval_every=65_536, eval_games=20, eval_scenarios="training"
+    ),
+}
 SIDE_CHOICES = ("red", "blue", "either", "both")
 SHAPINGS = ("none", "angle", "angle_range")
 OPTION_STARTS = ("situation", "visited")
@@ -138,8 +170,10 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if config.task != GAME and config.task not in NAMES:
         raise DuelError(f"--task {config.task!r}: choose game or an option ({', '.join(NAMES)})")
     if config.task != GAME and config.side != "red":
-        raise DuelError(f"--task {config.task}: an option is learnt as red (its starts are red's situation), "
-                        f"not --side {config.side}")
+        raise DuelError(
+            f"--task {config.task}: an option is learnt as red (its starts are red's situation), "
+            f"not --side {config.side}"
+        )
     if config.option_starts not in OPTION_STARTS:
         raise DuelError(f"--option-starts {config.option_starts!r}: choose {' or '.join(OPTION_STARTS)}")
     if config.shaping not in SHAPINGS:
@@ -152,8 +186,9 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
         bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
     for name, low, high in (("learning_rate", 0.0, 1.0), ("gamma", 0.0, 1.0), ("clip", 0.0, 10.0)):
         if not low < getattr(config, name) <= high:
-            raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be above {low:g}, "
-                            f"at most {high:g}")
+            raise DuelError(
+                f"--{name.replace('_', '-')} {getattr(config, name)}: must be above {low:g}, at most {high:g}"
+            )
     if not 0.0 <= config.gae_lambda <= 1.0:
         raise DuelError(f"--gae-lambda {config.gae_lambda}: must be within [0, 1]")
     if widths_problem("hidden", list(config.hidden)):  # the loader's own rule: what is saved must load
@@ -161,25 +196,31 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     if config.prior != "none" and prior_problem(config.prior):
         raise DuelError(f"--prior: {prior_problem(config.prior)}")
     if config.steps < config.games * config.rollout:
-        raise DuelError(f"--steps {config.steps}: less than one update ({config.games} games x {config.rollout} "
-                        "steps)")
+        raise DuelError(f"--steps {config.steps}: less than one update ({config.games} games x {config.rollout} steps)")
     samples = config.games * config.rollout * (2 if config.side == "both" else 1)
     if samples < 2 * config.minibatches:
-        raise DuelError(f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
-                        "(at least 2 samples each)")
+        raise DuelError(
+            f"--minibatches {config.minibatches}: a rollout of {samples} samples cannot fill them "
+            "(at least 2 samples each)"
+        )
     if config.opponent == LEAGUE:
         if config.side == "both":
             raise DuelError("--opponent league: a league plays the learner against others; --side both is self-play")
         league.check_settings(config)
-    for flag, text in ((("--league-members", config.league_members),) if config.opponent == LEAGUE else (
-            ("--opponent", config.opponent),)) + (("--eval-opponents", config.eval_opponents),):
+    for flag, text in (
+        (("--league-members", config.league_members),)
+        if config.opponent == LEAGUE
+        else (("--opponent", config.opponent),)
+    ) + (("--eval-opponents", config.eval_opponents),):
         try:
             split_opponents(text)
         except PluginError as err:
             raise DuelError(f"{flag}: {err}") from None
     if config.side != "both" and config.opponent != LEAGUE and len(split_opponents(config.opponent)) > config.games:
-        raise DuelError(f"--opponent: {len(split_opponents(config.opponent))} opponents for {config.games} games; "
-                        "each needs one game at least")
+        raise DuelError(
+            f"--opponent: {len(split_opponents(config.opponent))} opponents for {config.games} games; "
+            "each needs one game at least"
+        )
     if config.init:
         _initial(config)
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
@@ -196,15 +237,22 @@ class Games:
         self.option = None if config.task == GAME else get_option(config.task)
         if self.option is None:
             starts = MixedStarts(config.scenario.split(","))
-            self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts,
-                                      threads=config.threads)
+            self.env = duel.batch_env(config.games, starts.scenario, seed=seed, starts=starts, threads=config.threads)
         else:
-            starts = SituationStarts(self.option) if config.option_starts == "situation" else VisitedStarts(
-                self.option, config.prior if config.prior != "none" else "pursuit",
-                split_opponents(config.league_members if config.opponent == LEAGUE else config.opponent),
-                sorted(set(config.scenario.split(","))), seed=seed)
-            self.env = duel.batch_env(config.games, "training", seed=seed, starts=starts,
-                                      max_steps=OPTION_STEPS, threads=config.threads)
+            starts = (
+                SituationStarts(self.option)
+                if config.option_starts == "situation"
+                else VisitedStarts(
+                    self.option,
+                    config.prior if config.prior != "none" else "pursuit",
+                    split_opponents(config.league_members if config.opponent == LEAGUE else config.opponent),
+                    sorted(set(config.scenario.split(","))),
+                    seed=seed,
+                )
+            )
+            self.env = duel.batch_env(
+                config.games, "training", seed=seed, starts=starts, max_steps=OPTION_STEPS, threads=config.threads
+            )
             self.running = np.full(config.games, self.option.index)
         self.sides = [0, 1] if config.side == "both" else [SIDES.index(config.side)] if config.side in SIDES else [-1]
         """The learner's sides of every game, in the order of its rows; -1: one side a game, ``side_of``."""
@@ -213,14 +261,22 @@ class Games:
         self.prior = load_prior(None if config.prior == "none" else config.prior)
         self.obs, self.info = self.env.reset()
         if pool is not None:  # (its games, its side, the player): each colour's games draw from the league
-            self.opponents = [(rows, 1 - side, league.LeagueOpponents(pool, SIDES[1 - side], len(rows)))
-                              for side, rows in self._halves()]
+            self.opponents = [
+                (rows, 1 - side, league.LeagueOpponents(pool, SIDES[1 - side], len(rows)))
+                for side, rows in self._halves()
+            ]
         else:
-            self.opponents = [] if config.side == "both" else [
-                (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
-                for side, games in self._halves()
-                for rows, spec in zip(np.array_split(games, len(split_opponents(config.opponent))),
-                                      split_opponents(config.opponent))]
+            self.opponents = (
+                []
+                if config.side == "both"
+                else [
+                    (rows, 1 - side, BatchPlayer(spec, SIDES[1 - side], len(rows)))
+                    for side, games in self._halves()
+                    for rows, spec in zip(
+                        np.array_split(games, len(split_opponents(config.opponent))), split_opponents(config.opponent)
+                    )
+                ]
+            )
         for rows, _, player in self.opponents:
             player.reset(self._seeds(len(rows)))
         self.actions = np.zeros((config.games, 2, 3))
@@ -241,12 +297,14 @@ class Games:
         n = self.config.games
         if self.sides == [-1]:
             for side, rows in self._halves():
-                self.actions[rows, side] = with_prior(self.prior, self.obs[rows, side], _rows(self.info, rows),
-                                                      policy_actions[rows])
+                self.actions[rows, side] = with_prior(
+                    self.prior, self.obs[rows, side], _rows(self.info, rows), policy_actions[rows]
+                )
         else:
             for k, s in enumerate(self.sides):
-                self.actions[:, s] = with_prior(self.prior, self.obs[:, s], self.info,
-                                                policy_actions[k * n:(k + 1) * n])
+                self.actions[:, s] = with_prior(
+                    self.prior, self.obs[:, s], self.info, policy_actions[k * n : (k + 1) * n]
+                )
         for rows, other, player in self.opponents:
             self.actions[rows, other] = player.act(self.obs[rows, other], _rows(self.info, rows))
         self.obs, rewards, over, timeout, self.info = self.env.step(self.actions)
@@ -262,8 +320,9 @@ class Games:
                     mine = self.side_of[ended] if s == -1 else s
                     won = winner[ended]
                     self.tally += [(won == mine).sum(), (won == -1).sum(), (won == 1 - mine).sum()]
-            reward = (rewards[np.arange(n), self.side_of][None] if self.sides == [-1]
-                      else rewards[:, self.sides].T.copy())
+            reward = (
+                rewards[np.arange(n), self.side_of][None] if self.sides == [-1] else rewards[:, self.sides].T.copy()
+            )
             reward = reward + self.config.draw_reward * _DRAW[outcome]
             after = np.where(ended, 0.0, self._potential(self.info["final_obs"]))
             reward += self.config.gamma * after - self.potential
@@ -285,8 +344,9 @@ class Games:
         success, failure = option_ends(self.running, final, captured, self.info["rules"])
         failure = (failure | (over & ~captured)) & ~success  # losing the game fails the option
         ended = success | failure | over | timeout
-        reward = self.option.reward("corrected", final, success | captured, failure, self.config.gamma,
-                                    self.info["rules"])
+        reward = self.option.reward(
+            "corrected", final, success | captured, failure, self.config.gamma, self.info["rules"]
+        )
         self.tally += [success.sum(), (ended & ~success & ~failure).sum(), failure.sum()]
         going_on = np.flatnonzero(ended & (outcome == Outcome.NONE))  # the option ended, the game did not
         if going_on.size:
@@ -324,8 +384,10 @@ def _resumed(out: Path, preset: str | None, overrides: dict) -> tuple[str, int, 
     given = sorted(set(overrides) - {"steps", "eval_every", "threads"})
     if preset is not None or given:
         flags = ", ".join(["--preset"] * (preset is not None) + ["--" + k.replace("_", "-") for k in given])
-        raise DuelError(f"{out}: --resume goes on with the run's own settings; give only --steps, --eval-every "
-                        f"or --threads (not {flags})")
+        raise DuelError(
+            f"{out}: --resume goes on with the run's own settings; give only --steps, --eval-every "
+            f"or --threads (not {flags})"
+        )
     if not (out / "last.pt").is_file():
         raise DuelError(f"--resume {out}: no last.pt there, nothing to resume from")
     settings = {**record["config"], "hidden": tuple(record["config"]["hidden"]), **overrides}
@@ -349,21 +411,41 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
         for scenario in config.eval_scenarios.split(","):
             for colour, red, blue in (("red", me, opponent), ("blue", opponent, me)):
                 result = evaluate(red, blue, scenario, config.eval_games, seed, batch=config.eval_games)
-                wins = result.outcomes["red_capture"] + result.outcomes["blue_ground"] if colour == "red" else (
-                    result.outcomes["blue_capture"] + result.outcomes["red_ground"])
-                losses = result.outcomes["blue_capture"] + result.outcomes["red_ground"] if colour == "red" else (
-                    result.outcomes["red_capture"] + result.outcomes["blue_ground"])
+                wins = (
+                    result.outcomes["red_capture"] + result.outcomes["blue_ground"]
+                    if colour == "red"
+                    else (result.outcomes["blue_capture"] + result.outcomes["red_ground"])
+                )
+                losses = (
+                    result.outcomes["blue_capture"] + result.outcomes["red_ground"]
+                    if colour == "red"
+                    else (result.outcomes["red_capture"] + result.outcomes["blue_ground"])
+                )
                 cells[f"{colour} vs {opponent} in {scenario}"] = {
-                    "wins": wins, "losses": losses, "games": result.episodes,
-                    "score": (wins + (result.episodes - wins - losses) / 2) / result.episodes}
+                    "wins": wins,
+                    "losses": losses,
+                    "games": result.episodes,
+                    "score": (wins + (result.episodes - wins - losses) / 2) / result.episodes,
+                }
     worst = min(cells, key=lambda k: cells[k]["score"])
     mean = float(np.mean([c["score"] for c in cells.values()]))
-    return {"score": mean, "worst": worst, "worst_score": cells[worst]["score"],
-            "worst_then_mean": cells[worst]["score"] + 1e-3 * mean, "cells": cells}
+    return {
+        "score": mean,
+        "worst": worst,
+        "worst_score": cells[worst]["score"],
+        "worst_then_mean": cells[worst]["score"] + 1e-3 * mean,
+        "cells": cells,
+    }
 
 
-def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo", resume: bool = False,
-          progress: bool = True, **overrides) -> dict:
+def train(
+    preset: str | None = None,
+    seed: int = 0,
+    out: str | Path = "runs/ppo",
+    resume: bool = False,
+    progress: bool = True,
+    **overrides,
+) -> dict:
     """Train with PPO; returns the provenance written beside the policy. A resumed run goes on with its own
     preset, seed and settings; only ``steps``, ``eval_every`` and ``threads`` may be given again."""
     out = Path(out)
@@ -381,12 +463,23 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
     def save_last():
         torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / "last.pt")
 
-    run = Run("ppo", config, out, command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)]
-              + ["--resume"] * resume,
-              resume=resume, total_steps=config.steps, progress=progress, save_last=save_last,
-              score_key="worst_then_mean" if config.select_by == "worst" else "score")
-    run.record.update(preset=preset or "fast", seed=seed, checkpoint="policy.json + policy.pt: the evaluation "
-                      f"whose {'worst cell' if config.select_by == 'worst' else 'mean'} scored best")
+    run = Run(
+        "ppo",
+        config,
+        out,
+        command=["--preset", preset or "fast", "--seed", str(seed), "--out", str(out)] + ["--resume"] * resume,
+        resume=resume,
+        total_steps=config.steps,
+        progress=progress,
+        save_last=save_last,
+        score_key="worst_then_mean" if config.select_by == "worst" else "score",
+    )
+    run.record.update(
+        preset=preset or "fast",
+        seed=seed,
+        checkpoint="policy.json + policy.pt: the evaluation "
+        f"whose {'worst cell' if config.select_by == 'worst' else 'mean'} scored best",
+    )
     set_threads(config.threads)
     if resume:
         last = torch.load(out / "last.pt", weights_only=True)
@@ -395,8 +488,9 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
     torch.manual_seed(seed + run.env_steps)
     pool = None
     if config.opponent == LEAGUE:
-        pool = league.Pool(split_opponents(config.league_members), config.league_pfsp, config.league_snapshots,
-                           seed + run.env_steps)
+        pool = league.Pool(
+            split_opponents(config.league_members), config.league_pfsp, config.league_snapshots, seed + run.env_steps
+        )
         saved = league.read_state(out) if resume else None
         if saved is not None:
             pool.load(saved, out / league.STATE, _flown)
@@ -419,12 +513,30 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
                     logp[t], value[t] = dist.log_prob(u[t]).sum(1), net.value(x[t])
                     r, ended, _ = games.step(torch.tanh(u[t]).numpy().astype(np.float64))
                     reward[t], done[t] = torch.as_tensor(r), torch.as_tensor(ended, dtype=torch.float32)
-                advantage = gae(reward, done, value, net.value(net.normalised(torch.as_tensor(games.seen()))),
-                                config.gamma, config.gae_lambda)
-            stats = update(net, optimiser, config, x.flatten(0, 1), u.flatten(0, 1), logp.flatten(),
-                           advantage.flatten(), (advantage + value).flatten())
-            run.advance(config.games * config.rollout, **stats, **games.take_tally(),
-                        **{"charts/steps_per_s": run.steps_per_s()})
+                advantage = gae(
+                    reward,
+                    done,
+                    value,
+                    net.value(net.normalised(torch.as_tensor(games.seen()))),
+                    config.gamma,
+                    config.gae_lambda,
+                )
+            stats = update(
+                net,
+                optimiser,
+                config,
+                x.flatten(0, 1),
+                u.flatten(0, 1),
+                logp.flatten(),
+                advantage.flatten(),
+                (advantage + value).flatten(),
+            )
+            run.advance(
+                config.games * config.rollout,
+                **stats,
+                **games.take_tally(),
+                **{"charts/steps_per_s": run.steps_per_s()},
+            )
             if snapshot_every and run.env_steps // snapshot_every > last_snapshot // snapshot_every:
                 last_snapshot = run.env_steps
                 folder = out / "league" / f"{run.env_steps:012d}"
@@ -435,10 +547,19 @@ def train(preset: str | None = None, seed: int = 0, out: str | Path = "runs/ppo"
             if run.due(config.eval_every):
                 save_policy(net, out / "last_policy.json", prior)
                 if pool is not None:
-                    league.report(run, pool, _flown(out / "last_policy.json"), config.eval_scenarios.split(","),
-                                  config, PAYOFF_SEED, run.env_steps)
-                run.evaluated(score(out / "last_policy.json", config), save_best=lambda: save_policy(
-                    net, out / "policy.json", prior, {"env_steps": run.env_steps}))
+                    league.report(
+                        run,
+                        pool,
+                        _flown(out / "last_policy.json"),
+                        config.eval_scenarios.split(","),
+                        config,
+                        PAYOFF_SEED,
+                        run.env_steps,
+                    )
+                run.evaluated(
+                    score(out / "last_policy.json", config),
+                    save_best=lambda: save_policy(net, out / "policy.json", prior, {"env_steps": run.env_steps}),
+                )
     return run.record
 
 
@@ -447,14 +568,23 @@ def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
     ``score`` is the mean, ``worst_score`` the lowest."""
     from agents.train_options import task_score
 
-    cells = {f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)
-             for opponent in split_opponents(config.eval_opponents)}
-    cells = {key: {"successes": c["successes"], "games": c["episodes"], "score": c["success_rate"]}
-             for key, c in cells.items()}
+    cells = {
+        f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)
+        for opponent in split_opponents(config.eval_opponents)
+    }
+    cells = {
+        key: {"successes": c["successes"], "games": c["episodes"], "score": c["success_rate"]}
+        for key, c in cells.items()
+    }
     worst = min(cells, key=lambda k: cells[k]["score"])
     mean = float(np.mean([c["score"] for c in cells.values()]))
-    return {"score": mean, "worst": worst, "worst_score": cells[worst]["score"],
-            "worst_then_mean": cells[worst]["score"] + 1e-3 * mean, "cells": cells}
+    return {
+        "score": mean,
+        "worst": worst,
+        "worst_score": cells[worst]["score"],
+        "worst_then_mean": cells[worst]["score"] + 1e-3 * mean,
+        "cells": cells,
+    }
 
 
 def _initial(config: PPOConfig) -> PPONet:
@@ -465,8 +595,10 @@ def _initial(config: PPOConfig) -> PPONet:
         raise DuelError(f"--init: {err}") from None
     prior = None if config.prior == "none" else config.prior
     if tuple(meta["hidden"]) != tuple(config.hidden) or meta["prior"] != prior:
-        raise DuelError(f"--init {config.init}: hidden {meta['hidden']} and prior {meta['prior']} are not this "
-                        f"run's ({list(config.hidden)}, {prior})")
+        raise DuelError(
+            f"--init {config.init}: hidden {meta['hidden']} and prior {meta['prior']} are not this "
+            f"run's ({list(config.hidden)}, {prior})"
+        )
     return start
 
 
@@ -491,7 +623,7 @@ def update(net: PPONet, optimiser, config: PPOConfig, x, u, old_logp, advantage,
     for _ in range(config.epochs):
         order = torch.randperm(len(x))
         for start in range(0, size * config.minibatches, size):
-            mb = order[start:start + size]
+            mb = order[start : start + size]
             dist = net.distribution(x[mb])
             ratio = (dist.log_prob(u[mb]).sum(1) - old_logp[mb]).exp()
             adv = (advantage[mb] - advantage[mb].mean()) / (advantage[mb].std() + 1e-8)
@@ -503,8 +635,12 @@ def update(net: PPONet, optimiser, config: PPOConfig, x, u, old_logp, advantage,
             loss.backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), config.max_grad_norm)
             optimiser.step()
-    return {"losses/policy": policy_loss.item(), "losses/value": value_loss.item(), "losses/entropy": entropy.item(),
-            "charts/std": net.log_std.exp().mean().item()}
+    return {
+        "losses/policy": policy_loss.item(),
+        "losses/value": value_loss.item(),
+        "losses/entropy": entropy.item(),
+        "charts/std": net.log_std.exp().mean().item(),
+    }
 
 
 __all__ = ["PRESETS", "PPOConfig", "score", "train"]
