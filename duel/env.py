@@ -241,6 +241,9 @@ class DuelEnv(ParallelEnv):
         self.render_mode, self.rerun_path = render_mode, rerun_path
         self._tracks: list[tuple[np.ndarray, np.ndarray]] = []  # (state, timers) of every step, for rgb_array
         self._title = ""
+        self.options: dict[str, str | None] = {}
+        """The option each side is running, for the live recording's option timeline: a face whose agent
+        shows one (``duel.single_agent_env``'s opponent) sets it before each step."""
         self._live = None
         self.possible_agents = list(SIDES)
         self.agents: list[str] = []
@@ -343,6 +346,7 @@ class DuelEnv(ParallelEnv):
                 np.array([red[11], blue[11]]),
                 self.core.timers[0],
                 self.outcome.label,
+                self.options,
             )
 
     def _observations(self) -> dict[str, np.ndarray]:

@@ -82,6 +82,30 @@ def attitude_quaternions(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.stack([s1 * s2, s1 * c2, c1 * s2, c1 * c2], axis=-1)
 
 
+def log_scene(rec: rr.RecordingStream, rules: Rules, title: str) -> None:
+    """What every duel recording holds before its first step, written (:func:`write_recording`) or live
+    (:class:`duel.render.LiveRecording`): the axes, the title, each aircraft's marker and threat cone, and
+    the per-side series' names and colours."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+    rec.log("description", rr.TextDocument(title), static=True)
+    strips = cone_strips(rules)
+    for side in SIDES:
+        color = COLORS[side]
+        rec.log(f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]), static=True)
+        rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
+    for entity in ("metrics/q_m", "metrics/capture_timer"):
+        rec.log(entity, rr.SeriesLines(colors=[COLORS[side] for side in SIDES], names=list(SIDES)), static=True)
+
+
+def log_track(rec: rr.RecordingStream, side: str, positions: np.ndarray) -> None:
+    """The path ``side`` has flown, as one line."""
+    rec.log(
+        f"world/tracks/{side}",
+        rr.LineStrips3D([np.asarray(positions, dtype=np.float32)], colors=[COLORS[side]], radii=[10.0]),
+        static=True,
+    )
+
+
 def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_line: str) -> Path:
     """Write one game's trace as an ``.rrd`` at ``path`` (atomically)."""
     path = Path(path)
@@ -96,17 +120,10 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     try:
         with rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:
             rec.save(tmp, default_blueprint=blueprint())
-            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
-            rec.log("description", rr.TextDocument(title), static=True)
-            strips = cone_strips(rules)
+            log_scene(rec, rules, title)
             for i, side in enumerate(SIDES):
-                color = COLORS[side]
                 positions = state[:, i, :3]
                 rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
-                rec.log(
-                    f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]), static=True
-                )
-                rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
                 rec.send_columns(
                     f"world/{side}/cone",
                     times,
@@ -114,15 +131,10 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
                         translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
                     ),
                 )
-                rec.log(
-                    f"world/tracks/{side}",
-                    rr.LineStrips3D([positions.astype(np.float32)], colors=[color], radii=[10.0]),
-                    static=True,
-                )
+                log_track(rec, side, positions)
                 if side in trace.options:
                     _send_options(rec, side, trace.options[side], steps)
             # One entity per metric, one series per side (red first), as one column each.
-            colors = [COLORS[side] for side in SIDES]
             for entity, values in (
                 ("metrics/distance", arrays["d"][:, None]),
                 ("metrics/q_m", np.degrees(arrays["q"])),
@@ -131,8 +143,6 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
                 rec.send_columns(
                     entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
                 )
-                if values.shape[1] == 2:
-                    rec.log(entity, rr.SeriesLines(colors=colors, names=list(SIDES)), static=True)
             last = int(steps[-1])
             rec.set_time("step", sequence=last)
             rec.set_time("sim_time", duration=last * DT)

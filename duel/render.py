@@ -25,6 +25,8 @@ from duel.physics import DT
 from duel.rules import Rules
 
 RENDER_MODES = ("rgb_array", "rerun")
+TRACK_EVERY = 10
+"""Live logging redraws each flown path every this many steps (and at the end)."""
 
 
 def check_render_mode(render_mode: str | None) -> None:
@@ -156,10 +158,12 @@ class LiveRecording:
     def __init__(self, rules: Rules, title: str, path: str | None = None):
         import rerun as rr
 
-        from duel.record import COLORS, blueprint, cone_strips
+        from duel.record import blueprint, log_scene
 
         self.rr = rr
         self.rec = None
+        self.track: list[np.ndarray] = []
+        self.options: dict[str, str] = {}
         if path is None and not _viewer_listening():
             # Connecting anyway would stall every close for the SDK's 5 s retry, then print gRPC errors.
             warnings.warn(
@@ -173,15 +177,7 @@ class LiveRecording:
             self.rec.connect_grpc(default_blueprint=blueprint())
         else:
             self.rec.save(path, default_blueprint=blueprint())
-        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
-        self.rec.log("description", rr.TextDocument(title), static=True)
-        for side in SIDES:
-            self.rec.log(
-                f"world/{side}/cone",
-                rr.LineStrips3D(cone_strips(rules), colors=[COLORS[side]], radii=[8.0]),
-                static=True,
-            )
-        self.colors = COLORS
+        log_scene(self.rec, rules, title)
 
     def log(
         self,
@@ -191,19 +187,20 @@ class LiveRecording:
         q: np.ndarray,
         timers: np.ndarray,
         outcome: str | None = None,
+        options: dict[str, str | None] | None = None,
     ) -> None:
-        """Step ``step``: both aircraft's ``state`` (2, 6), d, each side's q_m (2,) and capture timer (2,)."""
-        from duel.record import attitude_quaternions
+        """Step ``step``: both aircraft's ``state`` (2, 6), d, each side's q_m (2,) and capture timer (2,), and
+        the option each side that shows one is running (``options``)."""
+        from duel.record import attitude_quaternions, log_track
 
         rr, rec = self.rr, self.rec
         if rec is None:  # no viewer to show it to
             return
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=step * DT)
+        self.track.append(state[:, :3].copy())
         for i, side in enumerate(SIDES):
-            rec.log(
-                f"world/{side}", rr.Points3D([state[i, :3]], colors=[self.colors[side]], radii=[60.0], labels=[side])
-            )
+            rec.log(f"world/{side}", rr.Points3D.from_fields(positions=[state[i, :3]]))
             rec.log(
                 f"world/{side}/cone",
                 rr.Transform3D(translation=state[i, :3], quaternion=attitude_quaternions(state[i, 4], state[i, 5])),
@@ -211,6 +208,14 @@ class LiveRecording:
         rec.log("metrics/distance", rr.Scalars([distance]))
         rec.log("metrics/q_m", rr.Scalars(np.degrees(q)))
         rec.log("metrics/capture_timer", rr.Scalars(timers.astype(np.float64)))
+        for side, option in (options or {}).items():
+            label = "-" if option is None else str(option)
+            if self.options.get(side) != label:  # a state change where the running option changes, as on file
+                self.options[side] = label
+                rec.log(f"option/{side}", rr.StateChange(state=label))
+        if outcome is not None or step % TRACK_EVERY == 0:  # the whole path so far: a line, not a point a step
+            for i, side in enumerate(SIDES):
+                log_track(rec, side, np.array(self.track)[:, i])
         if outcome is not None:
             rec.log("log/outcome", rr.TextLog(f"{outcome} at step {step}", level=rr.TextLogLevel.INFO))
 

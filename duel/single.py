@@ -130,6 +130,8 @@ class SingleAgentEnv(gym.Env):
         mine = check_action(action, self.side)  # before the opponent moves: a refused step changes nothing
         them = SIDES[self._them]
         theirs = self.opponent.act(self._seen["obs"][them], self._seen["infos"][them], self.game.core.steps[0] + 1)
+        if self.opponent.exposes_option:  # the live recording's option timeline, as a recorded file has it
+            self.game.options[them] = self.opponent.option
         observations, rewards, terminated, truncated, infos = self.game._play(
             *((mine, theirs) if self._me == 0 else (theirs, mine))
         )  # Player.act has checked theirs

@@ -138,3 +138,32 @@ def test_missing_folder_is_refused_and_nothing_is_left(tmp_path):
         write_recording(tmp_path / "no" / "x.rrd", result.trace, duel.Rules(), "t", "o")
     write_recording(tmp_path / "x.rrd", result.trace, duel.Rules(), "t", "o")
     assert [p.name for p in tmp_path.iterdir()] == ["x.rrd"]
+
+
+def test_live_logging_and_a_recorded_file_hold_the_same_entities(tmp_path):
+    """One viewer layout: the tracks, cones, metrics and option timeline of a recorded game are all in the
+    live log of the same game."""
+    from rerun.chunk import RrdReader
+
+    live = tmp_path / "live.rrd"
+    env = duel.single_agent_env("rule_option", "pursued", render_mode="rerun", rerun_path=str(live))
+    env.reset(seed=3)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(3))
+        done = terminated or truncated
+    env.close()
+    game = play_game("hold", "rule_option", "pursued", 3, record=True)
+    recorded = write_recording(
+        tmp_path / "file.rrd", game.trace, duel.load_scenario("pursued").game_rules(), game.title, game.summary
+    )
+
+    def entities(path):
+        return {
+            str(chunk.entity_path)
+            for chunk in RrdReader(str(path)).stream()
+            if str(chunk.entity_path).startswith(("/world", "/metrics", "/option", "/log", "/description"))
+        }
+
+    assert entities(live) == entities(recorded)
+    assert {"/world/tracks/red", "/world/tracks/blue", "/option/blue", "/log/outcome"} <= entities(live)

@@ -194,7 +194,11 @@ def test_render_modes_give_frames_and_live_recordings(tmp_path):
     while game.agents:
         game.step({"red": np.zeros(3), "blue": np.zeros(3)})
     game.close()
-    rows = sum(chunk.num_rows for chunk in RrdReader(str(live)).stream() if chunk.entity_path == "/world/red")
+    rows = sum(
+        chunk.num_rows
+        for chunk in RrdReader(str(live)).stream()
+        if chunk.entity_path == "/world/red" and not chunk.is_static
+    )
     assert rows == 41  # the start and every step, logged as played
     with pytest.raises(DuelError, match="render_mode 'human': choose None, 'rgb_array', 'rerun'"):
         duel.parallel_env(render_mode="human")
