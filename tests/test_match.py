@@ -54,6 +54,15 @@ def fastchess_llr(counts, elo0, elo1):
     return 0.5 * n * math.log(v0 / v1)
 
 
+def logistic_llr(counts, elo0, elo1):
+    """The same approximation with the hypotheses as logistic Elo: pair scores 1 / (1 + 10^(-elo / 400))."""
+    n = sum(counts.values())
+    p = {k: v / n for k, v in counts.items()}
+    x = {"LL": 0, "LD": 0.25, "DD": 0.5, "WL": 0.5, "WD": 0.75, "WW": 1}
+    v0, v1 = (sum(p[k] * (x[k] - 1 / (1 + 10 ** (-e / 400))) ** 2 for k in p) for e in (elo0, elo1))
+    return 0.5 * n * math.log(v0 / v1)
+
+
 def record(LL=0, LD=0, DD=0, WL=0, WD=0, WW=0):
     return {"LL": LL, "LD": LD, "DD": DD, "WL": WL, "WD": WD, "WW": WW}
 
@@ -98,7 +107,10 @@ def test_the_llr_and_the_decisions():
     assert sprt.decision(sprt.llr({k: 5 * v for k, v in even.items()})) == "H0"
     assert sprt.llr(record()) == 0.0
     logistic = SPRT.parse("elo0=0,elo1=20,model=logistic")
-    assert logistic.llr(ahead) != sprt.llr(ahead)
+    # The logistic model's LLR is the same pentanomial test with its hypotheses in logistic Elo (fastchess'
+    # own formula agrees near them), and a logistic 20 is a smaller step than a normalized 20 here.
+    assert logistic.llr(ahead) == pytest.approx(logistic_llr(ahead, 0, 20), rel=0.05)
+    assert logistic.llr(ahead) != pytest.approx(sprt.llr(ahead), rel=0.05)
 
 
 @pytest.mark.parametrize("model, pairs", [("normalized", 17), ("logistic", 23)])

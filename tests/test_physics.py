@@ -108,6 +108,17 @@ def test_dynamics_properties(state, action):
 
 @settings(max_examples=200, deadline=None)
 @given(states, actions)
-def test_compiled_kinematics_equal_the_python_source(state, action):
-    # numba compiles advance(); its Python source, run by the interpreter, must give the same numbers.
-    assert advance(*state, *action) == pytest.approx(advance.py_func(*state, *action), rel=1e-15, abs=1e-12)
+def test_compiled_kinematics_are_eq_4_written_out_again(state, action):
+    """Eq. 4 with Table 2's limits, written here from rules §2 alone (numpy, no duel code), against the
+    compiled step: the controls move v, theta and phi first, then the aircraft moves v dT along them."""
+    x, y, z, v, theta, phi = state
+    a = np.clip(action, -1.0, 1.0)
+    v2 = float(np.clip(v + 10.0 * a[0], 40.0, 200.0))
+    theta2 = float(np.clip(theta + np.radians(4.0) * a[1], -np.radians(60.0), np.radians(60.0)))
+    phi2 = float(np.angle(np.exp(1j * (phi + np.radians(10.0) * a[2]))))
+    along = np.array([np.cos(theta2) * np.cos(phi2), np.sin(theta2), np.cos(theta2) * np.sin(phi2)])
+    expected = (*(np.array([x, y, z]) + v2 * 0.1 * along), v2, theta2, phi2, *along)
+    got = advance(*state, *action)
+    assert got[:6] == pytest.approx(expected[:6], rel=1e-12, abs=1e-9)
+    assert math.remainder(got[5] - phi2, math.tau) == pytest.approx(0.0, abs=1e-12)  # pi and -pi are one heading
+    assert got[6:] == pytest.approx(expected[6:], abs=1e-12)

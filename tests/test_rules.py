@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 import duel
@@ -125,3 +126,25 @@ def test_outcome_labels_and_winners():
         "blue_capture": "blue",
         "red_ground": "blue",
     }
+
+
+def test_the_zone_of_eq_5_is_open_at_every_edge_and_both_forms_agree():
+    """In the zone: q_m < q_max and D_min < d < D_max, all strict (rules §4); the compiled test (in_zone)
+    and the array form (zone_mask) say the same on a grid through every edge."""
+    from duel.rules import Rules, in_zone, zone_mask
+
+    for rules in (Rules(), Rules(q_max_deg=30.0, d_min=500.0, d_max=4000.0)):
+        q_max, d_min, d_max = rules.q_max, rules.d_min, rules.d_max
+        edge = 1e-9
+        assert in_zone(q_max - edge, (d_min + d_max) / 2, d_min, d_max, q_max)
+        assert not in_zone(q_max, (d_min + d_max) / 2, d_min, d_max, q_max)
+        assert not in_zone(0.0, d_min, d_min, d_max, q_max) and in_zone(0.0, d_min + edge, d_min, d_max, q_max)
+        assert not in_zone(0.0, d_max, d_min, d_max, q_max) and in_zone(0.0, d_max - edge, d_min, d_max, q_max)
+        q = np.array([0.0, q_max - edge, q_max, q_max + edge, np.pi])
+        d = np.array([0.0, d_min, d_min + edge, (d_min + d_max) / 2, d_max - edge, d_max, 2 * d_max])
+        grid_q, grid_d = np.meshgrid(q, d)
+        compiled = np.array(
+            [[in_zone(a, b, d_min, d_max, q_max) for a, b in zip(row_q, row_d)] for row_q, row_d in zip(grid_q, grid_d)]
+        )
+        assert np.array_equal(zone_mask(grid_q, grid_d, rules), compiled)
+        assert compiled.sum() == 2 * 3  # two angles inside by three distances inside

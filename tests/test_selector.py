@@ -76,20 +76,27 @@ def test_a_batch_of_games_chooses_as_each_game_alone():
 
 
 def test_hierarchy_holds_an_option_until_it_ends_then_chooses_again():
+    """Two games flying apart, 20 km and more: no zone is ever entered, so QP runs its 500 steps (Table 1),
+    and the selector is asked at the first step and again at the 501st, for both games, and never between."""
     calls = []
 
     def always_qp(seen, info):
-        calls.append(len(seen))
+        calls.append((step, len(seen)))
         return np.full(len(seen), NAMES.index("QP"))
 
+    def apart(_rng, k):
+        starts = np.zeros((k, 2, 6))
+        starts[:, :, 1], starts[:, :, 3] = 3000.0, 100.0
+        starts[:, 1, 0], starts[:, 1, 5] = -20000.0, np.pi  # blue 20 km south, flying south; red north
+        return starts
+
     agent = Hierarchy(always_qp)
-    env = duel.batch_env(2, "training", seed=0)
+    env = duel.batch_env(2, "training", starts=apart)
     obs, info = env.reset()
-    for _ in range(OPTION_STEPS + 1):
+    for step in range(OPTION_STEPS + 2):
         agent.act_batch(obs[:, 0], info)
         obs, _, _, _, info = env.step(np.zeros((2, 2, 3)))
-    # QP ends on entering blue's zone, capture or 500 steps: never more choices than steps, at least one re-choice
-    assert calls[0] == 2 and sum(calls) >= 4 and len(calls) <= OPTION_STEPS + 1
+    assert calls == [(0, 2), (OPTION_STEPS, 2)]
 
 
 def test_play_batch_plays_the_same_games_as_play_many():

@@ -371,3 +371,23 @@ def test_the_sb3_plugin_never_loads_pickled_normalization_and_checks_saved_stati
     )
     with pytest.raises(PluginError, match="statistics for 13 observations expected"):
         duel.load_agent(f'sb3[path="{model}"]')
+
+
+def test_the_vector_face_normalizes_and_shapes_as_the_single_face_does():
+    """Same seeds, same games: each vector row's observation and reward is the single env's, with normalize
+    and step_reward on both."""
+    from duel.rewards import Shaping
+    from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+
+    many = duel.vector_env(3, "hold", "pursued", normalize=True, step_reward="pursuit")
+    raw = duel.vector_env(3, "hold", "pursued")
+    obs, _ = many.reset(seed=4)
+    plain, _ = raw.reset(seed=4)
+    assert np.allclose(obs, (plain - NORMALIZE_CENTER) / NORMALIZE_SCALE, atol=1e-5)
+    assert np.abs(obs).max() < 10  # order one, not metres
+    actions = np.tile([0.2, 0.1, -0.3], (3, 1))
+    obs, reward, *_ = many.step(actions)
+    plain, plain_reward, *_ = raw.step(actions)
+    shaping = Shaping("pursuit")(plain)
+    assert np.allclose(reward, plain_reward + shaping) and (shaping != 0).all()
+    assert np.allclose(obs, (plain - NORMALIZE_CENTER) / NORMALIZE_SCALE, atol=1e-5)
