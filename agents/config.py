@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from duel.files import replacing_path
 
 
 def setting(default: Any, help: str) -> Any:
@@ -81,10 +82,9 @@ def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through a temporary name in the same folder, then move into place."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
+    """``write(tmp)`` to a temporary name in the same folder, then moved into place (:mod:`duel.files`)."""
+    with replacing_path(path) as tmp:
+        write(tmp)
 
 
 def git_commit() -> str:

@@ -38,7 +38,7 @@ import numpy as np
 
 from duel.core import SIDES
 from duel.errors import RecordingError
-from duel.files import temporary_beside
+from duel.files import write_text
 from duel.physics import DT
 
 REFERENCE = (30.0, 45.0)
@@ -124,17 +124,9 @@ def write_acmi(
             lines.append(f"0,Event=Destroyed|{_IDS[side]:x}|{_escape(outcome.replace('_', ' '))}")
         lines += [f"-{_IDS[side]:x}" for side in LOST.get(outcome, ())]
     try:
-        fd, tmp = temporary_beside(path)
-    except OSError as err:
+        return write_text(path, "\n".join(lines) + "\n")
+    except PermissionError as err:
         raise RecordingError(f"{path}: cannot write in {path.parent} ({err.strerror})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as file:
-            file.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def check_output(path: str | Path, recording: str | Path | None = None) -> Path:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from duel.errors import DuelError
-from duel.files import temporary_beside
+from duel.files import replacing
 
 FORMATS = (".png", ".svg")
 
@@ -50,14 +50,8 @@ def _figure(width: float, height: float):
 
 
 def _save(figure, path: Path) -> Path:
-    fd, tmp = temporary_beside(path)
-    try:
-        with os.fdopen(fd, "wb") as file:
-            figure.savefig(file, format=path.suffix.lower().lstrip("."))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replacing(path, "wb") as file:
+        figure.savefig(file, format=path.suffix.lower().lstrip("."))
     return path
 
 

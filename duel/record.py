@@ -22,7 +22,6 @@ place only once complete.
 from __future__ import annotations
 
 import math
-import os
 import uuid
 from pathlib import Path
 
@@ -32,7 +31,7 @@ import rerun.blueprint as rrb
 
 from duel.core import SIDES
 from duel.errors import RecordingError
-from duel.files import temporary_beside
+from duel.files import replacing_path
 from duel.physics import DT
 from duel.rules import Rules
 
@@ -115,42 +114,35 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     state = arrays["state"]
     steps = np.arange(len(state))
     times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
-    fd, tmp = temporary_beside(path)
-    os.close(fd)
-    try:
-        with rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:
-            rec.save(tmp, default_blueprint=blueprint())
-            log_scene(rec, rules, title)
-            for i, side in enumerate(SIDES):
-                positions = state[:, i, :3]
-                rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
-                rec.send_columns(
-                    f"world/{side}/cone",
-                    times,
-                    rr.Transform3D.columns(
-                        translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
-                    ),
-                )
-                log_track(rec, side, positions)
-                if side in trace.options:
-                    _send_options(rec, side, trace.options[side], steps)
-            # One entity per metric, one series per side (red first), as one column each.
-            for entity, values in (
-                ("metrics/distance", arrays["d"][:, None]),
-                ("metrics/q_m", np.degrees(arrays["q"])),
-                ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
-            ):
-                rec.send_columns(
-                    entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
-                )
-            last = int(steps[-1])
-            rec.set_time("step", sequence=last)
-            rec.set_time("sim_time", duration=last * DT)
-            rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replacing_path(path) as tmp, rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:
+        rec.save(str(tmp), default_blueprint=blueprint())
+        log_scene(rec, rules, title)
+        for i, side in enumerate(SIDES):
+            positions = state[:, i, :3]
+            rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
+            rec.send_columns(
+                f"world/{side}/cone",
+                times,
+                rr.Transform3D.columns(
+                    translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
+                ),
+            )
+            log_track(rec, side, positions)
+            if side in trace.options:
+                _send_options(rec, side, trace.options[side], steps)
+        # One entity per metric, one series per side (red first), as one column each.
+        for entity, values in (
+            ("metrics/distance", arrays["d"][:, None]),
+            ("metrics/q_m", np.degrees(arrays["q"])),
+            ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
+        ):
+            rec.send_columns(
+                entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
+            )
+        last = int(steps[-1])
+        rec.set_time("step", sequence=last)
+        rec.set_time("sim_time", duration=last * DT)
+        rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
     return path
 
 

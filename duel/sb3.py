@@ -27,14 +27,13 @@ Needs Stable-Baselines3 (``pip install 'duel[train]'``).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from duel.errors import DuelError
-from duel.files import temporary_beside
+from duel.files import write_text
 from duel.rules import OUTCOME_LABELS, Outcome
 from duel.vector import SingleAgentVectorEnv
 
@@ -137,12 +136,7 @@ def save_normalization(vec_normalize, model_path: str | Path) -> Path:
         "clip_obs": float(vec_normalize.clip_obs),
         "epsilon": float(vec_normalize.epsilon),
     }
-    path = normalization_path(model_path)
-    fd, tmp = temporary_beside(path)
-    with os.fdopen(fd, "w") as file:
-        file.write(json.dumps(data) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text(normalization_path(model_path), json.dumps(data) + "\n")
 
 
 def normalization_path(model_path: str | Path) -> Path:

@@ -271,13 +271,10 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
 def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
     """The standings of ``results`` (every agent that played, in ``agents``' order first), written to
     ``out/standings.json`` through a temporary file; returns them, best first."""
-    import os
+    from duel.files import write_text
 
-    out = Path(out)
     table = standings(results, field(results, agents))
-    tmp = out / ".standings.json.tmp"
-    tmp.write_text(json.dumps([s.as_dict() for s in table], indent=2) + "\n")
-    os.replace(tmp, out / "standings.json")
+    write_text(Path(out) / "standings.json", json.dumps([s.as_dict() for s in table], indent=2) + "\n")
     return table
 
 

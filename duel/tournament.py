@@ -38,6 +38,7 @@ from pathlib import Path
 from duel import bounds
 from duel.core import SIDES
 from duel.errors import DuelError
+from duel.files import write_text
 from duel.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
 from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
 from duel.plugins import load_agent, parse_spec, split_name
@@ -281,9 +282,7 @@ def _set_aside(out: Path) -> None:
 
 
 def _write_json(path: Path, data) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 # --- playing ------------------------------------------------------------------------------
