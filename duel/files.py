@@ -7,29 +7,21 @@ there before. Every results file, recording, plot, checkpoint and description du
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 
-def temporary_beside(path: Path) -> tuple[int, str]:
-    """A new temporary file in ``path``'s folder, (descriptor, name), with the mode a plain ``open`` would
-    give it: ``mkstemp`` makes it 0600, and a recording moved into place so would be readable by its owner alone."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    mask = os.umask(0)
-    os.umask(mask)
-    os.fchmod(fd, 0o666 & ~mask)
-    return fd, tmp
-
-
 @contextmanager
 def replacing_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` for a writer that takes a name (torch.save, Rerun's ``save``);
-    moved onto ``path`` when the block ends, removed if it raises."""
+    """A temporary path beside ``path``, ``.NAME.tmp``, for a writer that takes a name (torch.save, Rerun's
+    ``save``); moved onto ``path`` when the block ends, removed if it raises.
+
+    The name is fixed, not random: torch names a checkpoint's inner archive after the file it writes, and
+    the same seed must give the same bytes. It is made with the user's umask, as a plain ``open`` would."""
     path = Path(path)
-    fd, tmp = temporary_beside(path)
-    os.close(fd)
+    tmp = path.with_name(f".{path.name}.tmp")
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666))
     try:
         yield Path(tmp)
         os.replace(tmp, path)
@@ -53,4 +45,4 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["replacing", "replacing_path", "temporary_beside", "write_text"]
+__all__ = ["replacing", "replacing_path", "write_text"]
