@@ -107,6 +107,8 @@ class SingleAgentEnv(gym.Env):
         self.game = DuelEnv(scenario, render_mode=render_mode, rerun_path=rerun_path, **overrides)
         self.step_reward = check_step_reward(step_reward, self.game.scenario.game_rules())
         self.opponent = Player(opponent, SIDES[self._them])
+        # The live recording's option timeline, as a recorded file has it: only when logging live.
+        self._shows_option = render_mode == "rerun" and self.opponent.exposes_option
         self.action_space = action_space()
         self.observation_space = (
             gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize else observation_space()
@@ -130,7 +132,7 @@ class SingleAgentEnv(gym.Env):
         mine = check_action(action, self.side)  # before the opponent moves: a refused step changes nothing
         them = SIDES[self._them]
         theirs = self.opponent.act(self._seen["obs"][them], self._seen["infos"][them], self.game.core.steps[0] + 1)
-        if self.opponent.exposes_option:  # the live recording's option timeline, as a recorded file has it
+        if self._shows_option:
             self.game.options[them] = self.opponent.option
         observations, rewards, terminated, truncated, infos = self.game._play(
             *((mine, theirs) if self._me == 0 else (theirs, mine))

@@ -41,58 +41,24 @@ if out.exists() and any(out.iterdir()):
     print(f"train_ppo.py: error: --out {out}: already holds a run; give each run its own folder", file=sys.stderr)
     sys.exit(2)
 
-venv = VecMonitor(
-    duel.sb3_vec_env(64, opponent=args.opponent, scenario="training", step_reward=args.shaping, normalize=True)
-)
-model = PPO(
-    "MlpPolicy",
-    venv,
-    n_steps=64,
-    batch_size=1024,
-    n_epochs=5,
-    gamma=0.995,
-    learning_rate=3e-4,
-    seed=args.seed,
-    device="cpu",
-    verbose=0,
-)
+games = duel.sb3_vec_env(64, opponent=args.opponent, scenario="training", step_reward=args.shaping, normalize=True)
+settings = {"n_steps": 64, "batch_size": 1024, "n_epochs": 5, "gamma": 0.995, "learning_rate": 3e-4}
+model = PPO("MlpPolicy", VecMonitor(games), seed=args.seed, device="cpu", **settings)
 started = time.perf_counter()
 model.learn(total_timesteps=args.steps, progress_bar=False)
 print(f"trained {args.steps:,} steps in {time.perf_counter() - started:.0f} s", flush=True)
 out.mkdir(parents=True, exist_ok=True)
 model.save(out / "ppo.zip")
 
+
+def run_duel(*words: str) -> None:
+    """The duel command of this Python."""
+    subprocess.run([sys.executable, "-m", "duel.cli", *words], check=True)
+
+
 me = f'sb3[path="{out}/ppo.zip"]'
-duel_cli = [sys.executable, "-m", "duel.cli"]  # the duel command of this Python
-subprocess.run(
-    [
-        *duel_cli,
-        "eval",
-        "--red",
-        me,
-        "--blue",
-        args.opponent,
-        "--episodes",
-        str(args.games),
-        "--seed",
-        "2026",
-        "--batch",
-        "100",
-    ],
-    check=True,
+run_duel(
+    "eval", "--red", me, "--blue", args.opponent, "--episodes", str(args.games), "--seed", "2026", "--batch", "100"
 )
-subprocess.run(
-    [
-        *duel_cli,
-        "tournament",
-        "--agents",
-        f"ppo={me},pursuit,scripted",
-        "--scenarios",
-        "training",
-        "--games",
-        "2",
-        "--out",
-        str(out / "tournament"),
-    ],
-    check=True,
-)
+tournament = ["--agents", f"ppo={me},pursuit,scripted", "--scenarios", "training", "--games", "2"]
+run_duel("tournament", *tournament, "--out", str(out / "tournament"))
