@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from duel.files import replacing_path
+from duel.io.files import replacing_path
 
 
 def setting(default: Any, help: str) -> Any:
@@ -82,7 +82,7 @@ def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` to a temporary name in the same folder, then moved into place (:mod:`duel.files`)."""
+    """``write(tmp)`` to a temporary name in the same folder, then moved into place (:mod:`duel.io.files`)."""
     with replacing_path(path) as tmp:
         write(tmp)
 

@@ -28,7 +28,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from agents.options import OBS_SIZE, STATES
 from agents.torch_threads import torch
-from duel.core import META_STATE_INDEX
+from duel.sim.core import META_STATE_INDEX
 
 # eq. 6 order: [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t]
 _CENTER = torch.tensor([0.0, 5000.0, 0.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2])

@@ -38,7 +38,7 @@ from agents.options import (
     situation,
 )
 from agents.policy_file import policy_files
-from duel.rules import Rules
+from duel.sim.rules import Rules
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]
 """(option observations (k, 15), the info of those k games) -> option indices (k,) into NAMES."""
@@ -86,7 +86,7 @@ class Hierarchy:
         self.choose = choose
         self.options = options or OptionSet(checkpoints, WITH_FLAT if "FLAT" in (checkpoints or {}) else NAMES)
         self.files = list(self.options.files)
-        """The data files it flies (:mod:`duel.fingerprint`); a selector adds its own."""
+        """The data files it flies (:mod:`duel.arena.fingerprint`); a selector adds its own."""
         self.reset(None, None)
 
     def reset(self, side, seed) -> None:

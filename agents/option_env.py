@@ -29,7 +29,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
-import duel.env
+import duel.envs.env
 from agents.options import (
     GAMMA,
     NAMES,
@@ -42,12 +42,12 @@ from agents.options import (
     option_observation,
     with_prior,
 )
-from duel.core import Core
-from duel.physics import THETA_MAX
-from duel.play import agent_seed
+from duel.arena.play import agent_seed
 from duel.plugins import BatchPlayer
-from duel.rules import Outcome
-from duel.scenario import MixedStarts
+from duel.sim.core import Core
+from duel.sim.physics import THETA_MAX
+from duel.sim.rules import Outcome
+from duel.sim.scenario import MixedStarts
 
 PAPER_SCENARIOS = ("training", "active_capture", "pursued")
 PAPER_SHARE = 0.3
@@ -56,7 +56,7 @@ PAPER_SHARE = 0.3
 
 def observation_space() -> gym.spaces.Box:
     """The eq. 8 space, then the opponent's pitch and heading."""
-    game = duel.env.observation_space()
+    game = duel.envs.env.observation_space()
     low = np.concatenate([game.low, [-THETA_MAX, -math.pi]]).astype(np.float32)
     high = np.concatenate([game.high, [THETA_MAX, math.pi]]).astype(np.float32)
     return gym.spaces.Box(low, high, (OBS_SIZE,), np.float32)

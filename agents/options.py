@@ -47,10 +47,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
-from duel.core import SIDES
 from duel.errors import PluginError
-from duel.rewards import CORRECTED, PAPER, terms
-from duel.rules import Rules, zone_mask
+from duel.sim.core import SIDES
+from duel.sim.rewards import CORRECTED, PAPER, terms
+from duel.sim.rules import Rules, zone_mask
 
 RULES = Rules()
 Q_MAX_DEG = RULES.q_max_deg

@@ -39,8 +39,8 @@ from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
 from agents.torch_threads import torch
+from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
-from duel.fingerprint import file_sha256
 
 FORMAT, VERSION = "duel-option-policy", 1
 OBSERVATION_SIZES = (OBS_SIZE, 13)
@@ -161,7 +161,7 @@ def read_description(
 
 def policy_files(path: str | Path, name: str) -> list[Path]:
     """A loaded policy's description (``path``, or ``path/name`` for a folder) and its weights file: what a
-    tournament fingerprints (:mod:`duel.fingerprint`), so that a retrained policy never inherits old games."""
+    tournament fingerprints (:mod:`duel.arena.fingerprint`), so that a retrained policy never inherits old games."""
     path = Path(path)
     path = path / name if path.is_dir() else path
     return [path, path.with_name(read_json(path)["weights"]["file"])]

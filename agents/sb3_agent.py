@@ -66,7 +66,7 @@ class SB3Agent:
     """A Stable-Baselines3 model trained on duel/Duel-v0 (sb3[path="model.zip"])."""
 
     def __init__(self, path: str, algo: str | None = None, deterministic: bool = True):
-        from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+        from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE
 
         source = Path(path)
         if not source.is_file():
@@ -111,7 +111,7 @@ class SB3Agent:
 
 
 class _ObservationStatistics(NamedTuple):
-    """SB3 ``VecNormalize``'s observation statistics, as :func:`duel.sb3.save_normalization` saves them."""
+    """SB3 ``VecNormalize``'s observation statistics, as :func:`duel.envs.sb3.save_normalization` saves them."""
 
     path: Path
     mean: np.ndarray
@@ -126,7 +126,7 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
     """The statistics saved beside ``model``; None if there are none. A model with only a pickled
     ``VecNormalize`` beside it is refused: flown on raw observations it would fly blind, and the pickle is
     never loaded."""
-    from duel.sb3 import normalization_path
+    from duel.envs.sb3 import normalization_path
 
     path = normalization_path(model)
     if not path.is_file():
@@ -135,7 +135,7 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
             raise _refuse(
                 model,
                 f"{pickled[0]} beside it looks like pickled VecNormalize statistics, which this "
-                f"plug-in never loads; save them as data with duel.sb3.save_normalization(venv, "
+                f"plug-in never loads; save them as data with duel.envs.sb3.save_normalization(venv, "
                 f"{str(model)!r}) (writes {path.name}), or move the .pkl away if the model does not use it",
             )
         return None
@@ -144,7 +144,7 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
         mean, var = (np.asarray(data[key], dtype=np.float64) for key in ("mean", "var"))
         clip, epsilon = float(data["clip_obs"]), float(data["epsilon"])
     except (OSError, ValueError, TypeError, KeyError):
-        raise _refuse(path, "not VecNormalize statistics as duel.sb3.save_normalization writes them") from None
+        raise _refuse(path, "not VecNormalize statistics as duel.envs.sb3.save_normalization writes them") from None
     if (
         data.get("format") != "duel-vecnormalize-1"
         or mean.shape != (13,)

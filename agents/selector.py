@@ -48,8 +48,8 @@ from agents.policy_file import (
     widths_problem,
 )
 from agents.torch_threads import torch
+from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
-from duel.fingerprint import file_sha256
 
 DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
 """``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
@@ -158,7 +158,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
 
 
 def selector_files(folder: str | Path) -> list[Path]:
-    """A selector folder's own files (its options are the hierarchy's), for :mod:`duel.fingerprint`."""
+    """A selector folder's own files (its options are the hierarchy's), for :mod:`duel.arena.fingerprint`."""
     return [Path(folder) / "selector.json", Path(folder) / "selector.pt"]
 
 

@@ -13,7 +13,7 @@ with their eq. 9 return:
 | ends | ``ended`` (games), ``success`` (red captured), ``draw`` (nobody won), ``returns`` (eq. 9), ``steps`` (the game's length) |
 
 ``scenario`` may name several scenarios (``training,active_capture,pursued``):
-each game then starts from one of them, drawn at random (:class:`duel.scenario.MixedStarts`).
+each game then starts from one of them, drawn at random (:class:`duel.sim.scenario.MixedStarts`).
 
 Eq. 9: R = r(tau) / total_steps on a capture, -3 otherwise, where r(tau) sums
 the per-step rewards (the ``reward_set``'s) of the options that ran. With a
@@ -34,10 +34,10 @@ import duel
 from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from agents.options import FLAT, OPTIONS, option_names, terms
 from agents.train.league import LeagueOpponents
-from duel.play import agent_seed
+from duel.arena.play import agent_seed
 from duel.plugins import BatchPlayer
-from duel.rules import Outcome
-from duel.scenario import MixedStarts
+from duel.sim.rules import Outcome
+from duel.sim.scenario import MixedStarts
 
 FAILURE_RETURN = -3.0
 """Eq. 9: the return of every decision of an episode that did not capture."""

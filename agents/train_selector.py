@@ -60,12 +60,12 @@ from agents.torch_threads import torch
 from agents.train import league
 from agents.train.loop import Run
 from duel import bounds
+from duel.arena.fingerprint import file_sha256
+from duel.arena.play import evaluate
 from duel.errors import DuelError, PluginError
-from duel.fingerprint import file_sha256
-from duel.play import evaluate
 from duel.plugins import load_agent, parse_spec
-from duel.rules import Outcome
-from duel.scenario import MixedStarts
+from duel.sim.rules import Outcome
+from duel.sim.scenario import MixedStarts
 
 CURVE_EVERY = 50
 """Episodes per point of the success curve (the paper's Figure 8)."""

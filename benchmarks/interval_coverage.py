@@ -1,5 +1,5 @@
-"""How often the 95% Elo intervals cover the true Elo difference: the pair model's (duel.paired.summary) and the
-Bradley–Terry bootstrap's (duel.standings), on simulated two-agent matches.
+"""How often the 95% Elo intervals cover the true Elo difference: the pair model's (duel.arena.paired.summary) and the
+Bradley–Terry bootstrap's (duel.arena.standings), on simulated two-agent matches.
 
     .venv/bin/python benchmarks/interval_coverage.py [--matches 10000] [--seed 0]
 
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from duel.paired import elo_of_score, summary
-from duel.standings import Games, bootstrap_elo
+from duel.arena.paired import elo_of_score, summary
+from duel.arena.standings import Games, bootstrap_elo
 
 RESULTS = Path(__file__).resolve().parent / "results" / "interval_coverage.json"
 PAIRS = (6, 20, 100)

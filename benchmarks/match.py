@@ -26,9 +26,9 @@ from pathlib import Path
 
 from scipy.stats import norm
 
-from duel.match import play_match
-from duel.paired import SPRT, elo_of_score, game_points, moments, pentanomial, summary
-from duel.tournament import Tournament, run
+from duel.arena.match import play_match
+from duel.arena.paired import SPRT, elo_of_score, game_points, moments, pentanomial, summary
+from duel.arena.tournament import Tournament, run
 
 RESULTS = Path(__file__).resolve().parent / "results" / "match.json"
 SELF = 'option-QP[checkpoint="agents/checkpoints/QP/best.json"]'

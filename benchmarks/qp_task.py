@@ -25,7 +25,7 @@ from scipy.stats import binomtest
 from agents.option_agent import default_checkpoint, load_policy
 from agents.options import Q_T
 from agents.train_options import QUICK_STEPS, play_task
-from duel.rules import Outcome
+from duel.sim.rules import Outcome
 
 RESULTS = Path(__file__).resolve().parent / "results" / "qp_task.json"
 ASPECT_BINS = (0, 30, 60, 90, 180)  # q_t at the start, degrees

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 import duel
-from duel.play import play_game
-from duel.record import write_recording
+from duel.arena.play import play_game
+from duel.io.record import write_recording
 
 
 def median_rate(run, count: int, repeats: int) -> float:

@@ -37,7 +37,7 @@ ENDINGS = {
 
 
 def _print(name: str) -> str:
-    """A stand-in for duel.fingerprint's 16 hex digits."""
+    """A stand-in for duel.arena.fingerprint's 16 hex digits."""
     return hashlib.blake2b(name.encode(), digest_size=8).hexdigest()
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from pg_option import wilson
 
-from duel.play import game_seeds, play_batch
+from duel.arena.play import game_seeds, play_batch
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENES = ("training", "active_capture", "pursued", "open")

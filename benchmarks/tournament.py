@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from duel.tournament import Tournament, run
+from duel.arena.tournament import Tournament, run
 
 AGENTS = ("pursuit", "scripted", "evade", "random")
 SCENARIOS = ("training", "active_capture", "pursued")

@@ -17,9 +17,9 @@ import itertools
 import numpy as np
 
 import duel
+from duel.arena.play import play_game
 from duel.cli import split_agents
-from duel.play import play_game
-from duel.rules import zone_mask
+from duel.sim.rules import zone_mask
 
 
 def main() -> None:

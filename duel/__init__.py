@@ -5,25 +5,25 @@ from importlib import import_module
 # Each public name is imported on first use: `duel --help` or `duel standings` must not pay for numba,
 # PettingZoo and Rerun, which only games need.
 _HOMES = {
-    "BatchEnv": "duel.batch",
-    "batch_env": "duel.batch",
-    "DuelEnv": "duel.env",
-    "parallel_env": "duel.env",
+    "BatchEnv": "duel.envs.batch",
+    "batch_env": "duel.envs.batch",
+    "DuelEnv": "duel.envs.env",
+    "parallel_env": "duel.envs.env",
     "ActionError": "duel.errors",
     "DuelError": "duel.errors",
     "PluginError": "duel.errors",
     "RecordingError": "duel.errors",
     "ScenarioError": "duel.errors",
     "load_agent": "duel.plugins",
-    "Outcome": "duel.rules",
-    "Rules": "duel.rules",
-    "Scenario": "duel.scenario",
-    "load_scenario": "duel.scenario",
-    "SingleAgentEnv": "duel.single",
-    "single_agent_env": "duel.single",
-    "SingleAgentVectorEnv": "duel.vector",
-    "vector_env": "duel.vector",
-    "sb3_vec_env": "duel.sb3",  # needs Stable-Baselines3
+    "Outcome": "duel.sim.rules",
+    "Rules": "duel.sim.rules",
+    "Scenario": "duel.sim.scenario",
+    "load_scenario": "duel.sim.scenario",
+    "SingleAgentEnv": "duel.envs.single",
+    "single_agent_env": "duel.envs.single",
+    "SingleAgentVectorEnv": "duel.envs.vector",
+    "vector_env": "duel.envs.vector",
+    "sb3_vec_env": "duel.envs.sb3",  # needs Stable-Baselines3
 }
 
 __all__ = sorted(_HOMES)  # noqa: PLE0605 - the table of lazy names is the list
@@ -47,8 +47,8 @@ def _register() -> None:
     if "duel/Duel-v0" not in gymnasium.registry:
         gymnasium.register(
             "duel/Duel-v0",
-            entry_point="duel.single:SingleAgentEnv",
-            vector_entry_point="duel.vector:SingleAgentVectorEnv",
+            entry_point="duel.envs.single:SingleAgentEnv",
+            vector_entry_point="duel.envs.vector:SingleAgentVectorEnv",
         )
 
 

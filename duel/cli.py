@@ -277,9 +277,9 @@ def _check_out_folder(out: Path) -> None:
 
 def cmd_run(args) -> int:
     from duel import plugins
-    from duel.play import Referee, play_game
-    from duel.record import write_recording
-    from duel.scenario import load_scenario
+    from duel.arena.play import Referee, play_game
+    from duel.io.record import write_recording
+    from duel.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.out is not None:
@@ -300,7 +300,7 @@ def cmd_run(args) -> int:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)  # runs/demo.rrd on a fresh clone: runs/ is made
         if args.out.suffix == ".acmi":
-            from duel.acmi import write_acmi
+            from duel.io.acmi import write_acmi
 
             write_acmi(
                 args.out,
@@ -352,7 +352,7 @@ def _plugin_output_to_stderr(enabled: bool):
 
 
 def cmd_export(args) -> int:
-    from duel.acmi import check_output, export
+    from duel.io.acmi import check_output, export
 
     check_output(args.out, args.recording)  # before the suffix: a folder is told it is a folder
     if args.out.suffix != ".acmi":
@@ -364,7 +364,7 @@ def cmd_export(args) -> int:
 def cmd_replay(args) -> int:
     from urllib.parse import quote
 
-    from duel.record import check_recording
+    from duel.io.record import check_recording
 
     path = check_recording(args.path)
     command = [sys.executable, "-m", "rerun_cli", str(path), "--bind", "127.0.0.1"]
@@ -430,8 +430,8 @@ def _run_until_done(command: list[str]) -> int:
 
 def cmd_eval(args) -> int:
     from duel import plugins
-    from duel.play import evaluate
-    from duel.scenario import load_scenario
+    from duel.arena.play import evaluate
+    from duel.sim.scenario import load_scenario
 
     bounds.games(args.episodes, "--episodes")
     bounds.workers(args.workers)
@@ -441,7 +441,7 @@ def cmd_eval(args) -> int:
     for scenario in scenarios:  # a bad scenario fails here, before any game
         load_scenario(scenario)
     if args.plot is not None:
-        from duel.plots import check_plot_path
+        from duel.io.plots import check_plot_path
 
         check_plot_path(args.plot)
     time_limit = _time_limit(args)
@@ -469,7 +469,7 @@ def cmd_eval(args) -> int:
         finally:
             progress.close()
     if args.plot is not None:
-        from duel.plots import evaluation_plot
+        from duel.io.plots import evaluation_plot
 
         evaluation_plot([r.as_dict() for r in results], args.plot)
     if args.json:
@@ -509,7 +509,7 @@ def split_agents(text: str) -> list[str]:
 
 def cmd_tournament(args) -> int:
     from duel import plugins
-    from duel.tournament import Tournament, run
+    from duel.arena.tournament import Tournament, run
 
     agents = tuple(args.agents)
     if args.gauntlet is not None:
@@ -538,7 +538,7 @@ def cmd_tournament(args) -> int:
         )
     finally:
         report.close()
-    from duel.standings import format_table, read_standings
+    from duel.arena.standings import format_table, read_standings
 
     standing = read_standings(args.out)  # run() wrote them
     text, table = f"{len(results)} games\n" + format_table(standing, results), [s.as_dict() for s in standing]
@@ -546,7 +546,7 @@ def cmd_tournament(args) -> int:
     if not args.json:
         print(text)
     if args.highlight:
-        from duel.tournament import highlight, record_game
+        from duel.arena.tournament import highlight, record_game
 
         game = highlight(
             [r for r in results if among in (None, r["red"], r["blue"])], {s["agent"]: s["elo"] for s in table}
@@ -567,10 +567,10 @@ def cmd_tournament(args) -> int:
 
 
 def cmd_match(args) -> int:
-    from duel.match import play_match
-    from duel.paired import SPRT
+    from duel.arena.match import play_match
+    from duel.arena.paired import SPRT
     from duel.plugins import parse_spec, split_name
-    from duel.scenario import load_scenario
+    from duel.sim.scenario import load_scenario
 
     # As the results and tables name them: the short name, else the spec as the tournament spells it.
     a, b = (split_name(agent, "agent")[0] or str(parse_spec(agent)) for agent in (args.a, args.b))
@@ -578,7 +578,7 @@ def cmd_match(args) -> int:
     lower, upper = sprt.bounds
     load_scenario(args.scenario)
     if args.plot is not None:
-        from duel.plots import check_plot_path
+        from duel.io.plots import check_plot_path
 
         check_plot_path(args.plot)
 
@@ -631,9 +631,9 @@ def cmd_match(args) -> int:
             f"pentanomial {state.stats['pentanomial']}"
         )
     if args.plot is not None:
-        from duel.match import history
-        from duel.plots import match_plot
-        from duel.standings import read_results
+        from duel.arena.match import history
+        from duel.arena.standings import read_results
+        from duel.io.plots import match_plot
 
         match_plot(
             history(read_results(args.out, report=False), a, b, args.scenario, sprt),
@@ -648,7 +648,7 @@ def cmd_match(args) -> int:
 def _elo_text(stats: dict) -> str:
     """The pair model's estimate with its unit (logistic Elo; normalized Elo, the SPRT's default unit, beside
     it); a sweep as its one-sided bound."""
-    from duel.paired import elo_text
+    from duel.arena.paired import elo_text
 
     if not stats["pairs"]:
         return "Elo undefined (no complete pair yet)"
@@ -657,10 +657,10 @@ def _elo_text(stats: dict) -> str:
 
 
 def cmd_standings(args) -> int:
-    from duel.standings import CONFIG, read_config, read_games
+    from duel.arena.standings import CONFIG, read_config, read_games
 
     if args.plot is not None:
-        from duel.plots import check_plot_path
+        from duel.io.plots import check_plot_path
 
         check_plot_path(args.plot)
     results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
@@ -669,8 +669,8 @@ def cmd_standings(args) -> int:
         raise DuelError(f"{args.out}: no games played yet")
     text, table = _write_standings(args.out, agents, results, args.markdown, required=False)
     if args.plot is not None:
-        from duel.plots import standings_plot
-        from duel.standings import win_matrix
+        from duel.arena.standings import win_matrix
+        from duel.io.plots import standings_plot
 
         wins = win_matrix(results, [row["agent"] for row in table])
         standings_plot(table, wins, wins + wins.T, args.plot, f"{args.out}: {len(results)} games")
@@ -685,7 +685,7 @@ def _write_standings(
 ) -> tuple[str, list[dict]]:
     """The standings as a table to print and as the rows of ``out/standings.json``, which is written too
     (where ``out`` is read-only and the file is not ``required``, the table is only printed)."""
-    from duel.standings import field, format_table, save_standings, standings
+    from duel.arena.standings import field, format_table, save_standings, standings
 
     try:
         table = save_standings(out, agents, results)
@@ -774,7 +774,7 @@ def cmd_agents(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from duel.check import check, text
+    from duel.arena.check import check, text
 
     bounds.games(args.games, "--games", most=20)
     with _plugin_output_to_stderr(args.json):
@@ -801,7 +801,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from duel import scenarios  # the files' own descriptions: checking them would need numba, playing one does
+    from duel.sim import scenarios  # the files' own descriptions: checking them would need numba, playing one does
 
     for name in scenarios.names():
         print(f"{name:<16} {scenarios.description(name)}")

@@ -3,8 +3,8 @@
 An agent is any object with
 
 - ``act(obs, info) -> action``: ``obs`` is the side's eq. 8 13-vector
-  (:data:`duel.core.OBS_FIELDS`), ``info`` the side's info dict of
-  :class:`duel.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
+  (:data:`duel.sim.core.OBS_FIELDS`), ``info`` the side's info dict of
+  :class:`duel.envs.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
 - optionally ``reset(side, seed)``, called before every game with ``"red"`` or
   ``"blue"`` and an integer seed for the agent's own randomness;
 - optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play
@@ -16,7 +16,7 @@ An agent is any object with
 - optionally an ``option`` attribute (a string, or None), which recordings
   show as the agent's decision timeline;
 - optionally a ``files`` attribute, the data files it loaded (checkpoints),
-  which tournaments fingerprint (:mod:`duel.fingerprint`).
+  which tournaments fingerprint (:mod:`duel.arena.fingerprint`).
 
 Agents are named as
 
@@ -439,7 +439,7 @@ class BatchPlayer:
     a game restarts (one game's end never resets the others); ``info`` holds the batch env's
     ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any other
     agent gets one instance per game, each reset with its own seed when its game
-    starts, and the per-game info of :class:`duel.env.DuelEnv`.
+    starts, and the per-game info of :class:`duel.envs.env.DuelEnv`.
     """
 
     def __init__(self, spec: str | AgentSpec, side: str, k: int):
@@ -498,7 +498,7 @@ class BatchPlayer:
         return actions
 
     def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
-        from duel.env import game_info  # here: listing or naming agents must not start the simulation's imports
+        from duel.envs.env import game_info  # here: listing or naming agents must not start the simulation's imports
 
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
         action = np.asarray(

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from duel.physics import DPHI, DTHETA, DV, THETA_MAX, clip, jit, wrap_angle
+from duel.sim.physics import DPHI, DTHETA, DV, THETA_MAX, clip, jit, wrap_angle
 
 X_M, Y_M, Z_M, X_T, Y_T, Z_T, V, V_T, THETA, PHI, D, Q_M, Q_T = range(13)
 """Indices into the eq. 8 observation (rules §5)."""

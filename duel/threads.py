@@ -50,7 +50,7 @@ def threads() -> int:
 def set_threads(k: int) -> None:
     """Every later numba parallel step and torch op of this process on at most ``k`` threads."""
     global _threads
-    _threads = check_threads(k)  # numba's pool is sized by each batch step that splits (duel.core), not here:
+    _threads = check_threads(k)  # numba's pool is sized by each batch step that splits (duel.sim.core), not here:
     if "torch" in sys.modules:  # starting it in a one-thread worker would only leak its semaphores
         sys.modules["torch"].set_num_threads(k)
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from duel.physics import DT
+from duel.sim.physics import DT
 from duel.steer import PHI, V_T, X_M, X_T, Y_T, Z_M, Z_T, D, V, aim_at, heading_control, speed_control
 
 

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from duel.physics import jit, wrap_angle
+from duel.sim.physics import jit, wrap_angle
 from duel.steer import PHI, THETA, X_M, X_T, Y_M, Z_M, Z_T, pitch_to, turn_to
 
 

@@ -3,7 +3,7 @@ close fast when far and match its speed once in range."""
 
 import numpy as np
 
-from duel.physics import jit
+from duel.sim.physics import jit
 from duel.steer import V_T, X_T, Y_T, Z_T, D, V, aim, speed_to
 
 

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from duel.physics import DPHI, DT, clip, jit
+from duel.sim.physics import DPHI, DT, clip, jit
 from duel.steer import Q_M, THETA, X_T, Y_T, Z_T, D, V, aim, pitch_to, speed_to
 
 # (seconds, speed m/s, pitch deg, turn rate deg/s); the programme repeats.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from duel.scenario import Scenario
+from duel.sim.scenario import Scenario
 
 # One torch thread: the suite's short trainings then never oversubscribe the two cores.
 torch.set_num_threads(1)

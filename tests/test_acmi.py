@@ -8,11 +8,11 @@ import pytest
 import rerun as rr
 
 import duel
-from duel.acmi import REFERENCE, to_metres, write_acmi
+from duel.arena.play import play_game
 from duel.cli import main
-from duel.core import SIDES
 from duel.errors import RecordingError
-from duel.play import play_game
+from duel.io.acmi import REFERENCE, to_metres, write_acmi
+from duel.sim.core import SIDES
 
 
 def parse_acmi(text: str) -> dict:

@@ -36,7 +36,7 @@ def test_run_json_is_exactly_one_object(capsys):
     result = json.loads(capsys.readouterr().out)
     assert {"outcome", "winner", "steps", "seed"} <= set(result) and result["seed"] == 4
     # The same game again, through the library: identical.
-    from duel.play import play_game
+    from duel.arena.play import play_game
 
     again = play_game("pursuit", "scripted", "training", seed=4)
     assert (again.outcome, again.steps) == (result["outcome"], result["steps"])

@@ -10,8 +10,8 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import duel
-from duel.core import META_STATE_INDEX, OBS_FIELDS, PARALLEL_MIN_GAMES, Core
 from duel.errors import ActionError, DuelError
+from duel.sim.core import META_STATE_INDEX, OBS_FIELDS, PARALLEL_MIN_GAMES, Core
 from tests.conftest import HOLD, aircraft, make_scenario
 
 
@@ -301,7 +301,7 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
     proc = run_python("""
         import numpy as np
         import duel
-        from duel.core import Core
+        from duel.sim.core import Core
         from duel.errors import DuelError
 
         def short(rng, k):

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from duel.arena.paired import SPRT, elo_text, pentanomial, summary
+from duel.arena.standings import standings
+from duel.arena.tournament import Tournament, run
 from duel.errors import DuelError
-from duel.paired import SPRT, elo_text, pentanomial, summary
-from duel.standings import standings
-from duel.tournament import Tournament, run
 
 ROOT = Path(__file__).resolve().parent.parent
 

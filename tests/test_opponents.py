@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import duel
-from duel.play import play_game
+from duel.arena.play import play_game
 from duel.plugins import Player
 from tests.conftest import aircraft, make_scenario
 
@@ -100,7 +100,7 @@ def test_scripted_ignores_an_enemy_on_its_nose_beyond_its_engagement_range():
 
 @pytest.mark.parametrize("name", ["scripted", "evade"])
 def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
-    from duel.play import agent_seed, game_seeds
+    from duel.arena.play import agent_seed, game_seeds
     from duel.plugins import BatchPlayer
 
     scenario = duel.load_scenario("training", max_steps=400)
@@ -135,7 +135,7 @@ def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
 
 @pytest.mark.parametrize("name", ["scripted", "evade"])
 def test_eval_batch_and_the_vector_face_fly_the_opponent_as_one_instance_per_game_would(name):
-    from duel.play import evaluate
+    from duel.arena.play import evaluate
 
     one_by_one = f"tests/plugins/one_by_one.py:{name}"
     batched = evaluate("pursuit", name, "training", episodes=100, seed=3, batch=40)

@@ -37,7 +37,7 @@ def test_shipped_checkpoint_still_scores(name):
 
 @pytest.mark.parametrize("name", SHIPPED[:1])
 def test_option_plugin_plays_a_recorded_game_with_its_option_on_the_timeline(name, tmp_path):
-    from duel.play import play_game
+    from duel.arena.play import play_game
 
     result = play_game(f"option-{name}", "scripted", "training", seed=1, record=True)
     assert result.trace.options["red"] == [name] * (result.steps + 1)
@@ -336,7 +336,7 @@ def test_rule_option_switches_only_when_the_running_option_ends():
 
 
 def test_shipped_qp_out_captures_pursuit_in_the_training_scene():
-    from duel.play import evaluate
+    from duel.arena.play import evaluate
 
     # The first 20 of benchmarks/options.py's 200 games (there: 90.5% against 42.5%).
     qp = evaluate("option-QP", "scripted", "training", episodes=20, seed=0, workers=1)
@@ -441,7 +441,7 @@ def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
 def test_a_scenarios_wider_cone_reaches_the_hierarchy_that_judges_the_zone():
     """A q_max_deg = 30 scenario: rule_option decides by the 30° cone the game judges, not the default 20°."""
     from agents.options import situation
-    from duel.rules import Rules
+    from duel.sim.rules import Rules
 
     wide, default = Rules(q_max_deg=30.0), Rules()
     decisions = differing = 0

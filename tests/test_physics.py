@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from duel import physics
-from duel.physics import advance
+from duel.sim import physics
+from duel.sim.physics import advance
 
 DEG = math.pi / 180
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import duel
+from duel.arena.play import evaluate, game_seeds, play_game
 from duel.errors import PluginError
-from duel.play import evaluate, game_seeds, play_game
 from duel.plugins import AgentSpec, load_agent, parse_spec, registered
 from opponents.scripted import Scripted
 

@@ -68,7 +68,7 @@ def test_a_run_trains_saves_a_policy_that_plays_and_records_its_provenance(tmp_p
     assert "--games 64" in record["commands"][0] and record["best"]["cells"]
     net, meta = load_policy(out)
     assert meta["format"] == "duel-ppo-policy" and meta["env_steps"] == 4096
-    result = duel.play.play_game(f'flat_ppo[checkpoint="{out}"]', "pursuit", "training", seed=1)
+    result = duel.arena.play.play_game(f'flat_ppo[checkpoint="{out}"]', "pursuit", "training", seed=1)
     assert result.steps > 0
     again = train("smoke", 3, tmp_path / "again", progress=False, **TINY)  # one seed, one run
     assert (out / "policy.pt").read_bytes() == (tmp_path / "again" / "policy.pt").read_bytes()
@@ -149,7 +149,7 @@ def test_resume_of_another_trainers_folder_or_a_fresh_run_over_one_is_refused(tm
 
 def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_command():
     from agents.ppo_agent import CHECKPOINT
-    from duel.play import evaluate
+    from duel.arena.play import evaluate
 
     provenance = json.loads((CHECKPOINT / "provenance.json").read_text())
     command = "duel train ppo --preset flat_ppo --seed 0 --out agents/checkpoints/PPO"

@@ -8,9 +8,9 @@ import pytest
 from rerun.chunk import RrdReader
 
 import duel
+from duel.arena.play import play_game
 from duel.errors import RecordingError
-from duel.play import play_game
-from duel.record import attitude_quaternions, write_recording
+from duel.io.record import attitude_quaternions, write_recording
 
 
 class Phased:

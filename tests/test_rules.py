@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import duel
-from duel.rules import Outcome, Rules, judge
+from duel.sim.rules import Outcome, Rules, judge
 from tests.conftest import HOLD, aircraft, make_scenario
 
 
@@ -131,7 +131,7 @@ def test_outcome_labels_and_winners():
 def test_the_zone_of_eq_5_is_open_at_every_edge_and_both_forms_agree():
     """In the zone: q_m < q_max and D_min < d < D_max, all strict (rules §4); the compiled test (in_zone)
     and the array form (zone_mask) say the same on a grid through every edge."""
-    from duel.rules import Rules, in_zone, zone_mask
+    from duel.sim.rules import Rules, in_zone, zone_mask
 
     for rules in (Rules(), Rules(q_max_deg=30.0, d_min=500.0, d_max=4000.0)):
         q_max, d_min, d_max = rules.q_max, rules.d_min, rules.d_max

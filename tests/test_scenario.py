@@ -7,7 +7,7 @@ import pytest
 
 import duel
 from duel.errors import ScenarioError
-from duel.scenario import known_scenarios, load_scenario
+from duel.sim.scenario import known_scenarios, load_scenario
 
 GOOD = """
 name = "mine"

@@ -16,8 +16,8 @@ from agents.options import NAMES, OPTION_STEPS, OPTIONS, option_ends, option_obs
 from agents.selector import LAYOUT, SelectorNet, load_selector, save_selector
 from agents.selector_env import FAILURE_RETURN, ChooserGames, episode_return
 from agents.train_selector import option_paths, reinforce_loss
+from duel.arena.play import evaluate, game_seeds, play_batch, play_many
 from duel.errors import PluginError
-from duel.play import evaluate, game_seeds, play_batch, play_many
 from duel.plugins import BatchPlayer
 
 
@@ -453,7 +453,7 @@ def test_shipped_flat_sac_still_scores():
 
 
 def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
-    from duel.play import play_game
+    from duel.arena.play import play_game
 
     spec = 'pg_option_paper[play="sample"]'
     first, again = (play_game(spec, "scripted", "training", seed=3, record=True) for _ in range(2))

@@ -7,8 +7,8 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import duel
+from duel.arena.play import play_game
 from duel.errors import ActionError, DuelError, PluginError
-from duel.play import play_game
 
 
 def test_the_registered_env_passes_gymnasium_and_sb3_checks():
@@ -265,12 +265,12 @@ def test_the_rerun_mode_with_no_viewer_warns_once_and_does_not_wait_for_one(monk
     import gymnasium
     from gymnasium.utils.env_checker import check_env
 
-    import duel.render
+    import duel.envs.render
 
     with socket.socket() as probe:  # a port nothing listens on
         probe.bind(("127.0.0.1", 0))
         closed = probe.getsockname()
-    monkeypatch.setattr(duel.render, "VIEWER", closed)
+    monkeypatch.setattr(duel.envs.render, "VIEWER", closed)
     connects = []
     monkeypatch.setattr("rerun.RecordingStream.connect_grpc", lambda *a, **k: connects.append(a))
     game = duel.parallel_env("pursued", render_mode="rerun", max_steps=5)
@@ -285,7 +285,7 @@ def test_the_rerun_mode_with_no_viewer_warns_once_and_does_not_wait_for_one(monk
 
 
 def test_named_shaping_sets_are_the_options_rewards_under_the_games_rules():
-    from duel.rewards import CORRECTED, SCALE, terms
+    from duel.sim.rewards import CORRECTED, SCALE, terms
 
     obs = np.zeros((3, 13), np.float32)
     obs[:, 10] = [500.0, 2000.0, 5000.0]  # d: too close, in range, too far
@@ -316,7 +316,7 @@ def test_the_sb3_vector_face_follows_sb3s_conventions_and_trains_ppo_and_sac(tmp
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from duel.sb3 import normalization_path, save_normalization
+    from duel.envs.sb3 import normalization_path, save_normalization
 
     venv = duel.sb3_vec_env(8, opponent="pursuit", scenario="pursued", max_steps=40)
     venv.seed(7)
@@ -356,7 +356,7 @@ def test_the_sb3_plugin_never_loads_pickled_normalization_and_checks_saved_stati
 
     from stable_baselines3 import PPO
 
-    from duel.sb3 import normalization_path
+    from duel.envs.sb3 import normalization_path
 
     model = tmp_path / "ppo.zip"
     PPO("MlpPolicy", duel.sb3_vec_env(2), n_steps=8, batch_size=8, device="cpu").save(model)
@@ -376,8 +376,8 @@ def test_the_sb3_plugin_never_loads_pickled_normalization_and_checks_saved_stati
 def test_the_vector_face_normalizes_and_shapes_as_the_single_face_does():
     """Same seeds, same games: each vector row's observation and reward is the single env's, with normalize
     and step_reward on both."""
-    from duel.rewards import Shaping
-    from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+    from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+    from duel.sim.rewards import Shaping
 
     many = duel.vector_env(3, "hold", "pursued", normalize=True, step_reward="pursuit")
     raw = duel.vector_env(3, "hold", "pursued")

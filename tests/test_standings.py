@@ -9,9 +9,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from duel import standings as st
-from duel.paired import pentanomial
-from duel.standings import (
+from duel.arena import standings as st
+from duel.arena.paired import pentanomial
+from duel.arena.standings import (
     OUTCOME_COLUMNS,
     Games,
     bootstrap_elo,
@@ -21,7 +21,7 @@ from duel.standings import (
     read_games,
     standings,
 )
-from duel.tournament import read_results
+from duel.arena.tournament import read_results
 
 AGENTS = ["ann", "bob", "cy", "dee"]
 ENDINGS = {
@@ -199,7 +199,7 @@ def test_read_games_reads_what_read_results_reads(tmp_path, capsys, monkeypatch,
 
 
 def test_read_games_on_a_real_tournament(tmp_path):
-    from duel.tournament import Tournament, run
+    from duel.arena.tournament import Tournament, run
 
     results = run(Tournament(("pursuit", "hold"), ("pursued",), games=1), tmp_path)
     games = read_games(tmp_path)

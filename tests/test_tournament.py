@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from duel.arena.standings import bradley_terry_elo, standings, win_matrix
+from duel.arena.tournament import RESULTS, Tournament, run
 from duel.errors import DuelError
-from duel.standings import bradley_terry_elo, standings, win_matrix
-from duel.tournament import RESULTS, Tournament, run
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULTY = Path(__file__).resolve().parent / "plugins" / "faulty.py"
@@ -182,7 +182,7 @@ def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
 
 
 def test_the_highlight_is_the_longest_upset_capture():
-    from duel.tournament import highlight
+    from duel.arena.tournament import highlight
 
     games = [
         {"red": "A", "blue": "B", "winner": "red", "outcome": "red_capture", "steps": 100},
@@ -194,7 +194,7 @@ def test_the_highlight_is_the_longest_upset_capture():
 
 
 def test_record_writes_every_game_and_highlight_replays_one(tmp_path):
-    from duel.record import check_recording
+    from duel.io.record import check_recording
 
     tournament = Tournament(("hold", "pursuit"), ("pursued",), games=1, seed=3)
     results = run(tournament, tmp_path, workers=2, record=True)
@@ -316,7 +316,7 @@ def test_a_slow_reset_is_not_a_fault(tmp_path):
 
 def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(tmp_path):
     scenario = tmp_path / "mine.toml"
-    scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
+    scenario.write_text((ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text())
     out = tmp_path / "out"
     command = [
         sys.executable,
@@ -351,7 +351,7 @@ def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused_naming_the_first(tmp_path):
-    from duel.tournament import results_lock
+    from duel.arena.tournament import results_lock
 
     command = [
         sys.executable,
@@ -412,7 +412,7 @@ def test_duplicate_lines_count_once_in_the_standings(tmp_path):
     run(tournament, tmp_path)
     text = (tmp_path / RESULTS).read_text()
     (tmp_path / RESULTS).write_text(text + text)
-    from duel.tournament import read_results
+    from duel.arena.tournament import read_results
 
     assert len(read_results(tmp_path)) == 2
 
@@ -488,8 +488,8 @@ def test_a_resumed_tournament_says_what_it_keeps_and_rates_only_the_games_played
 
 
 def test_a_games_first_decision_is_untimed_as_reset_is_and_the_second_is_timed():
-    from duel.play import Referee, play_game
-    from duel.scenario import load_scenario
+    from duel.arena.play import Referee, play_game
+    from duel.sim.scenario import load_scenario
 
     scenario = load_scenario("pursued", max_steps=30)
     started = play_game(f"{FAULTY}:SlowStart", "hold", scenario, seed=0, referee=Referee(0.3))
@@ -522,7 +522,7 @@ def test_a_changed_plugin_file_scenario_or_data_file_is_refused_naming_it_and_re
     table = tmp_path / "table.txt"
     table.write_text("0.25")
     scenario = tmp_path / "short.toml"
-    scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
+    scenario.write_text((ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text())
     agent = f'{plugin}:Straight[table="{table}"]'
     out = tmp_path / "out"
     first = run(tiny(agent, str(scenario)), out)
@@ -565,7 +565,7 @@ def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path,
 
 
 def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_never_a_draw():
-    from duel.tournament import Game, play_local
+    from duel.arena.tournament import Game, play_local
 
     # The worker dies while building an agent, before either side is called: no side can be blamed.
     broken = Game(f"{FAULTY}:DiesLoading", "pursuit", "pursued", 1)
@@ -584,7 +584,7 @@ def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_
 
 def test_an_error_outside_the_sides_decisions_stops_the_run_in_one_line_naming_the_game(tmp_path):
     scenario = tmp_path / "gone.toml"
-    scenario.write_text((ROOT / "duel" / "scenarios" / "pursued.toml").read_text())
+    scenario.write_text((ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text())
     out = tmp_path / "out"
     tournament = Tournament(("hold", "pursuit"), (str(scenario),), games=2, seed=1)
 
@@ -612,8 +612,8 @@ def test_a_forfeit_line_without_a_winner_is_not_a_result(tmp_path, capsys):
 
 
 def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_path):
-    from duel.match import play_match
-    from duel.paired import SPRT
+    from duel.arena.match import play_match
+    from duel.arena.paired import SPRT
 
     sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
     first = play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path)
@@ -657,8 +657,8 @@ def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tm
 
 
 def test_a_match_folder_from_before_the_sprt_was_kept_resumes_with_one_warning(tmp_path, capsys):
-    from duel.match import play_match
-    from duel.paired import SPRT
+    from duel.arena.match import play_match
+    from duel.arena.paired import SPRT
 
     sprt = SPRT.parse("elo0=0,elo1=50,model=logistic")
     first = play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path)

@@ -53,12 +53,12 @@ from agents.train import league
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
 from duel import bounds
-from duel.core import SIDES
+from duel.arena.play import evaluate
 from duel.errors import DuelError, PluginError
-from duel.play import evaluate
 from duel.plugins import BatchPlayer
-from duel.rules import Outcome
-from duel.scenario import MixedStarts
+from duel.sim.core import SIDES
+from duel.sim.rules import Outcome
+from duel.sim.scenario import MixedStarts
 from duel.threads import check_threads, set_threads
 
 EVAL_SEED = 10_000  # evaluation starts are never training starts

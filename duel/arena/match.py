@@ -1,9 +1,9 @@
 """Matches that stop when decided: ``duel match A B --scenario S --sprt elo0=0,elo1=20 --max-games N``.
 
 A match is a two-agent tournament on one scenario (the same folder format,
-lock and resume: :mod:`duel.tournament`), played pair by pair, each seeded
+lock and resume: :mod:`duel.arena.tournament`), played pair by pair, each seeded
 start with both colours, until the sequential probability ratio test of
-:mod:`duel.paired` accepts H0 or H1, or ``max_games`` are played. The LLR is
+:mod:`duel.arena.paired` accepts H0 or H1, or ``max_games`` are played. The LLR is
 taken over the complete pairs so far after every game; with several workers,
 the pairs finish in an order that depends on them, so where exactly a match
 stops may move by a pair or two.
@@ -16,9 +16,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from duel import bounds
+from duel.arena.paired import SPRT, pentanomial, summary
+from duel.arena.tournament import Tournament, read_results, run
 from duel.errors import DuelError
-from duel.paired import SPRT, pentanomial, summary
-from duel.tournament import Tournament, read_results, run
 
 
 @dataclass

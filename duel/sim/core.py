@@ -1,9 +1,9 @@
 """The game loop shared by every face: physics -> geometry -> rules, then eq. 8.
 
 :class:`Core` holds n games x 2 aircraft as numpy arrays. Its step is one
-compiled loop over the games that calls, for each, :func:`duel.physics.advance`
+compiled loop over the games that calls, for each, :func:`duel.sim.physics.advance`
 for both aircraft (rules §1: both act before any rule is checked), then
-:func:`duel.geometry.relate`, the capture timers and :func:`duel.rules.judge`.
+:func:`duel.sim.geometry.relate`, the capture timers and :func:`duel.sim.rules.judge`.
 The PettingZoo env is this core at n = 1, the batch env at any n.
 
 An aircraft state is the 6-vector (x, y, z, v, theta, phi) of rules §2; a start
@@ -16,9 +16,9 @@ import numpy as np
 from numba import prange
 
 from duel.errors import DuelError
-from duel.geometry import relate
-from duel.physics import advance, direction, jit
-from duel.rules import Rules, in_zone, judge
+from duel.sim.geometry import relate
+from duel.sim.physics import advance, direction, jit
+from duel.sim.rules import Rules, in_zone, judge
 from duel.threads import apply_numba, check_threads
 from duel.threads import threads as duel_threads
 
@@ -146,7 +146,7 @@ class Core:
     ``threads``: how many threads a step may use (default: :func:`duel.threads.threads`).
 
     ``state`` (n, 2, 6) and ``timers`` (n, 2) are indexed game, side (red = 0);
-    ``outcome`` (n,) holds each game's :class:`duel.rules.Outcome` code after the
+    ``outcome`` (n,) holds each game's :class:`duel.sim.rules.Outcome` code after the
     last step.
     """
 
@@ -211,7 +211,7 @@ class Core:
         return self.outcome
 
     def snapshot(self, out: np.ndarray) -> None:
-        """Write game 0 into ``out`` (17,): the recorder's per-step row (see :class:`duel.play.Trace`)."""
+        """Write game 0 into ``out`` (17,): the recorder's per-step row (see :class:`duel.arena.play.Trace`)."""
         if type(out) is not np.ndarray or out.shape != (SNAPSHOT_SIZE,):
             raise DuelError(f"snapshot row of shape {np.shape(out)}: expected ({SNAPSHOT_SIZE},)")
         _snapshot(self.state, self.d, self.q, self.timers, out)

@@ -42,7 +42,7 @@ reaches the state.
 | 12 | q_t | our angle off the opponent's nose | rad, [0, pi] |
 
 Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6 meta-policy state
-(:data:`duel.core.META_STATE_INDEX`).
+(:data:`duel.sim.core.META_STATE_INDEX`).
 
 ### Rewards
 +1 to the winner, −1 to the loser, 0 to both on a draw, at the last step;
@@ -72,19 +72,19 @@ at each reset, drawn from the env's seeded generator.
 (dicts of x, y, z, v, theta, phi: the full kinematic state, as from a ground
 command centre), ``capture_timer`` (``{"red": steps, "blue": steps}``: how
 long each side has held the other in its zone) and ``rules`` (the game's
-:class:`duel.rules.Rules`: the zone an agent should judge by).
+:class:`duel.sim.rules.Rules`: the zone an agent should judge by).
 
 ### Rendering
 ``render_mode=None`` (the default), ``"rgb_array"`` (``render()`` returns an
 H×W×3 uint8 frame of both tracks seen from above) or ``"rerun"`` (each step
 is logged live to a running Rerun viewer, where each game is a recording of
 its own, or to the ``.rrd`` at ``rerun_path``, which holds the latest game),
-under the entities of ``duel run --out``: :mod:`duel.render`.
+under the entities of ``duel run --out``: :mod:`duel.envs.render`.
 
 ### Arguments
 ``duel.parallel_env(scenario="training", step_reward=None, render_mode=None, rerun_path=None, **overrides)``;
-``scenario`` is a name, a path or a :class:`duel.scenario.Scenario`;
-``overrides`` as for :func:`duel.scenario.load_scenario` (``max_steps``,
+``scenario`` is a name, a path or a :class:`duel.sim.scenario.Scenario`;
+``overrides`` as for :func:`duel.sim.scenario.load_scenario` (``max_steps``,
 ``position_m``, ``ground``...).
 """
 
@@ -99,12 +99,12 @@ from gymnasium import logger as gymnasium_logger
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from duel import physics
-from duel.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
+from duel.envs.render import RENDER_MODES, LiveRecording, check_render_mode, game_frame
 from duel.errors import ActionError, DuelError
-from duel.render import RENDER_MODES, LiveRecording, check_render_mode, game_frame
-from duel.rules import DEFAULT_RULES, Outcome, Rules
-from duel.scenario import Scenario, load_scenario
+from duel.sim import physics
+from duel.sim.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
+from duel.sim.rules import DEFAULT_RULES, Outcome, Rules
+from duel.sim.scenario import Scenario, load_scenario
 
 StepReward = Callable[[np.ndarray], np.ndarray] | str
 
@@ -163,12 +163,12 @@ def check_action(action, side: str) -> list[float]:
 
 def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | None:
     """``step_reward`` if it is None or can be called with one argument (the observation array); a shaping
-    name of :data:`duel.rewards.SHAPING` as that set under the game's ``rules``; else :class:`DuelError`:
+    name of :data:`duel.sim.rewards.SHAPING` as that set under the game's ``rules``; else :class:`DuelError`:
     checked when the env is made, not at its first step, which may be hours of setup later."""
     if step_reward is None:
         return None
     if isinstance(step_reward, str):
-        from duel.rewards import SHAPING, Shaping
+        from duel.sim.rewards import SHAPING, Shaping
 
         if step_reward not in SHAPING:
             raise DuelError(
@@ -199,7 +199,7 @@ def game_info(
     state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE, rules: Rules | None = None
 ) -> dict:
     """The per-side info dict of one game (see "Infos" above) from its state (2, 6), timers (2,) and the
-    game's :class:`duel.rules.Rules`."""
+    game's :class:`duel.sim.rules.Rules`."""
     red, blue = state.tolist()
     red_timer, blue_timer = timers.tolist()
     return {

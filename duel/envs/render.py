@@ -7,7 +7,7 @@ altitude profile, the distance and the capture timers; what Gymnasium's
 
 ``rerun``: every step is logged as it is played to a Rerun viewer (one already
 running: ``rerun`` or ``duel replay --web``) or, with ``rerun_path``, to a
-``.rrd`` file, under the entities of ``duel run --out`` (:mod:`duel.record`):
+``.rrd`` file, under the entities of ``duel run --out`` (:mod:`duel.io.record`):
 ``world/red``, ``world/blue`` and their cones, ``metrics/*``, ``log/outcome``.
 """
 
@@ -20,9 +20,9 @@ import warnings
 
 import numpy as np
 
-from duel.core import SIDES
-from duel.physics import DT
-from duel.rules import Rules
+from duel.sim.core import SIDES
+from duel.sim.physics import DT
+from duel.sim.rules import Rules
 
 RENDER_MODES = ("rgb_array", "rerun")
 TRACK_EVERY = 10
@@ -158,7 +158,7 @@ class LiveRecording:
     def __init__(self, rules: Rules, title: str, path: str | None = None):
         import rerun as rr
 
-        from duel.record import blueprint, log_scene
+        from duel.io.record import blueprint, log_scene
 
         self.rr = rr
         self.rec = None
@@ -191,7 +191,7 @@ class LiveRecording:
     ) -> None:
         """Step ``step``: both aircraft's ``state`` (2, 6), d, each side's q_m (2,) and capture timer (2,), and
         the option each side that shows one is running (``options``)."""
-        from duel.record import attitude_quaternions, log_track
+        from duel.io.record import attitude_quaternions, log_track
 
         rr, rec = self.rr, self.rec
         if rec is None:  # no viewer to show it to

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from duel.errors import DuelError
-from duel.rules import OUTCOME_LABELS
+from duel.sim.rules import OUTCOME_LABELS
 
 RESULTS = "results.jsonl"
 CONFIG = "tournament.json"
@@ -271,7 +271,7 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
 def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
     """The standings of ``results`` (every agent that played, in ``agents``' order first), written to
     ``out/standings.json`` through a temporary file; returns them, best first."""
-    from duel.files import write_text
+    from duel.io.files import write_text
 
     table = standings(results, field(results, agents))
     write_text(Path(out) / "standings.json", json.dumps([s.as_dict() for s in table], indent=2) + "\n")
@@ -303,7 +303,7 @@ def read_config(out: Path) -> dict:
 
 def read_games(out: Path | str, report: bool = True) -> Games:
     """The games of ``out/results.jsonl`` as :class:`Games`: the same games as
-    :func:`duel.tournament.read_results` (every valid line, each game once, its first line; a torn last line
+    :func:`duel.arena.tournament.read_results` (every valid line, each game once, its first line; a torn last line
     cut off; the lines skipped said on stderr in the same words), without a dict per line.
 
     Lines as duel writes them are read by one regular expression a few megabytes at a time, each distinct
@@ -606,7 +606,7 @@ def pentanomials(games: Games) -> np.ndarray:
 
 def _paired(games: Games) -> list[dict[str, dict]]:
     """Per agent (by code), per opponent it met: :func:`paired_against`'s entries."""
-    from duel.paired import summary
+    from duel.arena.paired import summary
 
     k = len(games.agents)
     counts = pentanomials(games)
@@ -632,7 +632,7 @@ def _paired(games: Games) -> list[dict[str, dict]]:
 def paired_against(results, agent: str, others: list[str]) -> dict[str, dict]:
     """Per opponent that ``agent`` met: the pentanomial over colour-swapped pairs (``pentanomial``), the Elo
     difference with its 95% interval from the pair model, the likelihood of superiority, and the same per
-    scenario (:mod:`duel.paired`)."""
+    scenario (:mod:`duel.arena.paired`)."""
     games = _games(results)
     agents = field(games, [agent, *others])
     entries = _paired(games.in_order(agents))[0]
@@ -642,7 +642,7 @@ def paired_against(results, agent: str, others: list[str]) -> dict[str, dict]:
 def format_pairs(table: list[Standing], markdown: bool = False) -> str:
     """Each pair of agents once: the pentanomial (LL LD DD+WL WD WW), the pair model's Elo (logistic; a sweep
     as its one-sided bound) and LOS."""
-    from duel.paired import elo_text
+    from duel.arena.paired import elo_text
 
     head = ["pair", "pairs", "LL", "LD", "DD+WL", "WD", "WW", "elo (logistic)", "elo 95%", "LOS"]
     rows, seen = [], set()

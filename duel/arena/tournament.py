@@ -36,14 +36,9 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from duel import bounds
-from duel.core import SIDES
-from duel.errors import DuelError
-from duel.files import write_text
-from duel.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
-from duel.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
-from duel.plugins import load_agent, parse_spec, split_name
-from duel.scenario import load_scenario
-from duel.standings import (
+from duel.arena.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
+from duel.arena.play import HANG_GRACE_S, GameResult, Referee, game_seeds, play_game
+from duel.arena.standings import (
     CONFIG,
     RESULTS,
     game_key,
@@ -54,6 +49,11 @@ from duel.standings import (
     read_results,
     save_standings,
 )
+from duel.errors import DuelError
+from duel.io.files import write_text
+from duel.plugins import load_agent, parse_spec, split_name
+from duel.sim.core import SIDES
+from duel.sim.scenario import load_scenario
 from duel.threads import set_threads
 
 LOCK = ".lock"
@@ -93,7 +93,7 @@ class Tournament:
     gauntlet: str | None = None
     """If set, one of ``agents``: it plays each of the others, and they do not play each other."""
     sprt: dict | None = None
-    """A match's sequential test (:class:`duel.paired.SPRT` as a dict): a rerun with another one would
+    """A match's sequential test (:class:`duel.arena.paired.SPRT` as a dict): a rerun with another one would
     re-decide the same games."""
     specs: dict | None = None
     """The plug-in spec of each agent given a short name (``ppo=sb3[path=...]`` in ``agents``); ``agents``
@@ -143,7 +143,7 @@ class Tournament:
 
     def check(self) -> dict:
         """Every agent loads and every scenario exists, before any game starts; returns their fingerprints
-        (:mod:`duel.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
+        (:mod:`duel.arena.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
         scenarios = {scenario: scenario_fingerprint(scenario) for scenario in self.scenarios}
         agents = {
             agent: agent_fingerprint(self.spec(agent), load_agent(parse_spec(self.spec(agent))))
@@ -289,7 +289,7 @@ def _write_json(path: Path, data) -> None:
 
 
 def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None, since=None) -> dict:
-    """One game under a :class:`~duel.play.Referee`; its results line (and its recording).
+    """One game under a :class:`~duel.arena.play.Referee`; its results line (and its recording).
 
     Run in a worker (a local process or a Ray task), so on one thread: a second would wait on a core
     another worker holds."""
@@ -321,7 +321,7 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
 
 
 def _write(result: GameResult, scenario: str, path: Path) -> Path:
-    from duel.record import write_recording
+    from duel.io.record import write_recording
 
     return write_recording(path, result.trace, load_scenario(scenario).game_rules(), result.title, result.summary)
 
@@ -391,7 +391,7 @@ def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir:
     # forkserver: workers never inherit numba's or rerun's threads from this process. The server imports the
     # game's modules once (importing starts no threads), so that a worker forks ready to play.
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["duel.tournament"])
+    context.set_forkserver_preload(["duel.arena.tournament"])
     bounds.workers(workers)
     bounds.time_limit(time_limit_s, "time limit")
     queue = deque(games)

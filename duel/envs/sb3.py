@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
+from duel.envs.vector import SingleAgentVectorEnv
 from duel.errors import DuelError
-from duel.files import write_text
-from duel.rules import OUTCOME_LABELS, Outcome
-from duel.vector import SingleAgentVectorEnv
+from duel.io.files import write_text
+from duel.sim.rules import OUTCOME_LABELS, Outcome
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -49,7 +49,7 @@ _LABELS = (None, *OUTCOME_LABELS)
 
 
 class SB3VecEnv(VecEnv):
-    """SB3 ``VecEnv`` over :class:`duel.vector.SingleAgentVectorEnv` (see the module docstring)."""
+    """SB3 ``VecEnv`` over :class:`duel.envs.vector.SingleAgentVectorEnv` (see the module docstring)."""
 
     def __init__(self, games: SingleAgentVectorEnv):
         self.games = games

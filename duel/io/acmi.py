@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from duel.core import SIDES
 from duel.errors import RecordingError
-from duel.files import write_text
-from duel.physics import DT
+from duel.io.files import write_text
+from duel.sim.core import SIDES
+from duel.sim.physics import DT
 
 REFERENCE = (30.0, 45.0)
 """(longitude, latitude) in degrees of the scenario centre on the map."""
@@ -162,7 +162,7 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
     not finite."""
     import pyarrow as pa
 
-    from duel.record import read_chunks
+    from duel.io.record import read_chunks
 
     rows: dict[tuple[str, str], dict[int, list]] = {}
     title = summary = ""
@@ -216,7 +216,7 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
 
 
 def outcome_of(summary: str) -> str | None:
-    """The outcome label in a game's one-line summary (:attr:`duel.play.GameResult.summary`), or None."""
+    """The outcome label in a game's one-line summary (:attr:`duel.arena.play.GameResult.summary`), or None."""
     match = re.match(r"\S+ wins: (\w+) after \d+ steps", summary)
     return match[1] if match and match[1] in LOST else None
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from duel.physics import clip, jit
+from duel.sim.physics import clip, jit
 
 _TINY = 1e-9  # keeps the division finite at d = 0; d < D_min is a collision anyway
 
@@ -20,7 +20,7 @@ def relate(rx, ry, rz, rux, ruy, ruz, bx, by, bz, bux, buy, buz):
     """Distance and both off-nose angles: ``(d, q_red, q_blue)``.
 
     ``r*``/``b*`` are red's and blue's positions, ``*u*`` their unit velocities
-    (:func:`duel.physics.direction`). q_red is red's q_m (blue off red's nose);
+    (:func:`duel.sim.physics.direction`). q_red is red's q_m (blue off red's nose);
     q_blue is blue's q_m, which is red's q_t. The acos argument is clamped to [-1, 1].
     """
     dx, dy, dz = bx - rx, by - ry, bz - rz

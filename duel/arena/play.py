@@ -18,12 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from duel import bounds
-from duel.core import SIDES, SNAPSHOT_SIZE, split_snapshots
-from duel.env import DuelEnv
+from duel.envs.env import DuelEnv
 from duel.errors import DecisionOverTime, PluginError, catch_user_interrupt
 from duel.plugins import AgentSpec, Player
-from duel.rules import OUTCOME_LABELS, Outcome
-from duel.scenario import Scenario, load_scenario
+from duel.sim.core import SIDES, SNAPSHOT_SIZE, split_snapshots
+from duel.sim.rules import OUTCOME_LABELS, Outcome
+from duel.sim.scenario import Scenario, load_scenario
 
 
 def game_seeds(seed: int, count: int) -> list[int]:
@@ -56,7 +56,7 @@ class Trace:
             self.options[player.side].append(player.option)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The recorded steps, split as :func:`duel.core.split_snapshots` says."""
+        """The recorded steps, split as :func:`duel.sim.core.split_snapshots` says."""
         return split_snapshots(self.table[: self.length])
 
 
@@ -305,7 +305,7 @@ def play_many(
             referee = Referee(time_limit_s, on_hang=on_hang) if time_limit_s is not None else None
             yield play_game(red, blue, scenario, seed, referee=referee)
         return
-    from duel.tournament import Game, play_local
+    from duel.arena.tournament import Game, play_local
 
     games = [Game(str(red), str(blue), scenario, seed) for seed in seeds]
     name = load_scenario(scenario).name
@@ -343,7 +343,7 @@ def play_batch(
     instance). Plug-in faults raise :class:`duel.errors.PluginError`; nothing
     is refereed and nothing is recorded.
     """
-    from duel.batch import BatchEnv
+    from duel.envs.batch import BatchEnv
     from duel.plugins import BatchPlayer
 
     scenario = load_scenario(scenario)

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-from duel.physics import DT, jit
+from duel.sim.physics import DT, jit
 
 
 class Outcome(IntEnum):

@@ -1,4 +1,4 @@
-"""The shipped scenarios, one TOML file each; :mod:`duel.scenario` reads and checks them.
+"""The shipped scenarios, one TOML file each; :mod:`duel.sim.scenario` reads and checks them.
 
 Listing them needs no more than this (``duel scenarios`` starts without the simulation's imports).
 """

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from duel.plugins import ENTRY_POINT_GROUP, AgentSpec, parse_spec
-from duel.scenario import load_scenario
+from duel.sim.scenario import load_scenario
 
 MAX_CODE_FILES = 1000
 """A package with more ``.py`` files than this is named by its version instead of hashed."""

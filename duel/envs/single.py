@@ -10,12 +10,12 @@ registered name (``scripted``), ``module:attr`` or ``path/to/file.py:attr``,
 with ``[key=value,...]`` parameters.
 
 ### Action space
-``Box(-1, 1, (3,), float32)``: speed, pitch and heading changes (see :mod:`duel.env`).
+``Box(-1, 1, (3,), float32)``: speed, pitch and heading changes (see :mod:`duel.envs.env`).
 An action that is not three finite numbers raises :class:`duel.errors.ActionError`
 (a ``ValueError``) before the opponent moves, so the game is as it was.
 
 ### Observation space
-The 13 numbers of eq. 8 from our side, SI units (see :mod:`duel.env`).
+The 13 numbers of eq. 8 from our side, SI units (see :mod:`duel.envs.env`).
 With ``normalize=True`` each is scaled to roughly unit range, a fixed affine
 map (no running statistics, so a saved policy sees the same numbers later):
 
@@ -35,7 +35,7 @@ map (no running statistics, so a saved policy sees the same numbers later):
 
 ### Episode end
 ``terminated`` for every outcome but the time limit, ``truncated`` at
-``max_steps`` (2,000). ``info`` is our side's info (:mod:`duel.env`): ``outcome``
+``max_steps`` (2,000). ``info`` is our side's info (:mod:`duel.envs.env`): ``outcome``
 and ``winner`` at the end.
 
 ### Rendering
@@ -54,12 +54,12 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from duel.core import OBS_SIZE, SIDES
-from duel.env import DuelEnv, StepReward, action_space, check_action, check_step_reward, observation_space
+from duel.arena.play import agent_seed
+from duel.envs.env import DuelEnv, StepReward, action_space, check_action, check_step_reward, observation_space
 from duel.errors import DuelError
-from duel.play import agent_seed
 from duel.plugins import AgentSpec, Player
-from duel.scenario import Scenario
+from duel.sim.core import OBS_SIZE, SIDES
+from duel.sim.scenario import Scenario
 
 NORMALIZE_CENTER = np.array(
     [0.0, 5000.0, 0.0, 0.0, 5000.0, 0.0, 120.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2], dtype=np.float32
@@ -144,7 +144,7 @@ class SingleAgentEnv(gym.Env):
         return (self._observe(observations), reward, terminated[self.side], truncated[self.side], infos[self.side])
 
     def render(self):
-        """As :meth:`duel.env.DuelEnv.render`: a frame for ``rgb_array``, nothing for ``rerun``."""
+        """As :meth:`duel.envs.env.DuelEnv.render`: a frame for ``rgb_array``, nothing for ``rerun``."""
         return self.game.render()
 
     def close(self) -> None:

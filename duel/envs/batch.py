@@ -7,13 +7,13 @@
 | ``reset(seed=None)`` | ``(obs (n, 2, 13) float32, info)`` |
 | ``step(actions (n, 2, 3))`` | ``(obs, rewards (n, 2), terminated (n,), truncated (n,), info)`` |
 
-The rules, spaces, observations and rewards are those of :class:`duel.env.DuelEnv`
+The rules, spaces, observations and rewards are those of :class:`duel.envs.env.DuelEnv`
 (side 0 is red, side 1 blue). A game that ends is reset in the same call: ``obs``
 is then its new start, and ``info`` keeps what ended:
 
 | key | shape | meaning |
 |---|---|---|
-| ``outcome`` | (n,) int8 | :class:`duel.rules.Outcome` code of the step just played (0 = still playing) |
+| ``outcome`` | (n,) int8 | :class:`duel.sim.rules.Outcome` code of the step just played (0 = still playing) |
 | ``final_obs`` | (n, 2, 13) | the last observation of each game that ended (rows of others: their current obs) |
 | ``final_state`` | (n, 2, 6) | the kinematic state that goes with ``final_obs`` |
 | ``episode_steps`` | (n,) | steps played by each game that ended (0 for the others) |
@@ -47,12 +47,19 @@ from collections.abc import Callable
 import numpy as np
 
 from duel import bounds
-from duel.core import Core
-from duel.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space, terminal_rewards
+from duel.envs.env import (
+    StepReward,
+    action_space,
+    batch_numbers,
+    check_step_reward,
+    observation_space,
+    terminal_rewards,
+)
 from duel.errors import ActionError, DuelError
-from duel.physics import jit
-from duel.rules import Outcome
-from duel.scenario import Scenario, load_scenario
+from duel.sim.core import Core
+from duel.sim.physics import jit
+from duel.sim.rules import Outcome
+from duel.sim.scenario import Scenario, load_scenario
 
 StartSampler = Callable[[np.random.Generator, int], np.ndarray]
 """(rng, k) -> k starts (k, 2, 6); the default draws the scenario's (rules §10)."""
@@ -223,7 +230,7 @@ def _score(outcome, steps, table, rewards, terminated, truncated, episode_steps)
         episode_steps[i] = steps[i] if code != Outcome.NONE else 0
 
 
-# (red, blue) terminal reward of every outcome code: the table of duel.env.terminal_rewards.
+# (red, blue) terminal reward of every outcome code: the table of duel.envs.env.terminal_rewards.
 _TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 

@@ -1,6 +1,6 @@
 """Rerun recordings of games: per-step arrays sent as columns, with a ready blueprint.
 
-A game's :class:`duel.play.Trace` becomes one ``.rrd`` holding
+A game's :class:`duel.arena.play.Trace` becomes one ``.rrd`` holding
 
 | entity | what | timelines |
 |---|---|---|
@@ -29,11 +29,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from duel.core import SIDES
 from duel.errors import RecordingError
-from duel.files import replacing_path
-from duel.physics import DT
-from duel.rules import Rules
+from duel.io.files import replacing_path
+from duel.sim.core import SIDES
+from duel.sim.physics import DT
+from duel.sim.rules import Rules
 
 COLORS = {"red": 0xE63C32FF, "blue": 0x326EE6FF}  # packed RGBA: rerun converts these fastest
 RRD_MAGIC = b"RRF2"
@@ -83,7 +83,7 @@ def attitude_quaternions(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 def log_scene(rec: rr.RecordingStream, rules: Rules, title: str) -> None:
     """What every duel recording holds before its first step, written (:func:`write_recording`) or live
-    (:class:`duel.render.LiveRecording`): the axes, the title, each aircraft's marker and threat cone, and
+    (:class:`duel.envs.render.LiveRecording`): the axes, the title, each aircraft's marker and threat cone, and
     the per-side series' names and colours."""
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
     rec.log("description", rr.TextDocument(title), static=True)

@@ -15,7 +15,7 @@ Autoreset is ``SAME_STEP``: a game that ends starts again in the same call,
 |---|---|---|
 | ``final_obs`` | (n, 13) | the last observation of each game that ended (others: their current one) |
 | ``_final_obs`` | (n,) bool | which games ended on this step |
-| ``outcome`` | (n,) int8 | :class:`duel.rules.Outcome` code of the step (0 = still playing) |
+| ``outcome`` | (n,) int8 | :class:`duel.sim.rules.Outcome` code of the step (0 = still playing) |
 | ``episode_steps`` | (n,) | steps of each game that ended |
 
 ``step`` takes exactly (n, 3) finite numbers, one action per game (nothing is
@@ -23,7 +23,7 @@ broadcast); anything else raises :class:`duel.errors.ActionError` (a
 ``ValueError``) before any game or the opponent moves.
 
 Rewards, ends, ``normalize`` and ``step_reward`` are those of
-:class:`duel.single.SingleAgentEnv`. ``reset(seed=s)`` fixes every game's start
+:class:`duel.envs.single.SingleAgentEnv`. ``reset(seed=s)`` fixes every game's start
 and opponent seed that follows, so a seed replays the same games. ``threads``
 as for :func:`duel.batch_env`.
 """
@@ -35,13 +35,13 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from duel import bounds
-from duel.batch import BatchEnv
-from duel.core import OBS_SIZE, SIDES
-from duel.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space
+from duel.envs.batch import BatchEnv
+from duel.envs.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space
+from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE
 from duel.errors import ActionError, DuelError
 from duel.plugins import AgentSpec, BatchPlayer
-from duel.scenario import Scenario
-from duel.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+from duel.sim.core import OBS_SIZE, SIDES
+from duel.sim.scenario import Scenario
 
 
 class SingleAgentVectorEnv(gym.vector.VectorEnv):

@@ -1,6 +1,6 @@
 """Scenarios: TOML files that fix the starts and the rules (paper Tables 4–6, rules §10).
 
-A scenario file looks like this (``duel/scenarios/training.toml``)::
+A scenario file looks like this (``duel/sim/scenarios/training.toml``)::
 
     name = "training"
     description = "Paper Table 4: the selector's training scene."
@@ -23,10 +23,10 @@ A scenario file looks like this (``duel/scenarios/training.toml``)::
     # speed = [60.0, 200.0]     # optional draws of whole quantities, [min, max]: range_km, bearing_deg,
                                 # height_km, yaw_deg, pitch_deg, speed (see Randomize; the `open` scenario)
 
-    [rules]                     # optional; any field of duel.rules.Rules
+    [rules]                     # optional; any field of duel.sim.rules.Rules
     ground = true
 
-A scenario is named by its file stem (looked up in ``duel/scenarios/``) or by a path.
+A scenario is named by its file stem (looked up in ``duel/sim/scenarios/``) or by a path.
 """
 
 from __future__ import annotations
@@ -39,10 +39,10 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from duel import physics
-from duel import scenarios as shipped
 from duel.errors import ScenarioError
-from duel.rules import Rules
+from duel.sim import physics
+from duel.sim import scenarios as shipped
+from duel.sim.rules import Rules
 
 # Physical bounds on every number, so that a typo is one line and not NaNs, a numba error or hours of play.
 WORLD_KM = 1000.0
@@ -266,10 +266,10 @@ def known_scenarios() -> list[str]:
 
 
 def load_scenario(scenario: str | Path | Scenario = "training", **overrides: Any) -> Scenario:
-    """A scenario by name (a stem in ``duel/scenarios/``), by path, or as is, with overrides.
+    """A scenario by name (a stem in ``duel/sim/scenarios/``), by path, or as is, with overrides.
 
     ``overrides`` may set ``max_steps``, ``position_m`` (the randomisation) and any
-    field of :class:`duel.rules.Rules` (``ground=False``...). Raises
+    field of :class:`duel.sim.rules.Rules` (``ground=False``...). Raises
     :class:`ScenarioError` with one line naming the file and the fault.
     """
     unknown = sorted(set(overrides) - set(OVERRIDABLE))
