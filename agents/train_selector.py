@@ -60,8 +60,8 @@ from agents.torch_threads import torch
 from agents.train import league
 from agents.train.loop import Run
 from duel import bounds
+from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256
-from duel.arena.play import evaluate
 from duel.errors import DuelError, PluginError
 from duel.plugins import load_agent, parse_spec
 from duel.sim.rules import Outcome

@@ -64,7 +64,7 @@ def main() -> None:
             f"{agent:<16} {wall:6.1f} s  {args.episodes / wall:6.1f} games/s  success {result['success_rate']:.1%}",
             flush=True,
         )
-    from duel.arena.play import evaluate
+    from duel.arena.evaluate import evaluate
 
     profile = cProfile.Profile()
     profile.enable()

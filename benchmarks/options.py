@@ -25,7 +25,7 @@ from agents.option_agent import default_checkpoint
 from agents.option_env import OptionGames
 from agents.options import NAMES, OPTIONS
 from agents.train_options import EVAL_SEED, QUICK_STEPS, task_score
-from duel.arena.play import evaluate
+from duel.arena.evaluate import evaluate
 
 RESULTS = Path(__file__).resolve().parent / "results" / "options.json"
 BEST_SCRIPTED = {"QP": "pursuit", "SC": "pursuit", "QE": "evade", "AG": "evade"}

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
-from duel.arena.play import game_seeds, play_batch, play_game
+from duel.arena.evaluate import play_batch
+from duel.arena.play import game_seeds, play_game
 from duel.sim.rules import Outcome
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pg_option.json"

@@ -430,7 +430,7 @@ def _run_until_done(command: list[str]) -> int:
 
 def cmd_eval(args) -> int:
     from duel import plugins
-    from duel.arena.play import evaluate
+    from duel.arena.evaluate import evaluate
     from duel.sim.scenario import load_scenario
 
     bounds.games(args.episodes, "--episodes")

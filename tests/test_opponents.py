@@ -135,7 +135,7 @@ def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
 
 @pytest.mark.parametrize("name", ["scripted", "evade"])
 def test_eval_batch_and_the_vector_face_fly_the_opponent_as_one_instance_per_game_would(name):
-    from duel.arena.play import evaluate
+    from duel.arena.evaluate import evaluate
 
     one_by_one = f"tests/plugins/one_by_one.py:{name}"
     batched = evaluate("pursuit", name, "training", episodes=100, seed=3, batch=40)

@@ -336,7 +336,7 @@ def test_rule_option_switches_only_when_the_running_option_ends():
 
 
 def test_shipped_qp_out_captures_pursuit_in_the_training_scene():
-    from duel.arena.play import evaluate
+    from duel.arena.evaluate import evaluate
 
     # The first 20 of benchmarks/options.py's 200 games (there: 90.5% against 42.5%).
     qp = evaluate("option-QP", "scripted", "training", episodes=20, seed=0, workers=1)

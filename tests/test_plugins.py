@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import duel
-from duel.arena.play import evaluate, game_seeds, play_game
+from duel.arena.evaluate import evaluate
+from duel.arena.play import game_seeds, play_game
 from duel.errors import PluginError
 from duel.plugins import AgentSpec, load_agent, parse_spec, registered
 from opponents.scripted import Scripted

@@ -149,7 +149,7 @@ def test_resume_of_another_trainers_folder_or_a_fresh_run_over_one_is_refused(tm
 
 def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_command():
     from agents.ppo_agent import CHECKPOINT
-    from duel.arena.play import evaluate
+    from duel.arena.evaluate import evaluate
 
     provenance = json.loads((CHECKPOINT / "provenance.json").read_text())
     command = "duel train ppo --preset flat_ppo --seed 0 --out agents/checkpoints/PPO"

@@ -16,7 +16,8 @@ from agents.options import NAMES, OPTION_STEPS, OPTIONS, option_ends, option_obs
 from agents.selector import LAYOUT, SelectorNet, load_selector, save_selector
 from agents.selector_env import FAILURE_RETURN, ChooserGames, episode_return
 from agents.train_selector import option_paths, reinforce_loss
-from duel.arena.play import evaluate, game_seeds, play_batch, play_many
+from duel.arena.evaluate import evaluate, play_batch, play_many
+from duel.arena.play import game_seeds
 from duel.errors import PluginError
 from duel.plugins import BatchPlayer
 

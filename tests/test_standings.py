@@ -19,9 +19,9 @@ from duel.arena.standings import (
     format_table,
     head_to_head,
     read_games,
+    read_results,
     standings,
 )
-from duel.arena.tournament import read_results
 
 AGENTS = ["ann", "bob", "cy", "dee"]
 ENDINGS = {

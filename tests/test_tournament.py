@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from duel.arena.standings import bradley_terry_elo, standings, win_matrix
-from duel.arena.tournament import RESULTS, Tournament, run
+from duel.arena.standings import RESULTS, bradley_terry_elo, standings, win_matrix
+from duel.arena.tournament import Tournament, run
 from duel.errors import DuelError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -412,7 +412,7 @@ def test_duplicate_lines_count_once_in_the_standings(tmp_path):
     run(tournament, tmp_path)
     text = (tmp_path / RESULTS).read_text()
     (tmp_path / RESULTS).write_text(text + text)
-    from duel.arena.tournament import read_results
+    from duel.arena.standings import read_results
 
     assert len(read_results(tmp_path)) == 2
 
@@ -565,7 +565,7 @@ def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path,
 
 
 def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_never_a_draw():
-    from duel.arena.tournament import Game, play_local
+    from duel.arena.pool import Game, play_local
 
     # The worker dies while building an agent, before either side is called: no side can be blamed.
     broken = Game(f"{FAULTY}:DiesLoading", "pursuit", "pursued", 1)

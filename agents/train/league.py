@@ -257,7 +257,8 @@ def payoff(
 ) -> dict:
     """The learner's score (wins + draws / 2) against each member, per scene and colour, over ``games`` seeded
     starts each: ``{member: {scene: {"red": score, "blue": score}}}``."""
-    from duel.arena.play import evaluate, game_seeds
+    from duel.arena.evaluate import evaluate
+    from duel.arena.play import game_seeds
 
     cells = [(m, s, c) for m in members for s in scenes for c in ("red", "blue")]
     table: dict = {m: {s: {} for s in scenes} for m in members}
@@ -267,7 +268,7 @@ def payoff(
             outcomes = evaluate(red, blue, scene, games, seed, batch=games).outcomes
             table[member][scene][colour] = _score(outcomes, colour, games)
         return table
-    from duel.arena.tournament import Game, play_local, play_ray
+    from duel.arena.pool import Game, play_local, play_ray
     from duel.plugins import parse_spec
 
     me, named = str(parse_spec(learner)), {str(parse_spec(m)): m for m in members}  # as results lines spell them

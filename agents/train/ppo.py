@@ -53,7 +53,7 @@ from agents.train import league
 from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
 from duel import bounds
-from duel.arena.play import evaluate
+from duel.arena.evaluate import evaluate
 from duel.errors import DuelError, PluginError
 from duel.plugins import BatchPlayer
 from duel.sim.core import SIDES

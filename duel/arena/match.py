@@ -17,7 +17,8 @@ from pathlib import Path
 
 from duel import bounds
 from duel.arena.paired import SPRT, pentanomial, summary
-from duel.arena.tournament import Tournament, read_results, run
+from duel.arena.standings import read_results
+from duel.arena.tournament import Tournament, run
 from duel.errors import DuelError
 
 

@@ -129,7 +129,7 @@ def wilson(count: int, total: int) -> tuple[float, float]:
 
 
 def evaluation_plot(evaluations: list[dict], path: str | Path, title: str = "") -> Path:
-    """``evaluations``: one :meth:`duel.arena.play.Evaluation.as_dict` per scenario; the share of each outcome that
+    """``evaluations``: one :meth:`duel.arena.evaluate.Evaluation.as_dict` per scenario; the share of each outcome that
     happened, with its Wilson interval."""
     path = check_plot_path(path)
     outcomes = [o for o in evaluations[0]["outcomes"] if any(e["outcomes"].get(o) for e in evaluations)]

@@ -1,0 +1,226 @@
+"""Evaluations: many seeded games of one pair, one by one, in the worker pool, or batched on the core.
+
+``duel eval`` and every trainer's evaluation stand here, above the referee (:mod:`duel.arena.play`) and
+the pool (:mod:`duel.arena.pool`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from duel import bounds
+from duel.arena.play import GameResult, Referee, agent_seed, game_seeds, play_game
+from duel.arena.pool import Game, play_local
+from duel.errors import PluginError
+from duel.plugins import AgentSpec
+from duel.sim.core import SIDES
+from duel.sim.rules import OUTCOME_LABELS, Outcome
+from duel.sim.scenario import Scenario, load_scenario
+
+
+def play_many(
+    red: str | AgentSpec,
+    blue: str | AgentSpec,
+    scenario: str | Scenario,
+    seeds: list[int],
+    workers: int = 1,
+    time_limit_s: float | None = None,
+    on_hang: Callable[[str], None] | None = None,
+) -> Iterator[GameResult]:
+    """Play one game per seed; results in seed order. With ``workers`` > 1, in that many processes.
+
+    ``time_limit_s``: each decision's limit, past which the side forfeits (None: no limit, in this process;
+    an hour in workers). In workers, a worker that dies or hangs forfeits its game for the side it was
+    deciding for, and is replaced (the tournament's pool); here, a hang deaf to the alarm goes to
+    ``on_hang`` (see :class:`Referee`).
+    """
+    if workers <= 1:
+        for seed in seeds:
+            referee = Referee(time_limit_s, on_hang=on_hang) if time_limit_s is not None else None
+            yield play_game(red, blue, scenario, seed, referee=referee)
+        return
+    games = [Game(str(red), str(blue), scenario, seed) for seed in seeds]
+    name = load_scenario(scenario).name
+    finished: dict[int, dict] = {}
+    order = iter(range(len(games)))
+    waiting = next(order, None)
+    index_of = {}
+    for i, game in enumerate(games):
+        index_of.setdefault(game.seed, []).append(i)
+    for line in play_local(games, time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S, workers):
+        finished[index_of[line["seed"]].pop(0)] = line
+        while waiting is not None and waiting in finished:
+            line = finished.pop(waiting)
+            yield GameResult(
+                line["seed"],
+                line["red"],
+                line["blue"],
+                name,
+                line["outcome"],
+                line["winner"],
+                line["steps"],
+                error=line["error"],
+            )
+            waiting = next(order, None)
+
+
+def play_batch(
+    red: str | AgentSpec, blue: str | AgentSpec, scenario: str | Scenario, seeds: list[int], parallel: int = 64
+) -> Iterator[GameResult]:
+    """The games of :func:`play_many`, up to ``parallel`` at once on :func:`duel.batch_env`; results in seed order.
+
+    Every game has the start and agent seeds :func:`play_game` gives it, so a
+    deterministic agent plays the same game either way (an agent with
+    ``act_batch`` draws any randomness from the one generator of its single
+    instance). Plug-in faults raise :class:`duel.errors.PluginError`; nothing
+    is refereed and nothing is recorded.
+    """
+    from duel.envs.batch import BatchEnv
+    from duel.plugins import BatchPlayer
+
+    scenario = load_scenario(scenario)
+    starts = scenario.starts()
+    waiting = iter(range(len(seeds)))
+    assigned: list[int | None] = []  # the game given each start the env asked for, in order
+
+    def next_starts(_rng, k: int) -> np.ndarray:
+        out = np.repeat(starts.nominal[None], k, axis=0)
+        for j in range(k):
+            game = next(waiting, None)
+            assigned.append(game)
+            if game is not None:
+                out[j] = starts.sample(np.random.default_rng(seeds[game]), 1)[0]
+        return out
+
+    n = max(1, min(parallel, len(seeds)))
+    env = BatchEnv(n, scenario, starts=next_starts)
+    players = [BatchPlayer(spec, side, n) for spec, side in zip((red, blue), SIDES)]
+    obs, info = env.reset()
+    slot_game = list(assigned)
+    for player in players:
+        player.reset([agent_seed(seeds[g], player.side) if g is not None else 0 for g in slot_game])
+    finished: dict[int, GameResult] = {}
+    emitted, actions = 0, np.zeros((n, 2, 3))
+    while emitted < len(seeds):
+        actions[:, 0] = players[0].act(obs[:, 0], info)
+        actions[:, 1] = players[1].act(obs[:, 1], info)
+        asked = len(assigned)
+        obs, _, _, _, info = env.step(actions)
+        done = np.flatnonzero(info["outcome"])
+        for slot, game in zip(done, assigned[asked:]):
+            ended = slot_game[slot]
+            if ended is not None:
+                outcome = Outcome(int(info["outcome"][slot]))
+                finished[ended] = GameResult(
+                    seeds[ended],
+                    players[0].name,
+                    players[1].name,
+                    scenario.name,
+                    outcome.label,
+                    outcome.winner,
+                    int(info["episode_steps"][slot]),
+                )
+            slot_game[slot] = game
+        restarted = [(slot, slot_game[slot]) for slot in done if slot_game[slot] is not None]
+        if restarted:
+            for player in players:
+                player.reset(
+                    [agent_seed(seeds[g], player.side) for _, g in restarted], games=[slot for slot, _ in restarted]
+                )
+        while emitted in finished:
+            yield finished.pop(emitted)
+            emitted += 1
+
+
+@dataclass
+class Evaluation:
+    """Red's success over a set of games: captures / games (rules §4, paper §4.2)."""
+
+    red: str
+    blue: str
+    scenario: str
+    seed: int
+    episodes: int
+    outcomes: dict[str, int]
+    mean_steps: float
+
+    @property
+    def successes(self) -> int:
+        return self.outcomes["red_capture"]
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        """Wilson score interval at 95% (scipy's binomtest)."""
+        from scipy.stats import binomtest
+
+        interval = binomtest(self.successes, self.episodes).proportion_ci(0.95, method="wilson")
+        return (float(interval.low), float(interval.high))
+
+    def as_dict(self) -> dict:
+        return {
+            "red": self.red,
+            "blue": self.blue,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "success_rate": self.success_rate,
+            "ci95": list(self.ci95),
+            "outcomes": self.outcomes,
+            "mean_steps": self.mean_steps,
+        }
+
+
+def evaluate(
+    red: str,
+    blue: str,
+    scenario: str | Scenario = "training",
+    episodes: int = 100,
+    seed: int = 0,
+    workers: int = 1,
+    progress: Callable[[GameResult], None] | None = None,
+    batch: int = 0,
+    time_limit_s: float | None = None,
+    on_hang: Callable[[str], None] | None = None,
+) -> Evaluation:
+    """Play ``episodes`` seeded games and count their outcomes; with ``batch`` > 0, that many
+    at once in this process (:func:`play_batch`) instead of one by one in ``workers``.
+
+    A side that faults (or, with ``time_limit_s``, decides too slowly; see :func:`play_many`) raises
+    :class:`duel.errors.PluginError` naming it: an evaluation measures agents that play.
+    """
+    bounds.games(episodes, "--episodes")
+    bounds.workers(workers)
+    bounds.games(batch, "--batch", least=0, most=bounds.MAX_BATCH)
+    given = scenario
+    scenario = load_scenario(scenario)
+    outcomes = dict.fromkeys(OUTCOME_LABELS, 0)
+    total_steps = 0
+    red_name = blue_name = None
+    seeds = game_seeds(seed, episodes)
+    games = (
+        play_batch(red, blue, scenario, seeds, batch)
+        if batch > 0
+        else play_many(red, blue, given if workers > 1 else scenario, seeds, workers, time_limit_s, on_hang)
+    )
+    for result in games:
+        if result.outcome == "forfeit":
+            raise PluginError(result.error)
+        outcomes[result.outcome] += 1
+        total_steps += result.steps
+        red_name, blue_name = result.red, result.blue
+        if progress is not None:
+            progress(result)
+    return Evaluation(
+        red_name, blue_name, scenario.name, seed, episodes, outcomes, total_steps / episodes if episodes else math.nan
+    )
+
+
+__all__ = ["Evaluation", "evaluate", "play_batch", "play_many"]
