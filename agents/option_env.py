@@ -26,7 +26,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
 import duel.envs.env
@@ -43,6 +42,7 @@ from agents.options import (
     with_prior,
 )
 from duel.arena.play import agent_seed
+from duel.envs.sb3 import OneProcessVecEnv
 from duel.plugins import BatchPlayer
 from duel.sim.core import Core
 from duel.sim.physics import THETA_MAX
@@ -325,7 +325,7 @@ for _name in NAMES:  # as training sees them, on the option's prior (none for th
     )
 
 
-class OptionVecEnv(VecEnv):
+class OptionVecEnv(OneProcessVecEnv):
     """Many option episodes for Stable-Baselines3, on one batch env.
 
     Finished episodes restart at once (SB3's convention): their last observation
@@ -375,26 +375,6 @@ class OptionVecEnv(VecEnv):
                 "is_success": bool(ends["success"][i]),
             }
         return obs, rewards, dones, infos
-
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
-        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
 
 
 __all__ = ["OptionEnv", "OptionGames", "OptionVecEnv", "SituationStarts", "random_geometry"]

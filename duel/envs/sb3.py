@@ -48,7 +48,33 @@ plug-in looks."""
 _LABELS = (None, *OUTCOME_LABELS)
 
 
-class SB3VecEnv(VecEnv):
+class OneProcessVecEnv(VecEnv):
+    """What SB3's ``VecEnv`` asks of a vector env whose games all live in this process, in one object:
+    attributes and methods reach that object, and nothing is wrapped. :class:`SB3VecEnv` and the option
+    trainer's env stand on it."""
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
+        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+class SB3VecEnv(OneProcessVecEnv):
     """SB3 ``VecEnv`` over :class:`duel.envs.vector.SingleAgentVectorEnv` (see the module docstring)."""
 
     def __init__(self, games: SingleAgentVectorEnv):
@@ -79,26 +105,6 @@ class SB3VecEnv(VecEnv):
                 "is_success": Outcome(outcome).winner == self.games.side,
             }
         return obs, rewards.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
-        return [getattr(self, method_name)(*args, **kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
 
 
 def sb3_vec_env(
