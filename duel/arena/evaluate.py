@@ -22,6 +22,15 @@ from duel.sim.rules import OUTCOME_LABELS, Outcome
 from duel.sim.scenario import Scenario, load_scenario
 
 
+def wilson(count: int, total: int) -> tuple[float, float]:
+    """The Wilson score 95% interval of a share ``count / total`` (scipy's binomtest): ``duel eval``'s rate and
+    each outcome's share in ``--plot``."""
+    from scipy.stats import binomtest
+
+    interval = binomtest(count, total).proportion_ci(0.95, method="wilson")
+    return float(interval.low), float(interval.high)
+
+
 def play_many(
     red: str | AgentSpec,
     blue: str | AgentSpec,
@@ -158,11 +167,8 @@ class Evaluation:
 
     @property
     def ci95(self) -> tuple[float, float]:
-        """Wilson score interval at 95% (scipy's binomtest)."""
-        from scipy.stats import binomtest
-
-        interval = binomtest(self.successes, self.episodes).proportion_ci(0.95, method="wilson")
-        return (float(interval.low), float(interval.high))
+        """Wilson score interval at 95% of the success rate."""
+        return wilson(self.successes, self.episodes)
 
     def as_dict(self) -> dict:
         return {
@@ -223,4 +229,4 @@ def evaluate(
     )
 
 
-__all__ = ["Evaluation", "evaluate", "play_batch", "play_many"]
+__all__ = ["Evaluation", "evaluate", "play_batch", "play_many", "wilson"]

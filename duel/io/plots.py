@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from duel.arena.evaluate import wilson
 from duel.errors import DuelError
 from duel.io.files import replacing
 
@@ -118,14 +119,6 @@ def match_plot(history: list[dict], path: str | Path, title: str = "") -> Path:
     if title:
         figure.suptitle(title)
     return _save(figure, path)
-
-
-def wilson(count: int, total: int) -> tuple[float, float]:
-    """The Wilson score 95% interval of a share ``count / total``, as ``duel eval`` reports its rate."""
-    from scipy.stats import binomtest
-
-    interval = binomtest(count, total).proportion_ci(0.95, method="wilson")
-    return interval.low, interval.high
 
 
 def evaluation_plot(evaluations: list[dict], path: str | Path, title: str = "") -> Path:
