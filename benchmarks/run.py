@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import batch_step
 import numpy as np
 
 import duel
@@ -152,10 +153,7 @@ def main() -> None:
     r = args.repeats
     pz = parallel_env_rate(20_000, r)
     print(f"ParallelEnv (PettingZoo API, random actions): {pz:,.0f} steps/s   target 50,000: {pz / 50_000:.2f}x")
-    for n, steps in ((1, 5_000), (64, 2_000), (1024, 300)):
-        rate = batch_env_rate(n, steps, r)
-        note = f"   target 5,000,000: {rate / 5e6:.2f}x" if n == 1024 else ""
-        print(f"batch_env n={n:<5}: {rate:,.0f} env-steps/s{note}")
+    batch_step.compare(repeats=r)  # this tree's batch step against the one before its buffers, in fresh processes
     for opponent in ("pursuit", "scripted", "evade"):  # every shipped opponent has act_batch
         single = single_env_rate(opponent, 5_000, r)
         rates = [vector_env_rate(n, opponent, steps, r) for n, steps in ((64, 300), (1024, 30))]

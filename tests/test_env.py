@@ -4,6 +4,7 @@ import math
 import subprocess
 import sys
 import textwrap
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -112,7 +113,7 @@ def test_batch_env_agrees_step_for_step_with_the_pettingzoo_env():
     got = [obs[0]]
     for a in actions[: len(pz) - 1]:
         obs, _, term, trunc, info = batch.step(a[None])
-        got.append(info["final_obs"][0])
+        got.append(info["final_obs"][0].copy())  # the env's own buffer: the next step rewrites it
     assert np.allclose(np.array(got), pz, rtol=1e-6, atol=1e-3)
     assert duel.Outcome(info["outcome"][0]).label == outcome
 
@@ -165,6 +166,24 @@ def test_batch_env_resets_finished_games_and_reports_them():
     assert (info["state"][:, 0, 0] == 0).all()  # ...while the state is the new start's
     assert np.array_equal(obs, obs0)  # reset to the (exact) start
     assert np.array_equal(rewards, np.zeros((4, 2)))
+
+
+def test_batch_env_step_writes_its_own_arrays_in_place():
+    env = duel.batch_env(256, "training", seed=0)
+    env.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (256, 2, 3))
+    first = env.step(actions)
+    tracemalloc.start()
+    for _ in range(20):
+        again = env.step(actions)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    # One observation array of 256 games is 26 kB; the old step made ten new arrays a step.
+    assert peak < 8_000
+    for old, new in zip((first[1], first[2], first[3]), (again[1], again[2], again[3])):
+        assert old is new
+    for key in ("outcome", "final_obs", "episode_steps", "capture_timer", "step"):
+        assert first[4][key] is again[4][key], key
 
 
 def test_batch_env_timeouts_are_truncations_with_winner_rewards_zero():
@@ -321,7 +340,7 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
                  lambda: core.reset(np.array([0, 1]), np.zeros((1, 2, 6))),
                  lambda: core.reset(np.array([0.5]), np.zeros((1, 2, 6))),
                  lambda: core.observe(np.empty((1, 2, 13), np.float32)), lambda: core.observe(rows=np.array([9])),
-                 lambda: core.snapshot(np.empty(3)))
+                 lambda: core.snapshot(np.empty(3), 0), lambda: core.snapshot(np.empty((2, 17)), 2))
         for call in calls:
             try:
                 call()
@@ -338,7 +357,8 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
         "game indices must be integers, got float64",
         "observation array of shape (1, 2, 13): expected (2, 2, 13)",
         "rows [9]: a game index out of range for 2 games",
-        "snapshot row of shape (3,): expected (17,)",
+        "snapshot row 0 of a table of shape (3,): expected (T, 17)",
+        "snapshot row 2 of a table of shape (2, 17): expected (T, 17)",
     ]
 
 

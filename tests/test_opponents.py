@@ -127,7 +127,7 @@ def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
     while alive.any():
         obs, _, _, _, info = batch.step(np.stack([red.act(obs[:, 0], info), blue.act(obs[:, 1], info)], axis=1))
         for g in np.flatnonzero(alive):
-            flown[g].append(info["final_state"][g])
+            flown[g].append(info["final_state"][g].copy())  # the env rewrites its arrays at the next step
         alive &= info["outcome"] == 0
     for g in range(100):
         assert np.array_equal(np.array(flown[g]), singles[g]), f"game {g} flew otherwise in the batch"

@@ -122,6 +122,19 @@ def test_default_blueprint_shows_3d_series_and_options(recorded):
     assert {"3D", "TimeSeries", "StateTimeline", "TextLog"} <= views
 
 
+def test_the_blueprint_sent_from_cached_chunks_is_the_one_rerun_would_send(recorded, tmp_path, monkeypatch):
+    from duel.io import record
+
+    def moved(rec):
+        raise AttributeError("rerun's internals moved")
+
+    result, _, (_, _, views) = recorded
+    monkeypatch.setattr(record, "_send_cached_blueprint", moved)  # the public way instead
+    path = tmp_path / "public.rrd"
+    write_recording(path, result.trace, duel.load_scenario("training").game_rules(), "test game", "outcome")
+    assert read(path)[2] == views
+
+
 def test_cone_attitude_points_along_the_velocity():
     theta, phi = np.radians([0, 30, -45, 10]), np.radians([0, 90, -120, 179])
     for q, t, p in zip(attitude_quaternions(theta, phi), theta, phi):

@@ -48,7 +48,7 @@ class Trace:
 
     def add(self, core) -> None:
         """Record game 0 of ``core`` as it is now."""
-        core.snapshot(self.table[self.length])
+        core.snapshot(self.table, self.length)
         self.length += 1
         for player in self._optioned:
             self.options[player.side].append(player.option)

@@ -21,6 +21,11 @@ is then its new start, and ``info`` keeps what ended:
 | ``capture_timer`` | (n, 2) | each side's consecutive in-zone steps now |
 | ``step`` | (n,) | steps played in each game now (0 for a game just reset) |
 
+**The arrays are the env's own**, allocated once and rewritten in place by the
+next ``step`` (as PufferLib's are): ``.copy()`` what you keep across steps.
+A step allocates no array of n games, so a trainer's loop runs at the speed of
+the compiled core.
+
 Starts are drawn in game order from one generator seeded by ``seed``, by the
 scenario (rules §10) or by a ``starts(rng, k)`` function of your own; with the
 same seed and actions a batch env replays exactly, and at n = 1 it plays the same
@@ -42,6 +47,7 @@ ended).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -56,7 +62,7 @@ from duel.envs.env import (
     terminal_rewards,
 )
 from duel.errors import ActionError, DuelError
-from duel.sim.core import Core
+from duel.sim.core import OBS_SIZE, Core
 from duel.sim.physics import jit
 from duel.sim.rules import Outcome
 from duel.sim.scenario import Scenario, load_scenario
@@ -87,6 +93,20 @@ class BatchEnv:
         self._own_starts = starts is not None
         self._rng = np.random.default_rng(seed)
         self._started = False
+        self._actions = np.zeros((n, 2, 3))
+        self._buffers = {  # what step() returns, allocated once and rewritten in place by every step
+            "obs": np.zeros((n, 2, OBS_SIZE), dtype=np.float32),
+            "final_obs": np.zeros((n, 2, OBS_SIZE), dtype=np.float32),
+            "rewards": np.zeros((n, 2)),
+            "terminated": np.zeros(n, dtype=bool),
+            "truncated": np.zeros(n, dtype=bool),
+            "outcome": np.zeros(n, dtype=np.int8),
+            "episode_steps": np.zeros(n, dtype=np.int64),
+            "state": np.zeros((n, 2, 6)),
+            "final_state": np.zeros((n, 2, 6)),
+            "capture_timer": np.zeros((n, 2), dtype=np.int64),
+            "step": np.zeros(n, dtype=np.int64),
+        }
 
     @property
     def single_observation_space(self):
@@ -118,33 +138,53 @@ class BatchEnv:
     def step(self, actions: np.ndarray):
         if not self._started:
             raise DuelError("call reset() before step(): no game has a start yet")
-        actions = np.ascontiguousarray(batch_numbers(actions), dtype=np.float64)
+        actions = batch_numbers(actions)
         if actions.shape != (self.n, 2, 3):
             raise ActionError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
-        if not np.isfinite(actions).all():
-            game, side = np.argwhere(~np.isfinite(actions).all(axis=2))[0]
+        np.copyto(self._actions, actions)
+        bad = _first_not_finite(self._actions)
+        if bad >= 0:
+            game, side = divmod(bad, 2)
             raise ActionError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
-        outcome = self.core.step(actions).copy()
-        final_obs = self.core.observe()
-        rewards = np.empty((self.n, 2))
-        terminated = np.empty(self.n, dtype=bool)
-        truncated = np.empty(self.n, dtype=bool)
-        episode_steps = np.empty(self.n, dtype=np.int64)
-        _score(outcome, self.core.steps, _TERMINAL_REWARDS, rewards, terminated, truncated, episode_steps)
+        core, buffers = self.core, self._buffers
+        final_obs = buffers["final_obs"]
+        core.step(self._actions, final_obs)
+        ended = _score(
+            core.outcome,
+            core.steps,
+            _TERMINAL_REWARDS,
+            buffers["outcome"],
+            buffers["rewards"],
+            buffers["terminated"],
+            buffers["truncated"],
+            buffers["episode_steps"],
+        )
+        rewards = buffers["rewards"]
         if self.step_reward is not None:
             rewards += self.step_reward(final_obs)
-        obs = final_obs
-        done = np.flatnonzero(outcome)
-        final_state = None
-        if done.size:
-            final_state = self.core.state.copy()
-            self.core.reset(done, self._draw(done.size))
-            obs = self.core.observe(final_obs.copy(), rows=done)
-        info = self.state_info()
-        if final_state is None:  # nothing restarted: the state now is the final one (state_info copied it)
-            final_state = info["state"]
-        info.update(outcome=outcome, final_obs=final_obs, final_state=final_state, episode_steps=episode_steps)
-        return obs, rewards, terminated, truncated, info
+        obs, final_state = final_obs, buffers["state"]
+        if ended:
+            final_state = buffers["final_state"]
+            np.copyto(final_state, core.state)
+            done = np.flatnonzero(buffers["outcome"])
+            core.reset(done, self._draw(done.size))
+            obs = buffers["obs"]
+            np.copyto(obs, final_obs)
+            core.observe(obs, rows=done)
+        np.copyto(buffers["state"], core.state)
+        np.copyto(buffers["capture_timer"], core.timers)
+        np.copyto(buffers["step"], core.steps)
+        info = {
+            "state": buffers["state"],
+            "capture_timer": buffers["capture_timer"],
+            "step": buffers["step"],
+            "rules": core.rules,
+            "outcome": buffers["outcome"],
+            "final_obs": final_obs,
+            "final_state": final_state,
+            "episode_steps": buffers["episode_steps"],
+        }
+        return obs, rewards, buffers["terminated"], buffers["truncated"], info
 
     def restart(self, games: np.ndarray) -> np.ndarray:
         """End ``games`` now and start them afresh; returns the new obs (n, 2, 13).
@@ -220,14 +260,29 @@ def _stacked(space, n: int):
 
 
 @jit
-def _score(outcome, steps, table, rewards, terminated, truncated, episode_steps):
-    """Rewards, termination and truncation of every game from its outcome code, in one pass."""
+def _score(outcome, steps, table, outcome_out, rewards, terminated, truncated, episode_steps):
+    """Rewards, termination and truncation of every game from its outcome code, in one pass; returns how
+    many games ended."""
+    ended = 0
     for i in range(outcome.shape[0]):
-        code = outcome[i]
+        code = outcome_out[i] = outcome[i]
         rewards[i, 0], rewards[i, 1] = table[code, 0], table[code, 1]
         truncated[i] = code == Outcome.TIMEOUT
         terminated[i] = code != Outcome.NONE and code != Outcome.TIMEOUT
         episode_steps[i] = steps[i] if code != Outcome.NONE else 0
+        ended += code != Outcome.NONE
+    return ended
+
+
+@jit
+def _first_not_finite(actions):
+    """The first (game * 2 + side) whose action is not finite, or -1."""
+    for i in range(actions.shape[0]):
+        for side in range(2):
+            for k in range(3):
+                if not math.isfinite(actions[i, side, k]):
+                    return i * 2 + side
+    return -1
 
 
 # (red, blue) terminal reward of every outcome code: the table of duel.envs.env.terminal_rewards.

@@ -106,13 +106,14 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         ended = self._info["outcome"] != 0
         if ended.any():
             self.opponent.reset(self._seeds(int(ended.sum())), games=np.flatnonzero(ended))
+        # The batch env rewrites its arrays at the next step; a Gymnasium vector env's are the caller's to keep.
         infos = {
             "final_obs": self._observe_side(final),
             "_final_obs": ended,
-            "outcome": self._info["outcome"],
-            "episode_steps": self._info["episode_steps"],
+            "outcome": self._info["outcome"].copy(),
+            "episode_steps": self._info["episode_steps"].copy(),
         }
-        return self._observe(self._obs), reward, terminated, truncated, infos
+        return self._observe(self._obs), reward.copy(), terminated.copy(), truncated.copy(), infos
 
     def _seeds(self, k: int) -> list[int]:
         return [int(s) for s in self._rng.integers(2**63, size=k)]
@@ -121,7 +122,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         return self._observe_side(obs[:, self._me])
 
     def _observe_side(self, obs: np.ndarray) -> np.ndarray:
-        return (obs - NORMALIZE_CENTER) / NORMALIZE_SCALE if self.normalize else obs  # float32 throughout
+        return (obs - NORMALIZE_CENTER) / NORMALIZE_SCALE if self.normalize else obs.copy()  # float32 throughout
 
 
 def vector_env(

@@ -21,7 +21,9 @@ place only once complete.
 
 from __future__ import annotations
 
+import functools
 import math
+import tempfile
 import uuid
 from pathlib import Path
 
@@ -30,13 +32,15 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from duel.errors import RecordingError
-from duel.io.files import replacing_path
+from duel.io.files import replacing
 from duel.sim.core import SIDES
 from duel.sim.physics import DT
 from duel.sim.rules import Rules
 
 COLORS = {"red": 0xE63C32FF, "blue": 0x326EE6FF}  # packed RGBA: rerun converts these fastest
 RRD_MAGIC = b"RRF2"
+APP = "duel"
+"""The Rerun application id of every duel recording: the viewer keeps one default layout per id."""
 
 
 def blueprint() -> rrb.Blueprint:
@@ -55,6 +59,42 @@ def blueprint() -> rrb.Blueprint:
         ),
         collapse_panels=True,
     )
+
+
+def send_default_blueprint(rec: rr.RecordingStream) -> None:
+    """:func:`blueprint` into ``rec`` as the app's default layout, from chunks built once per process.
+
+    Logging a blueprint builds its Arrow columns in Python, view by view: 3 ms, a quarter of what a file
+    costs. The chunks it makes are the same every time, so they are made once (written with the public
+    ``Blueprint.save`` and read back with ``RrdReader``) and sent to each file's blueprint store. Making that
+    store takes two of rerun's internal calls (``rerun_bindings``, pinned with rerun in requirements.lock);
+    should they change, the public ``send_blueprint`` is used."""
+    try:
+        _send_cached_blueprint(rec)
+    except (AttributeError, TypeError, ImportError):
+        rec.send_blueprint(blueprint(), make_active=False, make_default=True)
+
+
+def _send_cached_blueprint(rec: rr.RecordingStream) -> None:
+    import rerun_bindings as bindings
+
+    store = rr.RecordingStream._from_native(
+        bindings.new_blueprint(application_id=APP, make_default=False, make_thread_default=False, default_enabled=True)
+    )
+    memory = store.memory_recording()
+    store.send_chunks(_blueprint_chunks())
+    bindings.send_blueprint(blueprint=memory.storage, make_active=False, make_default=True, recording=rec.to_native())
+
+
+@functools.cache
+def _blueprint_chunks() -> tuple:
+    from rerun.chunk import RrdReader
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "duel.rbl"
+        blueprint().save(APP, path)
+        reader = RrdReader(path)
+        return tuple(reader.stream(store=reader.blueprints()[0]))
 
 
 def cone_strips(rules: Rules, segments: int = 24) -> list[np.ndarray]:
@@ -85,15 +125,24 @@ def log_scene(rec: rr.RecordingStream, rules: Rules, title: str) -> None:
     """What every duel recording holds before its first step, written (:func:`write_recording`) or live
     (:class:`duel.envs.render.LiveRecording`): the axes, the title, each aircraft's marker and threat cone, and
     the per-side series' names and colours."""
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
     rec.log("description", rr.TextDocument(title), static=True)
+    for entity, archetype in _scene(rules):
+        rec.log(entity, archetype, static=True)
+
+
+@functools.lru_cache(maxsize=8)
+def _scene(rules: Rules) -> tuple:
+    """The static entities of :func:`log_scene` but the title, built once per rule set: building them takes
+    longer than logging them, and a tournament records hundreds of games under the same rules."""
     strips = cone_strips(rules)
+    scene = [("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP)]
     for side in SIDES:
         color = COLORS[side]
-        rec.log(f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side]), static=True)
-        rec.log(f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0]), static=True)
-    for entity in ("metrics/q_m", "metrics/capture_timer"):
-        rec.log(entity, rr.SeriesLines(colors=[COLORS[side] for side in SIDES], names=list(SIDES)), static=True)
+        scene.append((f"world/{side}", rr.Points3D.from_fields(colors=[color], radii=[60.0], labels=[side])))
+        scene.append((f"world/{side}/cone", rr.LineStrips3D(strips, colors=[color], radii=[8.0])))
+    series = rr.SeriesLines(colors=[COLORS[side] for side in SIDES], names=list(SIDES))
+    scene += [("metrics/q_m", series), ("metrics/capture_timer", series)]
+    return tuple(scene)
 
 
 def log_track(rec: rr.RecordingStream, side: str, positions: np.ndarray) -> None:
@@ -114,35 +163,38 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     state = arrays["state"]
     steps = np.arange(len(state))
     times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
-    with replacing_path(path) as tmp, rr.RecordingStream("duel", recording_id=str(uuid.uuid4())) as rec:
-        rec.save(str(tmp), default_blueprint=blueprint())
-        log_scene(rec, rules, title)
-        for i, side in enumerate(SIDES):
-            positions = state[:, i, :3]
-            rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
-            rec.send_columns(
-                f"world/{side}/cone",
-                times,
-                rr.Transform3D.columns(
-                    translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
-                ),
-            )
-            log_track(rec, side, positions)
-            if side in trace.options:
-                _send_options(rec, side, trace.options[side], steps)
-        # One entity per metric, one series per side (red first), as one column each.
-        for entity, values in (
-            ("metrics/distance", arrays["d"][:, None]),
-            ("metrics/q_m", np.degrees(arrays["q"])),
-            ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
-        ):
-            rec.send_columns(
-                entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
-            )
-        last = int(steps[-1])
-        rec.set_time("step", sequence=last)
-        rec.set_time("sim_time", duration=last * DT)
-        rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
+    # Into memory, then one write: a file sink's thread and footer cost a game's worth of milliseconds.
+    rec = rr.RecordingStream(APP, recording_id=str(uuid.uuid4()))
+    memory = rec.memory_recording()
+    send_default_blueprint(rec)
+    log_scene(rec, rules, title)
+    for i, side in enumerate(SIDES):
+        positions = state[:, i, :3]
+        rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
+        rec.send_columns(
+            f"world/{side}/cone",
+            times,
+            rr.Transform3D.columns(
+                translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
+            ),
+        )
+        log_track(rec, side, positions)
+        if side in trace.options:
+            _send_options(rec, side, trace.options[side], steps)
+    # One entity per metric, one series per side (red first), as one column each.
+    for entity, values in (
+        ("metrics/distance", arrays["d"][:, None]),
+        ("metrics/q_m", np.degrees(arrays["q"])),
+        ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
+    ):
+        rec.send_columns(entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values)))
+    last = int(steps[-1])
+    rec.set_time("step", sequence=last)
+    rec.set_time("sim_time", duration=last * DT)
+    rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
+    rec.flush()
+    with replacing(path, "wb") as file:
+        file.write(memory.drain_as_bytes())
     return path
 
 

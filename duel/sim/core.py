@@ -38,7 +38,19 @@ def _relate_game(i, state, u, dist, q):
 
 
 @jit
-def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+def _observe_game(i, state, dist, q, out):
+    """Eq. 8 for both sides of game ``i``, in the OBS_FIELDS order."""
+    for own in range(2):
+        opp = 1 - own
+        o, m, t = out[i, own], state[i, own], state[i, opp]
+        o[0], o[1], o[2] = m[0], m[1], m[2]
+        o[3], o[4], o[5] = t[0], t[1], t[2]
+        o[6], o[7], o[8], o[9] = m[3], t[3], m[4], m[5]
+        o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
+
+
+@jit
+def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs):
     d_min, d_max, q_max, capture_steps, ground = rules
     for side in range(2):
         s, a = state[i, side], actions[i, side]
@@ -61,18 +73,19 @@ def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps,
         capture_steps,
         ground,
     )
+    _observe_game(i, state, dist, q, obs)  # while the game is in cache
 
 
 @jit
-def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs):
     for i in range(state.shape[0]):
-        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)
+        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs)
 
 
 @jit(parallel=True)
-def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules):
+def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs):
     for i in prange(state.shape[0]):  # games are independent: the result does not depend on the threads
-        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules)
+        _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs)
 
 
 PARALLEL_MIN_GAMES = 256
@@ -107,19 +120,14 @@ def _observe(rows, state, dist, q, out):
     if _first_out_of_range(rows, state.shape[0]) >= 0:
         return False
     for i in rows:
-        for own in range(2):
-            opp = 1 - own
-            o, m, t = out[i, own], state[i, own], state[i, opp]
-            o[0], o[1], o[2] = m[0], m[1], m[2]
-            o[3], o[4], o[5] = t[0], t[1], t[2]
-            o[6], o[7], o[8], o[9] = m[3], t[3], m[4], m[5]
-            o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
+        _observe_game(i, state, dist, q, out)
     return True
 
 
 @jit
-def _snapshot(state, dist, q, timers, out):
-    """Game 0 as one flat row: red's and blue's state, d, both q_m, both timers."""
+def _snapshot(state, dist, q, timers, table, row):
+    """Game 0 as row ``row`` of ``table``: red's and blue's state, d, both q_m, both timers."""
+    out = table[row]
     out[:12] = state[0].ravel()
     out[12] = dist[0]
     out[13], out[14] = q[0, 0], q[0, 1]
@@ -166,7 +174,13 @@ class Core:
         self._all = np.arange(n)
         self._actions_shape = (n, 2, 3)
         self._obs_shape = (n, 2, OBS_SIZE)
+        self._observations = np.zeros(self._obs_shape, dtype=np.float32)  # where a step not asked for them writes them
         self.parallel = n >= PARALLEL_MIN_GAMES and self.threads > 1
+        # numba's own dispatchers, called directly: a step of 64 games takes a few microseconds, and the Kernel
+        # wrapper's call would add a tenth to it.
+        self._step = (_step_parallel if self.parallel else _step_serial).compiled
+        self._observe = _observe.compiled
+        self._snapshot = _snapshot.compiled
 
     def reset(self, index: np.ndarray, starts: np.ndarray) -> None:
         """Put games ``index`` (1-D integers, 0 to n - 1) at ``starts`` (k, 2, 6) with clocks and timers at 0.
@@ -188,15 +202,24 @@ class Core:
             raise DuelError(f"game index {index[bad]} is out of range for {self.n} games (0 to {self.n - 1})")
         _reset_games(index, starts, self.state, self.direction, self.timers, self.steps, self.d, self.q, self.outcome)
 
-    def step(self, actions: np.ndarray) -> np.ndarray:
-        """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``."""
+    def step(self, actions: np.ndarray, observations: np.ndarray | None = None) -> np.ndarray:
+        """Advance every game by one step; ``actions`` (n, 2, 3) float64, finite. Returns ``outcome``.
+
+        ``observations`` (n, 2, 13) float32: written with every game's eq. 8 observations after the step, in the
+        same pass (what :meth:`observe` would write)."""
         if type(actions) is not np.ndarray or actions.shape != self._actions_shape:
             raise DuelError(f"actions of shape {np.shape(actions)}: expected {self._actions_shape}")
-        step = _step_serial
+        if observations is None:
+            observations = self._observations
+        elif (
+            type(observations) is not np.ndarray
+            or observations.shape != self._obs_shape
+            or observations.dtype != np.float32
+        ):
+            raise DuelError(f"observation array of shape {np.shape(observations)}: expected {self._obs_shape} float32")
         if self.parallel:
             apply_numba(self.threads)
-            step = _step_parallel
-        step(
+        self._step(
             self.state,
             self.direction,
             self.timers,
@@ -207,14 +230,22 @@ class Core:
             self.outcome,
             self.max_steps,
             self._rules,
+            observations,
         )
         return self.outcome
 
-    def snapshot(self, out: np.ndarray) -> None:
-        """Write game 0 into ``out`` (17,): the recorder's per-step row (see :class:`duel.arena.play.Trace`)."""
-        if type(out) is not np.ndarray or out.shape != (SNAPSHOT_SIZE,):
-            raise DuelError(f"snapshot row of shape {np.shape(out)}: expected ({SNAPSHOT_SIZE},)")
-        _snapshot(self.state, self.d, self.q, self.timers, out)
+    def snapshot(self, table: np.ndarray, row: int) -> None:
+        """Write game 0 into ``table[row]``, ``table`` (T, 17) float64: the recorder's per-step row (see
+        :class:`duel.arena.play.Trace`)."""
+        if (
+            type(table) is not np.ndarray
+            or table.ndim != 2
+            or table.shape[1] != SNAPSHOT_SIZE
+            or table.dtype != np.float64
+            or not 0 <= row < table.shape[0]
+        ):
+            raise DuelError(f"snapshot row {row} of a table of shape {np.shape(table)}: expected (T, {SNAPSHOT_SIZE})")
+        self._snapshot(self.state, self.d, self.q, self.timers, table, row)
 
     def observe(self, out: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Both sides' eq. 8 observations, (n, 2, 13) float32; with ``rows``, only those games are written."""
@@ -228,7 +259,7 @@ class Core:
             raise DuelError(
                 f"rows must be a 1-D int64 array of game indices, got {np.asarray(rows).dtype} {np.shape(rows)}"
             )
-        if not _observe(rows, self.state, self.d, self.q, out):
+        if not self._observe(rows, self.state, self.d, self.q, out):
             raise DuelError(f"rows {rows.tolist()}: a game index out of range for {self.n} games")
         return out
 

@@ -58,7 +58,8 @@ class Kernel:
         return self._compiled
 
     def __call__(self, *args):
-        return self.compiled(*args)
+        compiled = self._compiled
+        return (compiled if compiled is not None else self.compiled)(*args)
 
     def __repr__(self) -> str:
         return f"<duel kernel {self.__module__}.{self.__qualname__}>"
