@@ -11,11 +11,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import subprocess
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-from duel.io.files import replacing_path
 
 
 def setting(default: Any, help: str) -> Any:
@@ -79,12 +76,6 @@ def as_flags(config: Any, skip: tuple[str, ...] = ()) -> list[str]:
         )
         flags += ["--" + f.name.replace("_", "-"), text]
     return flags
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` to a temporary name in the same folder, then moved into place (:mod:`duel.io.files`)."""
-    with replacing_path(path) as tmp:
-        write(tmp)
 
 
 def git_commit() -> str:

@@ -28,7 +28,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from agents.options import OBS_SIZE, STATES
 from agents.torch_threads import torch
-from duel.sim.core import META_STATE_INDEX
+from duel.sim.observation import META_STATE_INDEX, PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Z_M, Z_T, D, V
 
 # eq. 6 order: [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t]
 _CENTER = torch.tensor([0.0, 5000.0, 0.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2])
@@ -51,11 +51,13 @@ class OptionFeatures(BaseFeaturesExtractor):
         self.register_buffer("scale", _SCALE.clone())
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        phi, theta = obs[..., 9:10], obs[..., 8:9]
+        phi, theta = obs[..., PHI : PHI + 1], obs[..., THETA : THETA + 1]
         if self.state == "eq6":
             scaled = (obs[..., self.meta] - self.center) / self.scale
             return torch.cat([scaled[..., :5], torch.cos(phi), torch.sin(phi), scaled[..., 6:]], dim=-1)
-        rel = obs[..., 3:6] - obs[..., 0:3]  # opponent minus us, world frame (X north, Y up, Z east)
+        rel = (
+            obs[..., X_T : Z_T + 1] - obs[..., X_M : Z_M + 1]
+        )  # opponent minus us, world frame (X north, Y up, Z east)
         cp, sp, ct, st = torch.cos(phi), torch.sin(phi), torch.cos(theta), torch.sin(theta)
         forward = (ct * cp, st, ct * sp)  # the velocity direction of eq. 4
         right = (-sp, torch.zeros_like(sp), cp)  # horizontal, 90 degrees clockwise of the heading
@@ -68,10 +70,10 @@ class OptionFeatures(BaseFeaturesExtractor):
             dot(rel, forward) / 3000.0,
             dot(rel, up) / 3000.0,
             dot(rel, right) / 3000.0,
-            obs[..., 10:11] / 3000.0 - 1.0,
-            obs[..., 11:13] / (math.pi / 2) - 1.0,
-            (obs[..., 6:8] - 120.0) / 80.0,
-            (obs[..., 1:2] - 5000.0) / 5000.0,
+            obs[..., D : D + 1] / 3000.0 - 1.0,
+            obs[..., Q_M : Q_T + 1] / (math.pi / 2) - 1.0,
+            (obs[..., V : V_T + 1] - 120.0) / 80.0,
+            (obs[..., Y_M : Y_M + 1] - 5000.0) / 5000.0,
             theta,
             cp,
             sp,

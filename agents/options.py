@@ -49,6 +49,7 @@ import numpy as np
 from agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
 from duel.errors import PluginError
 from duel.sim.core import SIDES
+from duel.sim.observation import Q_M, Q_T, D
 from duel.sim.rewards import CORRECTED, PAPER, terms
 from duel.sim.rules import Rules, zone_mask
 
@@ -86,7 +87,6 @@ def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray
 
 
 """What an option's network reads from the observation (agents.features)."""
-D, Q_M, Q_T = 10, 11, 12  # indices into the 13-vector
 
 
 def zones(obs: np.ndarray, rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:
@@ -116,7 +116,7 @@ def reward_bounds(per_step: Callable[[dict], np.ndarray]) -> tuple[float, float]
     q = np.radians([0.0, Q_MAX_DEG - eps, Q_MAX_DEG, 180.0])
     d = np.array([0.0, D_MIN, D_MIN + eps, D_MAX - eps, D_MAX, 2 * D_MAX, 1e9])
     grid = np.zeros((len(q), len(q), len(d), 13))
-    grid[..., 11], grid[..., 12], grid[..., 10] = np.meshgrid(q, q, d, indexing="ij")
+    grid[..., Q_M], grid[..., Q_T], grid[..., D] = np.meshgrid(q, q, d, indexing="ij")
     values = per_step(terms(grid))
     return float(values.min()), float(values.max())
 

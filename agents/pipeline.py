@@ -34,10 +34,11 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-from agents.config import atomic_write, git_commit
+from agents.config import git_commit
 from agents.option_agent import option_file
 from agents.options import NAMES
 from duel.errors import DuelError
+from duel.io.files import write_json
 
 OPTION_STAGES: dict[str, dict[str, dict]] = {
     "fast": {
@@ -203,7 +204,7 @@ def run_pipeline(
     def write() -> None:
         record["wall_time_s"] = round(time.perf_counter() - started, 1)
         record["git_commit"] = git_commit()
-        atomic_write(record_path, lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+        write_json(record_path, record)
 
     stages = option_settings or OPTION_STAGES[preset]
     if preset == "league":  # the fifth option first: a whole-game policy

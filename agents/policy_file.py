@@ -35,12 +35,12 @@ import gymnasium as gym
 import numpy as np
 from torch import nn
 
-from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
 from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
+from duel.io.files import replacing_path, write_json
 
 FORMAT, VERSION = "duel-option-policy", 1
 OBSERVATION_SIZES = (OBS_SIZE, 13)
@@ -94,9 +94,10 @@ def write_description(path: Path, weights: dict, meta: dict) -> Path:
     """``weights`` (tensors) as the .pt beside ``path``, then ``meta`` with the file's name and SHA-256 as
     ``path`` (JSON): what :func:`read_description` reads back."""
     weights_path = path.with_suffix(".pt")
-    atomic_write(weights_path, lambda p: torch.save(weights, p))
+    with replacing_path(weights_path) as p:
+        torch.save(weights, p)
     meta = {**meta, "weights": {"file": weights_path.name, "sha256": file_sha256(weights_path)}}
-    atomic_write(path, lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    write_json(path, meta)
     return path
 
 

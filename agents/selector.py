@@ -27,7 +27,6 @@ with the options it names.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from pathlib import Path
@@ -35,7 +34,6 @@ from pathlib import Path
 import numpy as np
 from torch import nn
 
-from agents.config import atomic_write
 from agents.features import OptionFeatures
 from agents.hierarchy import Hierarchy
 from agents.option_agent import CHECKPOINTS, check_option_file
@@ -50,6 +48,7 @@ from agents.policy_file import (
 from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
+from duel.io.files import replacing_path, write_json
 
 DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
 """``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
@@ -108,8 +107,9 @@ def save_selector(
         "options": options,
         **(extra or {}),
     }
-    atomic_write(folder / "selector.pt", lambda p: torch.save(net.state_dict(), p))
-    atomic_write(folder / "selector.json", lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+    with replacing_path(folder / "selector.pt") as p:
+        torch.save(net.state_dict(), p)
+    write_json(folder / "selector.json", meta)
 
 
 KINDS = {

@@ -35,6 +35,7 @@ from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from agents.options import FLAT, OPTIONS, option_names, terms
 from agents.train.league import LeagueOpponents
 from duel.arena.play import agent_seed
+from duel.arena.standings import DRAW, LOSS, WIN
 from duel.plugins import BatchPlayer
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
@@ -161,7 +162,7 @@ class ChooserGames:
             self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
             self.next_episode += ended.size
             if isinstance(self.blue, LeagueOpponents):
-                self.blue.finished(ended, np.where(success, 1.0, np.where(draw, 0.5, 0.0)))
+                self.blue.finished(ended, np.where(success, WIN, np.where(draw, DRAW, LOSS)))
                 self.blue.reset(list(self._blue_seeds()[ended]), games=ended)
             else:
                 self.blue.reset(self._blue_seeds(), games=ended)

@@ -36,7 +36,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-from agents.config import as_flags, atomic_write, setting
+from agents.config import as_flags, setting
 from agents.features import OptionFeatures
 from agents.option_agent import OptionPolicy, load_checkpoint
 from agents.option_env import OptionGames, OptionVecEnv
@@ -45,6 +45,7 @@ from agents.policy_file import export_policy
 from agents.torch_threads import torch
 from agents.train.loop import Run
 from duel.errors import DuelError
+from duel.io.files import replacing_path
 from duel.plugins import BatchPlayer
 
 
@@ -215,8 +216,10 @@ def _save(model: SAC, out: Path, name: str, task: str) -> None:
     if name == "best":
         export_policy(model, out / "best.json", task)
     else:
-        atomic_write(out / "last.zip", lambda p: model.save(str(p)))
-        atomic_write(out / "last_buffer.pkl", lambda p: model.save_replay_buffer(str(p)))
+        with replacing_path(out / "last.zip") as p:
+            model.save(str(p))
+        with replacing_path(out / "last_buffer.pkl") as p:
+            model.save_replay_buffer(str(p))
 
 
 def train(

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import atomic_write, setting
+from agents.config import setting
 from agents.option_agent import check_option_file, default_checkpoint, option_file
 from agents.options import NAMES, REWARD_SETS
 from agents.selector import SelectorNet, load_selector, save_selector
@@ -63,6 +63,7 @@ from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256
 from duel.errors import DuelError, PluginError
+from duel.io.files import replacing_path
 from duel.plugins import load_agent, parse_spec
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
@@ -282,7 +283,8 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     ax.set(xlabel="training episodes", ylabel=f"success rate (per {CURVE_EVERY} episodes)", ylim=(0, 1.02), title=title)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    atomic_write(path, lambda p: fig.savefig(p, format="png"))
+    with replacing_path(path) as p:
+        fig.savefig(p, format="png")
     plt.close(fig)
 
 
@@ -576,7 +578,8 @@ def save_selector_state(learner: Reinforce, folder: Path, paths: list[str], with
     save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes})
     if with_state:
         state = learner.state()
-        atomic_write(folder / "state.pt", lambda p: torch.save(state, p))
+        with replacing_path(folder / "state.pt") as p:
+            torch.save(state, p)
 
 
 class EpisodeLog:

@@ -742,11 +742,12 @@ class _TournamentProgress:
         self.started = time.perf_counter()
 
     def __call__(self, line: dict, done: int, total: int) -> None:
+        from duel.arena.standings import points  # as every command's modules: loaded when used (start-up)
+
         self.played += 1
         for side in ("red", "blue"):
             agent = line[side]
-            won = 1.0 if line["winner"] == side else 0.5 if line["winner"] is None else 0.0
-            self.points[agent] = self.points.get(agent, 0.0) + won
+            self.points[agent] = self.points.get(agent, 0.0) + points(line["winner"], side)
             self.games[agent] = self.games.get(agent, 0) + 1
         leader = max(self.points, key=lambda a: self.points[a] / self.games[a])
         lead = f"{leader} {self.points[leader] / self.games[leader]:.0%}"

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
+from duel.sim.observation import PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Y_T, Z_M, Z_T, D, V
 from duel.sim.physics import DPHI, DTHETA, DV, THETA_MAX, clip, jit, wrap_angle
 
-X_M, Y_M, Z_M, X_T, Y_T, Z_T, V, V_T, THETA, PHI, D, Q_M, Q_T = range(13)
-"""Indices into the eq. 8 observation (rules §5)."""
+__all__ = ["PHI", "Q_M", "Q_T", "THETA", "V_T", "X_M", "X_T", "Y_M", "Y_T", "Z_M", "Z_T", "D", "V"]  # for agents
 
 
 def _clip(x, low: float, high: float):

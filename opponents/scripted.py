@@ -1,7 +1,7 @@
 """scripted: the paper's opponent (rules §11). It flies a timed programme of
 manoeuvres with noise on its controls, and turns onto its enemy whenever the
 enemy comes near its nose: within ``engage_deg`` of it and ``engage_range``
-metres, by default the reach of its threat zone (D_max, rules §4).
+metres, by default the reach of its threat zone (the game's D_max, rules §4).
 
 Why a range: an opponent that engages at any distance starts the training
 scene (Table 4) with its nose on red, and then no red can ever hold it in its
@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from duel.sim.physics import DPHI, DT, clip, jit
+from duel.sim.rules import DEFAULT_RULES
 from duel.steer import Q_M, THETA, X_T, Y_T, Z_T, D, V, aim, pitch_to, speed_to
 
 # (seconds, speed m/s, pitch deg, turn rate deg/s); the programme repeats.
@@ -49,14 +50,19 @@ class Scripted:
     """Timed manoeuvre programme plus control noise; engages an enemy near its nose."""
 
     def __init__(
-        self, programme=PROGRAMME, noise: float = 0.1, engage_deg: float = 30.0, engage_range: float = 3000.0, seed=None
+        self,
+        programme=PROGRAMME,
+        noise: float = 0.1,
+        engage_deg: float = 30.0,
+        engage_range: float | None = None,
+        seed=None,
     ):
         self.programme = np.array([tuple(map(float, leg)) for leg in programme]).reshape(-1, 4)
         if not len(self.programme) or (self.programme[:, 0] <= 0).any():
             raise ValueError("programme: legs of [seconds > 0, speed, pitch_deg, turn_deg_s]")
         self.noise = noise  # std of the Gaussian added to each control
         self.engage = math.radians(engage_deg)  # enemy this close to the nose: go for it
-        self.engage_range = engage_range
+        self.engage_range = engage_range  # None: the zone's reach in the game's rules
         self.reset(None, seed)
 
     def reset(self, side, seed):
@@ -81,7 +87,8 @@ class Scripted:
         noise = self.noise_block[np.arange(len(obs)), self.drawn]
         self.drawn += 1
         out = np.empty((len(obs), 3))
-        return fly(np.asarray(obs), self.clock, noise, self.programme, self.engage, self.engage_range, out)
+        reach = self.engage_range if self.engage_range is not None else (info.get("rules") or DEFAULT_RULES).d_max
+        return fly(np.asarray(obs), self.clock, noise, self.programme, self.engage, float(reach), out)
 
     def _grow(self, k):
         extra = k - len(self.clock)

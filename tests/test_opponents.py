@@ -98,6 +98,13 @@ def test_scripted_ignores_an_enemy_on_its_nose_beyond_its_engagement_range():
     assert np.degrees(near[-1, 1, 11]) < 3
 
 
+def test_scripted_engages_within_the_games_own_zone_reach():
+    # The same 5 km, in a game whose zone reaches 6 km: within reach, so blue turns onto red.
+    scenario = make_scenario(aircraft(0, 3, 0), aircraft(0, 3, 5, yaw_deg=-70), max_steps=100, d_max=6000.0)
+    history = fly("hold", "scripted[noise=0.0,programme=[[100, 80, 0, 0]]]", scenario, 30)
+    assert np.degrees(history[-1, 1, 11]) < 3
+
+
 @pytest.mark.parametrize("name", ["scripted", "evade"])
 def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
     from duel.arena.play import agent_seed, game_seeds

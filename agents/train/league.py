@@ -27,7 +27,6 @@ member's recent score, and a resumed run goes on with them.
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,10 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import atomic_write, setting
+from agents.config import setting
 from agents.policy_file import read_json
 from duel import bounds
+from duel.arena.standings import points
 from duel.errors import DuelError, PluginError
+from duel.io.files import write_json
 from duel.plugins import BatchPlayer
 
 WEIGHTINGS = {"hard": lambda p: (1.0 - p) ** 2, "var": lambda p: p * (1.0 - p), "uniform": np.ones_like}
@@ -282,9 +283,7 @@ def payoff(
     for line in lines:
         colour = "red" if line["red"] == me else "blue"
         member = named[line["blue"] if colour == "red" else line["red"]]
-        won = line.get("winner") == colour
-        drawn = line.get("winner") is None
-        tally.setdefault((member, line["scenario"], colour), []).append(1.0 if won else 0.5 if drawn else 0.0)
+        tally.setdefault((member, line["scenario"], colour), []).append(points(line.get("winner"), colour))
     for (member, scene, colour), scores in tally.items():
         table[member][scene][colour] = float(np.mean(scores))
     return table
@@ -322,7 +321,7 @@ def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:
     state["payoff"] = previous.get("payoff", []) if previous else []
     if table is not None:
         state["payoff"].append({"at": count, "table": table})
-    atomic_write(out / STATE, lambda p: p.write_text(json.dumps(state, indent=2) + "\n"))
+    write_json(out / STATE, state)
 
 
 def read_state(out: Path) -> dict | None:

@@ -27,8 +27,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from agents.config import as_flags, atomic_write, git_commit
+from agents.config import as_flags, git_commit
 from duel.errors import DuelError
+from duel.io.files import write_json
 
 PROVENANCE = "provenance.json"
 
@@ -176,7 +177,7 @@ class Run:
             wall_time_s=self.wall_time_s,
             env_steps_per_s=round(self.env_steps / max(self.wall_time_s, 1e-9), 1),
         )
-        atomic_write(self.out / PROVENANCE, lambda p: p.write_text(json.dumps(self.record, indent=2) + "\n"))
+        write_json(self.out / PROVENANCE, self.record)
 
 
 def previous_record(out: str | Path, trainer: str) -> dict:

@@ -54,9 +54,11 @@ from agents.train.loop import Run, previous_record
 from agents.train_selector import split_opponents
 from duel import bounds
 from duel.arena.evaluate import evaluate
+from duel.arena.standings import DRAW, LOSS, WIN
 from duel.errors import DuelError, PluginError
 from duel.plugins import BatchPlayer
 from duel.sim.core import SIDES
+from duel.sim.observation import Q_M, Q_T, D
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
 from duel.threads import check_threads, set_threads
@@ -314,7 +316,7 @@ class Games:
         else:
             ended = outcome != 0
             winner = _WINNER[outcome]
-            scores = np.where(winner == self.side_of, 1.0, np.where(winner == -1, 0.5, 0.0))
+            scores = np.where(winner == self.side_of, WIN, np.where(winner == -1, DRAW, LOSS))
             if ended.any():
                 for s in self.sides:
                     mine = self.side_of[ended] if s == -1 else s
@@ -352,7 +354,7 @@ class Games:
         if going_on.size:
             self.obs = self.env.restart(going_on)
             self.info.update(self.env.state_info())
-        return reward[None], ended, np.where(success, 1.0, np.where(failure, 0.0, 0.5))
+        return reward[None], ended, np.where(success, WIN, np.where(failure, LOSS, DRAW))
 
     def take_tally(self) -> dict:
         """The learner's win, draw and loss rates over the games that ended since the last call."""
@@ -364,10 +366,10 @@ class Games:
         if self.config.shaping == "none":
             return np.zeros((len(self.sides), self.config.games))
         mine = obs[np.arange(len(obs)), self.side_of][:, None] if self.sides == [-1] else obs[:, self.sides]
-        q = mine[..., 11:13].astype(np.float64)  # (games, sides, [q_m, q_t])
+        q = mine[..., [Q_M, Q_T]].astype(np.float64)  # (games, sides, [q_m, q_t])
         potential = (q[..., 1] - q[..., 0]) / np.pi
         if self.config.shaping == "angle_range":
-            potential -= np.minimum(mine[..., 10].astype(np.float64) / 10_000.0, 1.0)
+            potential -= np.minimum(mine[..., D].astype(np.float64) / 10_000.0, 1.0)
         return (self.config.shaping_scale * potential).T
 
     def _halves(self):

@@ -36,6 +36,15 @@ import numpy as np
 from duel.errors import DuelError
 from duel.sim.rules import OUTCOME_LABELS
 
+WIN, DRAW, LOSS = 1.0, 0.5, 0.0
+"""A game's points for a side: a win, a draw (nobody won: a timeout, a mutual capture, a collision), a loss."""
+
+
+def points(winner: str | None, side: str) -> float:
+    """What one game earns ``side``, from a results line's ``winner`` (a side, or None for a draw)."""
+    return WIN if winner == side else DRAW if winner is None else LOSS
+
+
 RESULTS = "results.jsonl"
 CONFIG = "tournament.json"
 """A results folder: the games one JSON line each, and the tournament that played them."""
@@ -271,10 +280,10 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
 def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
     """The standings of ``results`` (every agent that played, in ``agents``' order first), written to
     ``out/standings.json`` through a temporary file; returns them, best first."""
-    from duel.io.files import write_text
+    from duel.io.files import write_json
 
     table = standings(results, field(results, agents))
-    write_text(Path(out) / "standings.json", json.dumps([s.as_dict() for s in table], indent=2) + "\n")
+    write_json(Path(out) / "standings.json", [s.as_dict() for s in table])
     return table
 
 
@@ -509,8 +518,8 @@ def _weighed_wins(k: int, played: np.ndarray, weights: np.ndarray) -> np.ndarray
     batch = weights.shape[:-2]
     wins = np.zeros((int(np.prod(batch)), k * k))
     flat = weights.reshape(len(wins), len(played), 3)
-    np.add.at(wins.T, red * k + blue, (flat @ np.array([0.0, 0.5, 1.0])).T)  # red's share of each cell's games
-    np.add.at(wins.T, blue * k + red, (flat @ np.array([1.0, 0.5, 0.0])).T)
+    np.add.at(wins.T, red * k + blue, (flat @ np.array([LOSS, DRAW, WIN])).T)  # red's share of each cell's games
+    np.add.at(wins.T, blue * k + red, (flat @ np.array([WIN, DRAW, LOSS])).T)
     return wins.reshape(*batch, k, k)
 
 

@@ -45,7 +45,7 @@ from duel.arena.standings import (
     save_standings,
 )
 from duel.errors import DuelError
-from duel.io.files import write_text
+from duel.io.files import write_json
 from duel.plugins import load_agent, parse_spec, split_name
 
 LOCK = ".lock"
@@ -253,7 +253,7 @@ def _set_aside(out: Path) -> None:
 
 
 def _write_json(path: Path, data) -> None:
-    write_text(path, json.dumps(data, indent=2) + "\n")
+    write_json(path, data)
 
 
 def run(

@@ -6,6 +6,7 @@ there before. Every results file, recording, plot, checkpoint and description du
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -46,3 +47,8 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 __all__ = ["replacing", "replacing_path", "write_text"]
+
+
+def write_json(path: str | Path, data) -> Path:
+    """``data`` as indented JSON, the whole of ``path``, atomically."""
+    return write_text(path, json.dumps(data, indent=2) + "\n")

@@ -17,18 +17,11 @@ from numba import prange
 
 from duel.errors import DuelError
 from duel.sim.geometry import relate
+from duel.sim.observation import META_STATE_INDEX, OBS_FIELDS, OBS_SIZE, SIDES, STATE_FIELDS
 from duel.sim.physics import advance, direction, jit
 from duel.sim.rules import Rules, in_zone, judge
 from duel.threads import apply_numba, check_threads
 from duel.threads import threads as duel_threads
-
-SIDES = ("red", "blue")
-STATE_FIELDS = ("x", "y", "z", "v", "theta", "phi")
-OBS_FIELDS = ("x_m", "y_m", "z_m", "x_t", "y_t", "z_t", "v", "v_t", "theta", "phi", "d", "q_m", "q_t")
-"""The eq. 8 observation, rules §5 order; SI units (m, m/s, rad)."""
-OBS_SIZE = len(OBS_FIELDS)
-META_STATE_INDEX = (0, 1, 2, 6, 8, 9, 10, 11, 12)
-"""Where the eq. 6 meta-policy 9-vector sits inside the 13-vector."""
 
 
 @jit
