@@ -11,6 +11,7 @@ $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	rm -rf *.egg-info build  # left beside the sources, a stale one would shadow the venv's entry points
 	rm -f $(VENV)/.installed-* && touch $@
 
 # Ray (duel tournament --backend ray) is an extra: the tests of that backend need it, the demo does not.

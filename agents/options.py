@@ -86,7 +86,7 @@ def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray
     return np.concatenate([obs, opponent_attitude(info, side)], axis=-1).astype(np.float32)
 
 
-"""What an option's network reads from the observation (agents.features)."""
+"""What an option's network reads from the observation (agents.policies.features)."""
 
 
 def zones(obs: np.ndarray, rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:

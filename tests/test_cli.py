@@ -81,7 +81,9 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
         "scripted",
     ]
     scripted = next(line for line in lines if line.startswith("scripted"))
-    assert "[programme=[[20,80,0,0]," in scripted and "noise=0.1, engage_deg=30.0, engage_range=3000.0]" in scripted
+    assert (
+        "[programme=[[20,80,0,0]," in scripted and "noise=0.1, engage_deg=30.0, engage_range=unset]" in scripted
+    )  # unset: the game's D_max
     assert "[path, algo=unset, deterministic=true]" in next(line for line in lines if line.startswith("sb3"))
     assert '[checkpoint=shipped, play="greedy"]' in next(line for line in lines if line.startswith("pg_option "))
     main(["scenarios"])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import duel
-from agents.train_egreedy import train
+from agents.train.egreedy import train
 from duel.errors import DuelError
 
 

@@ -10,7 +10,7 @@ import pytest
 
 import duel
 from agents.train import league, ppo
-from agents.train_selector import train as train_selector
+from agents.train.selector import train as train_selector
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 

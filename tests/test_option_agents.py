@@ -13,11 +13,11 @@ import pytest
 import torch
 
 import duel
-from agents.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
+from agents.envs.supersuit_vec import sb3_vec_env
 from agents.options import NAMES
-from agents.policy_file import load_policy_file
-from agents.supersuit_vec import sb3_vec_env
-from agents.train_options import task_score
+from agents.policies.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
+from agents.policies.policy_file import load_policy_file
+from agents.train.sac_option import task_score
 from duel.errors import PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,8 +141,8 @@ def _edit(folder: Path, **changes) -> None:
 
 
 def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_path):
-    from agents.option_agent import OptionPolicy
-    from agents.train_options import train
+    from agents.policies.option_agent import OptionPolicy
+    from agents.train.sac_option import train
 
     train(
         "QP",
@@ -184,9 +184,9 @@ def test_training_refuses_unknown_names(args, message, tmp_path):
 def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from stable_baselines3 import SAC
 
-    from agents.option_agent import OptionPolicy
-    from agents.option_env import OptionVecEnv
-    from agents.train_options import train
+    from agents.envs.option_env import OptionVecEnv
+    from agents.policies.option_agent import OptionPolicy
+    from agents.train.sac_option import train
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
     first = train(
@@ -260,7 +260,7 @@ def test_ctrl_c_saves_and_exits(tmp_path):
 
 
 def mean_q_m(policy, games=32, steps=150):
-    from agents.option_env import OptionGames
+    from agents.envs.option_env import OptionGames
 
     env = OptionGames("QP", games, opponent="hold", seed=123)
     env.reset()
@@ -308,8 +308,8 @@ def test_supersuit_path_trains_a_shared_policy():
 
 
 def test_rule_option_switches_only_when_the_running_option_ends():
-    from agents.hierarchy import RuleOption
     from agents.options import NAMES, option_observation, situation
+    from agents.policies.hierarchy import RuleOption
 
     agent = duel.load_agent("rule_option")
     assert isinstance(agent, RuleOption)
@@ -365,8 +365,8 @@ def test_an_option_flying_blue_reads_reds_attitude():
 def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
     from stable_baselines3 import SAC
 
-    from agents.option_env import OptionVecEnv
-    from agents.train_options import demonstrate, plugin_policy
+    from agents.envs.option_env import OptionVecEnv
+    from agents.train.sac_option import demonstrate, plugin_policy
 
     env = OptionVecEnv("QP", 8, seed=3)
     model = SAC("MlpPolicy", env, buffer_size=1000, seed=0, device="cpu")
@@ -384,7 +384,7 @@ def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
 
 
 def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, monkeypatch):
-    import agents.train_options as training
+    import agents.train.sac_option as training
 
     met = []
     real_task_score = training.task_score
@@ -401,7 +401,7 @@ def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, mon
 
 
 def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_path):
-    from agents.train_options import train
+    from agents.train.sac_option import train
     from duel.errors import DuelError
 
     provenance = train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, demo_steps=64, progress=False)
@@ -420,7 +420,7 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
 
 
 def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
-    from agents.train_options import train
+    from agents.train.sac_option import train
 
     train(
         "QP",

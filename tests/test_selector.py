@@ -11,11 +11,11 @@ import pytest
 import torch
 
 import duel
-from agents.hierarchy import Hierarchy, rule_chooser
+from agents.envs.selector_env import FAILURE_RETURN, ChooserGames, episode_return
 from agents.options import NAMES, OPTION_STEPS, OPTIONS, option_ends, option_observation
-from agents.selector import LAYOUT, SelectorNet, load_selector, save_selector
-from agents.selector_env import FAILURE_RETURN, ChooserGames, episode_return
-from agents.train_selector import option_paths, reinforce_loss
+from agents.policies.hierarchy import Hierarchy, rule_chooser
+from agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
+from agents.train.selector import option_paths, reinforce_loss
 from duel.arena.evaluate import evaluate, play_batch, play_many
 from duel.arena.play import game_seeds
 from duel.errors import PluginError
@@ -312,7 +312,7 @@ def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
 
 
 def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
-    from agents.pipeline import run_pipeline
+    from agents.train.pipeline import run_pipeline
     from duel.errors import DuelError
 
     tiny = {
@@ -341,7 +341,7 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
 
 def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
     from agents.options import WITH_FLAT
-    from agents.pipeline import run_pipeline
+    from agents.train.pipeline import run_pipeline
 
     small = {
         "steps": 8192,
@@ -405,7 +405,7 @@ def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scr
 
 def test_shipped_selectors_provenance_names_their_commands_and_options():
     from agents.options import WITH_FLAT
-    from agents.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
+    from agents.policies.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
 
     provenance = json.loads((PAPER_SELECTOR / "provenance.json").read_text())
     assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
@@ -432,8 +432,8 @@ def test_shipped_egreedy_option_still_scores():
 def test_a_boolean_setting_is_a_switch_and_also_takes_the_provenance_spelling():
     import argparse
 
-    from agents.config import add_flags, overrides
-    from agents.train_selector import SelectorConfig
+    from agents.train.config import add_flags, overrides
+    from agents.train.selector import SelectorConfig
 
     parser = argparse.ArgumentParser()
     add_flags(parser, SelectorConfig)
@@ -466,7 +466,7 @@ def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
 
 
 def test_ppo_over_options_trains_a_selector_with_a_value_head(tmp_path):
-    from agents.train_selector import train
+    from agents.train.selector import train
 
     out = tmp_path / "ppo"
     record = train(

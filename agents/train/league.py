@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import setting
-from agents.policy_file import read_json
+from agents.policies.policy_file import read_json
+from agents.train.config import setting
 from duel import bounds
 from duel.arena.standings import points
 from duel.errors import DuelError, PluginError

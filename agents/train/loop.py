@@ -27,7 +27,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from agents.config import as_flags, git_commit
+from agents.train.config import as_flags, git_commit
 from duel.errors import DuelError
 from duel.io.files import write_json
 

@@ -3,7 +3,7 @@
 CleanRL's ``ppo_continuous_action.py`` on :func:`duel.batch_env`, with no Python
 per game: ``games`` games step together, the opponents' plug-ins fly their
 share of them through ``act_batch``, and the rollout buffers are allocated once
-and written in place. The policy (:class:`agents.ppo_agent.PPONet`) reads the
+and written in place. The policy (:class:`agents.policies.ppo_agent.PPONet`) reads the
 15-vector of the options through running-normalised ``heading`` features; its
 actions are a Gaussian squashed by tanh; GAE, the clipped objective and
 advantage normalisation as in CleanRL.
@@ -34,8 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import duel
-from agents.config import setting
-from agents.option_env import SituationStarts, VisitedStarts
+from agents.envs.option_env import SituationStarts, VisitedStarts
 from agents.options import (
     NAMES,
     OPTION_STEPS,
@@ -46,12 +45,13 @@ from agents.options import (
     prior_problem,
     with_prior,
 )
-from agents.policy_file import widths_problem
-from agents.ppo_agent import PPONet, load_policy, save_policy
+from agents.policies.policy_file import widths_problem
+from agents.policies.ppo_agent import PPONet, load_policy, save_policy
 from agents.torch_threads import torch
 from agents.train import league
+from agents.train.config import setting
 from agents.train.loop import Run, previous_record
-from agents.train_selector import split_opponents
+from agents.train.selector import split_opponents
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.standings import DRAW, LOSS, WIN
@@ -568,7 +568,7 @@ def train(
 def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
     """An option's task success against every evaluation opponent, on held-out starts in its situation;
     ``score`` is the mean, ``worst_score`` the lowest."""
-    from agents.train_options import task_score
+    from agents.train.sac_option import task_score
 
     cells = {
         f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)

@@ -1,7 +1,7 @@
 """The semi-Markov view of whole games that an option chooser learns from (paper §3.2).
 
 :class:`ChooserGames` plays n games at once on :func:`duel.batch_env`: red is
-the hierarchy (:class:`agents.hierarchy.Hierarchy`, the four options batched
+the hierarchy (:class:`agents.policies.hierarchy.Hierarchy`, the four options batched
 in torch) with the chooser being trained, blue a plug-in or a mix of them.
 Each :meth:`ChooserGames.step` reports the decision points (the option
 observation, the option chosen, the game's clock) and the games that ended,
@@ -27,18 +27,21 @@ games restart at once, from the batch env's next start; episode number e
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 import duel
-from agents.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from agents.options import FLAT, OPTIONS, option_names, terms
-from agents.train.league import LeagueOpponents
+from agents.policies.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from duel.arena.play import agent_seed
 from duel.arena.standings import DRAW, LOSS, WIN
 from duel.plugins import BatchPlayer
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
+
+if TYPE_CHECKING:  # the league's player is handed in by its trainer; an env imports no trainer
+    from agents.train.league import LeagueOpponents
 
 FAILURE_RETURN = -3.0
 """Eq. 9: the return of every decision of an episode that did not capture."""
@@ -112,7 +115,7 @@ class ChooserGames:
         self,
         chooser: Chooser,
         option_paths: list[str],
-        opponents: list[str],
+        opponents: list[str] | LeagueOpponents,
         n: int,
         scenario: str = "training",
         seed: int = 0,
@@ -125,15 +128,16 @@ class ChooserGames:
         self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
         names = option_names(len(option_paths))
         self.red = Hierarchy(chooser, options=OptionSet(dict(zip(names, option_paths)), names))
-        self.blue = opponents if isinstance(opponents, LeagueOpponents) else Opponents(opponents, n)
+        # A list of plug-in specs, or one player for every game that is told how each ended (the league's).
+        self.blue = Opponents(opponents, n) if isinstance(opponents, list) else opponents
         self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing
         self.next_episode = first_episode + n
         self.obs, self.info = self.env.reset()
         self.red.reset("red", seed)
-        if isinstance(self.blue, LeagueOpponents):
-            self.blue.reset(list(self._blue_seeds()))
-        else:
+        if isinstance(self.blue, Opponents):
             self.blue.reset(self._blue_seeds())
+        else:
+            self.blue.reset(list(self._blue_seeds()))
         self.reward_sum = np.zeros(n)
         self.clock = np.zeros(n, dtype=np.int64)
         self._actions = np.zeros((n, 2, 3))
@@ -161,9 +165,9 @@ class ChooserGames:
             self.red.reset_games(ended, None)
             self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
             self.next_episode += ended.size
-            if isinstance(self.blue, LeagueOpponents):
+            if isinstance(self.blue, Opponents):
+                self.blue.reset(self._blue_seeds(), games=ended)
+            else:
                 self.blue.finished(ended, np.where(success, WIN, np.where(draw, DRAW, LOSS)))
                 self.blue.reset(list(self._blue_seeds()[ended]), games=ended)
-            else:
-                self.blue.reset(self._blue_seeds(), games=ended)
         return Events(*decisions, ended, success, draw, returns, steps)

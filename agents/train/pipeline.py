@@ -1,9 +1,9 @@
 """The whole PG-option pipeline from nothing: ``duel train pg-option --preset fast --seed 0 --out DIR``.
 
 ``fast`` and ``paper``: stage 1 trains the four options with SAC
-(:mod:`agents.train_options`), two at a time, one per core, each with the
+(:mod:`agents.train.sac_option`), two at a time, one per core, each with the
 settings the shipped option was trained with; stage 2 trains the selector on
-them (:mod:`agents.train_selector`) with the settings of the shipped
+them (:mod:`agents.train.selector`) with the settings of the shipped
 selector's first stage (``SELECTOR_STAGES``).
 
 ``league``: stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
@@ -34,9 +34,9 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-from agents.config import git_commit
-from agents.option_agent import option_file
 from agents.options import NAMES
+from agents.policies.option_agent import option_file
+from agents.train.config import git_commit
 from duel.errors import DuelError
 from duel.io.files import write_json
 
@@ -89,7 +89,7 @@ def _option_done(folder: Path, total_steps: int | None) -> bool:
 
 def _train_option(job: tuple) -> dict:
     name, preset, seed, folder, settings = job
-    from agents.train_options import train
+    from agents.train.sac_option import train
     from duel.threads import set_threads
 
     set_threads(1)  # one core per option: the two run side by side
@@ -171,8 +171,8 @@ def run_pipeline(
     ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
     fifth option) replace the preset's settings of a stage (a short run in the tests, say).
     """
-    from agents.train_selector import PRESETS as SELECTOR_PRESETS
-    from agents.train_selector import train as train_selector
+    from agents.train.selector import PRESETS as SELECTOR_PRESETS
+    from agents.train.selector import train as train_selector
 
     if preset not in OPTION_STAGES or preset not in SELECTOR_PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(OPTION_STAGES)}")

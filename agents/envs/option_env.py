@@ -10,7 +10,7 @@ Two faces sit on it:
 
 | | |
 |---|---|
-| observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`agents.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
+| observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`agents.policies.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
 | action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus twice this one, clipped (:func:`agents.options.with_prior`) |
 | reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set; ``corrected`` sizes its terminal values for the discount ``gamma`` the learner uses |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |

@@ -559,7 +559,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
     import gymnasium as gym
 
-    from agents.policy_file import tensors_of, torch_zip_problem, weights_limit
+    from agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit
     from agents.torch_threads import torch
 
     spaces = (

@@ -13,7 +13,7 @@ SB3 zip (``last.zip``) serves ``--resume`` alone.
 | ``format`` | ``"duel-option-policy"``, version ``1`` |
 | ``task`` | the option (AG, QE, SC, QP) or FLAT |
 | ``observation_size`` | 15, or 13 for a policy that reads the eq. 8 vector alone |
-| ``state`` | the features it reads (:mod:`agents.features`) |
+| ``state`` | the features it reads (:mod:`agents.policies.features`) |
 | ``net_arch`` | hidden widths of the actor (ReLU between) |
 | ``prior`` | the controller whose actions it corrects (one of :data:`agents.options.PRIORS`), or null |
 | ``weights`` | the weights file, beside it, and its SHA-256 |
@@ -35,8 +35,8 @@ import gymnasium as gym
 import numpy as np
 from torch import nn
 
-from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
+from agents.policies.features import OptionFeatures
 from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError

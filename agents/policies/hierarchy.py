@@ -15,7 +15,7 @@ handed to the options too) and their rows of the info. Three ship:
 | plug-in | chooser |
 |---|---|
 | ``rule_option`` | the expert rules: the option whose situation we are in |
-| ``pg_option`` | the policy-gradient selector (:mod:`agents.selector`) |
+| ``pg_option`` | the policy-gradient selector (:mod:`agents.policies.selector`) |
 | ``egreedy_option`` | SMDP Q-learning over options, greedy at play time |
 """
 
@@ -25,7 +25,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from agents.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
 from agents.options import (
     NAMES,
     OBS_SIZE,
@@ -37,7 +36,8 @@ from agents.options import (
     side_index,
     situation,
 )
-from agents.policy_file import policy_files
+from agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
+from agents.policies.policy_file import policy_files
 from duel.sim.rules import Rules
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]

@@ -12,7 +12,7 @@ flies another. It plays either colour. As data, never code:
 | ``weights`` | the weights file beside it and its SHA-256, read with ``torch.load(weights_only=True)`` |
 
 The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
-and heading) through the ``heading`` features of :mod:`agents.features` (the
+and heading) through the ``heading`` features of :mod:`agents.policies.features` (the
 opponent in our own frame), normalised by running statistics kept with the
 weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
 """
@@ -25,13 +25,13 @@ import gymnasium as gym
 import numpy as np
 from torch import nn
 
-from agents.features import OptionFeatures
 from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
-from agents.policy_file import load_weights, policy_files, read_description, widths_problem, write_description
+from agents.policies.features import OptionFeatures
+from agents.policies.policy_file import load_weights, policy_files, read_description, widths_problem, write_description
 from agents.torch_threads import torch
 
 FORMAT, VERSION = "duel-ppo-policy", 1
-CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "PPO"
+CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "PPO"
 
 
 def _mlp(width: int, hidden: tuple[int, ...], out: int, last_gain: float) -> nn.Sequential:

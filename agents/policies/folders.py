@@ -17,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from agents.options import NAMES
-from agents.policy_file import read_json
+from agents.policies.policy_file import read_json
 from duel.errors import PluginError
 
 

@@ -3,7 +3,7 @@ one learned option flown for the whole game.
 
 ``duel run --red option-QP --blue scripted`` loads the shipped policy
 (``agents/checkpoints/QP/best.json`` and its weights, data only: see
-:mod:`agents.policy_file`); ``option-QP[checkpoint=path/to/best.json]`` (or the
+:mod:`agents.policies.policy_file`); ``option-QP[checkpoint=path/to/best.json]`` (or the
 folder holding it) loads another. The agent's ``option`` attribute names the
 option, so every recorded game shows it on the option timeline.
 """
@@ -17,7 +17,7 @@ import numpy as np
 from stable_baselines3 import SAC
 
 from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from agents.policy_file import (
+from agents.policies.policy_file import (
     OBSERVATION_SIZES,
     check_policy_file,
     load_policy_file,
@@ -25,14 +25,14 @@ from agents.policy_file import (
     read_description,
     read_json,
 )
-from agents.ppo_agent import FORMAT as PPO_FORMAT
-from agents.ppo_agent import description_problem as ppo_problem
-from agents.ppo_agent import load_policy as load_ppo_policy
-from agents.ppo_agent import net_of as ppo_net
+from agents.policies.ppo_agent import FORMAT as PPO_FORMAT
+from agents.policies.ppo_agent import description_problem as ppo_problem
+from agents.policies.ppo_agent import load_policy as load_ppo_policy
+from agents.policies.ppo_agent import net_of as ppo_net
 from agents.torch_threads import torch
 from duel.errors import PluginError
 
-CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
 def default_checkpoint(option: str) -> Path:
@@ -119,7 +119,7 @@ def is_ppo_option(path: Path) -> bool:
 
 
 def check_option_file(path: str | Path) -> None:
-    """An option's description and weights checked (:mod:`agents.policy_file`), nothing built or loaded."""
+    """An option's description and weights checked (:mod:`agents.policies.policy_file`), nothing built or loaded."""
     path = option_file(path)
     if is_ppo_option(path):
         read_description(path, ppo_problem, ppo_net)

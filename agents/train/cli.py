@@ -28,7 +28,7 @@ class LazyFlags(argparse.ArgumentParser):
             return
         import importlib
 
-        from agents.config import add_flags
+        from agents.train.config import add_flags
 
         module_name, config, skip, presets = self._flags
         self._flags = None
@@ -114,7 +114,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     )
     option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")
     option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
-    option.flags_from("agents.train_options", "Preset", skip="FLAGGED")
+    option.flags_from("agents.train.sac_option", "Preset", skip="FLAGGED")
     option.set_defaults(func=cmd_train_option)
 
     selector = what.add_parser(
@@ -127,7 +127,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     )
     selector.add_argument("--init", help="selector folder whose weights training starts from (same options)")
     selector.add_argument("--resume", action="store_true", help="go on from OUT/last")
-    selector.flags_from("agents.train_selector", "SelectorConfig", presets=True)
+    selector.flags_from("agents.train.selector", "SelectorConfig", presets=True)
     selector.set_defaults(func=cmd_train_selector)
 
     egreedy = what.add_parser(
@@ -139,7 +139,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     egreedy.add_argument(
         "--options", help="folder holding AG/best.json ... QP/best.json (default: the shipped options)"
     )
-    egreedy.flags_from("agents.train_egreedy", "EGreedyConfig")
+    egreedy.flags_from("agents.train.egreedy", "EGreedyConfig")
     egreedy.set_defaults(func=cmd_train_egreedy)
 
     ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
@@ -218,8 +218,8 @@ def cmd_exploit(args) -> int:
 
 
 def cmd_train_option(args) -> int:
-    from agents.config import overrides
-    from agents.train_options import FLAGGED, Preset, train
+    from agents.train.config import overrides
+    from agents.train.sac_option import FLAGGED, Preset, train
 
     provenance = train(
         args.option,
@@ -253,8 +253,8 @@ def cmd_train_option(args) -> int:
 
 
 def cmd_train_selector(args) -> int:
-    from agents.config import overrides
-    from agents.train_selector import SelectorConfig, train
+    from agents.train.config import overrides
+    from agents.train.selector import SelectorConfig, train
 
     provenance = train(
         args.preset,
@@ -269,7 +269,7 @@ def cmd_train_selector(args) -> int:
 
 
 def cmd_train_ppo(args) -> int:
-    from agents.config import overrides
+    from agents.train.config import overrides
     from agents.train.ppo import PPOConfig, train
     from duel.threads import threads
 
@@ -294,8 +294,8 @@ def cmd_train_ppo(args) -> int:
 
 
 def cmd_train_egreedy(args) -> int:
-    from agents.config import overrides
-    from agents.train_egreedy import EGreedyConfig, train
+    from agents.train.config import overrides
+    from agents.train.egreedy import EGreedyConfig, train
 
     provenance = train(args.preset, args.seed, args.out, options=args.options, **overrides(args, EGreedyConfig))
     return _print_chooser_summary(provenance)
@@ -321,8 +321,8 @@ def _print_chooser_summary(provenance: dict) -> int:
 def cmd_export_policy(args) -> int:
     from pathlib import Path
 
-    from agents.option_agent import load_checkpoint
-    from agents.policy_file import export_policy
+    from agents.policies.option_agent import load_checkpoint
+    from agents.policies.policy_file import export_policy
 
     source = Path(args.zip)
     path = export_policy(
@@ -333,7 +333,7 @@ def cmd_export_policy(args) -> int:
 
 
 def cmd_train_pg_option(args) -> int:
-    from agents.pipeline import run_pipeline
+    from agents.train.pipeline import run_pipeline
 
     print(json.dumps(run_pipeline(args.preset, args.seed, args.out, resume=args.resume)))
     return 0

@@ -5,7 +5,7 @@ of an episode (eq. 9), the loss (eq. 15), then :func:`train`, one loop over
 batched game steps.
 
 Many games are played at once on :func:`duel.batch_env`; red is the
-hierarchy (:class:`agents.hierarchy.Hierarchy`) with the four trained options
+hierarchy (:class:`agents.policies.hierarchy.Hierarchy`) with the four trained options
 evaluated batched in torch, its chooser sampling the selector's softmax. Each
 game records its decisions (the option observation at the moment and the
 option chosen); when it ends, every decision of the episode gets the
@@ -51,13 +51,13 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import setting
-from agents.option_agent import check_option_file, default_checkpoint, option_file
+from agents.envs.selector_env import ChooserGames
 from agents.options import NAMES, REWARD_SETS
-from agents.selector import SelectorNet, load_selector, save_selector
-from agents.selector_env import ChooserGames
+from agents.policies.option_agent import check_option_file, default_checkpoint, option_file
+from agents.policies.selector import SelectorNet, load_selector, save_selector
 from agents.torch_threads import torch
 from agents.train import league
+from agents.train.config import setting
 from agents.train.loop import Run
 from duel import bounds
 from duel.arena.evaluate import evaluate

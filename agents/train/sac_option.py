@@ -20,7 +20,7 @@ Presets (rules §9, paper Table 3):
 
 Output folder: ``last.zip`` (model + replay buffer ``last_buffer.pkl``, for
 ``--resume``), ``best.json`` + ``best.pt`` (the best evaluation's policy, as data: what the
-plug-ins load, :mod:`agents.policy_file`), ``provenance.json`` and
+plug-ins load, :mod:`agents.policies.policy_file`), ``provenance.json`` and
 ``tb/`` (TensorBoard). Every file is written beside its name and moved into
 place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 """
@@ -36,13 +36,13 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-from agents.config import as_flags, setting
-from agents.features import OptionFeatures
-from agents.option_agent import OptionPolicy, load_checkpoint
-from agents.option_env import OptionGames, OptionVecEnv
+from agents.envs.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
-from agents.policy_file import export_policy
+from agents.policies.features import OptionFeatures
+from agents.policies.option_agent import OptionPolicy, load_checkpoint
+from agents.policies.policy_file import export_policy
 from agents.torch_threads import torch
+from agents.train.config import as_flags, setting
 from agents.train.loop import Run
 from duel.errors import DuelError
 from duel.io.files import replacing_path
@@ -63,7 +63,7 @@ class Preset:
     target_entropy: float = setting(-3.0, "SAC's target entropy")
     ent_coef: str = setting("auto_1.0", "SAC's entropy coefficient (auto_X: learnt, from X)")
     net_arch: tuple = setting((256, 256), "hidden layer widths of actor and critics, comma-separated")
-    state: str = setting("heading", "what the policy reads from the observation (agents.features)")
+    state: str = setting("heading", "what the policy reads from the observation (agents.policies.features)")
     total_steps: int = setting(200_000, "env steps in all, all games together")
     eval_every: int = setting(20_000, "env steps between evaluations and checkpoints")
     eval_episodes: int = setting(100, "task episodes per evaluation")
@@ -120,7 +120,7 @@ def play_task(
 ) -> dict[str, np.ndarray]:
     """Fly ``episodes`` seeded starts of the option's task once each; per episode, how it went.
 
-    ``policy`` is a batched controller (an :class:`~agents.option_agent.OptionPolicy`)
+    ``policy`` is a batched controller (an :class:`~agents.policies.option_agent.OptionPolicy`)
     or a plug-in name (the baselines): either flies the actions it returns. Every
     policy played with the same seed meets the same starts and opponents.
     Returns arrays over the episodes: ``start_obs`` (the option observation at
@@ -357,7 +357,7 @@ def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
             "net_arch": list(config.net_arch),
         },
     )
-    model.option_prior = prior  # saved with the model: agents.option_agent.OptionPolicy reads it
+    model.option_prior = prior  # saved with the model: agents.policies.option_agent.OptionPolicy reads it
     return model
 
 

@@ -2,10 +2,10 @@
 
 The selector is a small torch network: the option observation (the eq. 8
 13-vector and the opponent's pitch and heading, as the options read it) goes
-through the options' own feature layer (:mod:`agents.features`) and two hidden
+through the options' own feature layer (:mod:`agents.policies.features`) and two hidden
 layers to one logit per option, a softmax over AG, QE, SC, QP (and FLAT, a
 whole-game policy, when the selector has a fifth option). It is asked only
-when the running option has terminated (:class:`agents.hierarchy.Hierarchy`).
+when the running option has terminated (:class:`agents.policies.hierarchy.Hierarchy`).
 
 | | |
 |---|---|
@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 from torch import nn
 
-from agents.features import OptionFeatures
-from agents.hierarchy import Hierarchy
-from agents.option_agent import CHECKPOINTS, check_option_file
 from agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
-from agents.policy_file import (
+from agents.policies.features import OptionFeatures
+from agents.policies.hierarchy import Hierarchy
+from agents.policies.option_agent import CHECKPOINTS, check_option_file
+from agents.policies.policy_file import (
     check_weights_file,
     expected_tensors,
     load_weights,
@@ -63,7 +63,7 @@ class SelectorNet(nn.Module):
 
     def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading", outputs: int = len(NAMES)):
         super().__init__()
-        from agents.option_env import observation_space
+        from agents.envs.option_env import observation_space
 
         self.features = OptionFeatures(observation_space(), state)
         layers, width = [], self.features.features_dim
@@ -124,7 +124,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the
     ε-greedy baseline's option values); a folder of the other kind is refused.
     Every field is checked, and so are the four options' own descriptions and
-    weights files (:func:`agents.policy_file.check_policy_file`), before any
+    weights files (:func:`agents.policies.policy_file.check_policy_file`), before any
     network is built or any weights read.
     """
     folder = Path(folder)
