@@ -49,6 +49,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from duel.actions import ACTION_SIZE, first_not_finite, numbers
 from duel.errors import DecisionOverTime, PluginError, UserInterrupt
 
 ENTRY_POINT_GROUP = "duel.agents"
@@ -385,17 +386,17 @@ class Player:
 
     def act(self, obs: np.ndarray, info: dict, step: int) -> np.ndarray:
         action = _guarded(f"{self.name} ({self.side})", f"act at step {step}", self.agent.act, obs, info)
-        try:
-            action = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
+        values = numbers(action)
+        if values is None:
             raise PluginError(
                 f"{self.name} ({self.side}) at step {step}: act returned {type(action).__name__}, not numbers"
-            ) from None
-        if action.shape != (3,):
+            )
+        action = values
+        if action.shape != (ACTION_SIZE,):
             raise PluginError(
                 f"{self.name} ({self.side}) at step {step}: act returned shape {action.shape}, expected (3,)"
             )
-        if not np.isfinite(action).all():
+        if first_not_finite(action) >= 0:
             raise PluginError(
                 f"{self.name} ({self.side}) at step {step}: act returned a non-finite action {action.tolist()}"
             )
@@ -482,18 +483,20 @@ class BatchPlayer:
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
         if self.batched:
-            actions = np.asarray(
-                _guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch, obs, info),
-                dtype=np.float64,
-            )
+            returned = _guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch, obs, info)
+            actions = numbers(returned)
+            if actions is None:
+                raise PluginError(
+                    f"{self.name} ({self.side}): act_batch returned {type(returned).__name__}, not numbers"
+                )
         else:
             actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
-        if actions.shape != (self.k, 3):
+        if actions.shape != (self.k, ACTION_SIZE):
             raise PluginError(
                 f"{self.name} ({self.side}): act_batch returned shape {actions.shape}, expected {(self.k, 3)}"
             )
-        if not np.isfinite(actions).all():
-            game = int(np.argwhere(~np.isfinite(actions).all(axis=1))[0, 0])
+        game = first_not_finite(actions)
+        if game >= 0:
             raise PluginError(f"{self.name} ({self.side}): non-finite action in game {game}")
         return actions
 
@@ -501,10 +504,13 @@ class BatchPlayer:
         from duel.envs.env import game_info  # here: listing or naming agents must not start the simulation's imports
 
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
-        action = np.asarray(
-            _guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one), dtype=np.float64
-        )
-        if action.shape != (3,):
+        returned = _guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one)
+        action = numbers(returned)
+        if action is None:
+            raise PluginError(
+                f"{self.name} ({self.side}) in game {g}: act returned {type(returned).__name__}, not numbers"
+            )
+        if action.shape != (ACTION_SIZE,):
             raise PluginError(
                 f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)"
             )

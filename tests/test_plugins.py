@@ -27,6 +27,17 @@ class NotFinite:
     def act(self, obs, info):
         return np.array([0.0, np.nan if info["step"] >= 3 else 0.0, 0.0])
 
+class Strings:
+    def act(self, obs, info):
+        return ["0.5", "0", "0"]
+
+class BatchStrings:
+    def act(self, obs, info):
+        return np.zeros(3)
+
+    def act_batch(self, obs, info):
+        return np.full((len(obs), 3), "0")
+
 class NoAct:
     pass
 
@@ -96,11 +107,25 @@ def test_objects_without_act_and_instances_with_parameters_are_refused(bad_file)
         ("Raises", r"Raises \(red\): act at step 6 raised RuntimeError: boom"),
         ("WrongShape", r"WrongShape \(red\) at step 1: act returned shape \(2,\), expected \(3,\)"),
         ("NotFinite", r"NotFinite \(red\) at step 4: act returned a non-finite action"),
+        ("Strings", r"Strings \(red\) at step 1: act returned list, not numbers"),
     ],
 )
 def test_misbehaving_act_names_plugin_side_and_step(bad_file, attr, message):
     with pytest.raises(PluginError, match=message):
         play_game(f"{bad_file}:{attr}", "hold", "training", seed=0)
+
+
+def test_the_batch_adapter_refuses_what_is_not_finite_numbers(bad_file):
+    from duel.plugins import BatchPlayer
+
+    obs, info = duel.batch_env(4, seed=0).reset()
+    with pytest.raises(PluginError, match=r"BatchStrings \(red\): act_batch returned ndarray, not numbers"):
+        BatchPlayer(f"{bad_file}:BatchStrings", "red", 4).act(obs[:, 0], info)
+    with pytest.raises(PluginError, match=r"Strings \(red\) in game 0: act returned list, not numbers"):
+        BatchPlayer(f"{bad_file}:Strings", "red", 4).act(obs[:, 0], info)
+    late = BatchPlayer(f"{bad_file}:NotFinite", "red", 4)
+    with pytest.raises(PluginError, match=r"NotFinite \(red\): non-finite action in game 0"):
+        late.act(obs[:, 0], {**info, "step": np.full(4, 3)})
 
 
 class SeedSpy:

@@ -47,12 +47,12 @@ ended).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 
 from duel import bounds
+from duel.actions import first_not_finite
 from duel.envs.env import (
     StepReward,
     action_space,
@@ -142,7 +142,7 @@ class BatchEnv:
         if actions.shape != (self.n, 2, 3):
             raise ActionError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
         np.copyto(self._actions, actions)
-        bad = _first_not_finite(self._actions)
+        bad = first_not_finite(self._actions)  # one per side of each game: game * 2 + side
         if bad >= 0:
             game, side = divmod(bad, 2)
             raise ActionError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
@@ -272,17 +272,6 @@ def _score(outcome, steps, table, outcome_out, rewards, terminated, truncated, e
         episode_steps[i] = steps[i] if code != Outcome.NONE else 0
         ended += code != Outcome.NONE
     return ended
-
-
-@jit
-def _first_not_finite(actions):
-    """The first (game * 2 + side) whose action is not finite, or -1."""
-    for i in range(actions.shape[0]):
-        for side in range(2):
-            for k in range(3):
-                if not math.isfinite(actions[i, side, k]):
-                    return i * 2 + side
-    return -1
 
 
 # (red, blue) terminal reward of every outcome code: the table of duel.envs.env.terminal_rewards.

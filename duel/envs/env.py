@@ -99,6 +99,7 @@ from gymnasium import logger as gymnasium_logger
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from duel.actions import first_not_finite, numbers
 from duel.envs.render import RENDER_MODES, LiveRecording, check_render_mode, game_frame
 from duel.errors import ActionError, DuelError
 from duel.sim import physics
@@ -118,16 +119,6 @@ def observation_space() -> spaces.Box:
     low = np.array([-inf] * 6 + [physics.V_MIN] * 2 + [-physics.THETA_MAX, -math.pi, 0.0, 0.0, 0.0])
     high = np.array([inf] * 6 + [physics.V_MAX] * 2 + [physics.THETA_MAX, math.pi, inf, math.pi, math.pi])
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), (OBS_SIZE,), np.float32)
-
-
-def numbers(values) -> np.ndarray | None:
-    """``values`` as a float64 array if they are integers or floats, else None: numpy would also turn
-    ``"0.5"`` and ``True`` into floats, and an action of strings or booleans is a caller's mistake."""
-    try:
-        array = np.asarray(values)
-    except (TypeError, ValueError):  # ragged nesting
-        return None
-    return array.astype(np.float64, copy=False) if array.dtype.kind in "iuf" else None
 
 
 def batch_numbers(actions) -> np.ndarray:
@@ -156,7 +147,7 @@ def check_action(action, side: str) -> list[float]:
         raise ActionError(f"{side}: action is not numeric: {action!r}")
     if values.shape != (3,):
         raise ActionError(f"{side}: action has shape {values.shape}, expected (3,)")
-    if not np.isfinite(values).all():
+    if first_not_finite(values) >= 0:
         raise ActionError(f"{side}: action is not finite: {values.tolist()}")
     return values.tolist()
 

@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from duel import bounds
+from duel.actions import first_not_finite
 from duel.envs.batch import BatchEnv
 from duel.envs.env import StepReward, action_space, batch_numbers, check_step_reward, observation_space
 from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE
@@ -93,8 +94,8 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         # Exactly one action per game: numpy would broadcast (3,), (1, 3) or a scalar to every game.
         if actions.shape != self._action_shape:
             raise ActionError(f"actions have shape {actions.shape}, expected {self._action_shape}: one action per game")
-        if not np.isfinite(actions).all():
-            game = np.flatnonzero(~np.isfinite(actions).all(axis=1))[0]
+        game = first_not_finite(actions)
+        if game >= 0:
             raise ActionError(f"game {game}: action is not finite: {actions[game].tolist()}")
         self._actions[:, self._me] = actions
         self._actions[:, 1 - self._me] = self.opponent.act(self._obs[:, 1 - self._me], self._info)
