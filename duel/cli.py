@@ -20,6 +20,7 @@ from pathlib import Path
 # that `duel --help`, `duel agents` and `duel standings` start at once.
 from duel import bounds
 from duel.errors import DuelError, catch_termination, catch_user_interrupt
+from duel.plugins import split_agents
 from duel.threads import check_threads, set_threads, threads
 
 DEMO_HINT = "replay it with: duel replay {path}   (no display? add --web and open the printed address)"
@@ -491,20 +492,6 @@ def cmd_eval(args) -> int:
     if args.plot is not None:
         print(f"plot: {args.plot}")
     return 0
-
-
-def split_agents(text: str) -> list[str]:
-    """Split on the commas that are not inside an agent's [parameters]."""
-    parts, depth, current = [], 0, ""
-    for char in text:
-        depth += {"[": 1, "]": -1}.get(char, 0)
-        if char == "," and depth == 0:
-            parts.append(current.strip())
-            current = ""
-        else:
-            current += char
-    parts.append(current.strip())
-    return [p for p in parts if p]
 
 
 def cmd_tournament(args) -> int:

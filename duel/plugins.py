@@ -79,6 +79,21 @@ class AgentSpec:
 _SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.DOTALL)
 
 
+def split_agents(text: str) -> list[str]:
+    """A comma-separated list of agents (or scenarios) as its items: the commas inside an agent's
+    [parameters] do not split."""
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parts.append(current.strip())
+            current = ""
+        else:
+            current += char
+    parts.append(current.strip())
+    return [p for p in parts if p]
+
+
 def parse_spec(text: str) -> AgentSpec:
     """``"scripted[noise=0.3]"`` -> ``AgentSpec("scripted", {"noise": 0.3})``."""
     match = _SPEC.match(text.strip())

@@ -16,6 +16,7 @@ import pytest
 from duel.arena.standings import RESULTS, bradley_terry_elo, standings, win_matrix
 from duel.arena.tournament import Tournament, run
 from duel.errors import DuelError
+from duel.plugins import split_agents
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULTY = Path(__file__).resolve().parent / "plugins" / "faulty.py"
@@ -295,8 +296,6 @@ def test_tournament_and_standings_end_with_one_json_object_when_asked(tmp_path):
 
 
 def test_agent_lists_split_outside_brackets_only():
-    from duel.cli import split_agents
-
     assert split_agents("scripted[noise=0.2,engage_deg=20.0], hold,pursuit") == [
         "scripted[noise=0.2,engage_deg=20.0]",
         "hold",

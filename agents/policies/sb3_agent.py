@@ -66,7 +66,7 @@ class SB3Agent:
     """A Stable-Baselines3 model trained on duel/Duel-v0 (sb3[path="model.zip"])."""
 
     def __init__(self, path: str, algo: str | None = None, deterministic: bool = True):
-        from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE
+        from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE  # the env face (gymnasium) with a model only
 
         source = Path(path)
         if not source.is_file():
@@ -126,7 +126,7 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
     """The statistics saved beside ``model``; None if there are none. A model with only a pickled
     ``VecNormalize`` beside it is refused: flown on raw observations it would fly blind, and the pickle is
     never loaded."""
-    from duel.envs.sb3 import normalization_path
+    from duel.envs.sb3 import normalization_path  # SB3's face loads with a model, not with the plug-in's name
 
     path = normalization_path(model)
     if not path.is_file():
@@ -557,6 +557,7 @@ def _shown(value) -> str:
 
 def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation: Box, action: Box, kwargs: dict):
     """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
+    # torch loads only once a model's file has passed its checks: a bad file is refused without it.
     import gymnasium as gym
 
     from agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit

@@ -63,7 +63,7 @@ class SelectorNet(nn.Module):
 
     def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading", outputs: int = len(NAMES)):
         super().__init__()
-        from agents.envs.option_env import observation_space
+        from agents.envs.option_env import observation_space  # the env's module imports the policies' own
 
         self.features = OptionFeatures(observation_space(), state)
         layers, width = [], self.features.features_dim

@@ -9,6 +9,9 @@ import sys
 
 from agents.option_names import NAMES, REWARD_SETS, STATES
 
+# Each command imports its trainer inside its function: the trainers import torch (and SB3), and `duel --help`
+# must start without them.
+
 
 class LazyFlags(argparse.ArgumentParser):
     """A training command's parser, whose flags (one per field of its settings dataclass) are added when it

@@ -37,10 +37,13 @@ import numpy as np
 from agents.policies.policy_file import read_json
 from agents.train.config import setting
 from duel import bounds
+from duel.arena.evaluate import evaluate
+from duel.arena.play import game_seeds
+from duel.arena.pool import Game, play_local, play_ray
 from duel.arena.standings import points
 from duel.errors import DuelError, PluginError
 from duel.io.files import write_json
-from duel.plugins import BatchPlayer
+from duel.plugins import BatchPlayer, parse_spec
 
 WEIGHTINGS = {"hard": lambda p: (1.0 - p) ** 2, "var": lambda p: p * (1.0 - p), "uniform": np.ones_like}
 WINDOW = 256
@@ -258,8 +261,6 @@ def payoff(
 ) -> dict:
     """The learner's score (wins + draws / 2) against each member, per scene and colour, over ``games`` seeded
     starts each: ``{member: {scene: {"red": score, "blue": score}}}``."""
-    from duel.arena.evaluate import evaluate
-    from duel.arena.play import game_seeds
 
     cells = [(m, s, c) for m in members for s in scenes for c in ("red", "blue")]
     table: dict = {m: {s: {} for s in scenes} for m in members}
@@ -269,8 +270,6 @@ def payoff(
             outcomes = evaluate(red, blue, scene, games, seed, batch=games).outcomes
             table[member][scene][colour] = _score(outcomes, colour, games)
         return table
-    from duel.arena.pool import Game, play_local, play_ray
-    from duel.plugins import parse_spec
 
     me, named = str(parse_spec(learner)), {str(parse_spec(m)): m for m in members}  # as results lines spell them
     schedule = [

@@ -36,9 +36,14 @@ from pathlib import Path
 
 from agents.options import NAMES
 from agents.policies.option_agent import option_file
+from agents.train import ppo
 from agents.train.config import git_commit
+from agents.train.sac_option import train
+from agents.train.selector import PRESETS as SELECTOR_PRESETS
+from agents.train.selector import train as train_selector
 from duel.errors import DuelError
 from duel.io.files import write_json
+from duel.threads import set_threads
 
 OPTION_STAGES: dict[str, dict[str, dict]] = {
     "fast": {
@@ -89,14 +94,10 @@ def _option_done(folder: Path, total_steps: int | None) -> bool:
 
 def _train_option(job: tuple) -> dict:
     name, preset, seed, folder, settings = job
-    from agents.train.sac_option import train
-    from duel.threads import set_threads
 
     set_threads(1)  # one core per option: the two run side by side
     started = time.perf_counter()
     if preset == "league":
-        from agents.train import ppo
-
         resume = (Path(folder) / "last.pt").is_file()
         provenance = (
             ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
@@ -133,7 +134,6 @@ def _train_option(job: tuple) -> dict:
 def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
     """The ``league`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
     (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
-    from agents.train import ppo
 
     done = (folder / "provenance.json").is_file() and json.loads((folder / "provenance.json").read_text())[
         "env_steps"
@@ -171,8 +171,6 @@ def run_pipeline(
     ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
     fifth option) replace the preset's settings of a stage (a short run in the tests, say).
     """
-    from agents.train.selector import PRESETS as SELECTOR_PRESETS
-    from agents.train.selector import train as train_selector
 
     if preset not in OPTION_STAGES or preset not in SELECTOR_PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(OPTION_STAGES)}")

@@ -568,7 +568,7 @@ def train(
 def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
     """An option's task success against every evaluation opponent, on held-out starts in its situation;
     ``score`` is the mean, ``worst_score`` the lowest."""
-    from agents.train.sac_option import task_score
+    from agents.train.sac_option import task_score  # SB3 loads only for an option task's score
 
     cells = {
         f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)

@@ -64,7 +64,7 @@ from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256
 from duel.errors import DuelError, PluginError
 from duel.io.files import replacing_path
-from duel.plugins import load_agent, parse_spec
+from duel.plugins import load_agent, parse_spec, split_agents
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
 
@@ -205,8 +205,6 @@ class SampledChooser:
 
 def split_opponents(text: str) -> list[str]:
     """A comma-separated mix -> plug-in specs, each loaded once here so a bad one fails before training."""
-    from duel.cli import split_agents
-
     specs = split_agents(text)
     for spec in specs:
         load_agent(parse_spec(spec))

@@ -27,9 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from duel.arena.play import agent_seed, game_seeds
+from duel.envs.batch import BatchEnv
 from duel.envs.env import DuelEnv
 from duel.plugins import BatchPlayer, load_agent, parse_spec
 from duel.sim.core import SIDES
+from duel.sim.rules import Outcome
+from duel.sim.scenario import load_scenario
 
 OPPONENTS = ("hold", "random", "scripted", "pursuit", "evade")
 BATCH_TOLERANCE_M = 1.0
@@ -143,14 +146,12 @@ def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
 
 
 def _winner(outcome: str) -> str | None:
-    from duel.sim.rules import Outcome
 
     return Outcome[outcome.upper()].winner
 
 
 def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report) -> None:
     """The first steps of games played batched must be the games played one by one."""
-    from duel.envs.batch import BatchEnv
 
     if not callable(getattr(load_agent(spec), "act_batch", None)):
         return
@@ -189,7 +190,6 @@ def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report) ->
 
 
 def _starts(seeds: list[int]):
-    from duel.sim.scenario import load_scenario
 
     sampler = load_scenario("training").starts()
     queue = [sampler.sample(np.random.default_rng(seed), 1)[0] for seed in seeds]

@@ -15,8 +15,9 @@ import numpy as np
 from duel import bounds
 from duel.arena.play import GameResult, Referee, agent_seed, game_seeds, play_game
 from duel.arena.pool import Game, play_local
+from duel.envs.batch import BatchEnv
 from duel.errors import PluginError
-from duel.plugins import AgentSpec
+from duel.plugins import AgentSpec, BatchPlayer
 from duel.sim.core import SIDES
 from duel.sim.rules import OUTCOME_LABELS, Outcome
 from duel.sim.scenario import Scenario, load_scenario
@@ -88,8 +89,6 @@ def play_batch(
     instance). Plug-in faults raise :class:`duel.errors.PluginError`; nothing
     is refereed and nothing is recorded.
     """
-    from duel.envs.batch import BatchEnv
-    from duel.plugins import BatchPlayer
 
     scenario = load_scenario(scenario)
     starts = scenario.starts()

@@ -33,7 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
+from duel.arena.paired import elo_text, summary
 from duel.errors import DuelError
+from duel.io.files import write_json
 from duel.sim.rules import OUTCOME_LABELS
 
 WIN, DRAW, LOSS = 1.0, 0.5, 0.0
@@ -280,7 +282,6 @@ def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int
 def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
     """The standings of ``results`` (every agent that played, in ``agents``' order first), written to
     ``out/standings.json`` through a temporary file; returns them, best first."""
-    from duel.io.files import write_json
 
     table = standings(results, field(results, agents))
     write_json(Path(out) / "standings.json", [s.as_dict() for s in table])
@@ -615,7 +616,6 @@ def pentanomials(games: Games) -> np.ndarray:
 
 def _paired(games: Games) -> list[dict[str, dict]]:
     """Per agent (by code), per opponent it met: :func:`paired_against`'s entries."""
-    from duel.arena.paired import summary
 
     k = len(games.agents)
     counts = pentanomials(games)
@@ -651,7 +651,6 @@ def paired_against(results, agent: str, others: list[str]) -> dict[str, dict]:
 def format_pairs(table: list[Standing], markdown: bool = False) -> str:
     """Each pair of agents once: the pentanomial (LL LD DD+WL WD WW), the pair model's Elo (logistic; a sweep
     as its one-sided bound) and LOS."""
-    from duel.arena.paired import elo_text
 
     head = ["pair", "pairs", "LL", "LD", "DD+WL", "WD", "WW", "elo (logistic)", "elo 95%", "LOS"]
     rows, seen = [], set()

@@ -104,6 +104,7 @@ from duel.envs.render import RENDER_MODES, LiveRecording, check_render_mode, gam
 from duel.errors import ActionError, DuelError
 from duel.sim import physics
 from duel.sim.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
+from duel.sim.rewards import SHAPING, Shaping
 from duel.sim.rules import DEFAULT_RULES, Outcome, Rules
 from duel.sim.scenario import Scenario, load_scenario
 
@@ -159,8 +160,6 @@ def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | N
     if step_reward is None:
         return None
     if isinstance(step_reward, str):
-        from duel.sim.rewards import SHAPING, Shaping
-
         if step_reward not in SHAPING:
             raise DuelError(
                 f"step_reward {step_reward!r}: no such shaping set; known: {', '.join(SHAPING)} "

@@ -20,6 +20,7 @@ import warnings
 
 import numpy as np
 
+from duel.errors import DuelError
 from duel.sim.core import SIDES
 from duel.sim.physics import DT
 from duel.sim.rules import Rules
@@ -30,7 +31,6 @@ TRACK_EVERY = 10
 
 
 def check_render_mode(render_mode: str | None) -> None:
-    from duel.errors import DuelError
 
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise DuelError(f"render_mode {render_mode!r}: choose None, {', '.join(map(repr, RENDER_MODES))}")
@@ -156,6 +156,7 @@ class LiveRecording:
     """One game logged step by step to a Rerun viewer (``path`` None) or to the ``.rrd`` file at ``path``."""
 
     def __init__(self, rules: Rules, title: str, path: str | None = None):
+        # Rerun loads only for the rerun mode: an env made for rgb_array or training never pays for it.
         import rerun as rr
 
         from duel.io.record import blueprint, log_scene
@@ -191,7 +192,7 @@ class LiveRecording:
     ) -> None:
         """Step ``step``: both aircraft's ``state`` (2, 6), d, each side's q_m (2,) and capture timer (2,), and
         the option each side that shows one is running (``options``)."""
-        from duel.io.record import attitude_quaternions, log_track
+        from duel.io.record import attitude_quaternions, log_track  # Rerun's module, as above
 
         rr, rec = self.rr, self.rec
         if rec is None:  # no viewer to show it to

@@ -160,6 +160,7 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
     A recording of anything else, even one with ``/world/red`` and ``/world/blue`` entities, raises
     :class:`RecordingError` naming the entity and what it lacks; so do positions or attitudes that are
     not finite."""
+    # Reading a recording needs Rerun (and its pyarrow); writing ACMI from a game does not.
     import pyarrow as pa
 
     from duel.io.record import read_chunks
