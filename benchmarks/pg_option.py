@@ -27,8 +27,9 @@ import numpy as np
 from scipy.stats import binomtest
 
 from duel.arena.evaluate import play_batch
-from duel.arena.play import game_seeds, play_game
+from duel.arena.play import play_game
 from duel.sim.rules import Outcome
+from duel.sim.seeds import game_seeds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "pg_option.json"
 SCENARIOS = ("training", "active_capture", "pursued")

@@ -26,7 +26,7 @@ from pathlib import Path
 from pg_option import wilson
 
 from duel.arena.evaluate import play_batch
-from duel.arena.play import game_seeds
+from duel.sim.seeds import game_seeds
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENES = ("training", "active_capture", "pursued", "open")

@@ -107,8 +107,8 @@ def test_scripted_engages_within_the_games_own_zone_reach():
 
 @pytest.mark.parametrize("name", ["scripted", "evade"])
 def test_a_batch_flies_exactly_what_single_games_with_the_same_seeds_fly(name):
-    from duel.arena.play import agent_seed, game_seeds
     from duel.plugins import BatchPlayer
+    from duel.sim.seeds import agent_seed, game_seeds
 
     scenario = duel.load_scenario("training", max_steps=400)
     seeds = game_seeds(5, 100)

@@ -5,9 +5,10 @@ import pytest
 
 import duel
 from duel.arena.evaluate import evaluate
-from duel.arena.play import game_seeds, play_game
+from duel.arena.play import play_game
 from duel.errors import PluginError
 from duel.plugins import AgentSpec, load_agent, parse_spec, registered
+from duel.sim.seeds import game_seeds
 from opponents.scripted import Scripted
 
 BAD_AGENTS = """

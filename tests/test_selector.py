@@ -17,9 +17,9 @@ from agents.policies.hierarchy import Hierarchy, rule_chooser
 from agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
 from agents.train.selector import option_paths, reinforce_loss
 from duel.arena.evaluate import evaluate, play_batch, play_many
-from duel.arena.play import game_seeds
 from duel.errors import PluginError
 from duel.plugins import BatchPlayer
+from duel.sim.seeds import game_seeds
 
 
 def _observations(k, seed=0):

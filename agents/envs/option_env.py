@@ -41,13 +41,13 @@ from agents.options import (
     option_observation,
     with_prior,
 )
-from duel.arena.play import agent_seed
 from duel.envs.sb3 import OneProcessVecEnv
 from duel.plugins import BatchPlayer
 from duel.sim.core import Core
 from duel.sim.physics import THETA_MAX
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
+from duel.sim.seeds import agent_seed
 
 PAPER_SCENARIOS = ("training", "active_capture", "pursued")
 PAPER_SHARE = 0.3

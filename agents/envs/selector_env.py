@@ -34,11 +34,11 @@ import numpy as np
 import duel
 from agents.options import FLAT, OPTIONS, option_names, terms
 from agents.policies.hierarchy import Chooser, Hierarchy, OptionSet, take_info
-from duel.arena.play import agent_seed
 from duel.arena.standings import DRAW, LOSS, WIN
 from duel.plugins import BatchPlayer
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
+from duel.sim.seeds import agent_seed
 
 if TYPE_CHECKING:  # the league's player is handed in by its trainer; an env imports no trainer
     from agents.train.league import LeagueOpponents

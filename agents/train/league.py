@@ -38,12 +38,12 @@ from agents.policies.policy_file import read_json
 from agents.train.config import setting
 from duel import bounds
 from duel.arena.evaluate import evaluate
-from duel.arena.play import game_seeds
 from duel.arena.pool import Game, play_local, play_ray
 from duel.arena.standings import points
 from duel.errors import DuelError, PluginError
 from duel.io.files import write_json
 from duel.plugins import BatchPlayer, parse_spec
+from duel.sim.seeds import game_seeds
 
 WEIGHTINGS = {"hard": lambda p: (1.0 - p) ** 2, "var": lambda p: p * (1.0 - p), "uniform": np.ones_like}
 WINDOW = 256

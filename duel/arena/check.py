@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from duel.arena.play import agent_seed, game_seeds
 from duel.envs.batch import BatchEnv
 from duel.envs.env import DuelEnv
 from duel.plugins import BatchPlayer, load_agent, parse_spec
 from duel.sim.core import SIDES
 from duel.sim.rules import Outcome
 from duel.sim.scenario import load_scenario
+from duel.sim.seeds import agent_seed, game_seeds
 
 OPPONENTS = ("hold", "random", "scripted", "pursuit", "evade")
 BATCH_TOLERANCE_M = 1.0

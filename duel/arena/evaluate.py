@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from duel import bounds
-from duel.arena.play import GameResult, Referee, agent_seed, game_seeds, play_game
+from duel.arena.play import GameResult, Referee, play_game
 from duel.arena.pool import Game, play_local
 from duel.envs.batch import BatchEnv
 from duel.errors import PluginError
@@ -21,6 +21,7 @@ from duel.plugins import AgentSpec, BatchPlayer
 from duel.sim.core import SIDES
 from duel.sim.rules import OUTCOME_LABELS, Outcome
 from duel.sim.scenario import Scenario, load_scenario
+from duel.sim.seeds import agent_seed, game_seeds
 
 
 def wilson(count: int, total: int) -> tuple[float, float]:

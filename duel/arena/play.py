@@ -1,7 +1,7 @@
 """Playing games between two plug-ins: what ``duel run``, ``duel eval`` and tournaments share.
 
 Every game is named by one integer seed: it fixes the start (through the env's
-generator) and, derived from it, each agent's own seed. :func:`game_seeds`
+generator) and, derived from it, each agent's own seed. :func:`duel.sim.seeds.game_seeds`
 derives a run's game seeds from its ``--seed``, so a run repeats exactly
 whatever the number of worker processes.
 """
@@ -22,15 +22,7 @@ from duel.errors import DecisionOverTime, PluginError, catch_user_interrupt
 from duel.plugins import AgentSpec, Player
 from duel.sim.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.sim.scenario import Scenario
-
-
-def game_seeds(seed: int, count: int) -> list[int]:
-    """The seeds of games 0..count-1 of a run seeded ``seed`` (prefix-stable)."""
-    return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(count)]
-
-
-def agent_seed(game_seed: int, side: str) -> int:
-    return int(np.random.SeedSequence([game_seed, SIDES.index(side) + 1]).generate_state(1)[0])
+from duel.sim.seeds import agent_seed
 
 
 class Trace:

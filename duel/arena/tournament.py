@@ -33,7 +33,7 @@ from pathlib import Path
 
 from duel import bounds
 from duel.arena.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
-from duel.arena.play import game_seeds, play_game
+from duel.arena.play import play_game
 from duel.arena.pool import Game, game_name, play_local, play_ray, write_game
 from duel.arena.standings import (
     CONFIG,
@@ -47,6 +47,7 @@ from duel.arena.standings import (
 from duel.errors import DuelError
 from duel.io.files import write_json
 from duel.plugins import load_agent, parse_spec, split_name
+from duel.sim.seeds import game_seeds
 
 LOCK = ".lock"
 RESET_LIMIT_S = 120.0

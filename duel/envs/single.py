@@ -54,12 +54,12 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from duel.arena.play import agent_seed
 from duel.envs.env import DuelEnv, StepReward, action_space, check_action, check_step_reward, observation_space
 from duel.errors import DuelError
 from duel.plugins import AgentSpec, Player
 from duel.sim.core import OBS_SIZE, SIDES
 from duel.sim.scenario import Scenario
+from duel.sim.seeds import agent_seed
 
 NORMALIZE_CENTER = np.array(
     [0.0, 5000.0, 0.0, 0.0, 5000.0, 0.0, 120.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2], dtype=np.float32
