@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import duel
 from duel.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,11 +36,19 @@ def test_run_json_is_exactly_one_object(capsys):
     assert main(["run", "--red", "pursuit", "--blue", "scripted", "--seed", "4", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert {"outcome", "winner", "steps", "seed"} <= set(result) and result["seed"] == 4
-    # The same game again, through the library: identical.
-    from duel.arena.play import play_game
+    # The same game flown step by step on the PettingZoo env, not through the runner duel run uses: identical.
+    from duel.plugins import Player
+    from duel.sim.seeds import agent_seed
 
-    again = play_game("pursuit", "scripted", "training", seed=4)
-    assert (again.outcome, again.steps) == (result["outcome"], result["steps"])
+    env, players = duel.parallel_env("training"), (Player("pursuit", "red"), Player("scripted", "blue"))
+    for player in players:
+        player.reset(agent_seed(4, player.side))
+    obs, infos = env.reset(seed=4)
+    step = 0
+    while env.agents:
+        step += 1
+        obs, _, _, _, infos = env.step({p.side: p.act(obs[p.side], infos[p.side], step) for p in players})
+    assert (infos["red"]["outcome"], infos["red"]["step"]) == (result["outcome"], result["steps"])
 
 
 def test_eval_json_counts_every_outcome(capsys):

@@ -1,6 +1,7 @@
 """The batched hierarchy, the PG selector, its trainer and the pg_option / egreedy_option plug-ins."""
 
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import torch
 
 import duel
 from agents.envs.selector_env import FAILURE_RETURN, ChooserGames, episode_return
-from agents.options import NAMES, OPTION_STEPS, OPTIONS, option_ends, option_observation
+from agents.options import NAMES, OPTION_STEPS, option_ends, option_observation
 from agents.policies.hierarchy import Hierarchy, rule_chooser
 from agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
 from agents.train.selector import option_paths, reinforce_loss
@@ -33,18 +34,38 @@ def _observations(k, seed=0):
 
 
 def test_option_ends_applies_each_games_own_option():
-    seen = _observations(64)
-    captured = np.arange(64) % 5 == 0
-    running = np.arange(64) % 5 - 1  # -1 (none), 0..3
+    # Real observations, then a grid through the zone's edges (q at 20 degrees, d at 1, 3 and 4 km), each
+    # row once under every running option (-1: none, then AG, QE, SC, QP), captured or not.
+    q = np.radians([0.0, 19.999, 20.0, 20.001, 90.0, 180.0])
+    d = np.array([900.0, 1000.0, 1000.1, 2999.9, 3000.0, 3500.0, 4000.0, 4000.1, 5000.0])
+    grid = np.repeat(_observations(1), q.size * q.size * d.size, axis=0)
+    grid[:, 11], grid[:, 12], grid[:, 10] = (a.ravel() for a in np.meshgrid(q, q, d, indexing="ij"))
+    rows = np.concatenate([_observations(64), grid])
+    seen = np.tile(rows, (5, 1))
+    n = len(seen)
+    running = np.repeat(np.arange(5) - 1, len(rows))
+    captured = np.arange(n) % 2 == 0
     success, failure = option_ends(running, seen, captured)
-    for i in range(64):
-        if running[i] < 0:
-            assert not success[i] and not failure[i]
-            continue
-        option = OPTIONS[NAMES[running[i]]]
-        expected_success = bool(option.success(seen[i : i + 1], captured[i : i + 1])[0])
-        assert success[i] == expected_success
-        assert failure[i] == (bool(option.failure(seen[i : i + 1])[0]) and not expected_success)
+    # Table 1 written out again from rules §4 and §7, not through the options' own functions.
+    q_max, d_min, d_max = math.radians(20.0), 1000.0, 3000.0  # Python floats: compared in the observations' float32
+    d, q_m, q_t = seen[:, 10], seen[:, 11], seen[:, 12]
+    ours = (q_m < q_max) & (d_min < d) & (d < d_max)
+    theirs = (q_t < q_max) & (d_min < d) & (d < d_max)
+    advantage = ~theirs & (ours | (q_t >= q_m))  # QP's situation: no threat, and the opponent no better off
+    expected_success = {
+        -1: np.zeros(n, bool),
+        0: ~theirs & (d <= d_max + 1000.0),  # AG: out of the mutual zone, still within 4 km
+        1: ~theirs,  # QE: out of its zone
+        2: advantage,  # SC: an advantage reached
+        3: captured,  # QP: a capture
+    }
+    never = np.zeros(n, bool)
+    expected_failure = {-1: never, 0: never, 1: never, 2: theirs, 3: theirs}
+    for option in range(-1, 4):
+        games = running == option
+        assert np.array_equal(success[games], expected_success[option][games]), option
+        assert np.array_equal(failure[games], (expected_failure[option] & ~expected_success[option])[games]), option
+    assert success[running >= 0].any() and failure[running >= 0].any() and (~success & ~failure)[running >= 0].any()
 
 
 def test_hierarchy_restarting_one_game_keeps_the_others_running_option():
