@@ -360,6 +360,35 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
     assert len(again["stages"]) == len(record["stages"])  # every stage was done: nothing trained again
 
 
+def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest(tmp_path):
+    from agents.train.pipeline import run_pipeline
+    from agents.train.sac_option import train
+
+    tiny = {
+        name: {"total_steps": 64, "eval_every": 32, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
+        for name in NAMES
+    }
+    selector = {
+        "episodes": 8,
+        "games": 8,
+        "batch_episodes": 8,
+        "eval_every": 8,
+        "eval_games": 4,
+        "opponent": "scripted",
+    }
+    # The QP stage cut at 32 of its 64 steps, before any other stage ran: its folder holds last.zip.
+    train("QP", "fast", 0, tmp_path / "run" / "QP", progress=False, **{**tiny["QP"], "total_steps": 32})
+    cut = json.loads((tmp_path / "run" / "QP" / "provenance.json").read_text())
+    assert cut["env_steps"] == 32 and len(cut["commands"]) == 1
+    record = run_pipeline("fast", 0, tmp_path / "run", resume=True, option_settings=tiny, selector_settings=selector)
+    assert sorted(stage["stage"] for stage in record["stages"]) == sorted([*NAMES, "selector"])
+    resumed = json.loads((tmp_path / "run" / "QP" / "provenance.json").read_text())
+    assert resumed["env_steps"] == 64 and "--resume" in resumed["commands"][1]
+    for name in ("AG", "QE", "SC"):  # trained from the start, once
+        assert len(json.loads((tmp_path / "run" / name / "provenance.json").read_text())["commands"]) == 1
+    assert evaluate(f'pg_option[checkpoint="{tmp_path}/run/selector"]', "scripted", episodes=1, batch=1).episodes == 1
+
+
 def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
     from agents.options import WITH_FLAT
     from agents.train.pipeline import run_pipeline
