@@ -88,8 +88,10 @@ def vector_env_rate(n: int, opponent: str, steps: int, repeats: int, threads: in
     return median_rate(run, n * steps, repeats)
 
 
-def game_times(repeats: int) -> tuple[float, float, float, int]:
-    """Median wall time of one 2,000-step game without and with recording, and the first recording's."""
+def game_times(repeats: int) -> tuple[float, float, float, float, float, int]:
+    """Median wall and CPU time of one 2,000-step game without and with recording (CPU time counts every
+    thread, Rerun's encoders too, and is what the shared machine's noise disturbs least), and the first
+    recording's wall time."""
     scenario = duel.load_scenario("active_capture")
     red, blue, seed = "hold", "scripted", 0
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,15 +105,17 @@ def game_times(repeats: int) -> tuple[float, float, float, int]:
         start = time.perf_counter()
         steps = recorded().steps
         first = time.perf_counter() - start
-        plain, with_rec = [], []
+        times = {"plain": ([], []), "recorded": ([], [])}
         for _ in range(repeats):  # interleaved, so that load on the machine hits both alike
-            start = time.perf_counter()
-            play_game(red, blue, scenario, seed)
-            plain.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            recorded()
-            with_rec.append(time.perf_counter() - start)
-    return statistics.median(plain), statistics.median(with_rec), first, steps
+            for name, run in (("plain", lambda: play_game(red, blue, scenario, seed)), ("recorded", recorded)):
+                wall, cpu = time.perf_counter(), time.process_time()
+                run()
+                times[name][0].append(time.perf_counter() - wall)
+                times[name][1].append(time.process_time() - cpu)
+    (plain_wall, plain_cpu), (rec_wall, rec_cpu) = (
+        (statistics.median(w), statistics.median(c)) for w, c in times.values()
+    )
+    return plain_wall, rec_wall, plain_cpu, rec_cpu, first, steps
 
 
 class Load:
@@ -161,10 +165,11 @@ def main() -> None:
             f"duel/Duel-v0 against {opponent}: single {single:,.0f} steps/s ({single / pz:.2f}x ParallelEnv); "
             f"vector n=64 {rates[0]:,.0f}, n=1024 {rates[1]:,.0f} env-steps/s"
         )
-    plain, recorded, first, steps = game_times(r)
+    plain, recorded, plain_cpu, recorded_cpu, first, steps = game_times(max(r, 15))
     print(
         f"{steps}-step game (hold vs scripted, active_capture): {plain * 1000:.0f} ms plain, "
-        f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}   target <= +10%"
+        f"{recorded * 1000:.0f} ms recorded: +{(recorded / plain - 1):.1%}; CPU time {plain_cpu * 1000:.0f} ms, "
+        f"{recorded_cpu * 1000:.0f} ms: +{(recorded_cpu / plain_cpu - 1):.1%}   target <= +10%"
     )
     print(f"  (the first recording in a process also pays rerun's one-off start-up: {first * 1000:.0f} ms)")
     threads_table(r)

@@ -340,7 +340,7 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
                  lambda: core.reset(np.array([0, 1]), np.zeros((1, 2, 6))),
                  lambda: core.reset(np.array([0.5]), np.zeros((1, 2, 6))),
                  lambda: core.observe(np.empty((1, 2, 13), np.float32)), lambda: core.observe(rows=np.array([9])),
-                 lambda: core.snapshot(np.empty(3), 0), lambda: core.snapshot(np.empty((2, 17)), 2))
+                 lambda: core.record(np.empty(3)), lambda: core.record(np.empty((2, 17), np.float32)))
         for call in calls:
             try:
                 call()
@@ -357,8 +357,8 @@ def test_a_starts_function_of_the_wrong_shape_and_direct_core_calls_are_refused(
         "game indices must be integers, got float64",
         "observation array of shape (1, 2, 13): expected (2, 2, 13)",
         "rows [9]: a game index out of range for 2 games",
-        "snapshot row 0 of a table of shape (3,): expected (T, 17)",
-        "snapshot row 2 of a table of shape (2, 17): expected (T, 17)",
+        "a trace table of shape (3,): expected (T, 17)",
+        "a trace table of 2 rows of float32: expected float64 past step 0",
     ]
 
 

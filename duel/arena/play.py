@@ -28,20 +28,21 @@ from duel.sim.seeds import agent_seed
 class Trace:
     """Per-step record of one game, for the recorder; row 0 is the start.
 
-    Rows go straight into a preallocated array (one compiled copy a step), so
+    The core writes the rows into a preallocated array in its own compiled step, so
     that recording costs the game almost nothing.
     """
 
-    def __init__(self, players, capacity: int):
+    def __init__(self, players, core, capacity: int):
         self.table = np.empty((capacity, SNAPSHOT_SIZE))
-        self.length = 0
+        core.record(self.table)  # the core writes game 0's row itself, in each step's compiled pass
+        self.length = 1
         self._optioned = [p for p in players if p.exposes_option]
         self.options: dict[str, list] = {p.side: [] for p in self._optioned}
+        self.add(core, written=False)
 
-    def add(self, core) -> None:
-        """Record game 0 of ``core`` as it is now."""
-        core.snapshot(self.table, self.length)
-        self.length += 1
+    def add(self, core, written: bool = True) -> None:
+        """After a step of ``core``: its row is written, and the option each optioned player now runs."""
+        self.length += written
         for player in self._optioned:
             self.options[player.side].append(player.option)
 
@@ -238,8 +239,7 @@ def play_game(
                 referee.reset(player, agent_seed(seed, player.side))
             observations, infos = env.reset(seed=seed)
             if record:  # after reset: an agent may name its option only then
-                trace = Trace(players, env.scenario.max_steps + 1)
-                trace.add(env.core)
+                trace = Trace(players, env.core, env.scenario.max_steps + 1)
             while env.agents:
                 step += 1
                 actions = {p.side: referee.act(p, observations[p.side], infos[p.side], step) for p in players}

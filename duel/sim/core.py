@@ -70,15 +70,34 @@ def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps,
 
 
 @jit
-def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs):
+def _snapshot(state, dist, q, timers, table, row):
+    """Game 0 as row ``row`` of ``table``: red's and blue's state, d, both q_m, both timers."""
+    out = table[row]
+    out[:12] = state[0].ravel()
+    out[12] = dist[0]
+    out[13], out[14] = q[0, 0], q[0, 1]
+    out[15], out[16] = timers[0, 0], timers[0, 1]
+
+
+@jit
+def _trace_row(state, dist, q, timers, steps, trace):
+    """Game 0's row ``steps[0]`` of a recorder's ``trace`` (T, 17), while the table has that row."""
+    if steps[0] < trace.shape[0]:
+        _snapshot(state, dist, q, timers, trace, steps[0])
+
+
+@jit
+def _step_serial(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs, trace):
     for i in range(state.shape[0]):
         _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs)
+    _trace_row(state, dist, q, timers, steps, trace)
 
 
 @jit(parallel=True)
-def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs):
+def _step_parallel(state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs, trace):
     for i in prange(state.shape[0]):  # games are independent: the result does not depend on the threads
         _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps, rules, obs)
+    _trace_row(state, dist, q, timers, steps, trace)
 
 
 PARALLEL_MIN_GAMES = 256
@@ -117,21 +136,11 @@ def _observe(rows, state, dist, q, out):
     return True
 
 
-@jit
-def _snapshot(state, dist, q, timers, table, row):
-    """Game 0 as row ``row`` of ``table``: red's and blue's state, d, both q_m, both timers."""
-    out = table[row]
-    out[:12] = state[0].ravel()
-    out[12] = dist[0]
-    out[13], out[14] = q[0, 0], q[0, 1]
-    out[15], out[16] = timers[0, 0], timers[0, 1]
-
-
 SNAPSHOT_SIZE = 17
 
 
 def split_snapshots(table: np.ndarray) -> dict[str, np.ndarray]:
-    """Rows written by :meth:`Core.snapshot` (T, 17) as ``state`` (T, 2, 6), ``d`` (T,),
+    """Rows written by :meth:`Core.record` (T, 17) as ``state`` (T, 2, 6), ``d`` (T,),
     ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
     return {
         "state": table[:, :12].reshape(-1, 2, 6),
@@ -174,6 +183,7 @@ class Core:
         self._step = (_step_parallel if self.parallel else _step_serial).compiled
         self._observe = _observe.compiled
         self._snapshot = _snapshot.compiled
+        self._trace = np.zeros((0, SNAPSHOT_SIZE))  # no recorder: a table without rows
 
     def reset(self, index: np.ndarray, starts: np.ndarray) -> None:
         """Put games ``index`` (1-D integers, 0 to n - 1) at ``starts`` (k, 2, 6) with clocks and timers at 0.
@@ -224,21 +234,21 @@ class Core:
             self.max_steps,
             self._rules,
             observations,
+            self._trace,
         )
         return self.outcome
 
-    def snapshot(self, table: np.ndarray, row: int) -> None:
-        """Write game 0 into ``table[row]``, ``table`` (T, 17) float64: the recorder's per-step row (see
-        :class:`duel.arena.play.Trace`)."""
-        if (
-            type(table) is not np.ndarray
-            or table.ndim != 2
-            or table.shape[1] != SNAPSHOT_SIZE
-            or table.dtype != np.float64
-            or not 0 <= row < table.shape[0]
-        ):
-            raise DuelError(f"snapshot row {row} of a table of shape {np.shape(table)}: expected (T, {SNAPSHOT_SIZE})")
-        self._snapshot(self.state, self.d, self.q, self.timers, table, row)
+    def record(self, table: np.ndarray) -> None:
+        """Keep game 0 in ``table`` (T, 17) float64, the recorder's rows (see :class:`duel.arena.play.Trace`):
+        its row ``steps[0]`` now, and every later step its own row, written in the step's compiled pass."""
+        if type(table) is not np.ndarray or table.ndim != 2 or table.shape[1] != SNAPSHOT_SIZE:
+            raise DuelError(f"a trace table of shape {np.shape(table)}: expected (T, {SNAPSHOT_SIZE})")
+        if table.dtype != np.float64 or not table.flags.c_contiguous or table.shape[0] <= self.steps[0]:
+            raise DuelError(
+                f"a trace table of {table.shape[0]} rows of {table.dtype}: expected float64 past step {self.steps[0]}"
+            )
+        self._trace = table
+        self._snapshot(self.state, self.d, self.q, self.timers, table, self.steps[0])
 
     def observe(self, out: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Both sides' eq. 8 observations, (n, 2, 13) float32; with ``rows``, only those games are written."""
