@@ -332,22 +332,26 @@ def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
     assert len(done.stderr.strip().splitlines()) == 1
 
 
+TINY_OPTIONS = {
+    name: {"total_steps": 64, "eval_every": 32, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
+    for name in NAMES
+}
+"""A pipeline's option stages in seconds: 64 steps each."""
+TINY_SELECTOR = {
+    "episodes": 16,
+    "games": 8,
+    "batch_episodes": 8,
+    "eval_every": 16,
+    "eval_games": 4,
+    "opponent": "scripted",
+}
+
+
 def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
     from agents.train.pipeline import run_pipeline
     from duel.errors import DuelError
 
-    tiny = {
-        name: {"total_steps": 64, "eval_every": 64, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
-        for name in NAMES
-    }
-    settings = {
-        "episodes": 16,
-        "games": 8,
-        "batch_episodes": 8,
-        "eval_every": 16,
-        "eval_games": 4,
-        "opponent": "scripted",
-    }
+    tiny, settings = TINY_OPTIONS, TINY_SELECTOR
     record = run_pipeline("fast", 0, tmp_path / "run", option_settings=tiny, selector_settings=settings)
     assert [stage["stage"] for stage in record["stages"]] == [*NAMES, "selector"]
     assert all(stage["commands"][0].startswith("duel train") for stage in record["stages"])
@@ -364,18 +368,7 @@ def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest
     from agents.train.pipeline import run_pipeline
     from agents.train.sac_option import train
 
-    tiny = {
-        name: {"total_steps": 64, "eval_every": 32, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
-        for name in NAMES
-    }
-    selector = {
-        "episodes": 8,
-        "games": 8,
-        "batch_episodes": 8,
-        "eval_every": 8,
-        "eval_games": 4,
-        "opponent": "scripted",
-    }
+    tiny, selector = TINY_OPTIONS, TINY_SELECTOR
     # The QP stage cut at 32 of its 64 steps, before any other stage ran: its folder holds last.zip.
     train("QP", "fast", 0, tmp_path / "run" / "QP", progress=False, **{**tiny["QP"], "total_steps": 32})
     cut = json.loads((tmp_path / "run" / "QP" / "provenance.json").read_text())
