@@ -49,7 +49,7 @@ import numpy as np
 from agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
 from duel.errors import PluginError
 from duel.sim.core import SIDES
-from duel.sim.observation import Q_M, Q_T, D
+from duel.sim.observation import OBS_FIELDS, Q_M, Q_T, D
 from duel.sim.rewards import CORRECTED, PAPER, terms
 from duel.sim.rules import Rules, zone_mask
 
@@ -86,9 +86,6 @@ def option_observation(obs: np.ndarray, info: dict, side: int = 0) -> np.ndarray
     return np.concatenate([obs, opponent_attitude(info, side)], axis=-1).astype(np.float32)
 
 
-"""What an option's network reads from the observation (agents.policies.features)."""
-
-
 def zones(obs: np.ndarray, rules: Rules = RULES) -> tuple[np.ndarray, np.ndarray]:
     """(opponent in our zone, we in its zone), eq. 5 without the timers, under the game's ``rules``."""
     return zone_mask(obs[..., Q_M], obs[..., D], rules), zone_mask(obs[..., Q_T], obs[..., D], rules)
@@ -115,7 +112,7 @@ def reward_bounds(per_step: Callable[[dict], np.ndarray]) -> tuple[float, float]
     eps = 1e-6
     q = np.radians([0.0, Q_MAX_DEG - eps, Q_MAX_DEG, 180.0])
     d = np.array([0.0, D_MIN, D_MIN + eps, D_MAX - eps, D_MAX, 2 * D_MAX, 1e9])
-    grid = np.zeros((len(q), len(q), len(d), 13))
+    grid = np.zeros((len(q), len(q), len(d), len(OBS_FIELDS)))
     grid[..., Q_M], grid[..., Q_T], grid[..., D] = np.meshgrid(q, q, d, indexing="ij")
     values = per_step(terms(grid))
     return float(values.min()), float(values.max())

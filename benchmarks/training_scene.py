@@ -18,7 +18,7 @@ import numpy as np
 
 import duel
 from duel.arena.play import play_game
-from duel.cli import split_agents
+from duel.plugins import split_agents
 from duel.sim.rules import zone_mask
 
 

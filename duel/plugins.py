@@ -3,7 +3,7 @@
 An agent is any object with
 
 - ``act(obs, info) -> action``: ``obs`` is the side's eq. 8 13-vector
-  (:data:`duel.sim.core.OBS_FIELDS`), ``info`` the side's info dict of
+  (:data:`duel.sim.observation.OBS_FIELDS`), ``info`` the side's info dict of
   :class:`duel.envs.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
 - optionally ``reset(side, seed)``, called before every game with ``"red"`` or
   ``"blue"`` and an integer seed for the agent's own randomness;

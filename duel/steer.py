@@ -16,10 +16,9 @@ import math
 
 import numpy as np
 
-from duel.sim.observation import PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Y_T, Z_M, Z_T, D, V
+# Re-exported: an agent indexes its observation as obs[..., X_T] with names from here.
+from duel.sim.observation import PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Y_T, Z_M, Z_T, D, V  # noqa: F401
 from duel.sim.physics import DPHI, DTHETA, DV, THETA_MAX, clip, jit, wrap_angle
-
-__all__ = ["PHI", "Q_M", "Q_T", "THETA", "V_T", "X_M", "X_T", "Y_M", "Y_T", "Z_M", "Z_T", "D", "V"]  # for agents
 
 
 def _clip(x, low: float, high: float):

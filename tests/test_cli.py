@@ -645,6 +645,11 @@ class Lazy:
 class Tuple:
     def act(self, obs, info):
         return (0.0, 0.0)
+
+
+class Strings:
+    def act(self, obs, info):
+        return ["0.5", "0", "0"]
 """
 
 
@@ -663,6 +668,8 @@ def test_check_finds_range_determinism_batch_and_shape_problems_and_passes_a_goo
     assert "batch: act_batch flies game 0 differently from act" in capsys.readouterr().out
     assert main(["check", f"{plugin}:Tuple", "--games", "1"]) == 1
     assert "shape: act returned tuple of shape (2,), expected three numbers" in capsys.readouterr().out
+    assert main(["check", f"{plugin}:Strings", "--games", "1"]) == 1  # as duel run would refuse them
+    assert "shape: act returned list of shape (3,), expected three numbers" in capsys.readouterr().out
     assert main(["check", "nosuch"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("duel: error: unknown agent 'nosuch'") and err.count("\n") == 1

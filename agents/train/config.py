@@ -1,5 +1,5 @@
 """Training settings as one dataclass per trainer (its fields build the command's flags and the provenance),
-and what every trainer's output folder needs: atomic writes and the commit.
+and the commit every trainer's provenance names.
 
 A field's one-line doc is its ``help`` metadata; a preset is an instance. As
 in CleanRL's ``Args``, what a run used is ``asdict(config)``, and what was

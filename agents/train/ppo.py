@@ -45,6 +45,7 @@ from agents.options import (
     prior_problem,
     with_prior,
 )
+from agents.policies.hierarchy import take_info
 from agents.policies.policy_file import widths_problem
 from agents.policies.ppo_agent import PPONet, load_policy, save_policy
 from agents.torch_threads import torch
@@ -290,7 +291,7 @@ class Games:
         if self.sides == [-1]:
             seen = np.empty((self.config.games, 15), dtype=np.float32)
             for side, rows in self._halves():
-                seen[rows] = option_observation(self.obs[rows, side], _rows(self.info, rows), side)
+                seen[rows] = option_observation(self.obs[rows, side], take_info(self.info, rows), side)
             return seen
         return np.concatenate([option_observation(self.obs[:, s], self.info, s) for s in self.sides])
 
@@ -300,7 +301,7 @@ class Games:
         if self.sides == [-1]:
             for side, rows in self._halves():
                 self.actions[rows, side] = with_prior(
-                    self.prior, self.obs[rows, side], _rows(self.info, rows), policy_actions[rows]
+                    self.prior, self.obs[rows, side], take_info(self.info, rows), policy_actions[rows]
                 )
         else:
             for k, s in enumerate(self.sides):
@@ -308,7 +309,7 @@ class Games:
                     self.prior, self.obs[:, s], self.info, policy_actions[k * n : (k + 1) * n]
                 )
         for rows, other, player in self.opponents:
-            self.actions[rows, other] = player.act(self.obs[rows, other], _rows(self.info, rows))
+            self.actions[rows, other] = player.act(self.obs[rows, other], take_info(self.info, rows))
         self.obs, rewards, over, timeout, self.info = self.env.step(self.actions)
         outcome = self.info["outcome"]
         if self.option is not None:
@@ -396,10 +397,6 @@ def _resumed(out: Path, preset: str | None, overrides: dict) -> tuple[str, int, 
     started = shlex.split(record["commands"][0])  # a run from before the record kept them: its first command's
     preset = record.get("preset") or started[started.index("--preset") + 1]
     return preset, int(record.get("seed", started[started.index("--seed") + 1])), settings
-
-
-def _rows(info: dict, rows: np.ndarray) -> dict:
-    return {key: value[rows] for key, value in info.items() if key in ("state", "capture_timer", "step")}
 
 
 def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from duel.actions import ACTION_SIZE, first_not_finite, numbers
 from duel.envs.batch import BatchEnv
 from duel.envs.env import DuelEnv
 from duel.plugins import BatchPlayer, load_agent, parse_spec
@@ -72,11 +73,11 @@ def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Rep
         took = time.perf_counter() - started
         if report is not None:
             report.decision_s.append(took)
-            values = np.asarray(action, dtype=np.float64) if _numeric(action) else None
-            if values is None or values.shape != (3,):
+            values = numbers(action)
+            if values is None or values.shape != (ACTION_SIZE,):
                 report.problem(f"shape: act returned {_what(action)}, expected three numbers")
                 return None, 0, states
-            if not np.isfinite(values).all():
+            if first_not_finite(values) >= 0:
                 report.problem(f"range: act returned a non-finite action {values.tolist()}")
                 return None, 0, states
             if np.abs(values).max() > 1.0:
@@ -87,14 +88,6 @@ def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Rep
         obs, _, _, _, infos = env.step(actions)
         states.append(env.state())
     return env.outcome.label, int(env.core.steps[0]), np.array(states)
-
-
-def _numeric(action) -> bool:
-    try:
-        np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 def _what(action) -> str:

@@ -246,6 +246,8 @@ def play_game(
                 observations, _, _, _, infos = env.step(actions)
                 if trace is not None:
                     trace.add(env.core)
+            if trace is not None:
+                env.core.record(None)  # the game is over: its table is the result's, not the core's
     except Forfeit as forfeit:
         winner = "blue" if forfeit.side == "red" else "red"
         return GameResult(

@@ -221,7 +221,7 @@ def open_results(
             )
     elif (out / RESULTS).exists():
         raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
-    _write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
+    write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
     results = out / RESULTS
     if not results.exists():
         return set()
@@ -251,10 +251,6 @@ def _set_aside(out: Path) -> None:
     for name in present:
         os.replace(out / name, aside / name)
     print(f"duel: {out}: the earlier games are set aside in {aside}", file=sys.stderr)
-
-
-def _write_json(path: Path, data) -> None:
-    write_json(path, data)
 
 
 def run(

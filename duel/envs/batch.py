@@ -62,7 +62,7 @@ from duel.envs.env import (
     terminal_rewards,
 )
 from duel.errors import ActionError, DuelError
-from duel.sim.core import OBS_SIZE, Core
+from duel.sim.core import OBS_SIZE, SIDES, Core
 from duel.sim.physics import jit
 from duel.sim.rules import Outcome
 from duel.sim.scenario import Scenario, load_scenario
@@ -145,7 +145,7 @@ class BatchEnv:
         bad = first_not_finite(self._actions)  # one per side of each game: game * 2 + side
         if bad >= 0:
             game, side = divmod(bad, 2)
-            raise ActionError(f"game {game}, {('red', 'blue')[side]}: action is not finite")
+            raise ActionError(f"game {game}, {SIDES[side]}: action is not finite")
         core, buffers = self.core, self._buffers
         final_obs = buffers["final_obs"]
         core.step(self._actions, final_obs)

@@ -42,7 +42,7 @@ reaches the state.
 | 12 | q_t | our angle off the opponent's nose | rad, [0, pi] |
 
 Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6 meta-policy state
-(:data:`duel.sim.core.META_STATE_INDEX`).
+(:data:`duel.sim.observation.META_STATE_INDEX`).
 
 ### Rewards
 +1 to the winner, −1 to the loser, 0 to both on a draw, at the last step;
@@ -104,6 +104,7 @@ from duel.envs.render import RENDER_MODES, LiveRecording, check_render_mode, gam
 from duel.errors import ActionError, DuelError
 from duel.sim import physics
 from duel.sim.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
+from duel.sim.observation import Q_M, D
 from duel.sim.rewards import SHAPING, Shaping
 from duel.sim.rules import DEFAULT_RULES, Outcome, Rules
 from duel.sim.scenario import Scenario, load_scenario
@@ -284,8 +285,8 @@ class DuelEnv(ParallelEnv):
         their own side before its opponent moves, and so check each action once."""
         self._actions[0, 0] = red_action
         self._actions[0, 1] = blue_action
-        self.outcome = outcome = _OUTCOMES[self.core.step(self._actions)[0]]
-        observations = self._observations()
+        self.outcome = outcome = _OUTCOMES[self.core.step(self._actions, self._obs)[0]]
+        observations = self._observations(observed=True)
         red_reward, blue_reward = terminal_rewards(outcome)
         if self.step_reward is not None:
             shaped = self.step_reward(self._obs[0])
@@ -332,15 +333,16 @@ class DuelEnv(ParallelEnv):
             self._live.log(
                 int(self.core.steps[0]),
                 state,
-                float(red[10]),
-                np.array([red[11], blue[11]]),
+                float(red[D]),
+                np.array([red[Q_M], blue[Q_M]]),
                 self.core.timers[0],
                 self.outcome.label,
                 self.options,
             )
 
-    def _observations(self) -> dict[str, np.ndarray]:
-        obs = self.core.observe(self._obs)[0].copy()  # a fresh array each step: callers may keep it
+    def _observations(self, observed: bool = False) -> dict[str, np.ndarray]:
+        """Both sides' observations as fresh arrays (callers may keep them); ``observed``: the step wrote them."""
+        obs = (self._obs if observed else self.core.observe(self._obs))[0].copy()
         return {"red": obs[0], "blue": obs[1]}
 
     def _infos(self) -> dict[str, dict]:

@@ -159,7 +159,7 @@ class LiveRecording:
         # Rerun loads only for the rerun mode: an env made for rgb_array or training never pays for it.
         import rerun as rr
 
-        from duel.io.record import blueprint, log_scene
+        from duel.io.record import APP, blueprint, log_scene
 
         self.rr = rr
         self.rec = None
@@ -173,7 +173,7 @@ class LiveRecording:
                 stacklevel=2,
             )
             return
-        self.rec = rr.RecordingStream("duel", recording_id=str(uuid.uuid4()))
+        self.rec = rr.RecordingStream(APP, recording_id=str(uuid.uuid4()))
         if path is None:
             self.rec.connect_grpc(default_blueprint=blueprint())
         else:

@@ -114,7 +114,8 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
             "outcome": self._info["outcome"].copy(),
             "episode_steps": self._info["episode_steps"].copy(),
         }
-        return self._observe(self._obs), reward.copy(), terminated.copy(), truncated.copy(), infos
+        reward = reward.copy() if self.step_reward is None else reward  # shaping made a new array already
+        return self._observe(self._obs), reward, terminated.copy(), truncated.copy(), infos
 
     def _seeds(self, k: int) -> list[int]:
         return [int(s) for s in self._rng.integers(2**63, size=k)]

@@ -46,7 +46,7 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
-__all__ = ["replacing", "replacing_path", "write_text"]
+__all__ = ["replacing", "replacing_path", "write_json", "write_text"]
 
 
 def write_json(path: str | Path, data) -> Path:

@@ -238,9 +238,13 @@ class Core:
         )
         return self.outcome
 
-    def record(self, table: np.ndarray) -> None:
+    def record(self, table: np.ndarray | None) -> None:
         """Keep game 0 in ``table`` (T, 17) float64, the recorder's rows (see :class:`duel.arena.play.Trace`):
-        its row ``steps[0]`` now, and every later step its own row, written in the step's compiled pass."""
+        its row ``steps[0]`` now, and every later step its own row, written in the step's compiled pass.
+        ``None`` stops recording."""
+        if table is None:
+            self._trace = np.zeros((0, SNAPSHOT_SIZE))
+            return
         if type(table) is not np.ndarray or table.ndim != 2 or table.shape[1] != SNAPSHOT_SIZE:
             raise DuelError(f"a trace table of shape {np.shape(table)}: expected (T, {SNAPSHOT_SIZE})")
         if table.dtype != np.float64 or not table.flags.c_contiguous or table.shape[0] <= self.steps[0]:
