@@ -283,3 +283,14 @@ def test_no_games_between_two_agents_gives_no_pairing_and_no_prior():
     results = [r for r in random_results(4) if {r["red"], r["blue"]} != {"ann", "bob"}]
     table = {s.agent: s for s in standings(results, AGENTS)}
     assert "bob" not in table["ann"].against and math.isfinite(table["ann"].elo)
+
+
+def test_an_evaluations_tally_and_score_go_by_each_outcomes_winner():
+    from duel.arena.evaluate import Evaluation
+    from duel.sim.rules import OUTCOME_LABELS
+
+    outcomes = dict.fromkeys(OUTCOME_LABELS, 0)
+    outcomes.update(red_capture=3, blue_ground=1, blue_capture=2, red_ground=1, timeout=2, mutual_capture=1)
+    result = Evaluation("a", "b", "training", 0, 10, outcomes, 100.0)
+    assert result.tally("red") == (4, 3, 3) and result.tally("blue") == (3, 3, 4)
+    assert result.score("red") == (4 + 3 / 2) / 10 and result.score("blue") == (3 + 3 / 2) / 10

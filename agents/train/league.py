@@ -267,8 +267,7 @@ def payoff(
     if backend == "batch":
         for member, scene, colour in cells:
             red, blue = (learner, member) if colour == "red" else (member, learner)
-            outcomes = evaluate(red, blue, scene, games, seed, batch=games).outcomes
-            table[member][scene][colour] = _score(outcomes, colour, games)
+            table[member][scene][colour] = evaluate(red, blue, scene, games, seed, batch=games).score(colour)
         return table
 
     me, named = str(parse_spec(learner)), {str(parse_spec(m)): m for m in members}  # as results lines spell them
@@ -303,13 +302,6 @@ def report(run, pool: Pool, learner: str, scenes: list[str], config: LeagueSetti
             for colour, value in colours.items():
                 run.writer.add_scalar(f"league/{name}/{scene}/{colour}", value, count)
     write_state(run.out, pool, table, count)
-
-
-def _score(outcomes: dict, colour: str, games: int) -> float:
-    red_won = outcomes["red_capture"] + outcomes["blue_ground"]
-    blue_won = outcomes["blue_capture"] + outcomes["red_ground"]
-    won, lost = (red_won, blue_won) if colour == "red" else (blue_won, red_won)
-    return (won + (games - won - lost) / 2) / games
 
 
 def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:

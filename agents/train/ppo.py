@@ -410,21 +410,12 @@ def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
         for scenario in config.eval_scenarios.split(","):
             for colour, red, blue in (("red", me, opponent), ("blue", opponent, me)):
                 result = evaluate(red, blue, scenario, config.eval_games, seed, batch=config.eval_games)
-                wins = (
-                    result.outcomes["red_capture"] + result.outcomes["blue_ground"]
-                    if colour == "red"
-                    else (result.outcomes["blue_capture"] + result.outcomes["red_ground"])
-                )
-                losses = (
-                    result.outcomes["blue_capture"] + result.outcomes["red_ground"]
-                    if colour == "red"
-                    else (result.outcomes["red_capture"] + result.outcomes["blue_ground"])
-                )
+                wins, _, losses = result.tally(colour)
                 cells[f"{colour} vs {opponent} in {scenario}"] = {
                     "wins": wins,
                     "losses": losses,
                     "games": result.episodes,
-                    "score": (wins + (result.episodes - wins - losses) / 2) / result.episodes,
+                    "score": result.score(colour),
                 }
     worst = min(cells, key=lambda k: cells[k]["score"])
     mean = float(np.mean([c["score"] for c in cells.values()]))

@@ -65,7 +65,6 @@ from duel.arena.fingerprint import file_sha256
 from duel.errors import DuelError, PluginError
 from duel.io.files import replacing_path
 from duel.plugins import load_agent, parse_spec, split_agents
-from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
 
 CURVE_EVERY = 50
@@ -242,10 +241,8 @@ def greedy_score(
                 seed=EVAL_SEED,
                 batch=min(games, 100),
             )
-            draws = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner is None)
-            wins = sum(count for label, count in result.outcomes.items() if Outcome[label.upper()].winner == "red")
             key = spec if "," not in scenario else f"{spec} on {name}"
-            score = (wins + draws / 2) / games
+            score = result.score("red")
             per_opponent[key] = {
                 "success_rate": score if spec in held else result.success_rate,
                 "score": score,

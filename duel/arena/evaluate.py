@@ -15,6 +15,7 @@ import numpy as np
 from duel import bounds
 from duel.arena.play import GameResult, Referee, play_game
 from duel.arena.pool import Game, play_local
+from duel.arena.standings import DRAW, LOSS, WIN
 from duel.envs.batch import BatchEnv
 from duel.errors import PluginError
 from duel.plugins import AgentSpec, BatchPlayer
@@ -169,6 +170,17 @@ class Evaluation:
     def ci95(self) -> tuple[float, float]:
         """Wilson score interval at 95% of the success rate."""
         return wilson(self.successes, self.episodes)
+
+    def tally(self, side: str) -> tuple[int, int, int]:
+        """``side``'s (wins, draws, losses) over these games, by each outcome's winner (rules §4)."""
+        won = sum(n for label, n in self.outcomes.items() if Outcome[label.upper()].winner == side)
+        drawn = sum(n for label, n in self.outcomes.items() if Outcome[label.upper()].winner is None)
+        return won, drawn, self.episodes - won - drawn
+
+    def score(self, side: str) -> float:
+        """``side``'s points per game (a win 1, a draw 1/2: :data:`duel.arena.standings.WIN`, ``DRAW``)."""
+        won, drawn, lost = self.tally(side)
+        return (won * WIN + drawn * DRAW + lost * LOSS) / self.episodes
 
     def as_dict(self) -> dict:
         return {
