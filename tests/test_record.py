@@ -1,6 +1,10 @@
 """Recordings read back with rerun's RrdReader and compared with the game that made them."""
 
 import math
+import re
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -125,14 +129,28 @@ def test_default_blueprint_shows_3d_series_and_options(recorded):
 def test_the_blueprint_sent_from_cached_chunks_is_the_one_rerun_would_send(recorded, tmp_path, monkeypatch):
     from duel.io import record
 
-    def moved(rec):
+    def moved(rec, path):
         raise AttributeError("rerun's internals moved")
 
     result, _, (_, _, views) = recorded
-    monkeypatch.setattr(record, "_send_cached_blueprint", moved)  # the public way instead
+    monkeypatch.setattr(record, "_save_with_cached_blueprint", moved)  # the public way instead
     path = tmp_path / "public.rrd"
     write_recording(path, result.trace, duel.load_scenario("training").game_rules(), "test game", "outcome")
     assert read(path)[2] == views
+
+
+def test_the_blueprint_opens_the_file_as_the_apps_default(recorded):
+    # The viewer takes a file's blueprint as its default layout only when the blueprint store and its
+    # activation come first: sent after the recording's first message, it is in the file but not shown.
+    _, path, _ = recorded
+    printed = subprocess.run(
+        [str(Path(sys.executable).with_name("rerun")), "rrd", "print", str(path)], capture_output=True, text=True
+    ).stdout
+    kinds = re.findall(r"StoreInfo \{\s*store_id: StoreId\(\s*(\w+),", printed)
+    assert kinds[0] == "Blueprint", kinds[:3]
+    activation = printed.index("BlueprintActivationCommand")
+    assert "make_default: true" in printed[activation : activation + 200]
+    assert activation < printed.index("Recording,")
 
 
 def test_cone_attitude_points_along_the_velocity():

@@ -32,7 +32,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from duel.errors import RecordingError
-from duel.io.files import replacing
+from duel.io.files import replacing_path
 from duel.sim.core import SIDES
 from duel.sim.physics import DT
 from duel.sim.rules import Rules
@@ -61,21 +61,23 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
-def send_default_blueprint(rec: rr.RecordingStream) -> None:
-    """:func:`blueprint` into ``rec`` as the app's default layout, from chunks built once per process.
+def save_with_blueprint(rec: rr.RecordingStream, path: str | Path) -> None:
+    """``rec.save(path, default_blueprint=blueprint())``, the blueprint from chunks built once per process.
 
     Logging a blueprint builds its Arrow columns in Python, view by view: 3 ms, a quarter of what a file
     costs. The chunks it makes are the same every time, so they are made once (written with the public
-    ``Blueprint.save`` and read back with ``RrdReader``) and sent to each file's blueprint store. Making that
-    store takes two of rerun's internal calls (``rerun_bindings``, pinned with rerun in requirements.lock);
-    should they change, the public ``send_blueprint`` is used."""
+    ``Blueprint.save`` and read back with ``RrdReader``) and sent to each file's blueprint store. The file
+    sink must be given the blueprint as it opens: a blueprint sent later, or into a memory sink, is in the
+    file but the viewer does not take it as the default. Making that store takes two of rerun's internal
+    calls (``rerun_bindings``, pinned with rerun in requirements.lock); should they change, the public
+    ``save`` is used."""
     try:
-        _send_cached_blueprint(rec)
+        _save_with_cached_blueprint(rec, path)
     except (AttributeError, TypeError, ImportError):
-        rec.send_blueprint(blueprint(), make_active=False, make_default=True)
+        rec.save(str(path), default_blueprint=blueprint())
 
 
-def _send_cached_blueprint(rec: rr.RecordingStream) -> None:
+def _save_with_cached_blueprint(rec: rr.RecordingStream, path: str | Path) -> None:
     import rerun_bindings as bindings
 
     store = rr.RecordingStream._from_native(
@@ -83,7 +85,7 @@ def _send_cached_blueprint(rec: rr.RecordingStream) -> None:
     )
     memory = store.memory_recording()
     store.send_chunks(_blueprint_chunks())
-    bindings.send_blueprint(blueprint=memory.storage, make_active=False, make_default=True, recording=rec.to_native())
+    bindings.save(path=str(path), default_blueprint=memory.storage, recording=rec.to_native(), write_footer=True)
 
 
 @functools.cache
@@ -163,38 +165,35 @@ def write_recording(path: str | Path, trace, rules: Rules, title: str, outcome_l
     state = arrays["state"]
     steps = np.arange(len(state))
     times = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * DT)]
-    # Into memory, then one write: a file sink's thread and footer cost a game's worth of milliseconds.
-    rec = rr.RecordingStream(APP, recording_id=str(uuid.uuid4()))
-    memory = rec.memory_recording()
-    send_default_blueprint(rec)
-    log_scene(rec, rules, title)
-    for i, side in enumerate(SIDES):
-        positions = state[:, i, :3]
-        rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
-        rec.send_columns(
-            f"world/{side}/cone",
-            times,
-            rr.Transform3D.columns(
-                translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
-            ),
-        )
-        log_track(rec, side, positions)
-        if side in trace.options:
-            _send_options(rec, side, trace.options[side], steps)
-    # One entity per metric, one series per side (red first), as one column each.
-    for entity, values in (
-        ("metrics/distance", arrays["d"][:, None]),
-        ("metrics/q_m", np.degrees(arrays["q"])),
-        ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
-    ):
-        rec.send_columns(entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values)))
-    last = int(steps[-1])
-    rec.set_time("step", sequence=last)
-    rec.set_time("sim_time", duration=last * DT)
-    rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
-    rec.flush()
-    with replacing(path, "wb") as file:
-        file.write(memory.drain_as_bytes())
+    with replacing_path(path) as tmp, rr.RecordingStream(APP, recording_id=str(uuid.uuid4())) as rec:
+        save_with_blueprint(rec, tmp)
+        log_scene(rec, rules, title)
+        for i, side in enumerate(SIDES):
+            positions = state[:, i, :3]
+            rec.send_columns(f"world/{side}", times, rr.Points3D.columns(positions=positions))
+            rec.send_columns(
+                f"world/{side}/cone",
+                times,
+                rr.Transform3D.columns(
+                    translation=positions, quaternion=attitude_quaternions(state[:, i, 4], state[:, i, 5])
+                ),
+            )
+            log_track(rec, side, positions)
+            if side in trace.options:
+                _send_options(rec, side, trace.options[side], steps)
+        # One entity per metric, one series per side (red first), as one column each.
+        for entity, values in (
+            ("metrics/distance", arrays["d"][:, None]),
+            ("metrics/q_m", np.degrees(arrays["q"])),
+            ("metrics/capture_timer", arrays["timers"].astype(np.float64)),
+        ):
+            rec.send_columns(
+                entity, times, rr.Scalars.columns(scalars=values).partition([values.shape[1]] * len(values))
+            )
+        last = int(steps[-1])
+        rec.set_time("step", sequence=last)
+        rec.set_time("sim_time", duration=last * DT)
+        rec.log("log/outcome", rr.TextLog(outcome_line, level=rr.TextLogLevel.INFO))
     return path
 
 
