@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from duel.errors import DuelError
 
 
 @contextmanager
@@ -22,21 +25,48 @@ def replacing_path(path: str | Path) -> Iterator[Path]:
     the same seed must give the same bytes. It is made with the user's umask, as a plain ``open`` would."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666))
+    os.close(_create(tmp))
     try:
         yield Path(tmp)
-        os.replace(tmp, path)
+        os.replace(tmp, path)  # a symlink planted at ``path`` is replaced, never written through
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _create(tmp: Path) -> int:
+    """A new, empty ``tmp`` of our own, opened for writing: never a file that something else put there.
+
+    ``O_EXCL | O_NOFOLLOW``: a symlink (or anything) planted at the name is not followed. A stale one left by
+    a crash is removed first if it is a regular file of this user's; anything else there is refused."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        return os.open(tmp, flags, 0o666)
+    except FileExistsError:
+        found = os.lstat(tmp)
+        if not stat.S_ISREG(found.st_mode) or found.st_uid != os.getuid():
+            raise DuelError(
+                f"{tmp}: something that is not a file of ours is in the way of writing {tmp.name[1:-4]} "
+                "(a link or another user's file); remove it and run again"
+            ) from None
+        tmp.unlink()
+        return os.open(tmp, flags, 0o666)
 
 
 @contextmanager
 def replacing(path: str | Path, mode: str = "w") -> Iterator:
     """``path`` opened for writing (``"w"`` text in UTF-8, ``"wb"`` bytes) under a temporary name, moved into
     place when the block ends, removed if it raises."""
-    with replacing_path(path) as tmp, open(tmp, mode, encoding=None if "b" in mode else "utf-8") as file:
-        yield file
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fd = _create(tmp)  # written through the descriptor made here: the name is not opened a second time
+    try:
+        with open(fd, mode, encoding=None if "b" in mode else "utf-8") as file:
+            yield file
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_text(path: str | Path, text: str) -> Path:
