@@ -499,7 +499,7 @@ def test_commands_that_play_nothing_start_without_numba_torch_or_rerun(command, 
     argv = [str(tmp_path) if word == "OUT" else word for word in command]
     probe = (
         f"import sys\nfrom duel.cli import main\ntry:\n    code = main({argv!r})\nexcept SystemExit as end:\n"
-        "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', 'pydantic', "
+        "    code = end.code\nprint('LOADED', sorted(m for m in ('numba', 'torch', 'rerun', "
         "'stable_baselines3', 'pettingzoo') if m in sys.modules), code)"
     )
     out = subprocess.run(

@@ -55,14 +55,13 @@ DESCRIPTION = Kind("checkpoint description", 1 * MiB)
 SELECTOR = Kind("selector description", 1 * MiB)
 VECNORMALIZE = Kind("VecNormalize statistics", 16 * MiB)
 SB3_DATA = Kind("SB3 model description", 16 * MiB, max_depth=32)
-SCENARIO = Kind("scenario file", 1_000_000)
+SCENARIO = Kind("scenario file", 1_000_000)  # a few hundred bytes; over a megabyte is not one
 RECORDING = Kind("recording", 4096 * MiB)
 WEIGHTS = Kind("weights file", 1024 * MiB)
 
 
-def read_bytes(path: str | Path, kind: Kind) -> bytes:
-    """The whole of ``path``, if it is a regular file of at most ``kind.max_bytes``; else one line."""
-    path = Path(path)
+def _open(path: Path, kind: Kind) -> int:
+    """A descriptor on ``path`` once it is known to be a regular file within ``kind``'s size."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a FIFO must not block the open
     except FileNotFoundError:
@@ -74,7 +73,23 @@ def read_bytes(path: str | Path, kind: Kind) -> bytes:
         if not stat.S_ISREG(status.st_mode):
             raise FileFault(f"{path}: not a regular file, so not a {kind.name}")
         if status.st_size > kind.max_bytes:
-            raise FileFault(f"{path}: {status.st_size:,} bytes, more than a {kind.name} may hold ({kind.max_bytes:,})")
+            raise FileFault(f"{path}: {status.st_size:,} bytes, too big for a {kind.name} (at most {kind.max_bytes:,})")
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def check_size(path: str | Path, kind: Kind) -> None:
+    """``path`` is a regular file within ``kind``'s size, for a reader that must be given a name (Rerun's)."""
+    os.close(_open(Path(path), kind))
+
+
+def read_bytes(path: str | Path, kind: Kind) -> bytes:
+    """The whole of ``path``, if it is a regular file of at most ``kind.max_bytes``; else one line."""
+    path = Path(path)
+    fd = _open(path, kind)
+    try:
         with os.fdopen(os.dup(fd), "rb") as file:
             data = file.read(kind.max_bytes + 1)
     except OSError as err:
@@ -82,7 +97,7 @@ def read_bytes(path: str | Path, kind: Kind) -> bytes:
     finally:
         os.close(fd)
     if len(data) > kind.max_bytes:
-        raise FileFault(f"{path}: grew past what a {kind.name} may hold ({kind.max_bytes:,} bytes) while read")
+        raise FileFault(f"{path}: grew while read, too big for a {kind.name} (at most {kind.max_bytes:,} bytes)")
     return data
 
 
@@ -112,7 +127,7 @@ def parse_json(data: bytes, where: str, kind: Kind, constants: bool = False) -> 
     writes for non-finite floats (the standings' open Elo bounds)."""
     depth = nesting_depth(data)
     if depth > kind.max_depth:
-        raise FileFault(f"{where}: nested {depth} deep, more than a {kind.name} may be ({kind.max_depth})")
+        raise FileFault(f"{where}: nested too deeply for a {kind.name} ({depth:,} levels; at most {kind.max_depth})")
     try:
         return json.loads(data, **({} if constants else {"parse_constant": _refuse_constant}))
     except UnicodeDecodeError:
@@ -133,7 +148,7 @@ def read_toml(path: str | Path, kind: Kind) -> dict:
     data = read_bytes(path, kind)
     depth = nesting_depth(data)
     if depth > kind.max_depth:
-        raise FileFault(f"{path}: nested {depth} deep, more than a {kind.name} may be ({kind.max_depth})")
+        raise FileFault(f"{path}: nested too deeply for a {kind.name} ({depth:,} levels; at most {kind.max_depth})")
     try:
         return tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError:
@@ -141,7 +156,7 @@ def read_toml(path: str | Path, kind: Kind) -> dict:
     except tomllib.TOMLDecodeError as err:
         raise FileFault(f"{path}: not valid TOML: {err}") from None
     except RecursionError:
-        raise FileFault(f"{path}: not a {kind.name} (nested too deeply)") from None
+        raise FileFault(f"{path}: nested too deeply for a {kind.name}") from None
 
 
 Model = TypeVar("Model")
@@ -210,6 +225,7 @@ __all__ = [
     "WEIGHTS",
     "FileFault",
     "Kind",
+    "check_size",
     "checked",
     "first_problem",
     "nesting_depth",

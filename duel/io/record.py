@@ -33,6 +33,7 @@ import rerun.blueprint as rrb
 
 from duel.errors import RecordingError
 from duel.io.files import replacing_path
+from duel.io.read import RECORDING, FileFault, check_size
 from duel.sim.core import SIDES
 from duel.sim.physics import DT
 from duel.sim.rules import Rules
@@ -220,8 +221,10 @@ def check_recording(path: str | Path) -> Path:
 def read_chunks(path: str | Path) -> list:
     """Every chunk of a duel recording, read to its end once, or :class:`RecordingError` saying what it is not."""
     path = Path(path)
-    if not path.is_file():
-        raise RecordingError(f"{path}: no such file")
+    try:
+        check_size(path, RECORDING)
+    except FileFault as err:
+        raise RecordingError(str(err)) from None
     with path.open("rb") as f:
         head = f.read(len(RRD_MAGIC))
     if head != RRD_MAGIC:

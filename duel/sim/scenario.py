@@ -32,7 +32,6 @@ A scenario is named by its file stem (looked up in ``duel/sim/scenarios/``) or b
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -40,6 +39,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from duel.errors import ScenarioError
+from duel.io.read import SCENARIO, FileFault, read_toml
 from duel.sim import physics
 from duel.sim import scenarios as shipped
 from duel.sim.rules import Rules
@@ -55,8 +55,6 @@ T_MAX_S = 3600.0
 """Holding the opponent for an hour is the longest capture time."""
 MAX_STEPS = 1_000_000
 """A game lasts at most a million steps (about 28 hours of flight)."""
-MAX_FILE_BYTES = 1_000_000
-"""A scenario file is a few hundred bytes; anything over 1 MB is not one."""
 
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
 Number = float  # strict: 2 and 2.0 pass, "2", true and nan do not
@@ -281,19 +279,9 @@ def load_scenario(scenario: str | Path | Scenario = "training", **overrides: Any
         path = _find(scenario)
         where = str(path)
         try:
-            if path.stat().st_size > MAX_FILE_BYTES:
-                raise ScenarioError(
-                    f"{where}: {path.stat().st_size:,} bytes, too big for a scenario file (at most {MAX_FILE_BYTES:,})"
-                )
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"{where}: not valid TOML: {err}") from None
-        except UnicodeDecodeError:
-            raise ScenarioError(f"{where}: not valid TOML: not UTF-8 text") from None
-        except RecursionError:
-            raise ScenarioError(f"{where}: not a scenario (nested too deeply)") from None
-        except OSError as err:
-            raise ScenarioError(f"{where}: cannot read: {err.strerror}") from None
+            data = read_toml(path, SCENARIO)
+        except FileFault as err:
+            raise ScenarioError(str(err)) from None
     for key, value in overrides.items():
         if key == "max_steps":
             data["max_steps"] = value

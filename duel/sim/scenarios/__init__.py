@@ -3,8 +3,9 @@
 Listing them needs no more than this (``duel scenarios`` starts without the simulation's imports).
 """
 
-import tomllib
 from pathlib import Path
+
+from duel.io.read import SCENARIO, read_toml
 
 FOLDER = Path(__file__).resolve().parent
 
@@ -15,4 +16,4 @@ def names() -> list[str]:
 
 def description(name: str) -> str:
     """A shipped scenario's one-line description, as its file gives it."""
-    return str(tomllib.loads((FOLDER / f"{name}.toml").read_text(encoding="utf-8")).get("description", ""))
+    return str(read_toml(FOLDER / f"{name}.toml", SCENARIO).get("description", ""))
