@@ -111,8 +111,8 @@ def nesting_depth(data: bytes) -> int:
     """How deeply JSON's arrays and objects (or TOML's) nest in ``data``, brackets inside strings not counted.
 
     One linear pass, no recursion: it runs before any parser that would recurse."""
-    if data.count(b"[") + data.count(b"{") <= 1:
-        return data.count(b"[") + data.count(b"{")
+    if b"[" not in data and b"{" not in data:
+        return 0
     bare = _JSON_STRING.sub(b"", data) if b'"' in data else data
     steps = _OPENS[np.frombuffer(bare, dtype=np.uint8)]
     return int(np.cumsum(steps, dtype=np.int64).max(initial=0))
@@ -129,7 +129,8 @@ def parse_json(data: bytes, where: str, kind: Kind, constants: bool = False) -> 
     if depth > kind.max_depth:
         raise FileFault(f"{where}: nested too deeply for a {kind.name} ({depth:,} levels; at most {kind.max_depth})")
     try:
-        return json.loads(data, **({} if constants else {"parse_constant": _refuse_constant}))
+        text = data.decode("utf-8")  # json.loads would guess UTF-16 or -32 from bytes; duel writes UTF-8
+        return json.loads(text, **({} if constants else {"parse_constant": _refuse_constant}))
     except UnicodeDecodeError:
         raise FileFault(f"{where}: not UTF-8 text, so not a {kind.name}") from None
     except RecursionError:
