@@ -26,7 +26,7 @@ from agents.policies.option_agent import default_checkpoint
 from agents.policies.policy_file import load_policy_file
 from agents.policies.ppo_agent import load_policy as load_ppo_policy
 from agents.policies.selector import load_selector
-from duel.errors import PluginError
+from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = default_checkpoint("QP").parent.parent
@@ -257,10 +257,10 @@ def test_a_description_is_bounded_before_it_is_read(tmp_path):
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
     with (policy / "best.json").open("r+b") as file:  # sparse: 2 GiB on paper, nothing on disk
         file.truncate(2 << 30)
-    with pytest.raises(PluginError, match=r"best.json: 2147483648 bytes, too big for a policy description"):
+    with pytest.raises(DuelError, match=r"best.json: 2,147,483,648 bytes, too big for a checkpoint description"):
         load_policy_file(policy)
     (policy / "best.json").write_text("[" * 100_000)  # nesting deep enough to exhaust the parser's recursion
-    with pytest.raises(PluginError, match=r"best.json: not a policy description \(not JSON: RecursionError\)"):
+    with pytest.raises(DuelError, match=r"best.json: nested too deeply for a checkpoint description"):
         load_policy_file(policy)
 
 
@@ -284,12 +284,11 @@ def test_a_huge_weights_file_is_refused_by_its_size_without_reading_it(tmp_path,
         file.truncate(3 << 30)
     _never_opened(monkeypatch, policy / "best.pt", folder / "selector.pt")  # refused by size: never hashed nor read
     with pytest.raises(
-        PluginError,
-        match=r"best.pt: 3221225472 bytes, more than the weights best.json describes "
-        r"take \(at most 317596\)",
+        DuelError,
+        match=r"best.pt: 3,221,225,472 bytes, too big for a weights file best.json describes \(at most 317,596\)",
     ):
         load_policy_file(policy)
-    with pytest.raises(PluginError, match=r"selector.pt: 3221225472 bytes, more than the weights selector.json"):
+    with pytest.raises(DuelError, match=r"selector.pt: 3,221,225,472 bytes, too big for a weights file selector.json"):
         load_selector(folder)
 
 

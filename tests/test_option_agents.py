@@ -18,7 +18,7 @@ from agents.options import NAMES
 from agents.policies.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
 from agents.policies.policy_file import load_policy_file
 from agents.train.sac_option import task_score
-from duel.errors import PluginError
+from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = [name for name in NAMES if default_checkpoint(name).is_file()]
@@ -113,7 +113,7 @@ def _policy_copy(tmp_path) -> Path:
 @pytest.mark.parametrize(
     "damage, message",
     [
-        (lambda f: (f / "best.json").write_text("{nope"), "not a policy description"),
+        (lambda f: (f / "best.json").write_text("{nope"), "not a checkpoint description (not valid JSON"),
         (lambda f: (f / "best.json").write_text("[1, 2]"), "format is not 'duel-option-policy'"),
         (lambda f: _edit(f, task="XX"), "task 'XX' is none of"),
         (lambda f: _edit(f, observation_size=99), "observation size 99"),
@@ -123,7 +123,7 @@ def _policy_copy(tmp_path) -> Path:
         (lambda f: (f / "best.pt").write_bytes(b"changed"), "does not match the SHA-256"),
         (
             lambda f: _edit(f, net_arch=[64, 64]),
-            "best.pt: 286424 bytes, more than the weights best.json describes take",
+            "best.pt: 286,424 bytes, too big for a weights file best.json describes",
         ),
         (lambda f: _edit(f, net_arch=[256, 256, 256]), "best.pt: not the weights best.json describes"),
     ],
@@ -131,7 +131,7 @@ def _policy_copy(tmp_path) -> Path:
 def test_a_damaged_policy_file_is_one_line(tmp_path, damage, message):
     folder = _policy_copy(tmp_path)
     damage(folder)
-    with pytest.raises(PluginError, match=re.escape(message)):
+    with pytest.raises(DuelError, match=re.escape(message)):
         load_policy_file(folder)
 
 

@@ -15,17 +15,20 @@ descriptions' JSON (data, never code), or None for a folder that holds none.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
 
 from agents.options import NAMES
-from agents.policies.policy_file import read_json
 from duel.errors import PluginError
+from duel.io.read import DESCRIPTION, SELECTOR, read_model
 
 
 def agent_for(folder: Path) -> tuple[str, Path] | None:
     """(the registered agent that flies ``folder``, its checkpoint), or None."""
     for selector in (folder, folder / "selector"):
         if (selector / "selector.json").is_file():
-            kind = _field(selector / "selector.json", "kind")
+            kind = read_model(selector / "selector.json", _Says, SELECTOR).kind
             named = {"policy": "pg_option", "q_values": "egreedy_option"}.get(kind)
             if named is None:
                 raise PluginError(f"{selector / 'selector.json'}: kind {kind!r} is no selector this version flies")
@@ -33,7 +36,7 @@ def agent_for(folder: Path) -> tuple[str, Path] | None:
     if (folder / "policy.json").is_file():
         return "flat_ppo", folder
     if (folder / "best.json").is_file():
-        task = _field(folder / "best.json", "task")
+        task = read_model(folder / "best.json", _Says, DESCRIPTION).task
         if task == "FLAT":
             return "flat_sac", folder
         if task in NAMES:
@@ -42,9 +45,12 @@ def agent_for(folder: Path) -> tuple[str, Path] | None:
     return None
 
 
-def _field(path: Path, key: str):
-    meta = read_json(path)
-    return meta.get(key) if isinstance(meta, dict) else None
+class _Says(BaseModel):
+    """The field of a description that names what flies it: the plug-in then checks every other."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+    kind: Annotated[str, Field(max_length=64)] | None = None
+    task: Annotated[str, Field(max_length=64)] | None = None
 
 
 __all__ = ["agent_for"]

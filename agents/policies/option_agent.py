@@ -23,14 +23,14 @@ from agents.policies.policy_file import (
     load_policy_file,
     policy_files,
     read_description,
-    read_json,
 )
 from agents.policies.ppo_agent import FORMAT as PPO_FORMAT
-from agents.policies.ppo_agent import description_problem as ppo_problem
+from agents.policies.ppo_agent import PPODescription
 from agents.policies.ppo_agent import load_policy as load_ppo_policy
 from agents.policies.ppo_agent import net_of as ppo_net
 from agents.torch_threads import torch
 from duel.errors import PluginError
+from duel.io.read import DESCRIPTION, read_json
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
@@ -114,7 +114,7 @@ def option_file(path: str | Path) -> Path:
 
 def is_ppo_option(path: Path) -> bool:
     """Whether a description is a PPO policy (``duel train ppo --task``) rather than a SAC option's."""
-    meta = read_json(path) if path.suffix == ".json" else None
+    meta = read_json(path, DESCRIPTION) if path.suffix == ".json" else None
     return isinstance(meta, dict) and meta.get("format") == PPO_FORMAT
 
 
@@ -122,7 +122,7 @@ def check_option_file(path: str | Path) -> None:
     """An option's description and weights checked (:mod:`agents.policies.policy_file`), nothing built or loaded."""
     path = option_file(path)
     if is_ppo_option(path):
-        read_description(path, ppo_problem, ppo_net)
+        read_description(path, PPODescription, ppo_net)
     else:
         check_policy_file(path)
 

@@ -24,15 +24,27 @@ layers, the mean, tanh.
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import hashlib
+import io
 import math
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 from torch import nn
 
 from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
@@ -41,6 +53,7 @@ from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
 from duel.io.files import replacing_path, write_json
+from duel.io.read import DESCRIPTION, WEIGHTS, first_problem, read_bytes, read_json
 
 FORMAT, VERSION = "duel-option-policy", 1
 OBSERVATION_SIZES = (OBS_SIZE, 13)
@@ -84,7 +97,7 @@ def export_policy(model, path: str | Path, task: str) -> Path:
         "net_arch": net_arch,
         "prior": getattr(model, "option_prior", None),
     }
-    problem = _check(meta)
+    problem = fields_problem(OptionLayout, meta)
     if problem:  # what is written is what the loaders accept
         raise PluginError(f"{path}: not written, the policy is none this version loads ({problem})")
     return write_description(path, weights, meta)
@@ -112,52 +125,183 @@ def load_policy_file(path: str | Path) -> tuple[OptionActor, dict]:
             "not loaded as a policy; use the best.json written beside it, or convert a zip you "
             "trust with: duel train export-policy ZIP TASK"
         )
-    meta, weights = read_description(path, _check, _actor)
-    return load_weights(_actor(meta), weights, path), meta
+    meta, weights = read_description(path, OptionDescription, _actor)
+    return load_weights(_actor(meta), weights, path.with_name(meta["weights"]["file"]), path), meta
 
 
 def check_policy_file(path: Path) -> dict:
     """The description of an option's ``best.json``, with its weights file checked as
     :func:`load_policy_file` checks it, and nothing built or loaded."""
-    return read_description(path, _check, _actor)[0]
+    return read_description(path, OptionDescription, _actor)[0]
 
 
 def _actor(meta: dict) -> OptionActor:
     return OptionActor(meta["observation_size"], meta["state"], meta["net_arch"])
 
 
-DESCRIPTION_LIMIT = 1 << 20
-"""Bytes a description (JSON) may have: the shipped ones have under 1 KiB."""
+def said(value: Any) -> str:
+    """``value`` as a one-line error quotes it: its ``repr``, which escapes controls, cut to 100 characters."""
+    text = repr(value)
+    return text if len(text) <= 100 else text[:97] + "..."
 
 
-def read_json(path: Path, what: str = "policy description") -> Any:
-    """The JSON of a description file no larger than :data:`DESCRIPTION_LIMIT`, or one line naming the fault."""
-    if not path.is_file():
-        raise PluginError(f"{path}: no such {what}")
-    size = path.stat().st_size
-    if size > DESCRIPTION_LIMIT:
-        raise PluginError(f"{path}: {size} bytes, too big for a {what} (at most {DESCRIPTION_LIMIT})")
+def rule(problem: Callable[[Any], str | None]) -> BeforeValidator:
+    """A field that ``problem`` (why a value is none the field takes, or None) checks before pydantic types
+    it: the error line then says what the field must be, in the words of the description's table."""
+
+    def check(value):
+        fault = problem(value)
+        if fault:
+            raise ValueError(fault)
+        return value
+
+    return BeforeValidator(check)
+
+
+class Fields(BaseModel):
+    """A description's fields, each checked by its rule, then typed. A field left out reads as null, which
+    its rule names; fields beside them (what a training notes: its steps, its episodes) are used by nothing
+    that flies, and kept as they are."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+    not_an_object: ClassVar[str] = "not a JSON object"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _absent_is_null(cls, data):
+        if not isinstance(data, dict):
+            raise ValueError(cls.not_an_object)  # noqa: TRY004 - pydantic reports a ValueError as the field's fault
+        return {**dict.fromkeys(cls.model_fields), **data}
+
+
+def fields_problem(schema: type[Fields], meta: Any, **context) -> str | None:
+    """Why ``meta`` is no ``schema`` (``context``: what its rules compare with), in a few words naming the
+    first wrong field, or None."""
     try:
-        return json.loads(path.read_bytes())
-    except (ValueError, RecursionError) as err:
-        raise PluginError(f"{path}: not a {what} (not JSON: {type(err).__name__})") from None
+        schema.model_validate(meta, context=context)
+    except ValidationError as err:
+        first = err.errors(include_url=False)[0]
+        if first["type"] == "value_error":  # a rule's own words, which name the field
+            return first["msg"].removeprefix("Value error, ")
+        return first_problem(err)
+    return None
 
 
-def read_description(
-    path: Path, check: Callable[[Any], str | None], build: Callable[[dict], nn.Module]
-) -> tuple[dict, Path]:
-    """A policy description (JSON) that ``check`` accepts, and its weights file beside it, which must be no
-    bigger than the tensors of ``build(description)`` need and match the SHA-256 the description records; or
-    one line naming the file and the fault. Nothing is read from the weights before their size is checked."""
-    meta = read_json(path)
-    problem = check(meta) or _check_weights(meta)
+SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def sha256_rule(field: str) -> BeforeValidator:
+    """A SHA-256 in hex, as :func:`duel.arena.fingerprint.file_sha256` writes it."""
+    return rule(
+        lambda value: None if isinstance(value, str) and SHA256.fullmatch(value) else f"{field} is not a SHA-256"
+    )
+
+
+def _beside(name) -> str | None:
+    if (
+        not isinstance(name, str)
+        or not 0 < len(name) <= 255
+        or not name.isprintable()
+        or name in (".", "..")
+        or Path(name).name != name
+    ):
+        return "the weights file must lie beside it"
+    return None
+
+
+class WeightsFile(Fields):
+    file: Annotated[str, rule(_beside)]
+    sha256: Annotated[str, sha256_rule("weights.sha256")]
+
+
+Weights = Annotated[
+    WeightsFile,
+    rule(lambda w: None if isinstance(w, dict) and {"file", "sha256"} <= set(w) else "no weights file and SHA-256"),
+]
+"""A description's ``weights``: the file beside it and its SHA-256."""
+
+
+def widths_rule(field: str) -> BeforeValidator:
+    return rule(lambda widths: widths_problem(field, widths))
+
+
+def among(field: str, choices) -> BeforeValidator:
+    """One of ``choices`` (strings)."""
+    return rule(
+        lambda value: (
+            None
+            if isinstance(value, str) and value in choices
+            else f"{field} {said(value)} is none of {', '.join(choices)}"
+        )
+    )
+
+
+def equal(field: str, expected) -> BeforeValidator:
+    """Exactly ``expected`` (a version: an int, never a float or true)."""
+    return rule(
+        lambda value: None if type(value) is type(expected) and value == expected else f"{field} is not {expected!r}"
+    )
+
+
+def version_rule(version: int) -> BeforeValidator:
+    return rule(
+        lambda value: None if type(value) is int and value == version else f"version {said(value)}, expected {version}"
+    )
+
+
+def _observation_size(size) -> str | None:
+    if type(size) is int and size in OBSERVATION_SIZES:
+        return None
+    return f"observation size {said(size)}, expected one of {OBSERVATION_SIZES}"
+
+
+class OptionLayout(Fields):
+    """What an option's network is: the fields of its ``best.json`` but the weights."""
+
+    not_an_object: ClassVar[str] = f"format is not {FORMAT!r}"
+    format: Annotated[str, equal("format", FORMAT)]
+    version: Annotated[int, version_rule(VERSION)]
+    task: Annotated[str, among("task", TASKS)]
+    observation_size: Annotated[int, rule(_observation_size)]
+    state: str
+    net_arch: Annotated[list[int], widths_rule("net_arch")]
+    prior: Annotated[str | None, rule(prior_problem)]
+
+    @field_validator("state", mode="before")
+    @classmethod
+    def _state(cls, state, info: ValidationInfo):
+        if (
+            not isinstance(state, str)
+            or state not in STATES
+            or (state == "heading" and info.data.get("observation_size") != OBS_SIZE)
+        ):  # the heading features read the opponent's pitch and heading, which 13 observations lack
+            raise ValueError(f"state {said(state)}")
+        return state
+
+
+class OptionDescription(OptionLayout):
+    """An option's ``best.json``."""
+
+    weights: Weights
+
+
+def read_description(path: Path, schema: type[Fields], build: Callable[[dict], nn.Module]) -> tuple[dict, bytes]:
+    """A policy description (JSON) that ``schema`` accepts, and the bytes of its weights file beside it, which
+    must be no bigger than the tensors of ``build(description)`` need and match the SHA-256 the description
+    records; or one line naming the file and the fault. Nothing is read from the weights before their size
+    is checked, and the bytes checked are the bytes returned: the file is not opened again."""
+    meta = read_json(path, DESCRIPTION)
+    problem = fields_problem(schema, meta)
     if problem:
         raise PluginError(f"{path}: not a policy this version loads ({problem})")
     weights = path.with_name(meta["weights"]["file"])
     if not weights.is_file():
         raise PluginError(f"{path}: its weights file {weights.name} is missing")
-    check_weights_file(weights, expected_tensors(build, meta), path, meta["weights"]["sha256"])
-    return meta, weights
+    return meta, read_weights(weights, expected_tensors(build, meta), path, meta["weights"]["sha256"])
+
+
+class _Beside(Fields):
+    weights: Weights
 
 
 def policy_files(path: str | Path, name: str) -> list[Path]:
@@ -165,7 +309,11 @@ def policy_files(path: str | Path, name: str) -> list[Path]:
     tournament fingerprints (:mod:`duel.arena.fingerprint`), so that a retrained policy never inherits old games."""
     path = Path(path)
     path = path / name if path.is_dir() else path
-    return [path, path.with_name(read_json(path)["weights"]["file"])]
+    meta = read_json(path, DESCRIPTION)
+    problem = fields_problem(_Beside, meta)
+    if problem:
+        raise PluginError(f"{path}: not a policy this version loads ({problem})")
+    return [path, path.with_name(meta["weights"]["file"])]
 
 
 Tensors = dict[str, tuple[tuple[int, ...], torch.dtype]]
@@ -195,27 +343,27 @@ def weights_limit(tensors: Tensors) -> int:
     return data + 16384 + 2048 * len(tensors)
 
 
-def check_weights_file(weights: Path, tensors: Tensors, described_by: Path, sha256: str | None = None) -> None:
-    """Refuse, in one line, a weights file bigger than ``tensors`` need, other than the ``sha256`` recorded,
-    or not in torch's zip format with every record stored as it is: a record's size is then what torch
-    allocates for it, and no legacy (non-zip) file, whose pickle names the sizes to allocate, reaches
-    ``torch.load``. The size comes first: nothing of the file is read before it."""
+def read_weights(weights: Path, tensors: Tensors, described_by: Path, sha256: str | None = None) -> bytes:
+    """The bytes of ``weights``, read once, or one line refusing a file bigger than ``tensors`` need, other
+    than the ``sha256`` recorded, or not in torch's zip format with every record stored as it is: a record's
+    size is then what torch allocates for it, and no legacy (non-zip) file, whose pickle names the sizes to
+    allocate, reaches ``torch.load``. The size comes first, from the open file: nothing of it is read before.
+    :func:`load_weights` loads these bytes, so what was checked is what flies, whatever the file becomes."""
     limit = weights_limit(tensors)
-    size = weights.stat().st_size
-    if size > limit:
-        raise PluginError(
-            f"{weights}: {size} bytes, more than the weights {described_by.name} describes take (at most {limit})"
-        )
-    if sha256 is not None and file_sha256(weights) != sha256:
+    kind = dataclasses.replace(
+        WEIGHTS, name=f"weights file {described_by.name} describes", max_bytes=min(limit, WEIGHTS.max_bytes)
+    )
+    raw = read_bytes(weights, kind)
+    if sha256 is not None and hashlib.sha256(raw).hexdigest() != sha256:
         raise PluginError(f"{weights}: does not match the SHA-256 in {described_by.name} (changed or damaged)")
-    problem = torch_zip_problem(weights, limit)
+    problem = torch_zip_problem(io.BytesIO(raw), limit)
     if problem:
         raise PluginError(f"{weights}: not a weights file as torch.save writes one ({problem})")
+    return raw
 
 
 def torch_zip_problem(source, limit: int) -> str | None:
-    """Why ``source`` (a path or a binary file) is not a torch zip of stored records of ``limit`` bytes in
-    all, or None."""
+    """Why ``source`` (a binary file) is not a torch zip of stored records of ``limit`` bytes in all, or None."""
     try:
         with zipfile.ZipFile(source) as archive:
             records = archive.infolist()
@@ -228,30 +376,17 @@ def torch_zip_problem(source, limit: int) -> str | None:
     return None
 
 
-def load_weights(net: nn.Module, weights: Path, described_by: Path) -> nn.Module:
-    """``net`` with the tensors of ``weights`` (read as data only, once :func:`check_weights_file` has passed
-    them), which must be exactly its own in names, shapes and dtypes; in eval mode."""
+def load_weights(net: nn.Module, raw: bytes, weights: Path, described_by: Path) -> nn.Module:
+    """``net`` with the tensors ``raw`` holds (the bytes :func:`read_weights` read from ``weights`` and passed,
+    loaded as data only), which must be exactly its own in names, shapes and dtypes; in eval mode."""
     try:
-        loaded = torch.load(weights, weights_only=True, map_location="cpu")
+        loaded = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
     except Exception as err:  # noqa: BLE001 - unpickling refused or a damaged zip: an unusable file
         raise PluginError(f"{weights}: not the weights {described_by.name} describes ({type(err).__name__})") from None
     if tensors_of(loaded) != tensors_of(net.state_dict()):
         raise PluginError(f"{weights}: not the weights {described_by.name} describes (other tensors, shapes or types)")
     net.load_state_dict(loaded)
     return net.eval()
-
-
-def _check_weights(meta: dict) -> str | None:
-    weights = meta.get("weights")
-    if (
-        not isinstance(weights, dict)
-        or not isinstance(weights.get("file"), str)
-        or not isinstance(weights.get("sha256"), str)
-    ):
-        return "no weights file and SHA-256"
-    if Path(weights["file"]).name != weights["file"] or not weights["file"].isprintable():
-        return "the weights file must lie beside it"
-    return None
 
 
 def widths_problem(name: str, widths) -> str | None:
@@ -265,40 +400,34 @@ def widths_problem(name: str, widths) -> str | None:
     return None
 
 
-def _check(meta) -> str | None:
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        return f"format is not {FORMAT!r}"
-    if meta.get("version") != VERSION:
-        return f"version {meta.get('version')!r}, expected {VERSION}"
-    if not isinstance(meta.get("task"), str) or meta["task"] not in TASKS:
-        return f"task {meta.get('task')!r} is none of {', '.join(TASKS)}"
-    if type(meta.get("observation_size")) is not int or meta["observation_size"] not in OBSERVATION_SIZES:
-        return f"observation size {meta.get('observation_size')!r}, expected one of {OBSERVATION_SIZES}"
-    if (
-        not isinstance(meta.get("state"), str)
-        or meta["state"] not in STATES
-        or (meta["state"] == "heading" and meta["observation_size"] != OBS_SIZE)
-    ):
-        return f"state {meta.get('state')!r}"
-    return widths_problem("net_arch", meta.get("net_arch")) or prior_problem(meta.get("prior"))
-
-
 __all__ = [
     "OBSERVATION_SIZES",
+    "SHA256",
+    "Fields",
     "OptionActor",
+    "OptionDescription",
+    "OptionLayout",
     "Tensors",
+    "Weights",
+    "among",
     "check_policy_file",
-    "check_weights_file",
+    "equal",
     "expected_tensors",
     "export_policy",
+    "fields_problem",
     "load_policy_file",
     "load_weights",
     "policy_files",
     "read_description",
-    "read_json",
+    "read_weights",
+    "rule",
+    "said",
+    "sha256_rule",
     "tensors_of",
     "torch_zip_problem",
+    "version_rule",
     "weights_limit",
     "widths_problem",
+    "widths_rule",
     "write_description",
 ]

@@ -20,6 +20,7 @@ weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -27,7 +28,18 @@ from torch import nn
 
 from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
 from agents.policies.features import OptionFeatures
-from agents.policies.policy_file import load_weights, policy_files, read_description, widths_problem, write_description
+from agents.policies.policy_file import (
+    Fields,
+    Weights,
+    equal,
+    load_weights,
+    policy_files,
+    read_description,
+    rule,
+    version_rule,
+    widths_rule,
+    write_description,
+)
 from agents.torch_threads import torch
 
 FORMAT, VERSION = "duel-ppo-policy", 1
@@ -98,8 +110,8 @@ def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     path = Path(path)
     if path.is_dir():
         path = path / "policy.json"
-    meta, weights = read_description(path, description_problem, net_of)
-    return load_weights(net_of(meta), weights, path), meta
+    meta, weights = read_description(path, PPODescription, net_of)
+    return load_weights(net_of(meta), weights, path.with_name(meta["weights"]["file"]), path), meta
 
 
 def net_of(meta: dict) -> PPONet:
@@ -107,13 +119,15 @@ def net_of(meta: dict) -> PPONet:
     return PPONet(tuple(meta["hidden"]))
 
 
-def description_problem(meta) -> str | None:
-    """Why ``meta`` is no PPO policy description this version loads, or None."""
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        return f"format is not {FORMAT!r}"
-    if meta.get("version") != VERSION:
-        return f"version {meta.get('version')!r}, expected {VERSION}"
-    return widths_problem("hidden", meta.get("hidden")) or prior_problem(meta.get("prior"))
+class PPODescription(Fields):
+    """A PPO policy's ``policy.json``."""
+
+    not_an_object: ClassVar[str] = f"format is not {FORMAT!r}"
+    format: Annotated[str, equal("format", FORMAT)]
+    version: Annotated[int, version_rule(VERSION)]
+    hidden: Annotated[list[int], widths_rule("hidden")]
+    prior: Annotated[str | None, rule(prior_problem)]
+    weights: Weights
 
 
 class FlatPPO:
@@ -139,4 +153,4 @@ class FlatPPO:
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
-__all__ = ["FlatPPO", "PPONet", "load_policy", "save_policy"]
+__all__ = ["FlatPPO", "PPODescription", "PPONet", "load_policy", "save_policy"]

@@ -17,11 +17,14 @@ bounds and dtype, the policy's settings) and the weights ``policy.pth`` with
 pickles (A2C's optimizer, an ``activation_fn``) are decoded only when they are
 plain values and names from a closed list (:func:`plain_pickle`); anything else,
 a custom policy or extractor included, is refused in one line. Every size is
-checked before it is read: the zip and its entries, from the zip's directory
-(a zip64 archive, whose directory another record sizes, is refused: no model
-under :data:`ZIP_LIMIT` is one), and the weights against the policy they must
-fit; and an entry is inflated no further than its declared size, so a header
-that understates it costs nothing.
+checked before it is read: the zip (read once, through :mod:`duel.io.read`, and
+only those bytes used), its entries, from the zip's directory (a zip64 archive,
+whose directory another record sizes, is refused: no model under
+:data:`ZIP_LIMIT` is one), and the weights against the policy they must fit; and
+an entry is inflated no further than its declared size, so a header that
+understates it costs nothing. The ``data`` JSON and the VecNormalize statistics
+are bounded in size and nesting, and every field used is typed and bounded by a
+schema before it is.
 """
 
 from __future__ import annotations
@@ -29,7 +32,6 @@ from __future__ import annotations
 import base64
 import importlib
 import io
-import json
 import math
 import pickletools
 import re
@@ -37,11 +39,13 @@ import struct
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
 
 from duel.errors import PluginError
+from duel.io.read import SB3_DATA, VECNORMALIZE, Kind, first_problem, parse_json, read_bytes, read_json
 
 ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
 POLICIES = {  # (module, class) the zip's policy_class names -> the algorithms whose MlpPolicy it is
@@ -51,8 +55,7 @@ POLICIES = {  # (module, class) the zip's policy_class names -> the algorithms w
 }
 ZIP_LIMIT = 256 << 20
 """Bytes a model zip, and each entry in it once inflated, may have."""
-DATA_LIMIT = 8 << 20
-"""Bytes the JSON ``data`` entry may have inflated (SB3 writes about 10 KB)."""
+MODEL = Kind("Stable-Baselines3 model (.zip)", ZIP_LIMIT)
 ENTRIES_LIMIT = 64
 DIRECTORY_LIMIT = 1 << 20
 """Bytes the zip's central directory may have (SB3 writes under 1 KiB)."""
@@ -73,11 +76,11 @@ class SB3Agent:
             raise PluginError(f"sb3: {source}: no such model file")
         if algo is not None and (not isinstance(algo, str) or algo.upper() not in ALGORITHMS):
             raise PluginError(f"sb3: algo={algo!r}; known: {', '.join(ALGORITHMS)}")
-        with _open(source) as archive:
+        with _open(source, read_bytes(source, MODEL)) as archive:
             data = _read_data(source, archive)
             policy_class, self.algo = _policy_class(source, data, algo)
-            observation = _box(source, data, "observation_space")
-            action = _box(source, data, "action_space")
+            observation = _box(source, data.observation_space, "observation_space")
+            action = _box(source, data.action_space, "action_space")
             if observation.shape != (13,) or action.shape != (3,):
                 raise PluginError(
                     f"sb3: {source}: made for observations {observation.shape} and actions "
@@ -140,38 +143,44 @@ def _vec_normalize(model: Path) -> _ObservationStatistics | None:
             )
         return None
     try:
-        data = json.loads(path.read_bytes()[: 1 << 16])
-        mean, var = (np.asarray(data[key], dtype=np.float64) for key in ("mean", "var"))
-        clip, epsilon = float(data["clip_obs"]), float(data["epsilon"])
-    except (OSError, ValueError, TypeError, KeyError):
-        raise _refuse(path, "not VecNormalize statistics as duel.envs.sb3.save_normalization writes them") from None
-    if (
-        data.get("format") != "duel-vecnormalize-1"
-        or mean.shape != (13,)
-        or var.shape != (13,)
-        or not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all() and clip > 0 and epsilon > 0)
-    ):
+        stats = _Statistics.model_validate(read_json(path, VECNORMALIZE))
+    except ValidationError as err:
         raise _refuse(
             path,
-            "VecNormalize statistics for 13 observations expected: finite mean, var >= 0, clip_obs > 0, epsilon > 0",
-        )
-    return _ObservationStatistics(path, mean.astype(np.float32), np.sqrt(var + epsilon).astype(np.float32), clip)
+            "VecNormalize statistics for 13 observations expected, as duel.envs.sb3.save_normalization "
+            f"writes them: {first_problem(err)}",
+        ) from None
+    mean, var = np.asarray(stats.mean), np.asarray(stats.var)
+    return _ObservationStatistics(
+        path, mean.astype(np.float32), np.sqrt(var + stats.epsilon).astype(np.float32), stats.clip_obs
+    )
+
+
+Float32 = Annotated[float, Field(allow_inf_nan=False, ge=-3.4e38, le=3.4e38)]
+"""A number that stays finite as the float32 the policy reads (at most about 3.4028e38)."""
+
+
+class _Statistics(BaseModel):
+    """What :func:`duel.envs.sb3.save_normalization` writes."""
+
+    model_config = ConfigDict(strict=True, extra="forbid")
+    format: Literal["duel-vecnormalize-1"]
+    mean: list[Float32] = Field(min_length=13, max_length=13)
+    var: list[Annotated[Float32, Field(ge=0)]] = Field(min_length=13, max_length=13)
+    clip_obs: Annotated[Float32, Field(gt=0)]
+    epsilon: Annotated[Float32, Field(gt=0)]
 
 
 def _refuse(path: Path, fault: str) -> PluginError:
     return PluginError(f"sb3: {path}: {fault}")
 
 
-def _open(path: Path) -> zipfile.ZipFile:
-    """The zip, once its size, its entry count, its directory's size and every entry's declared inflated size
-    and compression are known to be bounded: nothing a zip64 record says is trusted, and no zip64 is opened."""
-    size = path.stat().st_size
-    if size > ZIP_LIMIT:
-        raise _refuse(path, f"{size} bytes, more than an SB3 model this plug-in reads ({ZIP_LIMIT})")
-    with path.open("rb") as file:  # the end record first: zipfile would parse a directory of any length
-        file.seek(max(0, size - (1 << 16) - 22 - 20))  # the longest comment, and a zip64 locator before it
-        tail = file.read()
-    at = tail.rfind(b"PK\x05\x06")
+def _open(path: Path, raw: bytes) -> zipfile.ZipFile:
+    """The zip ``raw`` (``path``'s bytes, read once: the archive is these, whatever the file becomes), once its
+    entry count, its directory's size and every entry's declared inflated size and compression are known to
+    be bounded: nothing a zip64 record says is trusted, and no zip64 is opened."""
+    tail = raw[-((1 << 16) + 22 + 20) :]  # the longest comment, and a zip64 locator before it
+    at = tail.rfind(b"PK\x05\x06")  # the end record first: zipfile would parse a directory of any length
     if at < 0 or len(tail) - at < 22:
         raise _refuse(path, "not a Stable-Baselines3 model (.zip)")
     disk, first_disk, here, entries, directory, offset = struct.unpack("<4x4H2I", tail[at : at + 20])
@@ -188,7 +197,7 @@ def _open(path: Path) -> zipfile.ZipFile:
             path, f"its central directory has {directory} bytes, more than an SB3 model's ({DIRECTORY_LIMIT})"
         )
     try:
-        archive = zipfile.ZipFile(path)
+        archive = zipfile.ZipFile(io.BytesIO(raw))
     except (zipfile.BadZipFile, OSError, ValueError):
         raise _refuse(path, "not a Stable-Baselines3 model (.zip)") from None
     if len(archive.infolist()) > ENTRIES_LIMIT:
@@ -250,38 +259,72 @@ def _entry(path: Path, archive: zipfile.ZipFile, name: str, limit: int, missing:
     return _inflated(path, archive, entry)
 
 
-def _read_data(path: Path, archive: zipfile.ZipFile) -> dict:
-    """The JSON ``data`` entry, bounded before it is read."""
-    content = _entry(
-        path, archive, "data", DATA_LIMIT, "not a Stable-Baselines3 model (.zip): no data entry", "an SB3 model's"
+class _Plain(BaseModel):
+    """Fields of SB3's ``data``, typed; the many beside them, which nothing here reads, are let be."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+
+
+class _PolicyClass(_Plain):
+    """The plain fields SB3 writes beside the pickled class: its module and the name its ``__init__`` has."""
+
+    module: str = Field(alias="__module__", max_length=256)
+    init: str = Field(alias="__init__", max_length=1024)
+
+
+class _Space(_Plain):
+    """The plain fields SB3 writes beside a pickled space; a Box's shape, bounds (as numpy prints them) and
+    dtype."""
+
+    type: Annotated[str, Field(max_length=256, pattern=r"spaces\.box\.Box")] = Field(alias=":type:")
+    shape: list[Annotated[int, Field(ge=1, le=1 << 16)]] = Field(
+        validation_alias=AliasChoices("_shape", "shape"), min_length=1, max_length=4
     )
+    dtype: str = Field(max_length=32)
+    low: str = Field(max_length=1 << 16)
+    high: str = Field(max_length=1 << 16)
+
+
+class _Data(_Plain):
+    """What this plug-in reads of SB3's ``data``."""
+
+    policy_class: _PolicyClass
+    observation_space: _Space
+    action_space: _Space
+    policy_kwargs: dict[str, Any] = {}
+    use_sde: bool | None = None
+
+
+def _read_data(path: Path, archive: zipfile.ZipFile) -> _Data:
+    """The JSON ``data`` entry, bounded (from its declared size, then its nesting) before it is parsed, and its
+    fields typed before any is used."""
+    content = _entry(
+        path,
+        archive,
+        "data",
+        SB3_DATA.max_bytes,
+        "not a Stable-Baselines3 model (.zip): no data entry",
+        "an SB3 model's",
+    )
+    data = parse_json(content, f"sb3: {path}: its data entry", SB3_DATA)
     try:
-        data = json.loads(content)
-    except (ValueError, RecursionError):
-        raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not JSON") from None
-    if not isinstance(data, dict):
-        raise _refuse(path, "not a Stable-Baselines3 model (.zip): its data is not a JSON object")
-    return data
+        return _Data.model_validate(data)
+    except ValidationError as err:
+        raise _refuse(path, f"its data is not what SB3 writes: {first_problem(err)}") from None
 
 
 _INIT = re.compile(r"<function (\w+)\.__init__ at ")
 
 
-def _policy_class(path: Path, data: dict, algo: str | None) -> tuple[type, str]:
+def _policy_class(path: Path, data: _Data, algo: str | None) -> tuple[type, str]:
     """The policy class (one of :data:`POLICIES`) and algorithm, from the plain fields SB3 writes beside
     the pickled class: its module and the name its ``__init__`` is defined under."""
-    stored = data.get("policy_class")
-    module = stored.get("__module__") if isinstance(stored, dict) else None
-    init = (
-        _INIT.match(stored.get("__init__", ""))
-        if isinstance(stored, dict) and isinstance(stored.get("__init__"), str)
-        else None
-    )
-    key = (module, init[1] if init else None)
+    init = _INIT.match(data.policy_class.init)
+    key = (data.policy_class.module, init[1] if init else None)
     if key not in POLICIES:
         raise _refuse(
             path,
-            f"its policy class ({module!r}, {key[1]!r}) is not the MlpPolicy of "
+            f"its policy class ({_shown(key[0])}, {key[1]!r}) is not the MlpPolicy of "
             f"{', '.join(ALGORITHMS)}: a custom policy, which only unpickling could build",
         )
     algorithms = POLICIES[key]
@@ -297,26 +340,14 @@ class Box(NamedTuple):
     dtype: np.dtype
 
 
-def _box(path: Path, data: dict, key: str) -> Box:
+def _box(path: Path, stored: _Space, key: str) -> Box:
     """A Box space from the plain fields SB3 writes beside its pickle: shape, low, high and dtype."""
-    stored = data.get(key)
-    if not isinstance(stored, dict) or "spaces.box.Box" not in str(stored.get(":type:", "")):
-        raise _refuse(path, f"its {key} is not a Box")
-    shape = stored.get("_shape", stored.get("shape"))
-    if (
-        not isinstance(shape, list)
-        or not 1 <= len(shape) <= 4
-        or not all(type(n) is int and 1 <= n <= 1 << 16 for n in shape)
-    ):
-        raise _refuse(path, f"its {key} has no shape")
-    shape = tuple(shape)
+    shape = tuple(stored.shape)
     if shape not in ((13,), (3,)):  # refused by its caller, which names both shapes
         return Box(shape, np.zeros(0), np.zeros(0), np.dtype(np.float32))
     try:
-        dtype = np.dtype(str(stored.get("dtype")))
-        low, high = (
-            np.array([float(x) for x in str(stored.get(end, "")).strip("[]").split()]) for end in ("low", "high")
-        )
+        dtype = np.dtype(stored.dtype)
+        low, high = (np.array([float(x) for x in end.strip("[]").split()]) for end in (stored.low, stored.high))
     except (TypeError, ValueError):
         raise _refuse(path, f"its {key} bounds or dtype are not numbers") from None
     if dtype.kind != "f" or low.shape != shape or high.shape != shape or np.isnan(low).any() or np.isnan(high).any():
@@ -367,19 +398,56 @@ _PLAIN = {
 }
 
 
+PICKLE_DEPTH = 16
+"""Containers a pickled setting may nest (SB3's nest 3 deep): a deeper one would recurse in C once it is
+hashed, compared or shown, past any stack."""
+_KEYS = (str, int, float, bool, type(None))
+"""What a decoded dict's key may be: hashing one is hashing a plain value, never a container's contents."""
+
+
 def plain_pickle(raw: bytes) -> Any:
     """A pickle of plain values (dicts, lists, tuples, strings, numbers) and class names, decoded opcode by
     opcode without :mod:`pickle`: every opcode that calls, builds or imports anything is refused, and a
-    class reference comes back as a :class:`Name`. ValueError for anything else."""
+    class reference comes back as a :class:`Name`. ValueError for anything else, and for containers nested
+    more than :data:`PICKLE_DEPTH` deep (refused before they are built), a dict key that is not a plain
+    value, or a container that holds itself or is filled once it is inside another."""
     stack: list = []
     memo: dict = {}
     marks: list[int] = []
+    depths: dict[int, int] = {}  # id of each container built -> how deep it nests (1: it holds no container)
+    placed: set[int] = set()  # containers inside another: never filled again, so the depth counted holds
+    built: list = []  # every container, kept alive while its id keys depths and placed
 
     def since_mark() -> list:
         start = marks.pop()
         items = stack[start:]
         del stack[start:]
         return items
+
+    def nesting(items) -> int:
+        """How deep a container of ``items`` would nest, refused past the cap before it is built."""
+        deepest = 1 + max((depths.get(id(item), 0) for item in items), default=0)
+        if deepest > PICKLE_DEPTH:
+            raise ValueError(f"containers nested more than {PICKLE_DEPTH} deep")
+        return deepest
+
+    def made(container, deepest: int):
+        depths[id(container)] = deepest
+        built.append(container)
+        return container
+
+    def fill(target, items: list):
+        """``target`` (a list or dict on the stack) about to take ``items`` (its values)."""
+        if id(target) in placed or any(item is target for item in items):
+            raise ValueError("a container filled once placed, or inside itself")
+        depths[id(target)] = max(depths[id(target)], nesting(items))
+        placed.update(id(item) for item in items if id(item) in depths)
+        return target
+
+    def keyed(pairs: list) -> list:
+        if not all(type(key) in _KEYS for key in pairs[::2]):
+            raise ValueError("a dict key that is not a string, number, boolean or null")
+        return pairs
 
     try:
         for op, arg, _ in pickletools.genops(raw):
@@ -392,44 +460,40 @@ def plain_pickle(raw: bytes) -> Any:
                 return stack[0]
             if code == "MARK":
                 marks.append(len(stack))
-            elif code in ("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "NONE", "NEWTRUE", "NEWFALSE"):
-                stack.append(
-                    {
-                        "EMPTY_DICT": {},
-                        "EMPTY_LIST": [],
-                        "EMPTY_TUPLE": (),
-                        "NONE": None,
-                        "NEWTRUE": True,
-                        "NEWFALSE": False,
-                    }[code]
-                )
+            elif code in ("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE"):
+                stack.append(made({"EMPTY_DICT": dict, "EMPTY_LIST": list, "EMPTY_TUPLE": tuple}[code](), 1))
+            elif code in ("NONE", "NEWTRUE", "NEWFALSE"):
+                stack.append({"NONE": None, "NEWTRUE": True, "NEWFALSE": False}[code])
             elif code in ("MEMOIZE", "BINPUT", "LONG_BINPUT"):
                 memo[len(memo) if code == "MEMOIZE" else arg] = stack[-1]
             elif code in ("BINGET", "LONG_BINGET"):
                 stack.append(memo[arg])
             elif code == "APPEND":
                 value = stack.pop()
-                _of(stack[-1], list).append(value)
+                fill(_of(stack[-1], list), [value]).append(value)
             elif code == "APPENDS":
                 items = since_mark()
-                _of(stack[-1], list).extend(items)
+                fill(_of(stack[-1], list), items).extend(items)
             elif code == "SETITEM":
                 value, key = stack.pop(), stack.pop()
-                _of(stack[-1], dict)[key] = value
+                fill(_of(stack[-1], dict), keyed([key, value])[1:])[key] = value
             elif code == "SETITEMS":
-                items = since_mark()
-                target = _of(stack[-1], dict)
+                items = keyed(since_mark())
+                target = fill(_of(stack[-1], dict), items[1::2])
                 for key, value in zip(items[::2], items[1::2], strict=True):
                     target[key] = value
-            elif code == "TUPLE":
-                stack.append(tuple(since_mark()))
-            elif code in ("TUPLE1", "TUPLE2", "TUPLE3"):
-                n = int(code[-1])
-                items = tuple(stack[-n:])
-                del stack[-n:]
-                if len(items) != n:
-                    raise ValueError("short stack")
-                stack.append(items)
+            elif code in ("TUPLE", "TUPLE1", "TUPLE2", "TUPLE3"):
+                if code == "TUPLE":
+                    items = since_mark()
+                else:
+                    n = int(code[-1])
+                    if len(stack) < n:
+                        raise ValueError("short stack")
+                    items = stack[-n:]
+                    del stack[-n:]
+                deepest = nesting(items)
+                placed.update(id(item) for item in items if id(item) in depths)
+                stack.append(made(tuple(items), deepest))
             elif code == "STACK_GLOBAL":
                 name, module = stack.pop(), stack.pop()
                 if not isinstance(module, str) or not isinstance(name, str):
@@ -477,9 +541,9 @@ _TRAINING_ONLY = ("optimizer_class", "optimizer_kwargs")  # what the optimiser w
 _FLATTEN = Name("stable_baselines3.common.torch_layers", "FlattenExtractor")
 
 
-def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
+def _policy_kwargs(path: Path, data: _Data, policy_class: type) -> dict:
     """The policy's settings, plain JSON or a plain pickle (:func:`plain_pickle`), each checked and bounded."""
-    stored = data.get("policy_kwargs", {})
+    stored = data.policy_kwargs
     if isinstance(stored, dict) and ":serialized:" in stored:
         try:
             stored = plain_pickle(base64.b64decode(str(stored[":serialized:"]), validate=True))
@@ -518,10 +582,8 @@ def _policy_kwargs(path: Path, data: dict, policy_class: type) -> dict:
         if not ok:
             raise _refuse(path, f"its policy_kwargs.{key} is {_shown(value)}, not a setting this plug-in builds")
         kwargs[key] = value
-    if "use_sde" not in kwargs and "use_sde" in data and policy_class.__name__ == "ActorCriticPolicy":
-        if type(data["use_sde"]) is not bool:
-            raise _refuse(path, "its use_sde is not true or false")
-        kwargs["use_sde"] = data["use_sde"]  # the on-policy algorithms hand it to the policy themselves
+    if "use_sde" not in kwargs and data.use_sde is not None and policy_class.__name__ == "ActorCriticPolicy":
+        kwargs["use_sde"] = data.use_sde  # the on-policy algorithms hand it to the policy themselves
     arch = kwargs.get(
         "net_arch",
         [64, 64]

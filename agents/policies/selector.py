@@ -27,11 +27,13 @@ with the options it names.
 
 from __future__ import annotations
 
+import hashlib
 import os
-import re
 from pathlib import Path
+from typing import Annotated, ClassVar
 
 import numpy as np
+from pydantic import ValidationInfo, field_validator, model_validator
 from torch import nn
 
 from agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
@@ -39,16 +41,21 @@ from agents.policies.features import OptionFeatures
 from agents.policies.hierarchy import Hierarchy
 from agents.policies.option_agent import CHECKPOINTS, check_option_file
 from agents.policies.policy_file import (
-    check_weights_file,
+    SHA256,
+    Fields,
+    among,
     expected_tensors,
+    fields_problem,
     load_weights,
-    read_json,
-    widths_problem,
+    read_weights,
+    said,
+    widths_rule,
 )
 from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
 from duel.io.files import replacing_path, write_json
+from duel.io.read import DESCRIPTION, SELECTOR, read_bytes, read_json
 
 DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
 """``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
@@ -133,8 +140,8 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     described = folder / "selector.json"
     if not described.is_file():
         raise PluginError(f"{folder}: no selector.json (not a selector folder)")
-    meta = read_json(described, "selector description")
-    problem = _check(meta, kind)
+    meta = read_json(described, SELECTOR)
+    problem = fields_problem(SelectorDescription, meta, kind=kind)
     if problem:
         raise PluginError(f"{described}: {problem}")
     paths = []
@@ -144,7 +151,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
         if not path.is_file():
             raise PluginError(f"{described}: its option {name} ({path}) is missing")
         check_option_file(path)
-        if file_sha256(path) != entry["sha256"]:
+        if hashlib.sha256(read_bytes(path, DESCRIPTION)).hexdigest() != entry["sha256"]:
             raise PluginError(
                 f"{described}: option {name} at {path} is not the one the selector was trained with "
                 "(its SHA-256 differs); retrain the selector on these options"
@@ -153,8 +160,8 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     weights = folder / "selector.pt"
     if not weights.is_file():
         raise PluginError(f"{folder}: no selector.pt")
-    check_weights_file(weights, expected_tensors(_net, meta), described)
-    return load_weights(_net(meta), weights, described), paths
+    raw = read_weights(weights, expected_tensors(_net, meta), described)
+    return load_weights(_net(meta), raw, weights, described), paths
 
 
 def selector_files(folder: str | Path) -> list[Path]:
@@ -166,40 +173,82 @@ def _net(meta: dict) -> SelectorNet:
     return SelectorNet(tuple(meta["hidden"]), meta["state"], outputs=len(meta["names"]))
 
 
-def _check(meta, kind: str) -> str | None:
-    """Why ``meta`` is no selector description of ``kind`` this version loads, or None."""
-    if not isinstance(meta, dict):
-        return "not a selector description (not a JSON object)"
-    if meta.get("layout") != LAYOUT or meta.get("obs_size") != OBS_SIZE or type(meta.get("obs_size")) is not int:
-        return (
-            f"the selector reads {meta.get('layout')!r} of size {meta.get('obs_size')!r}, this version feeds {LAYOUT!r}"
-        )
-    if meta.get("kind") != kind:
-        held = KINDS.get(meta["kind"]) if isinstance(meta.get("kind"), str) else None
-        return f"holds {held or repr(meta.get('kind'))}, not {KINDS[kind]}"
-    if meta.get("names") not in [list(names) for names in OPTION_SETS]:
-        return (
-            f"the selector chooses between {meta.get('names')!r}, this version's options are "
-            f"{' or '.join(str(list(names)) for names in OPTION_SETS)}"
-        )
-    if not isinstance(meta.get("state"), str) or meta["state"] not in STATES:
-        return f"state {meta.get('state')!r} is none of {', '.join(STATES)}"
-    problem = widths_problem("hidden", meta.get("hidden"))
-    if problem:
-        return problem
-    options = meta.get("options")
-    if not isinstance(options, dict):
-        return "options is not the four options' paths and SHA-256"
-    for name in meta["names"]:
-        entry = options.get(name)
-        if not isinstance(entry, dict) or not isinstance(entry.get("path"), str) or not entry["path"].isprintable():
-            return f"options.{name}.path is not a path"
-        if not isinstance(entry.get("sha256"), str) or not _SHA256.fullmatch(entry["sha256"]):
-            return f"options.{name}.sha256 is not a SHA-256"
+def _path(path) -> str | None:
+    """Why ``path`` is no path an option's description may lie at (one the file system can be asked about)."""
+    if (
+        not isinstance(path, str)
+        or not 0 < len(path) <= 4096
+        or not path.isprintable()
+        or any(len(part) > 255 for part in path.split("/"))
+    ):
+        return "is not a path"
     return None
 
 
-_SHA256 = re.compile(r"[0-9a-f]{64}")
+class OptionEntry(Fields):
+    """An option a selector chooses: its description's path (relative to the selector's folder, or absolute)
+    and SHA-256."""
+
+    path: str
+    sha256: str
+
+
+class SelectorDescription(Fields):
+    """A selector's ``selector.json``; validated with ``kind`` in its context, the kind the caller flies."""
+
+    not_an_object: ClassVar[str] = "not a selector description (not a JSON object)"
+    layout: str
+    obs_size: int
+    kind: str
+    names: list[str]
+    state: Annotated[str, among("state", STATES)]
+    hidden: Annotated[list[int], widths_rule("hidden")]
+    options: dict[str, OptionEntry]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _reads(cls, data):
+        if isinstance(data, dict) and (
+            data.get("layout") != LAYOUT or type(data.get("obs_size")) is not int or data.get("obs_size") != OBS_SIZE
+        ):
+            raise ValueError(
+                f"the selector reads {said(data.get('layout'))} of size {said(data.get('obs_size'))}, "
+                f"this version feeds {LAYOUT!r}"
+            )
+        return data
+
+    @field_validator("kind", mode="before")
+    @classmethod
+    def _kind(cls, held, info: ValidationInfo):
+        wanted = info.context["kind"]
+        if held != wanted:
+            named = KINDS.get(held) if isinstance(held, str) else None
+            raise ValueError(f"holds {named or said(held)}, not {KINDS[wanted]}")
+        return held
+
+    @field_validator("names", mode="before")
+    @classmethod
+    def _names(cls, names):
+        if names not in [list(known) for known in OPTION_SETS]:
+            raise ValueError(
+                f"the selector chooses between {said(names)}, this version's options are "
+                f"{' or '.join(str(list(names)) for names in OPTION_SETS)}"
+            )
+        return names
+
+    @field_validator("options", mode="before")
+    @classmethod
+    def _options(cls, options, info: ValidationInfo):
+        if not isinstance(options, dict):
+            raise ValueError("options is not the four options' paths and SHA-256")  # noqa: TRY004 - the field's fault
+        for name in info.data.get("names", ()):
+            entry = options.get(name)
+            problem = _path(entry.get("path")) if isinstance(entry, dict) else "is not a path"
+            if problem:
+                raise ValueError(f"options.{name}.path {problem}")
+            if not isinstance(entry.get("sha256"), str) or not SHA256.fullmatch(entry["sha256"]):
+                raise ValueError(f"options.{name}.sha256 is not a SHA-256")
+        return options
 
 
 class GreedyChooser:
