@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from duel.errors import DuelError
+from duel.io import read
 from duel.io.files import write_json, write_text
 from duel.io.read import TOURNAMENT, FileFault, Kind, nesting_depth, parse_json, read_bytes, read_json, read_toml
 
@@ -38,7 +39,7 @@ def test_nesting_depth_is_the_parsers_depth_whatever_the_strings_hold(value):
 def test_a_deep_file_is_refused_before_the_parser_sees_it(tmp_path, monkeypatch):
     path = tmp_path / "deep.json"
     path.write_bytes(b"[" * 100_000 + b"]" * 100_000)
-    monkeypatch.setattr(json, "loads", lambda *a, **k: pytest.fail("parsed"))
+    monkeypatch.setattr(read, "_STRICT_DECODER", None)  # parsing would raise AttributeError
     with pytest.raises(FileFault, match=r"deep.json: nested too deeply for a tournament description \(100,000 levels"):
         read_json(path, TOURNAMENT)
 

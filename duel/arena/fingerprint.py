@@ -28,7 +28,9 @@ from importlib.metadata import entry_points, packages_distributions, version
 from pathlib import Path
 from typing import Any
 
-from duel.plugins import ENTRY_POINT_GROUP, AgentSpec, parse_spec
+from duel.errors import PluginError
+from duel.io.read import printable
+from duel.plugins import ENTRY_POINT_GROUP, PASS_THROUGH, AgentSpec, _folder_agent, describe_fault, parse_spec
 from duel.sim.scenario import load_scenario
 
 MAX_CODE_FILES = 1000
@@ -41,7 +43,8 @@ def agent_fingerprint(spec: str | AgentSpec, agent: Any = None) -> dict[str, str
     """The fingerprint of the agent ``spec`` names; ``agent``, its loaded instance, tells the data files it read."""
     spec = parse_spec(spec) if isinstance(spec, str) else spec
     fingerprint: dict[str, str] = {}
-    target = _registered().get(spec.target, spec.target)
+    flown_by, params = _flown(spec)
+    target = _registered().get(flown_by, flown_by)
     module, _, _ = target.rpartition(":")
     if module.endswith(".py"):
         fingerprint[f"code {module}"] = file_sha256(module)
@@ -51,9 +54,19 @@ def agent_fingerprint(spec: str | AgentSpec, agent: Any = None) -> dict[str, str
             fingerprint[f"package {dist}"] = number
         for name, path in _package_sources(top):
             fingerprint[f"code {name}"] = file_sha256(path)
-    for path in _data_files(spec, agent):
+    for path in _data_files(str(spec), params, agent):
         fingerprint[f"data {_shown(path)}"] = file_sha256(path)
     return fingerprint
+
+
+def _flown(spec: AgentSpec) -> tuple[str, dict[str, Any]]:
+    """The plug-in that flies ``spec``, and its parameters, as :func:`duel.plugins.load_agent` resolves them:
+    a training's folder is flown by the agent its ``duel.folders`` plug-in names, given ``checkpoint=`` the
+    folder, so that its fingerprint holds that agent's code as the same agent named by its plug-in does."""
+    if ":" in spec.target or spec.target in _registered() or not Path(spec.target).is_dir():
+        return spec.target, spec.params
+    name, checkpoint = _folder_agent(Path(spec.target))
+    return name, {"checkpoint": str(checkpoint), **spec.params}
 
 
 def scenario_fingerprint(scenario: str) -> str:
@@ -127,15 +140,13 @@ def _package_sources(top: str) -> tuple[tuple[str, Path], ...]:
     return tuple(named)
 
 
-def _data_files(spec: AgentSpec, agent: Any) -> list[Path]:
+def _data_files(who: str, params: dict[str, Any], agent: Any) -> list[Path]:
     """The files the agent says it loaded; if it says nothing, the files and folders its parameters name."""
-    listed = getattr(agent, "files", None)
+    listed = _listed(who, agent)
     if listed is not None:
-        if isinstance(listed, (str, bytes, os.PathLike)):
-            listed = [listed]  # one path, not a string of characters
-        return sorted({Path(p).resolve() for p in listed if Path(p).is_file()})
+        return listed
     named = []
-    for value in spec.params.values():
+    for value in params.values():
         if isinstance(value, str) and value and len(value) < 4096:
             path = Path(value)
             try:
@@ -146,6 +157,35 @@ def _data_files(spec: AgentSpec, agent: Any) -> list[Path]:
             except OSError:  # a name too long, or unreadable: the agent's own loading reports it
                 continue
     return sorted({p.resolve() for p in named if p.is_file()})
+
+
+def _listed(who: str, agent: Any) -> list[Path] | None:
+    """The existing files of the agent's ``files`` attribute (a path, or a list, tuple or set of them), None
+    without one. The attribute is the plug-in's code (a property may raise) and its value the plug-in's
+    word: anything it raises, or a value of another type, is one line naming the agent."""
+    try:
+        listed = getattr(agent, "files", None)
+        if listed is None:
+            return None
+        if isinstance(listed, (str, bytes, os.PathLike)):
+            listed = [listed]  # one path, not a string of characters
+        if not isinstance(listed, (list, tuple, set, frozenset)):
+            raise PluginError(
+                printable(
+                    f"{who}: its files attribute (of type {type(listed).__name__}) is not a path or a list of paths"
+                )
+            )
+        for item in listed:
+            if not isinstance(item, (str, bytes, os.PathLike)):
+                raise PluginError(
+                    printable(f"{who}: its files attribute lists an item of type {type(item).__name__}, not a path")
+                )
+        paths = [Path(os.fsdecode(item)) for item in listed]
+        return sorted({path.resolve() for path in paths if path.is_file()})
+    except (PluginError, *PASS_THROUGH):
+        raise
+    except BaseException as err:  # noqa: BLE001 - a plug-in's attribute is foreign code
+        raise PluginError(printable(f"{who}: its files attribute raised {describe_fault(err)}")) from None
 
 
 def _shown(path: Path) -> str:

@@ -17,25 +17,41 @@ percentile range of 1,000 refits under the Bayesian bootstrap of the games
 of one (red, blue, red's result) cell weigh Gamma(count + prior) together,
 the same draw as their Exp(1) weights summed, with the prior's. Without the
 prior every resample of a sweep is the sweep, and the interval collapses
-onto the estimate. Each refit works on a k × k matrix, all of them at once
-(:func:`bradley_terry_batch`, choix's iteration in numpy). Its coverage,
+onto the estimate. Each refit works on a k × k matrix, as many at once as
+:data:`REFIT_ENTRIES` holds (:func:`bradley_terry_batch`, choix's iteration
+in numpy), so that memory stays bounded however many agents there are (at
+most :data:`MAX_AGENTS`). Its coverage,
 simulated: docs/results.md, "Coverage".
 """
 
 from __future__ import annotations
 
-import json
 import math
 import re
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    WrapValidator,
+    create_model,
+    model_validator,
+)
 
+from duel import bounds
+from duel.arena.fingerprint import short
 from duel.arena.paired import elo_text, summary
 from duel.errors import DuelError
 from duel.io.files import write_json
+from duel.io.read import RESULTS_LINE, STANDINGS, TOURNAMENT, FileFault, parse_json, printable, read_model
 from duel.sim.rules import OUTCOME_LABELS
 
 WIN, DRAW, LOSS = 1.0, 0.5, 0.0
@@ -55,6 +71,10 @@ ELO_PER_NAT = 400.0 / math.log(10.0)
 BOOTSTRAP = 1000
 PRIOR_GAMES = 1.0 / 6.0
 """Pseudo-games the bootstrap adds to each (red, blue, red's result) cell of a pairing that was played."""
+MAX_AGENTS = 128
+"""The most agents one table rates: each of its 1,001 Elo fits solves k × k systems, and 128 take a minute."""
+REFIT_ENTRIES = 1 << 20
+"""Win-matrix entries (resamples × k × k) the bootstrap refits at once: its memory, whatever the field."""
 OUTCOME_COLUMNS = {
     "captures": ("red_capture", "blue_capture"),
     "mutual": ("mutual_capture",),
@@ -204,7 +224,7 @@ _LINE = re.compile(
     + _STRING
     + rb'), "seed": (-?(?:0|[1-9][0-9]{0,17})), ("outcome": '
     + _STRING
-    + rb', "winner": (?:"red"|"blue"|null)), "steps": (?:-?(?:0|[1-9][0-9]*)|null)'
+    + rb', "winner": (?:"red"|"blue"|null)), "steps": (?:-?(?:0|[1-9][0-9]{0,17})|null)'
     + rb"((?:, [^\n]*)?)\}$",
     re.MULTILINE,
 )
@@ -215,13 +235,13 @@ _KNOWN = {"red", "blue", "scenario", "seed", "outcome", "winner", "steps"}
 
 
 def read_results(out: Path, report: bool = True) -> list[dict]:
-    """Every valid results line of ``out``, each game once (its first line); ``report``: say on stderr
-    what was skipped."""
+    """Every valid results line of ``out`` that its tournament's fingerprints own, each game once (its first
+    line); ``report``: say on stderr what was skipped."""
     path = Path(out) / RESULTS
     if not path.is_file():
         raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
     first: dict[tuple, dict] = {}
-    for record in parse_results_file(path, report)[0]:
+    for record in parse_results_file(path, report, recorded_marks(out))[0]:
         first.setdefault(game_key(record), record)
     return list(first.values())
 
@@ -237,46 +257,115 @@ _OUTCOMES = {*OUTCOME_LABELS, "forfeit"}
 def is_result(record) -> bool:
     return (
         isinstance(record, dict)
-        and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario"))
+        and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario", "outcome"))
         and type(record.get("seed")) is int
-        and record.get("outcome") in _OUTCOMES
+        and record["outcome"] in _OUTCOMES
         and record.get("winner") in ("red", "blue", None)
         and (record.get("outcome") != "forfeit" or record.get("winner") is not None)  # a forfeit is a loss
         and (record.get("steps") is None or type(record.get("steps")) is int)
+        and _played_by_ok(record.get("fingerprints"))
     )
 
 
+def _played_by_ok(played_by) -> bool:
+    """A line's own fingerprints (what its worker loaded): absent, or texts by side and scenario."""
+    return played_by is None or (isinstance(played_by, dict) and all(isinstance(v, str) for v in played_by.values()))
+
+
 def parse_result(line: bytes) -> dict | None:
-    """One results line as its record, or None if it is not a result (damaged, not UTF-8, not JSON, JSON of
-    another shape)."""
+    """One results line as its record, or None if it is not a result (longer than any result, damaged, nested
+    too deeply, not UTF-8, not JSON, JSON of another shape)."""
+    if len(line) > RESULTS_LINE.max_bytes:
+        return None
     try:
-        record = json.loads(line)
-    except ValueError:  # UnicodeDecodeError too
+        record = parse_json(line, "a results line", RESULTS_LINE)
+    except FileFault:
         return None
     return record if is_result(record) else None
 
 
-def parse_results_file(path: Path, report: bool = True) -> tuple[list[dict], int]:
+def marks_of(fingerprints: dict) -> dict[str, dict[str, str]]:
+    """The sixteen-digit mark of each agent and scenario of a tournament's fingerprints, as a results line
+    keeps them (:func:`duel.arena.fingerprint.short`)."""
+    return {
+        "agents": {agent: short(fp) for agent, fp in fingerprints["agents"].items()},
+        "scenarios": {scenario: short(fp) for scenario, fp in fingerprints["scenarios"].items()},
+    }
+
+
+def recorded_marks(out: Path | str) -> dict | None:
+    """The marks of the fingerprints ``out/tournament.json`` keeps; None where it keeps none."""
+    if not (Path(out) / CONFIG).is_file():
+        return None
+    fingerprints = read_config(out).get("fingerprints")
+    return marks_of(fingerprints) if fingerprints else None
+
+
+def _stale(names: tuple[str, str, str], played_by: dict | None, marks: dict | None) -> bool:
+    """Whether a line's own fingerprints say that another version of its agents or scenario played it
+    than the tournament's ``marks`` (red, blue and scenario by ``names``); a line without them is trusted."""
+    if marks is None or played_by is None:
+        return False
+    expected = (marks["agents"].get(names[0]), marks["agents"].get(names[1]), marks["scenarios"].get(names[2]))
+    return any(e is not None and played_by.get(k) != e for k, e in zip(("red", "blue", "scenario"), expected))
+
+
+def _rest_of_line(file) -> int | None:
+    """The bytes up to and with the next newline, read and dropped a block at a time; None at the end
+    of the file without one."""
+    count = 0
+    while block := file.readline(_CHUNK):
+        count += len(block)
+        if block.endswith(b"\n"):
+            return count
+    return None
+
+
+def parse_results_file(path: Path, report: bool = True, marks: dict | None = None) -> tuple[list[dict], int]:
     """The valid records of a results file, and the bytes to keep (all but a torn last line).
 
-    A line that is not a result (damaged, not UTF-8, not JSON, JSON of another shape) is skipped and
-    reported in one line on stderr; the lines after it still count.
+    A line that is not a result (longer than any result, damaged, not UTF-8, not JSON, JSON of another shape)
+    is skipped, and a line whose own fingerprints differ from ``marks`` (:func:`marks_of`) is not counted; each
+    is reported in one line on stderr; the lines after them still count.
     """
-    records, whole, skipped = [], 0, []
+    records, whole, skipped, stale = [], 0, [], 0
     with path.open("rb") as lines:
-        for number, line in enumerate(lines, 1):
+        number = 0
+        while line := lines.readline(RESULTS_LINE.max_bytes + 1):
+            number += 1
+            if len(line) > RESULTS_LINE.max_bytes:  # never held whole: the rest is dropped as it is read
+                rest = 0 if line.endswith(b"\n") else _rest_of_line(lines)
+                if rest is None:
+                    break
+                whole += len(line) + rest
+                skipped.append(number)
+                continue
             if not line.endswith(b"\n"):
                 break  # torn by a kill mid-write: cut off, so that appending goes on cleanly
             whole += len(line)
             record = parse_result(line)
-            if record is not None:
+            if record is None:
+                if line.strip():
+                    skipped.append(number)
+            elif _stale(game_key(record)[:3], record.get("fingerprints"), marks):
+                stale += 1
+            else:
                 records.append(record)
-            elif line.strip():
-                skipped.append(number)
-    if skipped and report:
+    if report:
+        _report(path, skipped, stale)
+    return records, whole
+
+
+def _report(path: Path, skipped: list[int], stale: int) -> None:
+    if skipped:
         shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
         print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})", file=sys.stderr)
-    return records, whole
+    if stale:
+        print(
+            f"duel: {path}: {stale} line(s) not counted: played by another version of their agents or scenario "
+            f"than {CONFIG} records",
+            file=sys.stderr,
+        )
 
 
 def save_standings(out: Path | str, agents: list[str] | None, results) -> list[Standing]:
@@ -288,57 +377,168 @@ def save_standings(out: Path | str, agents: list[str] | None, results) -> list[S
     return table
 
 
+MAX_NAME = 4096
+"""The longest name (an agent's spec, a scenario, a path) a description may hold."""
+Name = Annotated[str, Field(max_length=MAX_NAME)]
+Count = Annotated[int, Field(ge=0)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Record(BaseModel):
+    """A description duel wrote: every field typed (strictly: no number read from text) and none unknown."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class _Fingerprints(_Record):
+    agents: dict[Name, dict[Name, Name]]
+    scenarios: dict[Name, Name]
+
+
+def _damaged_reads_as_changed(value, handler):
+    # A fingerprint record that is not one stands for nothing known: every agent and scenario then reads as
+    # changed, and the run is refused naming them, as a real change is.
+    try:
+        return handler(value)
+    except ValidationError:
+        return _Fingerprints(agents={}, scenarios={})
+
+
+class _SprtRecord(_Record):
+    elo0: float = Field(allow_inf_nan=False)
+    elo1: float = Field(allow_inf_nan=False)
+    alpha: float = Field(gt=0.0, lt=1.0)
+    beta: float = Field(gt=0.0, lt=1.0)
+    model: Literal["normalized", "logistic"]
+
+
+class TournamentRecord(_Record):
+    """``tournament.json``: :class:`duel.arena.tournament.Tournament` and the fingerprints of what it loads."""
+
+    agents: list[Name] = Field(min_length=2, max_length=MAX_AGENTS)
+    scenarios: list[Name] = Field(min_length=1, max_length=bounds.MAX_GAMES)
+    games: int = Field(ge=1, le=bounds.MAX_GAMES)
+    seed: int = Field(ge=0)
+    time_limit_s: float = Field(gt=0.0, le=bounds.MAX_TIME_LIMIT_S)
+    gauntlet: Name | None = None
+    sprt: _SprtRecord | None = None
+    specs: dict[Name, Name] | None = None
+    fingerprints: Annotated[_Fingerprints | None, WrapValidator(_damaged_reads_as_changed)] = None
+
+
+class _Pentanomial(_Record):
+    LL: Count
+    LD: Count
+    DD: Count
+    WL: Count
+    WD: Count
+    WW: Count
+
+
+class _Paired(_Record):
+    pentanomial: _Pentanomial
+    pairs: Count
+    score: Finite | None
+    elo: Finite | None
+    elo_ci95: Annotated[list[Finite | None], Field(min_length=2, max_length=2)] | None
+    nelo: Finite | None
+    los: Finite | None
+    sweep: Literal["won", "lost"] | None
+    elo_unit: Literal["logistic"]
+
+    @model_validator(mode="after")
+    def _estimated_where_paired(self):
+        # The tables print these for every pairing that has pairs (:func:`summary` gives them all then).
+        if self.pairs and None in (self.score, self.elo_ci95, self.nelo, self.los):
+            raise ValueError("pairs without their score, Elo interval, normalized Elo and LOS")
+        return self
+
+
+class _Against(_Paired):
+    per_scenario: dict[Name, _Paired]
+
+
+_Outcomes = create_model(
+    "_Outcomes", __base__=_Record, **{column: (Count, ...) for column in (*OUTCOME_COLUMNS, "forfeits_lost")}
+)
+
+
+class _StandingRecord(_Record):
+    agent: Name
+    games: Count
+    wins: Count
+    draws: Count
+    losses: Count
+    score: float
+    """NaN for an agent listed without games."""
+    elo: Finite
+    elo_ci95: Annotated[list[Finite], Field(min_length=2, max_length=2)]
+    outcomes: _Outcomes
+    against: dict[Name, _Against] | None = None
+
+
+def _each_agent_once(rows: list[_StandingRecord]) -> list[_StandingRecord]:
+    named = [row.agent for row in rows]
+    if len(set(named)) != len(named):
+        raise ValueError("two rows name the same agent")
+    return rows
+
+
+_STANDINGS = TypeAdapter(
+    Annotated[list[_StandingRecord], Field(max_length=MAX_AGENTS), AfterValidator(_each_agent_once)]
+)
+"""``standings.json``: a :class:`Standing` a row."""
+
+
 def read_standings(out: Path | str) -> list[Standing]:
-    """The standings :func:`save_standings` wrote to ``out/standings.json``."""
-    rows = json.loads((Path(out) / "standings.json").read_text())
-    return [Standing(**{**row, "elo_ci95": tuple(row["elo_ci95"])}) for row in rows]
+    """The standings :func:`save_standings` wrote to ``out/standings.json``, or one line saying what is wrong."""
+    rows = read_model(Path(out) / "standings.json", _STANDINGS, STANDINGS, constants=True)  # NaN: no games
+    return [Standing(**{**row.model_dump(), "elo_ci95": tuple(row.elo_ci95)}) for row in rows]
 
 
 def read_config(out: Path) -> dict:
-    """A results folder's ``tournament.json``, or one line saying why it cannot be read."""
+    """A results folder's ``tournament.json`` (the fields it holds), or one line saying why it cannot be read."""
     path = Path(out) / CONFIG
-    try:
-        recorded = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)") from None
-    except (OSError, ValueError) as err:
-        raise DuelError(
-            f"{path}: not a tournament description ({type(err).__name__}); "
-            "it was damaged: move it away and run the tournament into another --out"
-        ) from None
-    if not isinstance(recorded, dict) or not isinstance(recorded.get("agents"), list):
-        raise DuelError(f"{path}: not a tournament description (no list of agents)")
-    return recorded
+    if not path.exists():
+        raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)")
+    return read_model(path, TournamentRecord, TOURNAMENT).model_dump(exclude_unset=True)
 
 
 def read_games(out: Path | str, report: bool = True) -> Games:
     """The games of ``out/results.jsonl`` as :class:`Games`: the same games as
-    :func:`duel.arena.tournament.read_results` (every valid line, each game once, its first line; a torn last line
-    cut off; the lines skipped said on stderr in the same words), without a dict per line.
+    :func:`duel.arena.tournament.read_results` (every valid line its tournament's fingerprints own, each game
+    once, its first line; a torn last line cut off; the lines skipped said on stderr in the same words),
+    without a dict per line.
 
     Lines as duel writes them are read by one regular expression a few megabytes at a time, each distinct
     text of their names, ending and rest of the line checked once (the rest as JSON that names none of the
-    fields read; the ending by ``read_results``'s own test); a block holding any other line is read line by
-    line with ``json.loads``, as ``read_results`` does.
+    fields read; the ending by ``read_results``'s own test; the fingerprints in the rest against the
+    tournament's, per distinct names); a block holding any other line is read line by line, as
+    ``read_results`` does.
     """
     path = Path(out) / RESULTS
     if not path.is_file():
         read_results(out, report)  # its error
+    owned = recorded_marks(out)
     agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
     columns: list[list[np.ndarray]] = [[] for _ in range(6)]
     skipped: list[int] = []
+    stale = 0
+    named: dict[bytes, tuple[str, str, str]] = {}
     names: dict[bytes, tuple[int, int, int]] = {}
     endings: dict[bytes, tuple[int, int] | None] = {}
-    tails: dict[bytes, bool] = {}
+    tails: dict[bytes, tuple[bool, dict | None]] = {}
     half = {"red": 2, "blue": 0, None: 1}
 
-    def tail_ok(tail: bytes) -> bool:
+    def rest_of(tail: bytes) -> tuple[bool, dict | None]:
+        """Whether the rest of a line is a result's (JSON naming none of the fields read), and its fingerprints."""
         if tail not in tails:
             try:
-                pairs = json.loads(b'{"": 0' + tail + b"}", object_pairs_hook=lambda pairs: pairs)
-                tails[tail] = not _KNOWN.intersection(k for k, _ in pairs[1:])
-            except ValueError:
-                tails[tail] = False
+                rest = parse_json(b'{"": 0' + tail + b"}", "a results line", RESULTS_LINE)
+                played_by = rest.get("fingerprints")
+                tails[tail] = (not _KNOWN.intersection(rest) and _played_by_ok(played_by), played_by)
+            except FileFault:
+                tails[tail] = (False, None)
         return tails[tail]
 
     def ending(text: bytes) -> tuple[int, int] | None:
@@ -357,13 +557,22 @@ def read_games(out: Path | str, report: bool = True) -> Games:
             endings[text] = (int(outcomes([outcome])[0]), half[winner]) if is_result(probe) else None
         return endings[text]
 
+    def decoded(text: bytes) -> tuple[str, str, str]:
+        if text not in named:
+            named[text] = tuple(v.decode() for v in _NAMES.fullmatch(text).groups())
+        return named[text]
+
     def fast(found: list[tuple]) -> bool:
         segment, seed, end, tail = ([m[i] for m in found] for i in range(4))  # zip(*found) is ten times slower
         distinct_ends = set(end)
-        if not all(map(tail_ok, set(tail))) or any(ending(e) is None for e in distinct_ends):
+        if not all(rest_of(t)[0] for t in set(tail)) or any(ending(e) is None for e in distinct_ends):
             return False
+        if owned is not None and any(
+            _stale(decoded(s), rest_of(t)[1], owned) for s, t in set(zip(segment, tail)) if rest_of(t)[1] is not None
+        ):
+            return False  # a line some other version played: the block is read line by line, which counts it
         for text in set(segment) - names.keys():
-            red, blue, scenario = (v.decode() for v in _NAMES.fullmatch(text).groups())
+            red, blue, scenario = decoded(text)
             names[text] = (int(agents([red])[0]), int(agents([blue])[0]), int(scenarios([scenario])[0]))
         pick = _Codes()
         code = pick(segment)
@@ -380,13 +589,17 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         return True
 
     def slow(whole: bytes, number: int) -> None:
+        nonlocal stale
         records = []
         for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
             record = parse_result(line + b"\n")
-            if record is not None:
+            if record is None:
+                if line.strip() or len(line) >= RESULTS_LINE.max_bytes:
+                    skipped.append(offset)
+            elif _stale(game_key(record)[:3], record.get("fingerprints"), owned):
+                stale += 1
+            else:
                 records.append(record)
-            elif line.strip():
-                skipped.append(offset)
         if records:
             columns[0].append(agents([r["red"] for r in records]))
             columns[1].append(agents([r["blue"] for r in records]))
@@ -395,11 +608,16 @@ def read_games(out: Path | str, report: bool = True) -> Games:
             columns[4].append(scenarios([r["scenario"] for r in records]))
             columns[5].append(seeds([r["seed"] for r in records]))
 
-    number = 0
+    number, rest, dropping = 0, b"", False
     with path.open("rb") as lines:
-        rest = b""
-        while True:
-            block = lines.read(_CHUNK)
+        while block := lines.read(_CHUNK):
+            if dropping:  # the rest of a line longer than any result: dropped unread, up to its end
+                cut = block.find(b"\n")
+                if cut < 0:
+                    continue
+                number += 1
+                skipped.append(number)
+                block, dropping = block[cut + 1 :], False
             data = rest + block
             end = data.rfind(b"\n") + 1
             whole, rest = data[:end], data[end:]
@@ -407,21 +625,22 @@ def read_games(out: Path | str, report: bool = True) -> Games:
                 count = whole.count(b"\n")
                 try:
                     whole.decode("utf-8")
-                    found = _LINE.findall(whole)
+                    found = _LINE.findall(whole) if _longest_line(whole) <= RESULTS_LINE.max_bytes else []
                 except UnicodeDecodeError:
                     found = []
                 if len(found) != count or not fast(found):
                     slow(whole, number)
                 number += count
-            if not block:
-                break  # what is left in ``rest`` is a line torn by a kill mid-write: cut off
-    if skipped and report:
-        shown = ", ".join(map(str, skipped[:5])) + (", ..." if len(skipped) > 5 else "")
-        print(f"duel: {path}: skipped {len(skipped)} line(s) that are not results (line {shown})", file=sys.stderr)
+            if len(rest) > RESULTS_LINE.max_bytes:
+                rest, dropping = b"", True
+    # What is left in ``rest`` (or is being dropped) is a line torn by a kill mid-write: cut off.
+    if report:
+        _report(path, skipped, stale)
     red, blue, points, outcome, scenario, seed = (
         np.concatenate(c) if c else np.zeros(0, dtype=np.int64) for c in columns
     )
     first = _first_of_each(red, blue, scenario, seed)
+    rateable(len(np.union1d(red, blue)), f"{path}: its games name")
     return Games._of(
         agents,
         scenarios,
@@ -434,6 +653,14 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         scenario[first],
         seed[first],
     )
+
+
+def _longest_line(whole: bytes) -> int:
+    """The length of the longest line of ``whole`` (which ends with a newline), the newline counted."""
+    if len(whole) <= RESULTS_LINE.max_bytes:
+        return len(whole)
+    ends = np.flatnonzero(np.frombuffer(whole, dtype=np.uint8) == ord("\n"))
+    return int(np.diff(ends, prepend=-1).max())
 
 
 def _combined(*codes: np.ndarray) -> np.ndarray | None:
@@ -534,11 +761,26 @@ def prior_elo(games: Games) -> np.ndarray:
 
 def bootstrap_elo(games: Games, rng: np.random.Generator, resamples: int = BOOTSTRAP) -> np.ndarray:
     """Elo refits (resamples × k) under the Bayesian bootstrap of the games, drawn per (red, blue, red's
-    result) cell with the prior :data:`PRIOR_GAMES` (module docstring)."""
+    result) cell with the prior :data:`PRIOR_GAMES` (module docstring), :data:`REFIT_ENTRIES` at a time: the
+    same draws in the same order as all at once."""
     cells = _cells(games)
     played = np.flatnonzero(cells.sum(axis=1))
-    weights = rng.gamma(cells[played] + PRIOR_GAMES, size=(resamples, len(played), 3))
-    return bradley_terry_batch(_weighed_wins(len(games.agents), played, weights))
+    k = len(games.agents)
+    step = max(1, REFIT_ENTRIES // max(k * k, 3 * len(played)))
+    return np.concatenate(
+        [
+            bradley_terry_batch(
+                _weighed_wins(k, played, rng.gamma(cells[played] + PRIOR_GAMES, size=(n, len(played), 3)))
+            )
+            for n in np.diff(np.r_[0:resamples:step, resamples])
+        ]
+    )
+
+
+def rateable(count: int, what: str) -> None:
+    """Refuse, in one line beginning ``what``, a field of more agents than :data:`MAX_AGENTS`."""
+    if count > MAX_AGENTS:
+        raise DuelError(f"{what} {count:,} agents; standings rate at most {MAX_AGENTS} at once")
 
 
 def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[Standing]:
@@ -546,6 +788,7 @@ def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[S
     games = _games(results)
     if agents is None:
         agents = sorted(games.agents[i] for i in np.union1d(games.red, games.blue))
+    rateable(len(agents), "standings of")
     games = games.in_order(agents)
     k = len(agents)
     elo = prior_elo(games)
@@ -589,11 +832,10 @@ def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[S
     return sorted(table, key=lambda s: -s.elo)
 
 
-def pentanomials(games: Games) -> np.ndarray:
-    """counts[i, j, s, key]: agent i's colour-swapped pairs against agent j on scenario code s, by
-    :data:`PENTANOMIAL` key, from i's side (a pair: the two games of a start, one with each colour)."""
-    k, scenarios = len(games.agents), max(len(games.scenarios), 1)
-    counts = np.zeros((k, k, scenarios, len(PENTANOMIAL)), dtype=np.int64)
+def pentanomials(games: Games) -> dict[tuple[int, int, int], list[int]]:
+    """counts[(i, j, s)]: agent i's colour-swapped pairs against agent j on scenario code s, by
+    :data:`PENTANOMIAL` key, from i's side (a pair: the two games of a start, one with each colour); only
+    the (i, j, s) with pairs, so that their size is the games', not k × k × scenarios."""
     keep = games.red != games.blue
     red, blue, points = games.red[keep], games.blue[keep], games.points[keep].astype(np.int64)
     scenario, seed = games.scenario[keep], games.seed[keep]
@@ -609,32 +851,51 @@ def pentanomials(games: Games) -> np.ndarray:
     pairs = starts[sizes == 2]
     pairs = pairs[red[pairs] != red[pairs + 1]]  # both colours, not the same side twice
     a, b, s = low[pairs], high[pairs], scenario[pairs]
-    np.add.at(counts, (a, b, s, _PAIR_CODE[mine[pairs], mine[pairs + 1]]), 1)
-    np.add.at(counts, (b, a, s, _PAIR_CODE[2 - mine[pairs], 2 - mine[pairs + 1]]), 1)
+    rows, number = _distinct(
+        np.r_[a, b],
+        np.r_[b, a],
+        np.r_[s, s],
+        np.r_[_PAIR_CODE[mine[pairs], mine[pairs + 1]], _PAIR_CODE[2 - mine[pairs], 2 - mine[pairs + 1]]],
+    )
+    counts: dict[tuple[int, int, int], list[int]] = {}
+    for (i, j, code, pentanomial_key), n in zip(rows.tolist(), number.tolist()):
+        counts.setdefault((i, j, code), [0] * len(PENTANOMIAL))[pentanomial_key] = n
     return counts
+
+
+def _distinct(*codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct tuples of codes (rows, in order) and how often each occurs."""
+    key = _combined(*codes)
+    if key is None:
+        return np.unique(np.stack(codes, axis=1), axis=0, return_counts=True)
+    _, first, number = np.unique(key, return_index=True, return_counts=True)
+    return np.stack([column[first] for column in codes], axis=1).reshape(-1, len(codes)), number
 
 
 def _paired(games: Games) -> list[dict[str, dict]]:
     """Per agent (by code), per opponent it met: :func:`paired_against`'s entries."""
 
-    k = len(games.agents)
     counts = pentanomials(games)
-    met = np.zeros((k, k, max(len(games.scenarios), 1)), dtype=bool)
-    met[games.red, games.blue, games.scenario] = True
-    met |= np.swapaxes(met, 0, 1)
-    named = sorted((name, code) for code, name in enumerate(games.scenarios) if name is not None)
-    out = []
-    for i in range(k):
-        mine = {}
-        for j in range(k):
-            if j == i or not met[i, j].any():
-                continue
-            as_dict = lambda c: dict(zip(PENTANOMIAL, map(int, c)))
-            mine[games.agents[j]] = {
-                **summary(as_dict(counts[i, j].sum(axis=0))),
-                "per_scenario": {name: summary(as_dict(counts[i, j, code])) for name, code in named if met[i, j, code]},
-            }
-        out.append(mine)
+    met, _ = _distinct(
+        np.r_[games.red, games.blue], np.r_[games.blue, games.red], np.r_[games.scenario, games.scenario]
+    )
+    scenarios: dict[tuple[int, int], list[int]] = {}
+    for i, j, code in met.tolist():
+        if i != j:
+            scenarios.setdefault((i, j), []).append(code)
+    named = {code: name for code, name in enumerate(games.scenarios) if name is not None}
+    none = [0] * len(PENTANOMIAL)
+    out: list[dict[str, dict]] = [{} for _ in games.agents]
+    for (i, j), codes in scenarios.items():
+        per = {code: counts.get((i, j, code), none) for code in codes}
+        total = [sum(column) for column in zip(*per.values())]
+        out[i][games.agents[j]] = {
+            **summary(dict(zip(PENTANOMIAL, total))),
+            "per_scenario": {
+                name: summary(dict(zip(PENTANOMIAL, per[code])))
+                for name, code in sorted((named[code], code) for code in codes if code in named)
+            },
+        }
     return out
 
 
@@ -667,7 +928,7 @@ def format_pairs(table: list[Standing], markdown: bool = False) -> str:
             interval = f"[{'-inf' if low is None else f'{low:+.0f}'}, {'+inf' if high is None else f'{high:+.0f}'}]"
             rows.append(
                 [
-                    f"{standing.agent} vs {other}",
+                    printable(f"{standing.agent} vs {other}"),
                     str(stats["pairs"]),
                     str(p["LL"]),
                     str(p["LD"]),
@@ -693,13 +954,14 @@ def head_to_head(results, agents: list[str]) -> np.ndarray:
 
 
 def format_table(table: list[Standing], results, markdown: bool = False) -> str:
-    """The standings and the head-to-head matrix, as aligned text or as Markdown."""
+    """The standings and the head-to-head matrix, as aligned text or as Markdown; the agents' names (from
+    results files and plug-ins) with their control characters escaped."""
     agents = [s.agent for s in table]
     head = ["#", "agent", "games", "score", "elo (logistic)", "elo 95%", "W", "D", "L", *OUTCOME_COLUMNS]
     rows = [
         [
             str(rank),
-            s.agent,
+            printable(s.agent),
             str(s.games),
             f"{s.score:.1%}",
             f"{s.elo:+.0f}",
@@ -711,9 +973,10 @@ def format_table(table: list[Standing], results, markdown: bool = False) -> str:
         ]
         for rank, s in enumerate(table, 1)
     ]
-    score = head_to_head(results, agents)
-    h2h_head = ["score of row vs column", *agents]
-    h2h = [[a, *("-" if math.isnan(v) else f"{v:.0%}" for v in score[i])] for i, a in enumerate(agents)]
+    # Over every agent that played, then the table's: a standings.json edited since may lack some of them.
+    score = head_to_head(results, field(results, agents))[: len(agents), : len(agents)]
+    h2h_head = ["score of row vs column", *map(printable, agents)]
+    h2h = [[printable(a), *("-" if math.isnan(v) else f"{v:.0%}" for v in score[i])] for i, a in enumerate(agents)]
     return (
         _grid(head, rows, markdown)
         + "\n\n"

@@ -122,15 +122,22 @@ def _refuse_constant(name: str):
     raise ValueError(f"{name} is not a number JSON allows")
 
 
+_DECODER = json.JSONDecoder()
+_STRICT_DECODER = json.JSONDecoder(parse_constant=_refuse_constant)
+
+
 def parse_json(data: bytes, where: str, kind: Kind, constants: bool = False) -> Any:
     """``data`` as JSON, or one line naming ``where``. ``constants``: admit NaN and ±Infinity, which Python
     writes for non-finite floats (the standings' open Elo bounds)."""
-    depth = nesting_depth(data)
-    if depth > kind.max_depth:
-        raise FileFault(f"{where}: nested too deeply for a {kind.name} ({depth:,} levels; at most {kind.max_depth})")
+    if data.count(b"[") + data.count(b"{") > kind.max_depth:  # fewer opening brackets cannot nest deeper
+        depth = nesting_depth(data)
+        if depth > kind.max_depth:
+            raise FileFault(
+                f"{where}: nested too deeply for a {kind.name} ({depth:,} levels; at most {kind.max_depth})"
+            )
     try:
         text = data.decode("utf-8")  # json.loads would guess UTF-16 or -32 from bytes; duel writes UTF-8
-        return json.loads(text, **({} if constants else {"parse_constant": _refuse_constant}))
+        return (_DECODER if constants else _STRICT_DECODER).decode(text)
     except UnicodeDecodeError:
         raise FileFault(f"{where}: not UTF-8 text, so not a {kind.name}") from None
     except RecursionError:
@@ -181,7 +188,7 @@ def read_model(path: str | Path, schema: type[Model] | TypeAdapter, kind: Kind, 
 def first_problem(err: ValidationError) -> str:
     """The first fault pydantic found, in a few words: the field's dotted path and what is wrong."""
     problem = err.errors(include_url=False)[0]
-    where = ".".join(str(p) for p in problem["loc"]) or "the top level"
+    where = printable(".".join(str(p) for p in problem["loc"])) or "the top level"
     if problem["type"] == "missing":
         return f"{where} is missing"
     if problem["type"] == "extra_forbidden":
