@@ -116,7 +116,11 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
         help="env steps flown by the demonstrator into SAC's replay buffer before training (default 0)",
     )
     option.add_argument("--demonstrator", help="plug-in that flies the demonstrations (default: pursuit)")
-    option.add_argument("--resume", action="store_true", help="go on from OUT/last.zip")
+    option.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from OUT/last.zip; its --opponent, where not duel's own, given again",
+    )
     option.flags_from("agents.train.sac_option", "Preset", skip="FLAGGED")
     option.set_defaults(func=cmd_train_option)
 
@@ -129,7 +133,11 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
         "--options", help="folder holding AG/best.json ... QP/best.json (default: the shipped options)"
     )
     selector.add_argument("--init", help="selector folder whose weights training starts from (same options)")
-    selector.add_argument("--resume", action="store_true", help="go on from OUT/last")
+    selector.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from OUT/last, with its own settings; its plug-ins, where not duel's own, given again",
+    )
     selector.flags_from("agents.train.selector", "SelectorConfig", presets=True)
     selector.set_defaults(func=cmd_train_selector)
 
@@ -148,7 +156,11 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
     ppo.add_argument("--seed", type=int, default=0)
     ppo.add_argument("--out", required=True, help="folder for the policy, provenance and TensorBoard")
-    ppo.add_argument("--resume", action="store_true", help="go on from OUT/last.pt")
+    ppo.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from OUT/last.pt, with its own settings; its plug-ins, where not duel's own, given again",
+    )
     ppo.flags_from(
         "agents.train.ppo", "PPOConfig", skip=("threads",), presets=True
     )  # --threads: the duel command's own

@@ -37,7 +37,7 @@ from agents.torch_threads import torch
 from agents.train.config import setting
 from agents.train.loop import Run
 from agents.train.selector import greedy_score, option_paths, split_opponents
-from duel.errors import DuelError, PluginError
+from duel.errors import DuelError
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,7 @@ def train(
             raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
     try:
         opponents = split_opponents(config.opponent)
-    except PluginError as err:
+    except DuelError as err:
         raise DuelError(f"--opponent: {err}") from None
     paths = option_paths(options)
     run = Run(

@@ -22,7 +22,8 @@ and TensorBoard (``league/...``); its games are played in this process,
 batched (``league_backend = batch``), or on the tournament's worker pool
 (``local``, ``league_workers`` processes, or ``ray``), one refereed game at a
 time, as a tournament plays them. ``league.json`` also holds the pool and each
-member's recent score, and a resumed run goes on with them.
+member's recent score, and a resumed run goes on with them: read back as data (:class:`LeagueState`, every
+score a fraction, every count bounded), its specs never loaded.
 """
 
 from __future__ import annotations
@@ -31,16 +32,19 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
-from agents.policies.policy_file import read_json
 from agents.train.config import setting
+from agents.train.loop import Count, Fraction, Text
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.pool import Game, play_local, play_ray
 from duel.arena.standings import points
-from duel.errors import DuelError, PluginError
+from duel.errors import DuelError
+from duel.io import read
 from duel.io.files import write_json
 from duel.plugins import BatchPlayer, parse_spec
 from duel.sim.seeds import game_seeds
@@ -54,6 +58,38 @@ LEAGUE = "league"
 """The opponent that stands for the league."""
 TIME_LIMIT_S = 1.0
 """A side's time per decision in the payoff table's refereed games, as in a tournament."""
+SNAPSHOT_FOLDER = re.compile(r"[0-9]{1,20}")
+"""A snapshot's folder in OUT/league: its count, in ASCII digits (``str.isdigit`` admits others, such as ²)."""
+Many = Field(max_length=1_000_000)
+
+
+class Member(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    spec: Text
+    snapshot: Text | None = None
+    recent_score: Fraction
+    games: Count
+    probability: Fraction
+
+
+class PayoffTable(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    at: Count
+    table: dict[Text, dict[Text, dict[Literal["red", "blue"], Fraction]]]
+
+
+class LeagueState(BaseModel):
+    """``league.json`` as a resume reads it back: the pool (each member's recent score a fraction, its games a
+    bounded count) and every payoff table so far."""
+
+    model_config = ConfigDict(extra="forbid")
+    at: Count
+    weighting: Text
+    keep: Count
+    fixed: Annotated[list[Text], Many]
+    snapshots: Annotated[list[Text], Many]
+    members: Annotated[list[Member], Many]
+    payoff: Annotated[list[PayoffTable], Many] = []
 
 
 @dataclass(frozen=True)
@@ -180,29 +216,28 @@ class Pool:
         }
 
     def load(self, state: dict, where: Path, flown: Callable[[Path], str]) -> None:
-        """Go on with a saved pool (``league.json`` in ``where``'s folder), or one line saying why not.
+        """Go on with a saved pool (``state``: ``league.json`` in ``where``'s folder, as :func:`read_state` checked
+        it), or one line saying why not.
 
         ``league.json`` is data: its specs are never loaded. The fixed members are this run's own, and each
         snapshot is rebuilt from its folder's name, ``flown(OUT/league/<name>)``, which must load as the
         learner's kind.
         """
-        try:
-            entries = state["members"]
-            score = np.array([float(m["recent_score"]) for m in entries])
-            games = np.array([float(m["games"]) for m in entries])
-            names = [m.get("snapshot") for m in entries[self.fixed :]]
-            taken = [str(n) for n in state["snapshots"]]
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise DuelError(f"{where}: not a league this version reads") from None
-        if len(entries) < self.fixed or [m.get("spec") for m in entries[: self.fixed]] != self.members[: self.fixed]:
+        entries = state["members"]
+        score = np.array([m["recent_score"] for m in entries], dtype=np.float64)
+        games = np.array([m["games"] for m in entries], dtype=np.float64)
+        names, taken = [m.get("snapshot") for m in entries[self.fixed :]], state["snapshots"]
+        if len(entries) < self.fixed or [m["spec"] for m in entries[: self.fixed]] != self.members[: self.fixed]:
             raise DuelError(f"{where}: its fixed members are not this run's {self.members[: self.fixed]}")
-        if not all(isinstance(n, str) and n.isdigit() for n in [*names, *taken]):
+        if len(names) > self.keep:  # each is loaded below: no more than the run keeps in play
+            raise DuelError(f"{where}: {len(names)} snapshots in play, more than this run keeps ({self.keep})")
+        if not all(isinstance(n, str) and SNAPSHOT_FOLDER.fullmatch(n) for n in [*names, *taken]):
             raise DuelError(f"{where}: a snapshot there is not a folder of OUT/league")
         folders = {n: flown(where.parent / "league" / n) for n in taken}
         for name in names:
             try:
                 BatchPlayer(folders.get(name) or flown(where.parent / "league" / name), "blue", 1)
-            except PluginError as err:
+            except DuelError as err:
                 raise DuelError(f"{where}: its snapshot does not load as the learner's kind: {err}") from None
         specs = [folders.get(n) or flown(where.parent / "league" / n) for n in names]
         self.members, self.score, self.games = self.members[: self.fixed] + specs, score, games
@@ -316,8 +351,11 @@ def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:
 
 
 def read_state(out: Path) -> dict | None:
+    """``OUT/league.json``, checked (:class:`LeagueState`), or None where there is none; one line if it fails."""
     path = out / STATE
-    return read_json(path, "league") if path.is_file() else None
+    if not path.exists():
+        return None
+    return read.read_model(path, LeagueState, read.LEAGUE).model_dump(exclude_unset=True)
 
 
 __all__ = [
@@ -326,6 +364,7 @@ __all__ = [
     "WEIGHTINGS",
     "LeagueOpponents",
     "LeagueSettings",
+    "LeagueState",
     "Pool",
     "check_settings",
     "flown_by",

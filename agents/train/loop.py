@@ -14,24 +14,103 @@ the best), ``tb/`` and whatever the trainer saves; the provenance is written
 after the files it describes. ``--resume`` of a folder written by another
 trainer, or a fresh run into a folder that holds one, is refused in one line
 before anything is written.
+
+What a resume reads back is data, typed and bounded before use (:class:`Provenance`, :func:`settings_schema`,
+:func:`load_state`), and never a plug-in to load: the settings that name plug-ins come from the command line
+again, or are names duel ships (:func:`resumed_specs`), and what the folder recorded is only compared with them.
 """
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import io
 import shlex
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict
+from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, StrictBool, create_model
 
 from agents.train.config import as_flags, git_commit
 from duel.errors import DuelError
+from duel.io import read
 from duel.io.files import write_json
+from duel.plugins import ENTRY_POINT_GROUP, split_agents
 
 PROVENANCE = "provenance.json"
+MOST = 10**15
+"""Bound of every count a provenance holds (env steps, episodes, settings): more than any run reaches."""
+
+Count = Annotated[int, Strict(), Field(ge=0, le=MOST)]
+Seed = Annotated[int, Strict(), Field(ge=0, lt=2**63)]  # what numpy's generators take
+Seconds = Annotated[float, Strict(), Field(ge=0, le=MOST, allow_inf_nan=False)]
+Real = Annotated[float, Strict(), Field(ge=-1e9, le=1e9, allow_inf_nan=False)]
+Fraction = Annotated[float, Strict(), Field(ge=0, le=1, allow_inf_nan=False)]
+Text = Annotated[str, Strict(), Field(max_length=100_000)]
+Widths = Annotated[tuple[Annotated[int, Strict(), Field(ge=1, le=65_536)], ...], Field(min_length=1, max_length=16)]
+
+
+class Evaluation(BaseModel):
+    """One evaluation a provenance records: its count and the scores a run compares with the next."""
+
+    model_config = ConfigDict(extra="allow")
+    env_steps: Count = 0
+    episodes: Count = 0
+    wall_time_s: Seconds = 0.0
+    score: Fraction | None = None
+    success_rate: Fraction | None = None
+    worst_then_mean: Annotated[float, Strict(), Field(ge=0, le=2, allow_inf_nan=False)] | None = None
+
+
+class CurvePoint(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    episodes: Count
+    success_rate: Fraction
+
+
+class Provenance(BaseModel):
+    """``provenance.json`` as a resume reads it back: every field a trainer goes on with, typed and bounded
+    (``config``: by the trainer's own :func:`settings_schema`). Fields of older versions are carried on."""
+
+    model_config = ConfigDict(extra="allow")
+    trainer: Text | None = None
+    command: Text = ""
+    commands: Annotated[list[Text], Field(max_length=100_000)] = []
+    config: dict[str, Any]
+    git_commit: Text = ""
+    env_steps: Count = 0
+    episodes: Count = 0
+    wall_time_s: Seconds = 0.0
+    env_steps_per_s: Seconds = 0.0
+    interrupted_at_env_steps: Count = 0
+    evaluations: Annotated[list[Evaluation], Field(max_length=1_000_000)] = []
+    best: Evaluation | None = None
+    preset: Text | None = None
+    seed: Seed | None = None
+    curve: Annotated[list[CurvePoint], Field(max_length=1_000_000)] = []
+    options: Text | None = None
+    init: Text | None = None
+    option: Text | None = None
+    reward_set: Text | None = None
+    opponent: Text | None = None
+    prior: Text | None = None
+    resumed_at_env_steps: Annotated[list[Count], Field(max_length=100_000)] = []
+    gradient_steps: Count = 0
+
+
+_KINDS = {bool: StrictBool, int: Count, float: Real, str: Text, tuple: Widths}
+
+
+def settings_schema(config_class: type) -> type[BaseModel]:
+    """The fields of a trainer's settings dataclass as its provenance's ``config`` records them, each typed as
+    its default is and bounded (the trainer's own checks come after). None is required: a run recorded before
+    a setting existed goes on with its preset's."""
+    fields = {f.name: (_KINDS[type(f.default)], None) for f in dataclasses.fields(config_class)}
+    return create_model(f"{config_class.__name__}Record", __config__=ConfigDict(extra="forbid"), **fields)
 
 
 class Run:
@@ -66,6 +145,9 @@ class Run:
                 "or choose another --out"
             )
         self.record = previous_record(self.out, trainer) if resume else {}
+        best = self.record.get("best")
+        if best is not None and best.get(score_key) is None:  # every evaluation is compared with it
+            raise read.FileFault(f"{self.out / PROVENANCE}: not a {read.PROVENANCE.name}: best.{score_key} is missing")
         self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
         self.record.setdefault("command", self.command)  # the run's start
@@ -180,20 +262,87 @@ class Run:
         write_json(self.out / PROVENANCE, self.record)
 
 
-def previous_record(out: str | Path, trainer: str) -> dict:
-    """The provenance of the run in ``out`` that ``trainer`` is to go on with, or one line saying why not."""
+def previous_record(out: str | Path, trainer: str, schema: type[Provenance] = Provenance) -> dict:
+    """The provenance of the run in ``out`` that ``trainer`` is to go on with, checked by ``schema``, or one
+    line saying why not."""
     path = Path(out) / PROVENANCE
-    try:
-        record = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DuelError(f"--resume {out}: no {PROVENANCE} there, nothing to resume") from None
-    except (OSError, ValueError) as err:
-        raise DuelError(f"--resume {out}: {PROVENANCE} is unreadable ({type(err).__name__})") from None
+    if not path.exists():
+        raise DuelError(f"--resume {out}: no {PROVENANCE} there, nothing to resume")
+    record = read.read_json(path, read.PROVENANCE)
     written_by = _trainer_of(record)
     if written_by != trainer:
-        writer = f"duel train {written_by}" if written_by else "another trainer"
+        writer = f"duel train {quoted(written_by)}" if written_by else "another trainer"
         raise DuelError(f"--resume {out}: written by {writer}, not duel train {trainer}")
-    return record
+    return read.checked(record, schema, str(path), read.PROVENANCE).model_dump(exclude_unset=True)
+
+
+def read_record(path: Path) -> dict:
+    """A provenance another step reads back (a pipeline its stages'), checked, or one line naming the field."""
+    return read.read_model(path, Provenance, read.PROVENANCE).model_dump(exclude_unset=True)
+
+
+def recorded_settings(record: dict, config_class: type, out: Path) -> dict:
+    """The settings ``record`` (a checked provenance) holds for ``config_class``, checked, as recorded."""
+    within = create_model("Settings", config=(settings_schema(config_class), ...))  # faults named config.<field>
+    checked = read.checked({"config": record["config"]}, within, str(out / PROVENANCE), read.PROVENANCE)
+    return checked.config.model_dump(exclude_unset=True)
+
+
+def quoted(value: Any, most: int = 80) -> str:
+    """A value read from a file, as an error line may show it: escaped, on one line, and short."""
+    text = " ".join(read.shown(value).split())
+    return text if len(text) <= most else text[: most - 3] + "..."
+
+
+def shipped_agents() -> set[str]:
+    """The agents duel itself registers, by name: the closed list a resume may take plug-ins from."""
+    return {ep.name for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.dist is not None and ep.dist.name == "duel"}
+
+
+def resumed_specs(out: Path, recorded: dict, given: dict, names: tuple[str, ...], words: tuple[str, ...] = ()) -> dict:
+    """The plug-ins a resumed run flies, for each of the settings ``names``: as the command line gives them again
+    (``given``), else agents duel ships by bare name (or ``words``, such as ``league``), each as the folder
+    recorded. The folder's specs are only ever compared, never loaded: a file, module or parameters it names
+    must be given again, and anything given otherwise than recorded is refused; one line either way."""
+    closed = shipped_agents() | set(words)
+    chosen = {}
+    for name in names:
+        flag, before = "--" + name.replace("_", "-"), recorded[name]
+        if name in given:
+            if split_agents(given[name]) != split_agents(before):
+                raise DuelError(
+                    f"--resume {out}: it was trained with {flag} {quoted(before)}, not "
+                    f"{quoted(given[name])}; a resume goes on with the same"
+                )
+            chosen[name] = given[name]
+        elif all(agent in closed for agent in split_agents(before)):
+            chosen[name] = ",".join(split_agents(before))  # each a name of the closed list
+        else:
+            raise DuelError(
+                f"--resume {out}: its {PROVENANCE} names {flag} {quoted(before)}, and a resume loads no plug-in "
+                f"its folder names but duel's own; give {flag} again"
+            )
+    return chosen
+
+
+def load_state(path: Path, apply: Callable[[dict], None]) -> None:
+    """Give ``apply`` a trainer's saved state (plain tensors: read through the bounded reader, loaded with
+    ``weights_only``), or one line naming the file: a state that does not load, or does not fit this run."""
+    from agents.torch_threads import torch
+
+    data = read.read_bytes(path, read.WEIGHTS)
+    try:
+        state = torch.load(io.BytesIO(data), weights_only=True)
+    except Exception as err:  # noqa: BLE001 - zip, unpickler and torch errors alike: no state in the file
+        raise read.FileFault(f"{path}: not a saved state ({type(err).__name__})") from None
+    if not isinstance(state, dict):
+        raise read.FileFault(f"{path}: not a saved state (a {type(state).__name__}, not a dict)")
+    try:
+        apply(state)
+    except KeyError as err:
+        raise read.FileFault(f"{path}: not a state this run goes on from ({quoted(err.args[0])} is missing)") from None
+    except (TypeError, ValueError, RuntimeError, AttributeError, IndexError) as err:
+        raise read.FileFault(f"{path}: not a state this run goes on from ({quoted(str(err), 160)})") from None
 
 
 def _trainer_of(record) -> str | None:
@@ -206,4 +355,16 @@ def _trainer_of(record) -> str | None:
     return words[2] if words[:2] == ["duel", "train"] and len(words) > 2 else None
 
 
-__all__ = ["PROVENANCE", "Run", "previous_record"]
+__all__ = [
+    "PROVENANCE",
+    "Provenance",
+    "Run",
+    "load_state",
+    "previous_record",
+    "quoted",
+    "read_record",
+    "recorded_settings",
+    "resumed_specs",
+    "settings_schema",
+    "shipped_agents",
+]

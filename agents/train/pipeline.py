@@ -27,21 +27,26 @@ it, and the others start.
 
 from __future__ import annotations
 
-import json
 import shlex
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
 
 from agents.options import NAMES
 from agents.policies.option_agent import option_file
 from agents.train import ppo
 from agents.train.config import git_commit
-from agents.train.sac_option import train
+from agents.train.loop import PROVENANCE, Seconds, Seed, Text, quoted, read_record, recorded_settings
+from agents.train.sac_option import Preset, train
 from agents.train.selector import PRESETS as SELECTOR_PRESETS
+from agents.train.selector import SPECS as SELECTOR_SPECS
 from agents.train.selector import train as train_selector
 from duel.errors import DuelError
+from duel.io import read
 from duel.io.files import write_json
 from duel.threads import set_threads
 
@@ -83,13 +88,42 @@ default did not beat (docs/pg_option.md)."""
 WORKERS = 2
 
 
-def _option_done(folder: Path, total_steps: int | None) -> bool:
-    try:
-        record = json.loads((folder / "provenance.json").read_text())
-    except (FileNotFoundError, ValueError):
+class Stage(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    stage: Text
+    commands: Annotated[list[Text], Field(max_length=100_000)]
+    wall_time_s: Seconds
+
+
+class PipelineRecord(BaseModel):
+    """The pipeline's own ``provenance.json``, as its resume reads it back."""
+
+    model_config = ConfigDict(extra="forbid")
+    command: Text
+    preset: Text
+    seed: Seed
+    stages: Annotated[list[Stage], Field(max_length=1_000)]
+    wall_time_s: Seconds
+    git_commit: Text = ""
+
+
+def _stage_record(folder: Path) -> dict | None:
+    """A stage's provenance, checked, or None where the stage has none yet."""
+    return read_record(folder / PROVENANCE) if (folder / PROVENANCE).exists() else None
+
+
+def _option_done(folder: Path, total_steps: int | None, league: bool = False) -> bool:
+    record = _stage_record(folder)
+    if record is None:
         return False
-    steps = record["config"].get("total_steps", record["config"].get("steps"))  # SAC's, PPO's
-    return option_file(folder).is_file() and record["env_steps"] >= (total_steps or steps)
+    config = recorded_settings(record, ppo.PPOConfig if league else Preset, folder)
+    steps = config.get("steps" if league else "total_steps", 0)
+    return option_file(folder).is_file() and record.get("env_steps", 0) >= (total_steps or steps)
+
+
+def _resuming(settings: dict, names: tuple[str, ...]) -> dict:
+    """The plug-ins of a stage's settings, which its resume is given again (it never takes them from its folder)."""
+    return {name: settings[name] for name in names if name in settings}
 
 
 def _train_option(job: tuple) -> dict:
@@ -99,10 +133,18 @@ def _train_option(job: tuple) -> dict:
     started = time.perf_counter()
     if preset == "league":
         resume = (Path(folder) / "last.pt").is_file()
+        given = {**LEAGUE_OPTION, "task": name, **settings}
         provenance = (
-            ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+            ppo.train(
+                seed=seed,
+                out=folder,
+                resume=True,
+                progress=False,
+                steps=settings["steps"],
+                **_resuming(given, ppo.SPECS),
+            )
             if resume
-            else ppo.train(None, seed, folder, progress=False, **{**LEAGUE_OPTION, "task": name, **settings})
+            else ppo.train(None, seed, folder, progress=False, **given)
         )
         return {
             "stage": name,
@@ -119,6 +161,7 @@ def _train_option(job: tuple) -> dict:
             resume=True,
             total_steps=settings.get("total_steps"),
             eval_every=settings.get("eval_every"),
+            opponent=settings.get("opponent"),
             progress=False,
         )
     else:
@@ -135,13 +178,18 @@ def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) ->
     """The ``league`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
     (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
 
-    done = (folder / "provenance.json").is_file() and json.loads((folder / "provenance.json").read_text())[
-        "env_steps"
-    ] >= settings["steps"]
-    if not done:
+    flat = _stage_record(folder)
+    if flat is None or flat.get("env_steps", 0) < settings["steps"]:
         started = time.perf_counter()
         provenance = (
-            ppo.train(seed=seed, out=folder, resume=True, progress=False, steps=settings["steps"])
+            ppo.train(
+                seed=seed,
+                out=folder,
+                resume=True,
+                progress=False,
+                steps=settings["steps"],
+                **_resuming(settings, ppo.SPECS),
+            )
             if (folder / "last.pt").is_file()
             else ppo.train("flat_ppo", seed, folder, progress=False, **settings)
         )
@@ -180,8 +228,8 @@ def run_pipeline(
     out.mkdir(parents=True, exist_ok=True)
     record_path = out / "provenance.json"
     record = (
-        json.loads(record_path.read_text())
-        if record_path.is_file()
+        read.read_model(record_path, PipelineRecord, read.PROVENANCE).model_dump(exclude_unset=True)
+        if record_path.exists()
         else {
             "command": shlex.join(
                 ["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]
@@ -194,7 +242,7 @@ def run_pipeline(
     )
     if record["preset"] != preset or record["seed"] != seed:
         raise DuelError(
-            f"{out} holds a run with --preset {record['preset']} --seed {record['seed']}; "
+            f"{out} holds a run with --preset {quoted(record['preset'])} --seed {record['seed']}; "
             "--resume goes on with the same"
         )
     started = time.perf_counter() - record["wall_time_s"]
@@ -210,7 +258,7 @@ def run_pipeline(
     jobs = [
         (name, preset, seed, str(out / name), settings)
         for name, settings in stages.items()
-        if not _option_done(out / name, settings.get("total_steps", settings.get("steps")))
+        if not _option_done(out / name, settings.get("total_steps", settings.get("steps")), preset == "league")
     ]
     if jobs:
         with ProcessPoolExecutor(WORKERS, mp_context=get_context("forkserver")) as pool:
@@ -222,14 +270,12 @@ def run_pipeline(
     if preset == "league":
         settings = {**settings, "flat_option": str(flat)}
     episodes = settings.get("episodes", SELECTOR_PRESETS[preset].episodes)
-    done = (selector / "provenance.json").is_file() and json.loads((selector / "provenance.json").read_text())[
-        "episodes"
-    ] >= episodes
-    if not done:
+    finished = _stage_record(selector)
+    if finished is None or finished.get("episodes", 0) < episodes:
         began = time.perf_counter()
         resuming = (selector / "last" / "state.pt").is_file()
         provenance = (
-            train_selector(seed=seed, out=selector, resume=True, progress=False)
+            train_selector(seed=seed, out=selector, resume=True, progress=False, **_resuming(settings, SELECTOR_SPECS))
             if resuming
             else train_selector(preset, seed, selector, options=str(out), progress=False, **settings)
         )

@@ -23,12 +23,16 @@ the games evenly), or ``both``: one policy flies both colours of every game
 Output folder: ``policy.json`` + ``policy.pt`` (the best evaluation, flown by
 ``flat_ppo[checkpoint=DIR]``), ``last.pt`` (weights and optimiser, for
 ``--resume``: plain tensors), ``provenance.json``, ``tb/``.
+
+``--resume`` goes on with the settings the provenance recorded, checked as a fresh run's are; the plug-ins
+(``--opponent``, ``--league-members``, ``--eval-opponents``) it takes from its command line again, or
+where they are agents duel ships by name, from the record (:func:`agents.train.loop.resumed_specs`).
 """
 
 from __future__ import annotations
 
 import shlex
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -51,12 +55,20 @@ from agents.policies.ppo_agent import PPONet, load_policy, save_policy
 from agents.torch_threads import torch
 from agents.train import league
 from agents.train.config import setting
-from agents.train.loop import Run, previous_record
+from agents.train.loop import (
+    PROVENANCE,
+    Run,
+    load_state,
+    previous_record,
+    quoted,
+    recorded_settings,
+    resumed_specs,
+)
 from agents.train.selector import split_opponents
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.standings import DRAW, LOSS, WIN
-from duel.errors import DuelError, PluginError
+from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 from duel.sim.core import SIDES
 from duel.sim.observation import Q_M, Q_T, D
@@ -68,6 +80,8 @@ EVAL_SEED = 10_000  # evaluation starts are never training starts
 PAYOFF_SEED = 30_000  # nor the league's payoff table's
 LEAGUE = league.LEAGUE
 GAME = "game"
+SPECS = ("opponent", "league_members", "eval_opponents")
+"""The settings that name plug-ins: a resume takes them from its command line, never from its folder."""
 
 
 @dataclass(frozen=True)
@@ -217,7 +231,7 @@ def make_config(preset: str | None, **overrides) -> PPOConfig:
     ) + (("--eval-opponents", config.eval_opponents),):
         try:
             split_opponents(text)
-        except PluginError as err:
+        except DuelError as err:
             raise DuelError(f"{flag}: {err}") from None
     if config.side != "both" and config.opponent != LEAGUE and len(split_opponents(config.opponent)) > config.games:
         raise DuelError(
@@ -384,19 +398,40 @@ class Games:
 def _resumed(out: Path, preset: str | None, overrides: dict) -> tuple[str, int, dict]:
     """The preset, seed and settings the run in ``out`` goes on with, or one line saying why it cannot."""
     record = previous_record(out, "ppo")
-    given = sorted(set(overrides) - {"steps", "eval_every", "threads"})
+    given = sorted(set(overrides) - {"steps", "eval_every", "threads", *SPECS})
     if preset is not None or given:
         flags = ", ".join(["--preset"] * (preset is not None) + ["--" + k.replace("_", "-") for k in given])
         raise DuelError(
             f"{out}: --resume goes on with the run's own settings; give only --steps, --eval-every "
-            f"or --threads (not {flags})"
+            f"or --threads (not {flags}), and the plug-ins it flies as it recorded them"
         )
     if not (out / "last.pt").is_file():
         raise DuelError(f"--resume {out}: no last.pt there, nothing to resume from")
-    settings = {**record["config"], "hidden": tuple(record["config"]["hidden"]), **overrides}
-    started = shlex.split(record["commands"][0])  # a run from before the record kept them: its first command's
-    preset = record.get("preset") or started[started.index("--preset") + 1]
-    return preset, int(record.get("seed", started[started.index("--seed") + 1])), settings
+    preset, seed = _started(record, out / PROVENANCE)
+    settings = {**asdict(PRESETS[preset]), **recorded_settings(record, PPOConfig, out)}
+    settings.update(resumed_specs(out, settings, overrides, SPECS, words=(LEAGUE,)))
+    try:  # checked as the run's start was, before the command line's own
+        make_config(preset, **settings)
+    except DuelError as err:
+        raise DuelError(f"{out / PROVENANCE}: config: {err}") from None
+    return preset, seed, {**settings, **overrides}
+
+
+def _started(record: dict, where: Path) -> tuple[str, int]:
+    """The preset and seed a run started with: recorded, or for a run from before they were, its first
+    command's."""
+    preset, seed = record.get("preset"), record.get("seed")
+    try:
+        started = shlex.split(record["commands"][0]) if preset is None or seed is None else []
+        preset = preset or started[started.index("--preset") + 1]
+        seed = int(started[started.index("--seed") + 1]) if seed is None else seed
+    except (IndexError, ValueError):
+        raise DuelError(f"{where}: no preset and seed of the run's start there") from None
+    if preset not in PRESETS:
+        raise DuelError(f"{where}: preset {quoted(repr(preset))} is none of {', '.join(PRESETS)}")
+    if not 0 <= seed < 2**63:
+        raise DuelError(f"{where}: the seed of its first command is not a whole number from 0 to 2**63 - 1")
+    return preset, seed
 
 
 def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
@@ -472,9 +507,12 @@ def train(
     )
     set_threads(config.threads)
     if resume:
-        last = torch.load(out / "last.pt", weights_only=True)
-        net.load_state_dict(last["net"])
-        optimiser.load_state_dict(last["optimiser"])
+
+        def go_on(last: dict) -> None:
+            net.load_state_dict(last["net"])
+            optimiser.load_state_dict(last["optimiser"])
+
+        load_state(out / "last.pt", go_on)
     torch.manual_seed(seed + run.env_steps)
     pool = None
     if config.opponent == LEAGUE:
@@ -581,7 +619,7 @@ def _initial(config: PPOConfig) -> PPONet:
     """The network of ``--init``, or one line saying why it cannot start this run."""
     try:
         start, meta = load_policy(config.init)
-    except PluginError as err:
+    except DuelError as err:
         raise DuelError(f"--init: {err}") from None
     prior = None if config.prior == "none" else config.prior
     if tuple(meta["hidden"]) != tuple(config.hidden) or meta["prior"] != prior:

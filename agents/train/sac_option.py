@@ -27,8 +27,7 @@ place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +42,17 @@ from agents.policies.option_agent import OptionPolicy, load_checkpoint
 from agents.policies.policy_file import export_policy
 from agents.torch_threads import torch
 from agents.train.config import as_flags, setting
-from agents.train.loop import Run
+from agents.train.loop import (
+    PROVENANCE,
+    Provenance,
+    Run,
+    Text,
+    previous_record,
+    quoted,
+    recorded_settings,
+    resumed_specs,
+)
+from duel import bounds
 from duel.errors import DuelError
 from duel.io.files import replacing_path
 from duel.plugins import BatchPlayer
@@ -106,6 +115,17 @@ PRESETS = {
     ),
 }
 EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
+
+
+class OptionRecord(Provenance):
+    """An option's provenance, as its resume reads it back: the choices it goes on with are required."""
+
+    preset: Text
+    reward_set: Text
+    opponent: Text
+    prior: Text | None
+
+
 QUICK_STEPS = 5
 
 
@@ -371,46 +391,51 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
     if resume:
         if not (out / "last.zip").is_file():
             raise DuelError(f"{out}/last.zip: nothing to resume from")
-        recorded = json.loads((out / "provenance.json").read_text())
+        recorded = previous_record(out, "option", OptionRecord)
         for key, value in chosen.items():
-            if value is not None and value != (recorded[key] or "none"):
+            if key != "opponent" and value is not None and value != (recorded[key] or "none"):
                 flag = "--" + key.replace("_", "-")
                 raise DuelError(
-                    f"{out} was trained with {flag} {recorded[key] or 'none'}; --resume goes on with "
+                    f"{out} was trained with {flag} {quoted(recorded[key] or 'none')}; --resume goes on with "
                     f"the same settings (leave out {flag})"
                 )
-        preset, reward_set, opponent, prior = (recorded[key] for key in chosen)
-        flagged["state"] = flagged["state"] or recorded["config"]["state"]
+        preset, reward_set, prior = recorded["preset"], recorded["reward_set"], recorded["prior"]
+        given = {"opponent": chosen["opponent"]} if chosen["opponent"] is not None else {}
+        opponent = resumed_specs(out, recorded, given, ("opponent",))["opponent"]
+        config = recorded_settings(recorded, Preset, out)
+        flagged["state"] = flagged["state"] or config.get("state")
         # The run's own length and evaluation period, unless given again.
-        flagged["total_steps"] = flagged["total_steps"] or recorded["config"]["total_steps"]
-        flagged["eval_every"] = flagged["eval_every"] or recorded["config"]["eval_every"]
-        # The config keeps the demonstrations flown at the run's start.
-        flagged["demo_steps"] = recorded["config"].get("demo_steps", 0)
-        flagged["demonstrator"] = recorded["config"].get("demonstrator")
+        flagged["total_steps"] = flagged["total_steps"] or config.get("total_steps")
+        flagged["eval_every"] = flagged["eval_every"] or config.get("eval_every")
+        # The config keeps the demonstrations flown at the run's start (none are flown again).
+        flagged["demo_steps"] = config.get("demo_steps", 0)
+        flagged["demonstrator"] = config.get("demonstrator")
     else:
         preset = chosen["preset"] or "fast"
         reward_set, opponent = chosen["reward_set"] or "corrected", chosen["opponent"] or "scripted"
         prior = chosen["prior"]
         prior = get_option(option).prior if prior is None else None if prior == "none" else prior
+    where = f"{out / PROVENANCE}: " if resume else ""  # a resumed run's settings are its provenance's
     if preset not in PRESETS:
-        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+        raise DuelError(f"{where}unknown preset {quoted(repr(preset))}; known: {', '.join(PRESETS)}")
     if reward_set not in REWARD_SETS:
-        raise DuelError(f"unknown reward set {reward_set!r}; known: {', '.join(REWARD_SETS)}")
+        raise DuelError(f"{where}unknown reward set {quoted(repr(reward_set))}; known: {', '.join(REWARD_SETS)}")
     if resume and settings:
         raise DuelError(
             f"{out}: --resume goes on with the run's own settings (leave out "
             f"{', '.join('--' + k.replace('_', '-') for k in settings)})"
         )
     if resume:  # the recorded config holds the settings given at the start on top of the preset
-        settings = {
-            f.name: recorded["config"][f.name]
-            for f in fields(Preset)
-            if f.name not in FLAGGED and f.name in recorded["config"]
-        }
-        settings["net_arch"] = tuple(settings.get("net_arch", PRESETS[preset].net_arch))
+        settings = {name: value for name, value in config.items() if name not in FLAGGED}
     config = replace(PRESETS[preset], **settings, **{k: v for k, v in flagged.items() if v is not None})
     if prior_problem(prior):
-        raise DuelError(f"--prior: {prior_problem(prior)}")
+        raise DuelError(f"{where}--prior: {prior_problem(prior)}")
+    for name in ("n_envs", "eval_episodes"):  # games played at once
+        bounds.games(getattr(config, name), f"{where}--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
+    for name in ("total_steps", "eval_every", "batch_size", "train_freq", "buffer_size"):
+        if getattr(config, name) < 1:
+            flag = "--steps" if name == "total_steps" else "--" + name.replace("_", "-")
+            raise DuelError(f"{where}{flag} {getattr(config, name)}: must be 1 or more")
     if config.demo_steps and prior is not None:
         raise DuelError(
             f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "

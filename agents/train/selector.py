@@ -46,7 +46,7 @@ into place; Ctrl-C and SIGTERM save and exit.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,11 +58,20 @@ from agents.policies.selector import SelectorNet, load_selector, save_selector
 from agents.torch_threads import torch
 from agents.train import league
 from agents.train.config import setting
-from agents.train.loop import Run
+from agents.train.loop import (
+    MOST,
+    PROVENANCE,
+    Run,
+    load_state,
+    previous_record,
+    quoted,
+    recorded_settings,
+    resumed_specs,
+)
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256
-from duel.errors import DuelError, PluginError
+from duel.errors import DuelError
 from duel.io.files import replacing_path
 from duel.plugins import load_agent, parse_spec, split_agents
 from duel.sim.scenario import MixedStarts
@@ -173,6 +182,8 @@ PRESETS = {
     ),
 }
 ALGOS = ("reinforce", "ppo")
+SPECS = ("opponent", "league_members")
+"""The settings that name plug-ins: a resume takes them from its command line, never from its folder."""
 
 
 def reinforce_loss(
@@ -284,28 +295,37 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
 
 
 def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConfig, dict | None, str | None]:
-    """The preset and settings a run goes on with (a resumed one: its own), checked before anything is written."""
+    """The preset and settings a run goes on with (a resumed one: its own, and the plug-ins of its command
+    line), checked before anything is written."""
+    previous = None
     if resume:
-        try:
-            previous = json.loads((out / "provenance.json").read_text())
-            state_file = out / "last" / "state.pt"
-            if not state_file.is_file():
-                raise FileNotFoundError(state_file)
-        except (FileNotFoundError, ValueError):
-            raise DuelError(f"{out}: nothing to resume from (no provenance.json and last/state.pt)") from None
-        given = {k: v for k, v in overrides.items() if k not in ("episodes", "eval_every")}
+        if not (out / PROVENANCE).is_file() or not (out / "last" / "state.pt").is_file():
+            raise DuelError(f"{out}: nothing to resume from (no provenance.json and last/state.pt)")
+        given = {k: v for k, v in overrides.items() if k not in ("episodes", "eval_every", *SPECS)}
         if preset is not None or given or options is not None:
             raise DuelError(
-                f"{out}: --resume goes on with the run's own settings; give only --episodes or --eval-every"
+                f"{out}: --resume goes on with the run's own settings; give only --episodes or --eval-every, "
+                "and the plug-ins it flies as it recorded them"
             )
-        config = replace(
-            SelectorConfig(**{**previous["config"], "hidden": tuple(previous["config"]["hidden"])}), **overrides
-        )
-        return previous["preset"], config, previous, previous.get("options")
+        previous = previous_record(out, "selector")
+        preset, options = previous.get("preset"), previous.get("options")
+        if preset not in PRESETS:
+            raise DuelError(f"{out / PROVENANCE}: preset {quoted(repr(preset))} is none of {', '.join(PRESETS)}")
+        recorded = {**asdict(PRESETS[preset]), **recorded_settings(previous, SelectorConfig, out)}
+        recorded.update(resumed_specs(out, recorded, overrides, SPECS, words=(league.LEAGUE,)))
+        try:  # checked as the run's start was, before the command line's own
+            _checked(replace(PRESETS[preset], **recorded))
+        except DuelError as err:
+            raise DuelError(f"{out / PROVENANCE}: config: {err}") from None
+        overrides = {**recorded, **overrides}
     preset = preset or "fast"
     if preset not in PRESETS:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-    config = replace(PRESETS[preset], **overrides)
+    return preset, _checked(replace(PRESETS[preset], **overrides)), previous, options
+
+
+def _checked(config: SelectorConfig) -> SelectorConfig:
+    """``config``, or one line naming its first setting that cannot run."""
     if config.select_by not in ("score", "success"):
         raise DuelError(f"--select-by must be score or success, got {config.select_by!r}")
     if config.algo not in ALGOS:
@@ -323,7 +343,7 @@ def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConf
         raise DuelError(f"--episodes {config.episodes}: less than one update ({config.batch_episodes} episodes)")
     if config.opponent == league.LEAGUE:
         league.check_settings(config)
-    return preset, config, None, options
+    return config
 
 
 def train(
@@ -349,7 +369,7 @@ def train(
     flag, given = ("--league-members", config.league_members) if in_league else ("--opponent", config.opponent)
     try:
         opponents = split_opponents(given)  # a league's fixed members are its evaluation's opponents
-    except PluginError as err:
+    except DuelError as err:
         raise DuelError(f"{flag}: {err}") from None
     MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
     paths = option_paths(options) + _flat_option(config.flat_option)
@@ -394,7 +414,7 @@ def train(
     )
     run.record.setdefault("curve", [])
     if previous is not None:
-        learner.load(torch.load(out / "last" / "state.pt", weights_only=True))
+        load_state(out / "last" / "state.pt", learner.load)
     # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
     pool = None
     if in_league:
@@ -457,7 +477,7 @@ def _flat_option(given: str) -> list[str]:
     path = option_file(given)
     try:
         check_option_file(path)
-    except PluginError as err:
+    except DuelError as err:
         raise DuelError(f"--flat-option: {err}") from None
     return [str(path)]
 
@@ -472,7 +492,7 @@ def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig
         return None
     try:
         start_from, init_paths = load_selector(init)
-    except PluginError as err:
+    except DuelError as err:
         raise DuelError(f"--init: {err}") from None
     if [file_sha256(p) for p in init_paths] != [file_sha256(p) for p in paths]:
         raise DuelError(f"--init {init}: that selector was trained on other options than these")
@@ -558,14 +578,19 @@ class Reinforce:
         return state
 
     def load(self, state: dict) -> None:
+        """Go on from a :meth:`state` (read back from a file: each count and return checked before it is used)."""
+        episodes, env_steps, recent = (state[key] for key in ("episodes", "env_steps", "recent"))
+        if not all(type(n) is int and 0 <= n <= MOST for n in (episodes, env_steps)):
+            raise ValueError(f"episodes and env_steps must be counts from 0 to {MOST:.0e}")
+        if not (isinstance(recent, torch.Tensor) and recent.ndim == 1 and torch.isfinite(recent).all()):
+            raise ValueError("recent must be a row of finite returns")
         self.net.load_state_dict(state["net"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.generator.set_state(state["generator"])
         if self.critic is not None:
             self.critic.load_state_dict(state["critic"])
             self.critic_optimiser.load_state_dict(state["critic_optimiser"])
-        self.episodes, self.env_steps = int(state["episodes"]), int(state["env_steps"])
-        self.recent = state["recent"].tolist()
+        self.episodes, self.env_steps, self.recent = episodes, env_steps, recent.tolist()
 
 
 def save_selector_state(learner: Reinforce, folder: Path, paths: list[str], with_state: bool) -> None:
