@@ -40,16 +40,17 @@ def default_checkpoint(option: str) -> Path:
     return CHECKPOINTS / option / "best.json"
 
 
-def load_checkpoint(path: str | Path, env=None) -> SAC:
-    """A saved SB3 model, to go on training it (``--resume``), or one line naming the file and the fault.
+def load_checkpoint(path: str | Path) -> SAC:
+    """A saved SB3 model, for ``duel train export-policy``, or one line naming the file and the fault.
 
-    It unpickles: only for the zips a training of one's own wrote. Playing loads :func:`load_policy`.
+    It unpickles: only for the zips a training of one's own wrote. Playing loads :func:`load_policy`, and
+    ``--resume`` reads ``last_state.pt`` (:mod:`agents.train.sac_option`), neither ever this.
     """
     path = Path(path)
     if not path.is_file():
         raise PluginError(f"{path}: no such checkpoint")
     try:
-        model = SAC.load(str(path), env=env, device="cpu")
+        model = SAC.load(str(path), device="cpu")
     except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
         raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
     if model.observation_space.shape not in OBSERVATION_SHAPES or model.action_space.shape != (3,):

@@ -119,7 +119,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     option.add_argument(
         "--resume",
         action="store_true",
-        help="go on from OUT/last.zip; its --opponent, where not duel's own, given again",
+        help="go on from OUT/last_state.pt; its --opponent, where not duel's own, given again",
     )
     option.flags_from("agents.train.sac_option", "Preset", skip="FLAGGED")
     option.set_defaults(func=cmd_train_option)

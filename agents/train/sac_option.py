@@ -18,10 +18,12 @@ Presets (rules §9, paper Table 3):
   64 whole games per env step and one gradient step per 64 env steps, so that
   millions of env steps fit in minutes.
 
-Output folder: ``last.zip`` (model + replay buffer ``last_buffer.pkl``, for
-``--resume``), ``best.json`` + ``best.pt`` (the best evaluation's policy, as data: what the
-plug-ins load, :mod:`agents.policies.policy_file`), ``provenance.json`` and
-``tb/`` (TensorBoard). Every file is written beside its name and moved into
+Output folder: ``last_state.pt`` (weights, optimisers, counts and replay buffer as
+plain tensors: what ``--resume`` reads, never unpickling), ``last.zip`` and
+``last_buffer.pkl`` (SB3's own pickles of the same, for ``duel train export-policy``
+and SB3's tools; no resume reads them), ``best.json`` + ``best.pt`` (the best
+evaluation's policy, as data: what the plug-ins load, :mod:`agents.policies.policy_file`),
+``provenance.json`` and ``tb/`` (TensorBoard). Every file is written beside its name and moved into
 place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 """
 
@@ -38,15 +40,17 @@ from stable_baselines3.common.logger import configure
 from agents.envs.option_env import OptionGames, OptionVecEnv
 from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
 from agents.policies.features import OptionFeatures
-from agents.policies.option_agent import OptionPolicy, load_checkpoint
+from agents.policies.option_agent import OptionPolicy
 from agents.policies.policy_file import export_policy
 from agents.torch_threads import torch
 from agents.train.config import as_flags, setting
 from agents.train.loop import (
+    MOST,
     PROVENANCE,
     Provenance,
     Run,
     Text,
+    load_state,
     previous_record,
     quoted,
     recorded_settings,
@@ -54,6 +58,7 @@ from agents.train.loop import (
 )
 from duel import bounds
 from duel.errors import DuelError
+from duel.io import read
 from duel.io.files import replacing_path
 from duel.plugins import BatchPlayer
 
@@ -230,16 +235,170 @@ class _Advance(BaseCallback):
         return True
 
 
+STATE = "last_state.pt"
+REPLAY = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+"""The replay buffer's arrays, as :data:`STATE` keeps their filled rows."""
+MOST_REPLAY = 5_000_000
+"""Transitions a run may keep for replay: at about 150 bytes each, its :data:`STATE` stays within the
+bound a resume reads it back through (:data:`duel.io.read.WEIGHTS`)."""
+ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
+"""What SB3's optimiser (Adam, without amsgrad) keeps for each parameter."""
+
+
 def _save(model: SAC, out: Path, name: str, task: str) -> None:
-    """``best``: the policy as data (``best.json`` + ``best.pt``, what the plug-ins load); ``last``: SB3's
-    zip and replay buffer, for ``--resume``."""
+    """``best``: the policy as data (``best.json`` + ``best.pt``, what the plug-ins load); ``last``: the
+    state ``--resume`` reads (:data:`STATE`), then SB3's zip and replay buffer."""
     if name == "best":
         export_policy(model, out / "best.json", task)
     else:
+        # The state first: a folder whose last.zip is there (what a pipeline looks for) has its state too.
+        with replacing_path(out / STATE) as p:
+            torch.save(_state(model), p)
         with replacing_path(out / "last.zip") as p:
             model.save(str(p))
         with replacing_path(out / "last_buffer.pkl") as p:
             model.save_replay_buffer(str(p))
+
+
+def _state(model: SAC) -> dict:
+    """What SB3's zip and buffer pickle keep that training goes on from, as tensors and plain numbers
+    (read back by :func:`_restored`). The rest is the run's recorded settings; SB3's last observation is
+    not kept, as a resume resets the env (as ``SAC.load`` does), nor the episode statistics, which only
+    SB3's own logging (off here) reads. The RNGs are not kept either: a resume seeds them from the seed
+    the run was built with, as ``SAC.load`` did."""
+    buffer = model.replay_buffer
+    rows = buffer.buffer_size if buffer.full else buffer.pos
+    state = {
+        "seed": model.seed,
+        "num_timesteps": model.num_timesteps,
+        "n_updates": model._n_updates,
+        "policy": model.policy.state_dict(),
+        "actor_optimizer": model.actor.optimizer.state_dict(),
+        "critic_optimizer": model.critic.optimizer.state_dict(),
+        "replay": {
+            "pos": buffer.pos,
+            "full": buffer.full,
+            **{name: torch.from_numpy(getattr(buffer, name)[:rows]) for name in REPLAY},
+        },
+    }
+    if model.ent_coef_optimizer is not None:  # ent_coef auto_X: learnt
+        state["log_ent_coef"] = model.log_ent_coef.detach()
+        state["ent_coef_optimizer"] = model.ent_coef_optimizer.state_dict()
+    return state
+
+
+def _restored(state: dict, env: OptionVecEnv, config: Preset, prior: str | None) -> SAC:
+    """A fresh SAC of the run's recorded settings, given the saved ``state`` once every part of it is checked
+    against it; else an error naming the part that does not fit (:func:`load_state` makes it one line)."""
+    model = _new_model(env, config, _whole(state["seed"], "seed", 2**32), prior)  # 2**32: what numpy seeds
+    policy = _tensors(state["policy"], model.policy, "policy")
+    optimizers = {"actor_optimizer": model.actor.optimizer, "critic_optimizer": model.critic.optimizer}
+    if model.ent_coef_optimizer is not None:
+        optimizers["ent_coef_optimizer"] = model.ent_coef_optimizer
+        log_ent_coef = _tensor(state["log_ent_coef"], model.log_ent_coef.detach(), "log_ent_coef")
+    moments = {name: _moments(state[name], optimizer, name) for name, optimizer in optimizers.items()}
+    num_timesteps = _whole(state["num_timesteps"], "num_timesteps", MOST + 1)
+    n_updates = _whole(state["n_updates"], "n_updates", MOST + 1)
+    replay = _replay(state["replay"], model.replay_buffer)
+
+    model.policy.load_state_dict(policy)
+    for name, optimizer in optimizers.items():
+        optimizer.load_state_dict(moments[name])
+    if model.ent_coef_optimizer is not None:
+        with torch.no_grad():
+            model.log_ent_coef.copy_(log_ent_coef)  # in place: the optimiser holds this tensor
+    model.num_timesteps, model._n_updates = num_timesteps, n_updates
+    buffer = model.replay_buffer
+    buffer.pos, buffer.full = replay.pop("pos"), replay.pop("full")
+    for name, rows in replay.items():
+        getattr(buffer, name)[: len(rows)] = rows.numpy()
+    return model
+
+
+def _whole(value, where: str, below: int) -> int:
+    if type(value) is not int or not 0 <= value < below:
+        raise ValueError(f"{where} is {quoted(value)}, not a whole number from 0 to {below - 1:,}")
+    return value
+
+
+def _keys(saved: dict, keys, where: str) -> None:
+    """``saved`` holds ``keys`` and nothing else (a missing one is a KeyError, as a state's top level's is)."""
+    missing, extra = keys - saved.keys(), saved.keys() - keys
+    if missing:
+        raise KeyError(f"{where}.{min(missing)}")
+    if extra:
+        raise ValueError(f"{where} holds {quoted(next(iter(extra)))}, which this run's has not")
+
+
+def _tensor(value, like: torch.Tensor, where: str) -> torch.Tensor:
+    """``value`` if it is a finite tensor (in memory) of ``like``'s shape and dtype."""
+    if not isinstance(value, torch.Tensor) or value.layout != torch.strided or value.device.type != "cpu":
+        raise ValueError(f"{where} is not a tensor")
+    if value.shape != like.shape or value.dtype != like.dtype:
+        raise ValueError(
+            f"{where} is {value.dtype} {tuple(value.shape)}, where this run's is {like.dtype} {tuple(like.shape)}"
+        )
+    if value.is_floating_point() and not torch.isfinite(value).all():
+        raise ValueError(f"{where} is not finite")
+    return value
+
+
+def _tensors(saved, module: torch.nn.Module, where: str) -> dict:
+    """A state dict for ``module``: the saved parameters, each of its own shape and finite. Its buffers
+    (the features' index and scales) are the code's constants, not learnt, so they must be this code's."""
+    if not isinstance(saved, dict):
+        raise TypeError(f"{where} is not a state dict")
+    fresh, learnt = module.state_dict(), dict(module.named_parameters())
+    _keys(saved, fresh.keys(), where)
+    checked = {}
+    for key, like in fresh.items():
+        checked[key] = _tensor(saved[key], like, f"{where}.{key}")
+        if key not in learnt and not torch.equal(checked[key], like):
+            raise ValueError(f"{where}.{key} is not this code's (a constant of the network, not learnt)")
+    return checked
+
+
+def _moments(saved, optimizer: torch.optim.Optimizer, where: str) -> dict:
+    """A state dict for ``optimizer``: the saved Adam moments, each of its parameter's shape and finite. The
+    step sizes and the rest of its settings are the run's recorded settings, never the file's."""
+    if not isinstance(saved, dict) or not isinstance(saved.get("state"), dict):
+        raise TypeError(f"{where} is not an optimiser's state dict")
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    state = {}
+    for index, moments in saved["state"].items():
+        at = f"{where}.state.{quoted(index)}"
+        if type(index) is not int or not 0 <= index < len(params):
+            raise ValueError(f"{at}: no parameter of this run's has that index")
+        if not isinstance(moments, dict) or set(moments) != set(ADAM_STATE):
+            raise ValueError(f"{at} is not Adam's {', '.join(ADAM_STATE)}")
+        step = moments["step"]
+        if not isinstance(step, torch.Tensor) or step.shape != () or not step.is_floating_point():
+            raise ValueError(f"{at}.step is not a number")
+        if not bool(torch.isfinite(step)) or step < 0:
+            raise ValueError(f"{at}.step is {step.item()}, not a count")
+        like = params[index].detach()
+        state[index] = {
+            "step": step,
+            "exp_avg": _tensor(moments["exp_avg"], like, f"{at}.exp_avg"),
+            "exp_avg_sq": _tensor(moments["exp_avg_sq"], like, f"{at}.exp_avg_sq"),
+        }
+    return {"state": state, "param_groups": optimizer.state_dict()["param_groups"]}
+
+
+def _replay(saved, buffer) -> dict:
+    """The saved replay buffer's position, whether it is full and its filled rows, each array of the shape
+    and dtype this run's buffer holds (so many rows: all when full, else up to the position) and finite."""
+    if not isinstance(saved, dict):
+        raise TypeError("replay is not a replay buffer")
+    _keys(saved, {"pos", "full", *REPLAY}, "replay")
+    pos, full = _whole(saved["pos"], "replay.pos", buffer.buffer_size), saved["full"]
+    if type(full) is not bool:
+        raise ValueError(f"replay.full is {quoted(full)}, not true or false")
+    rows = buffer.buffer_size if full else pos
+    arrays = {
+        name: _tensor(saved[name], torch.from_numpy(getattr(buffer, name)[:rows]), f"replay.{name}") for name in REPLAY
+    }
+    return {"pos": pos, "full": full, **arrays}
 
 
 def train(
@@ -282,6 +441,8 @@ def train(
         ),
         settings,
     )
+    if resume and not (out / STATE).is_file():
+        raise DuelError(f"{out / STATE}: no such file, nothing to resume from (a resume never loads last.zip)")
     demonstrator_flies = (
         plugin_policy(config.demonstrator, config.n_envs, seed) if config.demo_steps and not resume else None
     )
@@ -334,8 +495,12 @@ def train(
     env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
     with run:
         if resume:
-            model = load_checkpoint(out / "last.zip", env=env)
-            model.load_replay_buffer(str(out / "last_buffer.pkl"))
+
+            def go_on(state: dict) -> None:
+                nonlocal model
+                model = _restored(state, env, config, prior)
+
+            load_state(out / STATE, go_on)
             run.record["resumed_at_env_steps"].append(model.num_timesteps)
         else:
             fresh = _new_model(env, config, seed, prior)
@@ -389,8 +554,6 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
             "--resume goes on without them (leave out --demo-steps and --demonstrator)"
         )
     if resume:
-        if not (out / "last.zip").is_file():
-            raise DuelError(f"{out}/last.zip: nothing to resume from")
         recorded = previous_record(out, "option", OptionRecord)
         for key, value in chosen.items():
             if key != "opponent" and value is not None and value != (recorded[key] or "none"):
@@ -436,6 +599,11 @@ def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, 
         if getattr(config, name) < 1:
             flag = "--steps" if name == "total_steps" else "--" + name.replace("_", "-")
             raise DuelError(f"{where}{flag} {getattr(config, name)}: must be 1 or more")
+    if config.buffer_size > MOST_REPLAY:
+        raise DuelError(
+            f"{where}--buffer-size {config.buffer_size:,}: at most {MOST_REPLAY:,} (a resume reads the buffer "
+            f"back within {read.WEIGHTS.max_bytes:,} bytes)"
+        )
     if config.demo_steps and prior is not None:
         raise DuelError(
             f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
