@@ -278,46 +278,32 @@ def _check_out_folder(out: Path) -> None:
 
 def cmd_run(args) -> int:
     from duel import plugins
-    from duel.arena.play import Referee, play_game
-    from duel.io.record import write_recording
+    from duel.arena.play import GameResult
+    from duel.arena.pool import Game, play_local
     from duel.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.out is not None:
         _check_out_folder(args.out)
-    with _plugin_output_to_stderr(args.json):
-        result = play_game(
-            plugins.parse_spec(args.red),
-            plugins.parse_spec(args.blue),
-            scenario,
-            args.seed,
-            record=args.out is not None,
-            referee=Referee(_time_limit(args), on_hang=_hung),
-        )
-    if result.outcome == "forfeit":
-        raise DuelError(result.error)
+    red, blue = (str(plugins.parse_spec(spec)) for spec in (args.red, args.blue))
+    # Played in a worker of the pool, as a tournament's games are: a plug-in deaf to the alarm is killed there,
+    # and nothing a plug-in does (print, fork, close descriptors) reaches this process's output.
+    game = Game(red, blue, args.scenario, args.seed, recording=None if args.out is None else str(args.out))
+    (line,) = play_local([game], _time_limit(args), 1)
+    if "fatal" in line:
+        raise DuelError(line["fatal"])
+    if line["outcome"] == "forfeit":
+        raise DuelError(line["error"])
+    result = GameResult(
+        line["seed"], line["red"], line["blue"], scenario.name, line["outcome"], line["winner"], line["steps"]
+    )
     summary = result.as_dict()
-    line = f"{result.summary} ({result.red} vs {result.blue}, {result.scenario}, seed {result.seed})"
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)  # runs/demo.rrd on a fresh clone: runs/ is made
-        if args.out.suffix == ".acmi":
-            from duel.io.acmi import write_acmi
-
-            write_acmi(
-                args.out,
-                result.trace.arrays()["state"],
-                {"red": result.red, "blue": result.blue},
-                result.title,
-                result.outcome,
-                line,
-            )
-        else:
-            write_recording(args.out, result.trace, scenario.game_rules(), result.title, line)
         summary["recording"] = str(args.out)
     if args.json:
         print(json.dumps(summary))
     else:
-        print(line)
+        print(result.described)
         if args.out is not None and args.out.suffix != ".acmi":
             print(DEMO_HINT.format(path=args.out))
     return 0
@@ -325,12 +311,6 @@ def cmd_run(args) -> int:
 
 def _time_limit(args) -> float:
     return bounds.time_limit(args.time_limit)
-
-
-def _hung(message: str) -> None:
-    """A plug-in stuck in foreign code, deaf to the alarm: nothing can stop it but ending the process."""
-    print(f"duel: error: {message}", file=sys.stderr, flush=True)
-    os._exit(2)
 
 
 @contextlib.contextmanager
@@ -464,7 +444,6 @@ def cmd_eval(args) -> int:
                         progress=progress,
                         batch=args.batch,
                         time_limit_s=time_limit,
-                        on_hang=_hung,
                     )
                 )
         finally:
@@ -512,20 +491,22 @@ def cmd_tournament(args) -> int:
         raise DuelError(f"--highlight {among}: not among the agents ({', '.join(tournament.agents)})")
     report = _TournamentProgress(len(tournament.schedule()))
     try:
-        results = run(
-            tournament,
-            args.out,
-            args.workers,
-            args.backend,
-            args.address,
-            args.record,
-            report,
-            starting=report.start,
-            restart=args.restart,
-        )
+        with _plugin_output_to_stderr(args.json):  # run() loads every agent here before the games
+            results = run(
+                tournament,
+                args.out,
+                args.workers,
+                args.backend,
+                args.address,
+                args.record,
+                report,
+                starting=report.start,
+                restart=args.restart,
+            )
     finally:
         report.close()
     from duel.arena.standings import format_table, read_standings
+    from duel.io.read import printable
 
     standing = read_standings(args.out)  # run() wrote them
     text, table = f"{len(results)} games\n" + format_table(standing, results), [s.as_dict() for s in standing]
@@ -539,14 +520,15 @@ def cmd_tournament(args) -> int:
             [r for r in results if among in (None, r["red"], r["blue"])], {s["agent"]: s["elo"] for s in table}
         )
         if game is not None:
-            path = record_game(game, args.out / "highlight.rrd", tournament.spec)
+            with _plugin_output_to_stderr(args.json):  # the game is played again, here
+                path = record_game(game, args.out / "highlight.rrd", tournament.spec)
             summary["highlight"] = {**game, "recording": str(path)}
             if not args.json:
-                print(
-                    f"\nworth watching: {game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, "
-                    f"seed {game['seed']}: {game['winner'] or 'nobody'} wins by {game['outcome']} "
-                    f"after {game['steps']} steps"
+                said = printable(  # the names and ending as results.jsonl holds them
+                    f"{game['red']} (red) vs {game['blue']} (blue) on {game['scenario']}, seed {game['seed']}: "
+                    f"{game['winner'] or 'nobody'} wins by {game['outcome']} after {game['steps']} steps"
                 )
+                print(f"\nworth watching: {said}")
                 print(DEMO_HINT.format(path=path))
     if args.json:
         print(json.dumps(summary))
@@ -556,6 +538,7 @@ def cmd_tournament(args) -> int:
 def cmd_match(args) -> int:
     from duel.arena.match import play_match
     from duel.arena.paired import SPRT
+    from duel.io.read import printable
     from duel.plugins import parse_spec, split_name
     from duel.sim.scenario import load_scenario
 
@@ -613,9 +596,11 @@ def cmd_match(args) -> int:
         )
     else:
         print(
-            f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
-            f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
-            f"pentanomial {state.stats['pentanomial']}"
+            printable(
+                f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
+                f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
+                f"pentanomial {state.stats['pentanomial']}"
+            )
         )
     if args.plot is not None:
         from duel.arena.match import history
@@ -765,8 +750,7 @@ def cmd_check(args) -> int:
     from duel.arena.check import check, text
 
     bounds.games(args.games, "--games", most=20)
-    with _plugin_output_to_stderr(args.json):
-        report = check(args.agent, args.games)
+    report = check(args.agent, args.games)  # in a worker, whose plug-in's output goes to stderr
     if args.json:
         print(
             json.dumps(

@@ -38,6 +38,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import os
 import re
 import sys
 import tomllib
@@ -50,7 +51,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from duel.actions import ACTION_SIZE, first_not_finite, numbers
-from duel.errors import DecisionOverTime, PluginError, UserInterrupt
+from duel.errors import DecisionOverTime, DuelError, PluginError, UserInterrupt
 
 ENTRY_POINT_GROUP = "duel.agents"
 FOLDER_GROUP = "duel.folders"
@@ -307,10 +308,10 @@ def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
             agent = target(**merged)
         except TypeError as err:
             raise PluginError(f"{spec.target}: bad parameters {merged}: {err}") from None
-        except (PluginError, *PASS_THROUGH):
+        except (DuelError, *PASS_THROUGH):  # a checkpoint that fails its checks is the run's error, as a bad spec is
             raise
         except BaseException as err:  # noqa: BLE001 - a plug-in's constructor is foreign code
-            raise PluginError(f"{spec.target}: constructor raised {describe_fault(err)}") from None
+            raise PluginFault(f"{spec.target}: constructor raised {describe_fault(err)}") from None
     else:
         if merged:
             raise PluginError(f"{spec.target}: is an instance, it takes no parameters (got {merged})")
@@ -350,7 +351,7 @@ def _resolve(target: str) -> Any:
         except PASS_THROUGH:
             raise
         except BaseException as err:  # noqa: BLE001
-            raise PluginError(f"{target}: importing {module_name} raised {describe_fault(err)}") from None
+            raise PluginFault(f"{target}: importing {module_name} raised {describe_fault(err)}") from None
     try:
         return getattr(module, attr)
     except AttributeError:
@@ -372,54 +373,109 @@ def _import_file(path: Path):
         del sys.modules[name]
         if isinstance(err, PASS_THROUGH):
             raise
-        raise PluginError(f"{path}: importing it raised {describe_fault(err)}") from None
+        raise PluginFault(f"{path}: importing it raised {describe_fault(err)}") from None
     return module
 
 
+class PluginFault(PluginError):
+    """A plug-in's own code that failed: it raised (loading, deciding, anything duel read from it), or returned
+    what is not an action. The side's fault, so a forfeit under a referee; a name that finds no plug-in is
+    a plain :class:`PluginError`, the run's to report."""
+
+
 class Player:
-    """One side of a game: an agent, its name, and the checks on what it returns."""
+    """One side of a game: an agent, its name, and the checks on what it returns.
+
+    Every call into the agent's code is guarded (anything it raises is one :class:`PluginFault` line naming
+    the side): its loading, ``reset``, ``act`` and the conversion of what ``act`` returns, ``option``, ``files``.
+    """
 
     def __init__(self, spec: str | AgentSpec, side: str):
         self.spec = parse_spec(spec) if isinstance(spec, str) else spec
         self.name = str(self.spec)
         self.side = side
-        self.agent = load_agent(self.spec)
+        self.who = f"{self.name} ({side})"
+        self.agent = _load(self.spec)
 
     def reset(self, seed: int) -> None:
-        reset = getattr(self.agent, "reset", None)
-        if reset is not None:
-            _guarded(f"{self.name} ({self.side})", "reset", reset, self.side, seed)
+        _guarded(self.who, "reset", _call_optional, self.agent, "reset", self.side, seed)
 
     @property
     def exposes_option(self) -> bool:
-        return hasattr(self.agent, "option")
+        """Whether the agent has an ``option``; one whose reading raises has one, shown as none."""
+        try:
+            return hasattr(self.agent, "option")
+        except PASS_THROUGH:
+            raise
+        except BaseException:  # noqa: BLE001 - a property is the plug-in's code
+            return True
 
     @property
     def option(self) -> str | None:
-        option = getattr(self.agent, "option", None)
-        return None if option is None else str(option)
+        """The option the agent runs now, for a recording's timeline. Only shown, never counted: one that cannot
+        be read (its property or its ``str`` raises) shows as none rather than change the game, so that a game
+        recorded (``--record``, a highlight replayed) ends as the same game unrecorded."""
+        try:
+            option = getattr(self.agent, "option", None)
+            return None if option is None else str(option)
+        except PASS_THROUGH:
+            raise
+        except BaseException:  # noqa: BLE001 - a property is the plug-in's code
+            return None
+
+    def files(self) -> list[str] | None:
+        """The data files the agent says it loaded (its ``files``: a path or a list of them) as plain strings,
+        copied out under the guard (a property, a path's ``__fspath__`` are its code), or None without one."""
+        return _guarded(self.who, "files", _files_of, self.agent)
+
+    def decide(self, obs: np.ndarray, info: dict, step: int) -> tuple[Any, np.ndarray | None]:
+        """What ``act`` returns, and it as numbers (None when it holds something else). The conversion is
+        guarded as the call is: an action's ``__array__`` or ``__len__`` is the plug-in's code too."""
+        what = f"act at step {step}"
+        action = _guarded(self.who, what, lambda: self.agent.act(obs, info))
+        return action, _guarded(self.who, f"converting what its {what} returned", numbers, action)
 
     def act(self, obs: np.ndarray, info: dict, step: int) -> np.ndarray:
-        action = _guarded(f"{self.name} ({self.side})", f"act at step {step}", self.agent.act, obs, info)
-        values = numbers(action)
+        action, values = self.decide(obs, info, step)
         if values is None:
-            raise PluginError(
-                f"{self.name} ({self.side}) at step {step}: act returned {type(action).__name__}, not numbers"
-            )
+            raise PluginFault(f"{self.who} at step {step}: act returned {type(action).__name__}, not numbers")
         action = values
         if action.shape != (ACTION_SIZE,):
-            raise PluginError(
-                f"{self.name} ({self.side}) at step {step}: act returned shape {action.shape}, expected (3,)"
-            )
+            raise PluginFault(f"{self.who} at step {step}: act returned shape {action.shape}, expected (3,)")
         if first_not_finite(action) >= 0:
-            raise PluginError(
-                f"{self.name} ({self.side}) at step {step}: act returned a non-finite action {action.tolist()}"
-            )
+            raise PluginFault(f"{self.who} at step {step}: act returned a non-finite action {action.tolist()}")
         return action
 
 
+def _load(spec: AgentSpec) -> Agent:
+    """:func:`load_agent`, with whatever else the plug-in's code raises on the way (a module's ``__getattr__``,
+    an ``act`` property) one :class:`PluginFault` line too."""
+    try:
+        return load_agent(spec)
+    except (PluginError, *PASS_THROUGH):
+        raise
+    except BaseException as err:  # noqa: BLE001 - a plug-in's code is foreign
+        raise PluginFault(f"{spec}: loading it raised {describe_fault(err)}") from None
+
+
+def _call_optional(agent, method: str, *args) -> None:
+    """``agent.method(*args)``, where the agent has that method."""
+    found = getattr(agent, method, None)
+    if found is not None:
+        found(*args)
+
+
+def _files_of(agent) -> list[str] | None:
+    listed = getattr(agent, "files", None)
+    if listed is None:
+        return None
+    if isinstance(listed, (str, bytes, os.PathLike)):
+        listed = [listed]  # one path, not a string of characters
+    return [os.fsdecode(item) for item in listed]
+
+
 def _guarded(who: str, what: str, fn, *args):
-    """Call a plug-in's ``fn``; anything it raises becomes one PluginError line naming ``who``.
+    """Call a plug-in's ``fn``; anything it raises becomes one PluginFault line naming ``who``.
 
     Anything means any BaseException (SystemExit, KeyboardInterrupt...): a plug-in's code is foreign. Only
     the user's Ctrl-C and the referee's alarm pass through.
@@ -429,7 +485,7 @@ def _guarded(who: str, what: str, fn, *args):
     except PASS_THROUGH:
         raise
     except BaseException as err:
-        raise PluginError(f"{who}: {what} raised {describe_fault(err)}") from err
+        raise PluginFault(f"{who}: {what} raised {describe_fault(err)}") from err
 
 
 PASS_THROUGH = (UserInterrupt, DecisionOverTime)
@@ -437,12 +493,15 @@ PASS_THROUGH = (UserInterrupt, DecisionOverTime)
 
 
 def describe_fault(err: BaseException) -> str:
-    """``"ValueError: the message"``, even for an exception whose ``__str__`` raises."""
+    """``"ValueError: the message"``, even for an exception whose ``__str__`` raises, its control characters
+    escaped: the name and the message are the plug-in's text, bound for a terminal."""
+    from duel.io.read import printable  # here: naming agents must not import the file reader's pydantic
+
     try:
         message = str(err)
     except BaseException:  # noqa: BLE001 - a hostile __str__
         message = "(its message cannot be shown: str() raised)"
-    return f"{type(err).__name__}: {message}" if message else type(err).__name__
+    return printable(f"{type(err).__name__}: {message}" if message else type(err).__name__)
 
 
 class BatchPlayer:
@@ -461,9 +520,10 @@ class BatchPlayer:
     def __init__(self, spec: str | AgentSpec, side: str, k: int):
         self.spec = parse_spec(spec) if isinstance(spec, str) else spec
         self.name, self.side, self.k = str(self.spec), side, k
-        first = load_agent(self.spec)
-        self.batched = callable(getattr(first, "act_batch", None))
-        self.agents = [first] if self.batched else [first] + [load_agent(self.spec) for _ in range(k - 1)]
+        self.who = f"{self.name} ({side})"
+        first = _load(self.spec)
+        self.batched = _guarded(self.who, "act_batch", lambda: callable(getattr(first, "act_batch", None)))
+        self.agents = [first] if self.batched else [first] + [_load(self.spec) for _ in range(k - 1)]
 
     def reset(self, seeds: list[int], games=None) -> None:
         """Reset games ``games`` (default: all) with ``seeds``.
@@ -473,60 +533,42 @@ class BatchPlayer:
         games' seeds whenever some restart, so that an agent with state or
         randomness per game plays each game as one instance would with that seed.
         """
-        who = f"{self.name} ({self.side})"
         if self.batched:
+            first = self.agents[0]
             if games is None:
-                reset = getattr(self.agents[0], "reset", None)
-                if reset is not None:
-                    _guarded(who, "reset", reset, self.side, int(seeds[0]))
-            reset_games = getattr(self.agents[0], "reset_games", None)
-            if reset_games is not None:
-                _guarded(
-                    who,
-                    "reset_games",
-                    reset_games,
-                    np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64),
-                    [int(s) for s in seeds],
-                )
+                _guarded(self.who, "reset", _call_optional, first, "reset", self.side, int(seeds[0]))
+            games = np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64)
+            _guarded(self.who, "reset_games", _call_optional, first, "reset_games", games, [int(s) for s in seeds])
             return
         games = range(self.k) if games is None else games
         for g, seed in zip(games, seeds):
-            reset = getattr(self.agents[g], "reset", None)
-            if reset is not None:
-                _guarded(who, "reset", reset, self.side, int(seed))
+            _guarded(self.who, "reset", _call_optional, self.agents[g], "reset", self.side, int(seed))
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
         if self.batched:
-            returned = _guarded(f"{self.name} ({self.side})", "act_batch", self.agents[0].act_batch, obs, info)
-            actions = numbers(returned)
+            returned = _guarded(self.who, "act_batch", lambda: self.agents[0].act_batch(obs, info))
+            actions = _guarded(self.who, "converting what its act_batch returned", numbers, returned)
             if actions is None:
-                raise PluginError(
-                    f"{self.name} ({self.side}): act_batch returned {type(returned).__name__}, not numbers"
-                )
+                raise PluginFault(f"{self.who}: act_batch returned {type(returned).__name__}, not numbers")
         else:
             actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
         if actions.shape != (self.k, ACTION_SIZE):
-            raise PluginError(
-                f"{self.name} ({self.side}): act_batch returned shape {actions.shape}, expected {(self.k, 3)}"
-            )
+            raise PluginFault(f"{self.who}: act_batch returned shape {actions.shape}, expected {(self.k, 3)}")
         game = first_not_finite(actions)
         if game >= 0:
-            raise PluginError(f"{self.name} ({self.side}): non-finite action in game {game}")
+            raise PluginFault(f"{self.who}: non-finite action in game {game}")
         return actions
 
     def _act_one(self, g: int, obs: np.ndarray, info: dict) -> np.ndarray:
         from duel.envs.env import game_info  # here: listing or naming agents must not start the simulation's imports
 
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
-        returned = _guarded(f"{self.name} ({self.side}) in game {g}", "act", self.agents[g].act, obs, one)
-        action = numbers(returned)
+        who = f"{self.who} in game {g}"
+        returned = _guarded(who, "act", lambda: self.agents[g].act(obs, one))
+        action = _guarded(who, "converting what its act returned", numbers, returned)
         if action is None:
-            raise PluginError(
-                f"{self.name} ({self.side}) in game {g}: act returned {type(returned).__name__}, not numbers"
-            )
+            raise PluginFault(f"{who}: act returned {type(returned).__name__}, not numbers")
         if action.shape != (ACTION_SIZE,):
-            raise PluginError(
-                f"{self.name} ({self.side}) in game {g}: act returned shape {action.shape}, expected (3,)"
-            )
+            raise PluginFault(f"{who}: act returned shape {action.shape}, expected (3,)")
         return action

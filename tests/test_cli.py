@@ -299,7 +299,7 @@ def test_json_output_is_one_object_even_when_a_plugin_prints(args):
         ),
         (
             ["run", "--red", "hold", "--blue", "tests/plugins/faulty.py:Hangs", "--time-limit", "0.3"],
-            "(blue): act did not return within the 0.3 s decision time limit, nor when interrupted",
+            "(blue): unresponsive past the 0.3 s decision time limit, worker killed",
         ),
         (
             [
@@ -313,7 +313,7 @@ def test_json_output_is_one_object_even_when_a_plugin_prints(args):
                 "--time-limit",
                 "0.3",
             ],
-            "(red): act did not return within the 0.3 s decision time limit",
+            "(red): unresponsive past the 0.3 s decision time limit, worker killed",
         ),
         (
             ["eval", "--red", "tests/plugins/faulty.py:Dies", "--blue", "hold", "--episodes", "3", "--workers", "2"],

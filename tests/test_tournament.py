@@ -401,9 +401,8 @@ def test_damaged_results_lines_are_skipped_reported_and_never_replay_a_game(tmp_
     proc = subprocess.run(
         [sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
     )
-    skipped, error = proc.stderr.splitlines()  # the damaged results lines, then the damaged description
-    assert proc.returncode == 2 and "skipped 5 line(s)" in skipped
-    assert "tournament.json: not a tournament description (JSONDecodeError)" in error
+    (error,) = proc.stderr.splitlines()  # the damaged description, read first: its fingerprints own the lines
+    assert proc.returncode == 2 and "tournament.json: not a tournament description (not valid JSON" in error
 
 
 def test_duplicate_lines_count_once_in_the_standings(tmp_path):
@@ -566,8 +565,8 @@ def test_a_folder_written_before_fingerprints_resumes_with_one_warning(tmp_path,
 def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_never_a_draw():
     from duel.arena.pool import Game, play_local
 
-    # The worker dies while building an agent, before either side is called: no side can be blamed.
-    broken = Game(f"{FAULTY}:DiesLoading", "pursuit", "pursued", 1)
+    # The worker dies letting go of an agent after its game, outside any call into it: no side can be blamed.
+    broken = Game(f"{ROOT / 'tests' / 'plugins' / 'hostile.py'}:DiesUnloading", "pursuit", "pursued", 1)
     played = []
     with pytest.raises(
         DuelError,

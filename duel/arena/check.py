@@ -16,20 +16,27 @@ the training scenario) and reports, one line per problem:
 It also says how each game ended, so a newcomer sees at once how beatable the
 agent is. Exit 0 when nothing is wrong, 1 when something is, 2 when the agent
 cannot be loaded.
+
+The agent is played as a tournament plays it, in a worker process under a
+referee: anything it raises, a decision past the time limit, or a hang deaf to
+the alarm (its worker killed) is a **fault**, one line, and the check stops there.
 """
 
 from __future__ import annotations
 
 import statistics
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from duel.actions import ACTION_SIZE, first_not_finite, numbers
+from duel.actions import ACTION_SIZE, first_not_finite
+from duel.arena.play import Forfeit, Referee, Watch
+from duel.arena.pool import WorkerLost, call_watched
 from duel.envs.batch import BatchEnv
 from duel.envs.env import DuelEnv
-from duel.plugins import BatchPlayer, load_agent, parse_spec
+from duel.errors import DuelError, PluginError
+from duel.plugins import BatchPlayer, Player, _guarded, parse_spec
 from duel.sim.core import SIDES
 from duel.sim.rules import Outcome
 from duel.sim.scenario import load_scenario
@@ -57,37 +64,47 @@ class Report:
             self.problems.append(text)
 
 
-def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Report | None) -> tuple:
+def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Report | None, referee: Referee) -> tuple:
     """One game; returns (outcome, steps, the states of every step). Checks every action when ``report``."""
     env = DuelEnv("training", max_steps=max_steps)
-    me, them = load_agent(spec), load_agent(opponent)
     other = SIDES[1 - SIDES.index(side)]
-    for agent, who in ((me, side), (them, other)):
-        if hasattr(agent, "reset"):
-            agent.reset(who, agent_seed(seed, who))
+    me, them = referee.build(spec, side), Player(opponent, other)
+    referee.reset(me, agent_seed(seed, side))
+    them.reset(agent_seed(seed, other))
     obs, infos = env.reset(seed=seed)
     states = [env.state()]
+    step = 0
     while env.agents:
+        step += 1
+        call = "act" if step > 1 else "first act"  # untimed, as the referee's first decision is
         started = time.perf_counter()
-        action = me.act(obs[side], infos[side])
+        values, wrong = referee.call(side, f"{me.who} at step {step}", call, _decide, me, obs[side], infos[side], step)
         took = time.perf_counter() - started
         if report is not None:
             report.decision_s.append(took)
-            values = numbers(action)
-            if values is None or values.shape != (ACTION_SIZE,):
-                report.problem(f"shape: act returned {_what(action)}, expected three numbers")
-                return None, 0, states
+        if wrong is not None:
+            if report is not None:
+                report.problem(f"shape: act returned {wrong}, expected three numbers")
+            return None, 0, states
+        if report is not None:
             if first_not_finite(values) >= 0:
                 report.problem(f"range: act returned a non-finite action {values.tolist()}")
                 return None, 0, states
             if np.abs(values).max() > 1.0:
                 report.outside += 1
                 report.first_outside = report.first_outside or values.round(3).tolist()
-            action = values
-        actions = {side: action, other: them.act(obs[other], infos[other])}
+        actions = {side: values, other: them.act(obs[other], infos[other], step)}
         obs, _, _, _, infos = env.step(actions)
         states.append(env.state())
     return env.outcome.label, int(env.core.steps[0]), np.array(states)
+
+
+def _decide(me: Player, obs, info, step: int) -> tuple[np.ndarray | None, str | None]:
+    """``me``'s action as numbers, and what it returned in words where that is not three numbers."""
+    action, values = me.decide(obs, info, step)
+    if values is not None and values.shape == (ACTION_SIZE,):
+        return values, None
+    return values, _guarded(me.who, f"describing what its act at step {step} returned", _what, action)
 
 
 def _what(action) -> str:
@@ -96,17 +113,46 @@ def _what(action) -> str:
 
 
 def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
-    """Play and check ``spec`` (see the module docstring). Raises :class:`duel.errors.PluginError` if it
+    """Play and check ``spec`` (see the module docstring) in a worker process. Raises
+    :class:`duel.errors.PluginError` if it cannot be loaded."""
+    agent = str(parse_spec(spec))
+    try:
+        answer = call_watched(_check, (spec, games, max_steps), TIME_LIMIT_S)
+    except WorkerLost as lost:
+        report = Report(agent)
+        report.problem(f"fault: {agent} ({lost.side}): {lost.why}" if lost.side else f"fault: {lost.why}")
+        return report
+    if "fatal" in answer:
+        raise PluginError(answer["fatal"])
+    return Report(**answer)
+
+
+def _check(spec: str, games: int, max_steps: int, watch: Watch | None = None) -> dict:
+    """:func:`check`'s work, in its worker: the report as a dict, or ``{"fatal": why}`` where the agent
     cannot be loaded."""
-    load_agent(parse_spec(spec))  # the one-line error comes from here, before any game
+    referee = Referee(TIME_LIMIT_S, watch)
+    try:
+        with referee:
+            referee.build(spec, "red")  # the one-line error comes from here, before any game
+    except (DuelError, Forfeit) as err:
+        return {"fatal": str(err)}
     report = Report(str(parse_spec(spec)))
+    try:
+        with referee:
+            _games(spec, games, max_steps, report, referee)
+    except (DuelError, Forfeit) as err:
+        report.problem(f"fault: {err}")
+    return asdict(report)
+
+
+def _games(spec: str, games: int, max_steps: int, report: Report, referee: Referee) -> None:
     seeds = game_seeds(2026, games)
     for opponent in OPPONENTS:
         for side in SIDES:
             for seed in seeds:
-                outcome, steps, _ = _play(spec, opponent, side, seed, max_steps, report)
+                outcome, steps, _ = _play(spec, opponent, side, seed, max_steps, report, referee)
                 if outcome is None:
-                    return report
+                    return
                 report.games.append(
                     {
                         "opponent": opponent,
@@ -117,8 +163,8 @@ def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
                         "won": outcome is not None and _winner(outcome) == side,
                     }
                 )
-    again = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
-    first = _play(spec, "scripted", "red", seeds[0], max_steps, None)[2]
+    again = _play(spec, "scripted", "red", seeds[0], max_steps, None, referee)[2]
+    first = _play(spec, "scripted", "red", seeds[0], max_steps, None, referee)[2]
     if again.shape != first.shape or not np.array_equal(again, first):
         report.problem(
             "determinism: the same seed played two different games (seed its randomness from reset's "
@@ -134,8 +180,7 @@ def check(spec: str, games: int = 2, max_steps: int = 600) -> Report:
         report.problem(
             f"speed: a decision took {slowest:.2f} s; tournaments forfeit a side past {TIME_LIMIT_S:g} s (--time-limit)"
         )
-    _check_batch(spec, seeds, max_steps, report)
-    return report
+    _check_batch(spec, seeds, max_steps, report, referee)
 
 
 def _winner(outcome: str) -> str | None:
@@ -143,31 +188,32 @@ def _winner(outcome: str) -> str | None:
     return Outcome[outcome.upper()].winner
 
 
-def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report) -> None:
+def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report, referee: Referee) -> None:
     """The first steps of games played batched must be the games played one by one."""
-
-    if not callable(getattr(load_agent(spec), "act_batch", None)):
+    who = f"{spec} (red)"
+    if not referee.call("red", who, "loading", lambda: BatchPlayer(spec, "red", 1).batched):
         return
     steps = min(100, max_steps)
     env = BatchEnv(len(seeds), "training", max_steps=max_steps, starts=_starts(seeds))
-    players = [BatchPlayer(spec, "red", len(seeds)), BatchPlayer("scripted", "blue", len(seeds))]
+    mine = referee.call("red", who, "loading", BatchPlayer, spec, "red", len(seeds))
+    theirs = BatchPlayer("scripted", "blue", len(seeds))
     obs, info = env.reset()
-    for player in players:
-        player.reset([agent_seed(seed, player.side) for seed in seeds])
     trail = [env.core.state.copy()]
     actions = np.zeros((len(seeds), 2, 3))
     try:
-        for _ in range(steps):
-            for i, player in enumerate(players):
-                actions[:, i] = player.act(obs[:, i], info)
+        referee.call("red", who, "reset", mine.reset, [agent_seed(seed, "red") for seed in seeds])
+        theirs.reset([agent_seed(seed, "blue") for seed in seeds])
+        for step in range(steps):
+            actions[:, 0] = referee.call("red", who, "act" if step else "first act", mine.act, obs[:, 0], info)
+            actions[:, 1] = theirs.act(obs[:, 1], info)
             obs, _, _, _, info = env.step(actions)
             trail.append(env.core.state.copy())
-    except Exception as err:  # noqa: BLE001 - a plug-in's fault, reported as the line it is
+    except Forfeit as err:  # a plug-in's fault, reported as the line it is
         report.problem(f"batch: act_batch failed: {err}")
         return
     trail = np.array(trail)
     for g, seed in enumerate(seeds):
-        one = _play(spec, "scripted", "red", seed, max_steps, None)[2]
+        one = _play(spec, "scripted", "red", seed, max_steps, None, referee)[2]
         n = min(len(one), steps + 1)
         # A network's float32 rounding may differ with the batch size (a few micrometres after 100 steps);
         # more than a metre is another game.

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from duel import bounds
-from duel.arena.play import GameResult, Referee, play_game
+from duel.arena.play import GameResult, play_game
 from duel.arena.pool import Game, play_local
 from duel.arena.standings import DRAW, LOSS, WIN
 from duel.envs.batch import BatchEnv
-from duel.errors import PluginError
+from duel.errors import DuelError, PluginError
 from duel.plugins import AgentSpec, BatchPlayer
 from duel.sim.core import SIDES
 from duel.sim.rules import OUTCOME_LABELS, Outcome
@@ -41,19 +41,17 @@ def play_many(
     seeds: list[int],
     workers: int = 1,
     time_limit_s: float | None = None,
-    on_hang: Callable[[str], None] | None = None,
 ) -> Iterator[GameResult]:
-    """Play one game per seed; results in seed order. With ``workers`` > 1, in that many processes.
+    """Play one game per seed; results in seed order.
 
-    ``time_limit_s``: each decision's limit, past which the side forfeits (None: no limit, in this process;
-    an hour in workers). In workers, a worker that dies or hangs forfeits its game for the side it was
-    deciding for, and is replaced (the tournament's pool); here, a hang deaf to the alarm goes to
-    ``on_hang`` (see :class:`Referee`).
+    ``time_limit_s``: each decision's limit, past which the side forfeits. With it, or with ``workers`` > 1,
+    the games are refereed in that many worker processes (the tournament's pool: a worker that dies or
+    hangs, deaf to the alarm, forfeits its game for the side it was being called for, and is replaced);
+    without either, they are played unrefereed in this process, a plug-in's fault raised.
     """
-    if workers <= 1:
+    if workers <= 1 and time_limit_s is None:
         for seed in seeds:
-            referee = Referee(time_limit_s, on_hang=on_hang) if time_limit_s is not None else None
-            yield play_game(red, blue, scenario, seed, referee=referee)
+            yield play_game(red, blue, scenario, seed)
         return
     games = [Game(str(red), str(blue), scenario, seed) for seed in seeds]
     name = load_scenario(scenario).name
@@ -63,7 +61,11 @@ def play_many(
     index_of = {}
     for i, game in enumerate(games):
         index_of.setdefault(game.seed, []).append(i)
-    for line in play_local(games, time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S, workers):
+    for line in play_local(
+        games, time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S, max(workers, 1)
+    ):
+        if "fatal" in line:  # outside any side's decision (a plug-in that cannot be loaded there)
+            raise DuelError(line["fatal"])
         finished[index_of[line["seed"]].pop(0)] = line
         while waiting is not None and waiting in finished:
             line = finished.pop(waiting)
@@ -206,7 +208,6 @@ def evaluate(
     progress: Callable[[GameResult], None] | None = None,
     batch: int = 0,
     time_limit_s: float | None = None,
-    on_hang: Callable[[str], None] | None = None,
 ) -> Evaluation:
     """Play ``episodes`` seeded games and count their outcomes; with ``batch`` > 0, that many
     at once in this process (:func:`play_batch`) instead of one by one in ``workers``.
@@ -226,7 +227,9 @@ def evaluate(
     games = (
         play_batch(red, blue, scenario, seeds, batch)
         if batch > 0
-        else play_many(red, blue, given if workers > 1 else scenario, seeds, workers, time_limit_s, on_hang)
+        else play_many(
+            red, blue, scenario if workers <= 1 and time_limit_s is None else given, seeds, workers, time_limit_s
+        )
     )
     for result in games:
         if result.outcome == "forfeit":

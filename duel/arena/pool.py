@@ -1,32 +1,55 @@
 """The worker pool: refereed games in worker processes (or Ray tasks), each result a results line.
 
-Under :mod:`duel.arena.play` (one game, its referee) and above nothing but it: the tournament, evaluations
-with ``--workers`` and the league's payoff table hand their games here. A worker that dies or hangs
-forfeits its game for the side it was deciding for and is replaced; a game with no side to blame is
-played again once, then stops the run.
+Under :mod:`duel.arena.play` (one game, its referee) and above nothing but it: the tournament, evaluations,
+``duel run``, ``duel check`` (:func:`call_watched`) and the league's payoff table hand their games here,
+so that a plug-in is only ever called where it can be killed. A worker that dies or hangs forfeits its
+game for the side it was being called for and is replaced; a game with no side to blame is played again
+once, then stops the run.
+
+What a worker's plug-ins do cannot change what is counted: a worker runs in a process group of its own,
+killed whole (what a plug-in forks and leaves running goes with it); it sends its plug-ins' stdout to
+stderr (stdout is duel's: ``--json``); it answers in JSON, so nothing it sends is unpickled here; and an
+answer is taken only for the game its worker was given, once (a copy a plug-in forked ends before it can
+answer: :class:`~duel.arena.play.Watch`).
 """
 
 from __future__ import annotations
 
+import json
 import multiprocessing
+import os
 import signal
+import sys
 import time
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
+from types import SimpleNamespace
 
 from duel import bounds
 from duel.arena.fingerprint import agent_fingerprint, scenario_fingerprint, short
-from duel.arena.play import HANG_GRACE_S, GameResult, Referee, play_game
+from duel.arena.play import (
+    HANG_GRACE_S,
+    PIPE_CUT,
+    TIMED_CALLS,
+    Forfeit,
+    GameResult,
+    Referee,
+    Watch,
+    play_game,
+)
 from duel.errors import DuelError
 from duel.sim.core import SIDES
 from duel.sim.scenario import load_scenario
 from duel.threads import set_threads
 
 RESET_LIMIT_S = 120.0
-"""A worker whose side has been in ``reset`` this long (untimed: it may load a checkpoint) is killed."""
+"""A worker whose side has been in an untimed call (:data:`~duel.arena.play.UNTIMED_CALLS`: it may load a
+checkpoint) this long is killed."""
+MAX_ANSWER_BYTES = 64 << 20
+"""The most a worker's answer may hold (a results line is a few hundred bytes, a check's report a few MB)."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +63,10 @@ class Game:
     red_spec: str | None = field(default=None, compare=False)
     """What red is loaded from, where ``red`` is a short name (else ``red`` itself)."""
     blue_spec: str | None = field(default=None, compare=False)
+    recording: str | None = field(default=None, compare=False)
+    """Where this game's recording goes (``duel run --out``: ``.rrd``, or ``.acmi`` for Tacview), written only
+    if the game is played out, so that a run that ends in an error leaves no file; without it, a file named
+    by the game in the pool's ``record_dir``, if it has one."""
 
     @property
     def key(self) -> tuple:
@@ -50,162 +77,265 @@ class Game:
         return {"red": self.red, "blue": self.blue, "scenario": self.scenario, "seed": self.seed}
 
 
-def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, acting=None, since=None) -> dict:
+def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = None, watch: Watch | None = None) -> dict:
     """One game under a :class:`~duel.arena.play.Referee`; its results line (and its recording).
 
-    Run in a worker (a local process or a Ray task), so on one thread: a second would wait on a core
-    another worker holds."""
+    Run in a worker (a local process, watched, or a Ray task), so on one thread: a second would wait on a
+    core another worker holds."""
     set_threads(1)
+    referee = Referee(time_limit_s, watch)
     try:
         result = play_game(
             game.red_spec or game.red,
             game.blue_spec or game.blue,
             game.scenario,
             game.seed,
-            record=record_dir is not None,
-            referee=Referee(time_limit_s, acting, since),
+            record=record_dir is not None or game.recording is not None,
+            referee=referee,
         )
     except DuelError as err:  # outside any side's decision (a scenario or checkpoint gone mid-run): no result
         return {**game.named(), "fatal": str(err)}
     line = {**result.as_dict(), **game.named()}  # the schedule's spelling, whatever the game calls itself
-    # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its games.
-    line["fingerprints"] = {
-        side: short(agent_fingerprint(spec or name, player.agent))
-        for side, name, spec, player in zip(
-            SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), result.players
-        )
-    }
-    line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
-    if record_dir is not None and result.trace is not None:  # a forfeit in reset leaves nothing to show
-        name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
-        line["recording"] = str(write_game(result, game.scenario, record_dir / name))
+    if result.players is not None:
+        try:
+            with referee:
+                loaded = [referee.files(player) for player in result.players]
+        except Forfeit as forfeit:
+            if line["outcome"] != "forfeit":  # a forfeit in the game stands: it came first
+                line.update(outcome="forfeit", winner=_other(forfeit.side), error=str(forfeit))
+        else:
+            # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its
+            # games. The files as the referee read them: the fingerprint then touches no plug-in code.
+            line["fingerprints"] = {
+                side: short(agent_fingerprint(spec or name, None if files is None else SimpleNamespace(files=files)))
+                for side, name, spec, files in zip(
+                    SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), loaded
+                )
+            }
+            line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
+    if result.trace is not None:  # a forfeit in reset leaves nothing to show
+        if game.recording is not None:
+            if line["outcome"] != "forfeit":
+                line["recording"] = str(write_game(result, game.scenario, Path(game.recording)))
+        elif record_dir is not None:
+            name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
+            line["recording"] = str(write_game(result, game.scenario, record_dir / name))
     return line
 
 
+def _other(side: str) -> str:
+    return SIDES[1 - SIDES.index(side)]
+
+
 def write_game(result: GameResult, scenario: str, path: Path) -> Path:
-    """A played game's recording at ``path``."""
+    """A played game's recording at ``path``: Tacview's ACMI text for a ``.acmi``, else Rerun's ``.rrd``."""
+    path.parent.mkdir(parents=True, exist_ok=True)  # runs/demo.rrd on a fresh clone: runs/ is made
+    if path.suffix == ".acmi":
+        from duel.io.acmi import write_acmi
+
+        names = {"red": result.red, "blue": result.blue}
+        state = result.trace.arrays()["state"]
+        return write_acmi(path, state, names, result.title, result.outcome, result.described)
     from duel.io.record import write_recording  # here: Rerun loads in the workers of a --record run only
 
-    return write_recording(path, result.trace, load_scenario(scenario).game_rules(), result.title, result.summary)
+    return write_recording(path, result.trace, load_scenario(scenario).game_rules(), result.title, result.described)
 
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
 
-def _serve(conn, acting, since, time_limit_s: float, record_dir: Path | None) -> None:
-    """A worker: play the games it is sent until it is sent None."""
+def _serve(conn, acting, since) -> None:
+    """A worker: run the jobs it is sent, each ``(function, args)`` called with this worker's watch, and
+    answer each with the dict it returns, as JSON, until it is sent None."""
+    os.setsid()  # a process group of its own, killed whole
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    sys.stdout.flush()
+    os.dup2(2, 1)  # what its plug-ins print, from Python or below it
+    watch = Watch(acting, since, conn)
     try:
-        while (game := conn.recv()) is not None:
-            conn.send(play_refereed(game, time_limit_s, record_dir, acting, since))
+        while (job := conn.recv()) is not None:
+            function, args = job
+            answer = json.dumps(function(*args, watch=watch)).encode()
+            watch.intact()
+            conn.send_bytes(answer)
     except (EOFError, OSError):  # the supervisor is gone (killed): nobody to report to
         pass
 
 
+class WorkerLost(DuelError):
+    """A worker that died or hung: ``side``, the side it was being called for (None if none was), and why."""
+
+    def __init__(self, side: str | None, why: str):
+        super().__init__(why)
+        self.side, self.why = side, why
+
+
 class _Worker:
-    def __init__(self, context, time_limit_s: float, record_dir: Path | None):
+    def __init__(self, context):
         self.conn, child = context.Pipe()
         self.acting = context.Value("b", -1, lock=False)
         self.since = context.Value("d", 0.0, lock=False)
-        self.process = context.Process(
-            target=_serve, daemon=True, args=(child, self.acting, self.since, time_limit_s, record_dir)
-        )
+        self.process = context.Process(target=_serve, daemon=True, args=(child, self.acting, self.since))
         self.process.start()
         child.close()
         self.game: Game | None = None
+        self.cut = False
+        """Its pipe ended: its death (or a hang) tells the rest."""
 
-    def give(self, game: Game) -> None:
-        self.game = game
-        self.conn.send(game)
+    def send(self, job) -> None:
+        try:
+            self.conn.send(job)
+        except OSError:  # it died meanwhile: lost() says so
+            self.cut = True
 
-    def blame(self, why: str) -> dict | None:
-        """The results line of a game its worker lost: the side that was deciding forfeits. None when no
-        side was (the worker failed between decisions): that game has no result, and is played again."""
-        game, side = self.game, SIDES[self.acting.value % 2] if self.acting.value >= 0 else None
-        self.game = None
-        if side is None:
+    def answered(self) -> bool:
+        return not self.cut and self.conn.poll()
+
+    def receive(self) -> dict | None:
+        """Its answer, or None: where its pipe ended (``cut``: its death, or a hang, tells the rest) or where
+        it sent what is no answer (then it is lost, whatever it does next)."""
+        try:
+            data = self.conn.recv_bytes(MAX_ANSWER_BYTES)
+        except EOFError:
+            self.cut = True
             return None
-        winner = "blue" if side == "red" else "red"
-        return {
-            **game.named(),
-            "outcome": "forfeit",
-            "winner": winner,
-            "steps": None,
-            "error": f"{getattr(game, side)} ({side}): {why}",
-        }
+        except OSError:  # longer than any answer: nothing after it can be read
+            return None
+        try:
+            answer = json.loads(data)
+        except ValueError:
+            return None
+        return answer if isinstance(answer, dict) else None
+
+    def lost(self, time_limit_s: float) -> WorkerLost | None:
+        """Why this worker is lost, and whom to blame: it died, or hangs in a call into a plug-in."""
+        called = Watch.read(self.acting.value)
+        if called is not None:
+            side, call = called
+            timed = call in TIMED_CALLS
+            if time.time() - self.since.value > (time_limit_s + HANG_GRACE_S if timed else RESET_LIMIT_S):
+                if timed:
+                    within = "" if call == "act" else f" in {call}"
+                    return WorkerLost(
+                        side, f"unresponsive{within} past the {time_limit_s:g} s decision time limit, worker killed"
+                    )
+                return WorkerLost(side, f"{call} ran past {RESET_LIMIT_S:g} s, worker killed")
+        if self.process.is_alive():
+            return None
+        side = None if (called := Watch.read(self.acting.value)) is None else called[0]
+        if self.process.exitcode == PIPE_CUT:
+            return WorkerLost(side, "cut the pipe between its worker and the supervisor (closed its descriptor)")
+        return WorkerLost(side, f"its worker died (exit code {self.process.exitcode})")
 
     def stop(self, kill: bool = False) -> None:
-        if kill:
-            self.process.kill()
-        else:
-            try:
-                self.conn.send(None)
-            except OSError:
-                pass
-        self.process.join(timeout=5)
+        if not kill:
+            self.send(None)
+            self.process.join(timeout=5)
+        self._kill()
+        self.process.join()
+        self.conn.close()
+
+    def _kill(self) -> None:
+        """The worker's process group (itself, and whatever its plug-ins forked), then the worker itself
+        in case it was killed before it made its group."""
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         if self.process.is_alive():
             self.process.kill()
-            self.process.join()
 
 
-def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir: Path | None = None) -> Iterator[dict]:
-    """Results lines of ``games``, as they finish, from ``workers`` processes that get replaced if they die."""
+def _forfeit(game: Game, lost: WorkerLost) -> dict:
+    """The results line of a game its worker lost while ``lost.side`` was being called: that side forfeits."""
+    return {
+        **game.named(),
+        "outcome": "forfeit",
+        "winner": _other(lost.side),
+        "steps": None,
+        "error": f"{getattr(game, lost.side)} ({lost.side}): {lost.why}",
+    }
+
+
+def _context():
     # forkserver: workers never inherit numba's or rerun's threads from this process. The server imports the
     # game's modules once (importing starts no threads), so that a worker forks ready to play.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["duel.arena.pool"])
+    return context
+
+
+def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir: Path | None = None) -> Iterator[dict]:
+    """Results lines of ``games``, as they finish, from ``workers`` processes that get replaced if they die."""
+    context = _context()
     bounds.workers(workers)
     bounds.time_limit(time_limit_s, "time limit")
     queue = deque(games)
     failed: set[Game] = set()
-    pool = [_Worker(context, time_limit_s, record_dir) for _ in range(min(workers, len(games)))]
+    pool = [_Worker(context) for _ in range(min(workers, len(games)))]
+
+    def give(worker: _Worker) -> None:
+        worker.game = queue.popleft()
+        worker.send((play_refereed, (worker.game, time_limit_s, record_dir)))
+
     try:
         for worker in pool:
-            worker.give(queue.popleft())
+            give(worker)
         while any(w.game is not None for w in pool):
             busy = [w for w in pool if w.game is not None]
-            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.5)
+            wait([w.conn for w in busy if not w.cut] + [w.process.sentinel for w in busy], timeout=0.5)
             for i, worker in enumerate(pool):
                 if worker.game is None:
                     continue
-                if worker.conn in ready or worker.conn.poll():
-                    try:
-                        line = worker.conn.recv()
-                        worker.game = None
-                    except (EOFError, OSError):
-                        line = None
-                    if line is not None:
+                lost = None
+                if worker.answered():
+                    line = worker.receive()
+                    if line is not None and all(line.get(k) == v for k, v in worker.game.named().items()):
+                        worker.game = None  # once: whatever else it sends meets the next game's key
                         if queue:  # the next game first: the worker plays while the caller writes this result
-                            worker.give(queue.popleft())
+                            give(worker)
                         yield line
                         continue
-                calling = worker.acting.value
-                hung = calling >= 0 and time.time() - worker.since.value > (
-                    time_limit_s + HANG_GRACE_S if calling < 2 else RESET_LIMIT_S
-                )
-                if not worker.process.is_alive() or hung:
-                    why = (
-                        f"its worker died (exit code {worker.process.exitcode})"
-                        if not hung
-                        else f"unresponsive past the {time_limit_s:g} s decision time limit, worker killed"
-                        if calling < 2
-                        else f"reset ran past {RESET_LIMIT_S:g} s, worker killed"
-                    )
-                    game = worker.game
-                    worker.stop(kill=True)
-                    line = worker.blame(why)
-                    pool[i] = _Worker(context, time_limit_s, record_dir)
-                    if line is None:
-                        _once_more(game, why, failed)
-                        queue.appendleft(game)
-                    else:
-                        yield line
-                    if queue:
-                        pool[i].give(queue.popleft())
+                    if not worker.cut:
+                        lost = WorkerLost(None, "its worker sent what is not the answer for the game it was given")
+                lost = lost or worker.lost(time_limit_s)
+                if lost is None:
+                    continue
+                game = worker.game
+                worker.stop(kill=True)
+                pool[i] = _Worker(context)
+                if lost.side is None:
+                    _once_more(game, lost.why, failed)
+                    queue.appendleft(game)
+                else:
+                    yield _forfeit(game, lost)
+                if queue:
+                    give(pool[i])
     finally:
         for worker in pool:
             worker.stop(kill=worker.game is not None)
+
+
+def call_watched(function, args: tuple, time_limit_s: float) -> dict:
+    """``function(*args, watch=...)`` in a worker process, watched as the pool's games are (``function``
+    returns a dict, which comes back as JSON carries it). Raises :class:`WorkerLost` where the worker dies
+    or hangs."""
+    worker = _Worker(_context())
+    answer = None
+    try:
+        worker.send((function, args))
+        while answer is None:
+            wait(([] if worker.cut else [worker.conn]) + [worker.process.sentinel], timeout=0.5)
+            if worker.answered():
+                answer = worker.receive()
+                if answer is None and not worker.cut:
+                    raise WorkerLost(None, "its worker sent what is no answer")
+            if answer is None and (lost := worker.lost(time_limit_s)) is not None:
+                raise lost
+        return answer
+    finally:
+        worker.stop(kill=answer is None)
 
 
 def _once_more(game: Game, why: str, failed: set) -> None:
@@ -246,4 +376,4 @@ def play_ray(
                 pending[task.remote(game, time_limit_s, record_dir)] = game
 
 
-__all__ = ["Game", "play_local", "play_ray", "play_refereed"]
+__all__ = ["Game", "WorkerLost", "call_watched", "play_local", "play_ray", "play_refereed"]

@@ -39,13 +39,16 @@ from duel.arena.standings import (
     CONFIG,
     RESULTS,
     game_key,
+    marks_of,
     parse_results_file,
+    rateable,
     read_config,
     read_results,
     save_standings,
 )
 from duel.errors import DuelError
 from duel.io.files import write_json
+from duel.io.read import printable
 from duel.plugins import load_agent, parse_spec, split_name
 from duel.sim.seeds import game_seeds
 
@@ -93,6 +96,7 @@ class Tournament:
         object.__setattr__(self, "scenarios", tuple(str(scenario) for scenario in self.scenarios))
         if len(self.agents) < 2:
             raise DuelError("--agents: a tournament needs at least two agents")
+        rateable(len(self.agents), "--agents:")
         if len(set(self.agents)) != len(self.agents):
             raise DuelError(f"--agents: {', '.join(a for a in self.agents if self.agents.count(a) > 1)} listed twice")
         if not self.scenarios:
@@ -149,7 +153,8 @@ _SHOWN = {
 
 
 def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
-    """What this run would change in the folder's tournament, one phrase each; empty if nothing."""
+    """What this run would change in the folder's tournament (:func:`read_config`'s), one phrase each, its
+    control characters escaped; empty if nothing."""
     said = []
     for key, value in json.loads(json.dumps(tournament.identity())).items():
         if key in NEWER_KEYS and key not in recorded:
@@ -157,26 +162,21 @@ def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | No
         if recorded.get(key) != value:
             said.append(f"{_SHOWN.get(key, key)} {_brief(recorded.get(key))} there, {_brief(value)} now")
     if said or fingerprints is None or "fingerprints" not in recorded:
-        return said
-    before = _mapping(recorded["fingerprints"])
+        return list(map(printable, said))
+    before = recorded["fingerprints"]
     for scenario, now in fingerprints["scenarios"].items():
-        if _mapping(before.get("scenarios")).get(scenario) != now:
+        if before["scenarios"].get(scenario) != now:
             said.append(f"scenario {scenario} changed")
     for agent, now in fingerprints["agents"].items():
-        found = changes(_mapping(_mapping(before.get("agents")).get(agent)), now)
+        found = changes(before["agents"].get(agent, {}), now)
         if found:
             shown = "; ".join(found[:3]) + (f"; and {len(found) - 3} more" if len(found) > 3 else "")
             said.append(f"{agent} changed ({shown})")
-    return said
+    return list(map(printable, said))
 
 
 NEWER_KEYS = ("sprt", "fingerprints", "specs")
 """Keys of ``tournament.json`` that older folders lack: such a folder resumes on trust, with one warning line."""
-
-
-def _mapping(value) -> dict:
-    """A damaged description's field that should be a dict reads as an empty one (so: everything changed)."""
-    return value if isinstance(value, dict) else {}
 
 
 def _brief(value) -> str:
@@ -225,7 +225,7 @@ def open_results(
     results = out / RESULTS
     if not results.exists():
         return set()
-    records, whole = parse_results_file(results)
+    records, whole = parse_results_file(results, marks=marks_of(fingerprints) if fingerprints else None)
     if whole != results.stat().st_size:
         with results.open("r+b") as file:
             file.truncate(whole)
@@ -330,8 +330,11 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
     else:
         lines = play_local(missing, tournament.time_limit_s, workers, record_dir)
     finished = len(schedule) - len(missing)
+    pending = {game.key for game in missing}
     with (out / RESULTS).open("a") as results:
         for line in lines:
+            if game_key(line) not in pending:  # written here, once per scheduled game, whatever a backend sends
+                continue
             if "fatal" in line:
                 raise DuelError(f"{game_name(line)}: {line['fatal']}; the games played so far are kept")
             expected = {
@@ -354,11 +357,19 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
             results.write(json.dumps(line) + "\n")
             results.flush()
             os.fsync(results.fileno())
+            pending.discard(game_key(line))
             finished += 1
             if progress is not None:
                 progress(line, finished, len(schedule))
     keys = {game.key for game in schedule}
-    return [r for r in read_results(out, report=False) if game_key(r) in keys]  # open_results reported
+    kept = [r for r in read_results(out, report=False) if game_key(r) in keys]  # open_results reported
+    unplayed = len(keys - {game_key(r) for r in kept})
+    if unplayed:
+        raise DuelError(
+            f"{out}: {unplayed} of the {len(keys)} scheduled games have no result; the games played so far "
+            "are kept: run again to play the rest"
+        )
+    return kept
 
 
 def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
