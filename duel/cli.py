@@ -412,6 +412,7 @@ def _run_until_done(command: list[str]) -> int:
 def cmd_eval(args) -> int:
     from duel import plugins
     from duel.arena.evaluate import evaluate
+    from duel.arena.pool import loaded_fingerprint
     from duel.sim.scenario import load_scenario
 
     bounds.games(args.episodes, "--episodes")
@@ -431,8 +432,8 @@ def cmd_eval(args) -> int:
         progress = _GameProgress(args.episodes, f"{red} vs {blue}" + (f" on {scenario}" if len(scenarios) > 1 else ""))
         try:
             with _plugin_output_to_stderr(args.json):
-                for spec in (red, blue):  # fail on a bad plug-in here, before any worker starts
-                    plugins.load_agent(spec)
+                for spec in (red, blue):  # a bad plug-in is one line here, before any game starts
+                    loaded_fingerprint(str(spec))
                 results.append(
                     evaluate(
                         red,
@@ -520,8 +521,7 @@ def cmd_tournament(args) -> int:
             [r for r in results if among in (None, r["red"], r["blue"])], {s["agent"]: s["elo"] for s in table}
         )
         if game is not None:
-            with _plugin_output_to_stderr(args.json):  # the game is played again, here
-                path = record_game(game, args.out / "highlight.rrd", tournament.spec)
+            path = record_game(game, args.out / "highlight.rrd", tournament.spec, tournament.time_limit_s)
             summary["highlight"] = {**game, "recording": str(path)}
             if not args.json:
                 said = printable(  # the names and ending as results.jsonl holds them

@@ -358,7 +358,7 @@ def test_the_match_and_tournament_verdicts_escape_what_they_name(tmp_path, capsy
         return lines
 
     monkeypatch.setattr(tournament, "run", run)
-    monkeypatch.setattr(tournament, "record_game", lambda game, path, spec: path)
+    monkeypatch.setattr(tournament, "record_game", lambda game, path, spec, time_limit_s: path)
     out = tmp_path / "t"
     out.mkdir()
     argv = ["--agents", "hold,pursuit", "--scenarios", str(scenario), "--out", str(out), "--highlight"]

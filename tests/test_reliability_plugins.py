@@ -242,3 +242,22 @@ def test_a_plugin_s_error_text_reaches_the_terminal_escaped(short):
     result = play_game(f"{HOSTILE}:Escapes", "hold", short, referee=Referee(1.0))
     assert result.outcome == "forfeit" and "\x1b" not in result.error and "\r" not in result.error
     assert result.error.endswith("act at step 3 raised RuntimeError: \\x1b[2J\\x1b[31mgone\\r")
+
+
+def test_a_tournament_loads_its_agents_where_a_constructor_that_kills_its_process_cannot_end_the_run(short, tmp_path):
+    """Agents are loaded (and fingerprinted) before the games in a watched worker: a constructor that ends its
+    process is one line naming the agent, and this process goes on."""
+    dies = f"{PLUGINS / 'faulty.py'}:DiesLoading"
+    with pytest.raises(DuelError, match=r"DiesLoading: its worker died \(exit code 3\) while it was loaded"):
+        run(Tournament(("hold", dies), (short,), games=1), tmp_path / "out")
+    assert not (tmp_path / "out" / RESULTS).exists()
+
+
+def test_the_highlight_is_replayed_refereed_so_a_plugin_deaf_to_the_alarm_cannot_hang_it(short, tmp_path):
+    from duel.arena.tournament import record_game
+
+    line = {"red": f"{HOSTILE}:Deaf", "blue": "hold", "scenario": short, "seed": 1}
+    started = time.monotonic()
+    with pytest.raises(DuelError, match=r"played again to record it, it ended forfeit \(.*Deaf \(red\): unresponsive"):
+        record_game(line, tmp_path / "highlight.rrd", time_limit_s=0.2)
+    assert time.monotonic() - started < 60 and not (tmp_path / "highlight.rrd").exists()

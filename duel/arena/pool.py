@@ -40,7 +40,7 @@ from duel.arena.play import (
     Watch,
     play_game,
 )
-from duel.errors import DuelError
+from duel.errors import DuelError, PluginError
 from duel.sim.core import SIDES
 from duel.sim.scenario import load_scenario
 from duel.threads import set_threads
@@ -121,6 +121,31 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
             name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
             line["recording"] = str(write_game(result, game.scenario, record_dir / name))
     return line
+
+
+def _loaded(spec: str, watch: Watch | None = None) -> dict:
+    """``spec`` loaded as a game's worker loads it, and its fingerprint (from the ``files`` it names, read as a
+    call into it); or the one line saying why it cannot be."""
+    referee = Referee(bounds.MAX_TIME_LIMIT_S, watch)
+    try:
+        with referee:
+            player = referee.build(spec, SIDES[0])
+            files = referee.files(player)
+    except (Forfeit, DuelError) as err:
+        return {"error": str(err)}
+    return {"fingerprint": agent_fingerprint(spec, None if files is None else SimpleNamespace(files=files))}
+
+
+def loaded_fingerprint(spec: str) -> dict[str, str]:
+    """The fingerprint of the agent ``spec`` names, loaded in a watched worker (its constructor is foreign
+    code: one that forks, closes descriptors, hangs or dies is one line here, never the caller's end)."""
+    try:
+        answer = call_watched(_loaded, (spec,), bounds.MAX_TIME_LIMIT_S)
+    except WorkerLost as lost:
+        raise PluginError(f"{spec}: {lost.why} while it was loaded") from None
+    if not isinstance(answer.get("fingerprint"), dict):
+        raise PluginError(str(answer.get("error", f"{spec}: its worker gave no fingerprint")))
+    return answer["fingerprint"]
 
 
 def _other(side: str) -> str:
@@ -376,4 +401,4 @@ def play_ray(
                 pending[task.remote(game, time_limit_s, record_dir)] = game
 
 
-__all__ = ["Game", "WorkerLost", "call_watched", "play_local", "play_ray", "play_refereed"]
+__all__ = ["Game", "WorkerLost", "call_watched", "loaded_fingerprint", "play_local", "play_ray", "play_refereed"]

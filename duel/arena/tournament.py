@@ -27,14 +27,13 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from itertools import combinations
 from pathlib import Path
 
 from duel import bounds
-from duel.arena.fingerprint import agent_fingerprint, changes, scenario_fingerprint, short
-from duel.arena.play import play_game
-from duel.arena.pool import Game, game_name, play_local, play_ray, write_game
+from duel.arena.fingerprint import changes, scenario_fingerprint, short
+from duel.arena.pool import Game, game_name, loaded_fingerprint, play_local, play_ray
 from duel.arena.standings import (
     CONFIG,
     RESULTS,
@@ -49,7 +48,7 @@ from duel.arena.standings import (
 from duel.errors import DuelError
 from duel.io.files import write_json
 from duel.io.read import printable
-from duel.plugins import load_agent, parse_spec, split_name
+from duel.plugins import parse_spec, split_name
 from duel.sim.seeds import game_seeds
 
 LOCK = ".lock"
@@ -121,10 +120,7 @@ class Tournament:
         """Every agent loads and every scenario exists, before any game starts; returns their fingerprints
         (:mod:`duel.arena.fingerprint`): ``{"agents": {agent: ...}, "scenarios": {scenario: ...}}``."""
         scenarios = {scenario: scenario_fingerprint(scenario) for scenario in self.scenarios}
-        agents = {
-            agent: agent_fingerprint(self.spec(agent), load_agent(parse_spec(self.spec(agent))))
-            for agent in self.agents
-        }
+        agents = {agent: loaded_fingerprint(str(parse_spec(self.spec(agent)))) for agent in self.agents}
         return {"agents": agents, "scenarios": scenarios}
 
     def spec(self, agent: str) -> str:
@@ -393,14 +389,19 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
     return None
 
 
-def record_game(line: dict, path: Path, spec: Callable[[str], str] = str) -> Path:
-    """Play a results line's game again, recorded (the same seed gives the same game); ``spec``: what an agent
-    named in the line is loaded from (:meth:`Tournament.spec`, for short names)."""
-    return write_game(
-        play_game(spec(line["red"]), spec(line["blue"]), line["scenario"], line["seed"], record=True),
-        line["scenario"],
-        Path(path),
-    )
+def record_game(line: dict, path: Path, spec: Callable[[str], str] = str, time_limit_s: float = 1.0) -> Path:
+    """Play a results line's game again, recorded (the same seed gives the same game), refereed in a worker
+    as it was played; ``spec``: what an agent named in the line is loaded from (:meth:`Tournament.spec`, for
+    short names)."""
+    game = Game(line["red"], line["blue"], line["scenario"], line["seed"], spec(line["red"]), spec(line["blue"]))
+    (replayed,) = play_local([replace(game, recording=str(path))], time_limit_s, 1)
+    if "recording" not in replayed:  # the same seed forfeits the same way, unless a plug-in changed meanwhile
+        raise DuelError(f"{game_name(line)}: played again to record it, it {_ended(replayed)}; nothing recorded")
+    return Path(replayed["recording"])
+
+
+def _ended(line: dict) -> str:
+    return f"ended {line.get('outcome')}" + (f" ({line['error']})" if line.get("error") else "")
 
 
 __all__ = ["Tournament", "highlight", "open_results", "record_game", "run"]
