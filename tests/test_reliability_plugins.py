@@ -261,3 +261,9 @@ def test_the_highlight_is_replayed_refereed_so_a_plugin_deaf_to_the_alarm_cannot
     with pytest.raises(DuelError, match=r"played again to record it, it ended forfeit \(.*Deaf \(red\): unresponsive"):
         record_game(line, tmp_path / "highlight.rrd", time_limit_s=0.2)
     assert time.monotonic() - started < 60 and not (tmp_path / "highlight.rrd").exists()
+
+
+def test_a_plugin_that_raises_duel_s_own_interrupt_forfeits_rather_than_stopping_the_run(short):
+    (line,) = play_local([Game(f"{HOSTILE}:RaisesInterrupt", "hold", short, 1)], 1.0, 1)
+    assert line["outcome"] == "forfeit" and line["winner"] == "blue"
+    assert line["error"].endswith("RaisesInterrupt (red) at step 3: act raised UserInterrupt")

@@ -18,7 +18,7 @@ import numpy as np
 
 from duel import bounds
 from duel.envs.env import DuelEnv
-from duel.errors import DecisionOverTime, catch_user_interrupt
+from duel.errors import DecisionOverTime, UserInterrupt, catch_user_interrupt, raise_user_interrupt
 from duel.plugins import AgentSpec, Player, PluginFault, parse_spec
 from duel.sim.core import SIDES, SNAPSHOT_SIZE, split_snapshots
 from duel.sim.scenario import Scenario
@@ -216,6 +216,11 @@ class Referee:
                     self.watch.returned()
         except PluginFault as err:
             raise Forfeit(side, str(err)) from None
+        except UserInterrupt:
+            if _interruptible():
+                raise
+            # No Ctrl-C can reach this process (a worker ignores SIGINT): the plug-in raised it itself.
+            raise Forfeit(side, f"{who}: {call} raised UserInterrupt") from None
         except DecisionOverTime:
             raise Forfeit(side, f"{who}: {call} exceeded the {self.time_limit_s:g} s decision time limit") from None
 
@@ -250,6 +255,11 @@ class Referee:
     def files(self, player: Player) -> list[str] | None:
         """``player.files()``, read as a call into it."""
         return self.call(player.side, player.who, "files", player.files)
+
+
+def _interruptible() -> bool:
+    """Whether the user's Ctrl-C or a SIGTERM can raise :class:`UserInterrupt` in this process."""
+    return raise_user_interrupt in (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
 
 
 def _over_time(signum, frame):

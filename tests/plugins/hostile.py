@@ -168,3 +168,12 @@ class Loud(Straight):
         print("loud: python")
         os.write(1, b"loud: fd 1\n")
         return np.zeros(3)
+
+
+class RaisesInterrupt(Straight):
+    """Raises duel's own UserInterrupt, as Ctrl-C would, from a worker no Ctrl-C can reach."""
+
+    def fault(self):
+        from duel.errors import UserInterrupt
+
+        raise UserInterrupt
