@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from rerun.chunk import RrdReader
 
 import duel
@@ -198,3 +200,27 @@ def test_live_logging_and_a_recorded_file_hold_the_same_entities(tmp_path):
 
     assert entities(live) == entities(recorded)
     assert {"/world/tracks/red", "/world/tracks/blue", "/option/blue", "/log/outcome"} <= entities(live)
+
+
+@given(data=st.data())
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_a_damaged_recording_is_one_line_or_reads(recorded, tmp_path, data):
+    """A recording cut short, with bytes flipped, or padded: one RecordingError line, or it reads (never
+    another exception, nor a panic from Rerun's reader)."""
+    from duel.io.record import read_chunks
+
+    original = recorded[1].read_bytes()
+    damage = data.draw(st.sampled_from(["cut", "flip", "pad"]))
+    at = data.draw(st.integers(0, len(original) - 1))
+    if damage == "cut":
+        damaged = original[:at]
+    elif damage == "flip":
+        damaged = original[:at] + bytes([original[at] ^ data.draw(st.integers(1, 255))]) + original[at + 1 :]
+    else:
+        damaged = original + data.draw(st.binary(min_size=1, max_size=64))
+    path = tmp_path / "damaged.rrd"
+    path.write_bytes(damaged)
+    try:
+        read_chunks(path)
+    except RecordingError as err:
+        assert "\n" not in str(err) and str(err).startswith(str(path))
