@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import write_json, write_text
 from duel.io.read import TOURNAMENT, FileFault, Kind, nesting_depth, parse_json, read_bytes, read_json, read_toml
@@ -96,8 +95,9 @@ def test_a_symlink_planted_at_the_temporary_name_is_not_followed(tmp_path):
     target = tmp_path / "elsewhere.txt"
     target.write_text("precious")
     os.symlink(target, tmp_path / ".out.json.tmp")
-    with pytest.raises(DuelError, match=r"\.out\.json\.tmp: something that is not a file of ours"):
+    with pytest.raises(OSError, match=r"in the way of the write, and not a file of ours") as caught:
         write_json(tmp_path / "out.json", {"a": 1})
+    assert caught.value.filename == str(tmp_path / ".out.json.tmp")
     assert target.read_text() == "precious" and not (tmp_path / "out.json").exists()
 
 

@@ -6,14 +6,13 @@ there before. Every results file, recording, plot, checkpoint and description du
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-
-from duel.errors import DuelError
 
 
 @contextmanager
@@ -45,9 +44,13 @@ def _create(tmp: Path) -> int:
     except FileExistsError:
         found = os.lstat(tmp)
         if not stat.S_ISREG(found.st_mode) or found.st_uid != os.getuid():
-            raise DuelError(
-                f"{tmp}: something that is not a file of ours is in the way of writing {tmp.name[1:-4]} "
-                "(a link or another user's file); remove it and run again"
+            # An OSError, as any write that cannot be made: callers that go on without the file (the
+            # standings printed where standings.json cannot be written) treat it alike.
+            raise OSError(
+                errno.EEXIST,
+                "in the way of the write, and not a file of ours (a link, a folder or another user's file); "
+                "remove it and run again",
+                str(tmp),
             ) from None
         tmp.unlink()
         return os.open(tmp, flags, 0o666)
