@@ -51,17 +51,25 @@ def main(argv: list[str] | None = None) -> int:
     except DuelError as err:
         if getattr(args, "debug", False):
             raise
-        print(f"duel: error: {err}", file=sys.stderr)
+        print(f"duel: error: {_escaped(str(err))}", file=sys.stderr)
         return 2
     except OSError as err:  # a folder that cannot be written, a disk that is full...
         if getattr(args, "debug", False):
             raise
         where = f"{err.filename}: " if err.filename else ""
-        print(f"duel: error: {where}{err.strerror or err}", file=sys.stderr)
+        print(f"duel: error: {_escaped(f'{where}{err.strerror or err}')}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("duel: interrupted (anything finished was saved)", file=sys.stderr)
         return 130
+
+
+def _escaped(text: str) -> str:
+    """``text`` with every control character but its line breaks escaped: names, errors and outcomes come from
+    plug-ins and files, and none may move the cursor, retitle the terminal or hide a line."""
+    from duel.io.read import printable  # here: the reader's imports wait for the first line printed from data
+
+    return "\n".join(printable(line) for line in text.split("\n"))
 
 
 def _check_text(args, argv: list[str]) -> None:
@@ -303,7 +311,7 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(result.described)
+        print(_escaped(result.described))
         if args.out is not None and args.out.suffix != ".acmi":
             print(DEMO_HINT.format(path=args.out))
     return 0
@@ -348,7 +356,8 @@ def cmd_replay(args) -> int:
     from duel.io.record import check_recording
 
     path = check_recording(args.path)
-    command = [sys.executable, "-m", "rerun_cli", str(path), "--bind", "127.0.0.1"]
+    # Absolute: a recording named "-x" would be read by the viewer as an option.
+    command = [sys.executable, "-m", "rerun_cli", str(Path(path).absolute()), "--bind", "127.0.0.1"]
     if args.web:
         web_port = args.port if args.port is not None else 9090
         ports = {"--web-viewer-port": web_port, "--port": 9876 if args.port is None else web_port + 1}
@@ -460,15 +469,17 @@ def cmd_eval(args) -> int:
     for result in results:
         low, high = result.ci95
         print(
-            f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
-            f"seed {args.seed}"
+            _escaped(
+                f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
+                f"seed {args.seed}"
+            )
         )
         print(
             f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
             f"mean length {result.mean_steps:.0f} steps"
         )
         for outcome, count in result.outcomes.items():
-            print(f"  {outcome:<15} {count}")
+            print(_escaped(f"  {outcome:<15} {count}"))
     if args.plot is not None:
         print(f"plot: {args.plot}")
     return 0
@@ -768,7 +779,7 @@ def cmd_check(args) -> int:
             )
         )
     else:
-        print(text(report))
+        print(_escaped(text(report)))
     return 1 if report.problems else 0
 
 

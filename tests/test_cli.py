@@ -673,3 +673,39 @@ def test_check_finds_range_determinism_batch_and_shape_problems_and_passes_a_goo
     assert main(["check", "nosuch"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("duel: error: unknown agent 'nosuch'") and err.count("\n") == 1
+
+
+def test_a_recording_named_like_an_option_reaches_the_viewer_as_a_file(tmp_path):
+    rrd = tmp_path / "game.rrd"
+    assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
+    (tmp_path / "--version").write_bytes(rrd.read_bytes())
+    argv_file, viewer = tmp_path / "argv.txt", tmp_path / "viewer.sh"
+    viewer.write_text(f'#!/bin/sh\necho "$@" > {argv_file}\n')
+    viewer.chmod(0o755)
+    proc = subprocess.run(
+        [sys.executable, "-m", "duel.cli", "replay", "--", "--version"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "RERUN_CLI_PATH": str(viewer), "DISPLAY": ":99"},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert argv_file.read_text().split()[0] == str(tmp_path / "--version")
+
+
+def test_names_from_a_scenario_or_a_plugin_reach_the_terminal_escaped(tmp_path):
+    scenario = tmp_path / "ansi.toml"
+    text = (ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text()
+    scenario.write_text(text.replace('name = "pursued"', 'name = "\\u001b]0;pwned\\u0007evil\\r"') + "")
+    assert "pwned" in scenario.read_text()
+    proc = duel_cmd("run", "--red", "hold", "--blue", "evade", "--scenario", str(scenario))
+    assert proc.returncode == 0 and "\\x1b]0;pwned\\x07evil\\r" in proc.stdout, proc.stdout + proc.stderr
+    assert "\x1b" not in proc.stdout and "\r" not in proc.stdout
+    plugin = tmp_path / "evil.py"
+    plugin.write_text(
+        "class Evil:\n    def act(self, obs, info):\n        return type('\\x1b]0;pwned\\x07EVIL', (), {})()\n"
+    )
+    proc = duel_cmd("run", "--red", f"{plugin}:Evil", "--blue", "hold", "--scenario", str(scenario))
+    assert proc.returncode == 2 and "\\x1b]0;pwned\\x07EVIL, not numbers" in proc.stderr, proc.stderr
+    assert "\x1b" not in proc.stderr and proc.stderr.count("\n") == 1
