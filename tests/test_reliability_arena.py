@@ -4,6 +4,7 @@ with the code that flies it, plug-in attributes guarded, standings memory linear
 control character from a file or a plug-in reaching the terminal."""
 
 import json
+import os
 import re
 import tracemalloc
 from dataclasses import asdict
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 
 from duel.arena import fingerprint as fp
 from duel.arena import standings as sd
+from duel.arena import tournament as tm
 from duel.arena.fingerprint import agent_fingerprint, changes
 from duel.arena.standings import (
     CONFIG,
@@ -32,7 +34,7 @@ from duel.arena.standings import (
     save_standings,
     standings,
 )
-from duel.arena.tournament import Tournament, _differences, open_results
+from duel.arena.tournament import Tournament, _differences, highlight, open_results, results_lock
 from duel.cli import main
 from duel.errors import DuelError, PluginError
 from duel.io.read import RESULTS_LINE, STANDINGS, TOURNAMENT
@@ -478,3 +480,107 @@ def test_fuzz_a_standings_file_is_read_or_one_line(tmp_path, data):
         one_line(err)
         return
     format_table(table, lines)  # what is read is used without a traceback
+
+
+# A results folder's files that are not regular files, or links planted there: one line, never a hang
+# (a FIFO blocks a read for ever, a link to /dev/zero never ends) nor a write through the link.
+
+
+def odd(path: Path, what: str, target: Path | None = None) -> None:
+    if what == "fifo":
+        os.mkfifo(path)
+    else:
+        path.symlink_to(target or "/dev/zero")
+
+
+@pytest.mark.parametrize("what", ["fifo", "device"])
+def test_an_odd_file_at_results_jsonl_is_one_line_for_every_reader(tmp_path, capsys, what):
+    out = folder(tmp_path / "out", [], config())
+    (out / RESULTS).unlink()
+    odd(out / RESULTS, what)
+    for read in (read_results, read_games):
+        with pytest.raises(DuelError, match=rf"{RESULTS}: not a regular file, so not a results file") as err:
+            read(out)
+        one_line(err.value)
+    with pytest.raises(DuelError, match=rf"{RESULTS}: (not a regular file|a symbolic link)") as err:
+        open_results(out, TOURNAMENT_SETUP, FINGERPRINTS)  # a resume
+    one_line(err.value)
+    capsys.readouterr()
+    assert main(["standings", str(out)]) == 2
+    said = capsys.readouterr().err
+    assert said.count("\n") == 1 and f"{RESULTS}: not a regular file" in said, said
+
+
+def test_an_odd_tournament_description_is_one_line_not_a_run_without_its_fingerprints(tmp_path, capsys):
+    first = TOURNAMENT_SETUP.schedule()[0]
+    out = folder(tmp_path / "out", [line(first.red, first.blue, first.seed)])
+    odd(out / CONFIG, "fifo")
+    for read in (read_results, read_games):
+        with pytest.raises(DuelError, match=rf"{CONFIG}: not a regular file"):
+            read(out)
+    with pytest.raises(DuelError, match=rf"{CONFIG}: not a regular file") as err:
+        open_results(out, TOURNAMENT_SETUP, FINGERPRINTS)
+    one_line(err.value)
+    assert main(["standings", str(out)]) == 2
+    said = capsys.readouterr().err
+    assert said.count("\n") == 1 and f"{CONFIG}: not a regular file" in said, said
+
+
+@pytest.mark.parametrize("name", [RESULTS, CONFIG])
+def test_a_link_planted_in_a_results_folder_is_never_written_through(tmp_path, name):
+    first = TOURNAMENT_SETUP.schedule()[0]
+    out = folder(tmp_path / "out", [line(first.red, first.blue, first.seed), b'{"torn'], config())
+    victim = tmp_path / "victim"
+    os.replace(out / name, victim)
+    before = victim.read_bytes()
+    odd(out / name, "link", victim)
+    with pytest.raises(DuelError, match=rf"{name}: a symbolic link") as err:
+        open_results(out, TOURNAMENT_SETUP, FINGERPRINTS)
+    one_line(err.value)
+    assert victim.read_bytes() == before
+
+
+def test_a_link_planted_after_the_resume_looked_is_not_appended_through(tmp_path, monkeypatch):
+    first = TOURNAMENT_SETUP.schedule()[0]
+    out = folder(tmp_path / "out", [], config())
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"precious\n")
+
+    def plant(*_):
+        (out / RESULTS).unlink()
+        odd(out / RESULTS, "link", victim)
+        return set()
+
+    monkeypatch.setattr(tm, "open_results", plant)
+    monkeypatch.setattr(tm, "play_local", lambda *_: iter([line(first.red, first.blue, first.seed)]))
+    with pytest.raises(DuelError, match=rf"{RESULTS}: a symbolic link"):
+        tm._run(TOURNAMENT_SETUP, out, 1, "local", None, False, None, None, FINGERPRINTS, False)
+    assert victim.read_bytes() == b"precious\n"
+
+
+@pytest.mark.parametrize("what", ["link", "fifo"])
+def test_an_odd_lock_is_one_line_and_a_linked_target_untouched(tmp_path, what):
+    out = tmp_path / "out"
+    out.mkdir()
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"precious\n")
+    odd(out / ".lock", what, victim)
+    with pytest.raises(DuelError, match=r"\.lock: (a symbolic link|not a regular file)") as err, results_lock(out):
+        pass
+    one_line(err.value)
+    assert victim.read_bytes() == b"precious\n"
+
+
+def test_a_line_of_an_agent_against_itself_is_skipped_and_counted_by_every_reader(tmp_path, capsys):
+    out = folder(tmp_path / "out", [line(seed=1), line("hold", "hold", seed=2), line(seed=3)])
+    for read in (read_results, read_games):
+        capsys.readouterr()
+        assert len(read(out)) == 2
+        said = capsys.readouterr().err
+        assert said.count("\n") == 1 and "skipped 1 line(s) that are not results (line 2)" in said, said
+
+
+def test_the_highlight_takes_a_line_without_steps_as_none_played():
+    lines = [line(seed=1, steps=None), line(seed=2, steps=5), line(seed=3, steps=None, outcome="timeout", winner=None)]
+    assert highlight(lines, {"hold": 0.0, "pursuit": 0.0})["seed"] == 2
+    assert highlight(lines[:1], {"hold": 0.0, "pursuit": 0.0})["seed"] == 1

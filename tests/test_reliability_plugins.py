@@ -267,3 +267,64 @@ def test_a_plugin_that_raises_duel_s_own_interrupt_forfeits_rather_than_stopping
     (line,) = play_local([Game(f"{HOSTILE}:RaisesInterrupt", "hold", short, 1)], 1.0, 1)
     assert line["outcome"] == "forfeit" and line["winner"] == "blue"
     assert line["error"].endswith("RaisesInterrupt (red) at step 3: act raised UserInterrupt")
+
+
+def test_a_long_error_message_is_cut_so_that_its_game_keeps_its_result(short, tmp_path):
+    agent = f"{HOSTILE}:LongError"
+    results = run(Tournament((agent, "hold"), (short,), games=1, seed=1), tmp_path)
+    assert len(results) == 2 and all(r["outcome"] == "forfeit" for r in results)
+    assert all(len(r["error"]) <= 1000 and r["error"].endswith("x...") for r in results)
+
+
+def test_a_file_named_in_files_that_cannot_be_read_is_a_forfeit_of_its_side_or_one_line(short, tmp_path):
+    agent = f"{HOSTILE}:UnreadableFiles"
+    (line,) = play_local([Game(agent, "hold", short, 1)], 1.0, 1)
+    assert line["outcome"] == "forfeit" and line["winner"] == "blue"
+    assert (
+        line["error"].startswith(f"{agent} (red): its files name /proc/")
+        and "mem which cannot be read" in line["error"]
+    )
+    with pytest.raises(DuelError, match=r"UnreadableFiles: its files name /proc/\S*mem which cannot be read"):
+        run(Tournament((agent, "hold"), (short,), games=1), tmp_path / "out")
+
+
+def test_a_plugin_that_changes_directory_moves_no_later_game_s_relative_paths(short):
+    scenario = os.path.relpath(short)
+    games = [Game(f"{HOSTILE}:ChangesDir", "hold", scenario, seed) for seed in (1, 2)]
+    lines = list(play_local(games, 1.0, 1))
+    assert [line["outcome"] for line in lines] == ["timeout", "timeout"]
+
+
+def test_junk_written_on_the_worker_s_pipe_is_blamed_on_the_side_being_called(short):
+    (line,) = play_local([Game(f"{HOSTILE}:Junk", "hold", short, 1)], 1.0, 1)
+    assert line["outcome"] == "forfeit" and line["winner"] == "blue"
+    assert line["error"].endswith("Junk (red): its worker sent what is not the answer for the game it was given")
+
+
+def test_a_timer_a_plugin_leaves_armed_fires_in_nobody_s_code(short):
+    lines = list(play_local([Game(f"{HOSTILE}:ArmsAlarm", "hold", short, 1)], 1.0, 1))
+    assert [line["outcome"] for line in lines] == ["timeout"]
+
+
+def test_a_plugin_that_ignores_the_alarm_is_still_stopped_by_it(short):
+    (line,) = play_local([Game(f"{HOSTILE}:IgnoresAlarm", "hold", short, 1)], 1.0, 1)
+    assert line["outcome"] == "forfeit" and line["winner"] == "blue"
+    assert line["error"].endswith("IgnoresAlarm (red) at step 3: act exceeded the 1 s decision time limit")
+
+
+@pytest.mark.parametrize("how", ["fingerprints", "bare"])
+def test_a_malformed_answer_a_plugin_forges_for_its_own_game_is_never_counted(how, short):
+    (line,) = play_local([Game(f'{HOSTILE}:Misanswers[how="{how}"]', "hold", short, 1)], 1.0, 1)
+    assert line["outcome"] == "forfeit" and line["winner"] == "blue", line
+    assert "sent what is not the answer" in line["error"]
+
+
+@pytest.mark.parametrize("how", ["loop", "generator"])
+def test_files_that_never_return_at_load_time_are_stopped_at_the_untimed_limit(how, monkeypatch):
+    from duel.arena import pool
+
+    monkeypatch.setattr(pool, "RESET_LIMIT_S", 0.5)
+    started = time.monotonic()
+    answer = pool._loaded(f'{HOSTILE}:EndlessFiles[how="{how}"]')
+    assert time.monotonic() - started < 10
+    assert answer["error"].endswith("files exceeded the 0.5 s decision time limit")

@@ -169,3 +169,13 @@ def test_a_drawn_quantity_replaces_the_tables_and_the_jitter_still_applies(tmp_p
     assert 150 <= starts[:, :, 3].min() and starts[:, :, 3].max() <= 160
     nominal = scenario.nominal_start()
     assert np.abs(starts[:, :, :3] - nominal[:, :3]).max() <= 100 and np.all(starts[:, :, 4:] == nominal[:, 4:])
+
+
+@pytest.mark.parametrize("randomize", ["position_m = -0.0", "bearing_deg = [0.0, -0.0]", "yaw_deg = [0.0, -0.0]"])
+def test_a_negative_zero_spread_or_span_plays_as_zero(tmp_path, randomize):
+    # -0.0 passes ge=0.0 and min <= max, but rng.uniform(0.0, -0.0) refuses it: the first reset would crash.
+    scenario = load_scenario(write(tmp_path, GOOD + f"[randomize]\n{randomize}\n"))
+    starts = scenario.sample_starts(np.random.default_rng(0), 10)
+    assert np.all(np.isfinite(starts))
+    obs, _ = duel.parallel_env(scenario).reset(seed=0)
+    assert np.all(np.isfinite(obs["red"]))

@@ -132,6 +132,11 @@ class Watch:
         self.pid = os.getpid()
         self.fd = None if conn is None else conn.fileno()
         self.pipe = _identity(self.fd)
+        # A plug-in that changes directory (or deletes the one it went to) must not move a later game's
+        # relative paths: the worker goes back here after each call, by descriptor, whatever was renamed.
+        self.home_path = os.getcwd()
+        self.home = os.open(self.home_path, os.O_RDONLY | os.O_DIRECTORY)
+        self.home_id = _identity(self.home)
 
     def calling(self, side: str, call: str) -> None:
         self.since.value = time.time()
@@ -139,7 +144,15 @@ class Watch:
 
     def returned(self) -> None:
         self.intact()
+        self.go_home()
         self.acting.value = -1
+
+    def go_home(self) -> None:
+        """Back to the worker's starting directory, which a plug-in may have left."""
+        if _identity(self.home) != self.home_id:  # a plug-in closed or replaced the descriptor: open it again
+            self.home = os.open(self.home_path, os.O_RDONLY | os.O_DIRECTORY)
+            self.home_id = _identity(self.home)
+        os.fchdir(self.home)
 
     def intact(self) -> None:
         """End this process unless it is still the worker, with its pipe."""
@@ -210,8 +223,11 @@ class Referee:
                     signal.setitimer(signal.ITIMER_REAL, self.time_limit_s)
                 return fn(*args)
             finally:  # inside the outer try: an alarm that fires here is still caught
-                if timed:
+                if self._alarm:
+                    # Untimed calls too: a timer a plug-in armed, or a handler it replaced, would otherwise fire
+                    # in the other side's call or in duel's own code.
                     signal.setitimer(signal.ITIMER_REAL, 0.0)
+                    signal.signal(signal.SIGALRM, _over_time)
                 if self.watch is not None:
                     self.watch.returned()
         except PluginFault as err:

@@ -29,7 +29,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from duel import bounds
-from duel.arena.fingerprint import agent_fingerprint, scenario_fingerprint, short
+from duel.arena.fingerprint import agent_fingerprint, file_sha256, scenario_fingerprint, short
 from duel.arena.play import (
     HANG_GRACE_S,
     PIPE_CUT,
@@ -40,7 +40,9 @@ from duel.arena.play import (
     Watch,
     play_game,
 )
+from duel.arena.standings import is_result
 from duel.errors import DuelError, PluginError
+from duel.plugins import describe_fault
 from duel.sim.core import SIDES
 from duel.sim.scenario import load_scenario
 from duel.threads import set_threads
@@ -48,6 +50,9 @@ from duel.threads import set_threads
 RESET_LIMIT_S = 120.0
 """A worker whose side has been in an untimed call (:data:`~duel.arena.play.UNTIMED_CALLS`: it may load a
 checkpoint) this long is killed."""
+MAX_ERROR_CHARS = 1000
+"""The most of a plug-in's error text a results line carries: the results reader skips a line over 64 KiB,
+and a game whose line is skipped is lost (and played again on every resume)."""
 MAX_ANSWER_BYTES = 64 << 20
 """The most a worker's answer may hold (a results line is a few hundred bytes, a check's report a few MB)."""
 
@@ -94,7 +99,7 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
             referee=referee,
         )
     except DuelError as err:  # outside any side's decision (a scenario or checkpoint gone mid-run): no result
-        return {**game.named(), "fatal": str(err)}
+        return {**game.named(), "fatal": capped(str(err))}
     line = {**result.as_dict(), **game.named()}  # the schedule's spelling, whatever the game calls itself
     if result.players is not None:
         try:
@@ -106,13 +111,20 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
         else:
             # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its
             # games. The files as the referee read them: the fingerprint then touches no plug-in code.
-            line["fingerprints"] = {
-                side: short(agent_fingerprint(spec or name, None if files is None else SimpleNamespace(files=files)))
-                for side, name, spec, files in zip(
-                    SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), loaded
-                )
-            }
-            line["fingerprints"]["scenario"] = short(scenario_fingerprint(game.scenario))
+            fingerprints = {}
+            for side, name, spec, files in zip(SIDES, (game.red, game.blue), (game.red_spec, game.blue_spec), loaded):
+                try:
+                    fingerprints[side] = short(
+                        agent_fingerprint(spec or name, None if files is None else SimpleNamespace(files=files))
+                    )
+                except OSError as err:  # a file the side named that cannot be read (/proc/self/mem): its fault
+                    if line["outcome"] != "forfeit":
+                        line.update(
+                            outcome="forfeit", winner=_other(side), error=f"{name} ({side}): {_unread(err, files)}"
+                        )
+                    break
+            else:
+                line["fingerprints"] = {**fingerprints, "scenario": short(scenario_fingerprint(game.scenario))}
     if result.trace is not None:  # a forfeit in reset leaves nothing to show
         if game.recording is not None:
             if line["outcome"] != "forfeit":
@@ -120,27 +132,50 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
         elif record_dir is not None:
             name = f"{_slug(game.red)}-vs-{_slug(game.blue)}-{_slug(game.scenario)}-{game.seed}.rrd"
             line["recording"] = str(write_game(result, game.scenario, record_dir / name))
+    if line.get("error") is not None:
+        line["error"] = capped(line["error"])
     return line
+
+
+def capped(text: str) -> str:
+    """``text``, cut to :data:`MAX_ERROR_CHARS`."""
+    return text if len(text) <= MAX_ERROR_CHARS else text[: MAX_ERROR_CHARS - 3] + "..."
+
+
+def _unread(err: OSError, files: list[str] | None) -> str:
+    name = err.filename
+    if name is None:  # a read (not an open) failed, which names no file: find the one
+        for path in files or ():
+            try:
+                file_sha256(path)
+            except OSError:
+                name = os.path.realpath(path)
+                break
+    return f"its files name {name} which cannot be read ({err.strerror or type(err).__name__})"
 
 
 def _loaded(spec: str, watch: Watch | None = None) -> dict:
     """``spec`` loaded as a game's worker loads it, and its fingerprint (from the ``files`` it names, read as a
     call into it); or the one line saying why it cannot be."""
-    referee = Referee(bounds.MAX_TIME_LIMIT_S, watch)
+    # The untimed limit for all of it, ``files`` too: this check is no game, and a ``files`` that never
+    # returns must be stopped long before the longest decision limit (an hour).
+    referee = Referee(RESET_LIMIT_S, watch)
     try:
         with referee:
             player = referee.build(spec, SIDES[0])
             files = referee.files(player)
+        return {"fingerprint": agent_fingerprint(spec, None if files is None else SimpleNamespace(files=files))}
     except (Forfeit, DuelError) as err:
-        return {"error": str(err)}
-    return {"fingerprint": agent_fingerprint(spec, None if files is None else SimpleNamespace(files=files))}
+        return {"error": capped(str(err))}
+    except OSError as err:
+        return {"error": f"{spec}: {_unread(err, files)}"}
 
 
 def loaded_fingerprint(spec: str) -> dict[str, str]:
     """The fingerprint of the agent ``spec`` names, loaded in a watched worker (its constructor is foreign
     code: one that forks, closes descriptors, hangs or dies is one line here, never the caller's end)."""
     try:
-        answer = call_watched(_loaded, (spec,), bounds.MAX_TIME_LIMIT_S)
+        answer = call_watched(_loaded, (spec,), RESET_LIMIT_S)
     except WorkerLost as lost:
         raise PluginError(f"{spec}: {lost.why} while it was loaded") from None
     if not isinstance(answer.get("fingerprint"), dict):
@@ -181,7 +216,15 @@ def _serve(conn, acting, since) -> None:
     try:
         while (job := conn.recv()) is not None:
             function, args = job
-            answer = json.dumps(function(*args, watch=watch)).encode()
+            try:
+                watch.go_home()
+                answer = json.dumps(function(*args, watch=watch)).encode()
+            except BaseException as err:  # noqa: BLE001 - a plug-in can make duel's own code raise anything
+                # Whatever escapes a job is told, never a silent exit: the supervisor is waiting for an answer.
+                watch.intact()
+                named = args[0].named() if args and isinstance(args[0], Game) else {}
+                why = capped(f"its worker failed outside any side's call: {describe_fault(err)}")
+                answer = json.dumps({**named, "fatal": why}).encode()
             watch.intact()
             conn.send_bytes(answer)
     except (EOFError, OSError):  # the supervisor is gone (killed): nobody to report to
@@ -279,7 +322,7 @@ def _forfeit(game: Game, lost: WorkerLost) -> dict:
         "outcome": "forfeit",
         "winner": _other(lost.side),
         "steps": None,
-        "error": f"{getattr(game, lost.side)} ({lost.side}): {lost.why}",
+        "error": capped(f"{getattr(game, lost.side)} ({lost.side}): {lost.why}"),
     }
 
 
@@ -315,15 +358,18 @@ def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir:
                     continue
                 lost = None
                 if worker.answered():
+                    acting = worker.acting.value  # before the answer is read: who was being called as it came
                     line = worker.receive()
-                    if line is not None and all(line.get(k) == v for k, v in worker.game.named().items()):
+                    if _well_formed(line) and all(line.get(k) == v for k, v in worker.game.named().items()):
                         worker.game = None  # once: whatever else it sends meets the next game's key
                         if queue:  # the next game first: the worker plays while the caller writes this result
                             give(worker)
                         yield line
                         continue
                     if not worker.cut:
-                        lost = WorkerLost(None, "its worker sent what is not the answer for the game it was given")
+                        # What a side's plug-in wrote on the pipe while it was being called is its fault.
+                        side = None if (called := Watch.read(acting)) is None else called[0]
+                        lost = WorkerLost(side, "its worker sent what is not the answer for the game it was given")
                 lost = lost or worker.lost(time_limit_s)
                 if lost is None:
                     continue
@@ -340,6 +386,29 @@ def play_local(games: list[Game], time_limit_s: float, workers: int, record_dir:
     finally:
         for worker in pool:
             worker.stop(kill=worker.game is not None)
+
+
+def _well_formed(line) -> bool:
+    """Whether a worker's answer is a results line the supervisor can count, or a ``fatal`` one: a plug-in
+    may have patched what its worker sends."""
+    if not isinstance(line, dict):
+        return False
+    if set(line) == {"red", "blue", "scenario", "seed", "fatal"}:
+        return isinstance(line["fatal"], str)
+    fingerprints = line.get("fingerprints")
+    return (
+        is_result(line)
+        and (
+            fingerprints is None
+            or (
+                isinstance(fingerprints, dict)
+                and set(fingerprints) == {*SIDES, "scenario"}
+                and all(isinstance(v, str) for v in fingerprints.values())
+            )
+        )
+        and isinstance(line.get("recording", ""), str)
+        and isinstance(line.get("error", ""), (str, type(None)))
+    )
 
 
 def call_watched(function, args: tuple, time_limit_s: float) -> dict:

@@ -27,6 +27,7 @@ simulated: docs/results.md, "Coverage".
 from __future__ import annotations
 
 import math
+import os
 import re
 import sys
 from dataclasses import asdict, dataclass
@@ -51,7 +52,17 @@ from duel.arena.fingerprint import short
 from duel.arena.paired import elo_text, summary
 from duel.errors import DuelError
 from duel.io.files import write_json
-from duel.io.read import RESULTS_LINE, STANDINGS, TOURNAMENT, FileFault, parse_json, printable, read_model
+from duel.io.read import (
+    RESULTS_FILE,
+    RESULTS_LINE,
+    STANDINGS,
+    TOURNAMENT,
+    FileFault,
+    open_stream,
+    parse_json,
+    printable,
+    read_model,
+)
 from duel.sim.rules import OUTCOME_LABELS
 
 WIN, DRAW, LOSS = 1.0, 0.5, 0.0
@@ -237,13 +248,19 @@ _KNOWN = {"red", "blue", "scenario", "seed", "outcome", "winner", "steps"}
 def read_results(out: Path, report: bool = True) -> list[dict]:
     """Every valid results line of ``out`` that its tournament's fingerprints own, each game once (its first
     line); ``report``: say on stderr what was skipped."""
-    path = Path(out) / RESULTS
-    if not path.is_file():
-        raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
+    path = results_path(out)
     first: dict[tuple, dict] = {}
     for record in parse_results_file(path, report, recorded_marks(out))[0]:
         first.setdefault(game_key(record), record)
     return list(first.values())
+
+
+def results_path(out: Path | str) -> Path:
+    """``out/results.jsonl``, if there is something at that name; what it is, the reader checks."""
+    path = Path(out) / RESULTS
+    if not os.path.lexists(path):
+        raise DuelError(f"{path}: no such results file (run duel tournament --out {out} first)")
+    return path
 
 
 def game_key(record: dict) -> tuple:
@@ -258,6 +275,7 @@ def is_result(record) -> bool:
     return (
         isinstance(record, dict)
         and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario", "outcome"))
+        and record["red"] != record["blue"]  # no schedule plays an agent against itself: a hand-edited line
         and type(record.get("seed")) is int
         and record["outcome"] in _OUTCOMES
         and record.get("winner") in ("red", "blue", None)
@@ -295,7 +313,7 @@ def marks_of(fingerprints: dict) -> dict[str, dict[str, str]]:
 
 def recorded_marks(out: Path | str) -> dict | None:
     """The marks of the fingerprints ``out/tournament.json`` keeps; None where it keeps none."""
-    if not (Path(out) / CONFIG).is_file():
+    if not os.path.lexists(Path(out) / CONFIG):  # a FIFO or a link there is read_config's one line, not None
         return None
     fingerprints = read_config(out).get("fingerprints")
     return marks_of(fingerprints) if fingerprints else None
@@ -329,7 +347,7 @@ def parse_results_file(path: Path, report: bool = True, marks: dict | None = Non
     is reported in one line on stderr; the lines after them still count.
     """
     records, whole, skipped, stale = [], 0, [], 0
-    with path.open("rb") as lines:
+    with open_stream(path, RESULTS_FILE) as lines:
         number = 0
         while line := lines.readline(RESULTS_LINE.max_bytes + 1):
             number += 1
@@ -499,7 +517,7 @@ def read_standings(out: Path | str) -> list[Standing]:
 def read_config(out: Path) -> dict:
     """A results folder's ``tournament.json`` (the fields it holds), or one line saying why it cannot be read."""
     path = Path(out) / CONFIG
-    if not path.exists():
+    if not os.path.lexists(path):
         raise DuelError(f"{path}: no such file (run duel tournament --out {out} first)")
     return read_model(path, TournamentRecord, TOURNAMENT).model_dump(exclude_unset=True)
 
@@ -516,9 +534,7 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     tournament's, per distinct names); a block holding any other line is read line by line, as
     ``read_results`` does.
     """
-    path = Path(out) / RESULTS
-    if not path.is_file():
-        read_results(out, report)  # its error
+    path = results_path(out)
     owned = recorded_marks(out)
     agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
     columns: list[list[np.ndarray]] = [[] for _ in range(6)]
@@ -567,6 +583,8 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         distinct_ends = set(end)
         if not all(rest_of(t)[0] for t in set(tail)) or any(ending(e) is None for e in distinct_ends):
             return False
+        if any(red == blue for red, blue, _ in map(decoded, set(segment))):
+            return False  # a line is_result refuses: the block is read line by line, which skips and counts it
         if owned is not None and any(
             _stale(decoded(s), rest_of(t)[1], owned) for s, t in set(zip(segment, tail)) if rest_of(t)[1] is not None
         ):
@@ -609,7 +627,7 @@ def read_games(out: Path | str, report: bool = True) -> Games:
             columns[5].append(seeds([r["seed"] for r in records]))
 
     number, rest, dropping = 0, b"", False
-    with path.open("rb") as lines:
+    with open_stream(path, RESULTS_FILE) as lines:
         while block := lines.read(_CHUNK):
             if dropping:  # the rest of a line longer than any result: dropped unread, up to its end
                 cut = block.find(b"\n")

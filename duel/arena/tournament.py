@@ -20,9 +20,11 @@ was deciding, and is replaced.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
+import stat
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -196,10 +198,10 @@ def open_results(
     if out.exists() and not out.is_dir():
         raise DuelError(f"--out {out}: is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    config = out / CONFIG
+    config, results = out / CONFIG, out / RESULTS
     if restart:
-        _set_aside(out)
-    elif config.is_file():
+        _set_aside(out)  # a link is moved aside as the link, never followed
+    elif _own_file(config):
         recorded = read_config(out)
         changed = _differences(recorded, tournament, fingerprints)
         if changed:
@@ -215,17 +217,58 @@ def open_results(
                 "nothing changed (--restart to play everything again)",
                 file=sys.stderr,
             )
-    elif (out / RESULTS).exists():
+    elif _own_file(results):
         raise DuelError(f"{out}: has {RESULTS} but no {CONFIG}; not a tournament folder this command wrote")
     write_json(config, {**asdict(tournament), **({"fingerprints": fingerprints} if fingerprints else {})})
-    results = out / RESULTS
-    if not results.exists():
+    if not _own_file(results):
         return set()
     records, whole = parse_results_file(results, marks=marks_of(fingerprints) if fingerprints else None)
     if whole != results.stat().st_size:
-        with results.open("r+b") as file:
-            file.truncate(whole)
+        fd = _open_own(results, os.O_WRONLY)
+        try:
+            os.ftruncate(fd, whole)
+        finally:
+            os.close(fd)
     return {game_key(r) for r in records}
+
+
+def _own_file(path: Path) -> bool:
+    """Whether ``path`` is there, as a regular file; a link or anything else there is one line, since a resume
+    writes to it (a link planted there would have its target truncated and appended to)."""
+    try:
+        found = os.lstat(path)
+    except FileNotFoundError:
+        return False
+    _refuse_odd(path, found.st_mode)
+    return True
+
+
+def _refuse_odd(path: Path, mode: int) -> None:
+    if stat.S_ISLNK(mode):
+        raise DuelError(f"{path}: a symbolic link, not a file of this folder's; remove it, or use another --out")
+    if not stat.S_ISREG(mode):
+        raise DuelError(f"{path}: not a regular file; remove it, or use another --out")
+
+
+def _open_own(path: Path, flags: int) -> int:
+    """A descriptor on ``path`` opened with ``flags``, never through a link (``O_NOFOLLOW``) nor blocking on a
+    FIFO (``O_NONBLOCK``), and only if what it opened is a regular file; else one line."""
+    extra = os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(path, flags | extra, 0o666)
+    except OSError as err:
+        if os.path.islink(path):
+            _refuse_odd(path, stat.S_IFLNK)
+        if err.errno == errno.ENXIO:  # a FIFO nobody reads, opened to write without blocking
+            _refuse_odd(path, stat.S_IFIFO)
+        raise DuelError(f"{path}: cannot open: {err.strerror}") from None
+    try:
+        _refuse_odd(path, os.fstat(fd).st_mode)
+        os.set_blocking(fd, True)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
 
 
 REPLACED = "replaced-"
@@ -234,7 +277,7 @@ _SET_ASIDE = (RESULTS, CONFIG, "standings.json", "highlight.rrd", "games")
 
 def _set_aside(out: Path) -> None:
     """Move a folder's results, description, standings and recordings into ``out/replaced-<time>/``."""
-    present = [name for name in _SET_ASIDE if (out / name).exists()]
+    present = [name for name in _SET_ASIDE if os.path.lexists(out / name)]  # a dangling link too
     if not present:
         return
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -290,7 +333,10 @@ def results_lock(out: Path):
         raise DuelError(f"--out {out}: is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK
-    with path.open("a+") as lock:
+    # Opened, not created anew, so that a lock a killed run left is reused; never through a link planted
+    # there, whose target the truncation below would empty.
+    fd = _open_own(path, os.O_RDWR | os.O_CREAT)
+    with os.fdopen(fd, "r+", encoding="utf-8") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -327,7 +373,9 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
         lines = play_local(missing, tournament.time_limit_s, workers, record_dir)
     finished = len(schedule) - len(missing)
     pending = {game.key for game in missing}
-    with (out / RESULTS).open("a") as results:
+    # O_NOFOLLOW: a link planted since open_results looked is refused, not appended through.
+    fd = _open_own(out / RESULTS, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+    with os.fdopen(fd, "a", encoding="utf-8") as results:
         for line in lines:
             if game_key(line) not in pending:  # written here, once per scheduled game, whatever a backend sends
                 continue
@@ -385,7 +433,7 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
         [r for r in results if r["outcome"] != "forfeit"],
     ):
         if pool:
-            return max(pool, key=lambda r: r["steps"])
+            return max(pool, key=lambda r: r["steps"] or 0)  # a line may keep null steps (is_result admits it)
     return None
 
 

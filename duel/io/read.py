@@ -23,7 +23,7 @@ import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
@@ -47,6 +47,7 @@ class Kind:
 
 KiB, MiB = 1 << 10, 1 << 20
 RESULTS_LINE = Kind("results line", 64 * KiB)
+RESULTS_FILE = Kind("results file", 64 << 30)  # read a line at a time: the cap only refuses what no run wrote
 TOURNAMENT = Kind("tournament description", 16 * MiB)
 STANDINGS = Kind("standings file", 16 * MiB)
 LEAGUE = Kind("league file", 16 * MiB)
@@ -83,6 +84,14 @@ def _open(path: Path, kind: Kind) -> int:
 def check_size(path: str | Path, kind: Kind) -> None:
     """``path`` is a regular file within ``kind``'s size, for a reader that must be given a name (Rerun's)."""
     os.close(_open(Path(path), kind))
+
+
+def open_stream(path: str | Path, kind: Kind) -> BinaryIO:
+    """``path`` open for reading, once it is known to be a regular file within ``kind``'s size, for a reader
+    that takes it a block at a time (results lines): a FIFO or a link to a device is refused, not read for ever."""
+    fd = _open(Path(path), kind)
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
 
 
 def read_bytes(path: str | Path, kind: Kind) -> bytes:
@@ -223,6 +232,7 @@ __all__ = [
     "LEAGUE",
     "PROVENANCE",
     "RECORDING",
+    "RESULTS_FILE",
     "RESULTS_LINE",
     "SB3_DATA",
     "SCENARIO",
@@ -237,6 +247,7 @@ __all__ = [
     "checked",
     "first_problem",
     "nesting_depth",
+    "open_stream",
     "parse_json",
     "printable",
     "read_bytes",

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from duel.errors import ScenarioError
 from duel.io.read import SCENARIO, FileFault, read_toml
@@ -58,6 +58,8 @@ MAX_STEPS = 1_000_000
 
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
 Number = float  # strict: 2 and 2.0 pass, "2", true and nan do not
+Unsigned = AfterValidator(lambda value: value + 0.0)
+"""-0.0 as 0.0: ge=0.0 and min <= max admit it, but rng.uniform(0.0, -0.0) refuses (high - low < 0) at play."""
 
 
 class AircraftStart(BaseModel):
@@ -77,7 +79,9 @@ class AircraftStart(BaseModel):
 
 def _span(low: float, high: float):
     """A [min, max] range of a quantity, both ends within [low, high]."""
-    return Annotated[list[Annotated[Number, Field(ge=low, le=high)]], Field(min_length=2, max_length=2)] | None
+    return (
+        Annotated[list[Annotated[Number, Field(ge=low, le=high), Unsigned]], Field(min_length=2, max_length=2)] | None
+    )
 
 
 class Randomize(BaseModel):
@@ -85,7 +89,7 @@ class Randomize(BaseModel):
     of whole quantities (each given as [min, max]; red's horizontal position stays the table's)."""
 
     model_config = _STRICT
-    position_m: Annotated[Number, Field(ge=0.0, le=SPREAD_MAX_M)] = 0.0
+    position_m: Annotated[Number, Field(ge=0.0, le=SPREAD_MAX_M), Unsigned] = 0.0
     range_km: _span(0.0, WORLD_KM) = None
     """Horizontal distance from red to blue."""
     bearing_deg: _span(-180.0, 180.0) = None

@@ -2,8 +2,10 @@
 reads from them, the worker's process and its descriptors."""
 
 import gc
+import itertools
 import json
 import os
+import signal
 import time
 from multiprocessing.connection import Connection
 
@@ -177,3 +179,88 @@ class RaisesInterrupt(Straight):
         from duel.errors import UserInterrupt
 
         raise UserInterrupt
+
+
+class LongError(Straight):
+    """Raises with a message far longer than a results line may be."""
+
+    def fault(self):
+        raise RuntimeError("x" * 100_000)
+
+
+class UnreadableFiles(Straight):
+    """Names a regular file that cannot be read as the data it loaded."""
+
+    files = ("/proc/self/mem",)
+
+
+class ChangesDir(Straight):
+    """Leaves its worker in another directory."""
+
+    def fault(self):
+        os.chdir("/")
+        return np.zeros(3)
+
+
+class Junk(Straight):
+    """Writes a framed message that is no JSON on its worker's pipe, then waits to be read."""
+
+    def fault(self):
+        for conn in [o for o in gc.get_objects() if isinstance(o, Connection)]:
+            conn.send_bytes(b"\xff not json")
+        time.sleep(0.5)
+        return np.zeros(3)
+
+
+class ArmsAlarm(Straight):
+    """Arms a timer in its first, untimed decision, to fire later in someone else's code."""
+
+    def act(self, obs, info):
+        if self.step == 0:
+            signal.setitimer(signal.ITIMER_REAL, 0.3)
+        return super().act(obs, info)
+
+
+class IgnoresAlarm(Straight):
+    """Ignores SIGALRM from its reset on, then never returns from a timed decision."""
+
+    def reset(self, side, seed):
+        signal.signal(signal.SIGALRM, signal.SIG_IGN)
+
+    def fault(self):
+        while True:
+            time.sleep(0.05)
+
+
+class Misanswers(Straight):
+    """Answers for its own game on its worker's pipe, mid-decision, with a line whose fingerprints are no dict
+    (``how="fingerprints"``) or with no outcome at all (``how="bare"``)."""
+
+    def __init__(self, how: str = "fingerprints"):
+        super().__init__()
+        self.how = how
+
+    def fault(self):
+        (game,) = [o for o in gc.get_objects() if type(o).__name__ == "Game" and hasattr(o, "named")]
+        forged = game.named()
+        if self.how != "bare":
+            forged.update(outcome="red_capture", winner="red", steps=1, error=None, fingerprints="x")
+        for conn in [o for o in gc.get_objects() if isinstance(o, Connection)]:
+            conn.send_bytes(json.dumps(forged).encode())
+        time.sleep(0.5)  # read while this side is being called
+        return np.zeros(3)
+
+
+class EndlessFiles(Straight):
+    """Its ``files`` never returns (``how="loop"``) or is an endless generator (``how="generator"``)."""
+
+    def __init__(self, how: str = "loop"):
+        super().__init__()
+        self.how = how
+
+    @property
+    def files(self):
+        if self.how == "generator":
+            return itertools.repeat("x")
+        while True:
+            time.sleep(0.05)
