@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 import signal
+import tempfile
 import time
 from multiprocessing.connection import Connection
 
@@ -195,10 +196,12 @@ class UnreadableFiles(Straight):
 
 
 class ChangesDir(Straight):
-    """Leaves its worker in another directory."""
+    """Leaves its worker in another directory, deep enough that no path relative to the old one resolves."""
 
     def fault(self):
-        os.chdir("/")
+        deep = os.path.join(tempfile.mkdtemp(), *"abcdefgh")
+        os.makedirs(deep)
+        os.chdir(deep)
         return np.zeros(3)
 
 
@@ -213,12 +216,10 @@ class Junk(Straight):
 
 
 class ArmsAlarm(Straight):
-    """Arms a timer in its first, untimed decision, to fire later in someone else's code."""
+    """Arms a timer in its reset, an untimed call, to fire 2 ms later in someone else's code."""
 
-    def act(self, obs, info):
-        if self.step == 0:
-            signal.setitimer(signal.ITIMER_REAL, 0.3)
-        return super().act(obs, info)
+    def reset(self, side, seed):
+        signal.setitimer(signal.ITIMER_REAL, 0.002)
 
 
 class IgnoresAlarm(Straight):
