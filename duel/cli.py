@@ -647,7 +647,7 @@ def cmd_standings(args) -> int:
 
         check_plot_path(args.plot)
     results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
-    agents = read_config(args.out)["agents"] if (args.out / CONFIG).is_file() else None
+    agents = read_config(args.out)["agents"] if os.path.lexists(args.out / CONFIG) else None  # odd files: one line
     if not results:
         raise DuelError(f"{args.out}: no games played yet")
     text, table = _write_standings(args.out, agents, results, args.markdown, required=False)
