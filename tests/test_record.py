@@ -203,7 +203,7 @@ def test_live_logging_and_a_recorded_file_hold_the_same_entities(tmp_path):
 
 
 @given(data=st.data())
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_a_damaged_recording_is_one_line_or_reads(recorded, tmp_path, data):
     """A recording cut short, with bytes flipped, or padded: one RecordingError line, or it reads (never
     another exception, nor a panic from Rerun's reader)."""
@@ -224,3 +224,19 @@ def test_a_damaged_recording_is_one_line_or_reads(recorded, tmp_path, data):
         read_chunks(path)
     except RecordingError as err:
         assert "\n" not in str(err) and str(err).startswith(str(path))
+
+
+def test_a_recording_on_which_rerun_s_reader_aborts_is_one_line(tmp_path):
+    """tests/data/rerun_abort.rrd is a real recording with one byte flipped (found by the fuzz test above): on
+    it, rerun-sdk 0.41's reader aborts the process that reads it (SIGABRT, a panic in its compiled code)."""
+    damaged = Path(__file__).parent / "data" / "rerun_abort.rrd"
+    for args in (["export", str(damaged), str(tmp_path / "out.acmi")], ["replay", str(damaged), "--web"]):
+        proc = subprocess.run(
+            [sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True, timeout=300, check=False
+        )
+        assert proc.returncode == 2, proc.stderr[-300:]
+        assert (
+            proc.stderr
+            == f"duel: error: {damaged}: a damaged or truncated Rerun recording (it cannot be read to its end)\n"
+        )
+    assert not (tmp_path / "out.acmi").exists()

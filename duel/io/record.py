@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import functools
 import math
+import subprocess
+import sys
 import tempfile
 import uuid
 from pathlib import Path
@@ -229,6 +231,8 @@ def read_chunks(path: str | Path) -> list:
         head = f.read(len(RRD_MAGIC))
     if head != RRD_MAGIC:
         raise RecordingError(f"{path}: not a Rerun recording (.rrd)")
+    damaged = f"{path}: a damaged or truncated Rerun recording (it cannot be read to its end)"
+    _read_apart(path, damaged)
     import warnings
 
     from rerun.chunk import RrdReader
@@ -238,7 +242,35 @@ def read_chunks(path: str | Path) -> list:
             warnings.simplefilter("ignore")  # a file without its footer: the error below says it better
             chunks = list(RrdReader(str(path)).stream())
     except Exception:  # noqa: BLE001 - rerun's reader raises RuntimeError for any damage
-        raise RecordingError(f"{path}: a damaged or truncated Rerun recording (it cannot be read to its end)") from None
+        raise RecordingError(damaged) from None
     if not {"/world/red", "/world/blue"} <= {str(chunk.entity_path) for chunk in chunks}:
         raise RecordingError(f"{path}: a Rerun recording, but not of a duel game (no /world/red and /world/blue)")
     return chunks
+
+
+_READ_TO_THE_END = (
+    "import sys, warnings\n"
+    "warnings.simplefilter('ignore')\n"
+    "from rerun.chunk import RrdReader\n"
+    "for _ in RrdReader(sys.argv[1]).stream():\n"
+    "    pass\n"
+)
+READ_APART_LIMIT_S = 600.0
+
+
+def _read_apart(path: Path, damaged: str) -> None:
+    """Read ``path`` to its end once in a process of its own: on some damaged files Rerun's reader aborts the
+    process that reads (a panic in its compiled code), which must not be duel's."""
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _READ_TO_THE_END, str(path)],
+            capture_output=True,
+            timeout=READ_APART_LIMIT_S,
+            check=False,
+        )
+    except subprocess.TimeoutExpired:
+        raise RecordingError(
+            f"{path}: reading it took over {READ_APART_LIMIT_S:g} s; not a recording duel wrote"
+        ) from None
+    if done.returncode != 0:
+        raise RecordingError(damaged)
