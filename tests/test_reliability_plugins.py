@@ -295,10 +295,11 @@ def test_a_plugin_that_changes_directory_moves_no_later_game_s_relative_paths(sh
     assert [line["outcome"] for line in lines] == ["timeout", "timeout"]
 
 
-def test_junk_written_on_the_worker_s_pipe_is_blamed_on_the_side_being_called(short):
-    (line,) = play_local([Game(f"{HOSTILE}:Junk", "hold", short, 1)], 1.0, 1)
+@pytest.mark.parametrize("junk", ["Junk", "DeepJunk"])
+def test_junk_written_on_the_worker_s_pipe_is_blamed_on_the_side_being_called(junk, short):
+    (line,) = play_local([Game(f"{HOSTILE}:{junk}", "hold", short, 1)], 1.0, 1)
     assert line["outcome"] == "forfeit" and line["winner"] == "blue"
-    assert line["error"].endswith("Junk (red): its worker sent what is not the answer for the game it was given")
+    assert line["error"].endswith(f"{junk} (red): its worker sent what is not the answer for the game it was given")
 
 
 def test_a_timer_a_plugin_leaves_armed_fires_in_nobody_s_code(short):

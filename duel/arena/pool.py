@@ -42,6 +42,7 @@ from duel.arena.play import (
 )
 from duel.arena.standings import is_result
 from duel.errors import DuelError, PluginError
+from duel.io.read import FileFault, Kind, parse_json
 from duel.plugins import describe_fault
 from duel.sim.core import SIDES
 from duel.sim.scenario import load_scenario
@@ -53,8 +54,8 @@ checkpoint) this long is killed."""
 MAX_ERROR_CHARS = 1000
 """The most of a plug-in's error text a results line carries: the results reader skips a line over 64 KiB,
 and a game whose line is skipped is lost (and played again on every resume)."""
-MAX_ANSWER_BYTES = 64 << 20
-"""The most a worker's answer may hold (a results line is a few hundred bytes, a check's report a few MB)."""
+ANSWER = Kind("worker's answer", 64 << 20)
+"""What a worker's answer may hold (a results line is a few hundred bytes, a check's report a few MB)."""
 
 
 @dataclass(frozen=True)
@@ -264,15 +265,15 @@ class _Worker:
         """Its answer, or None: where its pipe ended (``cut``: its death, or a hang, tells the rest) or where
         it sent what is no answer (then it is lost, whatever it does next)."""
         try:
-            data = self.conn.recv_bytes(MAX_ANSWER_BYTES)
+            data = self.conn.recv_bytes(ANSWER.max_bytes)
         except EOFError:
             self.cut = True
             return None
         except OSError:  # longer than any answer: nothing after it can be read
             return None
-        try:
-            answer = json.loads(data)
-        except ValueError:
+        try:  # the bounded parser: a plug-in may write on its worker's pipe (nested 100,000 deep, say)
+            answer = parse_json(data, "a worker's answer", ANSWER)
+        except FileFault:
             return None
         return answer if isinstance(answer, dict) else None
 

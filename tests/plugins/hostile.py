@@ -208,11 +208,19 @@ class ChangesDir(Straight):
 class Junk(Straight):
     """Writes a framed message that is no JSON on its worker's pipe, then waits to be read."""
 
+    message = b"\xff not json"
+
     def fault(self):
         for conn in [o for o in gc.get_objects() if isinstance(o, Connection)]:
-            conn.send_bytes(b"\xff not json")
+            conn.send_bytes(self.message)
         time.sleep(0.5)
         return np.zeros(3)
+
+
+class DeepJunk(Junk):
+    """Writes JSON nested 100,000 deep on its worker's pipe, deep enough to exhaust a recursive parser."""
+
+    message = b"[" * 100_000 + b"]" * 100_000
 
 
 class ArmsAlarm(Straight):
