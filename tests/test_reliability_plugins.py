@@ -137,10 +137,12 @@ def test_a_copy_a_plugin_forks_ends_where_its_call_returns_without_a_word():
 def test_an_answer_for_a_game_the_worker_was_not_given_is_never_counted(short, tmp_path):
     agent = f'{HOSTILE}:Impostor[once="{tmp_path / "once"}"]'
     results = run(Tournament((agent, "hold"), (short,), games=1, seed=1), tmp_path / "out")
-    assert (tmp_path / "once").exists()  # it answered once for its worker: that game was played again
-    assert [r["outcome"] for r in results] == ["timeout", "timeout"]
+    assert (tmp_path / "once").exists()  # it answered once for its worker, while it was being called
+    assert [r["outcome"] for r in results] == ["forfeit", "timeout"]
+    forfeit = results[0]
+    assert forfeit[forfeit["winner"]] == "hold" and "sent what is not the answer" in forfeit["error"]
     written = [json.loads(line) for line in (tmp_path / "out" / RESULTS).read_text().splitlines()]
-    assert len(written) == 2 and agent in {written[0]["red"], written[0]["blue"]}
+    assert len(written) == 2 and "forged" not in {w["red"] for w in written}
 
 
 def test_what_a_plugin_forks_does_not_outlive_the_run(short, tmp_path):

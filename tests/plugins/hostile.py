@@ -143,7 +143,8 @@ class Escapes(Straight):
 
 
 class Impostor(Straight):
-    """Answers for its worker once (``once``: a file it makes then), a line for a game nobody scheduled."""
+    """Answers for its worker once (``once``: a file it makes then), mid-decision, a line for a game nobody
+    scheduled."""
 
     def __init__(self, at: int = 3, once: str = ""):
         super().__init__(at)
@@ -156,6 +157,7 @@ class Impostor(Straight):
             line = json.dumps({**forged, "outcome": "red_capture", "winner": "red", "steps": 1, "error": None})
             for conn in [o for o in gc.get_objects() if isinstance(o, Connection)]:
                 conn.send_bytes(line.encode())
+            time.sleep(0.5)  # read while this side is being called
         return np.zeros(3)
 
 
