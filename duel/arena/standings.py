@@ -275,7 +275,6 @@ def is_result(record) -> bool:
     return (
         isinstance(record, dict)
         and all(isinstance(record.get(k), str) for k in ("red", "blue", "scenario", "outcome"))
-        and record["red"] != record["blue"]  # no schedule plays an agent against itself: a hand-edited line
         and type(record.get("seed")) is int
         and record["outcome"] in _OUTCOMES
         and record.get("winner") in ("red", "blue", None)
@@ -299,7 +298,8 @@ def parse_result(line: bytes) -> dict | None:
         record = parse_json(line, "a results line", RESULTS_LINE)
     except FileFault:
         return None
-    return record if is_result(record) else None
+    # No tournament plays an agent against itself (duel run may): such a line in a results file was edited.
+    return record if is_result(record) and record["red"] != record["blue"] else None
 
 
 def marks_of(fingerprints: dict) -> dict[str, dict[str, str]]:
@@ -584,7 +584,7 @@ def read_games(out: Path | str, report: bool = True) -> Games:
         if not all(rest_of(t)[0] for t in set(tail)) or any(ending(e) is None for e in distinct_ends):
             return False
         if any(red == blue for red, blue, _ in map(decoded, set(segment))):
-            return False  # a line is_result refuses: the block is read line by line, which skips and counts it
+            return False  # a line parse_result refuses: the block is read line by line, which skips and counts it
         if owned is not None and any(
             _stale(decoded(s), rest_of(t)[1], owned) for s, t in set(zip(segment, tail)) if rest_of(t)[1] is not None
         ):
