@@ -224,7 +224,11 @@ def _serve(conn, acting, since) -> None:
                 # Whatever escapes a job is told, never a silent exit: the supervisor is waiting for an answer.
                 watch.intact()
                 named = args[0].named() if args and isinstance(args[0], Game) else {}
-                why = capped(f"its worker failed outside any side's call: {describe_fault(err)}")
+                why = capped(
+                    str(err)  # duel's own line (a scenario gone mid-run) says it all
+                    if isinstance(err, DuelError)
+                    else f"its worker failed outside any side's call: {describe_fault(err)}"
+                )
                 answer = json.dumps({**named, "fatal": why}).encode()
             watch.intact()
             conn.send_bytes(answer)
