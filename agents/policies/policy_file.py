@@ -53,7 +53,7 @@ from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
 from duel.io.files import replacing_path, write_json
-from duel.io.read import DESCRIPTION, WEIGHTS, first_problem, read_bytes, read_json
+from duel.io.read import DESCRIPTION, WEIGHTS, first_problem, read_bytes, read_json, tensors
 
 FORMAT, VERSION = "duel-option-policy", 1
 OBSERVATION_SIZES = (OBS_SIZE, 13)
@@ -380,7 +380,7 @@ def load_weights(net: nn.Module, raw: bytes, weights: Path, described_by: Path) 
     """``net`` with the tensors ``raw`` holds (the bytes :func:`read_weights` read from ``weights`` and passed,
     loaded as data only), which must be exactly its own in names, shapes and dtypes; in eval mode."""
     try:
-        loaded = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
+        loaded = tensors(raw)
     except Exception as err:  # noqa: BLE001 - unpickling refused or a damaged zip: an unusable file
         raise PluginError(f"{weights}: not the weights {described_by.name} describes ({type(err).__name__})") from None
     if tensors_of(loaded) != tensors_of(net.state_dict()):

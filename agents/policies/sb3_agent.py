@@ -45,7 +45,7 @@ import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
 
 from duel.errors import PluginError
-from duel.io.read import SB3_DATA, VECNORMALIZE, Kind, first_problem, parse_json, read_bytes, read_json
+from duel.io.read import SB3_DATA, VECNORMALIZE, Kind, first_problem, parse_json, read_bytes, read_json, tensors
 
 ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
 POLICIES = {  # (module, class) the zip's policy_class names -> the algorithms whose MlpPolicy it is
@@ -623,7 +623,6 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     import gymnasium as gym
 
     from agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit
-    from agents.torch_threads import torch
 
     spaces = (
         gym.spaces.Box(
@@ -656,8 +655,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     try:
         if problem:
             raise ValueError(problem)
-        raw.seek(0)
-        loaded = torch.load(raw, weights_only=True, map_location="cpu")
+        loaded = tensors(raw.getvalue())
     except Exception as err:  # noqa: BLE001 - refused, damaged or a legacy format: all unusable weights
         raise _refuse(path, f"its policy.pth is not weights torch reads as data ({type(err).__name__})") from None
     if tensors_of(loaded) != expected:

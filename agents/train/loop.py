@@ -23,7 +23,6 @@ again, or are names duel ships (:func:`resumed_specs`), and what the folder reco
 from __future__ import annotations
 
 import dataclasses
-import io
 import shlex
 import sys
 import time
@@ -328,11 +327,10 @@ def resumed_specs(out: Path, recorded: dict, given: dict, names: tuple[str, ...]
 def load_state(path: Path, apply: Callable[[dict], None]) -> None:
     """Give ``apply`` a trainer's saved state (plain tensors: read through the bounded reader, loaded with
     ``weights_only``), or one line naming the file: a state that does not load, or does not fit this run."""
-    from agents.torch_threads import torch
 
     data = read.read_bytes(path, read.WEIGHTS)
     try:
-        state = torch.load(io.BytesIO(data), weights_only=True)
+        state = read.tensors(data)
     except Exception as err:  # noqa: BLE001 - zip, unpickler and torch errors alike: no state in the file
         raise read.FileFault(f"{path}: not a saved state ({type(err).__name__})") from None
     if not isinstance(state, dict):

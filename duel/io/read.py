@@ -16,6 +16,7 @@ hashes and loads that same buffer rather than opening the file again by name.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
@@ -176,6 +177,15 @@ def read_toml(path: str | Path, kind: Kind) -> dict:
         raise FileFault(f"{path}: nested too deeply for a {kind.name}") from None
 
 
+def tensors(data: bytes) -> Any:
+    """What ``torch.save`` wrote, from bytes already read (and checked) through this module: loaded as data
+    only (``weights_only``: torch's unpickler that builds tensors and plain containers and nothing else), on
+    the CPU."""
+    import torch  # here: duel runs without torch; only the learned plug-ins and the trainers read tensors
+
+    return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+
+
 Model = TypeVar("Model")
 
 
@@ -255,4 +265,5 @@ __all__ = [
     "read_model",
     "read_toml",
     "shown",
+    "tensors",
 ]
