@@ -3,7 +3,7 @@
 SB3 saves a model as a zip that unpickles on load, so a crafted file runs its
 payload on whoever loads it. The plug-ins therefore never load that zip: each
 training writes the actor beside it as plain data, which
-``torch.load(weights_only=True)`` reads without running anything, and the
+torch reads weights-only (:func:`duel.io.read.tensors`) without running anything, and the
 SB3 zip (``last.zip``) is kept for ``duel train export-policy`` of a zip one trusts.
 
 ``best.json``:

@@ -9,7 +9,7 @@ flies another. It plays either colour. As data, never code:
 | ``format`` | ``"duel-ppo-policy"``, version ``1`` |
 | ``hidden`` | hidden widths of the actor and the critic (tanh between) |
 | ``prior`` | the controller whose actions it corrects (action = prior + 2 x policy, clipped): one of :data:`agents.options.PRIORS`, or null |
-| ``weights`` | the weights file beside it and its SHA-256, read with ``torch.load(weights_only=True)`` |
+| ``weights`` | the weights file beside it and its SHA-256, read weights-only (:func:`duel.io.read.tensors`) |
 
 The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
 and heading) through the ``heading`` features of :mod:`agents.policies.features` (the

@@ -12,7 +12,7 @@ objects a zip stores as ``":serialized:"`` (the policy class, the spaces, the
 schedules), so a crafted zip would run code on it; this plug-in reads only the
 plain JSON of ``data`` (the policy class's module and name, the spaces' shape,
 bounds and dtype, the policy's settings) and the weights ``policy.pth`` with
-``torch.load(weights_only=True)``, and builds the policy itself: the
+weights-only (:func:`duel.io.read.tensors`), and builds the policy itself: the
 ``MlpPolicy`` of the five algorithms on a flat extractor. Settings that SB3
 pickles (A2C's optimizer, an ``activation_fn``) are decoded only when they are
 plain values and names from a closed list (:func:`plain_pickle`); anything else,
