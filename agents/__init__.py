@@ -7,6 +7,6 @@
 - ``agents/envs/``: the learners' views of the batch core;
 - ``agents/train/``: the trainers (``duel train ...``), one file each, on ``train/loop.py``.
 
-Nothing is imported here: ``duel --help`` loads ``agents.train.cli`` and must start without torch.
-Modules that use torch import it through :mod:`agents.torch_threads`.
+Nothing is imported here: ``duel --help`` loads ``duel_agents.train.cli`` and must start without torch.
+Modules that use torch import it through :mod:`duel_agents.torch_threads`.
 """

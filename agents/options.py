@@ -45,8 +45,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from duel_agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
 
-from agents.option_names import NAMES, REWARD_SETS, STATES  # noqa: F401 - their home; importers find them here too
 from duel.errors import PluginError
 from duel.sim.core import SIDES
 from duel.sim.observation import OBS_FIELDS, Q_M, Q_T, D
@@ -278,7 +278,11 @@ Controller = Callable[[np.ndarray, dict], np.ndarray]
 """A batched controller: (observations (n, 13), batch info) -> actions (n, 3)."""
 
 
-PRIORS = {"pursuit": "opponents.pursuit:Pursuit", "evade": "opponents.evade:Evade", "hold": "opponents.hold:Hold"}
+PRIORS = {
+    "pursuit": "duel_opponents.pursuit:Pursuit",
+    "evade": "duel_opponents.evade:Evade",
+    "hold": "duel_opponents.hold:Hold",
+}
 """The controllers a policy may correct, by name: the shipped ones whose action depends on the observation
 alone. A prior is never reset (scripted's clock and noise, random's draws would run on from game to game, and a
 policy would not fly the same from a seed), and its name is read from checkpoints, which are data: it names one

@@ -1,6 +1,6 @@
 """torch, held to duel's one thread policy (:mod:`duel.threads`) as soon as any module here uses it.
 
-Every module of ``agents`` imports torch as ``from agents.torch_threads import torch``.
+Every module of ``duel_agents`` imports torch as ``from duel_agents.torch_threads import torch``.
 """
 
 import torch

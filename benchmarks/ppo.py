@@ -19,9 +19,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from duel_agents.train.ppo import train
 from run import Load  # the benchmarks share their load, found on the path above
-
-from agents.train.ppo import train
 
 
 def main() -> None:

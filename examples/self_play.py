@@ -3,16 +3,16 @@
     .venv/bin/python examples/self_play.py --steps 200000 --out runs/self_play
 
 Both sides of every game are envs of one SB3 vector env (duel.parallel_env through SuperSuit,
-agents.envs.supersuit_vec), so the policy learns against itself as it improves.
+duel_agents.envs.supersuit_vec), so the policy learns against itself as it improves.
 """
 
 import argparse
 import subprocess
 import sys
 
+from duel_agents.envs.supersuit_vec import sb3_vec_env
 from stable_baselines3 import PPO
 
-from agents.envs.supersuit_vec import sb3_vec_env
 from duel.threads import set_threads, threads
 
 # torch and numba on one thread unless DUEL_THREADS says more: a thread that shares a busy core waits on it at

@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from duel_agents.options import NAMES
+from duel_agents.policies.option_agent import default_checkpoint
+from duel_agents.policies.policy_file import load_policy_file
+from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
+from duel_agents.policies.selector import load_selector
 
 import duel
-from agents.options import NAMES
-from agents.policies.option_agent import default_checkpoint
-from agents.policies.policy_file import load_policy_file
-from agents.policies.ppo_agent import load_policy as load_ppo_policy
-from agents.policies.selector import load_selector
 from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -136,12 +136,12 @@ def test_a_selector_pointing_at_an_option_whose_prior_is_code_is_refused(tmp_pat
 
 
 def test_a_selector_s_options_are_checked_before_anything_is_built(tmp_path, monkeypatch):
-    import agents.policies.selector
+    import duel_agents.policies.selector
 
     marker, priors = _evil_priors(tmp_path)
     folder = _selector_over(tmp_path, lambda best: _edit(best, prior=priors[1]))
     monkeypatch.setattr(
-        agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
+        duel_agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
     )
     with pytest.raises(PluginError, match=re.escape(f"(prior {priors[1]!r} is none of evade, hold, pursuit")):
         load_selector(folder)
@@ -206,14 +206,14 @@ def _selector(tmp_path: Path, source: str = "selector") -> Path:
     ],
 )
 def test_every_field_of_a_selector_description_is_checked_first(tmp_path, monkeypatch, change, field):
-    import agents.policies.selector
+    import duel_agents.policies.selector
 
     folder = _selector(tmp_path)
     _edit(folder / "selector.json", **change)
     # refused from the JSON alone: no other file opened (no option's, no weights), no network built
     _never_opened(monkeypatch, *(path for path in tmp_path.rglob("*") if path.name != "selector.json"))
     monkeypatch.setattr(
-        agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
+        duel_agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
     )
     with pytest.raises(PluginError, match=re.escape(f"{folder}/selector.json: {field}")):
         load_selector(folder)

@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 import pytest
+from duel_agents.train.egreedy import train
 
 import duel
-from agents.train.egreedy import train
 from duel.errors import DuelError
 
 

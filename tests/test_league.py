@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from duel_agents.train import league, ppo
+from duel_agents.train.selector import train as train_selector
 
 import duel
-from agents.train import league, ppo
-from agents.train.selector import train as train_selector
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 

@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from duel_agents.envs.supersuit_vec import sb3_vec_env
+from duel_agents.options import NAMES
+from duel_agents.policies.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
+from duel_agents.policies.policy_file import load_policy_file
+from duel_agents.train.sac_option import task_score
 
 import duel
-from agents.envs.supersuit_vec import sb3_vec_env
-from agents.options import NAMES
-from agents.policies.option_agent import CHECKPOINTS, default_checkpoint, load_checkpoint, load_policy
-from agents.policies.policy_file import load_policy_file
-from agents.train.sac_option import task_score
 from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,8 +141,8 @@ def _edit(folder: Path, **changes) -> None:
 
 
 def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_path):
-    from agents.policies.option_agent import OptionPolicy
-    from agents.train.sac_option import train
+    from duel_agents.policies.option_agent import OptionPolicy
+    from duel_agents.train.sac_option import train
 
     train(
         "QP",
@@ -182,11 +182,10 @@ def test_training_refuses_unknown_names(args, message, tmp_path):
 
 
 def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
+    from duel_agents.envs.option_env import OptionVecEnv
+    from duel_agents.policies.option_agent import OptionPolicy
+    from duel_agents.train.sac_option import train
     from stable_baselines3 import SAC
-
-    from agents.envs.option_env import OptionVecEnv
-    from agents.policies.option_agent import OptionPolicy
-    from agents.train.sac_option import train
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
     first = train(
@@ -260,7 +259,7 @@ def test_ctrl_c_saves_and_exits(tmp_path):
 
 
 def mean_q_m(policy, games=32, steps=150):
-    from agents.envs.option_env import OptionGames
+    from duel_agents.envs.option_env import OptionGames
 
     env = OptionGames("QP", games, opponent="hold", seed=123)
     env.reset()
@@ -308,8 +307,8 @@ def test_supersuit_path_trains_a_shared_policy():
 
 
 def test_rule_option_switches_only_when_the_running_option_ends():
-    from agents.options import NAMES, option_observation, situation
-    from agents.policies.hierarchy import RuleOption
+    from duel_agents.options import NAMES, option_observation, situation
+    from duel_agents.policies.hierarchy import RuleOption
 
     agent = duel.load_agent("rule_option")
     assert isinstance(agent, RuleOption)
@@ -363,10 +362,9 @@ def test_an_option_flying_blue_reads_reds_attitude():
 
 
 def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
+    from duel_agents.envs.option_env import OptionVecEnv
+    from duel_agents.train.sac_option import demonstrate, plugin_policy
     from stable_baselines3 import SAC
-
-    from agents.envs.option_env import OptionVecEnv
-    from agents.train.sac_option import demonstrate, plugin_policy
 
     env = OptionVecEnv("QP", 8, seed=3)
     model = SAC("MlpPolicy", env, buffer_size=1000, seed=0, device="cpu")
@@ -384,7 +382,7 @@ def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
 
 
 def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, monkeypatch):
-    import agents.train.sac_option as training
+    import duel_agents.train.sac_option as training
 
     met = []
     real_task_score = training.task_score
@@ -401,7 +399,8 @@ def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, mon
 
 
 def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_path):
-    from agents.train.sac_option import train
+    from duel_agents.train.sac_option import train
+
     from duel.errors import DuelError
 
     provenance = train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, demo_steps=64, progress=False)
@@ -420,7 +419,7 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
 
 
 def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
-    from agents.train.sac_option import train
+    from duel_agents.train.sac_option import train
 
     train(
         "QP",
@@ -440,7 +439,8 @@ def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
 
 def test_a_scenarios_wider_cone_reaches_the_hierarchy_that_judges_the_zone():
     """A q_max_deg = 30 scenario: rule_option decides by the 30° cone the game judges, not the default 20°."""
-    from agents.options import situation
+    from duel_agents.options import situation
+
     from duel.sim.rules import Rules
 
     wide, default = Rules(q_max_deg=30.0), Rules()

@@ -6,11 +6,11 @@ import re
 import gymnasium
 import numpy as np
 import pytest
+from duel_agents.envs.option_env import OptionEnv, OptionGames, OptionVecEnv, SituationStarts, _observe_red
+from duel_agents.options import NAMES, OPTIONS, get_option, load_prior, situation, terms, with_prior
 from stable_baselines3.common.env_checker import check_env
 
 import duel
-from agents.envs.option_env import OptionEnv, OptionGames, OptionVecEnv, SituationStarts, _observe_red
-from agents.options import NAMES, OPTIONS, get_option, load_prior, situation, terms, with_prior
 from duel.errors import PluginError
 
 
@@ -208,7 +208,7 @@ def test_a_correction_can_turn_a_prior_at_full_rate_the_other_way():
 
 
 def test_task_score_names_the_episodes_lost_at_once():
-    from agents.train.sac_option import task_score
+    from duel_agents.train.sac_option import task_score
 
     pursuit, holding = task_score("SC", "pursuit", episodes=60), task_score("SC", "hold", episodes=60)
     assert len(pursuit["quick_failures"]) <= 60 - pursuit["successes"]
@@ -219,7 +219,7 @@ def test_task_score_names_the_episodes_lost_at_once():
 
 
 def test_an_option_reads_the_opponents_attitude_from_either_kind_of_info():
-    from agents.options import option_observation
+    from duel_agents.options import option_observation
 
     obs = np.zeros((1, 13))
     one_game = {"red": {"theta": 0.1, "phi": 0.2}, "blue": {"theta": 0.3, "phi": 0.4}}
@@ -231,9 +231,8 @@ def test_an_option_reads_the_opponents_attitude_from_either_kind_of_info():
 
 def test_heading_features_give_the_opponents_flight_direction_in_our_frame():
     import torch
-
-    from agents.envs.option_env import observation_space
-    from agents.policies.features import OptionFeatures
+    from duel_agents.envs.option_env import observation_space
+    from duel_agents.policies.features import OptionFeatures
 
     obs = torch.zeros(1, 15)
     obs[0, 9] = math.radians(90.0)  # we fly east

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from duel_opponents.scripted import Scripted
 
 import duel
 from duel.arena.evaluate import evaluate
@@ -9,7 +10,6 @@ from duel.arena.play import play_game
 from duel.errors import PluginError
 from duel.plugins import AgentSpec, load_agent, parse_spec, registered
 from duel.sim.seeds import game_seeds
-from opponents.scripted import Scripted
 
 BAD_AGENTS = """
 import numpy as np
@@ -55,12 +55,12 @@ def bad_file(tmp_path):
 
 def test_shipped_opponents_are_registered_through_entry_points():
     assert {"hold", "random", "scripted", "pursuit", "evade"} <= set(registered())
-    assert registered()["scripted"] == "opponents.scripted:Scripted"
+    assert registered()["scripted"] == "duel_opponents.scripted:Scripted"
 
 
 def test_load_by_name_module_and_file():
     assert type(load_agent("scripted")) is Scripted
-    assert type(load_agent("opponents.scripted:Scripted")) is Scripted
+    assert type(load_agent("duel_opponents.scripted:Scripted")) is Scripted
     assert type(load_agent("opponents/scripted.py:Scripted")).__name__ == "Scripted"
     assert type(duel.load_agent("examples/weave.py:Weave")).__name__ == "Weave"
 
@@ -82,8 +82,8 @@ def test_inline_parameters_are_toml_literals():
             "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
             "option-QP, option-SC, pg_option, pg_option_paper, pursuit, random, rule_option, sb3, scripted",
         ),
-        ("opponents.nosuch:X", "no module named 'opponents.nosuch'"),
-        ("opponents.scripted:Nosuch", "module opponents.scripted has no attribute 'Nosuch'"),
+        ("duel_opponents.nosuch:X", "no module named 'duel_opponents.nosuch'"),
+        ("duel_opponents.scripted:Nosuch", "module duel_opponents.scripted has no attribute 'Nosuch'"),
         ("missing/file.py:X", "missing/file.py: no such file"),
         ("scripted[wings=2]", "bad parameters {'wings': 2}"),
         ("scripted[noise]", "parameter 'noise' is not key=value"),

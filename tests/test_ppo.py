@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 import torch
+from duel_agents.policies.ppo_agent import load_policy
+from duel_agents.train.ppo import Games, gae, make_config, train
 
 import duel
-from agents.policies.ppo_agent import load_policy
-from agents.train.ppo import Games, gae, make_config, train
 from duel.cli import main
 from duel.errors import DuelError, PluginError
 
@@ -148,7 +148,8 @@ def test_resume_of_another_trainers_folder_or_a_fresh_run_over_one_is_refused(tm
 
 
 def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_command():
-    from agents.policies.ppo_agent import CHECKPOINT
+    from duel_agents.policies.ppo_agent import CHECKPOINT
+
     from duel.arena.evaluate import evaluate
 
     provenance = json.loads((CHECKPOINT / "provenance.json").read_text())
@@ -164,7 +165,7 @@ def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_comman
 
 
 def test_an_option_task_pays_the_options_reward_and_restarts_a_game_whose_option_ended():
-    from agents.options import get_option, situation, terms
+    from duel_agents.options import get_option, situation, terms
 
     sc = get_option("SC")
     games = Games(make_config("smoke", task="SC", opponent="scripted", games=128, shaping="none"), seed=3)
@@ -189,8 +190,8 @@ def test_an_option_task_pays_the_options_reward_and_restarts_a_game_whose_option
 
 
 def test_a_hierarchy_flies_a_ppo_option_as_flat_ppo_flies_the_same_policy(tmp_path):
-    from agents.policies.hierarchy import Hierarchy
-    from agents.policies.ppo_agent import FlatPPO
+    from duel_agents.policies.hierarchy import Hierarchy
+    from duel_agents.policies.ppo_agent import FlatPPO
 
     train(
         None,
@@ -214,8 +215,8 @@ def test_a_hierarchy_flies_a_ppo_option_as_flat_ppo_flies_the_same_policy(tmp_pa
 
 
 def test_visited_starts_are_states_met_in_play_in_the_options_situation():
-    from agents.envs.option_env import VisitedStarts, _observe_red
-    from agents.options import get_option, situation
+    from duel_agents.envs.option_env import VisitedStarts, _observe_red
+    from duel_agents.options import get_option, situation
 
     ag = get_option("AG")
     starts = VisitedStarts(ag, "pursuit", ["scripted"], ["training"], games=16)

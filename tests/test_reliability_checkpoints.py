@@ -18,17 +18,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from duel_agents.options import NAMES
+from duel_agents.policies import policy_file
+from duel_agents.policies.option_agent import default_checkpoint
+from duel_agents.policies.policy_file import load_policy_file
+from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
+from duel_agents.policies.sb3_agent import SB3Agent
+from duel_agents.policies.selector import load_selector
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import duel
-from agents.options import NAMES
-from agents.policies import policy_file
-from agents.policies.option_agent import default_checkpoint
-from agents.policies.policy_file import load_policy_file
-from agents.policies.ppo_agent import load_policy as load_ppo_policy
-from agents.policies.sb3_agent import SB3Agent
-from agents.policies.selector import load_selector
 from duel.errors import DuelError, PluginError
 from duel.io.read import DESCRIPTION
 from tests.test_checkpoints import CHECKPOINTS, ROOT, _copy, _crafted, _edit
@@ -98,7 +98,7 @@ def test_a_dict_key_nested_300000_deep_is_one_line_not_a_crash(ppo_zip, tmp_path
 
 
 def test_containers_deeper_than_the_cap_are_refused_before_they_are_built(ppo_zip, tmp_path):
-    from agents.policies.sb3_agent import PICKLE_DEPTH, plain_pickle
+    from duel_agents.policies.sb3_agent import PICKLE_DEPTH, plain_pickle
 
     def in_a_dict(depth: int) -> bytes:  # {"x": ((...(0,)...),)}, the tuples depth deep, the dict one more
         return b"\x80\x04}\x8c\x01xK\x00" + b"\x85" * depth + b"s."
@@ -128,7 +128,7 @@ def _nested_tuple(depth: int):
     ids=["tuple", "class", "list"],
 )
 def test_a_dict_key_is_a_plain_value_or_refused(raw):
-    from agents.policies.sb3_agent import plain_pickle
+    from duel_agents.policies.sb3_agent import plain_pickle
 
     with pytest.raises(ValueError, match="a dict key that is not a string, number, boolean or null"):
         plain_pickle(raw)
@@ -137,7 +137,7 @@ def test_a_dict_key_is_a_plain_value_or_refused(raw):
 
 
 def test_a_container_filled_once_placed_or_holding_itself_is_refused():
-    from agents.policies.sb3_agent import plain_pickle
+    from duel_agents.policies.sb3_agent import plain_pickle
 
     looped = []
     looped.append(looped)

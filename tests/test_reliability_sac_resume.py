@@ -15,10 +15,10 @@ import cloudpickle
 import numpy as np
 import pytest
 import torch
+from duel_agents.train.sac_option import MOST_REPLAY, REPLAY, STATE, train
 from stable_baselines3 import SAC
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from agents.train.sac_option import MOST_REPLAY, REPLAY, STATE, train
 from duel.errors import DuelError
 
 TINY = dict(n_envs=4, learning_starts=16, eval_episodes=2, buffer_size=1000)

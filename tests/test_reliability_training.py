@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from duel_agents.train import league, ppo, selector
+from duel_agents.train.config import setting
+from duel_agents.train.loop import PROVENANCE, Run, load_state, resumed_specs, shipped_agents
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agents.train import league, ppo, selector
-from agents.train.config import setting
-from agents.train.loop import PROVENANCE, Run, load_state, resumed_specs, shipped_agents
 from duel.errors import DuelError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,7 +98,7 @@ def test_a_selector_resume_never_loads_a_plug_in_its_provenance_names(tmp_path):
 
 
 def test_an_option_resume_never_loads_a_plug_in_its_provenance_names(tmp_path):
-    from agents.train import sac_option
+    from duel_agents.train import sac_option
 
     spec, marker = evil(tmp_path)
     out = tmp_path / "QP"
@@ -124,7 +124,7 @@ def test_a_resume_takes_a_plug_in_again_from_its_command_line_or_duel_s_own_by_n
 
 
 def test_a_pipeline_resume_gives_each_stage_its_plug_ins_again():
-    from agents.train.pipeline import LEAGUE_OPTION, _resuming
+    from duel_agents.train.pipeline import LEAGUE_OPTION, _resuming
 
     assert _resuming({**LEAGUE_OPTION, "steps": 8}, ppo.SPECS) == {
         "opponent": "league",
@@ -191,7 +191,7 @@ def test_a_selector_state_with_a_count_or_return_out_of_bounds_is_one_line(tmp_p
 
 
 def test_a_pipeline_provenance_out_of_type_is_one_line(tmp_path):
-    from agents.train.pipeline import run_pipeline
+    from duel_agents.train.pipeline import run_pipeline
 
     out = tmp_path / "run"
     out.mkdir()
@@ -322,7 +322,7 @@ def _resume_selector(out: Path) -> None:
 
 
 def _resume_option(out: Path) -> None:
-    from agents.train import sac_option
+    from duel_agents.train import sac_option
 
     _, _, _, _, config = sac_option._resolve(
         "QP", out, True, dict(preset=None, reward_set=None, opponent=None, prior=None),
@@ -390,7 +390,8 @@ def test_a_file_past_its_kind_s_size_is_refused_before_it_is_read(tmp_path, name
 def test_every_trainer_s_settings_schema_types_and_bounds_each_field():
     from dataclasses import dataclass
 
-    from agents.train.loop import settings_schema
+    from duel_agents.train.loop import settings_schema
+
     from duel.io.read import PROVENANCE as KIND
     from duel.io.read import checked
 

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from duel_agents.envs.selector_env import FAILURE_RETURN, ChooserGames, episode_return
+from duel_agents.options import NAMES, OPTION_STEPS, option_ends, option_observation
+from duel_agents.policies.hierarchy import Hierarchy, rule_chooser
+from duel_agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
+from duel_agents.train.selector import option_paths, reinforce_loss
 
 import duel
-from agents.envs.selector_env import FAILURE_RETURN, ChooserGames, episode_return
-from agents.options import NAMES, OPTION_STEPS, option_ends, option_observation
-from agents.policies.hierarchy import Hierarchy, rule_chooser
-from agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
-from agents.train.selector import option_paths, reinforce_loss
 from duel.arena.evaluate import evaluate, play_batch, play_many
 from duel.errors import PluginError
 from duel.plugins import BatchPlayer
@@ -348,7 +348,8 @@ TINY_SELECTOR = {
 
 
 def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
-    from agents.train.pipeline import run_pipeline
+    from duel_agents.train.pipeline import run_pipeline
+
     from duel.errors import DuelError
 
     tiny, settings = TINY_OPTIONS, TINY_SELECTOR
@@ -365,8 +366,8 @@ def test_pipeline_trains_options_then_a_selector_that_pg_option_flies(tmp_path):
 
 
 def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest(tmp_path):
-    from agents.train.pipeline import run_pipeline
-    from agents.train.sac_option import train
+    from duel_agents.train.pipeline import run_pipeline
+    from duel_agents.train.sac_option import train
 
     tiny, selector = TINY_OPTIONS, TINY_SELECTOR
     # The QP stage cut at 32 of its 64 steps, before any other stage ran: its folder holds last.zip.
@@ -383,8 +384,8 @@ def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest
 
 
 def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
-    from agents.options import WITH_FLAT
-    from agents.train.pipeline import run_pipeline
+    from duel_agents.options import WITH_FLAT
+    from duel_agents.train.pipeline import run_pipeline
 
     small = {
         "steps": 8192,
@@ -447,8 +448,8 @@ def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scr
 
 
 def test_shipped_selectors_provenance_names_their_commands_and_options():
-    from agents.options import WITH_FLAT
-    from agents.policies.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
+    from duel_agents.options import WITH_FLAT
+    from duel_agents.policies.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
 
     provenance = json.loads((PAPER_SELECTOR / "provenance.json").read_text())
     assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
@@ -475,8 +476,8 @@ def test_shipped_egreedy_option_still_scores():
 def test_a_boolean_setting_is_a_switch_and_also_takes_the_provenance_spelling():
     import argparse
 
-    from agents.train.config import add_flags, overrides
-    from agents.train.selector import SelectorConfig
+    from duel_agents.train.config import add_flags, overrides
+    from duel_agents.train.selector import SelectorConfig
 
     parser = argparse.ArgumentParser()
     add_flags(parser, SelectorConfig)
@@ -509,7 +510,7 @@ def test_a_sampling_selector_plays_the_same_game_from_the_same_seed():
 
 
 def test_ppo_over_options_trains_a_selector_with_a_value_head(tmp_path):
-    from agents.train.selector import train
+    from duel_agents.train.selector import train
 
     out = tmp_path / "ppo"
     record = train(

@@ -632,8 +632,7 @@ def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_p
 
 def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tmp_path):
     import torch
-
-    from agents.policies.ppo_agent import load_policy, save_policy
+    from duel_agents.policies.ppo_agent import load_policy, save_policy
 
     net, meta = load_policy(ROOT / "agents" / "checkpoints" / "PPO")
     folder = tmp_path / "ppo"

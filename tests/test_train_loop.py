@@ -1,12 +1,12 @@
-"""agents.train.loop.Run: the run loop every trainer stands on."""
+"""duel_agents.train.loop.Run: the run loop every trainer stands on."""
 
 import json
 from dataclasses import dataclass
 
 import pytest
+from duel_agents.train.config import setting
+from duel_agents.train.loop import Run
 
-from agents.train.config import setting
-from agents.train.loop import Run
 from duel.errors import UserInterrupt
 
 
@@ -55,7 +55,7 @@ def test_ctrl_c_saves_the_last_state_and_the_provenance_and_a_resume_goes_on(tmp
 
 
 def test_egreedy_trains_on_the_loop(tmp_path):
-    from agents.train.egreedy import train
+    from duel_agents.train.egreedy import train
 
     record = train("fast", 0, tmp_path / "eg", progress=False, episodes=20, games=8, eval_every=10, eval_games=4)
     assert record["trainer"] == "egreedy" and record["episodes"] >= 20 and len(record["evaluations"]) == 2

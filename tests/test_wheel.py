@@ -45,7 +45,11 @@ def test_a_wheel_installed_outside_the_repository_plays_and_evaluates(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     duel = str(venv / "bin" / "duel")
     where = subprocess.run(
-        [str(venv / "bin" / "python"), "-c", "import duel, agents; print(duel.__file__, agents.__file__)"],
+        [
+            str(venv / "bin" / "python"),
+            "-c",
+            "import duel, duel_agents, duel_opponents; print(duel.__file__, duel_agents.__file__, duel_opponents.__file__)",
+        ],
         cwd=away,
         env=env,
         capture_output=True,

@@ -1,2 +1,2 @@
-"""The learners' envs: one option's task (:mod:`agents.envs.option_env`), the selector's semi-Markov view of a
-game (:mod:`agents.envs.selector_env`) and SuperSuit's vector env over the ParallelEnv, each on the batch core."""
+"""The learners' envs: one option's task (:mod:`duel_agents.envs.option_env`), the selector's semi-Markov view of a
+game (:mod:`duel_agents.envs.selector_env`) and SuperSuit's vector env over the ParallelEnv, each on the batch core."""

@@ -10,12 +10,12 @@ Two faces sit on it:
 
 | | |
 |---|---|
-| observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`agents.policies.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
-| action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus twice this one, clipped (:func:`agents.options.with_prior`) |
-| reward | the option's per-step reward (:mod:`agents.options`), ``corrected`` or ``paper`` set; ``corrected`` sizes its terminal values for the discount ``gamma`` the learner uses |
+| observation | red's eq. 8 13-vector, then blue's pitch and heading (15 numbers, physical units; :data:`duel_agents.options.OBS_SIZE`); the policy's first layer picks its state from it (:mod:`duel_agents.policies.features`: the paper's eq. 6 9-vector, the same read in red's own frame, or that and blue's flight direction) |
+| action | ``Box(-1, 1, (3,))``, as in the game; with a prior (``prior="pursuit"``) red flies the prior's action plus twice this one, clipped (:func:`duel_agents.options.with_prior`) |
+| reward | the option's per-step reward (:mod:`duel_agents.options`), ``corrected`` or ``paper`` set; ``corrected`` sizes its terminal values for the discount ``gamma`` the learner uses |
 | start | a start in the option's situation: candidates drawn from the three paper scenarios (±1000 m) and from random geometry, kept when they are the option's |
 | termination | the option's success or failure, or the game ending (capture, collision, ground) |
-| truncation | 500 steps (:data:`agents.options.OPTION_STEPS`) |
+| truncation | 500 steps (:data:`duel_agents.options.OPTION_STEPS`) |
 | info | ``success`` and ``failure`` of the option at the episode's end, ``outcome`` of the game |
 """
 
@@ -26,10 +26,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
-import duel
-import duel.envs.env
-from agents.options import (
+from duel_agents.options import (
     GAMMA,
     NAMES,
     OBS_SIZE,
@@ -41,6 +38,9 @@ from agents.options import (
     option_observation,
     with_prior,
 )
+
+import duel
+import duel.envs.env
 from duel.envs.sb3 import OneProcessVecEnv
 from duel.plugins import BatchPlayer
 from duel.sim.core import Core

@@ -1,7 +1,7 @@
 """The semi-Markov view of whole games that an option chooser learns from (paper §3.2).
 
 :class:`ChooserGames` plays n games at once on :func:`duel.batch_env`: red is
-the hierarchy (:class:`agents.policies.hierarchy.Hierarchy`, the four options batched
+the hierarchy (:class:`duel_agents.policies.hierarchy.Hierarchy`, the four options batched
 in torch) with the chooser being trained, blue a plug-in or a mix of them.
 Each :meth:`ChooserGames.step` reports the decision points (the option
 observation, the option chosen, the game's clock) and the games that ended,
@@ -30,10 +30,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from duel_agents.options import FLAT, OPTIONS, option_names, terms
+from duel_agents.policies.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 
 import duel
-from agents.options import FLAT, OPTIONS, option_names, terms
-from agents.policies.hierarchy import Chooser, Hierarchy, OptionSet, take_info
 from duel.arena.standings import DRAW, LOSS, WIN
 from duel.plugins import BatchPlayer
 from duel.sim.rules import Outcome
@@ -41,7 +41,7 @@ from duel.sim.scenario import MixedStarts
 from duel.sim.seeds import agent_seed
 
 if TYPE_CHECKING:  # the league's player is handed in by its trainer; an env imports no trainer
-    from agents.train.league import LeagueOpponents
+    from duel_agents.train.league import LeagueOpponents
 
 FAILURE_RETURN = -3.0
 """Eq. 9: the return of every decision of an episode that did not capture."""

@@ -4,7 +4,7 @@ Both sides become envs of one vector env, so one SB3 model plays red and blue
 at once (parameter sharing)::
 
     from stable_baselines3 import PPO
-    from agents.envs.supersuit_vec import sb3_vec_env
+    from duel_agents.envs.supersuit_vec import sb3_vec_env
 
     venv = sb3_vec_env(copies=4, scenario="training", step_reward=my_reward)  # 8 envs: 4 games x 2 sides
     PPO("MlpPolicy", venv, seed=0).learn(50_000)

@@ -1,5 +1,5 @@
 """What an option policy sees: the eq. 8 13-vector and the opponent's pitch and heading
-(:data:`agents.options.OBS_SIZE`), turned into features inside the network.
+(:data:`duel_agents.options.OBS_SIZE`), turned into features inside the network.
 
 The envs hand out physical units (rules §5); this first layer of every option
 policy makes features of order one. Being part of the network, it is saved with
@@ -24,10 +24,10 @@ from __future__ import annotations
 import math
 
 import gymnasium as gym
+from duel_agents.options import OBS_SIZE, STATES
+from duel_agents.torch_threads import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from agents.options import OBS_SIZE, STATES
-from agents.torch_threads import torch
 from duel.sim.observation import META_STATE_INDEX, PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Z_M, Z_T, D, V
 
 # eq. 6 order: [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t]

@@ -17,9 +17,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
+from duel_agents.options import NAMES
 from pydantic import BaseModel, ConfigDict, Field
 
-from agents.options import NAMES
 from duel.errors import PluginError
 from duel.io.read import DESCRIPTION, SELECTOR, read_model
 

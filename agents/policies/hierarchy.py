@@ -2,7 +2,7 @@
 
 :class:`Hierarchy` plays any number of games at once. Each game runs one
 option until it succeeds, fails or has run 500 steps, checked every step (the
-paper's "delay selection", :func:`agents.options.option_ends`), and only then
+paper's "delay selection", :func:`duel_agents.options.option_ends`), and only then
 asks its chooser for the next one. Its per-game state is two arrays,
 ``running`` (the option's index, -1 before the first choice) and ``steps``
 (how long it has run), so one game restarting never touches another's.
@@ -15,7 +15,7 @@ handed to the options too) and their rows of the info. Three ship:
 | plug-in | chooser |
 |---|---|
 | ``rule_option`` | the expert rules: the option whose situation we are in |
-| ``pg_option`` | the policy-gradient selector (:mod:`agents.policies.selector`) |
+| ``pg_option`` | the policy-gradient selector (:mod:`duel_agents.policies.selector`) |
 | ``egreedy_option`` | SMDP Q-learning over options, greedy at play time |
 """
 
@@ -24,8 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-
-from agents.options import (
+from duel_agents.options import (
     NAMES,
     OBS_SIZE,
     OPTION_STEPS,
@@ -36,8 +35,9 @@ from agents.options import (
     side_index,
     situation,
 )
-from agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
-from agents.policies.policy_file import policy_files
+from duel_agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
+from duel_agents.policies.policy_file import policy_files
+
 from duel.sim.rules import Rules
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]

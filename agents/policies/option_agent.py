@@ -3,7 +3,7 @@ one learned option flown for the whole game.
 
 ``duel run --red option-QP --blue scripted`` loads the shipped policy
 (``agents/checkpoints/QP/best.json`` and its weights, data only: see
-:mod:`agents.policies.policy_file`); ``option-QP[checkpoint=path/to/best.json]`` (or the
+:mod:`duel_agents.policies.policy_file`); ``option-QP[checkpoint=path/to/best.json]`` (or the
 folder holding it) loads another. The agent's ``option`` attribute names the
 option, so every recorded game shows it on the option timeline.
 """
@@ -14,21 +14,21 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3 import SAC
-
-from agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from agents.policies.policy_file import (
+from duel_agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
+from duel_agents.policies.policy_file import (
     OBSERVATION_SIZES,
     check_policy_file,
     load_policy_file,
     policy_files,
     read_description,
 )
-from agents.policies.ppo_agent import FORMAT as PPO_FORMAT
-from agents.policies.ppo_agent import PPODescription
-from agents.policies.ppo_agent import load_policy as load_ppo_policy
-from agents.policies.ppo_agent import net_of as ppo_net
-from agents.torch_threads import torch
+from duel_agents.policies.ppo_agent import FORMAT as PPO_FORMAT
+from duel_agents.policies.ppo_agent import PPODescription
+from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
+from duel_agents.policies.ppo_agent import net_of as ppo_net
+from duel_agents.torch_threads import torch
+from stable_baselines3 import SAC
+
 from duel.errors import PluginError
 from duel.io.read import DESCRIPTION, read_json
 
@@ -44,7 +44,7 @@ def load_checkpoint(path: str | Path) -> SAC:
     """A saved SB3 model, for ``duel train export-policy``, or one line naming the file and the fault.
 
     It unpickles: only for the zips a training of one's own wrote. Playing loads :func:`load_policy`, and
-    ``--resume`` reads ``last_state.pt`` (:mod:`agents.train.sac_option`), neither ever this.
+    ``--resume`` reads ``last_state.pt`` (:mod:`duel_agents.train.sac_option`), neither ever this.
     """
     path = Path(path)
     if not path.is_file():
@@ -70,7 +70,7 @@ class OptionPolicy:
     Called with observations (k, 13), the info of their games (batch or single)
     and our side (0 red, 1 blue). ``actor`` maps option observations (k, reads)
     to actions; ``prior`` names the shipped controller it corrects (one of
-    :data:`agents.options.PRIORS`: pursuit, evade, hold), or is None for none.
+    :data:`duel_agents.options.PRIORS`: pursuit, evade, hold), or is None for none.
     """
 
     def __init__(self, actor, reads: int, prior: str | None = None):
@@ -120,7 +120,7 @@ def is_ppo_option(path: Path) -> bool:
 
 
 def check_option_file(path: str | Path) -> None:
-    """An option's description and weights checked (:mod:`agents.policies.policy_file`), nothing built or loaded."""
+    """An option's description and weights checked (:mod:`duel_agents.policies.policy_file`), nothing built or loaded."""
     path = option_file(path)
     if is_ppo_option(path):
         read_description(path, PPODescription, ppo_net)

@@ -13,9 +13,9 @@ SB3 zip (``last.zip``) is kept for ``duel train export-policy`` of a zip one tru
 | ``format`` | ``"duel-option-policy"``, version ``1`` |
 | ``task`` | the option (AG, QE, SC, QP) or FLAT |
 | ``observation_size`` | 15, or 13 for a policy that reads the eq. 8 vector alone |
-| ``state`` | the features it reads (:mod:`agents.policies.features`) |
+| ``state`` | the features it reads (:mod:`duel_agents.policies.features`) |
 | ``net_arch`` | hidden widths of the actor (ReLU between) |
-| ``prior`` | the controller whose actions it corrects (one of :data:`agents.options.PRIORS`), or null |
+| ``prior`` | the controller whose actions it corrects (one of :data:`duel_agents.options.PRIORS`), or null |
 | ``weights`` | the weights file, beside it, and its SHA-256 |
 
 The network is the SAC actor's deterministic path: features, the hidden
@@ -36,6 +36,9 @@ from typing import Annotated, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from duel_agents.options import OBS_SIZE, STATES, TASKS, prior_problem
+from duel_agents.policies.features import OptionFeatures
+from duel_agents.torch_threads import torch
 from pydantic import (
     BaseModel,
     BeforeValidator,
@@ -47,9 +50,6 @@ from pydantic import (
 )
 from torch import nn
 
-from agents.options import OBS_SIZE, STATES, TASKS, prior_problem
-from agents.policies.features import OptionFeatures
-from agents.torch_threads import torch
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
 from duel.io.files import replacing_path, write_json

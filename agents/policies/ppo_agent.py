@@ -1,4 +1,4 @@
-"""``flat_ppo``: one PPO policy for the whole game, trained on the batch core (:mod:`agents.train.ppo`).
+"""``flat_ppo``: one PPO policy for the whole game, trained on the batch core (:mod:`duel_agents.train.ppo`).
 
 ``duel run --red flat_ppo --blue pursuit`` flies the shipped policy
 (``agents/checkpoints/PPO/policy.json`` and its weights); ``flat_ppo[checkpoint=DIR]``
@@ -8,11 +8,11 @@ flies another. It plays either colour. As data, never code:
 |---|---|
 | ``format`` | ``"duel-ppo-policy"``, version ``1`` |
 | ``hidden`` | hidden widths of the actor and the critic (tanh between) |
-| ``prior`` | the controller whose actions it corrects (action = prior + 2 x policy, clipped): one of :data:`agents.options.PRIORS`, or null |
+| ``prior`` | the controller whose actions it corrects (action = prior + 2 x policy, clipped): one of :data:`duel_agents.options.PRIORS`, or null |
 | ``weights`` | the weights file beside it and its SHA-256, read weights-only (:func:`duel.io.read.tensors`) |
 
 The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
-and heading) through the ``heading`` features of :mod:`agents.policies.features` (the
+and heading) through the ``heading`` features of :mod:`duel_agents.policies.features` (the
 opponent in our own frame), normalised by running statistics kept with the
 weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
 """
@@ -24,11 +24,9 @@ from typing import Annotated, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from torch import nn
-
-from agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
-from agents.policies.features import OptionFeatures
-from agents.policies.policy_file import (
+from duel_agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
+from duel_agents.policies.features import OptionFeatures
+from duel_agents.policies.policy_file import (
     Fields,
     Weights,
     equal,
@@ -40,7 +38,8 @@ from agents.policies.policy_file import (
     widths_rule,
     write_description,
 )
-from agents.torch_threads import torch
+from duel_agents.torch_threads import torch
+from torch import nn
 
 FORMAT, VERSION = "duel-ppo-policy", 1
 CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "PPO"

@@ -621,8 +621,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
     # torch loads only once a model's file has passed its checks: a bad file is refused without it.
     import gymnasium as gym
-
-    from agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit
+    from duel_agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit
 
     spaces = (
         gym.spaces.Box(

@@ -2,15 +2,15 @@
 
 The selector is a small torch network: the option observation (the eq. 8
 13-vector and the opponent's pitch and heading, as the options read it) goes
-through the options' own feature layer (:mod:`agents.policies.features`) and two hidden
+through the options' own feature layer (:mod:`duel_agents.policies.features`) and two hidden
 layers to one logit per option, a softmax over AG, QE, SC, QP (and FLAT, a
 whole-game policy, when the selector has a fifth option). It is asked only
-when the running option has terminated (:class:`agents.policies.hierarchy.Hierarchy`).
+when the running option has terminated (:class:`duel_agents.policies.hierarchy.Hierarchy`).
 
 | | |
 |---|---|
 | input | option observation (15,), physical units; features of order one inside the network |
-| output | logits (4,) over :data:`agents.options.NAMES` (or 5, over :data:`agents.options.WITH_FLAT`); training samples, play takes the most probable (``greedy``, the default) or samples too (``sample``) |
+| output | logits (4,) over :data:`duel_agents.options.NAMES` (or 5, over :data:`duel_agents.options.WITH_FLAT`); training samples, play takes the most probable (``greedy``, the default) or samples too (``sample``) |
 | checkpoint | a folder: ``selector.pt`` (the weights, a plain tensor dict) and ``selector.json`` (layout, options) |
 
 ``selector.json`` names the option checkpoints the selector was trained
@@ -33,14 +33,11 @@ from pathlib import Path
 from typing import Annotated, ClassVar
 
 import numpy as np
-from pydantic import ValidationInfo, field_validator, model_validator
-from torch import nn
-
-from agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
-from agents.policies.features import OptionFeatures
-from agents.policies.hierarchy import Hierarchy
-from agents.policies.option_agent import CHECKPOINTS, check_option_file
-from agents.policies.policy_file import (
+from duel_agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
+from duel_agents.policies.features import OptionFeatures
+from duel_agents.policies.hierarchy import Hierarchy
+from duel_agents.policies.option_agent import CHECKPOINTS, check_option_file
+from duel_agents.policies.policy_file import (
     SHA256,
     Fields,
     among,
@@ -51,7 +48,10 @@ from agents.policies.policy_file import (
     said,
     widths_rule,
 )
-from agents.torch_threads import torch
+from duel_agents.torch_threads import torch
+from pydantic import ValidationInfo, field_validator, model_validator
+from torch import nn
+
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
 from duel.io.files import replacing_path, write_json
@@ -70,7 +70,7 @@ class SelectorNet(nn.Module):
 
     def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading", outputs: int = len(NAMES)):
         super().__init__()
-        from agents.envs.option_env import observation_space  # the env's module imports the policies' own
+        from duel_agents.envs.option_env import observation_space  # the env's module imports the policies' own
 
         self.features = OptionFeatures(observation_space(), state)
         layers, width = [], self.features.features_dim
@@ -131,7 +131,7 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the
     ε-greedy baseline's option values); a folder of the other kind is refused.
     Every field is checked, and so are the four options' own descriptions and
-    weights files (:func:`agents.policies.policy_file.check_policy_file`), before any
+    weights files (:func:`duel_agents.policies.policy_file.check_policy_file`), before any
     network is built or any weights read.
     """
     folder = Path(folder)

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from agents.option_names import NAMES, REWARD_SETS, STATES
+from duel_agents.option_names import NAMES, REWARD_SETS, STATES
 
 # Each command imports its trainer inside its function: the trainers import torch (and SB3), and `duel --help`
 # must start without them.
@@ -31,7 +31,7 @@ class LazyFlags(argparse.ArgumentParser):
             return
         import importlib
 
-        from agents.train.config import add_flags
+        from duel_agents.train.config import add_flags
 
         module_name, config, skip, presets = self._flags
         self._flags = None
@@ -121,7 +121,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
         action="store_true",
         help="go on from OUT/last_state.pt; its --opponent, where not duel's own, given again",
     )
-    option.flags_from("agents.train.sac_option", "Preset", skip="FLAGGED")
+    option.flags_from("duel_agents.train.sac_option", "Preset", skip="FLAGGED")
     option.set_defaults(func=cmd_train_option)
 
     selector = what.add_parser(
@@ -138,7 +138,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
         action="store_true",
         help="go on from OUT/last, with its own settings; its plug-ins, where not duel's own, given again",
     )
-    selector.flags_from("agents.train.selector", "SelectorConfig", presets=True)
+    selector.flags_from("duel_agents.train.selector", "SelectorConfig", presets=True)
     selector.set_defaults(func=cmd_train_selector)
 
     egreedy = what.add_parser(
@@ -150,7 +150,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
     egreedy.add_argument(
         "--options", help="folder holding AG/best.json ... QP/best.json (default: the shipped options)"
     )
-    egreedy.flags_from("agents.train.egreedy", "EGreedyConfig")
+    egreedy.flags_from("duel_agents.train.egreedy", "EGreedyConfig")
     egreedy.set_defaults(func=cmd_train_egreedy)
 
     ppo = what.add_parser("ppo", parents=[common], help="a flat policy with PPO on the batch core (flat_ppo)")
@@ -162,7 +162,7 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
         help="go on from OUT/last.pt, with its own settings; its plug-ins, where not duel's own, given again",
     )
     ppo.flags_from(
-        "agents.train.ppo", "PPOConfig", skip=("threads",), presets=True
+        "duel_agents.train.ppo", "PPOConfig", skip=("threads",), presets=True
     )  # --threads: the duel command's own
     ppo.set_defaults(func=cmd_train_ppo)
 
@@ -197,7 +197,8 @@ def register(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 def cmd_exploit(args) -> int:
-    from agents.train.exploit import exploit
+    from duel_agents.train.exploit import exploit
+
     from duel.threads import threads
 
     sizes = {
@@ -233,8 +234,8 @@ def cmd_exploit(args) -> int:
 
 
 def cmd_train_option(args) -> int:
-    from agents.train.config import overrides
-    from agents.train.sac_option import FLAGGED, Preset, train
+    from duel_agents.train.config import overrides
+    from duel_agents.train.sac_option import FLAGGED, Preset, train
 
     provenance = train(
         args.option,
@@ -268,8 +269,8 @@ def cmd_train_option(args) -> int:
 
 
 def cmd_train_selector(args) -> int:
-    from agents.train.config import overrides
-    from agents.train.selector import SelectorConfig, train
+    from duel_agents.train.config import overrides
+    from duel_agents.train.selector import SelectorConfig, train
 
     provenance = train(
         args.preset,
@@ -284,8 +285,9 @@ def cmd_train_selector(args) -> int:
 
 
 def cmd_train_ppo(args) -> int:
-    from agents.train.config import overrides
-    from agents.train.ppo import PPOConfig, train
+    from duel_agents.train.config import overrides
+    from duel_agents.train.ppo import PPOConfig, train
+
     from duel.threads import threads
 
     settings = overrides(args, PPOConfig)  # --threads is the duel command's own flag, read here too
@@ -309,8 +311,8 @@ def cmd_train_ppo(args) -> int:
 
 
 def cmd_train_egreedy(args) -> int:
-    from agents.train.config import overrides
-    from agents.train.egreedy import EGreedyConfig, train
+    from duel_agents.train.config import overrides
+    from duel_agents.train.egreedy import EGreedyConfig, train
 
     provenance = train(args.preset, args.seed, args.out, options=args.options, **overrides(args, EGreedyConfig))
     return _print_chooser_summary(provenance)
@@ -336,8 +338,8 @@ def _print_chooser_summary(provenance: dict) -> int:
 def cmd_export_policy(args) -> int:
     from pathlib import Path
 
-    from agents.policies.option_agent import load_checkpoint
-    from agents.policies.policy_file import export_policy
+    from duel_agents.policies.option_agent import load_checkpoint
+    from duel_agents.policies.policy_file import export_policy
 
     source = Path(args.zip)
     path = export_policy(
@@ -348,7 +350,7 @@ def cmd_export_policy(args) -> int:
 
 
 def cmd_train_pg_option(args) -> int:
-    from agents.train.pipeline import run_pipeline
+    from duel_agents.train.pipeline import run_pipeline
 
     print(json.dumps(run_pipeline(args.preset, args.seed, args.out, resume=args.resume)))
     return 0

@@ -4,7 +4,7 @@ The "traditional" option method the paper improves on (§3.2): a Q-network
 over the same option observation as the selector gives each option's value,
 learnt by SMDP Q-learning, and the chooser takes the option of highest value,
 a random one with probability ε while training. Same options, same games
-(:class:`agents.envs.selector_env.ChooserGames`), same eq. 9 return at the end of
+(:class:`duel_agents.envs.selector_env.ChooserGames`), same eq. 9 return at the end of
 a game, so that only the choosing differs from the PG selector.
 
 A transition runs from one decision to the next (or to the game's end): an
@@ -29,14 +29,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from duel_agents.envs.selector_env import ChooserGames
+from duel_agents.options import NAMES, OBS_SIZE
+from duel_agents.policies.selector import SelectorNet, save_selector
+from duel_agents.torch_threads import torch
+from duel_agents.train.config import setting
+from duel_agents.train.loop import Run
+from duel_agents.train.selector import greedy_score, option_paths, split_opponents
 
-from agents.envs.selector_env import ChooserGames
-from agents.options import NAMES, OBS_SIZE
-from agents.policies.selector import SelectorNet, save_selector
-from agents.torch_threads import torch
-from agents.train.config import setting
-from agents.train.loop import Run
-from agents.train.selector import greedy_score, option_paths, split_opponents
 from duel.errors import DuelError
 
 

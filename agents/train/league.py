@@ -35,10 +35,10 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
+from duel_agents.train.config import setting
+from duel_agents.train.loop import Count, Fraction, Text
 from pydantic import BaseModel, ConfigDict, Field
 
-from agents.train.config import setting
-from agents.train.loop import Count, Fraction, Text
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.pool import Game, play_local, play_ray

@@ -32,9 +32,9 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Any
 
+from duel_agents.train.config import as_flags, git_commit
 from pydantic import BaseModel, ConfigDict, Field, Strict, StrictBool, create_model
 
-from agents.train.config import as_flags, git_commit
 from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import write_json

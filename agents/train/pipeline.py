@@ -1,9 +1,9 @@
 """The whole PG-option pipeline from nothing: ``duel train pg-option --preset fast --seed 0 --out DIR``.
 
 ``fast`` and ``paper``: stage 1 trains the four options with SAC
-(:mod:`agents.train.sac_option`), two at a time, one per core, each with the
+(:mod:`duel_agents.train.sac_option`), two at a time, one per core, each with the
 settings the shipped option was trained with; stage 2 trains the selector on
-them (:mod:`agents.train.selector`) with the settings of the shipped
+them (:mod:`duel_agents.train.selector`) with the settings of the shipped
 selector's first stage (``SELECTOR_STAGES``).
 
 ``league``: stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
@@ -34,17 +34,17 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Annotated
 
+from duel_agents.options import NAMES
+from duel_agents.policies.option_agent import option_file
+from duel_agents.train import ppo
+from duel_agents.train.config import git_commit
+from duel_agents.train.loop import PROVENANCE, Seconds, Seed, Text, quoted, read_record, recorded_settings
+from duel_agents.train.sac_option import Preset, train
+from duel_agents.train.selector import PRESETS as SELECTOR_PRESETS
+from duel_agents.train.selector import SPECS as SELECTOR_SPECS
+from duel_agents.train.selector import train as train_selector
 from pydantic import BaseModel, ConfigDict, Field
 
-from agents.options import NAMES
-from agents.policies.option_agent import option_file
-from agents.train import ppo
-from agents.train.config import git_commit
-from agents.train.loop import PROVENANCE, Seconds, Seed, Text, quoted, read_record, recorded_settings
-from agents.train.sac_option import Preset, train
-from agents.train.selector import PRESETS as SELECTOR_PRESETS
-from agents.train.selector import SPECS as SELECTOR_SPECS
-from agents.train.selector import train as train_selector
 from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import write_json

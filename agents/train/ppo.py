@@ -3,7 +3,7 @@
 CleanRL's ``ppo_continuous_action.py`` on :func:`duel.batch_env`, with no Python
 per game: ``games`` games step together, the opponents' plug-ins fly their
 share of them through ``act_batch``, and the rollout buffers are allocated once
-and written in place. The policy (:class:`agents.policies.ppo_agent.PPONet`) reads the
+and written in place. The policy (:class:`duel_agents.policies.ppo_agent.PPONet`) reads the
 15-vector of the options through running-normalised ``heading`` features; its
 actions are a Gaussian squashed by tanh; GAE, the clipped objective and
 advantage normalisation as in CleanRL.
@@ -26,7 +26,7 @@ Output folder: ``policy.json`` + ``policy.pt`` (the best evaluation, flown by
 
 ``--resume`` goes on with the settings the provenance recorded, checked as a fresh run's are; the plug-ins
 (``--opponent``, ``--league-members``, ``--eval-opponents``) it takes from its command line again, or
-where they are agents duel ships by name, from the record (:func:`agents.train.loop.resumed_specs`).
+where they are agents duel ships by name, from the record (:func:`duel_agents.train.loop.resumed_specs`).
 """
 
 from __future__ import annotations
@@ -36,10 +36,8 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
-
-import duel
-from agents.envs.option_env import SituationStarts, VisitedStarts
-from agents.options import (
+from duel_agents.envs.option_env import SituationStarts, VisitedStarts
+from duel_agents.options import (
     NAMES,
     OPTION_STEPS,
     get_option,
@@ -49,13 +47,13 @@ from agents.options import (
     prior_problem,
     with_prior,
 )
-from agents.policies.hierarchy import take_info
-from agents.policies.policy_file import widths_problem
-from agents.policies.ppo_agent import PPONet, load_policy, save_policy
-from agents.torch_threads import torch
-from agents.train import league
-from agents.train.config import setting
-from agents.train.loop import (
+from duel_agents.policies.hierarchy import take_info
+from duel_agents.policies.policy_file import widths_problem
+from duel_agents.policies.ppo_agent import PPONet, load_policy, save_policy
+from duel_agents.torch_threads import torch
+from duel_agents.train import league
+from duel_agents.train.config import setting
+from duel_agents.train.loop import (
     PROVENANCE,
     Run,
     load_state,
@@ -64,7 +62,9 @@ from agents.train.loop import (
     recorded_settings,
     resumed_specs,
 )
-from agents.train.selector import split_opponents
+from duel_agents.train.selector import split_opponents
+
+import duel
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.standings import DRAW, LOSS, WIN
@@ -594,7 +594,7 @@ def train(
 def _task_score(me: str, config: PPOConfig, seed: int) -> dict:
     """An option's task success against every evaluation opponent, on held-out starts in its situation;
     ``score`` is the mean, ``worst_score`` the lowest."""
-    from agents.train.sac_option import task_score  # SB3 loads only for an option task's score
+    from duel_agents.train.sac_option import task_score  # SB3 loads only for an option task's score
 
     cells = {
         f"{config.task} vs {opponent}": task_score(config.task, me, config.eval_games, seed, opponent)

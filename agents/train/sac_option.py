@@ -22,7 +22,7 @@ Output folder: ``last_state.pt`` (weights, optimisers, counts and replay buffer 
 plain tensors: what ``--resume`` reads, never unpickling), ``last.zip`` and
 ``last_buffer.pkl`` (SB3's own pickles of the same, for ``duel train export-policy``
 and SB3's tools; no resume reads them), ``best.json`` + ``best.pt`` (the best
-evaluation's policy, as data: what the plug-ins load, :mod:`agents.policies.policy_file`),
+evaluation's policy, as data: what the plug-ins load, :mod:`duel_agents.policies.policy_file`),
 ``provenance.json`` and ``tb/`` (TensorBoard). Every file is written beside its name and moved into
 place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 """
@@ -33,18 +33,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
-
-from agents.envs.option_env import OptionGames, OptionVecEnv
-from agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
-from agents.policies.features import OptionFeatures
-from agents.policies.option_agent import OptionPolicy
-from agents.policies.policy_file import export_policy
-from agents.torch_threads import torch
-from agents.train.config import as_flags, setting
-from agents.train.loop import (
+from duel_agents.envs.option_env import OptionGames, OptionVecEnv
+from duel_agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
+from duel_agents.policies.features import OptionFeatures
+from duel_agents.policies.option_agent import OptionPolicy
+from duel_agents.policies.policy_file import export_policy
+from duel_agents.torch_threads import torch
+from duel_agents.train.config import as_flags, setting
+from duel_agents.train.loop import (
     MOST,
     PROVENANCE,
     Provenance,
@@ -56,6 +52,10 @@ from agents.train.loop import (
     recorded_settings,
     resumed_specs,
 )
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+
 from duel import bounds
 from duel.errors import DuelError
 from duel.io import read
@@ -77,7 +77,7 @@ class Preset:
     target_entropy: float = setting(-3.0, "SAC's target entropy")
     ent_coef: str = setting("auto_1.0", "SAC's entropy coefficient (auto_X: learnt, from X)")
     net_arch: tuple = setting((256, 256), "hidden layer widths of actor and critics, comma-separated")
-    state: str = setting("heading", "what the policy reads from the observation (agents.policies.features)")
+    state: str = setting("heading", "what the policy reads from the observation (duel_agents.policies.features)")
     total_steps: int = setting(200_000, "env steps in all, all games together")
     eval_every: int = setting(20_000, "env steps between evaluations and checkpoints")
     eval_episodes: int = setting(100, "task episodes per evaluation")
@@ -145,7 +145,7 @@ def play_task(
 ) -> dict[str, np.ndarray]:
     """Fly ``episodes`` seeded starts of the option's task once each; per episode, how it went.
 
-    ``policy`` is a batched controller (an :class:`~agents.policies.option_agent.OptionPolicy`)
+    ``policy`` is a batched controller (an :class:`~duel_agents.policies.option_agent.OptionPolicy`)
     or a plug-in name (the baselines): either flies the actions it returns. Every
     policy played with the same seed meets the same starts and opponents.
     Returns arrays over the episodes: ``start_obs`` (the option observation at
@@ -421,7 +421,7 @@ def train(
     """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
 
     ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected`` and ``scripted``. ``prior``: the
-    shipped controller the policy corrects, by name (pursuit, evade, hold: :data:`agents.options.PRIORS`), or
+    shipped controller the policy corrects, by name (pursuit, evade, hold: :data:`duel_agents.options.PRIORS`), or
     ``"none"`` for none; by default the option's own (``Option.prior``).
     ``demo_steps``, ``demonstrator``: env steps the demonstrator (a plug-in) flies into the replay buffer before
     SAC starts (:func:`demonstrate`). A resumed run goes on with the settings it was started with.
@@ -542,7 +542,7 @@ def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
             "net_arch": list(config.net_arch),
         },
     )
-    model.option_prior = prior  # saved with the model: agents.policies.option_agent.OptionPolicy reads it
+    model.option_prior = prior  # saved with the model: duel_agents.policies.option_agent.OptionPolicy reads it
     return model
 
 

@@ -5,7 +5,7 @@ of an episode (eq. 9), the loss (eq. 15), then :func:`train`, one loop over
 batched game steps.
 
 Many games are played at once on :func:`duel.batch_env`; red is the
-hierarchy (:class:`agents.policies.hierarchy.Hierarchy`) with the four trained options
+hierarchy (:class:`duel_agents.policies.hierarchy.Hierarchy`) with the four trained options
 evaluated batched in torch, its chooser sampling the selector's softmax. Each
 game records its decisions (the option observation at the moment and the
 option chosen); when it ends, every decision of the episode gets the
@@ -50,15 +50,14 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
-
-from agents.envs.selector_env import ChooserGames
-from agents.options import NAMES, REWARD_SETS
-from agents.policies.option_agent import check_option_file, default_checkpoint, option_file
-from agents.policies.selector import SelectorNet, load_selector, save_selector
-from agents.torch_threads import torch
-from agents.train import league
-from agents.train.config import setting
-from agents.train.loop import (
+from duel_agents.envs.selector_env import ChooserGames
+from duel_agents.options import NAMES, REWARD_SETS
+from duel_agents.policies.option_agent import check_option_file, default_checkpoint, option_file
+from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
+from duel_agents.torch_threads import torch
+from duel_agents.train import league
+from duel_agents.train.config import setting
+from duel_agents.train.loop import (
     MOST,
     PROVENANCE,
     Run,
@@ -68,6 +67,7 @@ from agents.train.loop import (
     recorded_settings,
     resumed_specs,
 )
+
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256

@@ -1,7 +1,7 @@
 """The shipped opponents without act_batch: the faces then fly one instance per game through act alone."""
 
-from opponents.evade import Evade
-from opponents.scripted import Scripted
+from duel_opponents.evade import Evade
+from duel_opponents.scripted import Scripted
 
 
 class OneByOne:
