@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat requirements.lock pyproject.toml | cksum | cut -d' ' -f1)
 RAY_STAMP := $(VENV)/.ray-$(shell cat requirements-ray.lock | cksum | cut -d' ' -f1)
 
-.PHONY: demo test bench lock clean
+.PHONY: demo test test-slow bench lock clean
 
 $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,11 +27,19 @@ demo: $(STAMP)
 	$(VENV)/bin/duel tournament --agents $(DEMO_AGENTS) --games 2 --workers 2 --out runs/demo --highlight pg_option
 	@echo "(duel lives in $(VENV)/bin: 'source $(VENV)/bin/activate' puts it on your PATH)"
 
-# The linter first: it takes seconds, and a finding fails the run as a test would.
+# The linter first: it takes seconds, and a finding fails the run as a test would. The suite runs on two
+# processes, as many as CI has cores (not -n auto: a bigger machine would start more, and the tests start
+# workers of their own), each test file in one of them (--dist loadfile: a file's module fixtures are built
+# once, and its tests share what they write); the end-to-end cases marked slow are test-slow's.
+PYTEST := CI=true $(PY) -m pytest -n 2 --dist loadfile
 test: $(RAY_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	CI=true $(PY) -m pytest
+	$(PYTEST) -m "not slow"
+
+# pytest's exit 5 (no test is marked slow) is not a failure.
+test-slow: $(RAY_STAMP)
+	$(PYTEST) -m slow || test $$? -eq 5
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py

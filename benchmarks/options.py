@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/options.py [--episodes 200] [--opponent scripted]
 
-For each option: its task success from its own situations (duel_agents.train.sac_option.task_score,
+For each option: its task success from its own situations (duel_agents.train.scores.task_score,
 seeded starts and opponents shared by every policy), against random actions and the best
 scripted opponent for that task (pursuit for QP and SC, evade for QE and AG); and the
 ceiling no policy can pass: the share of episodes not lost within 0.5 s of the start by
@@ -22,7 +22,7 @@ import numpy as np
 from duel_agents.envs.option_env import OptionGames
 from duel_agents.options import NAMES, OPTIONS
 from duel_agents.policies.option_agent import default_checkpoint
-from duel_agents.train.sac_option import EVAL_SEED, QUICK_STEPS, task_score
+from duel_agents.train.scores import EVAL_SEED, QUICK_STEPS, task_score
 
 import duel
 from duel.arena.evaluate import evaluate

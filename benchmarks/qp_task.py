@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/qp_task.py [--episodes 1000] [--seeds 10000,20000] [--checkpoint PATH] [--results NAME]
 
 The same seeded starts and opponents (scripted) for both, one set per seed
-(10000 is the set duel_agents.train.sac_option.task_score and the README's table use).
+(10000 is the set duel_agents.train.scores.task_score and the README's table use).
 Per set: success rates with 95% Wilson intervals, and the starts only one of
 the two wins (the paired test of McNemar on them); then, over every set
 together, success by how far red starts off blue's nose (q_t at the start:
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from duel_agents.options import Q_T
 from duel_agents.policies.option_agent import default_checkpoint, load_policy
-from duel_agents.train.sac_option import QUICK_STEPS, play_task
+from duel_agents.train.scores import QUICK_STEPS, play_task
 from scipy.stats import binomtest
 
 from duel.sim.rules import Outcome

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import batch_step
+import league_speed
 import numpy as np
 
 import duel
@@ -173,6 +174,7 @@ def main() -> None:
     )
     print(f"  (the first recording in a process also pays rerun's one-off start-up: {first * 1000:.0f} ms)")
     threads_table(r)
+    league_speed.table(repeats=min(r, 3))  # against a hierarchy: the league's games and duel exploit's
 
 
 if __name__ == "__main__":

@@ -96,183 +96,41 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command in :data:`COMMANDS`, then of the commands installed packages add."""
     common = argparse.ArgumentParser(add_help=False)
-    # SUPPRESS: a subcommand's default must not undo a --debug given before it.
-    common.add_argument(
-        "--threads",
-        type=int,
-        default=argparse.SUPPRESS,
-        metavar="N",
-        help="threads for numba and torch in this process (default: DUEL_THREADS or 1; "
-        "more pays only on cores nothing else uses)",
-    )
-    common.add_argument(
-        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks instead of one-line errors"
-    )
+    _add(common, COMMON)
     parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.", parents=[common])
     parser.add_argument("--version", action="version", version=f"duel {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
-
-    def game_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument(
-            "--red", required=True, help="red agent: NAME, module:attr or file.py:attr, optionally NAME[key=value,...]"
-        )
-        p.add_argument("--blue", required=True, help="blue agent, as --red")
-        p.add_argument("--scenario", default="training", help="scenario name or .toml path (default: training)")
-        p.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
-        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-        p.add_argument(
-            "--time-limit",
-            type=float,
-            default=1.0,
-            help="seconds a decision may take; a side "
-            "slower than that forfeits, an error here (default: 1, as in tournaments)",
-        )
-
-    run = sub.add_parser("run", parents=[common], help="play one game")
-    game_args(run)
-    run.add_argument(
-        "--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)"
-    )
-    run.set_defaults(func=cmd_run)
-
-    export = sub.add_parser("export", parents=[common], help="a recorded game (.rrd) as Tacview ACMI 2.2 text (.acmi)")
-    export.add_argument("recording", type=Path)
-    export.add_argument("out", type=Path, help="the .acmi file to write")
-    export.set_defaults(func=cmd_export)
-
-    replay = sub.add_parser("replay", parents=[common], help="open a recording in the Rerun viewer")
-    replay.add_argument("path", type=Path)
-    replay.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead")
-    replay.add_argument(
-        "--port",
-        type=int,
-        help="the viewer's port (with --web: the web page's, and the data's is the next one; default: 9090 and 9876)",
-    )
-    replay.set_defaults(func=cmd_replay)
-
-    ev = sub.add_parser("eval", parents=[common], help="red's success rate over many seeded games")
-    game_args(ev)
-    ev.add_argument("--episodes", type=int, default=100)
-    ev.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
-    ev.add_argument(
-        "--batch",
-        type=int,
-        default=0,
-        help="play this many games at once in one process "
-        "(the same games; fastest for agents with act_batch; default: 0, one by one)",
-    )
-    ev.add_argument(
-        "--plot",
-        type=Path,
-        help="also draw how the games ended, per scenario, as OUT.png or OUT.svg "
-        "(--scenario may name several, comma-separated)",
-    )
-    ev.set_defaults(func=cmd_eval)
-
-    tour = sub.add_parser("tournament", parents=[common], help="colour-swapped round robin between plug-ins")
-    tour.add_argument(
-        "--agents",
-        required=True,
-        type=split_agents,
-        help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade",
-    )
-    tour.add_argument("--gauntlet", help="an agent that plays each of --agents, which do not play each other")
-    tour.add_argument(
-        "--scenarios",
-        default="training,active_capture,pursued",
-        type=split_agents,
-        help="comma-separated scenarios (default: the paper's three)",
-    )
-    tour.add_argument(
-        "--games",
-        type=int,
-        default=10,
-        help="seeded starts per pair and scenario, each played twice with the colours swapped (default: 10)",
-    )
-    tour.add_argument("--seed", type=int, default=0)
-    tour.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
-    tour.add_argument("--out", type=Path, required=True, help="folder for results.jsonl and standings.json")
-    tour.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
-    tour.add_argument("--record", action="store_true", help="also write each game's .rrd under OUT/games")
-    tour.add_argument(
-        "--json",
-        action="store_true",
-        help="end with one JSON object on stdout: the games, the standings and the highlight's recording",
-    )
-    tour.add_argument(
-        "--highlight",
-        nargs="?",
-        const=True,
-        default=None,
-        metavar="AGENT",
-        help="record the game most worth watching (the longest capture by the lower-rated side) as "
-        "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games",
-    )
-    tour.add_argument(
-        "--restart",
-        action="store_true",
-        help="OUT holds games of another tournament, or "
-        "of agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh",
-    )
-    tour.add_argument("--backend", default="local", help="local (default) or ray")
-    tour.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
-    tour.set_defaults(func=cmd_tournament)
-
-    match = sub.add_parser("match", parents=[common], help="two agents, colour-swapped pairs until the SPRT decides")
-    match.add_argument("a", help="the first agent (its Elo is reported against the second)")
-    match.add_argument("b", help="the second agent")
-    match.add_argument("--scenario", default="training", help="scenario name or .toml path (default: training)")
-    match.add_argument(
-        "--sprt",
-        default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
-        help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
-        "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)",
-    )
-    match.add_argument("--max-games", type=int, default=1000, help="stop here if undecided (default: 1000)")
-    match.add_argument("--seed", type=int, default=0)
-    match.add_argument("--workers", type=int, default=1)
-    match.add_argument("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
-    match.add_argument("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)")
-    match.add_argument(
-        "--restart",
-        action="store_true",
-        help="OUT holds another match's games, or games of "
-        "agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh",
-    )
-    match.add_argument("--json", action="store_true", help="end with one JSON object on stdout")
-    match.add_argument(
-        "--plot",
-        type=Path,
-        help="also draw the LLR path between its bounds and the Elo estimate over the games as OUT.png or OUT.svg",
-    )
-    match.set_defaults(func=cmd_match)
-
-    stand = sub.add_parser("standings", parents=[common], help="print a tournament's standings")
-    stand.add_argument("out", type=Path, help="the tournament's folder")
-    stand.add_argument("--markdown", action="store_true", help="as Markdown tables")
-    stand.add_argument("--json", action="store_true", help="one JSON object on stdout: the games and the standings")
-    stand.add_argument(
-        "--plot", type=Path, help="also draw the Elo ratings and the head-to-head scores as OUT.png or OUT.svg"
-    )
-    stand.set_defaults(func=cmd_standings)
-
-    sub.add_parser("agents", parents=[common], help="list the registered agents").set_defaults(func=cmd_agents)
-    check = sub.add_parser(
-        "check",
-        parents=[common],
-        help="play an agent against each shipped opponent and "
-        "report shape, range, speed, determinism and batch problems before it enters anything",
-    )
-    check.add_argument("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]")
-    check.add_argument("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)")
-    check.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    check.set_defaults(func=cmd_check)
-    sub.add_parser("scenarios", parents=[common], help="list the scenarios").set_defaults(func=cmd_scenarios)
+    for name, about, handler, arguments in COMMANDS:
+        _add(sub.add_parser(name, parents=[common], help=about), arguments).set_defaults(func=handler)
     # Commands of installed packages (training lives in agents/), as plug-ins like the agents.
     for entry in entry_points(group="duel.commands"):
         entry.load()(sub, common)
     return parser
+
+
+def _add(parser: argparse.ArgumentParser, arguments) -> argparse.ArgumentParser:
+    for flags, options in arguments:
+        parser.add_argument(*flags, **options)
+    return parser
+
+
+def _arg(*flags: str, **options) -> tuple[tuple[str, ...], dict]:
+    """One argument of a command, as ``add_argument`` takes it."""
+    return flags, options
+
+
+def _plot(what: str, more: str = "") -> tuple[tuple[str, ...], dict]:
+    return _arg("--plot", type=Path, help=f"also draw {what} as OUT.png or OUT.svg{more}")
+
+
+def _restart(held: str) -> tuple[tuple[str, ...], dict]:
+    return _arg(
+        "--restart",
+        action="store_true",
+        help=f"OUT holds {held} agents that changed since: set them aside in OUT/replaced-<time>/ and play afresh",
+    )
 
 
 def _check_out_folder(out: Path) -> None:
@@ -297,7 +155,7 @@ def cmd_run(args) -> int:
     # Played in a worker of the pool, as a tournament's games are: a plug-in deaf to the alarm is killed there,
     # and nothing a plug-in does (print, fork, close descriptors) reaches this process's output.
     game = Game(red, blue, args.scenario, args.seed, recording=None if args.out is None else str(args.out))
-    (line,) = play_local([game], _time_limit(args), 1)
+    (line,) = play_local([game], bounds.time_limit(args.time_limit), 1)
     if "fatal" in line:
         raise DuelError(line["fatal"])
     if line["outcome"] == "forfeit":
@@ -315,10 +173,6 @@ def cmd_run(args) -> int:
         if args.out is not None and args.out.suffix != ".acmi":
             print(DEMO_HINT.format(path=args.out))
     return 0
-
-
-def _time_limit(args) -> float:
-    return bounds.time_limit(args.time_limit)
 
 
 @contextlib.contextmanager
@@ -431,11 +285,8 @@ def cmd_eval(args) -> int:
     scenarios = split_agents(args.scenario)
     for scenario in scenarios:  # a bad scenario fails here, before any game
         load_scenario(scenario)
-    if args.plot is not None:
-        from duel.io.plots import check_plot_path
-
-        check_plot_path(args.plot)
-    time_limit = _time_limit(args)
+    _check_plot(args.plot)
+    time_limit = bounds.time_limit(args.time_limit)
     results = []
     for scenario in scenarios:
         progress = _GameProgress(args.episodes, f"{red} vs {blue}" + (f" on {scenario}" if len(scenarios) > 1 else ""))
@@ -443,19 +294,8 @@ def cmd_eval(args) -> int:
             with _plugin_output_to_stderr(args.json):
                 for spec in (red, blue):  # a bad plug-in is one line here, before any game starts
                     loaded_fingerprint(str(spec))
-                results.append(
-                    evaluate(
-                        red,
-                        blue,
-                        scenario,
-                        args.episodes,
-                        args.seed,
-                        args.workers,
-                        progress=progress,
-                        batch=args.batch,
-                        time_limit_s=time_limit,
-                    )
-                )
+                games = (args.episodes, args.seed, args.workers, progress, args.batch, time_limit)
+                results.append(evaluate(red, blue, scenario, *games))
         finally:
             progress.close()
     if args.plot is not None:
@@ -483,6 +323,14 @@ def cmd_eval(args) -> int:
     if args.plot is not None:
         print(f"plot: {args.plot}")
     return 0
+
+
+def _check_plot(path: Path | None) -> None:
+    """A ``--plot`` path refused before any game, not after them all."""
+    if path is not None:
+        from duel.io.plots import check_plot_path
+
+        check_plot_path(path)
 
 
 def cmd_tournament(args) -> int:
@@ -556,22 +404,13 @@ def cmd_match(args) -> int:
     # As the results and tables name them: the short name, else the spec as the tournament spells it.
     a, b = (split_name(agent, "agent")[0] or str(parse_spec(agent)) for agent in (args.a, args.b))
     sprt = SPRT.parse(args.sprt)
-    lower, upper = sprt.bounds
     load_scenario(args.scenario)
-    if args.plot is not None:
-        from duel.io.plots import check_plot_path
-
-        check_plot_path(args.plot)
+    _check_plot(args.plot)
 
     def show(state) -> None:
         pairs = state.stats["pairs"]
         if state.decision != "inconclusive" or (pairs and pairs % 10 == 0 and state.games % 2 == 0):
-            print(
-                f"match: {state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), "
-                f"{_elo_text(state.stats)}",
-                file=sys.stderr,
-                flush=True,
-            )
+            print(f"match: {_match_line(state, sprt)}", file=sys.stderr, flush=True)
 
     with _plugin_output_to_stderr(args.json):
         state = play_match(
@@ -583,7 +422,7 @@ def cmd_match(args) -> int:
             args.out,
             args.seed,
             args.workers,
-            _time_limit(args),
+            bounds.time_limit(args.time_limit),
             report=show,
             restart=args.restart,
         )
@@ -593,23 +432,13 @@ def cmd_match(args) -> int:
         "inconclusive": f"inconclusive after {state.games} games (--max-games {args.max_games})",
     }[state.decision]
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "sprt": state.decision,
-                    "games": state.games,
-                    "llr": state.llr,
-                    "bounds": [lower, upper],
-                    "hypotheses": {"elo0": sprt.elo0, "elo1": sprt.elo1, "unit": sprt.unit},
-                    **state.stats,
-                }
-            )
-        )
+        hypotheses = {"elo0": sprt.elo0, "elo1": sprt.elo1, "unit": sprt.unit}
+        about = {"sprt": state.decision, "games": state.games, "llr": state.llr, "bounds": list(sprt.bounds)}
+        print(json.dumps({**about, "hypotheses": hypotheses, **state.stats}))
     else:
         print(
             printable(
-                f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {state.games} games, "
-                f"LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}, "
+                f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {_match_line(state, sprt)}, "
                 f"pentanomial {state.stats['pentanomial']}"
             )
         )
@@ -618,14 +447,17 @@ def cmd_match(args) -> int:
         from duel.arena.standings import read_results
         from duel.io.plots import match_plot
 
-        match_plot(
-            history(read_results(args.out, report=False), a, b, args.scenario, sprt),
-            args.plot,
-            f"{a} vs {b} on {args.scenario}: {verdict}",
-        )
+        games = read_results(args.out, report=False)
+        match_plot(history(games, a, b, args.scenario, sprt), args.plot, f"{a} vs {b} on {args.scenario}: {verdict}")
         if not args.json:
             print(f"plot: {args.plot}")
     return 0
+
+
+def _match_line(state, sprt) -> str:
+    """Where a match stands: its games, its LLR between the SPRT's bounds, the Elo so far."""
+    lower, upper = sprt.bounds
+    return f"{state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}"
 
 
 def _elo_text(stats: dict) -> str:
@@ -642,10 +474,7 @@ def _elo_text(stats: dict) -> str:
 def cmd_standings(args) -> int:
     from duel.arena.standings import CONFIG, read_config, read_games
 
-    if args.plot is not None:
-        from duel.io.plots import check_plot_path
-
-        check_plot_path(args.plot)
+    _check_plot(args.plot)
     results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
     agents = read_config(args.out)["agents"] if os.path.lexists(args.out / CONFIG) else None  # odd files: one line
     if not results:
@@ -763,21 +592,10 @@ def cmd_check(args) -> int:
     bounds.games(args.games, "--games", most=20)
     report = check(args.agent, args.games)  # in a worker, whose plug-in's output goes to stderr
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "agent": report.agent,
-                    "games": report.games,
-                    "problems": report.problems,
-                    "decision_s": {
-                        "median": float(sorted(report.decision_s)[len(report.decision_s) // 2]),
-                        "max": max(report.decision_s),
-                    }
-                    if report.decision_s
-                    else None,
-                }
-            )
-        )
+        times = sorted(report.decision_s)
+        decision_s = {"median": float(times[len(times) // 2]), "max": max(times)} if times else None
+        about = {"agent": report.agent, "games": report.games, "problems": report.problems}
+        print(json.dumps({**about, "decision_s": decision_s}))
     else:
         print(_escaped(text(report)))
     return 1 if report.problems else 0
@@ -789,6 +607,186 @@ def cmd_scenarios(args) -> int:
     for name in scenarios.names():
         print(f"{name:<16} {scenarios.description(name)}")
     return 0
+
+
+# SUPPRESS: a subcommand's default must not undo a --debug given before it.
+COMMON = (
+    _arg(
+        "--threads",
+        type=int,
+        default=argparse.SUPPRESS,
+        metavar="N",
+        help="threads for numba and torch in this process (default: DUEL_THREADS or 1; "
+        "more pays only on cores nothing else uses)",
+    ),
+    _arg("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks instead of one-line errors"),
+)
+_SCENARIO = _arg("--scenario", default="training", help="scenario name or .toml path (default: training)")
+_SEED = _arg("--seed", type=int, default=0)
+_WORKERS = _arg("--workers", type=int, default=1, help="worker processes (default: 1)")
+_DECISION = _arg("--time-limit", type=float, default=1.0, help="seconds a decision may take (default: 1)")
+_JSON = _arg("--json", action="store_true", help="print one JSON object on stdout")
+_GAME = (
+    _arg("--red", required=True, help="red agent: NAME, module:attr or file.py:attr, optionally NAME[key=value,...]"),
+    _arg("--blue", required=True, help="blue agent, as --red"),
+    _SCENARIO,
+    _arg("--seed", type=int, default=0, help="seed (default: 0)"),
+    _JSON,
+    _arg(
+        "--time-limit",
+        type=float,
+        default=1.0,
+        help="seconds a decision may take; a side "
+        "slower than that forfeits, an error here (default: 1, as in tournaments)",
+    ),
+)
+COMMANDS = (
+    (
+        "run",
+        "play one game",
+        cmd_run,
+        (
+            *_GAME,
+            _arg("--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)"),
+        ),
+    ),
+    (
+        "export",
+        "a recorded game (.rrd) as Tacview ACMI 2.2 text (.acmi)",
+        cmd_export,
+        (_arg("recording", type=Path), _arg("out", type=Path, help="the .acmi file to write")),
+    ),
+    (
+        "replay",
+        "open a recording in the Rerun viewer",
+        cmd_replay,
+        (
+            _arg("path", type=Path),
+            _arg("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead"),
+            _arg(
+                "--port",
+                type=int,
+                help="the viewer's port (with --web: the web page's, and the data's is the next one; "
+                "default: 9090 and 9876)",
+            ),
+        ),
+    ),
+    (
+        "eval",
+        "red's success rate over many seeded games",
+        cmd_eval,
+        (
+            *_GAME,
+            _arg("--episodes", type=int, default=100),
+            _WORKERS,
+            _arg(
+                "--batch",
+                type=int,
+                default=0,
+                help="play this many games at once in one process "
+                "(the same games; fastest for agents with act_batch; default: 0, one by one)",
+            ),
+            _plot("how the games ended, per scenario,", " (--scenario may name several, comma-separated)"),
+        ),
+    ),
+    (
+        "tournament",
+        "colour-swapped round robin between plug-ins",
+        cmd_tournament,
+        (
+            _arg(
+                "--agents",
+                required=True,
+                type=split_agents,
+                help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade",
+            ),
+            _arg("--gauntlet", help="an agent that plays each of --agents, which do not play each other"),
+            _arg(
+                "--scenarios",
+                default="training,active_capture,pursued",
+                type=split_agents,
+                help="comma-separated scenarios (default: the paper's three)",
+            ),
+            _arg(
+                "--games",
+                type=int,
+                default=10,
+                help="seeded starts per pair and scenario, each played twice with the colours swapped (default: 10)",
+            ),
+            _SEED,
+            _WORKERS,
+            _arg("--out", type=Path, required=True, help="folder for results.jsonl and standings.json"),
+            _DECISION,
+            _arg("--record", action="store_true", help="also write each game's .rrd under OUT/games"),
+            _arg(
+                "--json",
+                action="store_true",
+                help="end with one JSON object on stdout: the games, the standings and the highlight's recording",
+            ),
+            _arg(
+                "--highlight",
+                nargs="?",
+                const=True,
+                default=None,
+                metavar="AGENT",
+                help="record the game most worth watching (the longest capture by the lower-rated side) as "
+                "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games",
+            ),
+            _restart("games of another tournament, or of"),
+            _arg("--backend", default="local", help="local (default) or ray"),
+            _arg("--address", help="Ray cluster address (default: start a local Ray)"),
+        ),
+    ),
+    (
+        "match",
+        "two agents, colour-swapped pairs until the SPRT decides",
+        cmd_match,
+        (
+            _arg("a", help="the first agent (its Elo is reported against the second)"),
+            _arg("b", help="the second agent"),
+            _SCENARIO,
+            _arg(
+                "--sprt",
+                default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
+                help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
+                "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)",
+            ),
+            _arg("--max-games", type=int, default=1000, help="stop here if undecided (default: 1000)"),
+            _SEED,
+            _arg("--workers", type=int, default=1),
+            _DECISION,
+            _arg("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)"),
+            _restart("another match's games, or games of"),
+            _arg("--json", action="store_true", help="end with one JSON object on stdout"),
+            _plot("the LLR path between its bounds and the Elo estimate over the games"),
+        ),
+    ),
+    (
+        "standings",
+        "print a tournament's standings",
+        cmd_standings,
+        (
+            _arg("out", type=Path, help="the tournament's folder"),
+            _arg("--markdown", action="store_true", help="as Markdown tables"),
+            _arg("--json", action="store_true", help="one JSON object on stdout: the games and the standings"),
+            _plot("the Elo ratings and the head-to-head scores"),
+        ),
+    ),
+    ("agents", "list the registered agents", cmd_agents, ()),
+    (
+        "check",
+        "play an agent against each shipped opponent and "
+        "report shape, range, speed, determinism and batch problems before it enters anything",
+        cmd_check,
+        (
+            _arg("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]"),
+            _arg("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)"),
+            _JSON,
+        ),
+    ),
+    ("scenarios", "list the scenarios", cmd_scenarios, ()),
+)
+"""Every command of ``duel``: its name, its help, its handler and its arguments, as ``--help`` lists them."""
 
 
 if __name__ == "__main__":

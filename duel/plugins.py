@@ -252,32 +252,17 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
         if isinstance(node, ast.ImportFrom) and node.module and not node.level
         for alias in node.names
     }
-
-    def value(node):
-        if isinstance(node, ast.Name) and node.id in constants:
-            node = constants[node.id]
-        return ast.literal_eval(node)
-
-    def signature_of(function: ast.FunctionDef, skip_first: bool):
-        args = function.args
-        positional = [*args.posonlyargs, *args.args][1 if skip_first else 0 :]
-        defaults = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [value(d) for d in args.defaults]
-        keyword = [(a.arg, _NO_DEFAULT if d is None else value(d)) for a, d in zip(args.kwonlyargs, args.kw_defaults)]
-        return [(a.arg, d) for a, d in zip(positional, defaults)] + keyword
-
     node = top.get(attr)
     if node is None:
-        if attr in imported:
-            return _static_listing(*imported[attr], depth + 1)
-        return None
+        return _static_listing(*imported[attr], depth + 1) if attr in imported else None
     if node.decorator_list:
         return None
     doc = ast.get_docstring(node) or ""
     if isinstance(node, ast.FunctionDef):
-        return doc, signature_of(node, skip_first=False)
+        return doc, _static_signature(node, constants, skip_first=False)
     init = next((n for n in node.body if isinstance(n, ast.FunctionDef) and n.name == "__init__"), None)
     if init is not None:
-        return doc, signature_of(init, skip_first=True)
+        return doc, _static_signature(init, constants, skip_first=True)
     if not node.bases:
         return doc, []
     base = node.bases[0]
@@ -291,6 +276,20 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
         else None
     )
     return None if inherited is None else (doc or inherited[0], inherited[1])
+
+
+def _static_signature(function, constants: dict, skip_first: bool) -> list[tuple[str, Any]]:
+    """A function's parameters and defaults from its source: literals, or names of the module's constants."""
+    import ast
+
+    def value(node):
+        return ast.literal_eval(constants.get(node.id, node) if isinstance(node, ast.Name) else node)
+
+    args = function.args
+    positional = [*args.posonlyargs, *args.args][1 if skip_first else 0 :]
+    defaults = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [value(d) for d in args.defaults]
+    keyword = [(a.arg, _NO_DEFAULT if d is None else value(d)) for a, d in zip(args.kwonlyargs, args.kw_defaults)]
+    return [(a.arg, d) for a, d in zip(positional, defaults)] + keyword
 
 
 def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:

@@ -1,5 +1,6 @@
-"""Checkpoints are data: every field of a description checked and bounded, no prior that is code, weights
-sized before they are read, and SB3 zips read without unpickling."""
+"""Checkpoints are data, in one format: every field of a description checked and bounded, no prior that is code,
+weights sized before they are read, SB3 zips read without unpickling; the shipped ones, rewritten in the format
+by its upgrade command, fly the games they flew before, bit for bit."""
 
 import base64
 import builtins
@@ -24,12 +25,14 @@ from duel_agents.policies.option_agent import default_checkpoint
 from duel_agents.policies.policy_file import load_policy_file
 from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
 from duel_agents.policies.selector import load_selector
+from duel_agents.policies.upgrade import upgrade as upgrade_checkpoints
 
 import duel
 from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = default_checkpoint("QP").parent.parent
+PRIOR = "prior: Input should be 'pursuit', 'evade' or 'hold'"
 
 
 class _Payload:
@@ -102,10 +105,7 @@ def test_an_option_checkpoint_whose_prior_is_code_is_refused_before_anything_run
         proc = _cli("run", "--red", f'option-QP[checkpoint="{policy}"]', "--blue", "hold", "--out", tmp_path / "g.rrd")
         assert not marker.exists() and not (tmp_path / "g.rrd").exists()
         assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
-        assert (
-            f"best.json: not a policy this version loads (prior {prior!r} is none of evade, hold, pursuit"
-            in proc.stderr
-        )
+        assert f"best.json: not a checkpoint this version loads ({PRIOR}" in proc.stderr
         shutil.rmtree(policy)
 
 
@@ -125,14 +125,12 @@ def _selector_over(tmp_path: Path, change_option) -> Path:
 def test_a_selector_pointing_at_an_option_whose_prior_is_code_is_refused(tmp_path):
     marker, priors = _evil_priors(tmp_path)
     folder = _selector_over(tmp_path, lambda best: _edit(best, prior=priors[0]))
-    with pytest.raises(
-        PluginError, match=re.escape(f"QP/best.json: not a policy this version loads (prior {priors[0]!r} is none of")
-    ):
+    with pytest.raises(PluginError, match=re.escape(f"QP/best.json: not a checkpoint this version loads ({PRIOR}")):
         duel.load_agent(f'pg_option[checkpoint="{folder}"]')
     assert not marker.exists()
     proc = _cli("run", "--red", f'pg_option[checkpoint="{folder}"]', "--blue", "hold")
     assert not marker.exists()
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "is none of evade, hold, pursuit" in proc.stderr
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and PRIOR in proc.stderr
 
 
 def test_a_selector_s_options_are_checked_before_anything_is_built(tmp_path, monkeypatch):
@@ -143,7 +141,7 @@ def test_a_selector_s_options_are_checked_before_anything_is_built(tmp_path, mon
     monkeypatch.setattr(
         duel_agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
     )
-    with pytest.raises(PluginError, match=re.escape(f"(prior {priors[1]!r} is none of evade, hold, pursuit")):
+    with pytest.raises(PluginError, match=re.escape(f"({PRIOR}")):
         load_selector(folder)
     assert not marker.exists()
 
@@ -155,10 +153,7 @@ def test_a_ppo_policy_whose_prior_is_code_is_refused(tmp_path):
         _edit(policy / "policy.json", prior=prior)
         with pytest.raises(
             PluginError,
-            match=re.escape(
-                f"policy.json: not a policy this version loads (prior "
-                f"{prior!r} is none of evade, hold, pursuit (or none))"
-            ),
+            match=re.escape(f"policy.json: not a checkpoint this version loads ({PRIOR} (got {prior[:20]}"),
         ):
             duel.load_agent(f'flat_ppo[checkpoint="{policy}"]')
     assert not marker.exists()
@@ -186,23 +181,30 @@ def _selector(tmp_path: Path, source: str = "selector") -> Path:
     return _copy(CHECKPOINTS / source, tmp_path / source)
 
 
+def _sizes(observation=15, action=4, hidden=None) -> dict:
+    return {"sizes": {"observation": observation, "action": action, "hidden": [64, 64] if hidden is None else hidden}}
+
+
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"hidden": [100000, 100000]}, "hidden is not 1 to 8 widths of 1 to 4096"),
-        ({"hidden": [64] * 9}, "hidden is not 1 to 8 widths of 1 to 4096"),
-        ({"hidden": "64"}, "hidden is not 1 to 8 widths of 1 to 4096"),
-        ({"state": "psychic"}, "state 'psychic' is none of relative, eq6, heading"),
-        ({"kind": ["policy"]}, "holds ['policy'], not a policy-gradient selector"),
+        (_sizes(hidden=[100000, 100000]), "sizes.hidden.0: Input should be less than or equal to 4096"),
+        (_sizes(hidden=[64] * 9), "sizes.hidden: List should have at most 8 items"),
+        (_sizes(hidden="64"), "sizes.hidden: Input should be a valid list"),
+        (_sizes(observation=15.0), "sizes.observation: Input should be a valid integer"),
+        (_sizes(observation=13), "sizes 13 -> 4: this version feeds a selector the option observation (15)"),
+        (_sizes(action=5), "sizes 15 -> 5: this version feeds a selector the option observation (15) and it"),
+        ({"features": "psychic"}, "features: Input should be 'relative', 'eq6' or 'heading'"),
+        ({"network": ["logits"]}, "network: Input should be 'logits' or 'q_values'"),
+        ({"kind": "option"}, "kind: Input should be 'selector'"),
+        ({"options": None}, "options: Input should be a valid dictionary"),
+        ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0" * 64}}}, "the selector chooses between ['AG']"),
         (
-            {"obs_size": 15.0},
-            (
-                "the selector reads 'option observation: eq. 8 13-vector, opponent pitch, opponent "
-                "heading' of size 15.0, this version feeds"
-            ),
+            {"options": {name: {"path": f"../{name}/best.json", "sha256": "0"} for name in NAMES}},
+            "options.AG.sha256: String should match pattern",
         ),
-        ({"options": None}, "options is not the four options' paths and SHA-256"),
-        ({"options": {"AG": {"path": "../AG/best.json", "sha256": "0"}}}, "options.AG.sha256 is not a SHA-256"),
+        ({"version": 2}, "version: Input should be less than or equal to 1"),
+        ({"provenance": {"record": ["provenance.json"]}}, "provenance.record"),
     ],
 )
 def test_every_field_of_a_selector_description_is_checked_first(tmp_path, monkeypatch, change, field):
@@ -215,7 +217,9 @@ def test_every_field_of_a_selector_description_is_checked_first(tmp_path, monkey
     monkeypatch.setattr(
         duel_agents.policies.selector, "SelectorNet", lambda *args, **kwargs: pytest.fail("the selector was built")
     )
-    with pytest.raises(PluginError, match=re.escape(f"{folder}/selector.json: {field}")):
+    with pytest.raises(
+        PluginError, match=re.escape(f"{folder}/selector.json: not a checkpoint this version loads ({field}")
+    ):
         load_selector(folder)
 
 
@@ -224,32 +228,41 @@ def test_a_missing_field_is_named_not_a_key_error(tmp_path):
     meta = json.loads((folder / "selector.json").read_text())
     del meta["options"]
     (folder / "selector.json").write_text(json.dumps(meta))
-    with pytest.raises(PluginError, match="selector.json: options is not"):
+    with pytest.raises(
+        PluginError, match=re.escape("selector.json: not a checkpoint this version loads (options is missing)")
+    ):
         duel.load_agent(f'pg_option[checkpoint="{folder}"]')
 
 
 def test_the_egreedy_selector_is_checked_alike(tmp_path):
     folder = _selector(tmp_path, "egreedy")
-    _edit(folder / "selector.json", hidden=[100000, 100000])
-    with pytest.raises(PluginError, match=re.escape("egreedy/selector.json: hidden is not 1 to 8 widths")):
+    _edit(folder / "selector.json", **_sizes(hidden=[100000, 100000]))
+    with pytest.raises(
+        PluginError, match=re.escape("egreedy/selector.json: not a checkpoint this version loads (sizes.hidden.0")
+    ):
         duel.load_agent(f'egreedy_option[checkpoint="{folder}"]')
 
 
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"task": ["QP"]}, "task ['QP'] is none of"),
-        ({"observation_size": 15.0}, "observation size 15.0"),
-        ({"state": ["heading"]}, "state ['heading']"),
-        ({"net_arch": [100000, 100000]}, "net_arch is not 1 to 8 widths of 1 to 4096"),
-        ({"prior": 3}, "prior 3 is none of evade, hold, pursuit"),
-        ({"weights": {"file": "best.pt\n", "sha256": "0"}}, "the weights file must lie beside it"),
+        ({"task": ["QP"]}, "task: Input should be 'AG', 'QE', 'SC', 'QP' or 'FLAT'"),
+        (_sizes(observation=15.0, action=3), "sizes.observation: Input should be a valid integer"),
+        (_sizes(observation=14, action=3), "sizes 14 -> 3: a policy reading heading features takes 15 and gives 3"),
+        (_sizes(observation=15, action=4), "sizes 15 -> 4: a policy reading heading features takes 15 and gives 3"),
+        ({"features": ["heading"]}, "features: Input should be 'relative', 'eq6' or 'heading'"),
+        (_sizes(action=3, hidden=[100000, 100000]), "sizes.hidden.0: Input should be less than or equal to 4096"),
+        ({"prior": 3}, PRIOR),
+        ({"weights": {"file": "best.pt\n", "sha256": "0"}}, "weights.file: the weights file must lie beside it"),
+        ({"kind": "game"}, "kind 'game' for task QP: expected 'option'"),
+        ({"network": "ppo", "features": "relative"}, "features 'relative': a ppo network reads 'heading'"),
+        ({"parent": "../AG"}, "parent is not a field it has"),
     ],
 )
 def test_every_field_of_an_option_description_is_checked_first(tmp_path, change, field):
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "QP")
     _edit(policy / "best.json", **change)
-    with pytest.raises(PluginError, match=re.escape(f"best.json: not a policy this version loads ({field}")):
+    with pytest.raises(PluginError, match=re.escape(f"best.json: not a checkpoint this version loads ({field}")):
         load_policy_file(policy)
 
 
@@ -266,8 +279,10 @@ def test_a_description_is_bounded_before_it_is_read(tmp_path):
 
 def test_a_ppo_description_is_checked_alike(tmp_path):
     policy = _copy(CHECKPOINTS / "PPO", tmp_path / "PPO")
-    _edit(policy / "policy.json", hidden=[100000, 100000])
-    with pytest.raises(PluginError, match=re.escape("policy.json: not a policy this version loads (hidden is not")):
+    _edit(policy / "policy.json", **_sizes(action=3, hidden=[100000, 100000]))
+    with pytest.raises(
+        PluginError, match=re.escape("policy.json: not a checkpoint this version loads (sizes.hidden.0")
+    ):
         load_ppo_policy(policy)
 
 
@@ -328,7 +343,7 @@ def test_weights_are_the_described_tensors_exactly(tmp_path):
         load_policy_file(policy)
     policy = _copy(default_checkpoint("QP").parent, tmp_path / "again")
     actor, meta = load_policy_file(policy)
-    assert meta["net_arch"] == [256, 256] and actor.mu.weight.shape == (3, 256)
+    assert meta.sizes.hidden == [256, 256] and actor.mu.weight.shape == (3, 256)
 
 
 # --- 4. the sb3 plug-in reads a zip as data --------------------------------------------------------------
@@ -387,7 +402,7 @@ def test_an_sb3_zip_flies_as_sb3_s_own_load_without_unpickling(ppo_zip, monkeypa
         [3000, 1000, 3000, 3000, 1000, 3000, 30, 30, 0.2, 2, 2000, 1, 1],
         (32, 13),
     )
-    seen = (obs.astype(np.float32) - agent.center) / agent.scale  # as the plug-in feeds it
+    seen = duel.sim.observation.normalize(obs.astype(np.float32))  # as the plug-in feeds it
     assert agent.normalized and agent.algo == "PPO"
     assert np.array_equal(agent.act_batch(obs, {}), np.clip(reference.predict(seen, deterministic=True)[0], -1, 1))
 
@@ -582,3 +597,125 @@ def test_an_sb3_zip64_archive_is_refused_before_its_directory_is_read(ppo_zip, t
         r"model's \(1048576\)",
     ):
         duel.load_agent(f'sb3[path="{tmp_path / "wide.zip"}"]')
+
+
+# --- 5. one format, written by one command: the shipped checkpoints fly the games they flew before ---------
+
+FLOWN_BEFORE = {  # outcome, steps and trajectory of seeds 1 and 2 as red and 3 as blue, against pursuit
+    # (recorded at 58503b5, the last commit of the three formats, with its code and its checkpoints)
+    "option-AG": [("blue_capture", 199, "0eb2eb560f0bf78d"), ("blue_capture", 199, "3d26afe4a5f8b318"),
+                  ("red_capture", 123, "4b80495cda3bee6b")],
+    "option-QE": [("timeout", 2000, "c3f4984f67e44ec2")],  # one game: the whole 2,000 steps
+    "option-SC": [("blue_capture", 137, "94538a72ccc596aa"), ("blue_capture", 144, "1662b07e24b65543"),
+                  ("red_capture", 121, "7c7633349a9747be")],
+    "option-QP": [("red_ground", 263, "f5918887d08a75f1"), ("red_ground", 188, "d64e81ee3e0c8a50"),
+                  ("red_capture", 195, "db49f0a730f01953")],
+    "flat_sac": [("blue_capture", 210, "b7a6d6f05aeddf49"), ("blue_capture", 215, "86b19f78e986bdda"),
+                 ("red_capture", 163, "5c537b799b3107a9")],
+    "flat_ppo": [("mutual_capture", 206, "6ce9414136c13675"), ("mutual_capture", 211, "4b12d954eadde381"),
+                 ("mutual_capture", 155, "53bb1da1f2024976")],
+    "pg_option": [("mutual_capture", 206, "fe892b4e871b3da2"), ("mutual_capture", 212, "e89709482d85aff8"),
+                  ("mutual_capture", 154, "44c87c1ebc3e0217")],
+    "pg_option_paper": [("blue_capture", 137, "868429d94bd54e67"), ("blue_capture", 144, "ca897306ec483cd1"),
+                        ("red_capture", 363, "9bbf853c10406e49")],
+    "egreedy_option": [("blue_capture", 139, "6ebbdd0873cb3fef"), ("blue_capture", 144, "e165bf279a5efe9e"),
+                       ("red_capture", 121, "4194dbc80add3e4f")],
+    f'flat_ppo[checkpoint="{CHECKPOINTS}/league/QP"]': [
+        ("mutual_capture", 137, "2205e8da8464b215"), ("mutual_capture", 140, "666ca9d076b91472"),
+        ("mutual_capture", 107, "95b4e449c2b77198")],
+    f'option-AG[checkpoint="{CHECKPOINTS}/league/AG"]': [  # a league member flown as the option it learnt
+        ("mutual_capture", 201, "61496c0ee6c63be7"), ("mutual_capture", 208, "10eca5121c4cd607"),
+        ("mutual_capture", 156, "d035cd695ba06031")],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("agent", FLOWN_BEFORE, ids=lambda spec: spec.replace(str(CHECKPOINTS), ""))
+def test_the_shipped_checkpoints_fly_the_games_they_flew_before_the_one_format(agent):
+    from duel.arena.play import play_game
+
+    for seed, before in zip((1, 2, 3), FLOWN_BEFORE[agent]):
+        game = play_game(*((agent, "pursuit") if seed < 3 else ("pursuit", agent)), "training", seed, record=True)
+        trajectory = hashlib.sha256(game.trace.arrays()["state"].tobytes())  # both aircraft, every step
+        trajectory.update(json.dumps(game.trace.options, sort_keys=True).encode())
+        assert (game.outcome, game.steps, trajectory.hexdigest()[:16]) == before, (agent, seed)
+
+
+def _older(meta: dict) -> dict:
+    """A description as the version before the one format wrote it."""
+    notes = {key: value for key, value in meta["provenance"].items() if key != "record"}
+    sizes = meta["sizes"]
+    if meta["kind"] == "selector":
+        return {
+            "kind": "policy" if meta["network"] == "logits" else meta["network"],
+            "layout": "option observation: eq. 8 13-vector, opponent pitch, opponent heading",
+            "obs_size": sizes["observation"],
+            "names": list(meta["options"]),
+            "state": meta["features"],
+            "hidden": sizes["hidden"],
+            "options": meta["options"],
+            **notes,
+        }
+    if meta["network"] == "ppo":
+        older = {"format": "duel-ppo-policy", "hidden": sizes["hidden"]}
+    else:
+        older = {
+            "format": "duel-option-policy",
+            "task": meta["task"],
+            "observation_size": sizes["observation"],
+            "state": meta["features"],
+            "net_arch": sizes["hidden"],
+        }
+    return {**older, "version": 1, "prior": meta["prior"], "weights": meta["weights"], **notes}
+
+
+def _written_before(folder: Path) -> dict[Path, bytes]:
+    """Every description under ``folder`` rewritten as the version before the one format wrote it, a selector's
+    record of its options' SHA-256 theirs as rewritten; what each was."""
+    was = {}
+    for path in sorted(folder.rglob("*.json"), key=lambda p: p.name == "selector.json"):
+        meta = json.loads(path.read_text())
+        if meta.get("format") == "duel-checkpoint":
+            was[path], older = path.read_bytes(), _older(meta)
+            for entry in older.get("options", {}).values():
+                entry["sha256"] = _sha(path.parent / entry["path"])
+            path.write_text(json.dumps(older, indent=2))
+    return was
+
+
+def _earlier_checkpoints(tmp_path: Path) -> dict[Path, bytes]:
+    for name in (*NAMES, "PPO", "selector", "league/AG"):
+        _copy(CHECKPOINTS / name, tmp_path / name)
+    return _written_before(tmp_path)
+
+
+def test_the_upgrade_command_rewrites_earlier_checkpoints_as_the_shipped_ones_and_only_those(tmp_path):
+    was = _earlier_checkpoints(tmp_path)
+    assert len(was) == 7 and all(raw != path.read_bytes() for path, raw in was.items())
+    command = "; rewrite one an earlier version wrote with: duel train upgrade-checkpoint FOLDER"
+    with pytest.raises(PluginError) as caught:
+        load_policy_file(tmp_path / "QP")
+    assert (
+        str(caught.value)
+        == f"{tmp_path}/QP/best.json: not a duel-checkpoint description (format duel-option-policy){command}"
+    )
+    with pytest.raises(
+        PluginError, match=re.escape(f"selector.json: not a duel-checkpoint description (format None){command}")
+    ):
+        duel.load_agent(str(tmp_path / "selector"))  # the folder face, too
+    proc = _cli("train", "upgrade-checkpoint", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(json.loads(proc.stdout)["rewritten"]) == sorted(map(str, was))
+    for path, raw in was.items():  # as the shipped ones, which the command rewrote: the PPO member's task AG too
+        assert path.read_bytes() == raw == (CHECKPOINTS / path.relative_to(tmp_path)).read_bytes(), path
+    assert upgrade_checkpoints([tmp_path / "selector", tmp_path / "QP" / "best.json"]) == []
+
+
+def test_an_earlier_selector_whose_options_changed_since_is_refused_and_nothing_rewritten(tmp_path):
+    was = _earlier_checkpoints(tmp_path)
+    _edit(tmp_path / "QP" / "best.json", env_steps=5)  # after the selector was written: its SHA-256 is stale
+    before = {path: path.read_bytes() for path in was}
+    with pytest.raises(
+        DuelError, match=f"option QP at {tmp_path}/QP/best.json is not the one the selector was trained"
+    ):
+        upgrade_checkpoints([tmp_path / "selector"])
+    assert {path: path.read_bytes() for path in was} == before  # its four options neither

@@ -166,9 +166,9 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
         ),
         (
             ["train", "egreedy", "--epsilon-episodes", "0", "--out", "runs/never"],
-            "--epsilon-episodes must be at least 1",
+            "--epsilon-episodes 0: must be 1 or more",
         ),
-        (["train", "egreedy", "--eval-every", "0", "--out", "runs/never"], "--eval-every must be at least 1, got 0"),
+        (["train", "egreedy", "--eval-every", "0", "--out", "runs/never"], "--eval-every 0: must be 1 or more"),
         (["check", "nosuch"], "unknown agent 'nosuch'"),
         (["tournament", "--agents", "a=hold,a=pursuit", "--out", "runs/never"], "the short name a is given to hold"),
         (
@@ -181,12 +181,20 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
         ),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message):
-    proc = duel_cmd(*args)
+def test_bad_input_is_one_line_and_exit_2_without_traceback(args, message, capsys, monkeypatch):
+    # In this process (a traceback would be an exception out of main): a fresh interpreter for each case
+    # costs seconds of imports; the process's own exit code is test_bad_input_exits_2_from_the_shell's.
+    monkeypatch.chdir(ROOT)
+    assert main(args) == 2
     assert not (ROOT / "runs" / "never").exists()  # refused before anything is written
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("duel: error: ") and message in proc.stderr
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith("duel: error: ") and message in err and out == ""
+
+
+def test_bad_input_exits_2_from_the_shell():
+    proc = duel_cmd("run", "--red", "nosuch", "--blue", "hold")
+    assert proc.returncode == 2 and proc.stderr.startswith("duel: error: unknown agent 'nosuch'; registered: ")
+    assert proc.stderr.count("\n") == 1 and proc.stdout == ""
 
 
 def test_version():

@@ -442,3 +442,70 @@ def test_batch_env_takes_numbers_only(actions, message):
 def test_a_batch_of_impossible_size_is_one_line_before_anything_is_allocated(n):
     with pytest.raises(DuelError, match=rf"^n {n}: must be a whole number from 1 to 65,536$"):
         duel.batch_env(n)
+
+
+class Seat:
+    """A batched player that flies ``value`` and writes down what it is given."""
+
+    def __init__(self, value):
+        self.value, self.seen, self.resets, self.scores = value, [], [], []
+
+    def reset(self, seeds, games=None):
+        self.resets.append((seeds, None if games is None else games.tolist()))
+
+    def finished(self, games, scores):
+        self.scores.append((games.tolist(), scores.tolist()))
+
+    def act(self, obs, info):
+        self.seen.append((obs.copy(), info["state"].copy()))
+        return np.full((len(obs), 3), self.value)
+
+
+def test_learner_games_fly_the_learners_rows_and_a_player_at_every_other_seat():
+    from duel.envs.batch import LearnerGames
+
+    # Game 0: both sides the learner's; game 1: red; game 2: blue; game 3: neither. Seeds: 100 + the game.
+    red, blue = Seat(0.25), Seat(-0.25)
+    players = [(np.array([2, 3]), 0, red), (np.array([1, 3]), 1, blue)]
+    learner = LearnerGames(duel.batch_env(4, seed=0), [0, 0, 1, 2], [0, 1, 0, 1], players, lambda g, side: 100 + g)
+    learner.reset()
+    assert red.resets == [([102, 103], None)] and blue.resets == [([101, 103], None)]  # all its games, first
+    start, state = learner.obs.copy(), learner.info["state"].copy()
+    assert np.array_equal(learner.mine(), start[[0, 0, 1, 2], [0, 1, 0, 1]])
+    mine = np.array([[0.1] * 3, [0.2] * 3, [0.3] * 3, [0.4] * 3])
+    rewards, terminated, truncated = learner.play(mine)
+    flown = learner.actions[..., 0]  # every seat's speed change: the learner's rows, then each player's games
+    assert flown.tolist() == [[0.1, 0.2], [0.3, -0.25], [0.25, 0.4], [0.25, -0.25]]
+    assert np.array_equal(red.seen[0][0], start[[2, 3], 0]) and np.array_equal(red.seen[0][1], state[[2, 3]])
+    assert rewards.shape == (4,) and terminated.shape == truncated.shape == (4,)
+    with pytest.raises(ActionError, match=r"^game 0, blue: action is not finite: \[nan, 0.0, 0.0\]$"):
+        learner.play(np.array([[0.0] * 3, [np.nan, 0, 0], [0.0] * 3, [0.0] * 3]))
+    with pytest.raises(ActionError, match=r"expected \(4, 3\): one action per game and side$"):
+        learner.play(np.zeros((2, 3)))
+    assert len(red.seen) == 1 and learner.env.core.steps.tolist() == [1, 1, 1, 1]  # refused before anyone flew
+    # Games 1 and 3 end (the learner's episode, not the game): the batch env restarts them, their players learn
+    # how they ended and start them with their seeds; games 0 and 2 play on.
+    before = learner.obs.copy()
+    learner.restart(np.array([False, True, False, True]), scores=np.array([9.0, 1.0, 9.0, 0.5]))
+    assert red.scores == [([1], [0.5])] and red.resets[1] == ([103], [1])
+    assert blue.scores == [([0, 1], [1.0, 0.5])] and blue.resets[1] == ([101, 103], [0, 1])
+    assert np.array_equal(learner.obs[[0, 2]], before[[0, 2]]) and not np.array_equal(learner.obs[1], before[1])
+    assert learner.env.core.steps.tolist() == [1, 0, 1, 0] and learner.info["step"].tolist() == [1, 0, 1, 0]
+    # Blue in every game (a plain slice of the batch env's arrays): what it is given is still its own.
+    blue = LearnerGames(duel.batch_env(3, seed=0), [0, 1, 2], [1, 1, 1], [(np.arange(3), 0, Seat(0.0))], lambda g, s: g)
+    blue.reset()
+    rewards, _, _ = blue.play(np.zeros((3, 3)))
+    assert np.array_equal(blue.mine(), blue.obs[:, 1]) and not np.shares_memory(blue.mine(), blue.obs)
+    assert not np.shares_memory(rewards, blue.env._buffers["rewards"])
+
+
+def test_the_wrappers_normalise_and_shape_in_float64():
+    from duel.envs.env import Wrappers
+    from duel.sim.observation import normalize
+
+    obs = np.linspace(1.0, 13.0, 13, dtype=np.float32)
+    plain, both = Wrappers(), Wrappers(True, lambda o: np.float32(0.1))
+    assert plain.observation(obs) is obs and plain.reward(1.0, obs) == 1.0
+    assert np.array_equal(both.observation(obs), normalize(obs)) and both.observation_space.shape == (13,)
+    # A Python float plus a float32 would be a float32 (1.1 to 7 digits): the reward is added in float64.
+    assert float(both.reward(1.0, obs)) == 1.0 + float(np.float32(0.1)) != float(np.float32(1.0) + np.float32(0.1))

@@ -114,18 +114,19 @@ def _policy_copy(tmp_path) -> Path:
     "damage, message",
     [
         (lambda f: (f / "best.json").write_text("{nope"), "not a checkpoint description (not valid JSON"),
-        (lambda f: (f / "best.json").write_text("[1, 2]"), "format is not 'duel-option-policy'"),
-        (lambda f: _edit(f, task="XX"), "task 'XX' is none of"),
-        (lambda f: _edit(f, observation_size=99), "observation size 99"),
-        (lambda f: _edit(f, net_arch=[10**9]), "net_arch is not"),
+        (lambda f: (f / "best.json").write_text("[1, 2]"), "not a duel-checkpoint description (format list)"),
+        (lambda f: _edit(f, task="XX"), "task: Input should be 'AG', 'QE', 'SC', 'QP' or 'FLAT' (got XX)"),
+        (lambda f: _edit(f, task="FLAT"), "kind 'option' for task FLAT: expected 'game'"),
+        (lambda f: _edit(f, sizes=_sizes(observation=99)), "sizes 99 -> 3: a policy reading heading features takes 15"),
+        (lambda f: _edit(f, sizes=_sizes(hidden=[10**9])), "sizes.hidden.0: Input should be less than or equal to"),
         (lambda f: _edit(f, weights={"file": "../../etc/passwd", "sha256": "0"}), "must lie beside it"),
         (lambda f: (f / "best.pt").unlink(), "weights file best.pt is missing"),
         (lambda f: (f / "best.pt").write_bytes(b"changed"), "does not match the SHA-256"),
         (
-            lambda f: _edit(f, net_arch=[64, 64]),
+            lambda f: _edit(f, sizes=_sizes(hidden=[64, 64])),
             "best.pt: 286,424 bytes, too big for a weights file best.json describes",
         ),
-        (lambda f: _edit(f, net_arch=[256, 256, 256]), "best.pt: not the weights best.json describes"),
+        (lambda f: _edit(f, sizes=_sizes(hidden=[256, 256, 256])), "best.pt: not the weights best.json describes"),
     ],
 )
 def test_a_damaged_policy_file_is_one_line(tmp_path, damage, message):
@@ -140,6 +141,10 @@ def _edit(folder: Path, **changes) -> None:
     (folder / "best.json").write_text(json.dumps({**meta, **changes}))
 
 
+def _sizes(observation=15, hidden=(256, 256)) -> dict:
+    return {"observation": observation, "action": 3, "hidden": list(hidden)}
+
+
 def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_path):
     from duel_agents.policies.option_agent import OptionPolicy
     from duel_agents.train.sac_option import train
@@ -148,11 +153,11 @@ def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_p
         "QP",
         seed=0,
         out=tmp_path,
-        total_steps=64,
+        steps=64,
         eval_every=64,
-        n_envs=4,
+        games=4,
         learning_starts=16,
-        eval_episodes=2,
+        eval_games=2,
         progress=False,
     )  # one evaluation: best and last are the same weights
     assert sorted(p.name for p in tmp_path.glob("best*")) == ["best.json", "best.pt"]
@@ -193,15 +198,13 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
         "fast",
         seed=0,
         out=tmp_path,
-        total_steps=3_000,
+        steps=3_000,
         eval_every=3_000,
         prior="none",
         reward_set="paper",
         progress=False,
     )
-    provenance = train(
-        "QP", "fast", seed=0, out=tmp_path, total_steps=6_000, eval_every=3_000, resume=True, progress=False
-    )
+    provenance = train("QP", "fast", seed=0, out=tmp_path, steps=6_000, eval_every=3_000, resume=True, progress=False)
     assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
     assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
     assert len(provenance["evaluations"]) == 2 and provenance["resumed_at_env_steps"] == [first["env_steps"]]
@@ -209,12 +212,12 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     untrained = SAC(
         "MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu", policy_kwargs=trained.policy_kwargs
     )
-    assert provenance["prior"] is None and "--prior none" in provenance["command"]
-    assert provenance["reward_set"] == "paper"  # the resume went on with the run's own settings
+    assert provenance["config"]["prior"] == "none" and "--prior none" in provenance["command"]
+    assert provenance["config"]["reward_set"] == "paper"  # the resume went on with the run's own settings
     from duel.errors import DuelError
 
     with pytest.raises(DuelError, match="was trained with --reward-set paper; --resume goes on with the same"):
-        train("QP", out=tmp_path, total_steps=9_000, resume=True, reward_set="corrected", progress=False)
+        train("QP", out=tmp_path, steps=9_000, resume=True, reward_set="corrected", progress=False)
     after, before = mean_q_m(OptionPolicy.of_model(trained)), mean_q_m(OptionPolicy.of_model(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
 
@@ -392,10 +395,8 @@ def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, mon
         return real_task_score(option, policy, 8, seed, opponent)
 
     monkeypatch.setattr(training, "task_score", recording_task_score)
-    provenance = training.train(
-        "SC", seed=0, out=tmp_path, total_steps=64, eval_every=64, opponent="hold", progress=False
-    )
-    assert met == ["hold"] and provenance["opponent"] == "hold"
+    provenance = training.train("SC", seed=0, out=tmp_path, steps=64, eval_every=64, opponent="hold", progress=False)
+    assert met == ["hold"] and provenance["config"]["opponent"] == "hold"
 
 
 def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_path):
@@ -403,18 +404,18 @@ def test_a_run_with_demonstrations_records_them_and_resumes_without_more(tmp_pat
 
     from duel.errors import DuelError
 
-    provenance = train("QP", seed=0, out=tmp_path, total_steps=64, eval_every=64, demo_steps=64, progress=False)
+    provenance = train("QP", seed=0, out=tmp_path, steps=64, eval_every=64, demo_steps=64, progress=False)
     assert "--demo-steps 64 --demonstrator pursuit" in provenance["command"]
     saved = load_checkpoint(tmp_path / "last.zip")
     saved.load_replay_buffer(str(tmp_path / "last_buffer.pkl"))
     assert saved.replay_buffer.pos == 2 + 2  # rows of 32 games: two demonstrated, then SAC's own two
-    with pytest.raises(DuelError, match="--resume goes on without them"):
-        train("QP", out=tmp_path, total_steps=128, resume=True, demo_steps=64, progress=False)
-    resumed = train("QP", out=tmp_path, total_steps=128, eval_every=32, resume=True, progress=False)
+    with pytest.raises(DuelError, match="trained with --demo-steps 64; --resume goes on with the same"):
+        train("QP", out=tmp_path, steps=128, resume=True, demo_steps=32, progress=False)
+    resumed = train("QP", out=tmp_path, steps=128, eval_every=32, resume=True, progress=False)
     # Every invocation, as it was given: the start keeps its own --steps and --eval-every.
     assert resumed["command"] == provenance["command"] and resumed["commands"] == [
         provenance["command"],
-        f"duel train option QP --out {tmp_path} --steps 128 --eval-every 32 --resume",
+        f"duel train option QP --out {tmp_path} --steps 128 --eval-every 32 --threads 1 --resume",
     ]
 
 
@@ -425,15 +426,15 @@ def test_a_resume_keeps_the_run_s_own_length_and_evaluation_period(tmp_path):
         "QP",
         seed=0,
         out=tmp_path,
-        total_steps=64,
+        steps=64,
         eval_every=32,
-        n_envs=4,
+        games=4,
         learning_starts=16,
-        eval_episodes=2,
+        eval_games=2,
         progress=False,
     )
     resumed = train("QP", out=tmp_path, resume=True, progress=False)  # neither --steps nor --eval-every
-    assert resumed["config"]["total_steps"] == 64 and resumed["config"]["eval_every"] == 32
+    assert resumed["config"]["steps"] == 64 and resumed["config"]["eval_every"] == 32
     assert resumed["env_steps"] == 64  # nothing left to train: the preset's 180,000 steps were not taken up
 
 

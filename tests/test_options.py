@@ -208,7 +208,7 @@ def test_a_correction_can_turn_a_prior_at_full_rate_the_other_way():
 
 
 def test_task_score_names_the_episodes_lost_at_once():
-    from duel_agents.train.sac_option import task_score
+    from duel_agents.train.scores import task_score
 
     pursuit, holding = task_score("SC", "pursuit", episodes=60), task_score("SC", "hold", episodes=60)
     assert len(pursuit["quick_failures"]) <= 60 - pursuit["successes"]

@@ -225,5 +225,5 @@ def test_a_folder_no_plugin_flies_is_one_line(tmp_path):
     with pytest.raises(PluginError, match="a folder no plug-in flies"):
         load_agent(str(tmp_path))
     (tmp_path / "best.json").write_text('{"task": "XX"}')
-    with pytest.raises(PluginError, match="task 'XX' is none of"):
+    with pytest.raises(PluginError, match="best.json: not a duel-checkpoint description"):
         load_agent(str(tmp_path))

@@ -41,7 +41,7 @@ def test_the_learner_gets_the_outcome_the_draw_reward_and_telescoping_shaping():
         before = games.potential.copy()
         reward, ended, outcome = games.step(np.zeros((8, 3)))
     assert ended.all() and (outcome == duel.Outcome.TIMEOUT).all()
-    assert np.allclose(reward, -0.25 - before[0])  # the draw, and the potential left behind at the end
+    assert np.allclose(reward, -0.25 - before)  # the draw, and the potential left behind at the end
     # The shaping telescopes: the sum of gamma-discounted terms is -Phi(start) at the end, nothing else added.
     g = config.gamma
     games2 = Games(config, seed=0)
@@ -50,7 +50,7 @@ def test_the_learner_gets_the_outcome_the_draw_reward_and_telescoping_shaping():
     for t in range(30):
         reward, _, _ = games2.step(np.zeros((8, 3)))
         discounted += g**t * (reward - (t == 29) * -0.25)
-    assert np.allclose(discounted, -start[0])
+    assert np.allclose(discounted, -start)
 
 
 def test_side_both_flies_both_colours_as_two_samples_per_game():
@@ -67,7 +67,7 @@ def test_a_run_trains_saves_a_policy_that_plays_and_records_its_provenance(tmp_p
     assert record["config"]["games"] == 64 and record["commands"][0].startswith("duel train ppo --preset smoke")
     assert "--games 64" in record["commands"][0] and record["best"]["cells"]
     net, meta = load_policy(out)
-    assert meta["format"] == "duel-ppo-policy" and meta["env_steps"] == 4096
+    assert meta["format"] == "duel-checkpoint" and meta["provenance"]["env_steps"] == 4096
     result = duel.arena.play.play_game(f'flat_ppo[checkpoint="{out}"]', "pursuit", "training", seed=1)
     assert result.steps > 0
     again = train("smoke", 3, tmp_path / "again", progress=False, **TINY)  # one seed, one run
@@ -83,7 +83,9 @@ def test_resume_goes_on_with_the_runs_own_settings_and_keeps_every_command(tmp_p
     assert record["config"]["shaping"] == "none" and record["config"]["games"] == 64  # the run's, not fast's
     assert "--resume" in record["commands"][1] and "--resume" not in record["commands"][0]
     assert main(["train", "ppo", "--out", str(out), "--resume", "--prior", "pursuit"]) == 2
-    assert "give only --steps, --eval-every or --threads (not --prior)" in capsys.readouterr().err
+    assert (
+        "was trained with --prior none; --resume goes on with the same (not --prior pursuit)" in capsys.readouterr().err
+    )
     (out / "last.pt").unlink()
     assert main(["train", "ppo", "--out", str(out), "--resume"]) == 2
     assert "no last.pt there" in capsys.readouterr().err
@@ -107,7 +109,7 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
     [
         (["--preset", "huge"], "unknown preset 'huge'; known: fast, flat_ppo, smoke"),
         (["--side", "green"], "--side 'green': choose red, blue, either or both"),
-        (["--shaping", "magic"], "--shaping 'magic': choose none or angle or angle_range"),
+        (["--shaping", "magic"], "--shaping 'magic': choose none, angle or angle_range"),
         (["--threads", "0"], "--threads 0: must be a whole number, 1 or more"),
         (["--games", "0"], "--games 0: must be a whole number from 1 to 65,536"),
         (["--eval-games", "70000"], "--eval-games 70000: must be a whole number from 1 to 65,536"),
@@ -116,7 +118,7 @@ def test_a_policy_file_is_data_checked_before_use(tmp_path):
         (["--games", "2", "--opponent", "scripted,pursuit,evade"], "3 opponents for 2 games"),
         (["--opponent", "nosuch"], "--opponent: unknown agent 'nosuch'"),
         (["--steps", "1000"], "--steps 1000: less than one update (1024 games x 64 steps)"),
-        (["--task", "XY"], "--task 'XY': choose game or an option (AG, QE, SC, QP)"),
+        (["--task", "XY"], "--task 'XY': choose game, AG, QE, SC or QP"),
         (["--task", "QP", "--side", "either"], "an option is learnt as red"),
         (["--option-starts", "anywhere"], "--option-starts 'anywhere': choose situation or visited"),
         (["--init", "nowhere"], "--init: nowhere"),
@@ -157,7 +159,7 @@ def test_the_shipped_flat_ppo_still_scores_and_was_made_by_the_documented_comman
     assert provenance["commands"][0].startswith(command)
     assert provenance["env_steps"] >= provenance["config"]["steps"] == 64_000_000
     meta = json.loads((CHECKPOINT / "policy.json").read_text())
-    assert meta["env_steps"] == provenance["best"]["env_steps"] and meta["prior"] == "pursuit"
+    assert meta["provenance"]["env_steps"] == provenance["best"]["env_steps"] and meta["prior"] == "pursuit"
     training = evaluate("flat_ppo", "scripted", "training", episodes=60, seed=5, batch=60)
     assert training.success_rate >= 0.85  # pure pursuit, its prior, captures 37% of these games
     as_blue = evaluate("pursuit", "flat_ppo", "pursued", episodes=40, seed=5, batch=40)

@@ -100,7 +100,8 @@ def one_line(err: BaseException) -> str:
 def test_a_training_folder_is_fingerprinted_with_the_code_of_the_plugin_that_flies_it(tmp_path, monkeypatch):
     run = tmp_path / "run"
     run.mkdir()
-    (run / "policy.json").write_text("{}")  # a duel.folders plug-in names flat_ppo for it
+    shipped = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "PPO" / "policy.json"
+    (run / "policy.json").write_bytes(shipped.read_bytes())  # its network: a duel.folders plug-in names flat_ppo
     by_folder = agent_fingerprint(str(run))
     assert by_folder == agent_fingerprint(f'flat_ppo[checkpoint="{run}"]')
     assert "code agents/policies/ppo_agent.py" in by_folder and f"data {run / 'policy.json'}" in by_folder

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 import torch
 from duel_agents.options import NAMES
-from duel_agents.policies import policy_file
 from duel_agents.policies.option_agent import default_checkpoint
 from duel_agents.policies.policy_file import load_policy_file
 from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
@@ -30,6 +29,7 @@ from hypothesis import strategies as st
 
 import duel
 from duel.errors import DuelError, PluginError
+from duel.io import checkpoint
 from duel.io.read import DESCRIPTION
 from tests.test_checkpoints import CHECKPOINTS, ROOT, _copy, _crafted, _edit
 
@@ -279,18 +279,21 @@ def test_a_selector_whose_kind_is_not_a_string_is_one_line_naming_it(tmp_path):
     with pytest.raises(DuelError) as caught:
         duel.load_agent(str(folder))  # the folder face reads the kind to choose the plug-in
     assert str(caught.value) == (
-        f"{folder}/selector.json: not a selector description: kind: Input should be a valid string (got ['policy'])"
+        f"{folder}/selector.json: not a checkpoint this version loads (kind: Input should be 'option' or 'game' "
+        "(got ['policy']))"
     )
 
 
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"weights": {"file": "", "sha256": "0" * 64}}, "the weights file must lie beside it"),
-        ({"weights": {"file": "best.pt", "sha256": 5}}, "weights.sha256 is not a SHA-256"),
-        ({"weights": {"file": "best.pt", "sha256": "0" * 63 + "G"}}, "weights.sha256 is not a SHA-256"),
-        ({"version": True}, "version True, expected 1"),
-        ({"prior": ["pursuit"]}, "prior ['pursuit'] is none of"),
+        ({"weights": {"file": "", "sha256": "0" * 64}}, "weights.file: the weights file must lie beside it"),
+        ({"weights": {"file": "best.pt", "sha256": 5}}, "weights.sha256: Input should be a valid string"),
+        ({"weights": {"file": "best.pt", "sha256": "0" * 63 + "G"}}, "weights.sha256: String should match pattern"),
+        ({"weights": {"file": "best.pt"}}, "weights.sha256 is missing"),
+        ({"version": True}, "version: Input should be a valid integer"),
+        ({"prior": ["pursuit"]}, "prior: Input should be 'pursuit', 'evade' or 'hold'"),
+        ({"provenance": {"env_steps": [1]}}, "provenance.env_steps"),
     ],
 )
 def test_every_field_of_an_option_description_is_typed(tmp_path, change, field):
@@ -298,15 +301,19 @@ def test_every_field_of_an_option_description_is_typed(tmp_path, change, field):
     _edit(policy / "best.json", **change)
     with pytest.raises(PluginError) as caught:
         load_policy_file(policy)
-    assert str(caught.value).startswith(f"{policy}/best.json: not a policy this version loads ({field}")
+    assert str(caught.value).startswith(f"{policy}/best.json: not a checkpoint this version loads ({field}")
 
 
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"version": 1.0}, "version 1.0, expected 1"),
-        ({"hidden": [64, True]}, "hidden is not 1 to 8 widths of 1 to 4096"),
-        ({"weights": {"file": "..", "sha256": "0" * 64}}, "the weights file must lie beside it"),
+        ({"version": 1.0}, "version: Input should be a valid integer"),
+        (
+            {"sizes": {"observation": 15, "action": 3, "hidden": [64, True]}},
+            "sizes.hidden.1: Input should be a valid integer",
+        ),
+        ({"weights": {"file": "..", "sha256": "0" * 64}}, "weights.file: the weights file must lie beside it"),
+        ({"network": "sac_actor"}, "network: Input should be 'ppo'"),  # flat_ppo flies a PPO network alone
     ],
 )
 def test_every_field_of_a_ppo_description_is_typed(tmp_path, change, field):
@@ -314,24 +321,28 @@ def test_every_field_of_a_ppo_description_is_typed(tmp_path, change, field):
     _edit(policy / "policy.json", **change)
     with pytest.raises(PluginError) as caught:
         load_ppo_policy(policy)
-    assert str(caught.value).startswith(f"{policy}/policy.json: not a policy this version loads ({field}")
+    assert str(caught.value).startswith(f"{policy}/policy.json: not a checkpoint this version loads ({field}")
 
 
 @pytest.mark.parametrize(
-    "change, field",
+    "path, fault",
     [
-        ({"options": {name: {"path": "x" * 300 + "/best.json", "sha256": "0" * 64} for name in NAMES}}, "AG.path"),
-        ({"options": {"AG": {"path": "a" * 5000, "sha256": "0" * 64}}}, "AG.path"),
-        ({"options": {"AG": {"path": 7, "sha256": "0" * 64}}}, "AG.path"),
+        ("x" * 300 + "/best.json", "is not a path"),
+        ("a" * 5000, "is not a path"),
+        ("best\u202ejson", "is not a path"),
+        (7, "Input should be a valid string"),
     ],
 )
-def test_an_option_path_the_file_system_cannot_take_is_one_line(tmp_path, change, field):
+def test_an_option_path_the_file_system_cannot_take_is_one_line(tmp_path, path, fault):
     _options(tmp_path)
     folder = _copy(CHECKPOINTS / "selector", tmp_path / "selector")
-    _edit(folder / "selector.json", **change)
+    options = {name: {"path": f"../{name}/best.json", "sha256": "0" * 64} for name in NAMES}
+    _edit(folder / "selector.json", options={**options, "AG": {"path": path, "sha256": "0" * 64}})
     with pytest.raises(PluginError) as caught:
         load_selector(folder)
-    assert str(caught.value) == f"{folder}/selector.json: options.{field} is not a path"
+    assert str(caught.value).startswith(
+        f"{folder}/selector.json: not a checkpoint this version loads (options.AG.path: {fault}"
+    )
 
 
 # --- 4. checked once, loaded from the same bytes ------------------------------------------------------------
@@ -381,14 +392,14 @@ def test_the_weights_checked_are_the_weights_flown_whatever_the_file_becomes(tmp
     weights = folder / name
     raw = weights.read_bytes()
     checked = torch.load(weights, weights_only=True)
-    check = policy_file.torch_zip_problem
+    check = checkpoint.torch_zip_problem
 
     def swapped(source, limit):  # the file replaced, with weights of the same shapes, once its hash passed
         if source == weights or (isinstance(source, io.BytesIO) and source.getvalue() == raw):
             torch.save({key: torch.zeros_like(value) for key, value in checked.items()}, weights)
         return check(source, limit)
 
-    monkeypatch.setattr(policy_file, "torch_zip_problem", swapped)
+    monkeypatch.setattr(checkpoint, "torch_zip_problem", swapped)
     net = load(folder)
     assert torch.equal(of(net).detach(), checked[tensor]) and checked[tensor].abs().sum() > 0
     assert torch.load(weights, weights_only=True)[tensor].abs().sum() == 0  # the swap did happen

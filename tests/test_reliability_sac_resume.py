@@ -21,7 +21,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from duel.errors import DuelError
 
-TINY = dict(n_envs=4, learning_starts=16, eval_episodes=2, buffer_size=1000)
+TINY = dict(games=4, learning_starts=16, eval_games=2, buffer_size=1000)
 CUT, END = 64, 128  # env steps, all games together: the run is cut after one evaluation, then resumed
 
 
@@ -35,7 +35,7 @@ def one_line(call) -> str:
 
 
 def cut(out: Path, **settings) -> Path:
-    train("QP", seed=3, out=out, total_steps=CUT, eval_every=CUT, progress=False, **{**TINY, **settings})
+    train("QP", seed=3, out=out, steps=CUT, eval_every=CUT, progress=False, **{**TINY, **settings})
     return out
 
 
@@ -51,7 +51,7 @@ def out(cut_run, tmp_path) -> Path:
 
 
 def resume(out: Path) -> dict:
-    return train("QP", out=out, total_steps=END, resume=True, progress=False)
+    return train("QP", out=out, steps=END, resume=True, progress=False)
 
 
 def snapshot(model: SAC) -> dict:
@@ -110,7 +110,10 @@ def test_a_cut_run_goes_on_from_exactly_what_sb3_s_own_load_gave(tmp_path, monke
     assert same(seen[0], expected)
     assert resumed["env_steps"] == END and resumed["resumed_at_env_steps"] == [CUT]
     assert [e["env_steps"] for e in resumed["evaluations"]] == [CUT, END]
-    assert resumed["commands"][1] == f"duel train option QP --out {out} --steps {END} --eval-every {CUT} --resume"
+    assert (
+        resumed["commands"][1]
+        == f"duel train option QP --out {out} --steps {END} --eval-every {CUT} --threads 1 --resume"
+    )
 
 
 class _Payload:
@@ -229,7 +232,7 @@ def test_a_damaged_state_is_one_line_naming_the_file(out, damage, said):
 def test_a_folder_with_only_sb3_s_pickles_is_refused_rather_than_unpickled(out):
     (out / STATE).unlink()
     message = one_line(lambda: resume(out))
-    assert message == f"{out / STATE}: no such file, nothing to resume from (a resume never loads last.zip)"
+    assert message == f"--resume {out}: no {STATE} there, nothing to resume from"
 
 
 def test_a_replay_buffer_too_big_to_read_back_is_refused_before_training(tmp_path):

@@ -3,15 +3,15 @@ load (provenance.json, league.json, the saved states), and a file that fails is 
 
 import json
 import shutil
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from duel_agents.train import league, ppo, selector
-from duel_agents.train.config import setting
-from duel_agents.train.loop import PROVENANCE, Run, load_state, resumed_specs, shipped_agents
+from duel_agents.train.config import TrainConfig, setting
+from duel_agents.train.loop import PROVENANCE, Run, configure, load_state, resumed_specs, shipped_agents
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -41,9 +41,9 @@ def evil(folder: Path) -> tuple[str, Path]:
     return f"{folder}/evil.py:Evil", marker
 
 
-def recorded(trainer: str, config, out: Path, **fields) -> Path:
+def recorded(trainer: str, config, out: Path, preset: str = "fast", **fields) -> Path:
     """A provenance written by the trainers' own loop (no training), with ``fields`` added."""
-    run = Run(trainer, config, out, command=[], resume=False, total_steps=None, progress=False)
+    run = Run(trainer, config, out, preset=preset, resume=False, total_steps=None, progress=False)
     with run:
         run.record.update(fields)
         run.write()
@@ -53,7 +53,7 @@ def recorded(trainer: str, config, out: Path, **fields) -> Path:
 def ppo_folder(out: Path, **changes) -> Path:
     """A PPO run's folder as a resume finds it: its provenance and a last.pt of the right shapes."""
     config = ppo.make_config("smoke", **TINY)
-    recorded("ppo", replace(config, **changes), out, preset="smoke", seed=0)
+    recorded("ppo", replace(config, **changes), out, preset="smoke")
     net = ppo.PPONet(config.hidden)
     optimiser = torch.optim.Adam(net.parameters())
     torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / "last.pt")
@@ -88,7 +88,7 @@ def test_a_ppo_resume_never_loads_a_plug_in_its_provenance_names(tmp_path, chang
 def test_a_selector_resume_never_loads_a_plug_in_its_provenance_names(tmp_path):
     spec, marker = evil(tmp_path)
     out = tmp_path / "sel"
-    recorded("selector", replace(selector.PRESETS["fast"], opponent=spec), out, preset="fast", seed=0, options=None)
+    recorded("selector", replace(selector.PRESETS["fast"], opponent=spec), out)
     (out / "last").mkdir()
     (out / "last" / "state.pt").write_bytes(b"")
     message = one_line(lambda: selector.train(seed=0, out=out, resume=True, progress=False))
@@ -102,9 +102,8 @@ def test_an_option_resume_never_loads_a_plug_in_its_provenance_names(tmp_path):
 
     spec, marker = evil(tmp_path)
     out = tmp_path / "QP"
-    fields = dict(option="QP", preset="fast", seed=0, reward_set="corrected", opponent=spec, prior=None)
-    recorded("option", sac_option.PRESETS["fast"], out, **fields)
-    (out / "last.zip").write_bytes(b"")
+    recorded("option", replace(sac_option.PRESETS["fast"], opponent=spec), out, option="QP")
+    (out / sac_option.STATE).write_bytes(b"")
     message = one_line(lambda: sac_option.train("QP", out=out, resume=True, progress=False))
     assert not marker.exists()
     assert message and "give --opponent again" in message
@@ -123,14 +122,77 @@ def test_a_resume_takes_a_plug_in_again_from_its_command_line_or_duel_s_own_by_n
     assert "league" in one_line(lambda: resumed_specs(out, recorded_specs, {"eval_opponents": "x.py:X"}, names))
 
 
-def test_a_pipeline_resume_gives_each_stage_its_plug_ins_again():
-    from duel_agents.train.pipeline import LEAGUE_OPTION, _resuming
+@dataclass(frozen=True)
+class Toy(TrainConfig):
+    rate: float = setting(0.1, "a rate")
 
-    assert _resuming({**LEAGUE_OPTION, "steps": 8}, ppo.SPECS) == {
-        "opponent": "league",
-        "league_members": "scripted,pursuit,evade",
-        "eval_opponents": "scripted,pursuit",
-    }
+
+def toy_folder(out: Path, **settings) -> Path:
+    """A toy trainer's run as a resume finds it: its provenance (written by the loop) and its last state."""
+    preset, config = configure("toy", Toy, {"fast": Toy()}, lambda c: c, out, None, settings, False, "last")
+    recorded("toy", config, out, preset)
+    (out / "last").write_bytes(b"")
+    return out
+
+
+def toy_resume(out: Path, **given) -> Toy:
+    return configure("toy", Toy, {"fast": Toy()}, lambda c: c, out, None, given, True, "last")[1]
+
+
+def test_a_resume_may_change_what_its_rule_lets_it_and_goes_on_with_the_rest_as_recorded(tmp_path):
+    out = toy_folder(tmp_path / "run", steps=100, eval_every=10, rate=0.3, hidden=(8,), seed=5)
+    assert toy_resume(out) == Toy(steps=100, eval_every=10, rate=0.3, hidden=(8,), seed=5)
+    again = toy_resume(out, steps=300, eval_every=20, threads=2)  # the rule of each: change
+    assert again == Toy(steps=300, eval_every=20, threads=2, rate=0.3, hidden=(8,), seed=5)
+
+
+def test_a_resume_that_changes_a_kept_setting_is_one_line_naming_it(tmp_path):
+    out = toy_folder(tmp_path / "run", rate=0.3, hidden=(8,), seed=5)
+    assert toy_resume(out, rate=0.3, hidden=[8], seed=5).rate == 0.3  # given again as recorded: going on
+    for typed, said in (
+        ({"rate": 0.5}, "--rate 0.3; --resume goes on with the same (not --rate 0.5)"),
+        ({"hidden": (8, 8)}, "--hidden 8; --resume goes on with the same (not --hidden 8,8)"),
+        ({"seed": 6}, "--seed 5; --resume goes on with the same (not --seed 6)"),
+        ({"scenario": "open"}, "--scenario training; --resume goes on with the same (not --scenario open)"),
+    ):
+        assert one_line(lambda typed=typed: toy_resume(out, **typed)) == f"{out} was trained with {said}"
+    message = one_line(
+        lambda: configure("toy", Toy, {"fast": Toy(), "b": Toy()}, lambda c: c, out, "b", {}, True, "last")
+    )
+    assert message == f"{out} was trained with --preset fast; --resume goes on with the same (not --preset b)"
+
+
+def test_a_resume_takes_the_plug_ins_it_flies_from_its_command_line_or_duel_s_own(tmp_path):
+    spec, marker = evil(tmp_path)
+    out = toy_folder(tmp_path / "run", opponent="scripted,pursuit")
+    assert toy_resume(out).opponent == "scripted,pursuit"  # duel's own, by name
+    out = toy_folder(tmp_path / "other", opponent=f"hold,{spec}")
+    assert "give --opponent again" in one_line(lambda: toy_resume(out))
+    assert toy_resume(out, opponent=f"hold,{spec}").opponent == f"hold,{spec}"  # given again: as recorded
+    assert "a resume goes on with the same" in one_line(lambda: toy_resume(out, opponent="hold"))
+    assert not marker.exists()
+
+
+def test_a_shipped_provenance_s_command_and_config_by_their_old_names_read_as_the_settings_now():
+    from duel_agents.train import sac_option
+    from duel_agents.train.cli import register
+    from duel_agents.train.config import overrides
+    from duel_agents.train.loop import recorded_settings
+
+    from duel.cli import build_parser
+
+    record = json.loads((ROOT / "agents/checkpoints/FLAT/provenance.json").read_text())
+    assert {"n_envs", "net_arch", "eval_episodes", "ent_coef", "total_steps"} <= set(record["config"])
+    settings = recorded_settings(record, sac_option.OptionConfig, ROOT)
+    assert settings["games"] == 64 and settings["hidden"] == (256, 256) and settings["entropy"] == "auto_1.0"
+    assert settings["steps"] == 3_893_248 and settings["eval_games"] == 100 and settings["seed"] == 0
+    assert settings["reward_set"] == "corrected" and settings["opponent"] == "scripted"  # beside its config
+    args = build_parser().parse_args(record["command"].split()[1:])  # the command it recorded still runs
+    given = overrides(args, sac_option.OptionConfig)
+    assert {k: v for k, v in given.items() if k in settings} == {k: settings[k] for k in given if k in settings}
+    assert given["games"] == 64 and given["hidden"] == (256, 256) and register
+    old = json.loads((ROOT / "agents/checkpoints/selector/provenance.json").read_text())
+    assert recorded_settings(old, selector.SelectorConfig, ROOT)["steps"] == old["config"]["episodes"] == 3840
 
 
 # --- values read back are typed and bounded ---
@@ -310,32 +372,34 @@ def broken(draw, document: dict) -> bytes:
     return said.encode()
 
 
-def _resume_ppo(out: Path) -> None:
-    preset, seed, overrides = ppo._resumed(out, None, {})
-    Run("ppo", ppo.make_config(preset, **overrides), out, command=[], resume=True, total_steps=None, progress=False)
+def _resumed(name: str, config: str, **keys):
+    """What a resume of the trainer ``name`` reads back before training: its settings, then its run's record."""
 
+    def resume(out: Path) -> None:
+        from duel_agents.train import sac_option
 
-def _resume_selector(out: Path) -> None:
-    preset, config, previous, options = selector._resolve(None, {}, out, True, None)
-    score_key = "success_rate" if config.select_by == "success" else "score"
-    Run("selector", config, out, command=[], resume=True, total_steps=None, count_key="episodes", score_key=score_key)
+        module = {"ppo": ppo, "selector": selector, "option": sac_option}[name]
+        last = sac_option.STATE if name == "option" else module.LAST
+        preset, settings = configure(name, getattr(module, config), module.PRESETS, module.checked, out, None, {},
+                                     True, last)  # fmt: skip
+        score_key = keys.get("score_key") or ("worst_then_mean" if settings.select_by == "worst" else "score")
+        count_key = keys.get("count_key", "env_steps")
+        Run(name, settings, out, preset=preset, resume=True, total_steps=None, score_key=score_key, count_key=count_key)
 
-
-def _resume_option(out: Path) -> None:
-    from duel_agents.train import sac_option
-
-    _, _, _, _, config = sac_option._resolve(
-        "QP", out, True, dict(preset=None, reward_set=None, opponent=None, prior=None),
-        dict(total_steps=None, eval_every=None, state=None, demo_steps=None, demonstrator=None), {},
-    )  # fmt: skip
-    Run("option", config, out, command=[], resume=True, total_steps=None, score_key="success_rate")
+    return resume
 
 
 PROVENANCES = {
-    "agents/checkpoints/PPO/provenance.json": (_resume_ppo, "last.pt"),
-    "agents/checkpoints/league/AG/provenance.json": (_resume_ppo, "last.pt"),
-    "agents/checkpoints/selector/provenance.json": (_resume_selector, "last/state.pt"),
-    "agents/checkpoints/QP/provenance.json": (_resume_option, "last.zip"),
+    "agents/checkpoints/PPO/provenance.json": (_resumed("ppo", "PPOConfig"), "last.pt"),
+    "agents/checkpoints/league/AG/provenance.json": (_resumed("ppo", "PPOConfig"), "last.pt"),
+    "agents/checkpoints/selector/provenance.json": (
+        _resumed("selector", "SelectorConfig", count_key="episodes"),
+        "last/state.pt",
+    ),
+    "agents/checkpoints/QP/provenance.json": (
+        _resumed("option", "OptionConfig", score_key="success_rate"),
+        "last_state.pt",
+    ),
 }
 
 
@@ -382,7 +446,11 @@ def test_a_file_past_its_kind_s_size_is_refused_before_it_is_read(tmp_path, name
     out = ppo_folder(tmp_path / "run") if name == PROVENANCE else league_folder(tmp_path / "run")
     with open(out / name, "r+b") as file:
         file.truncate(16 * 2**20 + 1)  # sparse: nothing is written, and nothing should be read
-    read = (lambda: ppo._resumed(out, None, {})) if name == PROVENANCE else (lambda: go_on(out))
+    read = (
+        (lambda: PROVENANCES["agents/checkpoints/PPO/provenance.json"][0](out))
+        if name == PROVENANCE
+        else (lambda: go_on(out))
+    )
     message = one_line(read)
     assert message and message.startswith(f"{out / name}: 16,777,217 bytes")
 

@@ -13,8 +13,9 @@ import torch
 from duel_agents.envs.selector_env import FAILURE_RETURN, ChooserGames, episode_return
 from duel_agents.options import NAMES, OPTION_STEPS, option_ends, option_observation
 from duel_agents.policies.hierarchy import Hierarchy, rule_chooser
-from duel_agents.policies.selector import LAYOUT, SelectorNet, load_selector, save_selector
-from duel_agents.train.selector import option_paths, reinforce_loss
+from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
+from duel_agents.train.scores import option_paths
+from duel_agents.train.selector import reinforce_loss
 
 import duel
 from duel.arena.evaluate import evaluate, play_batch, play_many
@@ -175,25 +176,35 @@ def test_a_saved_selector_loads_and_flies_with_its_options(tmp_path):
     [
         (
             lambda f: (f / "selector.json").write_text(
-                json.dumps({**json.loads((f / "selector.json").read_text()), "layout": "eq. 6 9-vector"})
+                json.dumps(
+                    {
+                        **json.loads((f / "selector.json").read_text()),
+                        "sizes": {"observation": 9, "action": 4, "hidden": [64]},
+                    }
+                )
             ),
             "this version feeds",
         ),
         (
             lambda f: (f / "selector.json").write_text(
-                json.dumps({**json.loads((f / "selector.json").read_text()), "names": ["A", "B"]})
+                json.dumps(
+                    {
+                        **json.loads((f / "selector.json").read_text()),
+                        "options": {"A": {"path": "a", "sha256": "0" * 64}},
+                    }
+                )
             ),
             "chooses between",
         ),
         (
             lambda f: (f / "selector.json").write_text(
-                json.dumps({**json.loads((f / "selector.json").read_text()), "kind": "q_values"})
+                json.dumps({**json.loads((f / "selector.json").read_text()), "network": "q_values"})
             ),
             "not a policy-gradient selector",
         ),
         (
             lambda f: (f / "selector.pt").write_bytes(b"not torch"),
-            "selector.pt: not a weights file as torch.save writes",
+            "selector.pt: does not match the SHA-256 in selector.json",
         ),
         (lambda f: (f / "selector.json").unlink(), "no selector.json"),
     ],
@@ -246,7 +257,7 @@ def _train(out, *extra):
             "1",
             "--out",
             str(out),
-            "--episodes",
+            "--steps",
             "96",
             "--games",
             "32",
@@ -255,7 +266,7 @@ def _train(out, *extra):
             "--eval-every",
             "64",
             "--eval-games",
-            "8",
+            "4",
             "--opponent",
             "scripted",
             *extra,
@@ -267,14 +278,14 @@ def _train(out, *extra):
 
 def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_path):
     out = tmp_path / "sel"
-    done = _train(out, "--episodes", "64")
+    done = _train(out, "--steps", "64")
     assert done.returncode == 0, done.stderr
     provenance = json.loads((out / "provenance.json").read_text())
     assert provenance["episodes"] >= 64 and provenance["curve"][0]["episodes"] == 50
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG" and (out / "last" / "state.pt").is_file()
-    assert json.loads((out / "selector.json").read_text())["layout"] == LAYOUT
+    assert json.loads((out / "selector.json").read_text())["kind"] == "selector"
     resumed = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume", "--episodes", "192"],
+        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume", "--steps", "192"],
         capture_output=True,
         text=True,
     )
@@ -287,7 +298,7 @@ def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_p
 
 def test_the_same_seed_trains_the_same_selector(tmp_path):
     for name in ("a", "b"):
-        assert _train(tmp_path / name, "--episodes", "64", "--eval-every", "1000").returncode == 0
+        assert _train(tmp_path / name, "--steps", "32", "--eval-every", "1000").returncode == 0
     a = torch.load(tmp_path / "a" / "last" / "selector.pt", weights_only=True)
     b = torch.load(tmp_path / "b" / "last" / "selector.pt", weights_only=True)
     assert all(torch.equal(a[key], b[key]) for key in a)
@@ -333,12 +344,11 @@ def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
 
 
 TINY_OPTIONS = {
-    name: {"total_steps": 64, "eval_every": 32, "n_envs": 4, "learning_starts": 16, "eval_episodes": 4}
-    for name in NAMES
+    name: {"steps": 64, "eval_every": 32, "games": 4, "learning_starts": 16, "eval_games": 4} for name in NAMES
 }
 """A pipeline's option stages in seconds: 64 steps each."""
 TINY_SELECTOR = {
-    "episodes": 16,
+    "steps": 16,
     "games": 8,
     "batch_episodes": 8,
     "eval_every": 16,
@@ -371,7 +381,7 @@ def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest
 
     tiny, selector = TINY_OPTIONS, TINY_SELECTOR
     # The QP stage cut at 32 of its 64 steps, before any other stage ran: its folder holds last.zip.
-    train("QP", "fast", 0, tmp_path / "run" / "QP", progress=False, **{**tiny["QP"], "total_steps": 32})
+    train("QP", "fast", 0, tmp_path / "run" / "QP", progress=False, **{**tiny["QP"], "steps": 32})
     cut = json.loads((tmp_path / "run" / "QP" / "provenance.json").read_text())
     assert cut["env_steps"] == 32 and len(cut["commands"]) == 1
     record = run_pipeline("fast", 0, tmp_path / "run", resume=True, option_settings=tiny, selector_settings=selector)
@@ -400,7 +410,7 @@ def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_select
     flat = {**small, "eval_scenarios": "training", "threads": 1}
     del flat["league_snapshot_every"], flat["league_payoff_games"]
     settings = {
-        "episodes": 16,
+        "steps": 16,
         "games": 8,
         "batch_episodes": 8,
         "eval_every": 16,
@@ -518,14 +528,14 @@ def test_ppo_over_options_trains_a_selector_with_a_value_head(tmp_path):
         2,
         out,
         progress=False,
-        episodes=48,
+        steps=32,
         games=16,
         batch_episodes=16,
-        eval_every=48,
+        eval_every=32,
         eval_games=4,
         opponent="scripted",
     )
-    assert record["config"]["algo"] == "ppo" and record["episodes"] >= 48 and record["trainer"] == "selector"
+    assert record["config"]["algo"] == "ppo" and record["episodes"] >= 32 and record["trainer"] == "selector"
     state = torch.load(out / "last" / "state.pt", weights_only=True)
     assert "critic" in state  # the value head trained beside the selector
     torch.manual_seed(2)

@@ -581,13 +581,20 @@ def test_a_game_with_no_side_to_blame_is_played_again_then_stops_the_run_and_is_
 
 
 def test_an_error_outside_the_sides_decisions_stops_the_run_in_one_line_naming_the_game(tmp_path):
-    scenario = tmp_path / "gone.toml"
-    scenario.write_text((ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text())
+    """The scenario is taken away after the first game, and its games come third: the worker is handed the
+    second game (on another scenario) before the first one's result is written, but the third only after it,
+    so that whatever the machine's load, the third is the first game that cannot be set up."""
+    text = (
+        (ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text().replace("max_steps = ", "max_steps = 50 #")
+    )
+    kept, scenario = tmp_path / "kept.toml", tmp_path / "gone.toml"
+    kept.write_text(text)
+    scenario.write_text(text)
     out = tmp_path / "out"
-    tournament = Tournament(("hold", "pursuit"), (str(scenario),), games=2, seed=1)
+    tournament = Tournament(("hold", "pursuit"), (str(kept), str(scenario)), games=1, seed=1)
 
     def vanish(line, done, total):
-        scenario.unlink(missing_ok=True)  # taken away after the first game: the next cannot be set up
+        scenario.unlink(missing_ok=True)
 
     with pytest.raises(
         DuelError,
@@ -596,7 +603,8 @@ def test_an_error_outside_the_sides_decisions_stops_the_run_in_one_line_naming_t
         + re.escape(f"{scenario}: no such scenario file; the games played so far are kept"),
     ):
         run(tournament, out, progress=vanish)
-    assert len((out / RESULTS).read_text().splitlines()) == 1
+    played = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
+    assert [r["scenario"] for r in played] == [str(kept)] * 2
 
 
 def test_a_forfeit_line_without_a_winner_is_not_a_result(tmp_path, capsys):

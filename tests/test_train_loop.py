@@ -17,7 +17,7 @@ class Toy:
 
 
 def test_evaluations_come_every_n_env_steps_and_at_the_end_and_the_best_is_kept(tmp_path):
-    run = Run("toy", Toy(), tmp_path / "run", command=["--seed", "1"], resume=False, total_steps=100, progress=False)
+    run = Run("toy", Toy(), tmp_path / "run", preset="fast", resume=False, total_steps=100, progress=False)
     kept = []
     with run:
         scores = iter([0.2, 0.5, 0.1, 0.4])
@@ -29,7 +29,7 @@ def test_evaluations_come_every_n_env_steps_and_at_the_end_and_the_best_is_kept(
     assert [e["env_steps"] for e in record["evaluations"]] == [30, 60, 90, 100]
     assert kept == [30, 60] and record["best"]["env_steps"] == 60 and record["best"]["score"] == 0.5
     assert record["trainer"] == "toy" and record["config"] == {"steps": 100, "every": 30}
-    assert record["commands"] == ["duel train toy --seed 1 --steps 100 --every 30"]
+    assert record["commands"] == [f"duel train toy --preset fast --out {tmp_path / 'run'} --steps 100 --every 30"]
     assert record["env_steps"] == 100 and record["wall_time_s"] >= 0
 
 
@@ -39,7 +39,7 @@ def test_ctrl_c_saves_the_last_state_and_the_provenance_and_a_resume_goes_on(tmp
         "toy",
         Toy(),
         tmp_path / "run",
-        command=[],
+        preset="fast",
         resume=False,
         total_steps=100,
         progress=False,
@@ -50,14 +50,18 @@ def test_ctrl_c_saves_the_last_state_and_the_provenance_and_a_resume_goes_on(tmp
         raise UserInterrupt
     record = json.loads((tmp_path / "run" / "provenance.json").read_text())
     assert saved == [40] and record["interrupted_at_env_steps"] == 40 and record["env_steps"] == 40
-    again = Run("toy", Toy(), tmp_path / "run", command=["--resume"], resume=True, total_steps=100, progress=False)
+    again = Run("toy", Toy(), tmp_path / "run", preset="fast", resume=True, total_steps=100, progress=False)
     assert again.env_steps == 40 and len(again.record["commands"]) == 2
 
 
 def test_egreedy_trains_on_the_loop(tmp_path):
     from duel_agents.train.egreedy import train
 
-    record = train("fast", 0, tmp_path / "eg", progress=False, episodes=20, games=8, eval_every=10, eval_games=4)
-    assert record["trainer"] == "egreedy" and record["episodes"] >= 20 and len(record["evaluations"]) == 2
-    assert record["evaluations"][0]["episodes"] >= 10 and (tmp_path / "eg" / "selector.pt").is_file()
-    assert record["commands"][0].startswith("duel train egreedy --preset fast --seed 0")
+    small = dict(steps=8, games=4, eval_every=4, eval_games=2, scenario="training")
+    record = train("fast", 0, tmp_path / "eg", progress=False, **small)
+    assert record["trainer"] == "egreedy" and record["episodes"] >= 8 and len(record["evaluations"]) == 2
+    assert record["evaluations"][0]["episodes"] >= 4 and (tmp_path / "eg" / "selector.pt").is_file()
+    assert (
+        record["commands"][0].startswith("duel train egreedy --preset fast --out")
+        and "--seed 0" in record["commands"][0]
+    )

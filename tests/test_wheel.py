@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -11,6 +12,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_a_wheel_installed_outside_the_repository_plays_and_evaluates(tmp_path):
+    # Built from a copy: setuptools writes build/ and duel.egg-info beside the sources it builds, where the
+    # suite's other processes (cwd=ROOT) would read a half-written egg-info's entry points.
+    source = tmp_path / "source"
+    for name in ("duel", "agents", "opponents"):
+        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
     wheels = tmp_path / "wheels"
     subprocess.run(
         [
@@ -23,7 +31,7 @@ def test_a_wheel_installed_outside_the_repository_plays_and_evaluates(tmp_path):
             "--no-build-isolation",
             "-w",
             str(wheels),
-            str(ROOT),
+            str(source),
         ],
         check=True,
         capture_output=True,

@@ -1,6 +1,7 @@
 """Training grounds for one option: red learns it against a plug-in opponent (blue).
 
-:class:`OptionGames` plays n option episodes at once on :func:`duel.batch_env`.
+:class:`OptionGames` plays n option episodes at once on :func:`duel.batch_env`, a
+:class:`duel.envs.batch.LearnerGames` whose learner is red in every game and whose opponent flies blue.
 Two faces sit on it:
 
 - :class:`OptionEnv`, a gymnasium env (one episode), registered as
@@ -35,15 +36,17 @@ from duel_agents.options import (
     get_option,
     load_prior,
     option_ends,
-    option_observation,
     with_prior,
 )
 
 import duel
 import duel.envs.env
-from duel.envs.sb3 import OneProcessVecEnv
+from duel.envs.batch import LearnerGames
+from duel.envs.env import action_space
+from duel.envs.sb3 import SB3VecEnv
 from duel.plugins import BatchPlayer
 from duel.sim.core import Core
+from duel.sim.observation import PHI, THETA
 from duel.sim.physics import THETA_MAX
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
@@ -55,15 +58,10 @@ PAPER_SHARE = 0.3
 
 
 def observation_space() -> gym.spaces.Box:
-    """The eq. 8 space, then the opponent's pitch and heading."""
+    """The eq. 8 space, then the opponent's pitch and heading, bounded as ours."""
     game = duel.envs.env.observation_space()
-    low = np.concatenate([game.low, [-THETA_MAX, -math.pi]]).astype(np.float32)
-    high = np.concatenate([game.high, [THETA_MAX, math.pi]]).astype(np.float32)
+    low, high = (np.concatenate([bound, bound[[THETA, PHI]]]) for bound in (game.low, game.high))
     return gym.spaces.Box(low, high, (OBS_SIZE,), np.float32)
-
-
-def action_space() -> gym.spaces.Box:
-    return gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 
 
 def _cone_vector(axis: np.ndarray, angle: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -155,24 +153,21 @@ class VisitedStarts:
         for scene in scenes:
             steps = duel.load_scenario(scene).max_steps
             for opponent in opponents:
-                env = duel.batch_env(games, scene, seed=seed)
-                obs, info = env.reset()
-                red, blue = BatchPlayer(flyer, "red", games), BatchPlayer(opponent, "blue", games)
-                red.reset(list(range(games)))
-                blue.reset(list(range(games, 2 * games)))
-                actions = np.zeros((games, 2, 3))
+                rows = np.arange(games)
+                players = [(rows, 0, BatchPlayer(flyer, "red", games)), (rows, 1, BatchPlayer(opponent, "blue", games))]
+                # No learner: two players, red seeded g in game g and blue g + games, at every start of it.
+                view = LearnerGames(
+                    duel.batch_env(games, scene, seed=seed), [], [], players, lambda g, side: g + side * games
+                )
+                view.reset()
                 for t in range(steps):
                     if t % every == 0:
-                        state = info["state"]
+                        state = view.info["state"]
                         apart = np.linalg.norm(state[:, 1, :3] - state[:, 0, :3], axis=1) > 1100
-                        keep = option.applies(obs[:, 0]) & (state[:, :, 1] > 500).all(axis=1) & apart
+                        keep = option.applies(view.obs[:, 0]) & (state[:, :, 1] > 500).all(axis=1) & apart
                         bank.append(state[keep].copy())
-                    actions[:, 0], actions[:, 1] = red.act(obs[:, 0], info), blue.act(obs[:, 1], info)
-                    obs, _, _, _, info = env.step(actions)
-                    ended = np.flatnonzero(info["outcome"])
-                    if ended.size:  # a game that ended starts afresh in the batch env: its players too
-                        red.reset([int(g) for g in ended], games=ended)
-                        blue.reset([int(g) for g in ended + games], games=ended)
+                    view.play(np.zeros((0, 3)))
+                    view.restart(view.info["outcome"] != Outcome.NONE)
         self.bank = np.concatenate(bank) if bank else np.zeros((0, 2, 6))
 
     def __call__(self, rng: np.random.Generator, k: int) -> np.ndarray:
@@ -189,7 +184,26 @@ def _observe_red(starts: np.ndarray) -> np.ndarray:
     return core.observe()[:, 0]
 
 
-class OptionGames:
+def option_view(obs: np.ndarray, info: dict, games: np.ndarray, sides: np.ndarray) -> np.ndarray:
+    """What an option policy reads (k, 15) at side ``sides[i]`` of game ``games[i]``: that side's eq. 8 vector,
+    then its opponent's pitch and heading (:func:`duel_agents.options.option_observation`, row by row)."""
+    return np.concatenate([obs[games, sides], info["state"][games, 1 - sides, 4:6]], axis=-1).astype(np.float32)
+
+
+def option_results(option: Option, info: dict, game_over: np.ndarray, reward_set: str, gamma: float) -> tuple:
+    """Red's episodes of ``option`` after a step of the batch env whose ``info`` this is: (success, failure,
+    rewards), each (n,). Losing the game (or ending it without a capture) fails the option; a capture pays as a
+    success. The whole-game task succeeds on a capture alone."""
+    final, captured = info["final_obs"][:, 0], info["outcome"] == Outcome.RED_CAPTURE
+    if option.whole_game:
+        success, failure = captured, np.zeros_like(captured)
+    else:
+        success, failure = option_ends(np.full(len(final), option.index), final, captured, info["rules"])
+    failure = (failure | (game_over & ~captured)) & ~success
+    return success, failure, option.reward(reward_set, final, success | captured, failure, gamma, info["rules"])
+
+
+class OptionGames(LearnerGames):
     """n option episodes at once; red's actions in, option rewards and ends out.
 
     With a ``prior`` (a plug-in name), red's actions are corrections added to
@@ -212,31 +226,33 @@ class OptionGames:
         if reward_set not in self.option.rewards:
             raise ValueError(f"unknown reward set {reward_set!r}; known: {', '.join(self.option.rewards)}")
         self.reward_set = reward_set
-        self.n = n
         self.opponent = opponent
-        self.env = (
+        env = (
             duel.batch_env(n, "training", seed=seed, starts=MixedStarts(list(PAPER_SCENARIOS)))
             if self.option.whole_game
             else duel.batch_env(n, "training", seed=seed, starts=SituationStarts(self.option), max_steps=OPTION_STEPS)
         )
-        self.blue = BatchPlayer(opponent, "blue", n)
-        self._running = np.full(n, self.option.index if self.option.name in NAMES else -1)
+        rows = np.arange(n)
+        super().__init__(env, rows, np.zeros(n), [(rows, 1, BatchPlayer(opponent, "blue", n))], self._next_seeds)
         self.seed(seed)
+        # As a Gymnasium vector env names them, for the SB3 face on it (OptionVecEnv).
+        self.num_envs, self.single_observation_space, self.single_action_space = n, observation_space(), action_space()
 
     def seed(self, seed: int | None) -> None:
         self._seed = 0 if seed is None else int(seed)
         self._episodes = 0
 
-    def _next_seeds(self, count: int) -> list[int]:
-        seeds = [agent_seed(self._seed, "blue") + self._episodes + i for i in range(count)]
-        self._episodes += count
+    def _next_seeds(self, games: np.ndarray, side: int) -> list[int]:
+        seeds = [agent_seed(self._seed, "blue") + self._episodes + i for i in range(len(games))]
+        self._episodes += len(games)
         return seeds
 
-    def reset(self) -> np.ndarray:
-        """Every game afresh; red's option observations (n, 15)."""
-        self.obs, self.info = self.env.reset(seed=self._seed)
-        self.blue.reset(self._next_seeds(self.n))
-        return option_observation(self.obs[:, 0], self.info)
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Every game afresh (from ``seed``'s starts, or the games' own seed's); red's option observations (n, 15)."""
+        if seed is not None:
+            self.seed(seed)
+        super().reset(self._seed)
+        return option_view(self.obs, self.info, self.games, self.sides)
 
     def step(self, red_actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Returns (obs (n, 15), rewards, terminated, truncated, ends); finished episodes restart.
@@ -244,43 +260,20 @@ class OptionGames:
         ``ends`` holds, per game, ``final_obs`` (n, 15) and the bool arrays
         ``success``, ``failure``, and ``outcome`` codes of the step.
         """
-        actions = np.empty((self.n, 2, 3))
-        actions[:, 0] = with_prior(self.prior, self.obs[:, 0], self.info, red_actions)
-        actions[:, 1] = self.blue.act(self.obs[:, 1], self.info)
-        obs, _, game_over, timeout, info = self.env.step(actions)
-        final = info["final_obs"][:, 0]
-        outcome = info["outcome"]
-        captured = outcome == Outcome.RED_CAPTURE
-        if self.option.whole_game:
-            success, failure = captured, np.zeros_like(captured)
-        else:
-            success, failure = option_ends(self._running, final, captured, info["rules"])
-        failure = (failure | (game_over & ~captured)) & ~success  # losing the game fails the option
+        _, game_over, timeout = self.play(with_prior(self.prior, self.obs[:, 0], self.info, red_actions))
+        info = self.info
+        success, failure, rewards = option_results(self.option, info, game_over, self.reward_set, self.gamma)
         terminated = success | failure | game_over
         truncated = timeout & ~terminated
-        rewards = self.option.reward(
-            self.reward_set,
-            final,
-            success | captured,
-            failure,  # a win pays as success
-            self.gamma,
-            info["rules"],
-        )
-        ended = np.flatnonzero(terminated | truncated)
-        if ended.size:
-            still_running = ended[outcome[ended] == Outcome.NONE]  # the option ended, the game did not
-            if still_running.size:
-                obs = self.env.restart(still_running)
-                info.update(self.env.state_info())
-            self.blue.reset(self._next_seeds(ended.size), games=ended)
-        self.obs, self.info = obs, info
         ends = {
-            "final_obs": option_observation(final, {"state": info["final_state"]}),
+            "final_obs": option_view(info["final_obs"], {"state": info["final_state"]}, self.games, self.sides),
             "success": success,
             "failure": failure,
-            "outcome": outcome,
+            "outcome": info["outcome"],
         }
-        return option_observation(obs[:, 0], info), rewards.astype(np.float32), terminated, truncated, ends
+        self.restart(terminated | truncated)
+        obs = option_view(self.obs, self.info, self.games, self.sides)
+        return obs, rewards.astype(np.float32), terminated, truncated, ends
 
 
 class OptionEnv(gym.Env):
@@ -304,8 +297,7 @@ class OptionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None or self._obs is None:
-            self.games.seed(seed if seed is not None else int(self.np_random.integers(2**31)))
-            self._obs = self.games.reset()
+            self._obs = self.games.reset(seed if seed is not None else int(self.np_random.integers(2**31)))
         return self._obs[0], {}
 
     def step(self, action):
@@ -325,13 +317,14 @@ for _name in NAMES:  # as training sees them, on the option's prior (none for th
     )
 
 
-class OptionVecEnv(OneProcessVecEnv):
-    """Many option episodes for Stable-Baselines3, on one batch env.
+class OptionVecEnv(SB3VecEnv):
+    """Many option episodes for Stable-Baselines3, on one batch env: the SB3 face (:class:`duel.envs.sb3.SB3VecEnv`)
+    on :class:`OptionGames`.
 
     Finished episodes restart at once (SB3's convention): their last observation
     is in ``infos[i]["terminal_observation"]``, and a truncation (500 steps) sets
-    ``infos[i]["TimeLimit.truncated"]`` so that SAC bootstraps through it.
-    ``seed(s)`` takes effect at the next ``reset()``.
+    ``infos[i]["TimeLimit.truncated"]`` so that SAC bootstraps through it; ``success``
+    and ``is_success`` say whether the option succeeded. ``seed(s)`` takes effect at the next ``reset()``.
     """
 
     def __init__(
@@ -344,37 +337,13 @@ class OptionVecEnv(OneProcessVecEnv):
         prior: str | None = None,
         gamma: float = GAMMA,
     ):
-        self.games = OptionGames(option, n_envs, opponent, reward_set, seed, prior, gamma)
-        self.render_mode = None
-        super().__init__(n_envs, observation_space(), action_space())
-        self._actions = None
-        self._pending_seed = seed
+        super().__init__(OptionGames(option, n_envs, opponent, reward_set, seed, prior, gamma))
 
-    def seed(self, seed: int | None = None):
-        self._pending_seed = seed
-        return [seed] * self.num_envs
+    def _reset(self, seed: int | None) -> np.ndarray:
+        return self.games.reset(seed)
 
-    def reset(self) -> np.ndarray:
-        if self._pending_seed is not None:
-            self.games.seed(self._pending_seed)
-            self._pending_seed = None
-        return self.games.reset()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64)
-
-    def step_wait(self):
-        obs, rewards, terminated, truncated, ends = self.games.step(self._actions)
-        dones = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(dones):
-            infos[i] = {
-                "terminal_observation": ends["final_obs"][i],
-                "TimeLimit.truncated": bool(truncated[i]),
-                "success": bool(ends["success"][i]),
-                "is_success": bool(ends["success"][i]),
-            }
-        return obs, rewards, dones, infos
+    def _ended(self, ends: dict, i: int) -> dict[str, Any]:
+        return {"success": bool(ends["success"][i]), "is_success": bool(ends["success"][i])}
 
 
 __all__ = ["OptionEnv", "OptionGames", "OptionVecEnv", "SituationStarts", "random_geometry"]

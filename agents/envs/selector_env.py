@@ -1,8 +1,9 @@
 """The semi-Markov view of whole games that an option chooser learns from (paper §3.2).
 
-:class:`ChooserGames` plays n games at once on :func:`duel.batch_env`: red is
-the hierarchy (:class:`duel_agents.policies.hierarchy.Hierarchy`, the four options batched
-in torch) with the chooser being trained, blue a plug-in or a mix of them.
+:class:`ChooserGames` plays n games at once on :func:`duel.batch_env` (a
+:class:`duel.envs.batch.LearnerGames`, red the learner's side): red is the
+hierarchy (:class:`duel_agents.policies.hierarchy.Hierarchy`, the four options
+batched in torch) with the chooser being trained, blue a plug-in or a mix of them.
 Each :meth:`ChooserGames.step` reports the decision points (the option
 observation, the option chosen, the game's clock) and the games that ended,
 with their eq. 9 return:
@@ -31,10 +32,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from duel_agents.options import FLAT, OPTIONS, option_names, terms
-from duel_agents.policies.hierarchy import Chooser, Hierarchy, OptionSet, take_info
+from duel_agents.policies.hierarchy import Chooser, Hierarchy, OptionSet
 
 import duel
 from duel.arena.standings import DRAW, LOSS, WIN
+from duel.envs.batch import LearnerGames
 from duel.plugins import BatchPlayer
 from duel.sim.rules import Outcome
 from duel.sim.scenario import MixedStarts
@@ -72,29 +74,6 @@ def step_rewards(running: np.ndarray, obs: np.ndarray, reward_set: str) -> np.nd
     return rewards
 
 
-class Opponents:
-    """Blue for n games: the plug-ins of a mix, game g flown by plug-in g mod len(mix)."""
-
-    def __init__(self, specs: list[str], n: int):
-        self.groups = [np.arange(j, n, len(specs)) for j in range(len(specs))]
-        self.players = [BatchPlayer(spec, "blue", len(rows)) for rows, spec in zip(self.groups, specs)]
-
-    def reset(self, seeds: np.ndarray, games: np.ndarray | None = None) -> None:
-        for rows, player in zip(self.groups, self.players):
-            if games is None:
-                player.reset([int(s) for s in seeds[rows]])
-                continue
-            local = np.flatnonzero(np.isin(rows, games))
-            if local.size:
-                player.reset([int(s) for s in seeds[rows[local]]], games=local)
-
-    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        actions = np.empty((len(obs), 3))
-        for rows, player in zip(self.groups, self.players):
-            actions[rows] = player.act(obs[rows], take_info(info, rows))
-        return actions
-
-
 @dataclass
 class Events:
     decided: np.ndarray
@@ -108,7 +87,7 @@ class Events:
     steps: np.ndarray
 
 
-class ChooserGames:
+class ChooserGames(LearnerGames):
     """n whole games of red's hierarchy, choosing with ``chooser``, against ``opponents`` (see the module doc)."""
 
     def __init__(
@@ -123,40 +102,38 @@ class ChooserGames:
         first_episode: int = 0,
         draw_return: float = FAILURE_RETURN,
     ):
-        self.n, self.seed, self.reward_set, self.draw_return = n, seed, reward_set, draw_return
+        self.seed, self.reward_set, self.draw_return = seed, reward_set, draw_return
         starts = MixedStarts(scenario.split(","))
-        self.env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
+        env = duel.batch_env(n, starts.scenario, seed=seed, starts=starts)
         names = option_names(len(option_paths))
         self.red = Hierarchy(chooser, options=OptionSet(dict(zip(names, option_paths)), names))
-        # A list of plug-in specs, or one player for every game that is told how each ended (the league's).
-        self.blue = Opponents(opponents, n) if isinstance(opponents, list) else opponents
+        if isinstance(opponents, list):  # plug-in specs: game g flown by spec g mod len(specs)
+            groups = [np.arange(j, n, len(opponents)) for j in range(len(opponents))]
+            blue = [(rows, 1, BatchPlayer(spec, "blue", len(rows))) for rows, spec in zip(groups, opponents)]
+        else:  # one player for every game, told how each ended (the league's)
+            blue = [(np.arange(n), 1, opponents)]
         self.episode = np.arange(n) + first_episode  # the number of the episode each game is playing
         self.next_episode = first_episode + n
-        self.obs, self.info = self.env.reset()
+        super().__init__(env, np.arange(n), np.zeros(n), blue, self._blue_seeds)
+        self.reset()
         self.red.reset("red", seed)
-        if isinstance(self.blue, Opponents):
-            self.blue.reset(self._blue_seeds())
-        else:
-            self.blue.reset(list(self._blue_seeds()))
         self.reward_sum = np.zeros(n)
         self.clock = np.zeros(n, dtype=np.int64)
-        self._actions = np.zeros((n, 2, 3))
 
-    def _blue_seeds(self) -> np.ndarray:
-        return np.array([agent_seed(self.seed * 1_000_003 + int(e), "blue") for e in self.episode])
+    def _blue_seeds(self, games: np.ndarray, side: int) -> list[int]:
+        return [agent_seed(self.seed * 1_000_003 + int(e), "blue") for e in self.episode[games]]
 
     def step(self) -> Events:
-        self._actions[:, 0] = self.red.act_batch(self.obs[:, 0], self.info)
+        red = self.red.act_batch(self.mine(), self.info)
         decided = self.red.decided
         decisions = (decided, self.red.seen[decided], self.red.running[decided].copy(), self.clock[decided].copy())
-        self._actions[:, 1] = self.blue.act(self.obs[:, 1], self.info)
-        self.obs, _, _, _, self.info = self.env.step(self._actions)
+        self.play(red)
         self.clock += 1
         self.reward_sum += step_rewards(self.red.running, self.info["final_obs"][:, 0], self.reward_set)
-        ended = np.flatnonzero(self.info["outcome"])
-        codes = self.info["outcome"][ended]
-        success = codes == Outcome.RED_CAPTURE
-        draw = np.isin(codes, DRAWS)
+        outcome = self.info["outcome"]
+        ended = np.flatnonzero(outcome)
+        won, drawn = outcome == Outcome.RED_CAPTURE, np.isin(outcome, DRAWS)
+        success, draw = won[ended], drawn[ended]
         steps = self.info["episode_steps"][ended]
         returns = episode_return(success, self.reward_sum[ended], steps, draw, self.draw_return)
         if ended.size:
@@ -165,9 +142,5 @@ class ChooserGames:
             self.red.reset_games(ended, None)
             self.episode[ended] = np.arange(self.next_episode, self.next_episode + ended.size)
             self.next_episode += ended.size
-            if isinstance(self.blue, Opponents):
-                self.blue.reset(self._blue_seeds(), games=ended)
-            else:
-                self.blue.finished(ended, np.where(success, WIN, np.where(draw, DRAW, LOSS)))
-                self.blue.reset(list(self._blue_seeds()[ended]), games=ended)
+            self.restart(outcome != Outcome.NONE, np.where(won, WIN, np.where(drawn, DRAW, LOSS)))
         return Events(*decisions, ended, success, draw, returns, steps)

@@ -24,28 +24,23 @@ from typing import Any
 
 import numpy as np
 import supersuit as ss
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import duel
+from duel.envs.sb3 import OneProcessVecEnv
 
 
-class SuperSuitVecEnv(VecEnv):
+class SuperSuitVecEnv(OneProcessVecEnv):
     """SB3 ``VecEnv`` over a SuperSuit ``concat_vec_envs_v1(..., base_class="gymnasium")`` env."""
 
     def __init__(self, venv):
         self.venv = venv
         self.render_mode = None
         super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
-        self._next_seed: int | None = None
         self._actions = None
 
-    def seed(self, seed: int | None = None):
-        self._next_seed = seed
-        return [seed] * self.num_envs
-
     def reset(self) -> np.ndarray:
-        obs, self.reset_infos = self.venv.reset(seed=self._next_seed)
-        self._next_seed = None
+        obs, self.reset_infos = self.venv.reset(seed=self._seeds[0])
+        self._reset_seeds()
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -61,18 +56,6 @@ class SuperSuitVecEnv(VecEnv):
 
     def close(self) -> None:
         self.venv.close()
-
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self, attr_name)] * self.num_envs
-
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list:
-        return [getattr(self, method_name)(*args, **kwargs)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * self.num_envs
 
 
 def sb3_vec_env(copies: int = 4, scenario: str = "training", **env_kwargs) -> SuperSuitVecEnv:

@@ -28,11 +28,12 @@ from duel_agents.options import OBS_SIZE, STATES
 from duel_agents.torch_threads import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from duel.sim import observation
 from duel.sim.observation import META_STATE_INDEX, PHI, Q_M, Q_T, THETA, V_T, X_M, X_T, Y_M, Z_M, Z_T, D, V
 
-# eq. 6 order: [X_m, Y_m, Z_m, v, theta, phi, d, q_m, q_t]
-_CENTER = torch.tensor([0.0, 5000.0, 0.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2])
-_SCALE = torch.tensor([10000.0, 5000.0, 10000.0, 80.0, 1.0, 1.0, 3000.0, math.pi / 2, math.pi / 2])
+# eq. 6 order, centred and scaled as the observation table, but the pitch stays in radians (the heading: cos, sin)
+_CENTER = torch.tensor(observation.NORMALIZE_CENTER[list(META_STATE_INDEX)])
+_SCALE = torch.tensor([1.0 if i in (THETA, PHI) else observation.NORMALIZE_SCALE[i] for i in META_STATE_INDEX])
 
 
 class OptionFeatures(BaseFeaturesExtractor):

@@ -1,56 +1,36 @@
 """A training's output folder as an agent: ``duel run --red runs/br --blue pg_option``.
 
-Registered in the ``duel.folders`` entry-point group: given a folder, the
-plug-in that flies what it holds and the checkpoint to give it, read from the
-descriptions' JSON (data, never code), or None for a folder that holds none.
-
-| the folder holds | flown by |
-|---|---|
-| ``policy.json`` (``duel train ppo``, ``duel exploit``) | ``flat_ppo[checkpoint=FOLDER]`` |
-| ``selector.json`` (``duel train selector``, ``egreedy``) | ``pg_option`` / ``egreedy_option`` |
-| ``selector/selector.json`` (``duel train pg-option``) | ``pg_option[checkpoint=FOLDER/selector]`` |
-| ``best.json`` (``duel train option``) | ``option-XX`` by its task, ``flat_sac`` for FLAT |
+Registered in the ``duel.folders`` entry-point group: given a folder, the plug-in that flies the checkpoint it
+holds and the checkpoint to give it, or None for a folder that holds none. The first of :data:`DESCRIPTIONS`
+there is read through the one reader (:mod:`duel.io.checkpoint`), and its network (and a SAC actor's task)
+names the plug-in, as the table of :mod:`duel_agents.policies.policy_file` says; the plug-in checks the rest.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
-from duel_agents.options import NAMES
-from pydantic import BaseModel, ConfigDict, Field
+from duel_agents.options import FLAT
+from duel_agents.policies.policy_file import PolicyCheckpoint
+from duel_agents.policies.selector import SelectorCheckpoint
 
-from duel.errors import PluginError
-from duel.io.read import DESCRIPTION, SELECTOR, read_model
+from duel.io.checkpoint import described
+from duel.io.read import DESCRIPTION, read_json
+
+DESCRIPTIONS = ("selector.json", "selector/selector.json", "policy.json", "best.json")
+FLOWN_BY = {"logits": "pg_option", "q_values": "egreedy_option", "ppo": "flat_ppo"}
 
 
 def agent_for(folder: Path) -> tuple[str, Path] | None:
     """(the registered agent that flies ``folder``, its checkpoint), or None."""
-    for selector in (folder, folder / "selector"):
-        if (selector / "selector.json").is_file():
-            kind = read_model(selector / "selector.json", _Says, SELECTOR).kind
-            named = {"policy": "pg_option", "q_values": "egreedy_option"}.get(kind)
-            if named is None:
-                raise PluginError(f"{selector / 'selector.json'}: kind {kind!r} is no selector this version flies")
-            return named, selector
-    if (folder / "policy.json").is_file():
-        return "flat_ppo", folder
-    if (folder / "best.json").is_file():
-        task = read_model(folder / "best.json", _Says, DESCRIPTION).task
-        if task == "FLAT":
-            return "flat_sac", folder
-        if task in NAMES:
-            return f"option-{task}", folder
-        raise PluginError(f"{folder / 'best.json'}: task {task!r} is none of FLAT, {', '.join(NAMES)}")
-    return None
+    path = next((folder / name for name in DESCRIPTIONS if (folder / name).is_file()), None)
+    if path is None:
+        return None
+    data = read_json(path, DESCRIPTION)
+    selector = isinstance(data, dict) and data.get("kind") == "selector"
+    meta = described(data, SelectorCheckpoint if selector else PolicyCheckpoint, path)
+    flown = FLOWN_BY.get(meta.network) or ("flat_sac" if meta.task == FLAT.name else f"option-{meta.task}")
+    return flown, path.parent
 
 
-class _Says(BaseModel):
-    """The field of a description that names what flies it: the plug-in then checks every other."""
-
-    model_config = ConfigDict(strict=True, extra="allow")
-    kind: Annotated[str, Field(max_length=64)] | None = None
-    task: Annotated[str, Field(max_length=64)] | None = None
-
-
-__all__ = ["agent_for"]
+__all__ = ["DESCRIPTIONS", "agent_for"]

@@ -35,8 +35,7 @@ from duel_agents.options import (
     side_index,
     situation,
 )
-from duel_agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy, option_file
-from duel_agents.policies.policy_file import policy_files
+from duel_agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy
 
 from duel.sim.rules import Rules
 
@@ -62,7 +61,7 @@ class OptionSet:
         self.names = names
         self.paths = [str(checkpoints.get(n) or default_checkpoint(n)) for n in names]
         self.policies: list[OptionPolicy] = [load_policy(path) for path in self.paths]
-        self.files = [file for path in self.paths for file in policy_files(option_file(path), "best.json")]
+        self.files = [file for policy in self.policies for file in policy.files]
 
     def fly(self, running: np.ndarray, seen: np.ndarray, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3): game i flies option ``running[i]`` on its option observation ``seen[i]``."""

@@ -15,22 +15,12 @@ from pathlib import Path
 
 import numpy as np
 from duel_agents.options import OBS_SIZE, Controller, load_prior, option_observation, side_index, with_prior
-from duel_agents.policies.policy_file import (
-    OBSERVATION_SIZES,
-    check_policy_file,
-    load_policy_file,
-    policy_files,
-    read_description,
-)
-from duel_agents.policies.ppo_agent import FORMAT as PPO_FORMAT
-from duel_agents.policies.ppo_agent import PPODescription
-from duel_agents.policies.ppo_agent import load_policy as load_ppo_policy
-from duel_agents.policies.ppo_agent import net_of as ppo_net
+from duel_agents.policies.policy_file import OBSERVATION_SIZES, check_policy_file, load_policy_file, policy_path
 from duel_agents.torch_threads import torch
 from stable_baselines3 import SAC
 
 from duel.errors import PluginError
-from duel.io.read import DESCRIPTION, read_json
+from duel.io.checkpoint import files
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
@@ -73,11 +63,12 @@ class OptionPolicy:
     :data:`duel_agents.options.PRIORS`: pursuit, evade, hold), or is None for none.
     """
 
-    def __init__(self, actor, reads: int, prior: str | None = None):
+    def __init__(self, actor, reads: int, prior: str | None = None, files: list | None = None):
         self.actor = actor
         self.reads = reads
         self.prior_name = prior
         self.prior: Controller | None = load_prior(prior)
+        self.files = files or []  # the checkpoint's, when loaded from one (duel.arena.fingerprint)
 
     @classmethod
     def of_model(cls, model: SAC) -> OptionPolicy:
@@ -101,43 +92,16 @@ class OptionPolicy:
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
-def option_file(path: str | Path) -> Path:
-    """An option's description: the file, or in a folder its ``best.json`` (SAC) or ``policy.json`` (PPO)."""
-    path = Path(path)
-    if path.is_dir():
-        return (
-            path / "best.json"
-            if (path / "best.json").is_file() or not (path / "policy.json").is_file()
-            else path / "policy.json"
-        )
-    return path
-
-
-def is_ppo_option(path: Path) -> bool:
-    """Whether a description is a PPO policy (``duel train ppo --task``) rather than a SAC option's."""
-    meta = read_json(path, DESCRIPTION) if path.suffix == ".json" else None
-    return isinstance(meta, dict) and meta.get("format") == PPO_FORMAT
-
-
-def check_option_file(path: str | Path) -> None:
-    """An option's description and weights checked (:mod:`duel_agents.policies.policy_file`), nothing built or loaded."""
-    path = option_file(path)
-    if is_ppo_option(path):
-        read_description(path, PPODescription, ppo_net)
-    else:
-        check_policy_file(path)
+option_file, check_option_file = policy_path, check_policy_file  # the names the trainers know them by
 
 
 @lru_cache(maxsize=16)
 def load_policy(path: str) -> OptionPolicy:
-    """The option policy of a description (or the folder holding it), loaded once per process, as data:
-    a SAC option's ``best.json`` or a PPO policy's ``policy.json`` flown as an option."""
-    path = option_file(path)
-    if is_ppo_option(path):
-        net, meta = load_ppo_policy(path)
-        return OptionPolicy(net.play, OBS_SIZE, meta["prior"])
-    actor, meta = load_policy_file(path)
-    return OptionPolicy(actor, meta["observation_size"], meta["prior"])
+    """The option policy of a checkpoint (the description or its folder), loaded once per process, as data: a
+    SAC actor or a PPO network flown as an option."""
+    net, meta = load_policy_file(path)
+    actor = net.play if meta.network == "ppo" else net
+    return OptionPolicy(actor, meta.sizes.observation, meta.prior, files(policy_path(path), meta))
 
 
 class OptionAgent:
@@ -148,7 +112,7 @@ class OptionAgent:
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
         self.policy = load_policy(self.checkpoint)
-        self.files = policy_files(self.checkpoint, "best.json")
+        self.files = list(self.policy.files)
         self.side = 0
 
     def reset(self, side, seed):

@@ -2,14 +2,9 @@
 
 ``duel run --red flat_ppo --blue pursuit`` flies the shipped policy
 (``agents/checkpoints/PPO/policy.json`` and its weights); ``flat_ppo[checkpoint=DIR]``
-flies another. It plays either colour. As data, never code:
-
-| key of ``policy.json`` | what |
-|---|---|
-| ``format`` | ``"duel-ppo-policy"``, version ``1`` |
-| ``hidden`` | hidden widths of the actor and the critic (tanh between) |
-| ``prior`` | the controller whose actions it corrects (action = prior + 2 x policy, clipped): one of :data:`duel_agents.options.PRIORS`, or null |
-| ``weights`` | the weights file beside it and its SHA-256, read weights-only (:func:`duel.io.read.tensors`) |
+flies another. It plays either colour. Its checkpoint is data, never code, in the one format
+(:mod:`duel.io.checkpoint`, :mod:`duel_agents.policies.policy_file`): network ``ppo``, the hidden widths of the actor and the critic (tanh between), and a ``prior``: the controller whose
+actions it corrects (action = prior + 2 x policy, clipped), one of :data:`duel_agents.options.PRIORS`, or null.
 
 The network reads the 15-vector of the options (eq. 8 and the opponent's pitch
 and heading) through the ``heading`` features of :mod:`duel_agents.policies.features` (the
@@ -20,28 +15,17 @@ weights; its action is tanh of a Gaussian's mean (the mean itself when playing).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from duel_agents.options import OBS_SIZE, load_prior, option_observation, prior_problem, side_index, with_prior
+from duel_agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
 from duel_agents.policies.features import OptionFeatures
-from duel_agents.policies.policy_file import (
-    Fields,
-    Weights,
-    equal,
-    load_weights,
-    policy_files,
-    read_description,
-    rule,
-    version_rule,
-    widths_rule,
-    write_description,
-)
+from duel_agents.policies.policy_file import PolicyCheckpoint, PPOCheckpoint, kind_of, load_policy_file, policy_path
 from duel_agents.torch_threads import torch
 from torch import nn
 
-FORMAT, VERSION = "duel-ppo-policy", 1
+from duel.io.checkpoint import files, write_checkpoint
+
 CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "PPO"
 
 
@@ -95,38 +79,26 @@ class PPONet(nn.Module):
         return torch.tanh(self.actor(self.normalised(seen)))
 
 
-def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | None = None) -> Path:
-    """Write ``net`` as ``path`` (a .json) and its weights (.pt beside it), data only."""
-    return write_description(
-        Path(path),
-        net.state_dict(),
-        {"format": FORMAT, "version": VERSION, "hidden": list(net.hidden), "prior": prior, **(about or {})},
-    )
+def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | None = None, task="FLAT") -> Path:
+    """Write ``net`` as the checkpoint ``path`` (a .json; its weights the .pt beside it), trained for ``task``
+    (an option, or the whole game: FLAT, or game as ``--task`` says it); ``about``: what the trainer notes in its
+    provenance."""
+    task = "FLAT" if task == "game" else task
+    fields = {
+        "kind": kind_of(task),
+        "network": "ppo",
+        "task": task,
+        "features": "heading",
+        "prior": prior,
+        "sizes": {"observation": OBS_SIZE, "action": 3, "hidden": list(net.hidden)},
+    }
+    return write_checkpoint(path, PolicyCheckpoint, fields, net.state_dict(), about)
 
 
 def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     """(the network, its description) from a ``policy.json`` or its folder, or one line naming the fault."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "policy.json"
-    meta, weights = read_description(path, PPODescription, net_of)
-    return load_weights(net_of(meta), weights, path.with_name(meta["weights"]["file"]), path), meta
-
-
-def net_of(meta: dict) -> PPONet:
-    """The (untrained) network a description describes."""
-    return PPONet(tuple(meta["hidden"]))
-
-
-class PPODescription(Fields):
-    """A PPO policy's ``policy.json``."""
-
-    not_an_object: ClassVar[str] = f"format is not {FORMAT!r}"
-    format: Annotated[str, equal("format", FORMAT)]
-    version: Annotated[int, version_rule(VERSION)]
-    hidden: Annotated[list[int], widths_rule("hidden")]
-    prior: Annotated[str | None, rule(prior_problem)]
-    weights: Weights
+    net, meta = load_policy_file(path, PPOCheckpoint)
+    return net, meta.model_dump()
 
 
 class FlatPPO:
@@ -135,9 +107,9 @@ class FlatPPO:
     def __init__(self, checkpoint: str | None = None):
         self.checkpoint = str(checkpoint or CHECKPOINT)
         # Read afresh (a few ms), not cached: a training's evaluations must fly its latest weights.
-        self.net, meta = load_policy(self.checkpoint)
-        self.files = policy_files(self.checkpoint, "policy.json")
-        self.prior = load_prior(meta["prior"])
+        self.net, meta = load_policy_file(self.checkpoint, PPOCheckpoint)
+        self.files = files(policy_path(self.checkpoint), meta)
+        self.prior = load_prior(meta.prior)
         self.side = 0
 
     def reset(self, side, seed):
@@ -152,4 +124,4 @@ class FlatPPO:
         return with_prior(self.prior, obs, info, own.astype(np.float64))
 
 
-__all__ = ["FlatPPO", "PPODescription", "PPONet", "load_policy", "save_policy"]
+__all__ = ["FlatPPO", "PPONet", "load_policy", "save_policy"]

@@ -45,7 +45,9 @@ import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
 
 from duel.errors import PluginError
+from duel.io.checkpoint import tensors_of, torch_zip_problem, weights_limit
 from duel.io.read import SB3_DATA, VECNORMALIZE, Kind, first_problem, parse_json, read_bytes, read_json, tensors
+from duel.sim.observation import V, normalize
 
 ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
 POLICIES = {  # (module, class) the zip's policy_class names -> the algorithms whose MlpPolicy it is
@@ -69,8 +71,6 @@ class SB3Agent:
     """A Stable-Baselines3 model trained on duel/Duel-v0 (sb3[path="model.zip"])."""
 
     def __init__(self, path: str, algo: str | None = None, deterministic: bool = True):
-        from duel.envs.single import NORMALIZE_CENTER, NORMALIZE_SCALE  # the env face (gymnasium) with a model only
-
         source = Path(path)
         if not source.is_file():
             raise PluginError(f"sb3: {source}: no such model file")
@@ -94,8 +94,7 @@ class SB3Agent:
                 raise PluginError(f"sb3: {source}: action_space bounds are not finite intervals")
             kwargs = _policy_kwargs(source, data, policy_class)
             self.policy = _build(source, archive, policy_class, observation, action, kwargs)
-        self.normalized = bool(np.isinf(observation.low[6]))  # raw speeds are bounded to [40, 200] m/s
-        self.center, self.scale = NORMALIZE_CENTER, NORMALIZE_SCALE
+        self.normalized = bool(np.isinf(observation.low[V]))  # raw speeds are bounded to [40, 200] m/s
         self.deterministic = deterministic
         self.statistics = _vec_normalize(source)
         self.files = [str(source)] + ([str(self.statistics.path)] if self.statistics else [])
@@ -103,7 +102,7 @@ class SB3Agent:
     def act_batch(self, obs, info):
         obs = np.asarray(obs, dtype=np.float32)
         if self.normalized:
-            obs = (obs - self.center) / self.scale
+            obs = normalize(obs)
         if self.statistics is not None:
             obs = self.statistics(obs)
         actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
@@ -411,99 +410,111 @@ def plain_pickle(raw: bytes) -> Any:
     class reference comes back as a :class:`Name`. ValueError for anything else, and for containers nested
     more than :data:`PICKLE_DEPTH` deep (refused before they are built), a dict key that is not a plain
     value, or a container that holds itself or is filled once it is inside another."""
-    stack: list = []
-    memo: dict = {}
-    marks: list[int] = []
-    depths: dict[int, int] = {}  # id of each container built -> how deep it nests (1: it holds no container)
-    placed: set[int] = set()  # containers inside another: never filled again, so the depth counted holds
-    built: list = []  # every container, kept alive while its id keys depths and placed
+    decoder = _Decoder()
+    try:
+        for op, arg, _ in pickletools.genops(raw):
+            if op.name not in _PLAIN:
+                raise ValueError(f"opcode {op.name}")
+            if op.name == "STOP":
+                if len(decoder.stack) != 1 or decoder.marks:
+                    raise ValueError("unbalanced")
+                return decoder.stack[0]
+            decoder.step(op.name, arg)
+    except (IndexError, KeyError, TypeError) as err:
+        raise ValueError(type(err).__name__) from None
+    raise ValueError("no STOP")
 
-    def since_mark() -> list:
-        start = marks.pop()
-        items = stack[start:]
-        del stack[start:]
+
+_EMPTY = {"EMPTY_DICT": dict, "EMPTY_LIST": list, "EMPTY_TUPLE": tuple}
+_CONSTANTS = {"NONE": None, "NEWTRUE": True, "NEWFALSE": False}
+
+
+class _Decoder:
+    """One :func:`plain_pickle` decoding: pickle's stack, memo and marks, and how deep each container nests."""
+
+    def __init__(self):
+        self.stack: list = []
+        self.memo: dict = {}
+        self.marks: list[int] = []
+        self.depths: dict[int, int] = {}  # id of each container built -> how deep it nests (1: it holds no container)
+        self.placed: set[int] = set()  # containers inside another: never filled again, so the depth counted holds
+        self.built: list = []  # every container, kept alive while its id keys depths and placed
+
+    def step(self, code: str, arg) -> None:
+        """One opcode of :data:`_PLAIN` but STOP."""
+        stack = self.stack
+        if code == "MARK":
+            self.marks.append(len(stack))
+        elif code in _EMPTY:
+            stack.append(self.made(_EMPTY[code](), 1))
+        elif code in _CONSTANTS:
+            stack.append(_CONSTANTS[code])
+        elif code in ("MEMOIZE", "BINPUT", "LONG_BINPUT"):
+            self.memo[len(self.memo) if code == "MEMOIZE" else arg] = stack[-1]
+        elif code in ("BINGET", "LONG_BINGET"):
+            stack.append(self.memo[arg])
+        elif code == "APPEND":
+            value = stack.pop()
+            self.fill(_of(stack[-1], list), [value]).append(value)
+        elif code == "APPENDS":
+            items = self.taken(self.marks.pop())
+            self.fill(_of(stack[-1], list), items).extend(items)
+        elif code == "SETITEM":
+            value, key = stack.pop(), stack.pop()
+            self.fill(_of(stack[-1], dict), _keyed([key, value])[1:])[key] = value
+        elif code == "SETITEMS":
+            items = _keyed(self.taken(self.marks.pop()))
+            target = self.fill(_of(stack[-1], dict), items[1::2])
+            for key, value in zip(items[::2], items[1::2], strict=True):
+                target[key] = value
+        elif code in ("TUPLE", "TUPLE1", "TUPLE2", "TUPLE3"):
+            self.tupled(self.taken(self.marks.pop() if code == "TUPLE" else len(stack) - int(code[-1])))
+        elif code == "STACK_GLOBAL":
+            name, module = stack.pop(), stack.pop()
+            if not isinstance(module, str) or not isinstance(name, str):
+                raise ValueError("a class name that is not two strings")
+            stack.append(Name(module, name))
+        elif code not in ("PROTO", "FRAME"):
+            stack.append(arg)
+
+    def taken(self, start: int) -> list:
+        """The stack's items from ``start`` on, taken off it."""
+        if start < 0:
+            raise ValueError("short stack")
+        items = self.stack[start:]
+        del self.stack[start:]
         return items
 
-    def nesting(items) -> int:
+    def nesting(self, items) -> int:
         """How deep a container of ``items`` would nest, refused past the cap before it is built."""
-        deepest = 1 + max((depths.get(id(item), 0) for item in items), default=0)
+        deepest = 1 + max((self.depths.get(id(item), 0) for item in items), default=0)
         if deepest > PICKLE_DEPTH:
             raise ValueError(f"containers nested more than {PICKLE_DEPTH} deep")
         return deepest
 
-    def made(container, deepest: int):
-        depths[id(container)] = deepest
-        built.append(container)
+    def made(self, container, deepest: int):
+        self.depths[id(container)] = deepest
+        self.built.append(container)
         return container
 
-    def fill(target, items: list):
+    def fill(self, target, items: list):
         """``target`` (a list or dict on the stack) about to take ``items`` (its values)."""
-        if id(target) in placed or any(item is target for item in items):
+        if id(target) in self.placed or any(item is target for item in items):
             raise ValueError("a container filled once placed, or inside itself")
-        depths[id(target)] = max(depths[id(target)], nesting(items))
-        placed.update(id(item) for item in items if id(item) in depths)
+        self.depths[id(target)] = max(self.depths[id(target)], self.nesting(items))
+        self.placed.update(id(item) for item in items if id(item) in self.depths)
         return target
 
-    def keyed(pairs: list) -> list:
-        if not all(type(key) in _KEYS for key in pairs[::2]):
-            raise ValueError("a dict key that is not a string, number, boolean or null")
-        return pairs
+    def tupled(self, items: list) -> None:
+        deepest = self.nesting(items)
+        self.placed.update(id(item) for item in items if id(item) in self.depths)
+        self.stack.append(self.made(tuple(items), deepest))
 
-    try:
-        for op, arg, _ in pickletools.genops(raw):
-            code = op.name
-            if code not in _PLAIN:
-                raise ValueError(f"opcode {code}")
-            if code == "STOP":
-                if len(stack) != 1 or marks:
-                    raise ValueError("unbalanced")
-                return stack[0]
-            if code == "MARK":
-                marks.append(len(stack))
-            elif code in ("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE"):
-                stack.append(made({"EMPTY_DICT": dict, "EMPTY_LIST": list, "EMPTY_TUPLE": tuple}[code](), 1))
-            elif code in ("NONE", "NEWTRUE", "NEWFALSE"):
-                stack.append({"NONE": None, "NEWTRUE": True, "NEWFALSE": False}[code])
-            elif code in ("MEMOIZE", "BINPUT", "LONG_BINPUT"):
-                memo[len(memo) if code == "MEMOIZE" else arg] = stack[-1]
-            elif code in ("BINGET", "LONG_BINGET"):
-                stack.append(memo[arg])
-            elif code == "APPEND":
-                value = stack.pop()
-                fill(_of(stack[-1], list), [value]).append(value)
-            elif code == "APPENDS":
-                items = since_mark()
-                fill(_of(stack[-1], list), items).extend(items)
-            elif code == "SETITEM":
-                value, key = stack.pop(), stack.pop()
-                fill(_of(stack[-1], dict), keyed([key, value])[1:])[key] = value
-            elif code == "SETITEMS":
-                items = keyed(since_mark())
-                target = fill(_of(stack[-1], dict), items[1::2])
-                for key, value in zip(items[::2], items[1::2], strict=True):
-                    target[key] = value
-            elif code in ("TUPLE", "TUPLE1", "TUPLE2", "TUPLE3"):
-                if code == "TUPLE":
-                    items = since_mark()
-                else:
-                    n = int(code[-1])
-                    if len(stack) < n:
-                        raise ValueError("short stack")
-                    items = stack[-n:]
-                    del stack[-n:]
-                deepest = nesting(items)
-                placed.update(id(item) for item in items if id(item) in depths)
-                stack.append(made(tuple(items), deepest))
-            elif code == "STACK_GLOBAL":
-                name, module = stack.pop(), stack.pop()
-                if not isinstance(module, str) or not isinstance(name, str):
-                    raise ValueError("a class name that is not two strings")
-                stack.append(Name(module, name))
-            elif code not in ("PROTO", "FRAME"):
-                stack.append(arg)
-    except (IndexError, KeyError, TypeError) as err:
-        raise ValueError(type(err).__name__) from None
-    raise ValueError("no STOP")
+
+def _keyed(pairs: list) -> list:
+    if not all(type(key) in _KEYS for key in pairs[::2]):
+        raise ValueError("a dict key that is not a string, number, boolean or null")
+    return pairs
 
 
 def _of(value, kind: type):
@@ -621,7 +632,6 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     """The policy, with the weights of ``policy.pth`` once their size fits it: names, shapes and dtypes exact."""
     # torch loads only once a model's file has passed its checks: a bad file is refused without it.
     import gymnasium as gym
-    from duel_agents.policies.policy_file import tensors_of, torch_zip_problem, weights_limit
 
     spaces = (
         gym.spaces.Box(

@@ -11,11 +11,11 @@ when the running option has terminated (:class:`duel_agents.policies.hierarchy.H
 |---|---|
 | input | option observation (15,), physical units; features of order one inside the network |
 | output | logits (4,) over :data:`duel_agents.options.NAMES` (or 5, over :data:`duel_agents.options.WITH_FLAT`); training samples, play takes the most probable (``greedy``, the default) or samples too (``sample``) |
-| checkpoint | a folder: ``selector.pt`` (the weights, a plain tensor dict) and ``selector.json`` (layout, options) |
+| checkpoint | a folder: ``selector.json`` and ``selector.pt``, in the one format (:mod:`duel.io.checkpoint`, kind ``selector``) |
 
-``selector.json`` names the option checkpoints the selector was trained
-with and their SHA-256, so that a selector is never flown on options it did not
-learn to choose between.
+``selector.json`` names the option checkpoints the selector was trained with (``options``: each
+description's path, relative to the selector's folder or absolute, and its SHA-256, in the order of its
+outputs), so that a selector is never flown on options it did not learn to choose between.
 
 Plug-ins: ``pg_option`` flies the selector of ``duel train pg-option --preset
 league`` (``agents/checkpoints/league/selector``) over its five options (the
@@ -30,39 +30,39 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Annotated, ClassVar
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from duel_agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
 from duel_agents.policies.features import OptionFeatures
 from duel_agents.policies.hierarchy import Hierarchy
-from duel_agents.policies.option_agent import CHECKPOINTS, check_option_file
-from duel_agents.policies.policy_file import (
-    SHA256,
-    Fields,
-    among,
-    expected_tensors,
-    fields_problem,
-    load_weights,
-    read_weights,
-    said,
-    widths_rule,
-)
+from duel_agents.policies.option_agent import CHECKPOINTS
+from duel_agents.policies.policy_file import UPGRADE, check_policy_file
 from duel_agents.torch_threads import torch
-from pydantic import ValidationInfo, field_validator, model_validator
+from pydantic import AfterValidator, model_validator
 from torch import nn
 
 from duel.arena.fingerprint import file_sha256
 from duel.errors import PluginError
-from duel.io.files import replacing_path, write_json
-from duel.io.read import DESCRIPTION, SELECTOR, read_bytes, read_json
+from duel.io.checkpoint import (
+    Checkpoint,
+    Sha256,
+    Strict,
+    files,
+    load_weights,
+    read_description,
+    read_weights,
+    write_checkpoint,
+)
+from duel.io.read import DESCRIPTION, read_bytes, shown
 
 DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
 """``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
 PAPER_SELECTOR = CHECKPOINTS / "selector"
 """The paper preset's selector (REINFORCE against scripted, over the SAC options): ``pg_option_paper``."""
-LAYOUT = "option observation: eq. 8 13-vector, opponent pitch, opponent heading"
-"""What a selector reads; a checkpoint that says otherwise is refused."""
+NETWORKS = {"policy": "logits", "q_values": "q_values"}
+"""What a selector's outputs are, by the name its trainer and loader give them."""
+HOLDS = {"logits": "a policy-gradient selector (train selector)", "q_values": "an option Q-network (train egreedy)"}
 
 
 class SelectorNet(nn.Module):
@@ -88,7 +88,8 @@ class SelectorNet(nn.Module):
 def save_selector(
     net: SelectorNet, folder: str | Path, option_paths: list[str], extra: dict | None = None, kind: str = "policy"
 ) -> None:
-    """Write ``selector.pt`` and ``selector.json`` into ``folder``, each through a temporary name.
+    """Write ``selector.json`` and ``selector.pt`` into ``folder`` (``kind``: ``policy``, the PG selector's
+    logits, or ``q_values``; ``extra``: what the trainer notes in its provenance).
 
     ``option_paths`` are stored relative to ``folder`` when they lie beside it,
     so a folder of options and selector can be moved as a whole.
@@ -96,43 +97,29 @@ def save_selector(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     options = {}
-    names = option_names(len(option_paths))
-    for name, path in zip(names, option_paths):
+    for name, path in zip(option_names(len(option_paths)), option_paths):
         path = Path(path).resolve()
         try:
-            shown = os.path.relpath(path, folder.resolve())
+            shown_path = os.path.relpath(path, folder.resolve())
         except ValueError:
-            shown = str(path)
-        options[name] = {"path": shown, "sha256": file_sha256(path)}
-    meta = {
-        "kind": kind,
-        "layout": LAYOUT,
-        "obs_size": OBS_SIZE,
-        "names": list(names),
-        "state": net.state,
-        "hidden": list(net.hidden),
+            shown_path = str(path)
+        options[name] = {"path": shown_path, "sha256": file_sha256(path)}
+    fields = {
+        "kind": "selector",
+        "network": NETWORKS[kind],
+        "features": net.state,
+        "sizes": {"observation": OBS_SIZE, "action": net.body[-1].out_features, "hidden": list(net.hidden)},
         "options": options,
-        **(extra or {}),
     }
-    with replacing_path(folder / "selector.pt") as p:
-        torch.save(net.state_dict(), p)
-    write_json(folder / "selector.json", meta)
-
-
-KINDS = {
-    "policy": "a policy-gradient selector (duel train selector)",
-    "q_values": "an option Q-network (duel train egreedy)",
-}
+    write_checkpoint(folder / "selector.json", SelectorCheckpoint, fields, net.state_dict(), extra)
 
 
 def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet, list[str]]:
-    """(the network, the paths of its four options), or one line naming the file and what does not fit.
+    """(the network, the paths of its options), or one line naming the file and what does not fit.
 
-    ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the
-    ε-greedy baseline's option values); a folder of the other kind is refused.
-    Every field is checked, and so are the four options' own descriptions and
-    weights files (:func:`duel_agents.policies.policy_file.check_policy_file`), before any
-    network is built or any weights read.
+    ``kind``: ``policy`` (logits of the PG selector) or ``q_values`` (the ε-greedy baseline's option values);
+    a folder of the other kind is refused. Every field is checked, and so are the options' own descriptions
+    and weights files, before any network is built or any weights read.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -140,115 +127,69 @@ def load_selector(folder: str | Path, kind: str = "policy") -> tuple[SelectorNet
     described = folder / "selector.json"
     if not described.is_file():
         raise PluginError(f"{folder}: no selector.json (not a selector folder)")
-    meta = read_json(described, SELECTOR)
-    problem = fields_problem(SelectorDescription, meta, kind=kind)
-    if problem:
-        raise PluginError(f"{described}: {problem}")
+    meta = read_description(described, SelectorCheckpoint)
+    if meta.network != NETWORKS[kind]:
+        raise PluginError(f"{described}: holds {HOLDS[meta.network]}, not {HOLDS[NETWORKS[kind]]}")
     paths = []
-    for name in meta["names"]:
-        entry = meta["options"][name]
-        path = Path(entry["path"]) if Path(entry["path"]).is_absolute() else folder / entry["path"]
+    for name, entry in meta.options.items():
+        path = Path(entry.path) if Path(entry.path).is_absolute() else folder / entry.path
         if not path.is_file():
             raise PluginError(f"{described}: its option {name} ({path}) is missing")
-        check_option_file(path)
-        if hashlib.sha256(read_bytes(path, DESCRIPTION)).hexdigest() != entry["sha256"]:
+        check_policy_file(path)
+        if hashlib.sha256(read_bytes(path, DESCRIPTION)).hexdigest() != entry.sha256:
             raise PluginError(
                 f"{described}: option {name} at {path} is not the one the selector was trained with "
                 "(its SHA-256 differs); retrain the selector on these options"
             )
         paths.append(str(path))
-    weights = folder / "selector.pt"
-    if not weights.is_file():
-        raise PluginError(f"{folder}: no selector.pt")
-    raw = read_weights(weights, expected_tensors(_net, meta), described)
-    return load_weights(_net(meta), raw, weights, described), paths
+    raw = read_weights(described, meta, _net)
+    return load_weights(_net(meta), raw, described.with_name(meta.weights.file), described), paths
 
 
 def selector_files(folder: str | Path) -> list[Path]:
     """A selector folder's own files (its options are the hierarchy's), for :mod:`duel.arena.fingerprint`."""
-    return [Path(folder) / "selector.json", Path(folder) / "selector.pt"]
+    described = Path(folder) / "selector.json"
+    return files(described, read_description(described, SelectorCheckpoint))
 
 
-def _net(meta: dict) -> SelectorNet:
-    return SelectorNet(tuple(meta["hidden"]), meta["state"], outputs=len(meta["names"]))
+def _net(meta: SelectorCheckpoint) -> SelectorNet:
+    return SelectorNet(tuple(meta.sizes.hidden), meta.features, outputs=meta.sizes.action)
 
 
-def _path(path) -> str | None:
-    """Why ``path`` is no path an option's description may lie at (one the file system can be asked about)."""
-    if (
-        not isinstance(path, str)
-        or not 0 < len(path) <= 4096
-        or not path.isprintable()
-        or any(len(part) > 255 for part in path.split("/"))
-    ):
-        return "is not a path"
-    return None
+def _path(path: str) -> str:
+    """A path an option's description may lie at: one the file system can be asked about."""
+    if not 0 < len(path) <= 4096 or not path.isprintable() or any(len(part) > 255 for part in path.split("/")):
+        raise ValueError("is not a path")
+    return path
 
 
-class OptionEntry(Fields):
-    """An option a selector chooses: its description's path (relative to the selector's folder, or absolute)
-    and SHA-256."""
-
-    path: str
-    sha256: str
+class OptionEntry(Strict):
+    path: Annotated[str, AfterValidator(_path)]
+    sha256: Sha256
 
 
-class SelectorDescription(Fields):
-    """A selector's ``selector.json``; validated with ``kind`` in its context, the kind the caller flies."""
+class SelectorCheckpoint(Checkpoint):
+    """A selector's ``selector.json``: its options, in the order of its outputs."""
 
-    not_an_object: ClassVar[str] = "not a selector description (not a JSON object)"
-    layout: str
-    obs_size: int
-    kind: str
-    names: list[str]
-    state: Annotated[str, among("state", STATES)]
-    hidden: Annotated[list[int], widths_rule("hidden")]
+    upgrade: ClassVar[str] = UPGRADE
+    kind: Literal["selector"]
+    network: Literal[tuple(HOLDS)]
+    features: Literal[STATES]
     options: dict[str, OptionEntry]
 
-    @model_validator(mode="before")
-    @classmethod
-    def _reads(cls, data):
-        if isinstance(data, dict) and (
-            data.get("layout") != LAYOUT or type(data.get("obs_size")) is not int or data.get("obs_size") != OBS_SIZE
-        ):
+    @model_validator(mode="after")
+    def _fits(self):
+        if tuple(self.options) not in OPTION_SETS:
             raise ValueError(
-                f"the selector reads {said(data.get('layout'))} of size {said(data.get('obs_size'))}, "
-                f"this version feeds {LAYOUT!r}"
-            )
-        return data
-
-    @field_validator("kind", mode="before")
-    @classmethod
-    def _kind(cls, held, info: ValidationInfo):
-        wanted = info.context["kind"]
-        if held != wanted:
-            named = KINDS.get(held) if isinstance(held, str) else None
-            raise ValueError(f"holds {named or said(held)}, not {KINDS[wanted]}")
-        return held
-
-    @field_validator("names", mode="before")
-    @classmethod
-    def _names(cls, names):
-        if names not in [list(known) for known in OPTION_SETS]:
-            raise ValueError(
-                f"the selector chooses between {said(names)}, this version's options are "
+                f"the selector chooses between {shown(list(self.options))}, this version's options are "
                 f"{' or '.join(str(list(names)) for names in OPTION_SETS)}"
             )
-        return names
-
-    @field_validator("options", mode="before")
-    @classmethod
-    def _options(cls, options, info: ValidationInfo):
-        if not isinstance(options, dict):
-            raise ValueError("options is not the four options' paths and SHA-256")  # noqa: TRY004 - the field's fault
-        for name in info.data.get("names", ()):
-            entry = options.get(name)
-            problem = _path(entry.get("path")) if isinstance(entry, dict) else "is not a path"
-            if problem:
-                raise ValueError(f"options.{name}.path {problem}")
-            if not isinstance(entry.get("sha256"), str) or not SHA256.fullmatch(entry["sha256"]):
-                raise ValueError(f"options.{name}.sha256 is not a SHA-256")
-        return options
+        if self.sizes.observation != OBS_SIZE or self.sizes.action != len(self.options):
+            raise ValueError(
+                f"sizes {self.sizes.observation} -> {self.sizes.action}: this version feeds a selector the "
+                f"option observation ({OBS_SIZE}) and it chooses one of its {len(self.options)} options"
+            )
+        return self
 
 
 class GreedyChooser:

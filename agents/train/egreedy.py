@@ -19,31 +19,40 @@ network follows every ``target_every`` updates. ε falls linearly from
 
 Output folder: ``selector.pt`` + ``selector.json`` (kind ``q_values``; the
 best greedy evaluation, flown by ``egreedy_option[checkpoint=DIR]``),
-``provenance.json``, ``tb/``.
+``provenance.json``, ``tb/``. With ``--opponent league`` its snapshots fly as ``egreedy_option``.
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from duel_agents.envs.selector_env import ChooserGames
-from duel_agents.options import NAMES, OBS_SIZE
+from duel_agents.options import NAMES, OBS_SIZE, REWARD_SETS
 from duel_agents.policies.selector import SelectorNet, save_selector
 from duel_agents.torch_threads import torch
-from duel_agents.train.config import setting
-from duel_agents.train.loop import Run
-from duel_agents.train.selector import greedy_score, option_paths, split_opponents
+from duel_agents.train.config import TrainConfig, again, setting
+from duel_agents.train.loop import Run, at_least, choose, configure
+from duel_agents.train.opponents import League, fixed_opponents
+from duel_agents.train.scores import greedy_score, option_paths
 
-from duel.errors import DuelError
+from duel.threads import set_threads
 
 
 @dataclass(frozen=True)
-class EGreedyConfig:
-    episodes: int = setting(6_400, "training episodes, all games together")
-    games: int = setting(64, "games played at once")
+class EGreedyConfig(TrainConfig):
+    steps: int = again("steps", 6_400, "training episodes, all games together", "episodes")
+    scenario: str = again("scenario", "training,active_capture,pursued")
+    eval_every: int = again("eval_every", 640, "episodes between greedy evaluations and checkpoints")
+    league_snapshot_every: int = again(
+        "league_snapshot_every",
+        1_000,
+        "with --opponent league: episodes between snapshots of the Q-network (flown as egreedy_option) put "
+        "into the pool (0: none)",
+    )
+    options: str = setting("", "folder holding AG/best.json ... QP/best.json (default: the shipped options)")
     learning_rate: float = setting(1e-3, "Adam's step size")
     gamma: float = setting(0.995, "discount per env step: an option that ran tau steps is discounted by gamma^tau")
     epsilon_start: float = setting(1.0, "probability of a random option at the start")
@@ -52,18 +61,19 @@ class EGreedyConfig:
     batch_size: int = setting(256, "transitions per gradient step")
     buffer_size: int = setting(50_000, "transitions kept for replay")
     target_every: int = setting(250, "gradient steps between target-network copies")
-    hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
-    opponent: str = setting("scripted", "blue plug-in, or a comma-separated mix")
-    scenario: str = setting(
-        "training,active_capture,pursued", "the scenario the games start from, or a comma-separated mix"
-    )
-    eval_every: int = setting(640, "episodes between greedy evaluations and checkpoints")
-    eval_games: int = setting(200, "games per opponent in each evaluation")
 
 
 PRESETS = {"fast": EGreedyConfig()}
+
+
+def checked(config: EGreedyConfig) -> EGreedyConfig:
+    """``config``, or one line naming its first setting that cannot run (after those every trainer shares)."""
+    at_least(config, 1, "epsilon_episodes", "batch_size", "buffer_size", "target_every")
+    choose(config, "reward_set", REWARD_SETS)
+    fixed_opponents(config)
+    return config
 
 
 class EpsilonGreedy:
@@ -118,109 +128,98 @@ class Replay:
         )
 
 
+class QLearner:
+    """The Q-network, its target copy (which follows every ``target_every`` updates), its optimiser and its
+    generator: SMDP Q-learning from a replay buffer."""
+
+    def __init__(self, config: EGreedyConfig):
+        self.config = config
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.net = SelectorNet(config.hidden)
+        self.target = copy.deepcopy(self.net)
+        self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.episodes = self.updates = 0
+
+    def epsilon(self) -> float:
+        """ε now: from ``epsilon_start`` to ``epsilon_end``, linearly over the first ``epsilon_episodes``."""
+        c = self.config
+        return c.epsilon_start + (c.epsilon_end - c.epsilon_start) * min(1.0, self.episodes / c.epsilon_episodes)
+
+    def learn(self, replay: Replay) -> None:
+        """Once the buffer holds a batch, one step: Q(s, g) towards R at a game's end, else
+        gamma^tau max_g' Q_target(s', g')."""
+        if replay.count < self.config.batch_size:
+            return
+        s, g, r, s2, tau, end = replay.sample(self.rng, self.config.batch_size)
+        with torch.no_grad():
+            y = torch.where(end, r, self.config.gamma**tau * self.target(s2).max(dim=-1).values)
+        loss = torch.nn.functional.smooth_l1_loss(self.net(s).gather(1, g[:, None])[:, 0], y)
+        self.optimiser.zero_grad()
+        loss.backward()
+        self.optimiser.step()
+        self.updates += 1
+        if self.updates % self.config.target_every == 0:
+            self.target.load_state_dict(self.net.state_dict())
+
+
 def train(
     preset: str | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     out: str | Path = "runs/egreedy",
-    options: str | None = None,
     progress: bool = True,
-    **overrides,
+    **settings,
 ) -> dict:
-    """Train the ε-greedy baseline; returns the provenance written beside it."""
-    out, preset = Path(out), preset or "fast"
-    if preset not in PRESETS:
-        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-    config = replace(PRESETS[preset], **overrides)
-    for name in (
-        "episodes",
-        "games",
-        "epsilon_episodes",
-        "batch_size",
-        "buffer_size",
-        "target_every",
-        "eval_every",
-        "eval_games",
-    ):
-        if getattr(config, name) < 1:
-            raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
-    try:
-        opponents = split_opponents(config.opponent)
-    except DuelError as err:
-        raise DuelError(f"--opponent: {err}") from None
-    paths = option_paths(options)
+    """Train the ε-greedy baseline; returns the provenance written beside it. ``settings``: :class:`EGreedyConfig`
+    fields."""
+    out, settings = Path(out), {**settings, **({} if seed is None else {"seed": seed})}
+    preset, config = configure("egreedy", EGreedyConfig, PRESETS, checked, out, preset, settings, False, "")
+    opponents, paths = fixed_opponents(config), option_paths(config.options)
     run = Run(
-        "egreedy",
-        config,
-        out,
-        command=["--preset", preset, "--seed", str(seed), "--out", str(out)]
-        + (["--options", str(options)] if options else []),
-        resume=False,
-        total_steps=None,
-        progress=progress,
-        count_key="episodes",
+        "egreedy", config, out, preset=preset, resume=False, total_steps=None, progress=progress, count_key="episodes"
     )
     run.record.update(
-        preset=preset,
-        seed=seed,
-        options=options,
         option_checkpoints=paths,
         checkpoint="selector.pt: the evaluation with the highest mean greedy score (wins + draws/2)",
     )
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    net = SelectorNet(config.hidden)
-    target = copy.deepcopy(net)
-    optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
-    chooser = EpsilonGreedy(net, rng)
+    set_threads(config.threads)
+    learner = QLearner(config)
+    chooser = EpsilonGreedy(learner.net, learner.rng)
+
+    def save(folder: Path) -> None:
+        save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes}, kind="q_values")
+
+    league_run = League.of(config, out, "egreedy_option", save, 0, False, digits=9)
+    blue = league_run.players("blue", config.games) if league_run else opponents
     games = ChooserGames(
         chooser,
         paths,
-        opponents,
+        blue,
         config.games,
         config.scenario,
-        seed=seed,
-        reward_set=config.reward_set,
+        config.seed,
+        config.reward_set,
         draw_return=config.draw_return,
     )
     replay = Replay(config.buffer_size)
     last = [None] * config.games  # each game's latest decision: (seen, option, clock)
-    episodes = updates = 0
     with run:
-        while episodes < config.episodes:
-            chooser.epsilon = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * min(
-                1.0, episodes / config.epsilon_episodes
-            )
+        while learner.episodes < config.steps:
+            chooser.epsilon = learner.epsilon()
             events = games.step()
             replay.add_decisions(events, last)
-            if replay.count >= config.batch_size:
-                q_learning_step(net, target, optimiser, replay.sample(rng, config.batch_size), config.gamma)
-                updates += 1
-                if updates % config.target_every == 0:
-                    target.load_state_dict(net.state_dict())
-            episodes += events.ended.size
+            learner.learn(replay)
+            learner.episodes += events.ended.size
             run.advance(config.games)
-            if run.due(config.eval_every, episodes, config.episodes):
-                save_selector(net, out / "last", paths, {"trained_episodes": episodes}, kind="q_values")
-                score = greedy_score(
-                    out / "last", opponents, config.scenario, config.eval_games, plugin="egreedy_option"
-                )
-                run.record.update(episodes=episodes, gradient_steps=updates)
+            if league_run:
+                league_run.snapshot(learner.episodes)
+            if run.due(config.eval_every, learner.episodes, config.steps):
+                save(out / "last")
+                if league_run:
+                    league_run.report(run, out / "last", config.scenario.split(","), learner.episodes)
+                score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, "egreedy_option")
+                run.record.update(episodes=learner.episodes, gradient_steps=learner.updates)
                 run.evaluated(
-                    {"episodes": episodes, "epsilon": chooser.epsilon, **score},
-                    save_best=lambda done=episodes: save_selector(
-                        net, out, paths, {"trained_episodes": done}, kind="q_values"
-                    ),
+                    {"episodes": learner.episodes, "epsilon": chooser.epsilon, **score}, save_best=lambda: save(out)
                 )
     return run.record
-
-
-def q_learning_step(net: SelectorNet, target: SelectorNet, optimiser, batch, gamma: float) -> None:
-    """One SMDP Q-learning step: Q(s, g) towards R at a game's end, else gamma^tau max_g' Q_target(s', g')."""
-    s, g, r, s2, tau, end = batch
-    with torch.no_grad():
-        y = torch.where(end, r, gamma**tau * target(s2).max(dim=-1).values)
-    q = net(s).gather(1, g[:, None])[:, 0]
-    loss = torch.nn.functional.smooth_l1_loss(q, y)
-    optimiser.zero_grad()
-    loss.backward()
-    optimiser.step()

@@ -30,12 +30,13 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from duel_agents.train.config import setting
+from duel_agents.policies.hierarchy import take_info
+from duel_agents.train.config import LEAGUE
+from duel_agents.train.config import TrainConfig as LeagueSettings  # every trainer's config holds them
 from duel_agents.train.loop import Count, Fraction, Text
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -54,8 +55,6 @@ WINDOW = 256
 """Games over which a member's recent score is averaged (an exponential average of this reach)."""
 BACKENDS = ("batch", "local", "ray")
 STATE = "league.json"
-LEAGUE = "league"
-"""The opponent that stands for the league."""
 TIME_LIMIT_S = 1.0
 """A side's time per decision in the payoff table's refereed games, as in a tournament."""
 SNAPSHOT_FOLDER = re.compile(r"[0-9]{1,20}")
@@ -90,35 +89,6 @@ class LeagueState(BaseModel):
     snapshots: Annotated[list[Text], Many]
     members: Annotated[list[Member], Many]
     payoff: Annotated[list[PayoffTable], Many] = []
-
-
-@dataclass(frozen=True)
-class LeagueSettings:
-    """A trainer's league settings (its config inherits them); read with ``--opponent league``."""
-
-    league_members: str = setting(
-        "scripted,pursuit,evade", "with --opponent league: its fixed members, comma-separated plug-in specs"
-    )
-    league_pfsp: str = setting(
-        "hard",
-        "with --opponent league: how members are drawn from the learner's recent "
-        "score p against each: hard ((1-p)^2), var (p(1-p)) or uniform",
-    )
-    league_snapshot_every: int = setting(
-        4_000_000,
-        "with --opponent league: env steps (the selector: episodes) "
-        "between snapshots of the learner put into the pool (0: none)",
-    )
-    league_snapshots: int = setting(4, "with --opponent league: the newest snapshots in the pool")
-    league_payoff_games: int = setting(
-        16, "with --opponent league: games per member, scene and colour of the payoff table at each evaluation"
-    )
-    league_backend: str = setting(
-        "batch",
-        "with --opponent league: where the payoff table's games run: batch "
-        "(this process, batched), local (the tournament's worker pool) or ray",
-    )
-    league_workers: int = setting(2, "with --league-backend local: worker processes")
 
 
 def check_settings(config: LeagueSettings) -> None:
@@ -248,33 +218,51 @@ class Pool:
 class LeagueOpponents:
     """One colour of k games, each flown by the pool member its game drew when it started.
 
-    Every member in play flies all k games at each step (one batched call each) and each game keeps
-    its own member's action: a member's per-game state is reset whenever a game of its starts.
+    A member flies its own games only. Its players are blocks of ``block`` slots, one batched call each:
+    a game that draws it takes a free slot, reset (``reset_games``) with the game's seed. A batched
+    player's per-game state has a row for every slot of its block, so a block is called on all of them or
+    not at all: a free slot of a block in play flies a copy of one of its block's games, and its action
+    is dropped.
     """
 
     def __init__(self, pool: Pool, side: str, k: int):
         self.pool, self.side, self.k = pool, side, k
-        self.players: dict[str, BatchPlayer] = {}
+        # twice a member's share of the games when the pool is full: most members fly one block (a call costs
+        # a hierarchy about as much as a few hundred rows)
+        self.block = min(k, -(-2 * k // (pool.fixed + pool.keep)))
+        self.players: dict[str, list[BatchPlayer]] = {}
+        self.slots: dict[str, np.ndarray] = {}  # a member's slots, block after block: the game each flies, -1 none
         self.member = np.zeros(k, dtype=np.int64)
         self.spec = np.full(k, "", dtype=object)  # no game has drawn yet: reset() draws them all
+        self.slot = np.full(k, -1)  # each game's slot among its member's
 
-    def _player(self, spec: str) -> BatchPlayer:
-        if spec not in self.players:
-            self.players[spec] = BatchPlayer(spec, self.side, self.k)
-            self.players[spec].reset([0] * self.k)
-        return self.players[spec]
+    def _free_slot(self, spec: str) -> int:
+        slots = self.slots.setdefault(spec, np.full(0, -1))
+        free = np.flatnonzero(slots < 0)
+        if free.size:
+            return int(free[0])
+        player = BatchPlayer(spec, self.side, self.block)
+        player.reset([0] * self.block)
+        self.players.setdefault(spec, []).append(player)
+        self.slots[spec] = np.append(slots, np.full(self.block, -1))
+        return len(slots)
 
     def reset(self, seeds: list[int], games: np.ndarray | None = None) -> None:
-        """Games ``games`` (default: all) start: each draws its opponent, whose game is reset with its seed."""
+        """Games ``games`` (default: all) start: each draws its opponent, whose slot for it is reset with its seed."""
         games = np.arange(self.k) if games is None else np.asarray(games, dtype=np.int64)
+        for g in games[self.slot[games] >= 0]:
+            self.slots[self.spec[g]][self.slot[g]] = -1
         self.member[games] = self.pool.draw(games.size)
         self.spec[games] = [self.pool.members[m] for m in self.member[games]]
-        seeds = np.asarray(seeds)
-        for spec in set(self.spec[games]):
-            mine = self.spec[games] == spec
-            self._player(spec).reset([int(s) for s in seeds[mine]], games=games[mine])
-        for spec in set(self.players) - set(self.spec):  # left the pool and no game of its is still in play
-            del self.players[spec]
+        started: dict[tuple[str, int], list[tuple[int, int]]] = {}  # (member, block): (slot in it, seed)...
+        for g, seed in zip(games, seeds):
+            slot = self.slot[g] = self._free_slot(self.spec[g])
+            self.slots[self.spec[g]][slot] = g
+            started.setdefault((self.spec[g], slot // self.block), []).append((slot % self.block, int(seed)))
+        for (spec, block), pairs in started.items():
+            self.players[spec][block].reset([seed for _, seed in pairs], games=np.array([s for s, _ in pairs]))
+        for spec in set(self.players) - set(self.spec) - set(self.pool.members):  # gone, and no game of its left
+            del self.players[spec], self.slots[spec]
 
     def finished(self, games: np.ndarray, scores: np.ndarray) -> None:
         """The learner scored ``scores`` in ``games``, which have ended (before they restart)."""
@@ -284,10 +272,13 @@ class LeagueOpponents:
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         actions = np.empty((self.k, 3))
-        for spec, player in self.players.items():
-            rows = self.spec == spec
-            if rows.any():
-                actions[rows] = player.act(obs, info)[rows]
+        for spec, players in self.players.items():
+            for block, player in enumerate(players):
+                games = self.slots[spec][block * self.block : (block + 1) * self.block]
+                flown = games >= 0
+                if flown.any():
+                    rows = np.where(flown, games, games[flown][0])
+                    actions[games[flown]] = player.act(obs[rows], take_info(info, rows))[flown]
         return actions
 
 

@@ -1,6 +1,7 @@
 """What every trainer shares, so that a trainer's own file holds only its algorithm.
 
-    run = Run("ppo", config, out, command=[...], resume=False, total_steps=config.steps, save_last=...)
+    preset, config = configure("ppo", PPOConfig, PRESETS, checked, out, preset, settings, resume, "last.pt")
+    run = Run("ppo", config, out, preset=preset, resume=resume, given=settings, total_steps=config.steps)
     with run:                                  # Ctrl-C / SIGTERM: save_last, provenance, exit
         while run.env_steps < config.steps:
             ...                                # collect, update
@@ -9,11 +10,12 @@
                 run.evaluated(score, save_best)  # keeps the best: save_best, save_last, then provenance.json
 
 The output folder holds ``provenance.json`` (the trainer, every command in
-order, the settings as ``asdict``, commit, env steps, wall time, evaluations,
-the best), ``tb/`` and whatever the trainer saves; the provenance is written
-after the files it describes. ``--resume`` of a folder written by another
-trainer, or a fresh run into a folder that holds one, is refused in one line
-before anything is written.
+order, its preset, the settings as ``asdict``, commit, env steps, wall time,
+evaluations, the best), ``tb/`` and whatever the trainer saves; the provenance
+is written after the files it describes. ``--resume`` of a folder written by
+another trainer, or a fresh run into a folder that holds one, is refused in one
+line before anything is written. What a resume may change is each setting's
+``resume`` rule (:func:`configure`).
 
 What a resume reads back is data, typed and bounded before use (:class:`Provenance`, :func:`settings_schema`,
 :func:`load_state`), and never a plug-in to load: the settings that name plug-ins come from the command line
@@ -27,18 +29,22 @@ import shlex
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Any
 
-from duel_agents.train.config import as_flags, git_commit
+from duel_agents.policies.policy_file import widths_problem
+from duel_agents.train.config import CHANGE, KEEP, LEAGUE, PLUGIN, as_flags, flag, git_commit, rule, spelled
 from pydantic import BaseModel, ConfigDict, Field, Strict, StrictBool, create_model
 
+from duel import bounds
 from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import write_json
 from duel.plugins import ENTRY_POINT_GROUP, split_agents
+from duel.sim.scenario import MixedStarts
+from duel.threads import check_threads
 
 PROVENANCE = "provenance.json"
 MOST = 10**15
@@ -108,7 +114,9 @@ def settings_schema(config_class: type) -> type[BaseModel]:
     """The fields of a trainer's settings dataclass as its provenance's ``config`` records them, each typed as
     its default is and bounded (the trainer's own checks come after). None is required: a run recorded before
     a setting existed goes on with its preset's."""
-    fields = {f.name: (_KINDS[type(f.default)], None) for f in dataclasses.fields(config_class)}
+    fields = {
+        f.name: (Seed if f.name == "seed" else _KINDS[type(f.default)], None) for f in dataclasses.fields(config_class)
+    }
     return create_model(f"{config_class.__name__}Record", __config__=ConfigDict(extra="forbid"), **fields)
 
 
@@ -125,19 +133,24 @@ class Run:
         config: Any,
         out: str | Path,
         *,
-        command: list[str],
+        preset: str,
         resume: bool,
         total_steps: int | None,
+        given: dict | tuple = (),
+        words: tuple[str, ...] = (),
         progress: bool = True,
         save_last: Callable[[], None] | None = None,
         score_key: str = "score",
-        flags: bool = True,
         count_key: str = "env_steps",
     ):
         self.trainer, self.config, self.out = trainer, config, Path(out)
         self.total_steps, self.score_key, self.save_last = total_steps, score_key, save_last
-        # flags=False: a resumed run that goes on with its own settings is spelled as typed
-        self.command = shlex.join(["duel", "train", trainer, *command, *(as_flags(config) if flags else [])])
+        # A start spells every setting; a resume, what it may change and what was given.
+        changed = {f.name for f in dataclasses.fields(config) if rule(f) == CHANGE} | set(given)
+        start, flags = (
+            ([], as_flags(config, changed) + ["--resume"]) if resume else (["--preset", preset], as_flags(config))
+        )
+        self.command = shlex.join(["duel", "train", trainer, *words, *start, "--out", str(out), *flags])
         if not resume and (self.out / PROVENANCE).exists():
             raise DuelError(
                 f"{self.out}: holds a run already ({PROVENANCE}); add --resume to go on with it, "
@@ -147,7 +160,7 @@ class Run:
         best = self.record.get("best")
         if best is not None and best.get(score_key) is None:  # every evaluation is compared with it
             raise read.FileFault(f"{self.out / PROVENANCE}: not a {read.PROVENANCE.name}: best.{score_key} is missing")
-        self.record.update(trainer=trainer, config=asdict(config), git_commit=git_commit())
+        self.record.update(trainer=trainer, preset=preset, config=asdict(config), git_commit=git_commit())
         self.record.setdefault("commands", []).append(self.command)
         self.record.setdefault("command", self.command)  # the run's start
         self.record.setdefault("evaluations", [])
@@ -261,18 +274,18 @@ class Run:
         write_json(self.out / PROVENANCE, self.record)
 
 
-def previous_record(out: str | Path, trainer: str, schema: type[Provenance] = Provenance) -> dict:
-    """The provenance of the run in ``out`` that ``trainer`` is to go on with, checked by ``schema``, or one
-    line saying why not."""
+def previous_record(out: str | Path, trainer: str) -> dict:
+    """The provenance of the run in ``out`` that ``trainer`` is to go on with, checked, or one line saying why
+    not."""
     path = Path(out) / PROVENANCE
     if not path.exists():
-        raise DuelError(f"--resume {out}: no {PROVENANCE} there, nothing to resume")
+        raise DuelError(f"--resume {out}: no {PROVENANCE} there, nothing to resume from")
     record = read.read_json(path, read.PROVENANCE)
     written_by = _trainer_of(record)
     if written_by != trainer:
         writer = f"duel train {quoted(written_by)}" if written_by else "another trainer"
         raise DuelError(f"--resume {out}: written by {writer}, not duel train {trainer}")
-    return read.checked(record, schema, str(path), read.PROVENANCE).model_dump(exclude_unset=True)
+    return read.checked(record, Provenance, str(path), read.PROVENANCE).model_dump(exclude_unset=True)
 
 
 def read_record(path: Path) -> dict:
@@ -280,11 +293,112 @@ def read_record(path: Path) -> dict:
     return read.read_model(path, Provenance, read.PROVENANCE).model_dump(exclude_unset=True)
 
 
+BESIDE = ("seed", "options", "init", "reward_set", "opponent", "prior")
+"""Settings older provenances recorded beside their ``config``, not in it."""
+
+
 def recorded_settings(record: dict, config_class: type, out: Path) -> dict:
-    """The settings ``record`` (a checked provenance) holds for ``config_class``, checked, as recorded."""
+    """The settings ``record`` (a checked provenance) holds for ``config_class``, checked, as recorded: its
+    ``config`` by each field's name now (``was``: the name older runs gave it), with what older runs recorded
+    beside it (:data:`BESIDE`, else their first command's ``--seed``)."""
+    fields = dataclasses.fields(config_class)
+    now = {f.metadata["was"]: f.name for f in fields if f.metadata.get("was")}
+    config = {k: record[k] for k in BESIDE if record.get(k) is not None and k in {f.name for f in fields}}
+    seed = _started(record, "--seed")
+    if "seed" not in config and seed is not None:  # a seed that is no count stays text: one line, config.seed
+        config["seed"] = int(seed) if seed.isascii() and seed.isdigit() else seed
+    config.update({now.get(k, k): v for k, v in record["config"].items()})
     within = create_model("Settings", config=(settings_schema(config_class), ...))  # faults named config.<field>
-    checked = read.checked({"config": record["config"]}, within, str(out / PROVENANCE), read.PROVENANCE)
+    checked = read.checked({"config": config}, within, str(out / PROVENANCE), read.PROVENANCE)
     return checked.config.model_dump(exclude_unset=True)
+
+
+def configure(
+    trainer: str,
+    config_class: type,
+    presets: dict,
+    check: Callable[[Any], Any],
+    out: Path,
+    preset: str | None,
+    given: dict,
+    resume: bool,
+    last: str,
+) -> tuple[str, Any]:
+    """The preset and settings a run trains with, checked by ``check`` (one line naming a bad one).
+
+    A start: the preset (``fast`` by default) with the ``given`` settings. A resume (of a folder holding ``last``):
+    the settings its provenance recorded, and of the given ones, by each field's ``resume`` rule: a
+    :data:`~duel_agents.train.config.CHANGE` field's value; a :data:`~duel_agents.train.config.KEEP` field's only
+    as recorded (another is one line naming the field); a :data:`~duel_agents.train.config.PLUGIN` field's as
+    :func:`resumed_specs` takes it.
+    """
+    check = _shared_first(check)
+    if not resume:
+        preset = preset or "fast"
+        if preset not in presets:
+            raise DuelError(f"unknown preset {preset!r}; known: {', '.join(presets)}")
+        return preset, check(replace(presets[preset], **given))
+    record = previous_record(out, trainer)
+    if not (out / last).is_file():
+        raise DuelError(f"--resume {out}: no {last} there, nothing to resume from")
+    started = record.get("preset") or _started(record, "--preset")
+    if started not in presets:
+        raise DuelError(f"{out / PROVENANCE}: preset {quoted(repr(started))} is none of {', '.join(presets)}")
+    settings = {**asdict(presets[started]), **recorded_settings(record, config_class, out)}
+    rules = {f.name: rule(f) for f in dataclasses.fields(config_class)}
+    for name, value in [("preset", preset)] * (preset is not None) + list(given.items()):
+        before = started if name == "preset" else settings[name]
+        if rules.get(name, KEEP) == KEEP and spelled(value) != spelled(before):
+            raise DuelError(
+                f"{out} was trained with {flag(name)} {quoted(spelled(before))}; --resume goes on with the same "
+                f"(not {flag(name)} {quoted(spelled(value))})"
+            )
+    plugins = tuple(name for name, kind in rules.items() if kind == PLUGIN)
+    settings.update(resumed_specs(out, settings, given, plugins, words=(LEAGUE,)))
+    try:  # checked as the run's start was, before the command line's own
+        check(replace(presets[started], **settings))
+    except DuelError as err:
+        raise DuelError(f"{out / PROVENANCE}: config: {err}") from None
+    changed = {name: value for name, value in given.items() if rules.get(name) == CHANGE}
+    return started, check(replace(presets[started], **{**settings, **changed}))
+
+
+def _shared_first(check: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """``check``, after the checks of the settings every trainer shares."""
+
+    def checked(config):
+        at_least(config, 1, "steps", "eval_every")
+        for name in ("games", "eval_games"):  # each is one batch of games played at once
+            bounds.games(getattr(config, name), flag(name), most=bounds.MAX_BATCH)
+        if widths_problem("hidden", list(config.hidden)):  # the loader's own rule: what is saved must load
+            raise DuelError(f"--hidden {spelled(config.hidden)}: must be 1 to 8 widths of 1 to 4096")
+        check_threads(config.threads, "--threads")
+        MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
+        return check(config)
+
+    return checked
+
+
+def choose(config: Any, name: str, choices: tuple[str, ...]) -> None:
+    """One line if the setting ``name`` is none of ``choices``."""
+    if getattr(config, name) not in choices:
+        raise DuelError(f"{flag(name)} {getattr(config, name)!r}: choose {', '.join(choices[:-1])} or {choices[-1]}")
+
+
+def at_least(config: Any, low: int, *names: str) -> None:
+    """One line naming the first of the settings ``names`` below ``low``."""
+    for name in names:
+        if getattr(config, name) < low:
+            raise DuelError(f"{flag(name)} {getattr(config, name)}: must be {low} or more")
+
+
+def _started(record: dict, option: str) -> str | None:
+    """What the run's first command gave ``option`` (runs from before the provenance recorded it), or None."""
+    try:
+        words = shlex.split((record.get("commands") or [record.get("command", "")])[0])
+        return words[words.index(option) + 1]
+    except (ValueError, IndexError):
+        return None
 
 
 def quoted(value: Any, most: int = 80) -> str:
@@ -357,6 +471,9 @@ __all__ = [
     "PROVENANCE",
     "Provenance",
     "Run",
+    "at_least",
+    "choose",
+    "configure",
     "load_state",
     "previous_record",
     "quoted",

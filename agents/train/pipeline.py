@@ -36,13 +36,9 @@ from typing import Annotated
 
 from duel_agents.options import NAMES
 from duel_agents.policies.option_agent import option_file
-from duel_agents.train import ppo
+from duel_agents.train import ppo, sac_option, selector
 from duel_agents.train.config import git_commit
 from duel_agents.train.loop import PROVENANCE, Seconds, Seed, Text, quoted, read_record, recorded_settings
-from duel_agents.train.sac_option import Preset, train
-from duel_agents.train.selector import PRESETS as SELECTOR_PRESETS
-from duel_agents.train.selector import SPECS as SELECTOR_SPECS
-from duel_agents.train.selector import train as train_selector
 from pydantic import BaseModel, ConfigDict, Field
 
 from duel.errors import DuelError
@@ -52,10 +48,10 @@ from duel.threads import set_threads
 
 OPTION_STAGES: dict[str, dict[str, dict]] = {
     "fast": {
-        "AG": {"state": "relative", "total_steps": 180_000, "eval_every": 15_000},
-        "QE": {"state": "relative", "total_steps": 180_000, "eval_every": 15_000},
-        "SC": {"state": "heading", "total_steps": 90_000, "eval_every": 15_000},
-        "QP": {"state": "heading", "total_steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
+        "AG": {"state": "relative", "steps": 180_000, "eval_every": 15_000},
+        "QE": {"state": "relative", "steps": 180_000, "eval_every": 15_000},
+        "SC": {"state": "heading", "steps": 90_000, "eval_every": 15_000},
+        "QP": {"state": "heading", "steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
     },
     "paper": {name: {} for name in NAMES},
     "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
@@ -112,97 +108,58 @@ def _stage_record(folder: Path) -> dict | None:
     return read_record(folder / PROVENANCE) if (folder / PROVENANCE).exists() else None
 
 
-def _option_done(folder: Path, total_steps: int | None, league: bool = False) -> bool:
+def _done(folder: Path, steps: int | None, config_class: type, count: str = "env_steps") -> bool:
+    """Whether the stage in ``folder`` trained its ``steps`` (else its recorded settings' own)."""
     record = _stage_record(folder)
     if record is None:
         return False
-    config = recorded_settings(record, ppo.PPOConfig if league else Preset, folder)
-    steps = config.get("steps" if league else "total_steps", 0)
-    return option_file(folder).is_file() and record.get("env_steps", 0) >= (total_steps or steps)
+    return record.get(count, 0) >= (steps or recorded_settings(record, config_class, folder).get("steps", 0))
 
 
-def _resuming(settings: dict, names: tuple[str, ...]) -> dict:
-    """The plug-ins of a stage's settings, which its resume is given again (it never takes them from its folder)."""
-    return {name: settings[name] for name in names if name in settings}
+def _stage(name: str, record: dict, started: float, **best) -> dict:
+    """What the pipeline's provenance records of a stage: its commands, its wall time and its best score."""
+    return {
+        "stage": name,
+        "commands": record["commands"],
+        "wall_time_s": round(time.perf_counter() - started, 1),
+        **best,
+    }
 
 
 def _train_option(job: tuple) -> dict:
+    """One option stage, started or resumed (with the same settings: a resume keeps them)."""
     name, preset, seed, folder, settings = job
-
     set_threads(1)  # one core per option: the two run side by side
-    started = time.perf_counter()
+    started, folder = time.perf_counter(), Path(folder)
     if preset == "league":
-        resume = (Path(folder) / "last.pt").is_file()
         given = {**LEAGUE_OPTION, "task": name, **settings}
-        provenance = (
-            ppo.train(
-                seed=seed,
-                out=folder,
-                resume=True,
-                progress=False,
-                steps=settings["steps"],
-                **_resuming(given, ppo.SPECS),
-            )
-            if resume
-            else ppo.train(None, seed, folder, progress=False, **given)
-        )
-        return {
-            "stage": name,
-            "commands": provenance["commands"],
-            "wall_time_s": round(time.perf_counter() - started, 1),
-            "best_task_success": provenance["best"]["score"],
-        }
-    resume = (Path(folder) / "last.zip").is_file()
-    if resume:
-        provenance = train(
-            name,
-            seed=seed,
-            out=folder,
-            resume=True,
-            total_steps=settings.get("total_steps"),
-            eval_every=settings.get("eval_every"),
-            opponent=settings.get("opponent"),
-            progress=False,
-        )
-    else:
-        provenance = train(name, preset, seed, folder, progress=False, **settings)
-    return {
-        "stage": name,
-        "commands": provenance["commands"],
-        "wall_time_s": round(time.perf_counter() - started, 1),
-        "best_task_success": provenance["best"]["success_rate"],
-    }
+        record = ppo.train(None, seed, folder, (folder / ppo.LAST).is_file(), False, **given)
+        return _stage(name, record, started, best_task_success=record["best"]["score"])
+    resume = (folder / sac_option.STATE).is_file()
+    record = sac_option.train(name, preset, seed, folder, resume, False, **settings)
+    return _stage(name, record, started, best_task_success=record["best"]["success_rate"])
 
 
 def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
     """The ``league`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
     (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
-
-    flat = _stage_record(folder)
-    if flat is None or flat.get("env_steps", 0) < settings["steps"]:
+    if not _done(folder, settings["steps"], ppo.PPOConfig):
         started = time.perf_counter()
-        provenance = (
-            ppo.train(
-                seed=seed,
-                out=folder,
-                resume=True,
-                progress=False,
-                steps=settings["steps"],
-                **_resuming(settings, ppo.SPECS),
-            )
-            if (folder / "last.pt").is_file()
-            else ppo.train("flat_ppo", seed, folder, progress=False, **settings)
-        )
-        record["stages"].append(
-            {
-                "stage": "FLAT",
-                "commands": provenance["commands"],
-                "wall_time_s": round(time.perf_counter() - started, 1),
-                "best_score": provenance["best"]["score"],
-            }
-        )
+        done = ppo.train("flat_ppo", seed, folder, (folder / ppo.LAST).is_file(), False, **settings)
+        record["stages"].append(_stage("FLAT", done, started, best_score=done["best"]["score"]))
         write()
     return folder
+
+
+def _train_selector(out: Path, preset: str, seed: int, settings: dict) -> dict | None:
+    """The selector stage over the options in ``out``, unless done; what the pipeline records of it."""
+    folder = out / "selector"
+    episodes = settings.get("steps", selector.PRESETS[preset].steps)
+    if _done(folder, episodes, selector.SelectorConfig, "episodes"):
+        return None
+    started, resume = time.perf_counter(), (folder / selector.LAST).is_file()
+    done = selector.train(preset, seed, folder, resume, False, options=str(out), **settings)
+    return _stage("selector", done, started, best_success=done["best"]["success_rate"])
 
 
 def run_pipeline(
@@ -219,73 +176,50 @@ def run_pipeline(
     ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
     fifth option) replace the preset's settings of a stage (a short run in the tests, say).
     """
-
-    if preset not in OPTION_STAGES or preset not in SELECTOR_PRESETS:
+    if preset not in OPTION_STAGES:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(OPTION_STAGES)}")
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not resume:
         raise DuelError(f"{out} is not empty: pass --resume to go on with the run in it, or name a new folder")
     out.mkdir(parents=True, exist_ok=True)
-    record_path = out / "provenance.json"
-    record = (
-        read.read_model(record_path, PipelineRecord, read.PROVENANCE).model_dump(exclude_unset=True)
-        if record_path.exists()
-        else {
-            "command": shlex.join(
-                ["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]
-            ),
-            "preset": preset,
-            "seed": seed,
-            "stages": [],
-            "wall_time_s": 0.0,
-        }
-    )
-    if record["preset"] != preset or record["seed"] != seed:
-        raise DuelError(
-            f"{out} holds a run with --preset {quoted(record['preset'])} --seed {record['seed']}; "
-            "--resume goes on with the same"
-        )
+    record = _pipeline_record(out, preset, seed)
     started = time.perf_counter() - record["wall_time_s"]
 
     def write() -> None:
         record["wall_time_s"] = round(time.perf_counter() - started, 1)
         record["git_commit"] = git_commit()
-        write_json(record_path, record)
+        write_json(out / PROVENANCE, record)
 
-    stages = option_settings or OPTION_STAGES[preset]
+    settings = selector_settings or SELECTOR_STAGES[preset]
     if preset == "league":  # the fifth option first: a whole-game policy
         flat = _train_flat(out / "FLAT", seed, flat_settings or FLAT_STAGE, record, write)
+        settings = {**settings, "flat_option": str(flat)}
+    config_class = ppo.PPOConfig if preset == "league" else sac_option.OptionConfig
     jobs = [
-        (name, preset, seed, str(out / name), settings)
-        for name, settings in stages.items()
-        if not _option_done(out / name, settings.get("total_steps", settings.get("steps")), preset == "league")
+        (name, preset, seed, str(out / name), stage)
+        for name, stage in (option_settings or OPTION_STAGES[preset]).items()
+        if not (option_file(out / name).is_file() and _done(out / name, stage.get("steps"), config_class))
     ]
     if jobs:
         with ProcessPoolExecutor(WORKERS, mp_context=get_context("forkserver")) as pool:
             for result in pool.map(_train_option, jobs):
                 record["stages"].append(result)
                 write()
-    selector = out / "selector"
-    settings = selector_settings or SELECTOR_STAGES[preset]
-    if preset == "league":
-        settings = {**settings, "flat_option": str(flat)}
-    episodes = settings.get("episodes", SELECTOR_PRESETS[preset].episodes)
-    finished = _stage_record(selector)
-    if finished is None or finished.get("episodes", 0) < episodes:
-        began = time.perf_counter()
-        resuming = (selector / "last" / "state.pt").is_file()
-        provenance = (
-            train_selector(seed=seed, out=selector, resume=True, progress=False, **_resuming(settings, SELECTOR_SPECS))
-            if resuming
-            else train_selector(preset, seed, selector, options=str(out), progress=False, **settings)
-        )
-        record["stages"].append(
-            {
-                "stage": "selector",
-                "commands": provenance["commands"],
-                "wall_time_s": round(time.perf_counter() - began, 1),
-                "best_success": provenance["best"]["success_rate"],
-            }
-        )
+    stage = _train_selector(out, preset, seed, settings)
+    record["stages"] += [stage] if stage else []
     write()
+    return record
+
+
+def _pipeline_record(out: Path, preset: str, seed: int) -> dict:
+    """The pipeline's own provenance: the one in ``out`` (its preset and seed this run's), or a new one."""
+    if not (out / PROVENANCE).exists():
+        command = ["duel", "train", "pg-option", "--preset", preset, "--seed", str(seed), "--out", str(out)]
+        return {"command": shlex.join(command), "preset": preset, "seed": seed, "stages": [], "wall_time_s": 0.0}
+    record = read.read_model(out / PROVENANCE, PipelineRecord, read.PROVENANCE).model_dump(exclude_unset=True)
+    if record["preset"] != preset or record["seed"] != seed:
+        raise DuelError(
+            f"{out} holds a run with --preset {quoted(record['preset'])} --seed {record['seed']}; "
+            "--resume goes on with the same"
+        )
     return record

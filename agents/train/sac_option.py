@@ -29,43 +29,39 @@ place, so a crash never leaves a torn file; Ctrl-C saves and exits.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
-from duel_agents.envs.option_env import OptionGames, OptionVecEnv
-from duel_agents.options import NAMES, REWARD_SETS, Controller, get_option, prior_problem
+from duel_agents.envs.option_env import OptionVecEnv
+from duel_agents.options import REWARD_SETS, STATES, Controller, get_option, prior_problem
 from duel_agents.policies.features import OptionFeatures
 from duel_agents.policies.option_agent import OptionPolicy
 from duel_agents.policies.policy_file import export_policy
 from duel_agents.torch_threads import torch
-from duel_agents.train.config import as_flags, setting
-from duel_agents.train.loop import (
-    MOST,
-    PROVENANCE,
-    Provenance,
-    Run,
-    Text,
-    load_state,
-    previous_record,
-    quoted,
-    recorded_settings,
-    resumed_specs,
-)
+from duel_agents.train.config import LEAGUE, TrainConfig, again, flag, setting
+from duel_agents.train.loop import MOST, Run, at_least, choose, configure, load_state, quoted
+from duel_agents.train.opponents import checked_opponents
+from duel_agents.train.scores import plugin_policy, task_score
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import configure as logger_to
 
-from duel import bounds
 from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import replacing_path
-from duel.plugins import BatchPlayer
+from duel.threads import set_threads
 
 
 @dataclass(frozen=True)
-class Preset:
-    n_envs: int = setting(32, "games played at once")
+class OptionConfig(TrainConfig):
+    steps: int = again("steps", 200_000, "env steps in all, all games together", "total_steps")
+    games: int = again("games", 32, was="n_envs")
+    eval_every: int = again("eval_every", 20_000, "env steps between evaluations and checkpoints")
+    eval_games: int = again("eval_games", 100, "task episodes per evaluation", "eval_episodes")
+    hidden: tuple = again("hidden", (256, 256), "hidden layer widths of actor and critics, comma-separated", "net_arch")
+    opponent: str = again("opponent", "scripted", "the blue plug-in the option is trained against")
     batch_size: int = setting(256, "transitions per gradient step")
     train_freq: int = setting(1, "env steps (per game) between updates")
     gradient_steps: int = setting(4, "gradient steps per update")
@@ -75,129 +71,78 @@ class Preset:
     gamma: float = setting(0.99, "discount per step")
     tau: float = setting(0.005, "target-network soft update rate")
     target_entropy: float = setting(-3.0, "SAC's target entropy")
-    ent_coef: str = setting("auto_1.0", "SAC's entropy coefficient (auto_X: learnt, from X)")
-    net_arch: tuple = setting((256, 256), "hidden layer widths of actor and critics, comma-separated")
-    state: str = setting("heading", "what the policy reads from the observation (duel_agents.policies.features)")
-    total_steps: int = setting(200_000, "env steps in all, all games together")
-    eval_every: int = setting(20_000, "env steps between evaluations and checkpoints")
-    eval_episodes: int = setting(100, "task episodes per evaluation")
+    entropy: str = setting(
+        "auto_1.0", "SAC's entropy coefficient (auto_X: learnt, from X; or a number)", was="ent_coef"
+    )
+    state: str = setting("heading", "what the policy reads: heading, relative, or eq6 (the paper's)")
+    reward_set: str = setting("corrected", "the option's rewards: corrected or paper")
+    prior: str = setting(
+        "none", "the shipped controller whose actions the policy corrects: pursuit, evade, hold or none"
+    )
     demo_steps: int = setting(0, "env steps flown by the demonstrator into the replay buffer before SAC starts")
     demonstrator: str = setting("pursuit", "plug-in that flies the demonstrations")
-
-
-FLAGGED = ("state", "total_steps", "eval_every", "demo_steps", "demonstrator")
-"""Preset fields with flags of their own names (--state, --steps, --eval-every, --demo-steps, --demonstrator)."""
+    UNUSED: ClassVar[tuple[str, ...]] = tuple(
+        f for f in TrainConfig.__dataclass_fields__ if f.startswith("league_")
+    ) + ("scenario",)
+    """Shared settings SAC has no use for: an option's starts are its situation's, and it trains against one
+    plug-in (a league trains an option with ``duel train ppo --task``)."""
 
 
 PRESETS = {
-    "paper": Preset(
-        n_envs=1,
+    "paper": OptionConfig(
+        games=1,
         batch_size=64,
         train_freq=1,
         gradient_steps=1,
         learning_rate=3e-4,
-        total_steps=200_000,
+        steps=200_000,
         eval_every=20_000,
     ),
-    "fast": Preset(
-        n_envs=32,
+    "fast": OptionConfig(
+        games=32,
         batch_size=256,
         train_freq=1,
         gradient_steps=4,
         learning_rate=1e-3,
-        total_steps=300_000,
+        steps=300_000,
         eval_every=30_000,
     ),
-    "flat": Preset(
-        n_envs=64,
+    "flat": OptionConfig(
+        games=64,
         batch_size=256,
         train_freq=1,
         gradient_steps=1,
         learning_rate=1e-3,
         buffer_size=1_000_000,
-        total_steps=3_000_000,
+        steps=3_000_000,
         eval_every=500_000,
     ),
 }
-EVAL_SEED = 10_000  # evaluation starts are never training starts (training seeds are small)
 
 
-class OptionRecord(Provenance):
-    """An option's provenance, as its resume reads it back: the choices it goes on with are required."""
-
-    preset: Text
-    reward_set: Text
-    opponent: Text
-    prior: Text | None
-
-
-QUICK_STEPS = 5
-
-
-def plugin_policy(spec: str, n: int, seed: int) -> Controller:
-    player = BatchPlayer(spec, "red", n)
-    player.reset([seed + i for i in range(n)])
-    return player.act
-
-
-def play_task(
-    option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED, opponent: str = "scripted"
-) -> dict[str, np.ndarray]:
-    """Fly ``episodes`` seeded starts of the option's task once each; per episode, how it went.
-
-    ``policy`` is a batched controller (an :class:`~duel_agents.policies.option_agent.OptionPolicy`)
-    or a plug-in name (the baselines): either flies the actions it returns. Every
-    policy played with the same seed meets the same starts and opponents.
-    Returns arrays over the episodes: ``start_obs`` (the option observation at
-    the start), ``success``, ``failure``, ``steps`` (when it ended) and the
-    game's ``outcome`` code on that step.
-    """
-    games = OptionGames(option, episodes, opponent, "paper", seed=seed)
-    if isinstance(policy, str):
-        policy = plugin_policy(policy, episodes, seed)
-    start_obs = games.reset()
-    done = np.zeros(episodes, dtype=bool)
-    played = {
-        "success": np.zeros(episodes, dtype=bool),
-        "failure": np.zeros(episodes, dtype=bool),
-        "steps": np.zeros(episodes, dtype=int),
-        "outcome": np.zeros(episodes, dtype=int),
-    }
-    step = 0
-    while not done.all():
-        _, _, terminated, truncated, ends = games.step(policy(games.obs[:, 0], games.info))
-        step += 1
-        first = (terminated | truncated) & ~done
-        for key in ("success", "failure", "outcome"):
-            played[key][first] = ends[key][first]
-        played["steps"][first] = step
-        done |= first
-    return {"start_obs": start_obs, **played}
-
-
-def task_score(
-    option: str, policy: Controller | str, episodes: int = 200, seed: int = EVAL_SEED, opponent: str = "scripted"
-) -> dict:
-    """The option's task success over ``episodes`` seeded starts in its own situation (:func:`play_task`).
-
-    Returns ``success_rate``, ``ci95`` (Wilson), ``episodes``, ``successes``,
-    and ``quick_failures``: the episodes (indices) that failed within
-    :data:`QUICK_STEPS` steps, too soon for any policy to have changed them
-    (an opponent turns its nose 10 degrees a step).
-    """
-    from scipy.stats import binomtest
-
-    played = play_task(option, policy, episodes, seed, opponent)
-    success = played["success"]
-    quick = played["failure"] & (played["steps"] <= QUICK_STEPS)
-    ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
-    return {
-        "success_rate": float(success.mean()),
-        "ci95": [float(ci.low), float(ci.high)],
-        "episodes": episodes,
-        "successes": int(success.sum()),
-        "quick_failures": np.flatnonzero(quick).tolist(),
-    }
+def checked(config: OptionConfig) -> OptionConfig:
+    """``config``, or one line naming its first setting that cannot run (after those every trainer shares)."""
+    for name in OptionConfig.UNUSED:
+        if getattr(config, name) != getattr(OptionConfig, name):
+            raise DuelError(f"{flag(name)}: not a setting of duel train option (a league: duel train ppo --task)")
+    if config.opponent == LEAGUE or len(checked_opponents(config.opponent, "--opponent")) != 1:
+        raise DuelError(f"--opponent {config.opponent}: SAC trains an option against one plug-in")
+    choose(config, "reward_set", REWARD_SETS)
+    choose(config, "state", STATES)
+    if config.prior != "none" and prior_problem(config.prior):
+        raise DuelError(f"--prior: {prior_problem(config.prior)}")
+    at_least(config, 1, "batch_size", "train_freq", "buffer_size")
+    if config.buffer_size > MOST_REPLAY:
+        raise DuelError(
+            f"--buffer-size {config.buffer_size:,}: at most {MOST_REPLAY:,} (a resume reads the buffer "
+            f"back within {read.WEIGHTS.max_bytes:,} bytes)"
+        )
+    if config.demo_steps and config.prior != "none":
+        raise DuelError(
+            f"--demo-steps with --prior {config.prior}: demonstrations are actions to fly, and a policy "
+            "on a prior learns corrections to it (pass --prior none)"
+        )
+    return config
 
 
 def demonstrate(model: SAC, env: OptionVecEnv, flyer: Controller, steps: int, seed: int) -> None:
@@ -251,7 +196,7 @@ def _save(model: SAC, out: Path, name: str, task: str) -> None:
     if name == "best":
         export_policy(model, out / "best.json", task)
     else:
-        # The state first: a folder whose last.zip is there (what a pipeline looks for) has its state too.
+        # The state first: what a resume reads, so that SB3's own pickles never stand in a folder without it.
         with replacing_path(out / STATE) as p:
             torch.save(_state(model), p)
         with replacing_path(out / "last.zip") as p:
@@ -287,7 +232,7 @@ def _state(model: SAC) -> dict:
     return state
 
 
-def _restored(state: dict, env: OptionVecEnv, config: Preset, prior: str | None) -> SAC:
+def _restored(state: dict, env: OptionVecEnv, config: OptionConfig, prior: str | None) -> SAC:
     """A fresh SAC of the run's recorded settings, given the saved ``state`` once every part of it is checked
     against it; else an error naming the part that does not fit (:func:`load_state` makes it one line)."""
     model = _new_model(env, config, _whole(state["seed"], "seed", 2**32), prior)  # 2**32: what numpy seeds
@@ -404,66 +349,23 @@ def _replay(saved, buffer) -> dict:
 def train(
     option: str,
     preset: str | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     out: str | Path = "runs/option",
     resume: bool = False,
-    reward_set: str | None = None,
-    opponent: str | None = None,
-    total_steps: int | None = None,
-    eval_every: int | None = None,
-    state: str | None = None,
-    prior: str | None = None,
-    demo_steps: int | None = None,
-    demonstrator: str | None = None,
     progress: bool = True,
     **settings,
 ) -> dict:
-    """Train ``option`` with SAC; returns the provenance written beside the checkpoints.
-
-    ``preset``, ``reward_set``, ``opponent``: by default ``fast``, ``corrected`` and ``scripted``. ``prior``: the
-    shipped controller the policy corrects, by name (pursuit, evade, hold: :data:`duel_agents.options.PRIORS`), or
-    ``"none"`` for none; by default the option's own (``Option.prior``).
-    ``demo_steps``, ``demonstrator``: env steps the demonstrator (a plug-in) flies into the replay buffer before
-    SAC starts (:func:`demonstrate`). A resumed run goes on with the settings it was started with.
-    """
+    """Train ``option`` with SAC; returns the provenance written beside the checkpoints. ``settings``:
+    :class:`OptionConfig` fields; ``demo_steps`` env steps of the ``demonstrator`` go into the replay buffer
+    before SAC starts (:func:`demonstrate`; a resume flies none)."""
     option, out = get_option(option).name, Path(out)
-    preset, reward_set, opponent, prior, config = _resolve(
-        option,
-        out,
-        resume,
-        dict(preset=preset, reward_set=reward_set, opponent=opponent, prior=prior),
-        dict(
-            total_steps=total_steps,
-            eval_every=eval_every,
-            state=state,
-            demo_steps=demo_steps,
-            demonstrator=demonstrator,
-        ),
-        settings,
-    )
-    if resume and not (out / STATE).is_file():
-        raise DuelError(f"{out / STATE}: no such file, nothing to resume from (a resume never loads last.zip)")
-    demonstrator_flies = (
-        plugin_policy(config.demonstrator, config.n_envs, seed) if config.demo_steps and not resume else None
-    )
-    command = (
-        [
-            "option",
-            option,
-            "--out",
-            str(out),
-            "--steps",
-            str(config.total_steps),
-            "--eval-every",
-            str(config.eval_every),
-            "--resume",
-        ]
-        if resume
-        else _command(option, preset, config, seed, out, reward_set, opponent, prior)
-    )
+    settings = {**settings, **({} if seed is None else {"seed": seed})}
+    preset, config = configure("option", OptionConfig, PRESETS, checked, out, preset, settings, resume, STATE)
+    prior = None if config.prior == "none" else config.prior
+    flyer = plugin_policy(config.demonstrator, config.games, config.seed) if config.demo_steps and not resume else None
     model = None
 
-    def save_last():  # on Ctrl-C / SIGTERM: the zip and the provenance at the same env step
+    def save_last():  # on Ctrl-C / SIGTERM: the state and the provenance at the same env step
         if model is not None:
             run.advance(model.num_timesteps - run.env_steps)
             _save(model, out, "last", option)
@@ -472,47 +374,32 @@ def train(
         "option",
         config,
         out,
-        command=command[1:],
+        preset=preset,
         resume=resume,
-        total_steps=config.total_steps,
+        given=settings,
+        words=(option,),
+        total_steps=config.steps,
         progress=progress,
         save_last=save_last,
         score_key="success_rate",
-        flags=False,
     )
+    if run.record.setdefault("option", option) != option:
+        raise DuelError(f"--resume {out}: it trains option {quoted(run.record['option'])}, not {option}")
     run.record.update(
-        option=option,
-        preset=preset,
-        seed=seed,
-        reward_set=reward_set,
-        opponent=opponent,
-        prior=prior,
         checkpoint="best.json + best.pt: the policy of the evaluation with the highest task success",
         resumed="commands: the run's start, then each --resume, which went on from resumed_at_env_steps",
     )
-    run.record.setdefault("resumed_at_env_steps", [])
-    torch.manual_seed(seed)
-    env = OptionVecEnv(option, config.n_envs, opponent, reward_set, seed=seed, prior=prior, gamma=config.gamma)
+    set_threads(config.threads)
+    torch.manual_seed(config.seed)
+    env = OptionVecEnv(option, config.games, config.opponent, config.reward_set, config.seed, prior, config.gamma)
     with run:
-        if resume:
-
-            def go_on(state: dict) -> None:
-                nonlocal model
-                model = _restored(state, env, config, prior)
-
-            load_state(out / STATE, go_on)
-            run.record["resumed_at_env_steps"].append(model.num_timesteps)
-        else:
-            fresh = _new_model(env, config, seed, prior)
-            if config.demo_steps:
-                demonstrate(fresh, env, demonstrator_flies, config.demo_steps, seed)
-            model = fresh  # only now is there something to save: a half-filled buffer is no start
-        model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
-        while model.num_timesteps < config.total_steps:
-            chunk = min(config.eval_every, config.total_steps - model.num_timesteps)
+        model = _model(env, config, prior, flyer, out if resume else None, run)
+        model.set_logger(logger_to(str(out / "tb"), ["tensorboard"]))
+        while model.num_timesteps < config.steps:
+            chunk = min(config.eval_every, config.steps - model.num_timesteps)
             model.learn(total_timesteps=chunk, reset_num_timesteps=False, log_interval=None, callback=_Advance(run))
             run.advance(model.num_timesteps - run.env_steps)
-            score = task_score(option, OptionPolicy.of_model(model), config.eval_episodes, opponent=opponent)
+            score = task_score(option, OptionPolicy.of_model(model), config.eval_games, opponent=config.opponent)
             model.logger.record("eval/task_success", score["success_rate"])
             model.logger.dump(model.num_timesteps)
             run.record["gradient_steps"] = int(model._n_updates)
@@ -520,7 +407,21 @@ def train(
     return run.record
 
 
-def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
+def _model(env, config: OptionConfig, prior: str | None, flyer: Controller | None, resumed: Path | None, run) -> SAC:
+    """The model a run trains: a resumed run's saved one, else a fresh one (its replay buffer first filled
+    with the demonstrator's flying)."""
+    if resumed is not None:
+        models = []
+        load_state(resumed / STATE, lambda state: models.append(_restored(state, env, config, prior)))
+        run.record.setdefault("resumed_at_env_steps", []).append(models[0].num_timesteps)
+        return models[0]
+    model = _new_model(env, config, config.seed, prior)
+    if config.demo_steps:
+        demonstrate(model, env, flyer, config.demo_steps, config.seed)
+    return model
+
+
+def _new_model(env, config: OptionConfig, seed: int, prior: str | None) -> SAC:
     model = SAC(
         "MlpPolicy",
         env,
@@ -532,114 +433,18 @@ def _new_model(env, config: Preset, seed: int, prior: str | None) -> SAC:
         gamma=config.gamma,
         train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,
-        ent_coef=config.ent_coef,
+        ent_coef=config.entropy,
         target_entropy=config.target_entropy,
         seed=seed,
         device="cpu",
         policy_kwargs={
             "features_extractor_class": OptionFeatures,
             "features_extractor_kwargs": {"state": config.state},
-            "net_arch": list(config.net_arch),
+            "net_arch": list(config.hidden),
         },
     )
     model.option_prior = prior  # saved with the model: duel_agents.policies.option_agent.OptionPolicy reads it
     return model
 
 
-def _resolve(option: str, out: Path, resume: bool, chosen: dict, flagged: dict, settings: dict):
-    """(preset, reward_set, opponent, prior, config) a run goes on with (a resumed one: its own), checked."""
-    if resume and (flagged["demo_steps"] or flagged["demonstrator"]):
-        raise DuelError(
-            f"{out}: demonstrations fill the replay buffer before training starts; "
-            "--resume goes on without them (leave out --demo-steps and --demonstrator)"
-        )
-    if resume:
-        recorded = previous_record(out, "option", OptionRecord)
-        for key, value in chosen.items():
-            if key != "opponent" and value is not None and value != (recorded[key] or "none"):
-                flag = "--" + key.replace("_", "-")
-                raise DuelError(
-                    f"{out} was trained with {flag} {quoted(recorded[key] or 'none')}; --resume goes on with "
-                    f"the same settings (leave out {flag})"
-                )
-        preset, reward_set, prior = recorded["preset"], recorded["reward_set"], recorded["prior"]
-        given = {"opponent": chosen["opponent"]} if chosen["opponent"] is not None else {}
-        opponent = resumed_specs(out, recorded, given, ("opponent",))["opponent"]
-        config = recorded_settings(recorded, Preset, out)
-        flagged["state"] = flagged["state"] or config.get("state")
-        # The run's own length and evaluation period, unless given again.
-        flagged["total_steps"] = flagged["total_steps"] or config.get("total_steps")
-        flagged["eval_every"] = flagged["eval_every"] or config.get("eval_every")
-        # The config keeps the demonstrations flown at the run's start (none are flown again).
-        flagged["demo_steps"] = config.get("demo_steps", 0)
-        flagged["demonstrator"] = config.get("demonstrator")
-    else:
-        preset = chosen["preset"] or "fast"
-        reward_set, opponent = chosen["reward_set"] or "corrected", chosen["opponent"] or "scripted"
-        prior = chosen["prior"]
-        prior = get_option(option).prior if prior is None else None if prior == "none" else prior
-    where = f"{out / PROVENANCE}: " if resume else ""  # a resumed run's settings are its provenance's
-    if preset not in PRESETS:
-        raise DuelError(f"{where}unknown preset {quoted(repr(preset))}; known: {', '.join(PRESETS)}")
-    if reward_set not in REWARD_SETS:
-        raise DuelError(f"{where}unknown reward set {quoted(repr(reward_set))}; known: {', '.join(REWARD_SETS)}")
-    if resume and settings:
-        raise DuelError(
-            f"{out}: --resume goes on with the run's own settings (leave out "
-            f"{', '.join('--' + k.replace('_', '-') for k in settings)})"
-        )
-    if resume:  # the recorded config holds the settings given at the start on top of the preset
-        settings = {name: value for name, value in config.items() if name not in FLAGGED}
-    config = replace(PRESETS[preset], **settings, **{k: v for k, v in flagged.items() if v is not None})
-    if prior_problem(prior):
-        raise DuelError(f"{where}--prior: {prior_problem(prior)}")
-    for name in ("n_envs", "eval_episodes"):  # games played at once
-        bounds.games(getattr(config, name), f"{where}--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
-    for name in ("total_steps", "eval_every", "batch_size", "train_freq", "buffer_size"):
-        if getattr(config, name) < 1:
-            flag = "--steps" if name == "total_steps" else "--" + name.replace("_", "-")
-            raise DuelError(f"{where}{flag} {getattr(config, name)}: must be 1 or more")
-    if config.buffer_size > MOST_REPLAY:
-        raise DuelError(
-            f"{where}--buffer-size {config.buffer_size:,}: at most {MOST_REPLAY:,} (a resume reads the buffer "
-            f"back within {read.WEIGHTS.max_bytes:,} bytes)"
-        )
-    if config.demo_steps and prior is not None:
-        raise DuelError(
-            f"--demo-steps with --prior {prior}: demonstrations are actions to fly, and a policy "
-            "on a prior learns corrections to it (pass --prior none)"
-        )
-    return preset, reward_set, opponent, prior, config
-
-
-def _command(option, preset, config, seed, out, reward_set, opponent, prior) -> list[str]:
-    """The command line that starts this run, every setting spelled out (after ``duel train``)."""
-    return (
-        [
-            "option",
-            option,
-            "--preset",
-            preset,
-            "--seed",
-            str(seed),
-            "--out",
-            str(out),
-            "--reward-set",
-            reward_set,
-            "--opponent",
-            opponent,
-            "--steps",
-            str(config.total_steps),
-            "--eval-every",
-            str(config.eval_every),
-            "--state",
-            config.state,
-            "--prior",
-            prior or "none",
-        ]
-        + (["--demo-steps", str(config.demo_steps), "--demonstrator", config.demonstrator] if config.demo_steps else [])
-        + as_flags(config, skip=FLAGGED)
-    )
-
-
-__all__ = ["NAMES", "PRESETS", "Preset", "play_task", "task_score", "train"]
+__all__ = ["PRESETS", "OptionConfig", "train"]

@@ -45,50 +45,45 @@ into place; Ctrl-C and SIGTERM save and exit.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from duel_agents.envs.selector_env import ChooserGames
 from duel_agents.options import NAMES, REWARD_SETS
-from duel_agents.policies.option_agent import check_option_file, default_checkpoint, option_file
+from duel_agents.policies.option_agent import check_option_file, option_file
 from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
 from duel_agents.torch_threads import torch
-from duel_agents.train import league
-from duel_agents.train.config import setting
-from duel_agents.train.loop import (
-    MOST,
-    PROVENANCE,
-    Run,
-    load_state,
-    previous_record,
-    quoted,
-    recorded_settings,
-    resumed_specs,
-)
+from duel_agents.train.config import TrainConfig, again, setting
+from duel_agents.train.loop import MOST, Run, at_least, choose, configure, load_state
+from duel_agents.train.opponents import League, fixed_opponents
+from duel_agents.train.scores import greedy_score, option_paths
 
-from duel import bounds
-from duel.arena.evaluate import evaluate
 from duel.arena.fingerprint import file_sha256
 from duel.errors import DuelError
 from duel.io.files import replacing_path
-from duel.plugins import load_agent, parse_spec, split_agents
-from duel.sim.scenario import MixedStarts
+from duel.threads import set_threads
 
 CURVE_EVERY = 50
 """Episodes per point of the success curve (the paper's Figure 8)."""
 PAPER_CURVE = (7200, 0.82)
 """Figure 8: the paper's selector settles at about 82% after about 7,200 episodes."""
-EVAL_SEED = 10_000
-"""Evaluation games are seeded from here: never a training start (those come from the run's own generator)."""
-PAYOFF_SEED = 30_000
-"""The league's payoff table's games."""
+LAST = "last/state.pt"
+"""What a resume goes on from: the learner's weights, optimisers, generator and counts."""
 
 
 @dataclass(frozen=True)
-class SelectorConfig(league.LeagueSettings):
-    episodes: int = setting(10_000, "training episodes (the paper's rounds), all games together")
+class SelectorConfig(TrainConfig):
+    steps: int = again("steps", 10_000, "training episodes (the paper's rounds), all games together", "episodes")
+    eval_every: int = again("eval_every", 1_000, "episodes between greedy evaluations and checkpoints")
+    league_snapshot_every: int = again(
+        "league_snapshot_every",
+        1_000,
+        "with --opponent league: episodes between snapshots of the selector (flown as pg_option) put into the "
+        "pool (0: none)",
+    )
+    options: str = setting("", "folder holding AG/best.json ... QP/best.json (default: the shipped options)")
+    init: str = setting("", "selector folder whose weights training starts from (trained on the same options)")
     algo: str = setting(
         "reinforce",
         "the update: reinforce (eq. 15) or ppo (a value head and the clipped "
@@ -96,11 +91,10 @@ class SelectorConfig(league.LeagueSettings):
     )
     ppo_epochs: int = setting(4, "with --algo ppo: passes over each batch")
     ppo_clip: float = setting(0.2, "with --algo ppo: the surrogate's clip range")
-    games: int = setting(64, "games played at once")
     batch_episodes: int = setting(1, "episodes per gradient step")
     learning_rate: float = setting(1e-3, "Adam's step size")
     baseline: bool = setting(False, "subtract the mean return of the last 1,000 episodes from each return")
-    entropy_coef: float = setting(0.0, "weight of the selector's entropy in the loss")
+    entropy: float = setting(0.0, "weight of the selector's entropy in the loss", was="entropy_coef")
     value_baseline: bool = setting(
         False, "subtract a learnt value of each decision's state instead (a critic regressed on the returns)"
     )
@@ -109,22 +103,8 @@ class SelectorConfig(league.LeagueSettings):
         "each decision's return is R times this to the power of the steps "
         "left in the game (1: eq. 15, every decision gets R)",
     )
-    hidden: tuple = setting((64, 64), "hidden layer widths, comma-separated")
     reward_set: str = setting("paper", "the option rewards summed into r(tau): paper or corrected")
     draw_return: float = setting(-3.0, "return of a game nobody won (eq. 9: -3, as a loss)")
-    opponent: str = setting(
-        "scripted",
-        "blue plug-in, or a comma-separated mix (games are dealt out in turn), or "
-        "league: the league's members and the selector's snapshots, drawn by PFSP",
-    )
-    league_snapshot_every: int = setting(
-        1_000,
-        "with --opponent league: episodes between snapshots of the "
-        "selector (flown as pg_option) put into the pool (0: none)",
-    )
-    scenario: str = setting("training", "the scenario the games start from, or a comma-separated mix")
-    eval_every: int = setting(1_000, "episodes between greedy evaluations and checkpoints")
-    eval_games: int = setting(200, "games per opponent in each evaluation")
     select_by: str = setting(
         "score",
         "what the kept checkpoint maximises: score (wins + draws/2) or success "
@@ -145,21 +125,21 @@ class SelectorConfig(league.LeagueSettings):
 PRESETS = {
     "paper": SelectorConfig(),
     "fast": SelectorConfig(
-        episodes=6_400,
+        steps=6_400,
         batch_episodes=64,
         learning_rate=3e-3,
         baseline=True,
-        entropy_coef=0.01,
+        entropy=0.01,
         draw_return=-1.5,
         opponent="scripted,pursuit,evade",
         eval_every=640,
     ),
     "ppo": SelectorConfig(
-        episodes=6_400,
+        steps=6_400,
         algo="ppo",
         batch_episodes=64,
         learning_rate=1e-3,
-        entropy_coef=0.01,
+        entropy=0.01,
         decision_discount=0.999,
         draw_return=-1.5,
         opponent="scripted,pursuit,evade",
@@ -168,11 +148,11 @@ PRESETS = {
     # The league's selector: fast's update, against the league (scripted, pursuit, evade and its own snapshots)
     # on the paper scenes and the wide starts.
     "league": SelectorConfig(
-        episodes=6_400,
+        steps=6_400,
         batch_episodes=64,
         learning_rate=3e-3,
         baseline=True,
-        entropy_coef=0.01,
+        entropy=0.01,
         draw_return=-1.5,
         opponent="league",
         scenario="training,active_capture,pursued,open",
@@ -181,9 +161,6 @@ PRESETS = {
         league_snapshot_every=1_600,
     ),
 }
-ALGOS = ("reinforce", "ppo")
-SPECS = ("opponent", "league_members")
-"""The settings that name plug-ins: a resume takes them from its command line, never from its folder."""
 
 
 def reinforce_loss(
@@ -213,61 +190,6 @@ class SampledChooser:
         return torch.multinomial(probs, 1, generator=self.generator)[:, 0].numpy()
 
 
-def split_opponents(text: str) -> list[str]:
-    """A comma-separated mix -> plug-in specs, each loaded once here so a bad one fails before training."""
-    specs = split_agents(text)
-    for spec in specs:
-        load_agent(parse_spec(spec))
-    return specs
-
-
-def option_paths(options: str | Path | None) -> list[str]:
-    """The four option checkpoints: ``options/XX/best.json`` for a folder, the shipped ones by default."""
-    if options is None:
-        return [str(default_checkpoint(name)) for name in NAMES]
-    paths = [option_file(Path(options) / name) for name in NAMES]  # best.json (SAC) or policy.json (PPO)
-    missing = [str(p) for p in paths if not p.is_file()]
-    if missing:
-        raise DuelError(f"{options}: no option checkpoints at {', '.join(missing)}")
-    return [str(p) for p in paths]
-
-
-def greedy_score(
-    folder: Path, opponents: list[str], scenario: str, games: int, plugin: str = "pg_option", held: tuple[str, ...] = ()
-) -> dict:
-    """The chooser in ``folder`` flown greedily by ``plugin``: red's success over ``games`` seeded games per
-    opponent and scenario (of a comma-separated mix), and their means.
-
-    ``success_rate`` counts captures, except against the ``held`` opponents (those no red can beat), where a
-    draw counts half: there the best reachable is holding them.
-    """
-    per_opponent = {}
-    for spec in opponents:
-        for name in scenario.split(","):
-            result = evaluate(
-                f"{plugin}[checkpoint={json.dumps(str(folder))}]",
-                spec,
-                name,
-                games,
-                seed=EVAL_SEED,
-                batch=min(games, 100),
-            )
-            key = spec if "," not in scenario else f"{spec} on {name}"
-            score = result.score("red")
-            per_opponent[key] = {
-                "success_rate": score if spec in held else result.success_rate,
-                "score": score,
-                "outcomes": result.outcomes,
-            }
-    return {
-        "success_rate": float(np.mean([v["success_rate"] for v in per_opponent.values()])),
-        "score": float(np.mean([v["score"] for v in per_opponent.values()])),
-        "per_opponent": per_opponent,
-        "games": games,
-        "seed": EVAL_SEED,
-    }
-
-
 def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     """The success rate every 50 episodes, and the paper's Figure 8 level, as a PNG."""
     import matplotlib
@@ -294,180 +216,113 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def _resolve(preset, overrides, out, resume, options) -> tuple[str, SelectorConfig, dict | None, str | None]:
-    """The preset and settings a run goes on with (a resumed one: its own, and the plug-ins of its command
-    line), checked before anything is written."""
-    previous = None
-    if resume:
-        if not (out / PROVENANCE).is_file() or not (out / "last" / "state.pt").is_file():
-            raise DuelError(f"{out}: nothing to resume from (no provenance.json and last/state.pt)")
-        given = {k: v for k, v in overrides.items() if k not in ("episodes", "eval_every", *SPECS)}
-        if preset is not None or given or options is not None:
-            raise DuelError(
-                f"{out}: --resume goes on with the run's own settings; give only --episodes or --eval-every, "
-                "and the plug-ins it flies as it recorded them"
-            )
-        previous = previous_record(out, "selector")
-        preset, options = previous.get("preset"), previous.get("options")
-        if preset not in PRESETS:
-            raise DuelError(f"{out / PROVENANCE}: preset {quoted(repr(preset))} is none of {', '.join(PRESETS)}")
-        recorded = {**asdict(PRESETS[preset]), **recorded_settings(previous, SelectorConfig, out)}
-        recorded.update(resumed_specs(out, recorded, overrides, SPECS, words=(league.LEAGUE,)))
-        try:  # checked as the run's start was, before the command line's own
-            _checked(replace(PRESETS[preset], **recorded))
-        except DuelError as err:
-            raise DuelError(f"{out / PROVENANCE}: config: {err}") from None
-        overrides = {**recorded, **overrides}
-    preset = preset or "fast"
-    if preset not in PRESETS:
-        raise DuelError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-    return preset, _checked(replace(PRESETS[preset], **overrides)), previous, options
-
-
-def _checked(config: SelectorConfig) -> SelectorConfig:
-    """``config``, or one line naming its first setting that cannot run."""
-    if config.select_by not in ("score", "success"):
-        raise DuelError(f"--select-by must be score or success, got {config.select_by!r}")
-    if config.algo not in ALGOS:
-        raise DuelError(f"--algo {config.algo!r}: choose {' or '.join(ALGOS)}")
+def checked(config: SelectorConfig) -> SelectorConfig:
+    """``config``, or one line naming its first setting that cannot run (after those every trainer shares)."""
+    choose(config, "select_by", ("score", "success"))
+    choose(config, "algo", tuple(LEARNERS))
+    choose(config, "reward_set", REWARD_SETS)
     if config.ppo_epochs < 1 or config.ppo_clip <= 0:
         raise DuelError(f"--ppo-epochs {config.ppo_epochs}, --ppo-clip {config.ppo_clip}: at least 1, above 0")
-    if config.reward_set not in REWARD_SETS:
-        raise DuelError(f"unknown reward set {config.reward_set!r}; known: {', '.join(REWARD_SETS)}")
-    for name in ("episodes", "batch_episodes", "eval_every"):
-        if getattr(config, name) < 1:
-            raise DuelError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(config, name)}")
-    for name in ("games", "eval_games"):  # each is one batch of games played at once
-        bounds.games(getattr(config, name), f"--{name.replace('_', '-')}", most=bounds.MAX_BATCH)
-    if config.episodes < config.batch_episodes:
-        raise DuelError(f"--episodes {config.episodes}: less than one update ({config.batch_episodes} episodes)")
-    if config.opponent == league.LEAGUE:
-        league.check_settings(config)
+    at_least(config, 1, "batch_episodes")
+    if config.steps < config.batch_episodes:
+        raise DuelError(f"--steps {config.steps}: less than one update ({config.batch_episodes} episodes)")
+    fixed_opponents(config)  # a league's fixed members are its evaluation's opponents
     return config
 
 
 def train(
     preset: str | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     out: str | Path = "runs/selector",
     resume: bool = False,
-    options: str | None = None,
-    init: str | None = None,
     progress: bool = True,
-    **overrides,
+    **settings,
 ) -> dict:
-    """Train a selector; returns the provenance written beside it. ``overrides``: SelectorConfig fields.
-
-    ``init``: a selector folder whose weights the training starts from (a selector trained on other
-    games, say); it must have been trained on the same options.
-    """
-    out = Path(out)
-    if resume and init:
-        raise DuelError(f"{out}: --init starts a run; --resume goes on from its own last weights")
-    preset, config, previous, options = _resolve(preset, overrides, out, resume, options)
-    in_league = config.opponent == league.LEAGUE
-    flag, given = ("--league-members", config.league_members) if in_league else ("--opponent", config.opponent)
-    try:
-        opponents = split_opponents(given)  # a league's fixed members are its evaluation's opponents
-    except DuelError as err:
-        raise DuelError(f"{flag}: {err}") from None
-    MixedStarts(config.scenario.split(","))  # a bad scenario or mix fails here, before anything is written
-    paths = option_paths(options) + _flat_option(config.flat_option)
-    start_from = _initial_selector(init, paths, config)
-    torch.manual_seed(seed)
-    learner = Reinforce(config, seed, start_from, len(paths))
-    command = (
-        ["--out", str(out), "--resume", "--episodes", str(config.episodes), "--eval-every", str(config.eval_every)]
-        if previous
-        else ["--preset", preset, "--seed", str(seed), "--out", str(out)]
-        + (["--options", str(options)] if options else [])
-        + (["--init", str(init)] if init else [])
-    )
-
-    def save_last():
-        save_selector_state(learner, out / "last", paths, True)
-        run.record["episodes"] = learner.episodes
-        if run.record["curve"]:
-            plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {seed}")
-
-    run = Run(
-        "selector",
-        config,
-        out,
-        command=command,
-        resume=previous is not None,
-        total_steps=None,
-        progress=progress,
-        save_last=save_last,
-        count_key="episodes",
-        score_key="success_rate" if config.select_by == "success" else "score",
-        flags=previous is None,
-    )
-    run.record.update(
-        preset=preset,
-        seed=seed,
-        options=options,
-        init=previous.get("init") if previous else init,
-        option_checkpoints=paths,
-        checkpoint=f"selector.pt: the evaluation with the highest mean "
-        f"greedy {config.select_by} over the opponents and scenarios",
-    )
-    run.record.setdefault("curve", [])
-    if previous is not None:
-        load_state(out / "last" / "state.pt", learner.load)
+    """Train a selector; returns the provenance written beside it. ``settings``: :class:`SelectorConfig` fields;
+    ``init``, a selector folder whose weights the training starts from (trained on the same options)."""
+    out, settings = Path(out), {**settings, **({} if seed is None else {"seed": seed})}
+    preset, config = configure("selector", SelectorConfig, PRESETS, checked, out, preset, settings, resume, LAST)
+    opponents = fixed_opponents(config)
+    paths = option_paths(config.options) + _flat_option(config.flat_option)
+    start_from = None if resume else _initial_selector(config.init, paths, config)
+    torch.manual_seed(config.seed)
+    learner = LEARNERS[config.algo](config, config.seed, start_from, len(paths))
+    run = _run(config, preset, out, resume, settings, progress, learner, paths)
+    set_threads(config.threads)
+    if resume:
+        load_state(out / LAST, learner.load)
+    snapshot = lambda folder: save_selector(learner.net, folder, paths)
+    league_run = League.of(config, out, "pg_option", snapshot, learner.episodes, resume, digits=9)
     # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
-    pool = None
-    if in_league:
-        pool = league.Pool(opponents, config.league_pfsp, config.league_snapshots, seed + learner.episodes)
-        saved = league.read_state(out) if previous is not None else None
-        if saved is not None:
-            pool.load(saved, out / league.STATE, _flown)
-    blue = league.LeagueOpponents(pool, "blue", config.games) if pool is not None else opponents
-    every, last_snapshot = (config.league_snapshot_every if pool is not None else 0), learner.episodes
     games = ChooserGames(
         SampledChooser(learner.net, learner.generator),
         paths,
-        blue,
+        league_run.players("blue", config.games) if league_run else opponents,
         config.games,
         config.scenario,
-        seed=seed + 7919 * learner.episodes,
+        seed=config.seed + 7919 * learner.episodes,
         reward_set=config.reward_set,
         first_episode=learner.episodes,
         draw_return=config.draw_return,
     )
     episodes = EpisodeLog(config, run.record["curve"], run.writer)
     with run:
-        while learner.episodes < config.episodes:
+        while learner.episodes < config.steps:
             events = games.step()
             learner.env_steps += config.games
             run.advance(config.games)
             if episodes.record(events, learner) and len(episodes.batch) >= config.batch_episodes:
                 learner.update(episodes.take(), run.writer)
-            if every and learner.episodes // every > last_snapshot // every:
-                last_snapshot = learner.episodes
-                folder = out / "league" / f"{learner.episodes:09d}"
-                save_selector(learner.net, folder, paths)
-                pool.add_snapshot(_flown(folder), folder.name)
-                league.write_state(out, pool, None, learner.episodes)
-            if events.ended.size and run.due(config.eval_every, learner.episodes, config.episodes):
-                save_selector_state(learner, out / "last", paths, True)
-                if pool is not None:
-                    league.report(
-                        run,
-                        pool,
-                        _flown(out / "last"),
-                        config.scenario.split(","),
-                        config,
-                        PAYOFF_SEED,
-                        learner.episodes,
-                    )
-                held = tuple(config.held.split(",")) if config.select_by == "success" else ()
-                score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
-                run.evaluated(
-                    {"episodes": learner.episodes, **score},
-                    save_best=lambda: save_selector_state(learner, out, paths, False),
-                )
+            if league_run:
+                league_run.snapshot(learner.episodes)
+            if events.ended.size and run.due(config.eval_every, learner.episodes, config.steps):
+                _evaluate(run, learner, league_run, opponents, paths)
     return run.record
+
+
+def _run(config: SelectorConfig, preset, out: Path, resume, given, progress, learner, paths: list[str]) -> Run:
+    """The selector's run: what Ctrl-C saves (the learner, the curve) and what its provenance records."""
+
+    def save_last():
+        save_selector_state(learner, out / "last", paths, True)
+        run.record["episodes"] = learner.episodes
+        if run.record["curve"]:
+            plot_curve(run.record["curve"], out / "curve.png", f"selector, preset {preset}, seed {config.seed}")
+
+    run = Run(
+        "selector",
+        config,
+        out,
+        preset=preset,
+        resume=resume,
+        given=given,
+        total_steps=None,
+        progress=progress,
+        save_last=save_last,
+        count_key="episodes",
+        score_key="success_rate" if config.select_by == "success" else "score",
+    )
+    run.record.update(
+        option_checkpoints=paths,
+        checkpoint=f"selector.pt: the evaluation with the highest mean greedy {config.select_by} over the "
+        "opponents and scenarios",
+    )
+    run.record.setdefault("curve", [])
+    return run
+
+
+def _evaluate(run: Run, learner: Learner, league_run: League | None, opponents: list[str], paths: list[str]) -> None:
+    """The latest selector (saved in OUT/last with its state) flown greedily against the fixed opponents, and
+    the league's payoff table; the best so far kept in OUT."""
+    config, out = run.config, run.out
+    save_selector_state(learner, out / "last", paths, True)
+    if league_run:
+        league_run.report(run, out / "last", config.scenario.split(","), learner.episodes)
+    held = tuple(config.held.split(",")) if config.select_by == "success" else ()  # a draw there: half a win
+    score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, held=held)
+    run.evaluated(
+        {"episodes": learner.episodes, **score}, save_best=lambda: save_selector_state(learner, out, paths, False)
+    )
 
 
 def _flat_option(given: str) -> list[str]:
@@ -482,13 +337,9 @@ def _flat_option(given: str) -> list[str]:
     return [str(path)]
 
 
-def _flown(folder: Path) -> str:
-    return league.flown_by("pg_option", folder)
-
-
-def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig) -> SelectorNet | None:
-    """The ``--init`` selector's net, checked against this run's options and layers."""
-    if init is None:
+def _initial_selector(init: str, paths: list[str], config: SelectorConfig) -> SelectorNet | None:
+    """The ``--init`` selector's net, checked against this run's options and layers (None without one)."""
+    if not init:
         return None
     try:
         start_from, init_paths = load_selector(init)
@@ -501,8 +352,9 @@ def _initial_selector(init: str | None, paths: list[str], config: SelectorConfig
     return start_from
 
 
-class Reinforce:
-    """The selector, its optimiser and sampling generator, the optional critic, and eq. 15's update."""
+class Learner:
+    """The selector, its optimiser and sampling generator, the critic where the update keeps one, and the counts;
+    each subclass is one update."""
 
     def __init__(self, config: SelectorConfig, seed: int, start_from: SelectorNet | None, options: int = len(NAMES)):
         self.config = config
@@ -518,51 +370,11 @@ class Reinforce:
         self.episodes, self.env_steps, self.recent = 0, 0, []
 
     def update(self, batch: list[tuple[list, list]], writer) -> None:
-        """One gradient step on the decisions of ``batch``'s episodes (eq. 15, with the configured baseline)."""
+        """One update on the decisions of ``batch``'s episodes: (decisions (seen, chosen), their returns) each."""
         seen = torch.as_tensor(np.array([s for episode, _ in batch for s, _ in episode]))
         chosen = torch.as_tensor([c for episode, _ in batch for _, c in episode])
         returns = torch.as_tensor([r for _, values in batch for r in values], dtype=torch.float32)
-        if self.config.algo == "ppo":
-            return self._ppo(seen, chosen, returns, writer)
-        if self.critic is not None:
-            predicted = self.critic(seen)[:, 0]
-            critic_loss = torch.nn.functional.mse_loss(predicted, returns)
-            self.critic_optimiser.zero_grad()
-            critic_loss.backward()
-            self.critic_optimiser.step()
-            advantage = returns - predicted.detach()
-        else:
-            baseline = float(np.mean(self.recent[-1000:])) if self.config.baseline else 0.0
-            advantage = torch.as_tensor([r - baseline for _, values in batch for r in values], dtype=torch.float32)
-        loss, entropy = reinforce_loss(self.net, seen, chosen, advantage, len(batch), self.config.entropy_coef)
-        self.optimiser.zero_grad()
-        loss.backward()
-        self.optimiser.step()
-        writer.add_scalar("train/entropy", entropy, self.episodes)
-        writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch) :])), self.episodes)
-
-    def _ppo(self, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
-        """PPO over options: each decision's return is its game's eq. 9 return discounted by gamma^tau over the
-        steps left (semi-Markov), its advantage that minus the value head's estimate; clipped surrogate epochs."""
-        with torch.no_grad():
-            old = torch.log_softmax(self.net(seen), dim=-1).gather(1, chosen[:, None])[:, 0]
-            advantage = returns - self.critic(seen)[:, 0]
-            advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8) if len(advantage) > 1 else advantage
-        for _ in range(self.config.ppo_epochs):
-            log_probs = torch.log_softmax(self.net(seen), dim=-1)
-            ratio = (log_probs.gather(1, chosen[:, None])[:, 0] - old).exp()
-            clipped = ratio.clamp(1 - self.config.ppo_clip, 1 + self.config.ppo_clip)
-            entropy = -(log_probs.exp() * log_probs).sum(dim=-1).mean()
-            loss = torch.max(-advantage * ratio, -advantage * clipped).mean() - self.config.entropy_coef * entropy
-            self.optimiser.zero_grad()
-            loss.backward()
-            self.optimiser.step()
-            value_loss = torch.nn.functional.mse_loss(self.critic(seen)[:, 0], returns)
-            self.critic_optimiser.zero_grad()
-            value_loss.backward()
-            self.critic_optimiser.step()
-        writer.add_scalar("train/entropy", float(entropy.detach()), self.episodes)
-        writer.add_scalar("train/value_loss", float(value_loss.detach()), self.episodes)
+        self.step(batch, seen, chosen, returns, writer)
 
     def state(self) -> dict:
         state = {
@@ -593,7 +405,59 @@ class Reinforce:
         self.episodes, self.env_steps, self.recent = episodes, env_steps, recent.tolist()
 
 
-def save_selector_state(learner: Reinforce, folder: Path, paths: list[str], with_state: bool) -> None:
+class Reinforce(Learner):
+    """Eq. 15: gradient ascent on sum_i log pi(g_i|s_i) (R_i - b), b the recent mean return
+    (``baseline``), a learnt value of s_i (``value_baseline``), or 0."""
+
+    def step(self, batch, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
+        if self.critic is not None:
+            predicted = self.critic(seen)[:, 0]
+            critic_loss = torch.nn.functional.mse_loss(predicted, returns)
+            self.critic_optimiser.zero_grad()
+            critic_loss.backward()
+            self.critic_optimiser.step()
+            advantage = returns - predicted.detach()
+        else:
+            baseline = float(np.mean(self.recent[-1000:])) if self.config.baseline else 0.0
+            advantage = torch.as_tensor([r - baseline for _, values in batch for r in values], dtype=torch.float32)
+        loss, entropy = reinforce_loss(self.net, seen, chosen, advantage, len(batch), self.config.entropy)
+        self.optimiser.zero_grad()
+        loss.backward()
+        self.optimiser.step()
+        writer.add_scalar("train/entropy", entropy, self.episodes)
+        writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch) :])), self.episodes)
+
+
+class OptionPPO(Learner):
+    """PPO over options: each decision's return is its game's eq. 9 return discounted by gamma^tau over the
+    steps left (semi-Markov), its advantage that minus the value head's estimate; clipped surrogate epochs."""
+
+    def step(self, batch, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
+        with torch.no_grad():
+            old = torch.log_softmax(self.net(seen), dim=-1).gather(1, chosen[:, None])[:, 0]
+            advantage = returns - self.critic(seen)[:, 0]
+            advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8) if len(advantage) > 1 else advantage
+        for _ in range(self.config.ppo_epochs):
+            log_probs = torch.log_softmax(self.net(seen), dim=-1)
+            ratio = (log_probs.gather(1, chosen[:, None])[:, 0] - old).exp()
+            clipped = ratio.clamp(1 - self.config.ppo_clip, 1 + self.config.ppo_clip)
+            entropy = -(log_probs.exp() * log_probs).sum(dim=-1).mean()
+            loss = torch.max(-advantage * ratio, -advantage * clipped).mean() - self.config.entropy * entropy
+            self.optimiser.zero_grad()
+            loss.backward()
+            self.optimiser.step()
+            value_loss = torch.nn.functional.mse_loss(self.critic(seen)[:, 0], returns)
+            self.critic_optimiser.zero_grad()
+            value_loss.backward()
+            self.critic_optimiser.step()
+        writer.add_scalar("train/entropy", float(entropy.detach()), self.episodes)
+        writer.add_scalar("train/value_loss", float(value_loss.detach()), self.episodes)
+
+
+LEARNERS = {"reinforce": Reinforce, "ppo": OptionPPO}
+
+
+def save_selector_state(learner: Learner, folder: Path, paths: list[str], with_state: bool) -> None:
     """The selector (and with ``with_state`` everything a resume needs) into ``folder``."""
     save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes})
     if with_state:
@@ -611,7 +475,7 @@ class EpisodeLog:
         self.batch: list[tuple[list, list]] = []
         self.window: list[bool] = []
 
-    def record(self, events, learner: Reinforce) -> bool:
+    def record(self, events, learner: Learner) -> bool:
         """Note the step's decisions and ended episodes; whether any episode ended."""
         for g, seen, chosen, clock in zip(events.decided, events.seen, events.chosen, events.clock):
             self.decisions[g].append((seen, int(chosen), int(clock)))

@@ -111,10 +111,16 @@ def play_batch(
     n = max(1, min(parallel, len(seeds)))
     env = BatchEnv(n, scenario, starts=next_starts)
     players = [BatchPlayer(spec, side, n) for spec, side in zip((red, blue), SIDES)]
+    names = (players[0].name, players[1].name)
+
+    def reset(games: list[int | None], slots=None) -> None:
+        """Reset ``slots`` (every one where None) for ``games``: their agent seeds, 0 where no game is left."""
+        for player in players:
+            player.reset([0 if g is None else agent_seed(seeds[g], player.side) for g in games], slots)
+
     obs, info = env.reset()
     slot_game = list(assigned)
-    for player in players:
-        player.reset([agent_seed(seeds[g], player.side) if g is not None else 0 for g in slot_game])
+    reset(slot_game)
     finished: dict[int, GameResult] = {}
     emitted, actions = 0, np.zeros((n, 2, 3))
     while emitted < len(seeds):
@@ -127,22 +133,12 @@ def play_batch(
             ended = slot_game[slot]
             if ended is not None:
                 outcome = Outcome(int(info["outcome"][slot]))
-                finished[ended] = GameResult(
-                    seeds[ended],
-                    players[0].name,
-                    players[1].name,
-                    scenario.name,
-                    outcome.label,
-                    outcome.winner,
-                    int(info["episode_steps"][slot]),
-                )
+                steps = int(info["episode_steps"][slot])
+                finished[ended] = GameResult(seeds[ended], *names, scenario.name, outcome.label, outcome.winner, steps)
             slot_game[slot] = game
-        restarted = [(slot, slot_game[slot]) for slot in done if slot_game[slot] is not None]
+        restarted = [slot for slot in done if slot_game[slot] is not None]
         if restarted:
-            for player in players:
-                player.reset(
-                    [agent_seed(seeds[g], player.side) for _, g in restarted], games=[slot for slot, _ in restarted]
-                )
+            reset([slot_game[slot] for slot in restarted], restarted)
         while emitted in finished:
             yield finished.pop(emitted)
             emitted += 1

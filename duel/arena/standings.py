@@ -30,7 +30,7 @@ import math
 import os
 import re
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -163,52 +163,36 @@ class Games:
 
     @classmethod
     def from_results(cls, results: list[dict]) -> Games:
-        agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
-        half = {"red": 2, "blue": 0, None: 1}
-        return cls._of(
-            agents,
-            scenarios,
-            outcomes,
-            seeds,
-            agents([r["red"] for r in results]),
-            agents([r["blue"] for r in results]),
-            np.array([half[r["winner"]] for r in results], dtype=np.int8),
-            outcomes([r.get("outcome") for r in results]),
-            scenarios([r.get("scenario") for r in results]),
-            seeds([r.get("seed") for r in results]),
-        )
+        codes = (_Codes(), _Codes(), _Codes(), _Codes())
+        return cls._of(*codes, *_coded(results, *codes))
 
     @classmethod
     def _of(cls, agents, scenarios, outcomes, seeds, red, blue, points, outcome, scenario, seed) -> Games:
-        return cls(
-            agents.values,
-            scenarios.values,
-            outcomes.values,
-            len(seeds.values),
-            red,
-            blue,
-            np.asarray(points, dtype=np.int8),
-            outcome,
-            scenario,
-            seed,
-        )
+        values = (agents.values, scenarios.values, outcomes.values, len(seeds.values))
+        return cls(*values, red, blue, np.asarray(points, dtype=np.int8), outcome, scenario, seed)
 
     def in_order(self, agents: list[str]) -> Games:
         """The same games with agent codes the positions in ``agents`` (which lists every agent that played)."""
         position = {a: i for i, a in enumerate(agents)}
         recode = np.array([position[a] for a in self.agents], dtype=np.int64)
-        return Games(
-            list(agents),
-            self.scenarios,
-            self.outcomes,
-            self.seeds,
-            recode[self.red] if len(self) else self.red,
-            recode[self.blue] if len(self) else self.blue,
-            self.points,
-            self.outcome,
-            self.scenario,
-            self.seed,
-        )
+        red, blue = (recode[self.red], recode[self.blue]) if len(self) else (self.red, self.blue)
+        return replace(self, agents=list(agents), red=red, blue=blue)
+
+
+_HALF = {"red": 2, "blue": 0, None: 1}
+"""Red's points in halves by a results line's ``winner``."""
+
+
+def _coded(results: list[dict], agents: _Codes, scenarios: _Codes, outcomes: _Codes, seeds: _Codes) -> list:
+    """The columns of :meth:`Games._of` of results lines, coded by ``agents``, ``scenarios``, ... ."""
+    return [
+        agents([r["red"] for r in results]),
+        agents([r["blue"] for r in results]),
+        np.array([_HALF[r["winner"]] for r in results], dtype=np.int8),
+        outcomes([r.get("outcome") for r in results]),
+        scenarios([r.get("scenario") for r in results]),
+        seeds([r.get("seed") for r in results]),
+    ]
 
 
 def _games(results) -> Games:
@@ -535,97 +519,7 @@ def read_games(out: Path | str, report: bool = True) -> Games:
     ``read_results`` does.
     """
     path = results_path(out)
-    owned = recorded_marks(out)
-    agents, scenarios, outcomes, seeds = _Codes(), _Codes(), _Codes(), _Codes()
-    columns: list[list[np.ndarray]] = [[] for _ in range(6)]
-    skipped: list[int] = []
-    stale = 0
-    named: dict[bytes, tuple[str, str, str]] = {}
-    names: dict[bytes, tuple[int, int, int]] = {}
-    endings: dict[bytes, tuple[int, int] | None] = {}
-    tails: dict[bytes, tuple[bool, dict | None]] = {}
-    half = {"red": 2, "blue": 0, None: 1}
-
-    def rest_of(tail: bytes) -> tuple[bool, dict | None]:
-        """Whether the rest of a line is a result's (JSON naming none of the fields read), and its fingerprints."""
-        if tail not in tails:
-            try:
-                rest = parse_json(b'{"": 0' + tail + b"}", "a results line", RESULTS_LINE)
-                played_by = rest.get("fingerprints")
-                tails[tail] = (not _KNOWN.intersection(rest) and _played_by_ok(played_by), played_by)
-            except FileFault:
-                tails[tail] = (False, None)
-        return tails[tail]
-
-    def ending(text: bytes) -> tuple[int, int] | None:
-        """(outcome code, red's half-points) of an ending, None where ``is_result`` refuses it."""
-        if text not in endings:
-            outcome, winner = (v.decode() if v else None for v in _ENDING.fullmatch(text).groups())
-            probe = {
-                "red": "a",
-                "blue": "b",
-                "scenario": "s",
-                "seed": 0,
-                "steps": None,
-                "outcome": outcome,
-                "winner": winner,
-            }
-            endings[text] = (int(outcomes([outcome])[0]), half[winner]) if is_result(probe) else None
-        return endings[text]
-
-    def decoded(text: bytes) -> tuple[str, str, str]:
-        if text not in named:
-            named[text] = tuple(v.decode() for v in _NAMES.fullmatch(text).groups())
-        return named[text]
-
-    def fast(found: list[tuple]) -> bool:
-        segment, seed, end, tail = ([m[i] for m in found] for i in range(4))  # zip(*found) is ten times slower
-        distinct_ends = set(end)
-        if not all(rest_of(t)[0] for t in set(tail)) or any(ending(e) is None for e in distinct_ends):
-            return False
-        if any(red == blue for red, blue, _ in map(decoded, set(segment))):
-            return False  # a line parse_result refuses: the block is read line by line, which skips and counts it
-        if owned is not None and any(
-            _stale(decoded(s), rest_of(t)[1], owned) for s, t in set(zip(segment, tail)) if rest_of(t)[1] is not None
-        ):
-            return False  # a line some other version played: the block is read line by line, which counts it
-        for text in set(segment) - names.keys():
-            red, blue, scenario = decoded(text)
-            names[text] = (int(agents([red])[0]), int(agents([blue])[0]), int(scenarios([scenario])[0]))
-        pick = _Codes()
-        code = pick(segment)
-        table = np.array([names[v] for v in pick.values], dtype=np.int64).reshape(-1, 3)
-        columns[0].append(table[code, 0])
-        columns[1].append(table[code, 1])
-        columns[4].append(table[code, 2])
-        pick = _Codes()
-        code = pick(end)
-        table = np.array([endings[v] for v in pick.values], dtype=np.int64).reshape(-1, 2)
-        columns[3].append(table[code, 0])
-        columns[2].append(table[code, 1].astype(np.int8))
-        columns[5].append(seeds(seed, int))
-        return True
-
-    def slow(whole: bytes, number: int) -> None:
-        nonlocal stale
-        records = []
-        for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
-            record = parse_result(line + b"\n")
-            if record is None:
-                if line.strip() or len(line) >= RESULTS_LINE.max_bytes:
-                    skipped.append(offset)
-            elif _stale(game_key(record)[:3], record.get("fingerprints"), owned):
-                stale += 1
-            else:
-                records.append(record)
-        if records:
-            columns[0].append(agents([r["red"] for r in records]))
-            columns[1].append(agents([r["blue"] for r in records]))
-            columns[2].append(np.array([half[r["winner"]] for r in records], dtype=np.int8))
-            columns[3].append(outcomes([r["outcome"] for r in records]))
-            columns[4].append(scenarios([r["scenario"] for r in records]))
-            columns[5].append(seeds([r["seed"] for r in records]))
-
+    reader = _GamesReader(recorded_marks(out))
     number, rest, dropping = 0, b"", False
     with open_stream(path, RESULTS_FILE) as lines:
         while block := lines.read(_CHUNK):
@@ -634,43 +528,130 @@ def read_games(out: Path | str, report: bool = True) -> Games:
                 if cut < 0:
                     continue
                 number += 1
-                skipped.append(number)
+                reader.skipped.append(number)
                 block, dropping = block[cut + 1 :], False
             data = rest + block
             end = data.rfind(b"\n") + 1
             whole, rest = data[:end], data[end:]
             if whole:
-                count = whole.count(b"\n")
-                try:
-                    whole.decode("utf-8")
-                    found = _LINE.findall(whole) if _longest_line(whole) <= RESULTS_LINE.max_bytes else []
-                except UnicodeDecodeError:
-                    found = []
-                if len(found) != count or not fast(found):
-                    slow(whole, number)
-                number += count
+                number += reader.add(whole, number)
             if len(rest) > RESULTS_LINE.max_bytes:
                 rest, dropping = b"", True
     # What is left in ``rest`` (or is being dropped) is a line torn by a kill mid-write: cut off.
     if report:
-        _report(path, skipped, stale)
-    red, blue, points, outcome, scenario, seed = (
-        np.concatenate(c) if c else np.zeros(0, dtype=np.int64) for c in columns
-    )
-    first = _first_of_each(red, blue, scenario, seed)
-    rateable(len(np.union1d(red, blue)), f"{path}: its games name")
-    return Games._of(
-        agents,
-        scenarios,
-        outcomes,
-        seeds,
-        red[first],
-        blue[first],
-        points[first],
-        outcome[first],
-        scenario[first],
-        seed[first],
-    )
+        _report(path, reader.skipped, reader.stale)
+    return reader.games(path)
+
+
+class _GamesReader:
+    """What :func:`read_games` has read so far: the codes and columns of the games kept, the lines skipped and
+    stale, and what each distinct text of a line's names, ending and rest stands for."""
+
+    def __init__(self, owned: dict | None):
+        self.owned = owned
+        self.codes = (_Codes(), _Codes(), _Codes(), _Codes())  # agents, scenarios, outcomes, seeds
+        self.columns: list[list[np.ndarray]] = [[] for _ in range(6)]  # as Games._of takes them
+        self.skipped: list[int] = []
+        self.stale = 0
+        self.named: dict[bytes, tuple[str, str, str]] = {}
+        self.names: dict[bytes, tuple[int, int, int]] = {}
+        self.endings: dict[bytes, tuple[int, int] | None] = {}
+        self.tails: dict[bytes, tuple[bool, dict | None]] = {}
+
+    def add(self, whole: bytes, number: int) -> int:
+        """Read the lines of ``whole`` (whole lines, the first one after line ``number``); returns their count."""
+        count = whole.count(b"\n")
+        try:
+            whole.decode("utf-8")
+            found = _LINE.findall(whole) if _longest_line(whole) <= RESULTS_LINE.max_bytes else []
+        except UnicodeDecodeError:
+            found = []
+        if len(found) != count or not self.fast(found):
+            self.slow(whole, number)
+        return count
+
+    def rest_of(self, tail: bytes) -> tuple[bool, dict | None]:
+        """Whether the rest of a line is a result's (JSON naming none of the fields read), and its fingerprints."""
+        if tail not in self.tails:
+            try:
+                rest = parse_json(b'{"": 0' + tail + b"}", "a results line", RESULTS_LINE)
+                played_by = rest.get("fingerprints")
+                self.tails[tail] = (not _KNOWN.intersection(rest) and _played_by_ok(played_by), played_by)
+            except FileFault:
+                self.tails[tail] = (False, None)
+        return self.tails[tail]
+
+    def ending(self, text: bytes) -> tuple[int, int] | None:
+        """(outcome code, red's half-points) of an ending, None where ``is_result`` refuses it."""
+        if text not in self.endings:
+            outcome, winner = (v.decode() if v else None for v in _ENDING.fullmatch(text).groups())
+            probe = {"red": "a", "blue": "b", "scenario": "s", "seed": 0, "steps": None}
+            result = is_result({**probe, "outcome": outcome, "winner": winner})
+            self.endings[text] = (int(self.codes[2]([outcome])[0]), _HALF[winner]) if result else None
+        return self.endings[text]
+
+    def decoded(self, text: bytes) -> tuple[str, str, str]:
+        if text not in self.named:
+            self.named[text] = tuple(v.decode() for v in _NAMES.fullmatch(text).groups())
+        return self.named[text]
+
+    def fast(self, found: list[tuple]) -> bool:
+        """Keep the lines the regular expression ``found``, unless one of them needs reading line by line."""
+        segment, seed, end, tail = ([m[i] for m in found] for i in range(4))  # zip(*found) is ten times slower
+        if not all(self.rest_of(t)[0] for t in set(tail)) or any(self.ending(e) is None for e in set(end)):
+            return False
+        if any(red == blue for red, blue, _ in map(self.decoded, set(segment))):
+            return False  # a line parse_result refuses: the block is read line by line, which skips and counts it
+        if self.owned is not None and any(
+            _stale(self.decoded(s), played_by, self.owned)
+            for s, t in set(zip(segment, tail))
+            if (played_by := self.rest_of(t)[1]) is not None
+        ):
+            return False  # a line some other version played: the block is read line by line, which counts it
+        agents, scenarios, _, seeds = self.codes
+        for text in set(segment) - self.names.keys():
+            red, blue, scenario = self.decoded(text)
+            self.names[text] = (int(agents([red])[0]), int(agents([blue])[0]), int(scenarios([scenario])[0]))
+        red, blue, scenario = _looked_up(segment, self.names, 3)
+        outcome, points = _looked_up(end, self.endings, 2)
+        self._keep(red, blue, points.astype(np.int8), outcome, scenario, seeds(seed, int))
+        return True
+
+    def slow(self, whole: bytes, number: int) -> None:
+        """Keep the results among the lines of ``whole`` one by one, as :func:`parse_results_file` does."""
+        records = []
+        for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
+            record = parse_result(line + b"\n")
+            if record is None:
+                if line.strip() or len(line) >= RESULTS_LINE.max_bytes:
+                    self.skipped.append(offset)
+            elif _stale(game_key(record)[:3], record.get("fingerprints"), self.owned):
+                self.stale += 1
+            else:
+                records.append(record)
+        if records:
+            self._keep(*_coded(records, *self.codes))
+
+    def _keep(self, *columns: np.ndarray) -> None:
+        for kept, column in zip(self.columns, columns):
+            kept.append(column)
+
+    def games(self, path: Path) -> Games:
+        """The games kept, each once (its first line)."""
+        red, blue, points, outcome, scenario, seed = (
+            np.concatenate(c) if c else np.zeros(0, dtype=np.int64) for c in self.columns
+        )
+        rateable(len(np.union1d(red, blue)), f"{path}: its games name")
+        first = _first_of_each(red, blue, scenario, seed)
+        return Games._of(*self.codes, *(c[first] for c in (red, blue, points, outcome, scenario, seed)))
+
+
+def _looked_up(texts: list[bytes], values: dict[bytes, tuple], width: int) -> list[np.ndarray]:
+    """The columns of what each of ``texts`` stands for in ``values``, each distinct text looked up once."""
+    pick = _Codes()
+    code = pick(texts)
+    table = np.array([values[v] for v in pick.values], dtype=np.int64).reshape(-1, width)
+    return [table[code, i] for i in range(width)]
 
 
 def _longest_line(whole: bytes) -> int:

@@ -34,6 +34,9 @@ game as ``DuelEnv.reset(seed)``.
 ``threads`` (default 1, see :mod:`duel.threads`): the threads a step of 256 or
 more games may use; the games come out the same whatever the number.
 
+:class:`LearnerGames` is these games seen from one learner, flying its rows (a side of each game, or both)
+among batched players: the base of the vector faces and of every trainer's games.
+
 ``restart(games)`` ends games early and starts them afresh: ``games`` is a 1-D
 array of game numbers, integers from 0 to n − 1 (negative numbers are refused,
 not counted from the end), or a boolean mask of shape (n,). A bad action
@@ -52,16 +55,8 @@ from collections.abc import Callable
 import numpy as np
 
 from duel import bounds
-from duel.actions import first_not_finite
-from duel.envs.env import (
-    StepReward,
-    action_space,
-    batch_numbers,
-    check_step_reward,
-    observation_space,
-    terminal_rewards,
-)
-from duel.errors import ActionError, DuelError
+from duel.envs.env import StepReward, Wrappers, action_space, check_actions, observation_space, terminal_rewards
+from duel.errors import DuelError
 from duel.sim.core import OBS_SIZE, SIDES, Core
 from duel.sim.physics import jit
 from duel.sim.rules import Outcome
@@ -87,7 +82,8 @@ class BatchEnv:
         bounds.games(n, "n", most=bounds.MAX_BATCH)
         self.n = n
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = check_step_reward(step_reward, self.scenario.game_rules())
+        self.wrappers = Wrappers(step_reward=step_reward, rules=self.scenario.game_rules())
+        self.step_reward = self.wrappers.step_reward
         self.core = Core(n, self.scenario.game_rules(), self.scenario.max_steps, threads)
         self._sample = starts if starts is not None else self.scenario.starts().sample
         self._own_starts = starts is not None
@@ -138,17 +134,14 @@ class BatchEnv:
     def step(self, actions: np.ndarray):
         if not self._started:
             raise DuelError("call reset() before step(): no game has a start yet")
-        actions = batch_numbers(actions)
-        if actions.shape != (self.n, 2, 3):
-            raise ActionError(f"actions have shape {actions.shape}, expected {(self.n, 2, 3)}")
-        np.copyto(self._actions, actions)
-        bad = first_not_finite(self._actions)  # one per side of each game: game * 2 + side
-        if bad >= 0:
-            game, side = divmod(bad, 2)
-            raise ActionError(f"game {game}, {SIDES[side]}: action is not finite")
+        np.copyto(self._actions, check_actions(actions, (self.n, 2, 3), lambda i: f"game {i // 2}, {SIDES[i % 2]}"))
+        return self._play(self._actions)
+
+    def _play(self, actions: np.ndarray):
+        """:meth:`step` on actions (n, 2, 3) already checked, for :class:`LearnerGames`, which checks each once."""
         core, buffers = self.core, self._buffers
         final_obs = buffers["final_obs"]
-        core.step(self._actions, final_obs)
+        core.step(actions, final_obs)
         ended = _score(
             core.outcome,
             core.steps,
@@ -160,8 +153,7 @@ class BatchEnv:
             buffers["episode_steps"],
         )
         rewards = buffers["rewards"]
-        if self.step_reward is not None:
-            rewards += self.step_reward(final_obs)
+        np.copyto(rewards, self.wrappers.reward(rewards, final_obs))
         obs, final_state = final_obs, buffers["state"]
         if ended:
             final_state = buffers["final_state"]
@@ -216,6 +208,94 @@ class BatchEnv:
             "step": self.core.steps.copy(),
             "rules": self.core.rules,
         }
+
+
+class LearnerGames:
+    """The games of a :class:`BatchEnv` seen from one learner: it flies its rows, batched players every other seat.
+
+    The base of every trainer's games (PPO's, an option's task, the selector's decisions: :mod:`duel_agents.envs`)
+    and of the vector faces (:mod:`duel.envs.vector`, and :mod:`duel.envs.sb3` on it).
+
+    | argument | meaning |
+    |---|---|
+    | ``env`` | the :class:`BatchEnv` of n games |
+    | ``games``, ``sides`` | the learner's rows (L,): row i is side ``sides[i]`` of game ``games[i]``; one row a game (red, blue, or each game its own side) or two (both sides, self-play) |
+    | ``opponents`` | (games, side, player) for the seats the learner does not fly: a player has ``reset(seeds, games=None)`` and ``act(obs (k, 13), info) -> (k, 3)`` over its k games, as :class:`duel.plugins.BatchPlayer`; one with ``finished(games, scores)`` is told how its games ended |
+    | ``seeds`` | ``seeds(games, side)``: the seeds of the player of ``side`` in the games ``games`` that start |
+
+    | call | does |
+    |---|---|
+    | ``reset(seed=None)`` | every game afresh and every player reset; ``obs``, ``info`` the batch env's |
+    | ``mine(obs=None)`` | the learner's rows of ``obs`` (n, 2, ...), by default the latest: (L, ...) |
+    | ``play(actions)`` | one step: the learner's ``actions`` (L, 3), checked before any player moves, beside the players'; returns its rows' rewards (L,), and ``terminated``, ``truncated`` (n,) |
+    | ``restart(ended, scores=None)`` | the games of the mask ``ended`` (n,) start afresh: the batch env restarts those still in play (the learner's episode ended, not the game), and their players are told ``scores`` (n,) and reset |
+
+    ``obs`` and ``info`` hold the batch env's latest (its own arrays: copy what you keep).
+    """
+
+    def __init__(
+        self, env: BatchEnv, games, sides, opponents=(), seeds: Callable[[np.ndarray, int], list] | None = None
+    ):
+        self.env, self.n = env, env.n
+        self.games, self.sides = np.asarray(games, dtype=np.int64), np.asarray(sides, dtype=np.int64)
+        self.opponents, self.seeds = list(opponents), seeds
+        self.actions = np.zeros((env.n, 2, 3))
+        self.obs: np.ndarray | None = None
+        self.info: dict = {}
+        self._two_rows = len(np.unique(self.games)) < len(self.games)  # some game has two: name the side too
+        # One side of every game in order is a plain slice: numpy's fancy indexing costs as much as a step.
+        one_side = len(self.games) == env.n and (self.games == np.arange(env.n)).all() and len(set(self.sides)) == 1
+        self._seats = (slice(None), int(self.sides[0])) if one_side else (self.games, self.sides)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.obs, self.info = self.env.reset(seed)
+        self._start(np.ones(self.n, dtype=bool), first=True)
+
+    def mine(self, obs: np.ndarray | None = None) -> np.ndarray:
+        return self._take(self.obs if obs is None else obs)
+
+    def play(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.obs is None:
+            raise DuelError("call reset() before step()")
+        per = "game and side" if self._two_rows else "game"
+        self.actions[self._seats] = check_actions(actions, (len(self.games), 3), self._row, per)
+        for rows, side, player in self.opponents:
+            if len(rows) == self.n:
+                self.actions[:, side] = player.act(self.obs[:, side], self.info)
+            else:
+                self.actions[rows, side] = player.act(self.obs[rows, side], rows_info(self.info, rows))
+        self.obs, rewards, terminated, truncated, self.info = self.env._play(self.actions)
+        return self._take(rewards), terminated, truncated
+
+    def restart(self, ended: np.ndarray, scores: np.ndarray | None = None) -> None:
+        going_on = np.flatnonzero(ended & (self.info["outcome"] == Outcome.NONE))
+        if going_on.size:
+            self.obs = self.env.restart(going_on)
+            self.info.update(self.env.state_info())
+        self._start(ended, scores)
+
+    def _start(self, starting: np.ndarray, scores: np.ndarray | None = None, first: bool = False) -> None:
+        """The players of the games ``starting`` (a mask) start them, in turn; at the ``first`` start, all at once."""
+        for rows, side, player in self.opponents:
+            mine = np.flatnonzero(starting[rows])
+            if mine.size:
+                if scores is not None and hasattr(player, "finished"):
+                    player.finished(mine, scores[rows[mine]])
+                seeds = [int(s) for s in self.seeds(rows[mine], side)]
+                player.reset(seeds, games=None if first else mine)
+
+    def _take(self, array: np.ndarray) -> np.ndarray:
+        """The learner's rows of ``array`` (n, 2, ...) as an array of its own (fancy indexing copies already)."""
+        rows = array[self._seats]
+        return rows.copy() if isinstance(self._seats[0], slice) else rows
+
+    def _row(self, i: int) -> str:
+        return f"game {self.games[i]}" + (f", {SIDES[self.sides[i]]}" if self._two_rows else "")
+
+
+def rows_info(info: dict, rows: np.ndarray) -> dict:
+    """The batch ``info`` of the games ``rows`` alone: its per-game arrays sliced."""
+    return {key: value[rows] if isinstance(value, np.ndarray) else value for key, value in info.items()}
 
 
 def game_numbers(games, n: int, what: str) -> np.ndarray:

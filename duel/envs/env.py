@@ -27,22 +27,9 @@ numbers (a NaN, an infinity, a wrong shape, a string), raises
 reaches the state.
 
 ### Observation space
-``Box((13,), float32)``, eq. 8 from the observing side's view, SI units:
-
-| index | name | meaning | unit |
-|---|---|---|---|
-| 0–2 | x_m, y_m, z_m | own position (X north, Y up, Z east) | m |
-| 3–5 | x_t, y_t, z_t | opponent position | m |
-| 6 | v | own speed | m/s |
-| 7 | v_t | opponent speed | m/s |
-| 8 | theta | own pitch | rad |
-| 9 | phi | own heading | rad |
-| 10 | d | distance | m |
-| 11 | q_m | opponent's angle off our nose (eq. 2) | rad, [0, pi] |
-| 12 | q_t | our angle off the opponent's nose | rad, [0, pi] |
-
-Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6 meta-policy state
-(:data:`duel.sim.observation.META_STATE_INDEX`).
+``Box((13,), float32)``, eq. 8 from the observing side's view, SI units: field i's name, meaning, unit and
+bounds are row i of :data:`duel.sim.observation.OBS`. Indices 0, 1, 2, 6, 8, 9, 10, 11, 12 form the eq. 6
+meta-policy state (:data:`duel.sim.observation.META_STATE_INDEX`).
 
 ### Rewards
 +1 to the winner, −1 to the loser, 0 to both on a draw, at the last step;
@@ -91,7 +78,6 @@ under the entities of ``duel run --out``: :mod:`duel.envs.render`.
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -104,7 +90,7 @@ from duel.envs.render import RENDER_MODES, LiveRecording, check_render_mode, gam
 from duel.errors import ActionError, DuelError
 from duel.sim import physics
 from duel.sim.core import OBS_SIZE, SIDES, STATE_FIELDS, Core
-from duel.sim.observation import Q_M, D
+from duel.sim.observation import OBS_HIGH, OBS_LOW, Q_M, D, normalize
 from duel.sim.rewards import SHAPING, Shaping
 from duel.sim.rules import DEFAULT_RULES, Outcome, Rules
 from duel.sim.scenario import Scenario, load_scenario
@@ -116,25 +102,33 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (3,), np.float32)
 
 
-def observation_space() -> spaces.Box:
-    inf = np.inf
-    low = np.array([-inf] * 6 + [physics.V_MIN] * 2 + [-physics.THETA_MAX, -math.pi, 0.0, 0.0, 0.0])
-    high = np.array([inf] * 6 + [physics.V_MAX] * 2 + [physics.THETA_MAX, math.pi, inf, math.pi, math.pi])
-    return spaces.Box(low.astype(np.float32), high.astype(np.float32), (OBS_SIZE,), np.float32)
+def observation_space(normalized: bool = False) -> spaces.Box:
+    """Eq. 8's bounds (:data:`duel.sim.observation.OBS`); ``normalized``, unbounded: the sb3 plug-in tells a
+    model trained on :func:`duel.sim.observation.normalize` by that."""
+    return spaces.Box(*((-np.inf, np.inf) if normalized else (OBS_LOW, OBS_HIGH)), (OBS_SIZE,), np.float32)
 
 
-def batch_numbers(actions) -> np.ndarray:
-    """A batch of actions as floats (as they are, when they already are), or :class:`ActionError` when they
-    are not numbers."""
-    if type(actions) is np.ndarray and actions.dtype.kind == "f":
-        return actions
-    converted = numbers(actions)
-    if converted is None:
+def check_actions(actions, shape: tuple, name: Callable[[int], str], per: str = "") -> np.ndarray:
+    """A batch of actions as floats of ``shape`` (..., 3), every one finite (as they are, when they already are
+    floats), or :class:`ActionError`: ``name(i)`` names the i-th action (counted over the leading axes),
+    ``per`` what one action is for."""
+    if type(actions) is not np.ndarray or actions.dtype.kind != "f":
+        converted = numbers(actions)
+        if converted is None:
+            raise ActionError(
+                f"actions are not numbers: {type(actions).__name__}"
+                + (f" of {actions.dtype}" if isinstance(actions, np.ndarray) else "")
+            )
+        actions = converted
+    # Exactly the shape asked for: numpy would broadcast (3,), (1, 3) or a scalar to every game.
+    if actions.shape != shape:
         raise ActionError(
-            f"actions are not numbers: {type(actions).__name__}"
-            + (f" of {actions.dtype}" if isinstance(actions, np.ndarray) else "")
+            f"actions have shape {actions.shape}, expected {shape}" + (f": one action per {per}" if per else "")
         )
-    return converted
+    bad = first_not_finite(actions)
+    if bad >= 0:
+        raise ActionError(f"{name(bad)}: action is not finite: {actions.reshape(-1, 3)[bad].tolist()}")
+    return actions
 
 
 def check_action(action, side: str) -> list[float]:
@@ -186,6 +180,32 @@ def check_step_reward(step_reward, rules: Rules | None = None) -> StepReward | N
     return step_reward
 
 
+class Wrappers:
+    """Normalisation and shaping, the two wrappers a face puts on what it shows (Gymnasium's
+    ``TransformObservation`` and ``TransformReward``), written once for every face.
+
+    ``observation(obs)`` is :func:`duel.sim.observation.normalize` of ``obs`` when ``normalize``, and
+    ``observation_space`` its space; ``reward(rewards, obs)`` adds ``step_reward(obs)`` to the rewards of the
+    observations ``obs`` (..., 13). ``step_reward`` is checked here, when the face is made. The two-sided
+    faces (:class:`DuelEnv`, :class:`duel.envs.batch.BatchEnv`) shape both sides' rewards; the one-sided ones
+    (:mod:`duel.envs.single`, :mod:`duel.envs.vector` and the SB3 face on it) also normalise their side's
+    observations.
+    """
+
+    def __init__(self, normalize: bool = False, step_reward: StepReward | None = None, rules: Rules | None = None):
+        self.normalize, self.step_reward = bool(normalize), check_step_reward(step_reward, rules)
+        self.observation_space = observation_space(self.normalize)
+
+    def observation(self, obs: np.ndarray) -> np.ndarray:
+        return normalize(obs) if self.normalize else obs
+
+    def reward(self, rewards, obs: np.ndarray):
+        if self.step_reward is None:
+            return rewards
+        # In float64 whatever the function returns: a Python float plus a float32 would be a float32 (NEP 50).
+        return np.add(rewards, self.step_reward(obs), dtype=np.float64)
+
+
 def game_info(
     state: np.ndarray, timers: np.ndarray, step: int, outcome: Outcome = Outcome.NONE, rules: Rules | None = None
 ) -> dict:
@@ -228,7 +248,8 @@ class DuelEnv(ParallelEnv):
     ):
         check_render_mode(render_mode)
         self.scenario = load_scenario(scenario, **overrides)
-        self.step_reward = check_step_reward(step_reward, self.scenario.game_rules())
+        self.wrappers = Wrappers(step_reward=step_reward, rules=self.scenario.game_rules())
+        self.step_reward = self.wrappers.step_reward
         self.render_mode, self.rerun_path = render_mode, rerun_path
         self._tracks: list[tuple[np.ndarray, np.ndarray]] = []  # (state, timers) of every step, for rgb_array
         self._title = ""
@@ -287,11 +308,7 @@ class DuelEnv(ParallelEnv):
         self._actions[0, 1] = blue_action
         self.outcome = outcome = _OUTCOMES[self.core.step(self._actions, self._obs)[0]]
         observations = self._observations(observed=True)
-        red_reward, blue_reward = terminal_rewards(outcome)
-        if self.step_reward is not None:
-            shaped = self.step_reward(self._obs[0])
-            red_reward += float(shaped[0])
-            blue_reward += float(shaped[1])
+        red_reward, blue_reward = map(float, self.wrappers.reward(terminal_rewards(outcome), self._obs[0]))
         truncated = outcome is Outcome.TIMEOUT
         terminated = outcome is not Outcome.NONE and not truncated
         infos = self._infos()

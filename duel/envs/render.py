@@ -56,36 +56,49 @@ def game_frame(
     matplotlib.use("Agg", force=False)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Wedge
 
     states = np.asarray(states, dtype=np.float64)
     width, height = size
     figure = Figure(figsize=(width / 100, height / 100), dpi=100)
     canvas = FigureCanvasAgg(figure)
-    top = figure.add_axes((0.05, 0.08, 0.5, 0.78))
+    _from_above(figure.add_axes((0.05, 0.08, 0.5, 0.78)), states, rules)
     side = figure.add_axes((0.64, 0.14, 0.33, 0.66))
-    colours = {"red": "#d43c32", "blue": "#326ee6"}
-    north_km, east_km, up_km = states[:, :, 0] / 1000, states[:, :, 2] / 1000, states[:, :, 1] / 1000
-    reach = rules.d_max / 1000
+    seconds = np.arange(len(states)) * DT
     for i, who in enumerate(SIDES):
-        top.plot(east_km[:, i], north_km[:, i], color=colours[who], lw=1.5, label=who)
-        top.plot(east_km[-1, i], north_km[-1, i], "o", color=colours[who], ms=6)
-        heading = math.degrees(states[-1, i, 5])  # from north towards east; matplotlib counts from east anticlockwise
-        centre = 90.0 - heading
-        top.add_patch(
-            Wedge(
-                (east_km[-1, i], north_km[-1, i]),
-                reach,
-                centre - rules.q_max_deg,
-                centre + rules.q_max_deg,
-                width=reach - rules.d_min / 1000,
-                color=colours[who],
-                alpha=0.18,
-                lw=0,
-            )
-        )
-        seconds = np.arange(len(states)) * DT
-        side.plot(seconds, up_km[:, i], color=colours[who], lw=1.5, label=who)
+        side.plot(seconds, states[:, i, 1] / 1000, color=_COLOURS[who], lw=1.5, label=who)
+    side.set_xlabel("time (s)")
+    side.set_ylabel("altitude (km)")
+    side.set_title("altitude", fontsize=10)
+    side.grid(alpha=0.3)
+    distance = float(np.linalg.norm(states[-1, 0, :3] - states[-1, 1, :3]))
+    need = rules.capture_steps
+    head = (
+        f"t = {(len(states) - 1) * DT:.1f} s    distance {distance / 1000:.2f} km    "
+        f"red holds blue {int(timers[-1, 0])}/{need} steps    blue holds red {int(timers[-1, 1])}/{need} steps"
+    )
+    figure.text(0.5, 0.955, title, ha="center", va="center", fontsize=11, weight="bold")
+    figure.text(0.5, 0.905, head + (f"    ended: {outcome}" if outcome else ""), ha="center", va="center", fontsize=10)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+_COLOURS = {"red": "#d43c32", "blue": "#326ee6"}
+
+
+def _from_above(top, states: np.ndarray, rules: Rules) -> None:
+    """The view from above: both tracks and threat cones, a square view around them, a scale bar, north."""
+    from matplotlib.patches import Wedge
+
+    north_km, east_km = states[:, :, 0] / 1000, states[:, :, 2] / 1000
+    reach = rules.d_max / 1000
+    ring, half = reach - rules.d_min / 1000, rules.q_max_deg
+    for i, who in enumerate(SIDES):
+        colour, last = _COLOURS[who], (east_km[-1, i], north_km[-1, i])
+        top.plot(east_km[:, i], north_km[:, i], color=colour, lw=1.5, label=who)
+        top.plot(*last, "o", color=colour, ms=6)
+        # The heading counts from north towards east; matplotlib's angles from east anticlockwise.
+        centre = 90.0 - math.degrees(states[-1, i, 5])
+        top.add_patch(Wedge(last, reach, centre - half, centre + half, width=ring, color=colour, alpha=0.18, lw=0))
     low_e, high_e = east_km.min() - reach, east_km.max() + reach
     low_n, high_n = north_km.min() - reach, north_km.max() + reach
     span = max(high_e - low_e, high_n - low_n)
@@ -101,36 +114,12 @@ def game_frame(
     top.plot([x0, x0 + bar], [y0, y0], color="black", lw=3)
     top.text(x0 + bar / 2, y0 + 0.02 * span, f"{bar:g} km", ha="center", va="bottom", fontsize=9)
     ax, ay = mid_e + span / 2 - 0.07 * span, mid_n + span / 2 - 0.16 * span
+    arrow = {"arrowstyle": "-|>", "color": "black", "lw": 1.5}
     top.annotate(
-        "N",
-        xy=(ax, ay + 0.1 * span),
-        xytext=(ax, ay),
-        ha="center",
-        va="top",
-        fontsize=11,
-        weight="bold",
-        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.5},
+        "N", (ax, ay + 0.1 * span), (ax, ay), ha="center", va="top", fontsize=11, weight="bold", arrowprops=arrow
     )
-    top.legend(
-        loc="upper left",
-        fontsize=9,
-        title=f"shaded: threat zone\n±{rules.q_max_deg:g}°, {rules.d_min / 1000:g}–{rules.d_max / 1000:g} km",
-        title_fontsize=8,
-    )
-    side.set_xlabel("time (s)")
-    side.set_ylabel("altitude (km)")
-    side.set_title("altitude", fontsize=10)
-    side.grid(alpha=0.3)
-    distance = float(np.linalg.norm(states[-1, 0, :3] - states[-1, 1, :3]))
-    need = rules.capture_steps
-    head = (
-        f"t = {(len(states) - 1) * DT:.1f} s    distance {distance / 1000:.2f} km    "
-        f"red holds blue {int(timers[-1, 0])}/{need} steps    blue holds red {int(timers[-1, 1])}/{need} steps"
-    )
-    figure.text(0.5, 0.955, title, ha="center", va="center", fontsize=11, weight="bold")
-    figure.text(0.5, 0.905, head + (f"    ended: {outcome}" if outcome else ""), ha="center", va="center", fontsize=10)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+    zone = f"shaded: threat zone\n±{half:g}°, {rules.d_min / 1000:g}–{rules.d_max / 1000:g} km"
+    top.legend(loc="upper left", fontsize=9, title=zone, title_fontsize=8)
 
 
 def _scale_km(span_km: float) -> float:

@@ -50,8 +50,9 @@ _LABELS = (None, *OUTCOME_LABELS)
 
 class OneProcessVecEnv(VecEnv):
     """What SB3's ``VecEnv`` asks of a vector env whose games all live in this process, in one object:
-    attributes and methods reach that object, and nothing is wrapped. :class:`SB3VecEnv` and the option
-    trainer's env stand on it."""
+    attributes and methods reach that object, and nothing is wrapped. ``seed(s)`` is SB3's own: ``s`` is used
+    by the next ``reset()``. :class:`SB3VecEnv` and SuperSuit's adapter (:mod:`duel_agents.envs.supersuit_vec`)
+    stand on it."""
 
     def close(self) -> None:
         pass
@@ -75,17 +76,19 @@ class OneProcessVecEnv(VecEnv):
 
 
 class SB3VecEnv(OneProcessVecEnv):
-    """SB3 ``VecEnv`` over :class:`duel.envs.vector.SingleAgentVectorEnv` (see the module docstring)."""
+    """SB3 ``VecEnv`` over n games of one learner (see the module docstring): ``games`` is
+    :class:`duel.envs.vector.SingleAgentVectorEnv`, or any with ``num_envs``, the single spaces and a ``step``
+    returning ``(obs, rewards, terminated, truncated, ends)`` with ``ends["final_obs"]``, given :meth:`_reset`
+    and :meth:`_ended` of its own (the option trainer's :class:`duel_agents.envs.option_env.OptionVecEnv`)."""
 
-    def __init__(self, games: SingleAgentVectorEnv):
+    def __init__(self, games):
         self.games = games
         self.render_mode = None
         super().__init__(games.num_envs, games.single_observation_space, games.single_action_space)
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
-        seed = self._seeds[0]
-        obs, _ = self.games.reset(seed=seed)
+        obs = self._reset(self._seeds[0])
         self._reset_seeds()
         return obs
 
@@ -97,14 +100,20 @@ class SB3VecEnv(OneProcessVecEnv):
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
-            outcome = int(ends["outcome"][i])
             infos[i] = {
                 "terminal_observation": ends["final_obs"][i],
                 "TimeLimit.truncated": bool(truncated[i]),
-                "outcome": _LABELS[outcome],
-                "is_success": Outcome(outcome).winner == self.games.side,
+                **self._ended(ends, i),
             }
         return obs, rewards.astype(np.float32), dones, infos
+
+    def _reset(self, seed: int | None) -> np.ndarray:
+        return self.games.reset(seed=seed)[0]
+
+    def _ended(self, ends: dict, i: int) -> dict[str, Any]:
+        """What SB3 is told of game ``i``, which ended, besides its last observation and truncation."""
+        outcome = int(ends["outcome"][i])
+        return {"outcome": _LABELS[outcome], "is_success": Outcome(outcome).winner == self.games.side}
 
 
 def sb3_vec_env(

@@ -16,17 +16,9 @@ An action that is not three finite numbers raises :class:`duel.errors.ActionErro
 
 ### Observation space
 The 13 numbers of eq. 8 from our side, SI units (see :mod:`duel.envs.env`).
-With ``normalize=True`` each is scaled to roughly unit range, a fixed affine
-map (no running statistics, so a saved policy sees the same numbers later):
-
-| index | raw | normalized |
-|---|---|---|
-| 0–5 | positions, m | / 10,000 (Y: (y − 5,000) / 5,000) |
-| 6–7 | speeds, m/s | (v − 120) / 80 |
-| 8 | pitch, rad | / 1.047 (60°) |
-| 9 | heading, rad | / π |
-| 10 | distance, m | (d − 3,000) / 3,000 |
-| 11–12 | angles off the noses, rad | (q − π/2) / (π/2) |
+With ``normalize=True`` each is scaled to roughly unit range, (value − centre) / scale with the
+centre and scale of its row of :data:`duel.sim.observation.OBS`: a fixed affine map (no running
+statistics, so a saved policy sees the same numbers later).
 
 ### Rewards
 +1 when we win, −1 when we lose, 0 on a draw, at the last step; plus
@@ -49,40 +41,15 @@ one game; ``reset()`` without a seed draws both from the env's generator.
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
-import numpy as np
 
-from duel.envs.env import DuelEnv, StepReward, action_space, check_action, check_step_reward, observation_space
+from duel.envs.env import DuelEnv, StepReward, Wrappers, action_space, check_action
 from duel.errors import DuelError
 from duel.plugins import AgentSpec, Player
-from duel.sim.core import OBS_SIZE, SIDES
+from duel.sim.core import SIDES
+from duel.sim.observation import NORMALIZE_CENTER, NORMALIZE_SCALE
 from duel.sim.scenario import Scenario
 from duel.sim.seeds import agent_seed
-
-NORMALIZE_CENTER = np.array(
-    [0.0, 5000.0, 0.0, 0.0, 5000.0, 0.0, 120.0, 120.0, 0.0, 0.0, 3000.0, math.pi / 2, math.pi / 2], dtype=np.float32
-)
-NORMALIZE_SCALE = np.array(
-    [
-        10000.0,
-        5000.0,
-        10000.0,
-        10000.0,
-        5000.0,
-        10000.0,
-        80.0,
-        80.0,
-        math.pi / 3,
-        math.pi,
-        3000.0,
-        math.pi / 2,
-        math.pi / 2,
-    ],
-    dtype=np.float32,
-)
-"""``normalize=True``: observation -> (observation - center) / scale."""
 
 
 class SingleAgentEnv(gym.Env):
@@ -102,17 +69,15 @@ class SingleAgentEnv(gym.Env):
     ):
         if side not in SIDES:
             raise DuelError(f"side {side!r}: choose red or blue")
-        self.side, self.normalize = side, bool(normalize)
+        self.side = side
         self._me, self._them = SIDES.index(side), 1 - SIDES.index(side)
         self.game = DuelEnv(scenario, render_mode=render_mode, rerun_path=rerun_path, **overrides)
-        self.step_reward = check_step_reward(step_reward, self.game.scenario.game_rules())
+        self.wrappers = Wrappers(normalize, step_reward, self.game.scenario.game_rules())
         self.opponent = Player(opponent, SIDES[self._them])
         # The live recording's option timeline, as a recorded file has it: only when logging live.
         self._shows_option = render_mode == "rerun" and self.opponent.exposes_option
         self.action_space = action_space()
-        self.observation_space = (
-            gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) if self.normalize else observation_space()
-        )
+        self.observation_space = self.wrappers.observation_space
         self.render_mode = render_mode
         self._seen: dict | None = None
 
@@ -122,7 +87,7 @@ class SingleAgentEnv(gym.Env):
         self.opponent.reset(agent_seed(game_seed, self.opponent.side))
         observations, infos = self.game.reset(seed=game_seed)
         self._seen = {"obs": observations, "infos": infos}
-        return self._observe(observations), infos[self.side]
+        return self.wrappers.observation(observations[self.side]), infos[self.side]
 
     def step(self, action):
         if self._seen is None:
@@ -138,10 +103,9 @@ class SingleAgentEnv(gym.Env):
             *((mine, theirs) if self._me == 0 else (theirs, mine))
         )  # Player.act has checked theirs
         self._seen = {"obs": observations, "infos": infos}
-        reward = rewards[self.side]
-        if self.step_reward is not None:
-            reward += float(self.step_reward(observations[self.side]))
-        return (self._observe(observations), reward, terminated[self.side], truncated[self.side], infos[self.side])
+        obs = observations[self.side]
+        reward = float(self.wrappers.reward(rewards[self.side], obs))
+        return self.wrappers.observation(obs), reward, terminated[self.side], truncated[self.side], infos[self.side]
 
     def render(self):
         """As :meth:`duel.envs.env.DuelEnv.render`: a frame for ``rgb_array``, nothing for ``rerun``."""
@@ -149,10 +113,6 @@ class SingleAgentEnv(gym.Env):
 
     def close(self) -> None:
         self.game.close()
-
-    def _observe(self, observations: dict) -> np.ndarray:
-        obs = observations[self.side]
-        return (obs - NORMALIZE_CENTER) / NORMALIZE_SCALE if self.normalize else obs
 
 
 def single_agent_env(

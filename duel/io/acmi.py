@@ -197,7 +197,13 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
     counts = {len(track) for pair in tracks.values() for track in pair}
     if len(counts) > 1:
         raise RecordingError(f"{path}: not a duel game: its tracks have different lengths ({sorted(counts)} steps)")
-    count = counts.pop()
+    match = re.match(r"(.*) \(red\) vs (.*) \(blue\) on ", title)
+    names = {"red": match[1], "blue": match[2]} if match else {"red": "red", "blue": "blue"}
+    return _states(tracks, counts.pop()), names, title, summary
+
+
+def _states(tracks: dict[str, tuple[np.ndarray, np.ndarray]], count: int) -> np.ndarray:
+    """The states (count, 2, 6) of each side's positions and cone attitudes: what a recording keeps of them."""
     state = np.zeros((count, 2, 6))
     for i, side in enumerate(SIDES):
         positions, turns = tracks[side]
@@ -208,12 +214,9 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
         state[:, i, 4] = np.arcsin(np.clip(fy, -1.0, 1.0))
         state[:, i, 5] = np.arctan2(fz, fx)
         if count > 1:  # speed from the track: the recording keeps positions, not speeds
-            step_lengths = np.linalg.norm(np.diff(state[:, i, :3], axis=0), axis=1) / DT
-            state[1:, i, 3] = step_lengths
-            state[0, i, 3] = step_lengths[0]
-    match = re.match(r"(.*) \(red\) vs (.*) \(blue\) on ", title)
-    names = {"red": match[1], "blue": match[2]} if match else {"red": "red", "blue": "blue"}
-    return state, names, title, summary
+            speeds = np.linalg.norm(np.diff(state[:, i, :3], axis=0), axis=1) / DT
+            state[:, i, 3] = np.r_[speeds[0], speeds]
+    return state
 
 
 def outcome_of(summary: str) -> str | None:

@@ -1,7 +1,7 @@
 """The one door through which duel reads a file from disk: bounded before it is read, checked before it is used.
 
 Every kind of file duel reads (results lines, ``tournament.json``, ``standings.json``, a league's
-``league.json``, ``provenance.json``, checkpoint descriptions, ``selector.json``, VecNormalize statistics,
+``league.json``, ``provenance.json``, checkpoint descriptions (:mod:`duel.io.checkpoint`), VecNormalize statistics,
 SB3's ``data``, scenario TOML, recordings) is a :class:`Kind`: a size cap, checked from the open file's own
 ``fstat`` before a byte is read (then no more than the cap is read, should the file grow meanwhile), and a
 nesting cap, checked by one pass over the bytes before the parser (which recurses) sees them. A schema
@@ -54,7 +54,6 @@ STANDINGS = Kind("standings file", 16 * MiB)
 LEAGUE = Kind("league file", 16 * MiB)
 PROVENANCE = Kind("provenance file", 16 * MiB)
 DESCRIPTION = Kind("checkpoint description", 1 * MiB)
-SELECTOR = Kind("selector description", 1 * MiB)
 VECNORMALIZE = Kind("VecNormalize statistics", 16 * MiB)
 SB3_DATA = Kind("SB3 model description", 16 * MiB, max_depth=32)
 SCENARIO = Kind("scenario file", 1_000_000)  # a few hundred bytes; over a megabyte is not one
@@ -246,7 +245,6 @@ __all__ = [
     "RESULTS_LINE",
     "SB3_DATA",
     "SCENARIO",
-    "SELECTOR",
     "STANDINGS",
     "TOURNAMENT",
     "VECNORMALIZE",

@@ -16,8 +16,9 @@ import numpy as np
 from numba import prange
 
 from duel.errors import DuelError
+from duel.sim import observation as ob
 from duel.sim.geometry import relate
-from duel.sim.observation import META_STATE_INDEX, OBS_FIELDS, OBS_SIZE, SIDES, STATE_FIELDS
+from duel.sim.observation import META_STATE_INDEX, OBS_FIELDS, OBS_SIZE, SIDES, SNAPSHOT_SIZE, STATE_FIELDS
 from duel.sim.physics import advance, direction, jit
 from duel.sim.rules import Rules, in_zone, judge
 from duel.threads import apply_numba, check_threads
@@ -36,10 +37,10 @@ def _observe_game(i, state, dist, q, out):
     for own in range(2):
         opp = 1 - own
         o, m, t = out[i, own], state[i, own], state[i, opp]
-        o[0], o[1], o[2] = m[0], m[1], m[2]
-        o[3], o[4], o[5] = t[0], t[1], t[2]
-        o[6], o[7], o[8], o[9] = m[3], t[3], m[4], m[5]
-        o[10], o[11], o[12] = dist[i], q[i, own], q[i, opp]
+        o[ob.X_M], o[ob.Y_M], o[ob.Z_M] = m[0], m[1], m[2]
+        o[ob.X_T], o[ob.Y_T], o[ob.Z_T] = t[0], t[1], t[2]
+        o[ob.V], o[ob.V_T], o[ob.THETA], o[ob.PHI] = m[3], t[3], m[4], m[5]
+        o[ob.D], o[ob.Q_M], o[ob.Q_T] = dist[i], q[i, own], q[i, opp]
 
 
 @jit
@@ -71,17 +72,17 @@ def _step_game(i, state, u, timers, steps, dist, q, actions, outcome, max_steps,
 
 @jit
 def _snapshot(state, dist, q, timers, table, row):
-    """Game 0 as row ``row`` of ``table``: red's and blue's state, d, both q_m, both timers."""
+    """Game 0 as row ``row`` of ``table``, in the columns of :data:`duel.sim.observation.SNAPSHOT`."""
     out = table[row]
-    out[:12] = state[0].ravel()
-    out[12] = dist[0]
-    out[13], out[14] = q[0, 0], q[0, 1]
-    out[15], out[16] = timers[0, 0], timers[0, 1]
+    out[ob.SNAP_STATE : ob.SNAP_D] = state[0].ravel()
+    out[ob.SNAP_D] = dist[0]
+    out[ob.SNAP_Q], out[ob.SNAP_Q + 1] = q[0, 0], q[0, 1]
+    out[ob.SNAP_TIMERS], out[ob.SNAP_TIMERS + 1] = timers[0, 0], timers[0, 1]
 
 
 @jit
 def _trace_row(state, dist, q, timers, steps, trace):
-    """Game 0's row ``steps[0]`` of a recorder's ``trace`` (T, 17), while the table has that row."""
+    """Game 0's row ``steps[0]`` of a recorder's ``trace`` (T, SNAPSHOT_SIZE), while the table has that row."""
     if steps[0] < trace.shape[0]:
         _snapshot(state, dist, q, timers, trace, steps[0])
 
@@ -136,17 +137,14 @@ def _observe(rows, state, dist, q, out):
     return True
 
 
-SNAPSHOT_SIZE = 17
-
-
 def split_snapshots(table: np.ndarray) -> dict[str, np.ndarray]:
-    """Rows written by :meth:`Core.record` (T, 17) as ``state`` (T, 2, 6), ``d`` (T,),
+    """Rows written by :meth:`Core.record` (T, SNAPSHOT_SIZE) as ``state`` (T, 2, 6), ``d`` (T,),
     ``q`` (T, 2) red's and blue's q_m, ``timers`` (T, 2)."""
     return {
-        "state": table[:, :12].reshape(-1, 2, 6),
-        "d": table[:, 12],
-        "q": table[:, 13:15],
-        "timers": table[:, 15:17].astype(np.int64),
+        "state": table[:, ob.SNAP_STATE : ob.SNAP_D].reshape(-1, 2, len(STATE_FIELDS)),
+        "d": table[:, ob.SNAP_D],
+        "q": table[:, ob.SNAP_Q : ob.SNAP_TIMERS],
+        "timers": table[:, ob.SNAP_TIMERS : SNAPSHOT_SIZE].astype(np.int64),
     }
 
 
@@ -239,9 +237,9 @@ class Core:
         return self.outcome
 
     def record(self, table: np.ndarray | None) -> None:
-        """Keep game 0 in ``table`` (T, 17) float64, the recorder's rows (see :class:`duel.arena.play.Trace`):
-        its row ``steps[0]`` now, and every later step its own row, written in the step's compiled pass.
-        ``None`` stops recording."""
+        """Keep game 0 in ``table`` (T, SNAPSHOT_SIZE) float64, the recorder's rows (see
+        :class:`duel.arena.play.Trace`): its row ``steps[0]`` now, and every later step its own row, written in
+        the step's compiled pass. ``None`` stops recording."""
         if table is None:
             self._trace = np.zeros((0, SNAPSHOT_SIZE))
             return

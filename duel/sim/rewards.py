@@ -17,10 +17,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from duel.sim.observation import Q_M, Q_T, D
 from duel.sim.rules import DEFAULT_RULES, Rules
-
-D, Q_M, Q_T = 10, 11, 12
-"""Where d, q_m and q_t sit in the observation (duel.sim.core.OBS_FIELDS)."""
 
 
 def terms(obs: np.ndarray, rules: Rules = DEFAULT_RULES) -> dict[str, np.ndarray]:
