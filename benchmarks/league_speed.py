@@ -72,7 +72,7 @@ def training_rate(opponent: str, updates: int) -> float:
     return record["evaluations"][-1]["training_steps_per_s"]
 
 
-def table(n: int = 1024, steps: int = 64, updates: int = 2, repeats: int = 3, opponents=OPPONENTS) -> None:
+def table(n: int = 1024, steps: int = 64, updates: int = 4, repeats: int = 3, opponents=OPPONENTS) -> None:
     for opponent in opponents:
         line = (
             f"against {opponent:<9}: the games alone (n={n}) {games_rate(opponent, n, steps, repeats):,.0f} env steps/s"
@@ -87,7 +87,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--games", type=int, default=1024)
     parser.add_argument("--steps", type=int, default=64)
-    parser.add_argument("--updates", type=int, default=2, help="0: the games alone")
+    parser.add_argument("--updates", type=int, default=4, help="0: the games alone")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--only", choices=OPPONENTS)
     args = parser.parse_args()

@@ -386,11 +386,12 @@ def test_demonstrations_fill_the_replay_buffer_with_the_demonstrators_flying():
 
 def test_training_evaluates_against_the_opponent_it_trains_against(tmp_path, monkeypatch):
     import duel_agents.train.sac_option as training
+    from duel_agents.train.scores import EVAL_SEED
 
     met = []
     real_task_score = training.task_score
 
-    def recording_task_score(option, policy, episodes=200, seed=training.EVAL_SEED, opponent="scripted"):
+    def recording_task_score(option, policy, episodes=200, seed=EVAL_SEED, opponent="scripted"):
         met.append(opponent)
         return real_task_score(option, policy, 8, seed, opponent)
 

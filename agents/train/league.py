@@ -254,13 +254,10 @@ class LeagueOpponents:
             self.slots[self.spec[g]][self.slot[g]] = -1
         self.member[games] = self.pool.draw(games.size)
         self.spec[games] = [self.pool.members[m] for m in self.member[games]]
-        started: dict[tuple[str, int], list[tuple[int, int]]] = {}  # (member, block): (slot in it, seed)...
-        for g, seed in zip(games, seeds):
-            slot = self.slot[g] = self._free_slot(self.spec[g])
-            self.slots[self.spec[g]][slot] = g
-            started.setdefault((self.spec[g], slot // self.block), []).append((slot % self.block, int(seed)))
-        for (spec, block), pairs in started.items():
-            self.players[spec][block].reset([seed for _, seed in pairs], games=np.array([s for s, _ in pairs]))
+        for g, seed, spec in zip(games, seeds, self.spec[games]):
+            slot = self.slot[g] = self._free_slot(spec)
+            self.slots[spec][slot] = g
+            self.players[spec][slot // self.block].reset([int(seed)], games=np.array([slot % self.block]))
         for spec in set(self.players) - set(self.spec) - set(self.pool.members):  # gone, and no game of its left
             del self.players[spec], self.slots[spec]
 
