@@ -374,6 +374,9 @@ def _shared_first(check: Callable[[Any], Any]) -> Callable[[Any], Any]:
             raise DuelError(f"--hidden {spelled(config.hidden)}: must be 1 to 8 widths of 1 to 4096")
         check_threads(config.threads, "--threads")
         MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
+        from duel_agents.train.league import check_settings  # league.py stands on this module
+
+        check_settings(config)
         return check(config)
 
     return checked
