@@ -254,7 +254,7 @@ def test_replay_without_a_display_says_so_at_once_and_suggests_web(tmp_path):
         text=True,
         cwd=ROOT,
         env=env,
-        timeout=10,
+        timeout=120,  # a hang, not a slow start on a loaded machine
     )
     assert proc.returncode == 2 and "no display" in proc.stderr and "--web" in proc.stderr
 

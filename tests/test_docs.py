@@ -1,5 +1,6 @@
 """Every Python snippet of the README and the docs runs as it is written; no doc points outside the repository."""
 
+import os
 import re
 import subprocess
 import sys
@@ -20,7 +21,9 @@ SNIPPETS = [
     "page, index, code", SNIPPETS, ids=[f"{page.relative_to(ROOT)}[{i}]" for page, i, _ in SNIPPETS]
 )
 def test_a_python_snippet_runs(page, index, code):
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    # One torch thread, as the suite's own processes: the suite already runs on every core.
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, f"{page.name} snippet {index}:\n{proc.stderr[-2000:]}"
 
 

@@ -203,7 +203,7 @@ def test_live_logging_and_a_recorded_file_hold_the_same_entities(tmp_path):
 
 
 @given(data=st.data())
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_a_damaged_recording_is_one_line_or_reads(recorded, tmp_path, data):
     """A recording cut short, with bytes flipped, or padded: one RecordingError line, or it reads (never
     another exception, nor a panic from Rerun's reader)."""

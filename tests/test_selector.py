@@ -393,6 +393,7 @@ def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest
     assert evaluate(f'pg_option[checkpoint="{tmp_path}/run/selector"]', "scripted", episodes=1, batch=1).episodes == 1
 
 
+@pytest.mark.slow  # six trainings end to end: the suite's longest test
 def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
     from duel_agents.options import WITH_FLAT
     from duel_agents.train.pipeline import run_pipeline

@@ -73,6 +73,7 @@ def test_bad_arguments_are_one_line(kwargs, error, message):
         duel.single_agent_env(**kwargs)
 
 
+@pytest.mark.slow  # a training, its evaluation and a tournament, end to end: a minute or two
 def test_the_ppo_example_trains_saves_evaluates_and_enters_a_tournament(tmp_path):
     import json
     import subprocess
@@ -153,6 +154,7 @@ def test_the_vector_face_replays_from_a_seed_and_reports_what_ended():
     assert batch.action_space.contains(np.zeros((4, 2, 3), np.float32))
 
 
+@pytest.mark.slow  # as the PPO example
 def test_the_self_play_example_trains_both_sides_and_enters_a_tournament(tmp_path):
     import json
     import subprocess

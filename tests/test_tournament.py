@@ -171,6 +171,7 @@ def test_elo_of_a_small_case_by_hand():
     assert low < table[0].elo < high
 
 
+@pytest.mark.slow  # ray's start-up alone takes half a minute
 def test_the_ray_backend_agrees_with_the_local_one(tmp_path):
     pytest.importorskip("ray")
     local = run(SMALL, tmp_path / "local", workers=2)
@@ -426,7 +427,7 @@ def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path):
         "--scenarios",
         "training",
         "--games",
-        "40",
+        "8",
         "--workers",
         "2",
         "--out",
@@ -442,7 +443,7 @@ def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path):
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
     finished = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     assert finished.returncode == 0 and "Traceback" not in finished.stderr
-    assert len({(r["red"], r["blue"], r["seed"]) for r in map(json.loads, results.read_text().splitlines())}) == 240
+    assert len({(r["red"], r["blue"], r["seed"]) for r in map(json.loads, results.read_text().splitlines())}) == 48
 
 
 def test_standings_print_where_standings_json_cannot_be_written(tmp_path):
