@@ -176,6 +176,14 @@ class Option:
         return situation(obs, rules) == self.index
 
 
+def _rewards(name: str) -> dict[str, Callable[[dict], np.ndarray]]:
+    return {"paper": PAPER[name], "corrected": CORRECTED[name]}
+
+
+def _captures(obs, captured, rules=RULES):
+    return captured
+
+
 def _out_of_its_zone(obs, _captured, rules=RULES):
     return ~zones(obs, rules)[1]
 
@@ -192,34 +200,22 @@ AG = Option(
     "AG",
     "advantage game",
     "leaves the mutual threat zone",
-    {"paper": PAPER["AG"], "corrected": CORRECTED["AG"]},
+    _rewards("AG"),
     success=lambda obs, _captured, rules=RULES: ~zones(obs, rules)[1] & (obs[..., D] <= rules.d_max + 1000.0),
     failure=_never,
 )
 QE = Option(
-    "QE",
-    "quick escape",
-    "escapes the opponent's zone",
-    {"paper": PAPER["QE"], "corrected": CORRECTED["QE"]},
-    success=_out_of_its_zone,
-    failure=_never,
+    "QE", "quick escape", "escapes the opponent's zone", _rewards("QE"), success=_out_of_its_zone, failure=_never
 )
 SC = Option(
     "SC",
     "situation change",
     "reaches an advantage (QP's situation)",
-    {"paper": PAPER["SC"], "corrected": CORRECTED["SC"]},
+    _rewards("SC"),
     success=lambda obs, _captured, rules=RULES: situation(obs, rules) == 3,
     failure=_in_its_zone,
 )
-QP = Option(
-    "QP",
-    "quick pursuit",
-    "captures",
-    {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured, rules=RULES: captured,
-    failure=_in_its_zone,
-)
+QP = Option("QP", "quick pursuit", "captures", _rewards("QP"), success=_captures, failure=_in_its_zone)
 
 OPTIONS: dict[str, Option] = {o.name: o for o in (AG, QE, SC, QP)}
 
@@ -227,8 +223,8 @@ FLAT = Option(
     "FLAT",
     "whole game",
     "captures, from the starts of the paper's three scenarios",
-    {"paper": PAPER["QP"], "corrected": CORRECTED["QP"]},
-    success=lambda obs, captured, rules=RULES: captured,
+    _rewards("QP"),
+    success=_captures,
     failure=_never,
     whole_game=True,
 )

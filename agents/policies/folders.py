@@ -31,6 +31,3 @@ def agent_for(folder: Path) -> tuple[str, Path] | None:
     meta = described(data, SelectorCheckpoint if selector else PolicyCheckpoint, path)
     flown = FLOWN_BY.get(meta.network) or ("flat_sac" if meta.task == FLAT.name else f"option-{meta.task}")
     return flown, path.parent
-
-
-__all__ = ["DESCRIPTIONS", "agent_for"]

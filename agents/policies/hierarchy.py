@@ -37,20 +37,11 @@ from duel_agents.options import (
 )
 from duel_agents.policies.option_agent import OptionPolicy, default_checkpoint, load_policy
 
+from duel.envs.batch import rows_info
 from duel.sim.rules import Rules
 
 Chooser = Callable[[np.ndarray, dict], np.ndarray]
 """(option observations (k, 15), the info of those k games) -> option indices (k,) into NAMES."""
-
-
-def take_info(info: dict, rows: np.ndarray) -> dict:
-    """The info of games ``rows`` only: a batch info's per-game arrays are sliced, a single game's is kept."""
-    if "state" not in info:
-        return info
-    return {
-        key: value[rows] if isinstance(value, np.ndarray) and value.ndim and len(value) == len(info["state"]) else value
-        for key, value in info.items()
-    }
 
 
 class OptionSet:
@@ -69,7 +60,7 @@ class OptionSet:
         for index, policy in enumerate(self.policies):
             rows = np.flatnonzero(running == index)
             if rows.size:
-                actions[rows] = policy.fly(seen[rows], obs[rows], take_info(info, rows))
+                actions[rows] = policy.fly(seen[rows], obs[rows], rows_info(info, rows))
         return actions
 
 
@@ -118,7 +109,7 @@ class Hierarchy:
         self.seen = seen = option_observation(obs, info, self.side)
         self.decided = np.flatnonzero(self.ended(seen, info.get("rules") or RULES))
         if self.decided.size:
-            self.running[self.decided] = self.choose(seen[self.decided], take_info(info, self.decided))
+            self.running[self.decided] = self.choose(seen[self.decided], rows_info(info, self.decided))
             self.steps[self.decided] = 0
         self.steps += 1
         return self.options.fly(self.running, seen, obs, info)

@@ -43,15 +43,12 @@ def load_checkpoint(path: str | Path) -> SAC:
         model = SAC.load(str(path), device="cpu")
     except Exception as err:  # noqa: BLE001 - zip, pickle and torch errors alike mean an unusable file
         raise PluginError(f"{path}: not a readable SAC checkpoint ({type(err).__name__}: {err})") from None
-    if model.observation_space.shape not in OBSERVATION_SHAPES or model.action_space.shape != (3,):
+    if model.observation_space.shape not in [(size,) for size in OBSERVATION_SIZES] or model.action_space.shape != (3,):
         raise PluginError(
             f"{path}: observation shape {model.observation_space.shape} and action shape "
             f"{model.action_space.shape} do not match an option's ({OBS_SIZE},) and (3,)"
         )
     return model
-
-
-OBSERVATION_SHAPES = tuple((size,) for size in OBSERVATION_SIZES)
 
 
 class OptionPolicy:
@@ -96,23 +93,21 @@ option_file, check_option_file = policy_path, check_policy_file  # the names the
 
 
 @lru_cache(maxsize=16)
-def load_policy(path: str) -> OptionPolicy:
-    """The option policy of a checkpoint (the description or its folder), loaded once per process, as data: a
-    SAC actor or a PPO network flown as an option."""
-    net, meta = load_policy_file(path)
+def load_policy(path: str, schema=None) -> OptionPolicy:
+    """The option policy of a checkpoint (the description or its folder, of ``schema``), loaded once per process
+    (``load_policy.__wrapped__``: afresh), as data: a SAC actor or a PPO network flown as an option."""
+    net, meta = load_policy_file(path, schema)
     actor = net.play if meta.network == "ppo" else net
     return OptionPolicy(actor, meta.sizes.observation, meta.prior, files(policy_path(path), meta))
 
 
-class OptionAgent:
-    """Flies one learned option for the whole game (a base: use OptionAG ... OptionQP)."""
+class PolicyAgent:
+    """Flies one policy, loaded from the checkpoint ``checkpoint``, for the whole game (a base)."""
 
-    option: str = ""
-
-    def __init__(self, checkpoint: str | None = None):
-        self.checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
-        self.policy = load_policy(self.checkpoint)
-        self.files = list(self.policy.files)
+    def __init__(self, checkpoint: str, policy: OptionPolicy):
+        self.checkpoint = checkpoint
+        self.policy = policy
+        self.files = list(policy.files)
         self.side = 0
 
     def reset(self, side, seed):
@@ -123,6 +118,16 @@ class OptionAgent:
 
     def act_batch(self, obs, info):
         return self.policy(obs, info, self.side)
+
+
+class OptionAgent(PolicyAgent):
+    """Flies one learned option for the whole game (a base: use OptionAG ... OptionQP)."""
+
+    option: str = ""
+
+    def __init__(self, checkpoint: str | None = None):
+        checkpoint = str(checkpoint) if checkpoint else str(default_checkpoint(self.option))
+        super().__init__(checkpoint, load_policy(checkpoint))
 
 
 class OptionAG(OptionAgent):

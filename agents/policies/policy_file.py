@@ -103,21 +103,18 @@ def network(meta: PolicyCheckpoint) -> nn.Module:
     return OptionActor(meta.sizes.observation, meta.features, meta.sizes.hidden)
 
 
+def policy_fields(network: str, task: str, features: str, prior, observation: int, hidden: list) -> dict:
+    """A policy's description but for its format, weights and provenance (as ``write_checkpoint`` takes it)."""
+    described = {"kind": kind_of(task), "network": network, "task": task, "features": features, "prior": prior}
+    return described | {"sizes": {"observation": observation, "action": 3, "hidden": hidden}}
+
+
 def export_policy(model, path: str | Path, task: str) -> Path:
     """Write ``model``'s actor (an SB3 SAC model of an option task, or FLAT) as the checkpoint ``path`` (.json)."""
     actor = model.policy.actor
-    fields = {
-        "kind": kind_of(task),
-        "network": "sac_actor",
-        "task": task,
-        "features": actor.features_extractor.state,
-        "prior": getattr(model, "option_prior", None),
-        "sizes": {
-            "observation": int(model.observation_space.shape[0]),
-            "action": 3,
-            "hidden": [m.out_features for m in actor.latent_pi if isinstance(m, nn.Linear)],
-        },
-    }
+    prior, observation = getattr(model, "option_prior", None), int(model.observation_space.shape[0])
+    hidden = [m.out_features for m in actor.latent_pi if isinstance(m, nn.Linear)]
+    fields = policy_fields("sac_actor", task, actor.features_extractor.state, prior, observation, hidden)
     weights = {
         k: v for k, v in actor.state_dict().items() if k.split(".")[0] in ("features_extractor", "latent_pi", "mu")
     }
@@ -132,9 +129,9 @@ def policy_path(path: str | Path) -> Path:
     return next((path / name for name in POLICY_FILES if (path / name).is_file()), path / POLICY_FILES[0])
 
 
-def load_policy_file(path: str | Path, schema: type[PolicyCheckpoint] = PolicyCheckpoint):
-    """(the network, its description) of a policy's checkpoint (the file or its folder), or one line naming the
-    file and the fault."""
+def load_policy_file(path: str | Path, schema: type[PolicyCheckpoint] | None = None):
+    """(the network, its description) of a policy's checkpoint (the file or its folder; a description of ``schema``,
+    by default :class:`PolicyCheckpoint`), or one line naming the file and the fault."""
     path = policy_path(path)
     if path.suffix == ".zip":
         raise PluginError(
@@ -142,7 +139,7 @@ def load_policy_file(path: str | Path, schema: type[PolicyCheckpoint] = PolicyCh
             "not loaded as a policy; use the best.json written beside it, or convert a zip you "
             "trust with: duel train export-policy ZIP TASK"
         )
-    return load_checkpoint(path, schema, network)
+    return load_checkpoint(path, schema or PolicyCheckpoint, network)
 
 
 def check_policy_file(path: str | Path) -> PolicyCheckpoint:
@@ -156,27 +153,6 @@ def check_policy_file(path: str | Path) -> PolicyCheckpoint:
 
 def widths_problem(name: str, widths) -> str | None:
     """Why ``widths`` are no hidden layers (1 to 8 widths of 1 to 4096), or None."""
-    if (
-        not isinstance(widths, list)
-        or not 1 <= len(widths) <= 8
-        or not all(type(w) is int and 1 <= w <= 4096 for w in widths)
-    ):
-        return f"{name} is not 1 to 8 widths of 1 to 4096"
-    return None
-
-
-__all__ = [
-    "OBSERVATION_SIZES",
-    "POLICY_FILES",
-    "UPGRADE",
-    "OptionActor",
-    "PPOCheckpoint",
-    "PolicyCheckpoint",
-    "check_policy_file",
-    "export_policy",
-    "kind_of",
-    "load_policy_file",
-    "network",
-    "policy_path",
-    "widths_problem",
-]
+    if isinstance(widths, list) and 1 <= len(widths) <= 8 and all(type(w) is int and 1 <= w <= 4096 for w in widths):
+        return None
+    return f"{name} is not 1 to 8 widths of 1 to 4096"

@@ -18,13 +18,14 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from duel_agents.options import OBS_SIZE, load_prior, option_observation, side_index, with_prior
+from duel_agents.options import OBS_SIZE
+from duel_agents.policies import option_agent
 from duel_agents.policies.features import OptionFeatures
-from duel_agents.policies.policy_file import PolicyCheckpoint, PPOCheckpoint, kind_of, load_policy_file, policy_path
+from duel_agents.policies.policy_file import PolicyCheckpoint, PPOCheckpoint, load_policy_file, policy_fields
 from duel_agents.torch_threads import torch
 from torch import nn
 
-from duel.io.checkpoint import files, write_checkpoint
+from duel.io.checkpoint import write_checkpoint
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "PPO"
 
@@ -84,14 +85,7 @@ def save_policy(net: PPONet, path: str | Path, prior: str | None, about: dict | 
     (an option, or the whole game: FLAT, or game as ``--task`` says it); ``about``: what the trainer notes in its
     provenance."""
     task = "FLAT" if task == "game" else task
-    fields = {
-        "kind": kind_of(task),
-        "network": "ppo",
-        "task": task,
-        "features": "heading",
-        "prior": prior,
-        "sizes": {"observation": OBS_SIZE, "action": 3, "hidden": list(net.hidden)},
-    }
+    fields = policy_fields("ppo", task, "heading", prior, OBS_SIZE, list(net.hidden))
     return write_checkpoint(path, PolicyCheckpoint, fields, net.state_dict(), about)
 
 
@@ -101,27 +95,11 @@ def load_policy(path: str | Path) -> tuple[PPONet, dict]:
     return net, meta.model_dump()
 
 
-class FlatPPO:
+class FlatPPO(option_agent.PolicyAgent):
     """One PPO policy for the whole game, trained on the batch core against scripted and pursuit over wide starts."""
 
     def __init__(self, checkpoint: str | None = None):
-        self.checkpoint = str(checkpoint or CHECKPOINT)
+        checkpoint = str(checkpoint or CHECKPOINT)
         # Read afresh (a few ms), not cached: a training's evaluations must fly its latest weights.
-        self.net, meta = load_policy_file(self.checkpoint, PPOCheckpoint)
-        self.files = files(policy_path(self.checkpoint), meta)
-        self.prior = load_prior(meta.prior)
-        self.side = 0
-
-    def reset(self, side, seed):
-        self.side = side_index(side)
-
-    def act(self, obs, info):
-        return self.act_batch(np.asarray(obs)[None], info)[0]
-
-    def act_batch(self, obs, info):
-        with torch.no_grad():
-            own = self.net.play(torch.as_tensor(option_observation(np.asarray(obs), info, self.side))).numpy()
-        return with_prior(self.prior, obs, info, own.astype(np.float64))
-
-
-__all__ = ["FlatPPO", "PPONet", "load_policy", "save_policy"]
+        super().__init__(checkpoint, option_agent.load_policy.__wrapped__(checkpoint, PPOCheckpoint))
+        self.prior = self.policy.prior

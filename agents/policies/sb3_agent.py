@@ -7,24 +7,18 @@ like any agent. The algorithm is read from the zip (PPO, A2C, SAC, TD3, DDPG;
 one trained on raw observations the bounded one, and the plug-in feeds it the
 same. A model made for another observation or action shape is refused in one line.
 
-The zip is read as data, never unpickled. SB3's own ``load`` unpickles the
-objects a zip stores as ``":serialized:"`` (the policy class, the spaces, the
-schedules), so a crafted zip would run code on it; this plug-in reads only the
-plain JSON of ``data`` (the policy class's module and name, the spaces' shape,
-bounds and dtype, the policy's settings) and the weights ``policy.pth`` with
-weights-only (:func:`duel.io.read.tensors`), and builds the policy itself: the
-``MlpPolicy`` of the five algorithms on a flat extractor. Settings that SB3
-pickles (A2C's optimizer, an ``activation_fn``) are decoded only when they are
-plain values and names from a closed list (:func:`plain_pickle`); anything else,
-a custom policy or extractor included, is refused in one line. Every size is
-checked before it is read: the zip (read once, through :mod:`duel.io.read`, and
-only those bytes used), its entries, from the zip's directory (a zip64 archive,
-whose directory another record sizes, is refused: no model under
-:data:`ZIP_LIMIT` is one), and the weights against the policy they must fit; and
-an entry is inflated no further than its declared size, so a header that
-understates it costs nothing. The ``data`` JSON and the VecNormalize statistics
-are bounded in size and nesting, and every field used is typed and bounded by a
-schema before it is.
+The zip is read as data, never unpickled: SB3's own ``load`` unpickles what a zip stores as
+``":serialized:"`` (the policy class, the spaces, the schedules), so a crafted zip would run code. This plug-in
+reads only the plain JSON of ``data`` (the policy class's module and name, the spaces' shape, bounds and dtype,
+the policy's settings) and the weights ``policy.pth`` as data (:func:`duel.io.read.tensors`), and builds the
+``MlpPolicy`` of the five algorithms on a flat extractor itself. Settings that SB3 pickles (A2C's optimizer, an
+``activation_fn``) are decoded only when they are plain values and names from a closed list
+(:func:`plain_pickle`); anything else, a custom policy or extractor included, is refused in one line. Every size
+is checked before it is read: the zip (read once, through :mod:`duel.io.read`), its entries, from the zip's
+directory (a zip64 archive, whose directory another record sizes, is refused: no model under :data:`ZIP_LIMIT` is
+one), and the weights against the policy they must fit; an entry is inflated no further than its declared size,
+so a header that understates it costs nothing. The ``data`` JSON and the VecNormalize statistics are bounded in
+size and nesting, and every field used is typed and bounded by a schema before it is.
 """
 
 from __future__ import annotations
@@ -86,11 +80,7 @@ class SB3Agent:
                     f"sb3: {source}: made for observations {observation.shape} and actions "
                     f"{action.shape}; duel/Duel-v0 gives (13,) and (3,)"
                 )
-            if (
-                not np.isfinite(action.low).all()
-                or not np.isfinite(action.high).all()
-                or not (action.low < action.high).all()
-            ):
+            if not (np.isfinite([action.low, action.high]).all() and (action.low < action.high).all()):
                 raise PluginError(f"sb3: {source}: action_space bounds are not finite intervals")
             kwargs = _policy_kwargs(source, data, policy_class)
             self.policy = _build(source, archive, policy_class, observation, action, kwargs)
@@ -223,39 +213,39 @@ def _open(path: Path, raw: bytes) -> zipfile.ZipFile:
     return archive
 
 
-def _inflated(path: Path, archive: zipfile.ZipFile, entry: zipfile.ZipInfo) -> bytes:
-    """``entry``'s contents, whose declared size its caller has bounded, inflated no further than that size
-    and a byte: ``archive.read`` would inflate all the entry holds before cutting it to the size its header
-    declares, which a crafted zip understates. Contents of another size or checksum are refused."""
+_MISSING = {
+    "data": "not a Stable-Baselines3 model (.zip): no data entry",
+    "policy.pth": "no policy.pth (the policy's weights) in the zip",
+}
+
+
+def _entry(path: Path, archive: zipfile.ZipFile, name: str, limit: int, whose: str) -> bytes:
+    """The entry ``name``, its declared size checked against ``limit`` before it is inflated, and inflated no
+    further than that size and a byte: ``archive.read`` would inflate all the entry holds before cutting it to
+    the size its header declares, which a crafted zip understates. Contents of another size or checksum are
+    refused."""
+    try:
+        entry = archive.getinfo(name)
+    except KeyError:
+        raise _refuse(path, _MISSING[name]) from None
+    if entry.file_size > limit:
+        raise _refuse(
+            path, f"its {name} entry inflates to {entry.file_size} bytes, more than {whose} (at most {limit})"
+        )
     try:
         with archive.open(entry) as stream:
             content = stream.read(entry.file_size + 1)  # each inflation asks for no more (4 KiB at least)
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, NotImplementedError, ValueError) as err:
         raise _refuse(
             path,
-            f"its entry {entry.filename!r} does not inflate to the {entry.file_size} bytes its "
-            f"header declares ({type(err).__name__})",
+            f"its entry {name!r} does not inflate to the {entry.file_size} bytes its header declares "
+            f"({type(err).__name__})",
         ) from None
     if len(content) != entry.file_size:
         raise _refuse(
-            path,
-            f"its entry {entry.filename!r} inflates to {len(content)} bytes, not the "
-            f"{entry.file_size} its header declares",
+            path, f"its entry {name!r} inflates to {len(content)} bytes, not the {entry.file_size} its header declares"
         )
     return content
-
-
-def _entry(path: Path, archive: zipfile.ZipFile, name: str, limit: int, missing: str, whose: str) -> bytes:
-    """The entry ``name``, its declared size checked against ``limit`` before it is inflated."""
-    try:
-        entry = archive.getinfo(name)
-    except KeyError:
-        raise _refuse(path, missing) from None
-    if entry.file_size > limit:
-        raise _refuse(
-            path, f"its {name} entry inflates to {entry.file_size} bytes, more than {whose} (at most {limit})"
-        )
-    return _inflated(path, archive, entry)
 
 
 class _Plain(BaseModel):
@@ -297,14 +287,7 @@ class _Data(_Plain):
 def _read_data(path: Path, archive: zipfile.ZipFile) -> _Data:
     """The JSON ``data`` entry, bounded (from its declared size, then its nesting) before it is parsed, and its
     fields typed before any is used."""
-    content = _entry(
-        path,
-        archive,
-        "data",
-        SB3_DATA.max_bytes,
-        "not a Stable-Baselines3 model (.zip): no data entry",
-        "an SB3 model's",
-    )
+    content = _entry(path, archive, "data", SB3_DATA.max_bytes, "an SB3 model's")
     data = parse_json(content, f"sb3: {path}: its data entry", SB3_DATA)
     try:
         return _Data.model_validate(data)
@@ -362,41 +345,13 @@ class Name(NamedTuple):
 
 
 _PLAIN = {
-    "PROTO",
-    "FRAME",
-    "STOP",
-    "MARK",
-    "EMPTY_DICT",
-    "EMPTY_LIST",
-    "EMPTY_TUPLE",
-    "NONE",
-    "NEWTRUE",
-    "NEWFALSE",
-    "SHORT_BINUNICODE",
-    "BINUNICODE",
-    "BINUNICODE8",
-    "BININT",
-    "BININT1",
-    "BININT2",
-    "LONG1",
-    "BINFLOAT",
-    "MEMOIZE",
-    "BINPUT",
-    "LONG_BINPUT",
-    "BINGET",
-    "LONG_BINGET",
-    "APPEND",
-    "APPENDS",
-    "SETITEM",
-    "SETITEMS",
-    "TUPLE",
-    "TUPLE1",
-    "TUPLE2",
-    "TUPLE3",
-    "STACK_GLOBAL",
+    *("PROTO", "FRAME", "STOP", "MARK", "MEMOIZE", "BINPUT", "LONG_BINPUT", "BINGET", "LONG_BINGET"),
+    *("EMPTY_DICT", "EMPTY_LIST", "EMPTY_TUPLE", "APPEND", "APPENDS", "SETITEM", "SETITEMS"),
+    *("TUPLE", "TUPLE1", "TUPLE2", "TUPLE3", "STACK_GLOBAL"),
+    *("NONE", "NEWTRUE", "NEWFALSE", "SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8"),
+    *("BININT", "BININT1", "BININT2", "LONG1", "BINFLOAT"),
 }
-
-
+"""The opcodes :func:`plain_pickle` decodes: none of them calls, builds or imports anything."""
 PICKLE_DEPTH = 16
 """Containers a pickled setting may nest (SB3's nest 3 deep): a deeper one would recurse in C once it is
 hashed, compared or shown, past any stack."""
@@ -453,22 +408,19 @@ class _Decoder:
             self.memo[len(self.memo) if code == "MEMOIZE" else arg] = stack[-1]
         elif code in ("BINGET", "LONG_BINGET"):
             stack.append(self.memo[arg])
-        elif code == "APPEND":
-            value = stack.pop()
-            self.fill(_of(stack[-1], list), [value]).append(value)
-        elif code == "APPENDS":
-            items = self.taken(self.marks.pop())
+        elif code in ("APPEND", "APPENDS"):
+            items = [stack.pop()] if code == "APPEND" else self.taken(self.marks.pop())
             self.fill(_of(stack[-1], list), items).extend(items)
         elif code == "SETITEM":
             value, key = stack.pop(), stack.pop()
             self.fill(_of(stack[-1], dict), _keyed([key, value])[1:])[key] = value
         elif code == "SETITEMS":
             items = _keyed(self.taken(self.marks.pop()))
-            target = self.fill(_of(stack[-1], dict), items[1::2])
-            for key, value in zip(items[::2], items[1::2], strict=True):
-                target[key] = value
+            self.fill(_of(stack[-1], dict), items[1::2]).update(zip(items[::2], items[1::2], strict=True))
         elif code in ("TUPLE", "TUPLE1", "TUPLE2", "TUPLE3"):
-            self.tupled(self.taken(self.marks.pop() if code == "TUPLE" else len(stack) - int(code[-1])))
+            items = self.taken(self.marks.pop() if code == "TUPLE" else len(stack) - int(code[-1]))
+            deepest = self.holding(items)
+            stack.append(self.made(tuple(items), deepest))
         elif code == "STACK_GLOBAL":
             name, module = stack.pop(), stack.pop()
             if not isinstance(module, str) or not isinstance(name, str):
@@ -485,11 +437,13 @@ class _Decoder:
         del self.stack[start:]
         return items
 
-    def nesting(self, items) -> int:
-        """How deep a container of ``items`` would nest, refused past the cap before it is built."""
+    def holding(self, items) -> int:
+        """How deep a container of ``items`` would nest, refused past the cap before it is built; once it is
+        not, ``items`` are placed in it."""
         deepest = 1 + max((self.depths.get(id(item), 0) for item in items), default=0)
         if deepest > PICKLE_DEPTH:
             raise ValueError(f"containers nested more than {PICKLE_DEPTH} deep")
+        self.placed.update(id(item) for item in items if id(item) in self.depths)
         return deepest
 
     def made(self, container, deepest: int):
@@ -501,14 +455,8 @@ class _Decoder:
         """``target`` (a list or dict on the stack) about to take ``items`` (its values)."""
         if id(target) in self.placed or any(item is target for item in items):
             raise ValueError("a container filled once placed, or inside itself")
-        self.depths[id(target)] = max(self.depths[id(target)], self.nesting(items))
-        self.placed.update(id(item) for item in items if id(item) in self.depths)
+        self.depths[id(target)] = max(self.depths[id(target)], self.holding(items))
         return target
-
-    def tupled(self, items: list) -> None:
-        deepest = self.nesting(items)
-        self.placed.update(id(item) for item in items if id(item) in self.depths)
-        self.stack.append(self.made(tuple(items), deepest))
 
 
 def _keyed(pairs: list) -> list:
@@ -530,12 +478,6 @@ def _activations() -> dict[Name, type]:
         Name("torch.nn.modules.activation", cls.__name__): cls
         for cls in (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus, nn.Mish)
     }
-
-
-def _flatten() -> type:
-    from stable_baselines3.common.torch_layers import FlattenExtractor
-
-    return FlattenExtractor
 
 
 _FLAGS = (
@@ -585,7 +527,7 @@ def _policy_kwargs(path: Path, data: _Data, policy_class: type) -> dict:
             value = _activations()[value] if ok else value
         elif key == "features_extractor_class":
             ok = value == _FLATTEN
-            value = _flatten() if ok else value
+            value = getattr(importlib.import_module(value.module), value.name) if ok else value
         elif key == "features_extractor_kwargs":
             ok = value in (None, {})
         else:
@@ -595,15 +537,8 @@ def _policy_kwargs(path: Path, data: _Data, policy_class: type) -> dict:
         kwargs[key] = value
     if "use_sde" not in kwargs and data.use_sde is not None and policy_class.__name__ == "ActorCriticPolicy":
         kwargs["use_sde"] = data.use_sde  # the on-policy algorithms hand it to the policy themselves
-    arch = kwargs.get(
-        "net_arch",
-        [64, 64]
-        if policy_class.__name__ == "ActorCriticPolicy"
-        else [400, 300]
-        if policy_class.__name__ == "TD3Policy"
-        else [256, 256],
-    )
-    parameters = _parameters(arch) * (2 + 2 * kwargs.get("n_critics", 2))
+    default = {"ActorCriticPolicy": [64, 64], "TD3Policy": [400, 300]}.get(policy_class.__name__, [256, 256])
+    parameters = _parameters(kwargs.get("net_arch", default)) * (2 + 2 * kwargs.get("n_critics", 2))
     if parameters > PARAMETERS_LIMIT:
         raise _refuse(
             path,
@@ -633,15 +568,10 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
     # torch loads only once a model's file has passed its checks: a bad file is refused without it.
     import gymnasium as gym
 
-    spaces = (
-        gym.spaces.Box(
-            observation.low.astype(observation.dtype),
-            observation.high.astype(observation.dtype),
-            observation.shape,
-            observation.dtype,
-        ),
-        gym.spaces.Box(action.low.astype(action.dtype), action.high.astype(action.dtype), action.shape, action.dtype),
-    )
+    spaces = [
+        gym.spaces.Box(box.low.astype(box.dtype), box.high.astype(box.dtype), box.shape, box.dtype)
+        for box in (observation, action)
+    ]
     try:
         policy = policy_class(*spaces, lambda _: 0.0, **kwargs)
     except (TypeError, ValueError, AssertionError) as err:
@@ -650,16 +580,7 @@ def _build(path: Path, archive: zipfile.ZipFile, policy_class: type, observation
         ) from None
     expected = tensors_of(policy.state_dict())
     limit = weights_limit(expected)
-    raw = io.BytesIO(
-        _entry(
-            path,
-            archive,
-            "policy.pth",
-            limit,
-            "no policy.pth (the policy's weights) in the zip",
-            "its policy's weights take",
-        )
-    )
+    raw = io.BytesIO(_entry(path, archive, "policy.pth", limit, "its policy's weights take"))
     problem = torch_zip_problem(raw, limit)
     try:
         if problem:

@@ -192,27 +192,20 @@ class SelectorCheckpoint(Checkpoint):
         return self
 
 
-class GreedyChooser:
-    """Play: the option with the highest output (the selector's most probable, or the highest Q-value)."""
+class OptionChooser:
+    """Play: the option with the highest output (the selector's most probable, or the highest Q-value); or, to play
+    as trained (``sample``), each new option drawn from the selector's softmax, from a generator seeded at reset."""
 
-    def __init__(self, net: SelectorNet):
+    def __init__(self, net: SelectorNet, sample: bool = False):
         self.net = net
+        self.rng = np.random.default_rng() if sample else None
 
     def __call__(self, seen: np.ndarray, info: dict) -> np.ndarray:
         with torch.no_grad():
-            return self.net(torch.as_tensor(seen)).argmax(dim=-1).numpy()
-
-
-class SamplingChooser:
-    """Play as trained: each new option drawn from the selector's softmax, from a generator seeded at reset."""
-
-    def __init__(self, net: SelectorNet, seed=None):
-        self.net = net
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, seen: np.ndarray, info: dict) -> np.ndarray:
-        with torch.no_grad():
-            probs = torch.softmax(self.net(torch.as_tensor(seen)), dim=-1).double().numpy()
+            outputs = self.net(torch.as_tensor(seen))
+            if self.rng is None:
+                return outputs.argmax(dim=-1).numpy()
+            probs = torch.softmax(outputs, dim=-1).double().numpy()
         drawn = self.rng.random(len(probs))
         return np.minimum((probs.cumsum(axis=1) < drawn[:, None]).sum(axis=1), probs.shape[1] - 1)
 
@@ -233,14 +226,13 @@ class PGOption(Hierarchy):
         self.play = play
         if self.play not in PLAY_MODES:
             raise PluginError(f"pg_option: play={self.play!r}; choose {' or '.join(PLAY_MODES)}")
-        chooser = SamplingChooser(net) if self.play == "sample" else GreedyChooser(net)
-        super().__init__(chooser, dict(zip(option_names(len(paths)), paths)))
+        super().__init__(OptionChooser(net, self.play == "sample"), dict(zip(option_names(len(paths)), paths)))
         self.files += selector_files(checkpoint or DEFAULT_SELECTOR)
         self.selector = net
 
     def reset(self, side, seed) -> None:
         super().reset(side, seed)
-        if isinstance(self.choose, SamplingChooser):
+        if self.choose.rng is not None:
             self.choose.rng = np.random.default_rng(seed)
 
 
@@ -259,6 +251,6 @@ class EGreedyOption(Hierarchy):
 
     def __init__(self, checkpoint: str | None = None):
         net, paths = load_selector(checkpoint or DEFAULT_EGREEDY, kind="q_values")
-        super().__init__(GreedyChooser(net), dict(zip(option_names(len(paths)), paths)))
+        super().__init__(OptionChooser(net), dict(zip(option_names(len(paths)), paths)))
         self.files += selector_files(checkpoint or DEFAULT_EGREEDY)
         self.q_values = net

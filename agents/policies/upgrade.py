@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from duel_agents.options import NAMES, OBS_SIZE
-from duel_agents.policies.policy_file import PolicyCheckpoint, kind_of, network
+from duel_agents.policies.policy_file import PolicyCheckpoint, network, policy_fields
 from duel_agents.policies.selector import NETWORKS, SelectorCheckpoint, _net
 
 from duel.errors import DuelError
@@ -107,19 +107,14 @@ def _converted(path: Path, data: dict, before: dict) -> tuple[dict, type, object
     else:
         sac = form == "duel-option-policy"
         task = data["task"] if sac else _ppo_task(path)
-        fields = {
-            "kind": kind_of(task),
-            "network": "sac_actor" if sac else "ppo",
-            "task": task,
-            "features": data["state"] if sac else "heading",
-            "prior": data["prior"],
-            "sizes": {
-                "observation": data["observation_size"] if sac else OBS_SIZE,
-                "action": 3,
-                "hidden": data["net_arch"] if sac else data["hidden"],
-            },
-            "weights": data["weights"],
-        }
+        fields = policy_fields(
+            "sac_actor" if sac else "ppo",
+            task,
+            data["state"] if sac else "heading",
+            data["prior"],
+            data["observation_size"] if sac else OBS_SIZE,
+            data["net_arch"] if sac else data["hidden"],
+        ) | {"weights": data["weights"]}
         schema, build = PolicyCheckpoint, network
     notes = {key: value for key, value in data.items() if key not in OLD[form]}
     return {"format": FORMAT, "version": 1, **fields, "provenance": {"record": PROVENANCE, **notes}}, schema, build
@@ -137,6 +132,3 @@ def command(args) -> int:
     """``duel train upgrade-checkpoint``: one JSON line, the descriptions rewritten."""
     print(json.dumps({"rewritten": [str(path) for path in upgrade(args.paths)]}))
     return 0
-
-
-__all__ = ["command", "upgrade"]

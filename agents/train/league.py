@@ -34,16 +34,16 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from duel_agents.policies.hierarchy import take_info
-from duel_agents.train.config import LEAGUE
-from duel_agents.train.config import TrainConfig as LeagueSettings  # every trainer's config holds them
-from duel_agents.train.loop import Count, Fraction, Text
+from duel_agents.train.config import LEAGUE, TrainConfig
+from duel_agents.train.loop import Count, Fraction, Text, at_least
+from duel_agents.train.opponents import fixed_opponents
 from pydantic import BaseModel, ConfigDict, Field
 
 from duel import bounds
 from duel.arena.evaluate import evaluate
 from duel.arena.pool import Game, play_local, play_ray
 from duel.arena.standings import points
+from duel.envs.batch import rows_info
 from duel.errors import DuelError
 from duel.io import read
 from duel.io.files import write_json
@@ -55,6 +55,8 @@ WINDOW = 256
 """Games over which a member's recent score is averaged (an exponential average of this reach)."""
 BACKENDS = ("batch", "local", "ray")
 STATE = "league.json"
+PAYOFF_SEED = 30_000
+"""The league's payoff table's games: neither training's starts nor the evaluations' (10,000)."""
 TIME_LIMIT_S = 1.0
 """A side's time per decision in the payoff table's refereed games, as in a tournament."""
 SNAPSHOT_FOLDER = re.compile(r"[0-9]{1,20}")
@@ -91,14 +93,13 @@ class LeagueState(BaseModel):
     payoff: Annotated[list[PayoffTable], Many] = []
 
 
-def check_settings(config: LeagueSettings) -> None:
+def check_settings(config: TrainConfig) -> None:
     """One line naming the first league setting that cannot run."""
     check_weighting(config.league_pfsp)
     if config.league_backend not in BACKENDS:
         raise DuelError(f"--league-backend {config.league_backend!r}: choose {', '.join(BACKENDS)}")
-    for name, low in (("league_snapshot_every", 0), ("league_snapshots", 1), ("league_payoff_games", 1)):
-        if getattr(config, name) < low:
-            raise DuelError(f"--{name.replace('_', '-')} {getattr(config, name)}: must be {low} or more")
+    at_least(config, 0, "league_snapshot_every")
+    at_least(config, 1, "league_snapshots", "league_payoff_games")
     bounds.workers(config.league_workers, "--league-workers")
     if not config.league_members.strip(", "):
         raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
@@ -152,20 +153,17 @@ class Pool:
             self.score[m] = mine.mean() if fresh else (1.0 - reach) * self.score[m] + reach * mine.mean()
             self.games[m] += mine.size
 
-    def add_snapshot(self, spec: str, folder: str) -> str | None:
-        """Put a snapshot of the learner (flown by ``spec``, saved in ``OUT/league/<folder>``) into the pool;
-        returns the snapshot it replaces, if any."""
+    def add_snapshot(self, spec: str, folder: str) -> None:
+        """Put a snapshot of the learner (flown by ``spec``, saved in ``OUT/league/<folder>``) into the pool, in
+        place of the oldest in play where the pool is full."""
         self.folder_of[spec] = folder
         self.snapshots.append(spec)
         self.members.append(spec)
-        start = self.score[: self.fixed].mean() if self.fixed else 0.5  # a new self: as hard as the fixed, at first
+        start = self.score[: self.fixed].mean()  # a new self: as hard as the fixed, at first
         self.score, self.games = np.append(self.score, start), np.append(self.games, 0.0)
-        if len(self.members) - self.fixed <= self.keep:
-            return None
-        gone = self.fixed  # the oldest snapshot in play
-        dropped = self.members.pop(gone)
-        self.score, self.games = np.delete(self.score, gone), np.delete(self.games, gone)
-        return dropped
+        if len(self.members) - self.fixed > self.keep:
+            del self.members[self.fixed]
+            self.score, self.games = np.delete(self.score, self.fixed), np.delete(self.games, self.fixed)
 
     def as_dict(self) -> dict:
         return {
@@ -204,12 +202,12 @@ class Pool:
         if not all(isinstance(n, str) and SNAPSHOT_FOLDER.fullmatch(n) for n in [*names, *taken]):
             raise DuelError(f"{where}: a snapshot there is not a folder of OUT/league")
         folders = {n: flown(where.parent / "league" / n) for n in taken}
-        for name in names:
+        specs = [folders.get(n) or flown(where.parent / "league" / n) for n in names]
+        for spec in specs:
             try:
-                BatchPlayer(folders.get(name) or flown(where.parent / "league" / name), "blue", 1)
+                BatchPlayer(spec, "blue", 1)
             except DuelError as err:
                 raise DuelError(f"{where}: its snapshot does not load as the learner's kind: {err}") from None
-        specs = [folders.get(n) or flown(where.parent / "league" / n) for n in names]
         self.members, self.score, self.games = self.members[: self.fixed] + specs, score, games
         self.snapshots = [folders[n] for n in taken]
         self.folder_of = {spec: name for name, spec in zip([*taken, *names], [*self.snapshots, *specs])}
@@ -275,7 +273,7 @@ class LeagueOpponents:
                 flown = games >= 0
                 if flown.any():
                     rows = np.where(flown, games, games[flown][0])
-                    actions[games[flown]] = player.act(obs[rows], take_info(info, rows))[flown]
+                    actions[games[flown]] = player.act(obs[rows], rows_info(info, rows))[flown]
         return actions
 
 
@@ -310,21 +308,66 @@ def payoff(
     return table
 
 
-def report(run, pool: Pool, learner: str, scenes: list[str], config: LeagueSettings, seed: int, count: int) -> None:
-    """The learner (a plug-in spec) against every member of the pool now: the payoff table, with each member's
-    draw probability and recent score, to TensorBoard (``league/<member>/...`` at ``count``) and ``league.json``."""
-    members = list(pool.members)
-    table = payoff(
-        learner, members, scenes, config.league_payoff_games, seed, config.league_backend, config.league_workers
-    )
-    for member, probability, recent in zip(members, pool.probabilities(), pool.score):
-        name = tag(member)
-        run.writer.add_scalar(f"league/{name}/probability", probability, count)
-        run.writer.add_scalar(f"league/{name}/recent_score", recent, count)
-        for scene, colours in table[member].items():
-            for colour, value in colours.items():
-                run.writer.add_scalar(f"league/{name}/{scene}/{colour}", value, count)
-    write_state(run.out, pool, table, count)
+class League:
+    """A trainer's league: the pool (a resumed run's read back from ``OUT/league.json``), a snapshot of the
+    learner put into it every ``league_snapshot_every`` counts (env steps or episodes), and the payoff table at
+    each evaluation. ``plugin`` flies a snapshot's folder; ``save`` writes the learner into one; ``count``: the
+    run's count now (its draws are seeded from the run's seed plus it, so that a resumed run draws afresh)."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        out: Path,
+        plugin: str,
+        save: Callable[[Path], None],
+        count: int,
+        resume: bool,
+        digits: int = 12,
+    ):
+        self.config, self.out, self.plugin, self.save, self.last, self.digits = config, out, plugin, save, count, digits
+        self.pool = Pool(fixed_opponents(config), config.league_pfsp, config.league_snapshots, config.seed + count)
+        saved = read_state(out) if resume else None
+        if saved is not None:
+            self.pool.load(saved, out / STATE, self.flown)
+
+    @classmethod
+    def of(cls, config: TrainConfig, *args, **kwargs) -> League | None:
+        """The run's league, or None where it plays ``--opponent``'s plug-ins."""
+        return cls(config, *args, **kwargs) if config.opponent == LEAGUE else None
+
+    def flown(self, folder: Path) -> str:
+        return flown_by(self.plugin, folder)
+
+    def players(self, side: str, k: int) -> LeagueOpponents:
+        return LeagueOpponents(self.pool, side, k)
+
+    def snapshot(self, count: int) -> None:
+        """A snapshot of the learner into the pool, if one is due at ``count``."""
+        every = self.config.league_snapshot_every
+        if every and count // every > self.last // every:
+            self.last = count
+            folder = self.out / "league" / f"{count:0{self.digits}d}"
+            folder.mkdir(parents=True, exist_ok=True)
+            self.save(folder)
+            self.pool.add_snapshot(self.flown(folder), folder.name)
+            write_state(self.out, self.pool, None, count)
+
+    def report(self, run, learner: Path, scenes: list[str], count: int) -> None:
+        """The learner saved in ``learner`` against every member of the pool now: the payoff table, with each
+        member's draw probability and recent score, to TensorBoard (``league/<member>/...`` at ``count``) and
+        ``league.json``."""
+        me, members, config = self.flown(learner), list(self.pool.members), self.config
+        table = payoff(
+            me, members, scenes, config.league_payoff_games, PAYOFF_SEED, config.league_backend, config.league_workers
+        )
+        for member, probability, recent in zip(members, self.pool.probabilities(), self.pool.score):
+            name = tag(member)
+            run.writer.add_scalar(f"league/{name}/probability", probability, count)
+            run.writer.add_scalar(f"league/{name}/recent_score", recent, count)
+            for scene, colours in table[member].items():
+                for colour, value in colours.items():
+                    run.writer.add_scalar(f"league/{name}/{scene}/{colour}", value, count)
+        write_state(run.out, self.pool, table, count)
 
 
 def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:
@@ -344,20 +387,3 @@ def read_state(out: Path) -> dict | None:
     if not path.exists():
         return None
     return read.read_model(path, LeagueState, read.LEAGUE).model_dump(exclude_unset=True)
-
-
-__all__ = [
-    "BACKENDS",
-    "LEAGUE",
-    "WEIGHTINGS",
-    "LeagueOpponents",
-    "LeagueSettings",
-    "LeagueState",
-    "Pool",
-    "check_settings",
-    "flown_by",
-    "payoff",
-    "read_state",
-    "report",
-    "write_state",
-]
