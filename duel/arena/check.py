@@ -1,25 +1,21 @@
 """``duel check AGENT``: a few games against each shipped opponent, and what would go wrong in a tournament.
 
-Before a plug-in is entered anywhere, this plays it as red and as blue against
-``hold``, ``random``, ``scripted``, ``pursuit`` and ``evade`` (two seeds each, on
-the training scenario) and reports, one line per problem:
+Before a plug-in is entered anywhere, this plays it as red and as blue against ``hold``, ``random``, ``scripted``,
+``pursuit`` and ``evade`` (two seeds each, on the training scenario) and reports, one line per problem:
 
 - **shape**: ``act`` must return three numbers; ``act_batch`` (if any) (k, 3);
-- **range**: each number should lie in [-1, 1] (the core clips what lies outside:
-  an agent that returns ±5 flies as ±1, which usually means a scaling bug);
-- **speed**: each decision against the tournaments' 1-second limit (the slowest
-  seen, and the median);
+- **range**: each number should lie in [-1, 1] (the core clips what lies outside: an agent that returns ±5 flies as
+  ±1, which usually means a scaling bug);
+- **speed**: each decision against the tournaments' 1-second limit (the slowest seen, and the median);
 - **determinism**: the same seed must play the same game, bit for bit;
-- **batch**: where it has ``act_batch``, the batched games must be the games
-  ``act`` plays one by one.
+- **batch**: where it has ``act_batch``, the batched games must be the games ``act`` plays one by one.
 
-It also says how each game ended, so a newcomer sees at once how beatable the
-agent is. Exit 0 when nothing is wrong, 1 when something is, 2 when the agent
-cannot be loaded.
+It also says how each game ended, so a newcomer sees at once how beatable the agent is. Exit 0 when nothing is
+wrong, 1 when something is, 2 when the agent cannot be loaded.
 
-The agent is played as a tournament plays it, in a worker process under a
-referee: anything it raises, a decision past the time limit, or a hang deaf to
-the alarm (its worker killed) is a **fault**, one line, and the check stops there.
+The agent is played as a tournament plays it, in a worker process under a referee: anything it raises, a decision
+past the time limit, or a hang deaf to the alarm (its worker killed) is a **fault**, one line, and the check stops
+there.
 """
 
 from __future__ import annotations
@@ -31,7 +27,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from duel.actions import ACTION_SIZE, first_not_finite
-from duel.arena.play import Forfeit, Referee, Watch
+from duel.arena.evaluate import seeded_starts
+from duel.arena.play import Forfeit, Referee, Watch, other_side
 from duel.arena.pool import WorkerLost, call_watched
 from duel.envs.batch import BatchEnv
 from duel.envs.env import DuelEnv
@@ -67,7 +64,7 @@ class Report:
 def _play(spec, opponent: str, side: str, seed: int, max_steps: int, report: Report | None, referee: Referee) -> tuple:
     """One game; returns (outcome, steps, the states of every step). Checks every action when ``report``."""
     env = DuelEnv("training", max_steps=max_steps)
-    other = SIDES[1 - SIDES.index(side)]
+    other = other_side(side)
     me, them = referee.build(spec, side), Player(opponent, other)
     referee.reset(me, agent_seed(seed, side))
     them.reset(agent_seed(seed, other))
@@ -153,15 +150,9 @@ def _games(spec: str, games: int, max_steps: int, report: Report, referee: Refer
                 outcome, steps, _ = _play(spec, opponent, side, seed, max_steps, report, referee)
                 if outcome is None:
                     return
+                won = Outcome[outcome.upper()].winner == side
                 report.games.append(
-                    {
-                        "opponent": opponent,
-                        "side": side,
-                        "seed": seed,
-                        "outcome": outcome,
-                        "steps": steps,
-                        "won": outcome is not None and _winner(outcome) == side,
-                    }
+                    dict(opponent=opponent, side=side, seed=seed, outcome=outcome, steps=steps, won=won)
                 )
     again = _play(spec, "scripted", "red", seeds[0], max_steps, None, referee)[2]
     first = _play(spec, "scripted", "red", seeds[0], max_steps, None, referee)[2]
@@ -183,18 +174,13 @@ def _games(spec: str, games: int, max_steps: int, report: Report, referee: Refer
     _check_batch(spec, seeds, max_steps, report, referee)
 
 
-def _winner(outcome: str) -> str | None:
-
-    return Outcome[outcome.upper()].winner
-
-
 def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report, referee: Referee) -> None:
     """The first steps of games played batched must be the games played one by one."""
     who = f"{spec} (red)"
     if not referee.call("red", who, "loading", lambda: BatchPlayer(spec, "red", 1).batched):
         return
     steps = min(100, max_steps)
-    env = BatchEnv(len(seeds), "training", max_steps=max_steps, starts=_starts(seeds))
+    env = BatchEnv(len(seeds), "training", max_steps=max_steps, starts=seeded_starts(load_scenario("training"), seeds))
     mine = referee.call("red", who, "loading", BatchPlayer, spec, "red", len(seeds))
     theirs = BatchPlayer("scripted", "blue", len(seeds))
     obs, info = env.reset()
@@ -226,18 +212,6 @@ def _check_batch(spec: str, seeds: list[int], max_steps: int, report: Report, re
                 "one instance would play"
             )
             return
-
-
-def _starts(seeds: list[int]):
-
-    sampler = load_scenario("training").starts()
-    queue = [sampler.sample(np.random.default_rng(seed), 1)[0] for seed in seeds]
-
-    def starts(_rng, k: int) -> np.ndarray:
-        taken, queue[:] = queue[:k], queue[k:]
-        return np.array(taken + [sampler.nominal] * (k - len(taken)))
-
-    return starts
 
 
 def text(report: Report) -> str:

@@ -55,31 +55,41 @@ def play_many(
         return
     games = [Game(str(red), str(blue), scenario, seed) for seed in seeds]
     name = load_scenario(scenario).name
+    index_of: dict[int, list[int]] = {}
+    for i, seed in enumerate(seeds):
+        index_of.setdefault(seed, []).append(i)
     finished: dict[int, dict] = {}
-    order = iter(range(len(games)))
-    waiting = next(order, None)
-    index_of = {}
-    for i, game in enumerate(games):
-        index_of.setdefault(game.seed, []).append(i)
-    for line in play_local(
-        games, time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S, max(workers, 1)
-    ):
+    waiting = 0
+    limit = time_limit_s if time_limit_s is not None else bounds.MAX_TIME_LIMIT_S
+    for line in play_local(games, limit, max(workers, 1)):
         if "fatal" in line:  # outside any side's decision (a plug-in that cannot be loaded there)
             raise DuelError(line["fatal"])
         finished[index_of[line["seed"]].pop(0)] = line
-        while waiting is not None and waiting in finished:
+        while waiting in finished:
             line = finished.pop(waiting)
-            yield GameResult(
-                line["seed"],
-                line["red"],
-                line["blue"],
-                name,
-                line["outcome"],
-                line["winner"],
-                line["steps"],
-                error=line["error"],
-            )
-            waiting = next(order, None)
+            ended = [line[key] for key in ("outcome", "winner", "steps")]
+            yield GameResult(line["seed"], line["red"], line["blue"], name, *ended, error=line["error"])
+            waiting += 1
+
+
+def seeded_starts(scenario: Scenario, seeds: list[int], assigned: list[int | None] | None = None):
+    """A :class:`~duel.envs.batch.BatchEnv` ``starts``: each start it asks for the next seed's, as
+    :func:`play_game` draws it, then the nominal start once none is left; ``assigned`` gets each start's
+    index in ``seeds`` (None for a nominal one)."""
+    sampler = scenario.starts()
+    waiting = iter(range(len(seeds)))
+    assigned = [] if assigned is None else assigned
+
+    def starts(_rng, k: int) -> np.ndarray:
+        out = np.repeat(sampler.nominal[None], k, axis=0)
+        for j in range(k):
+            game = next(waiting, None)
+            assigned.append(game)
+            if game is not None:
+                out[j] = sampler.sample(np.random.default_rng(seeds[game]), 1)[0]
+        return out
+
+    return starts
 
 
 def play_batch(
@@ -95,21 +105,9 @@ def play_batch(
     """
 
     scenario = load_scenario(scenario)
-    starts = scenario.starts()
-    waiting = iter(range(len(seeds)))
     assigned: list[int | None] = []  # the game given each start the env asked for, in order
-
-    def next_starts(_rng, k: int) -> np.ndarray:
-        out = np.repeat(starts.nominal[None], k, axis=0)
-        for j in range(k):
-            game = next(waiting, None)
-            assigned.append(game)
-            if game is not None:
-                out[j] = starts.sample(np.random.default_rng(seeds[game]), 1)[0]
-        return out
-
     n = max(1, min(parallel, len(seeds)))
-    env = BatchEnv(n, scenario, starts=next_starts)
+    env = BatchEnv(n, scenario, starts=seeded_starts(scenario, seeds, assigned))
     players = [BatchPlayer(spec, side, n) for spec, side in zip((red, blue), SIDES)]
     names = (players[0].name, players[1].name)
 
@@ -181,17 +179,8 @@ class Evaluation:
         return (won * WIN + drawn * DRAW + lost * LOSS) / self.episodes
 
     def as_dict(self) -> dict:
-        return {
-            "red": self.red,
-            "blue": self.blue,
-            "scenario": self.scenario,
-            "seed": self.seed,
-            "episodes": self.episodes,
-            "success_rate": self.success_rate,
-            "ci95": list(self.ci95),
-            "outcomes": self.outcomes,
-            "mean_steps": self.mean_steps,
-        }
+        head = {key: getattr(self, key) for key in ("red", "blue", "scenario", "seed", "episodes", "success_rate")}
+        return {**head, "ci95": list(self.ci95), "outcomes": self.outcomes, "mean_steps": self.mean_steps}
 
 
 def evaluate(

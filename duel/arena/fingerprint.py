@@ -77,18 +77,15 @@ def scenario_fingerprint(scenario: str) -> str:
 def short(fingerprint: dict[str, str] | str) -> str:
     """Sixteen hex digits standing for a whole fingerprint (data files by contents only), for each results line."""
     if isinstance(fingerprint, dict):
-        named = {k: v for k, v in fingerprint.items() if not k.startswith("data ")}
-        fingerprint = json.dumps(
-            [named, sorted(v for k, v in fingerprint.items() if k.startswith("data "))], sort_keys=True
-        )
+        named, data = _split(fingerprint)
+        fingerprint = json.dumps([named, sorted(data.values())], sort_keys=True)
     return hashlib.sha256(fingerprint.encode()).hexdigest()[:16]
 
 
 def changes(before: dict[str, str], now: dict[str, str]) -> list[str]:
     """What differs between two agent fingerprints, one phrase each (``agents/x.py changed``)."""
-    moved = set(_data(before).values()) & set(_data(now).values())  # the same contents under another name
-    before = {k: v for k, v in before.items() if v not in moved or not k.startswith("data ")}
-    now = {k: v for k, v in now.items() if v not in moved or not k.startswith("data ")}
+    moved = set(_split(before)[1].values()) & set(_split(now)[1].values())  # the same contents under another name
+    before, now = ({k: v for k, v in f.items() if v not in moved or not k.startswith("data ")} for f in (before, now))
     said = []
     for key in sorted(set(before) | set(now)):
         kind, _, what = key.partition(" ")
@@ -101,8 +98,10 @@ def changes(before: dict[str, str], now: dict[str, str]) -> list[str]:
     return said
 
 
-def _data(fingerprint: dict[str, str]) -> dict[str, str]:
-    return {k: v for k, v in fingerprint.items() if k.startswith("data ")}
+def _split(fingerprint: dict[str, str]) -> tuple[dict[str, str], dict[str, str]]:
+    """(the code and package entries, the data entries) of a fingerprint."""
+    data = {k: v for k, v in fingerprint.items() if k.startswith("data ")}
+    return {k: v for k, v in fingerprint.items() if k not in data}, data
 
 
 @lru_cache(maxsize=1)

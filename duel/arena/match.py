@@ -1,12 +1,10 @@
 """Matches that stop when decided: ``duel match A B --scenario S --sprt elo0=0,elo1=20 --max-games N``.
 
-A match is a two-agent tournament on one scenario (the same folder format,
-lock and resume: :mod:`duel.arena.tournament`), played pair by pair, each seeded
-start with both colours, until the sequential probability ratio test of
-:mod:`duel.arena.paired` accepts H0 or H1, or ``max_games`` are played. The LLR is
-taken over the complete pairs so far after every game; with several workers,
-the pairs finish in an order that depends on them, so where exactly a match
-stops may move by a pair or two.
+A match is a two-agent tournament on one scenario (the same folder format, lock and resume:
+:mod:`duel.arena.tournament`), played pair by pair, each seeded start with both colours, until the sequential
+probability ratio test of :mod:`duel.arena.paired` accepts H0 or H1, or ``max_games`` are played. The LLR is taken
+over the complete pairs so far after every game; with several workers, the pairs finish in an order that depends on
+them, so where exactly a match stops may move by a pair or two.
 """
 
 from __future__ import annotations
@@ -49,16 +47,8 @@ def history(results: list[dict], a: str, b: str, scenario: str, sprt: SPRT) -> l
     path = []
     for i in range(1, len(mine) + 1):
         state = state_of(mine[:i], a, b, scenario, sprt)
-        path.append(
-            {
-                "games": i,
-                "llr": state.llr,
-                "lower": lower,
-                "upper": upper,
-                "elo": state.stats["elo"],
-                "elo_ci95": state.stats["elo_ci95"] or [None, None],
-            }
-        )
+        elo, interval = state.stats["elo"], state.stats["elo_ci95"] or [None, None]
+        path.append({"games": i, "llr": state.llr, "lower": lower, "upper": upper, "elo": elo, "elo_ci95": interval})
     return path
 
 
@@ -86,24 +76,21 @@ def play_match(
     a, b = tournament.agents
     out = Path(out)
     played: list[dict] = []
-    current = state_of(played, a, b, scenario, sprt)
+
+    def decide(lines: list[dict], tell: Callable[[MatchState], None] | None = None) -> None:
+        played.extend(lines)
+        state = state_of(played, a, b, scenario, sprt)
+        if tell is not None:
+            tell(state)
+        if state.decision != "inconclusive":
+            raise _Decided
 
     def starting(already: int, total: int) -> None:
-        nonlocal current
         if already:
-            played.extend(read_results(out, report=False))
-            current = state_of(played, a, b, scenario, sprt)
-            if current.decision != "inconclusive":
-                raise _Decided
+            decide(read_results(out, report=False))
 
     def progress(line: dict, done: int, total: int) -> None:
-        nonlocal current
-        played.append(line)
-        current = state_of(played, a, b, scenario, sprt)
-        if report is not None:
-            report(current)
-        if current.decision != "inconclusive":
-            raise _Decided
+        decide([line], report)
 
     try:
         run(tournament, out, workers, progress=progress, starting=starting, restart=restart)

@@ -1,7 +1,7 @@
 """Paired statistics: a colour-swapped pair of games on one start is the unit, as in fastchess and cutechess.
 
-Agent A's points over the two games of a pair (1 a win, 1/2 a draw, 0 a loss)
-fall into five outcomes, the pentanomial:
+Agent A's points over the two games of a pair (1 a win, 1/2 a draw, 0 a loss) fall into five outcomes, the
+pentanomial:
 
 | key | A's two games | pair score |
 |---|---|---|
@@ -11,50 +11,37 @@ fall into five outcomes, the pentanomial:
 | ``WD`` | a win and a draw | 3/4 |
 | ``WW`` | two wins | 1 |
 
-From their frequencies come the mean score, the Elo difference with a 95%
-interval, the likelihood of superiority, and a sequential probability ratio
-test. Elo here is logistic Elo (a score s is 400 log₁₀(s / (1 − s))) unless
-it says normalized Elo, fastchess's and fishtest's unit: the score's
-distance from 1/2 over the spread of the pair scores, nElo = (s − 1/2) /
-√(2 σ²) · 800 / ln 10, where σ² is the variance over pairs.
+From their frequencies come the mean score, the Elo difference with a 95% interval, the likelihood of superiority,
+and a sequential probability ratio test. Elo here is logistic Elo (a score s is 400 log₁₀(s / (1 − s))) unless it
+says normalized Elo, fastchess's and fishtest's unit: the score's distance from 1/2 over the spread of the pair
+scores, nElo = (s − 1/2) / √(2 σ²) · 800 / ln 10, where σ² is the variance over pairs.
 
-**The SPRT** is the generalised likelihood ratio test of fishtest
-(``LLRcalc.py``): the pentanomial is a multinomial over the five pair scores
-x_k, and the LLR of H1 against H0 after N pairs with frequencies p̂_k is
+**The SPRT** is the generalised likelihood ratio test of fishtest (``LLRcalc.py``): the pentanomial is a
+multinomial over the five pair scores x_k, and the LLR of H1 against H0 after N pairs with frequencies p̂_k is
 
     LLR = N · Σ_k p̂_k ln(p₁ₖ / p₀ₖ)
 
-where pᵢ is the maximum-likelihood distribution on the x_k under hypothesis i:
-in the ``logistic`` model, the one whose mean is sᵢ = 1 / (1 + 10^(−eloᵢ/400));
-in the ``normalized`` model (the default), the one whose t-value
-(mean − 1/2) / σ is √2 · eloᵢ · ln 10 / 800. Both are found by vdbergh's
-method (H. van den Bergh, "Maximum likelihood estimation of a multinomial
-distribution with a given expectation", and "Normalized Elo, practical
-considerations", §4.1): the mean-constrained maximum is
-p_k = p̂_k / (1 + λ (x_k − s)) with λ the root of the secular equation
-Σ_k p̂_k (x_k − s) / (1 + λ (x_k − s)) = 0, and the t-value-constrained one a
-fixed point of the same step with shifted x_k, started from the best point of
-a scan over the mean (the fixed point need not be unique far from the
-record: :func:`mle_t_value`). As in fishtest, a count of 0
-is taken as 10⁻³ (:data:`REGULARIZE`), so that a one-sided record decides. The
-LLR rises with every won pair and falls with every lost one (checked on every
-record of up to 7 pairs, both models, hypotheses from 0/5 to 0/300 and
-100/150; in normalized Elo with both far on one side of the record, such as
-−400/−300, the exact ratio itself is not monotone). The test
-accepts H1 when it reaches ln((1 − β)/α), H0 when it falls to ln(β/(1 − α)).
-fastchess's N/2 · ln(σ₀²/σ₁²) approximates this ratio for records near the
-hypotheses and falls far short of it away from them (199 won pairs and one
-won-and-drawn, normalized 0/50: 1.46 against 36.3).
+where pᵢ is the maximum-likelihood distribution on the x_k under hypothesis i: in the ``logistic`` model, the one
+whose mean is sᵢ = 1 / (1 + 10^(−eloᵢ/400)); in the ``normalized`` model (the default), the one whose t-value
+(mean − 1/2) / σ is √2 · eloᵢ · ln 10 / 800. Both are found by vdbergh's method (H. van den Bergh, "Maximum
+likelihood estimation of a multinomial distribution with a given expectation", and "Normalized Elo, practical
+considerations", §4.1): the mean-constrained maximum is p_k = p̂_k / (1 + λ (x_k − s)) with λ the root of the
+secular equation Σ_k p̂_k (x_k − s) / (1 + λ (x_k − s)) = 0, and the t-value-constrained one a fixed point of the
+same step with shifted x_k, started from the best point of a scan over the mean (the fixed point need not be
+unique far from the record: :func:`mle_t_value`). As in fishtest, a count of 0 is taken as 10⁻³
+(:data:`REGULARIZE`), so that a one-sided record decides. The LLR rises with every won pair and falls with every
+lost one (checked on every record of up to 7 pairs, both models, hypotheses from 0/5 to 0/300 and 100/150; in
+normalized Elo with both far on one side of the record, such as −400/−300, the exact ratio itself is not
+monotone). The test accepts H1 when it reaches ln((1 − β)/α), H0 when it falls to ln(β/(1 − α)). fastchess's
+N/2 · ln(σ₀²/σ₁²) approximates this ratio for records near the hypotheses and falls far short of it away from them
+(199 won pairs and one won-and-drawn, normalized 0/50: 1.46 against 36.3).
 
-**The Elo interval** is the profile-likelihood interval of the mean score:
-the scores s whose mean-constrained maximum likelihood is within
-χ²₁(0.95) / 2 = 1.92 of the maximum, mapped to Elo. It and the estimate are
-taken on the counts plus a prior of half a pair, a tenth on each of the five
-scores (:data:`PRIOR`), so that a sweep or pairs that all score the same
-still have a finite estimate and an interval of some width; in the tables a
-sweep shows the interval's lower end as a bound (``≥ +NNN``: the upper end is
-the prior's, not the games'). Its coverage, simulated
-(``benchmarks/interval_coverage.py``): docs/results.md, "Coverage".
+**The Elo interval** is the profile-likelihood interval of the mean score: the scores s whose mean-constrained
+maximum likelihood is within χ²₁(0.95) / 2 = 1.92 of the maximum, mapped to Elo. It and the estimate are taken on
+the counts plus a prior of half a pair, a tenth on each of the five scores (:data:`PRIOR`), so that a sweep or
+pairs that all score the same still have a finite estimate and an interval of some width; in the tables a sweep
+shows the interval's lower end as a bound (``≥ +NNN``: the upper end is the prior's, not the games'). Its
+coverage, simulated (``benchmarks/interval_coverage.py``): docs/results.md, "Coverage".
 """
 
 from __future__ import annotations
@@ -87,6 +74,10 @@ def game_points(line: dict, agent: str) -> float:
     return 1.0 if line[line["winner"]] == agent else 0.0
 
 
+_PAIR_KEY = {(0.0, 0.0): "LL", (0.0, 0.5): "LD", (0.5, 0.5): "DD", (0.0, 1.0): "WL", (0.5, 1.0): "WD", (1.0, 1.0): "WW"}
+"""The pentanomial key of one side's points in the two games of a pair, lower first."""
+
+
 def pentanomial(results: list[dict], a: str, b: str, scenario: str | None = None) -> dict[str, int]:
     """The pentanomial counts of ``a`` against ``b`` over their complete colour-swapped pairs (a start whose
     two games are both played), optionally on one scenario."""
@@ -98,16 +89,7 @@ def pentanomial(results: list[dict], a: str, b: str, scenario: str | None = None
     for games in pairs.values():
         if len(games) != 2 or {g["red"] for g in games} != {a, b}:
             continue
-        points = sorted(game_points(g, a) for g in games)
-        key = {
-            (0.0, 0.0): "LL",
-            (0.0, 0.5): "LD",
-            (0.5, 0.5): "DD",
-            (0.0, 1.0): "WL",
-            (0.5, 1.0): "WD",
-            (1.0, 1.0): "WW",
-        }[tuple(points)]
-        counts[key] += 1
+        counts[_PAIR_KEY[tuple(sorted(game_points(g, a) for g in games))]] += 1
     return counts
 
 
@@ -318,17 +300,8 @@ def summary(counts: dict[str, int]) -> dict:
     ``"lost"`` where every one was lost, else None. The estimates take :data:`PRIOR` on each pair score."""
     pairs, mean, _ = moments(counts)
     if not pairs:
-        return {
-            "pentanomial": counts,
-            "pairs": 0,
-            "score": None,
-            "elo": None,
-            "elo_ci95": None,
-            "nelo": None,
-            "los": None,
-            "sweep": None,
-            "elo_unit": "logistic",
-        }
+        unknown = dict.fromkeys(("score", "elo", "elo_ci95", "nelo", "los", "sweep"))
+        return {"pentanomial": counts, "pairs": 0, **unknown, "elo_unit": "logistic"}
     smoothed = [n + PRIOR for n in five(counts)]
     total = sum(smoothed)
     centre = sum(n * x for n, x in zip(smoothed, SCORES)) / total

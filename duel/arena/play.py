@@ -1,13 +1,13 @@
 """Playing games between two plug-ins: what ``duel run``, ``duel eval`` and tournaments share.
 
-Every game is named by one integer seed: it fixes the start (through the env's
-generator) and, derived from it, each agent's own seed. :func:`duel.sim.seeds.game_seeds`
-derives a run's game seeds from its ``--seed``, so a run repeats exactly
-whatever the number of worker processes.
+Every game is named by one integer seed: it fixes the start (through the env's generator) and, derived from it,
+each agent's own seed. :func:`duel.sim.seeds.game_seeds` derives a run's game seeds from its ``--seed``, so a run
+repeats exactly whatever the number of worker processes.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import threading
@@ -72,7 +72,7 @@ class GameResult:
     @property
     def title(self) -> str:
         """Who played where: the recording's title."""
-        return f"{self.red} (red) vs {self.blue} (blue) on {self.scenario}, seed {self.seed}"
+        return game_name(vars(self))
 
     @property
     def summary(self) -> str:
@@ -85,16 +85,20 @@ class GameResult:
         return f"{self.summary} ({self.red} vs {self.blue}, {self.scenario}, seed {self.seed})"
 
     def as_dict(self) -> dict:
+        """The game as its results line holds it."""
         return {
-            "red": self.red,
-            "blue": self.blue,
-            "scenario": self.scenario,
-            "seed": self.seed,
-            "outcome": self.outcome,
-            "winner": self.winner,
-            "steps": self.steps,
-            "error": self.error,
+            key: getattr(self, key)
+            for key in ("red", "blue", "scenario", "seed", "outcome", "winner", "steps", "error")
         }
+
+
+def game_name(line: dict) -> str:
+    """Who played where, from a results line (or a game's fields)."""
+    return f"{line['red']} (red) vs {line['blue']} (blue) on {line['scenario']}, seed {line['seed']}"
+
+
+def other_side(side: str) -> str:
+    return SIDES[1 - SIDES.index(side)]
 
 
 class Forfeit(Exception):
@@ -233,8 +237,8 @@ class Referee:
         except PluginFault as err:
             raise Forfeit(side, str(err)) from None
         except UserInterrupt:
-            if _interruptible():
-                raise
+            if raise_user_interrupt in (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)):
+                raise  # the user's Ctrl-C, or a SIGTERM
             # No Ctrl-C can reach this process (a worker ignores SIGINT): the plug-in raised it itself.
             raise Forfeit(side, f"{who}: {call} raised UserInterrupt") from None
         except DecisionOverTime:
@@ -273,17 +277,15 @@ class Referee:
         return self.call(player.side, player.who, "files", player.files)
 
 
-def _interruptible() -> bool:
-    """Whether the user's Ctrl-C or a SIGTERM can raise :class:`UserInterrupt` in this process."""
-    return raise_user_interrupt in (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
-
-
 def _over_time(signum, frame):
     raise DecisionOverTime
 
 
-class _Unrefereed:
-    """What play_game does without a referee: call the players, let their errors raise."""
+class _Unrefereed(Referee):
+    """What play_game does without a referee: call the players, no time limit, let their errors raise."""
+
+    def __init__(self):
+        self.time_limit_s, self.watch, self._alarm = math.inf, None, False
 
     def __enter__(self):
         return self
@@ -291,20 +293,8 @@ class _Unrefereed:
     def __exit__(self, *exc):
         pass
 
-    def build(self, spec: str | AgentSpec, side: str) -> Player:
-        return Player(spec, side)
-
-    def reset(self, player: Player, seed: int) -> None:
-        player.reset(seed)
-
-    def act(self, player: Player, obs, info, step: int):
-        return player.act(obs, info, step)
-
-    def shown(self, player: Player, attribute: str):
-        return getattr(player, attribute)
-
-    def files(self, player: Player) -> list[str] | None:
-        return player.files()
+    def call(self, side: str, who: str, call: str, fn, *args):
+        return fn(*args)
 
 
 def play_game(
@@ -340,28 +330,11 @@ def play_game(
             if trace is not None:
                 env.core.record(None)  # the game is over: its table is the result's, not the core's
     except Forfeit as forfeit:
-        winner = "blue" if forfeit.side == "red" else "red"
+        winner = other_side(forfeit.side)
+        # players: none where a side forfeited while it was being loaded
         return GameResult(
-            seed,
-            names[0],
-            names[1],
-            env.scenario.name,
-            "forfeit",
-            winner,
-            step,
-            trace,
-            error=str(forfeit),
-            players=players or None,  # none where a side forfeited while it was being loaded
+            seed, *names, env.scenario.name, "forfeit", winner, step, trace, str(forfeit), players or None
         )
     info = infos["red"]
-    return GameResult(
-        seed,
-        players[0].name,
-        players[1].name,
-        env.scenario.name,
-        info["outcome"],
-        info["winner"],
-        info["step"],
-        trace,
-        players=players,
-    )
+    ended = (info["outcome"], info["winner"], info["step"])
+    return GameResult(seed, players[0].name, players[1].name, env.scenario.name, *ended, trace, players=players)

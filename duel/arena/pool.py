@@ -23,6 +23,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Iterator
+from contextlib import suppress
 from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
@@ -38,6 +39,8 @@ from duel.arena.play import (
     GameResult,
     Referee,
     Watch,
+    game_name,
+    other_side,
     play_game,
 )
 from duel.arena.standings import is_result
@@ -108,7 +111,7 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
                 loaded = [referee.files(player) for player in result.players]
         except Forfeit as forfeit:
             if line["outcome"] != "forfeit":  # a forfeit in the game stands: it came first
-                line.update(outcome="forfeit", winner=_other(forfeit.side), error=str(forfeit))
+                line.update(outcome="forfeit", winner=other_side(forfeit.side), error=str(forfeit))
         else:
             # What this game's agents loaded, here, now: a checkpoint retrained during the run is caught by its
             # games. The files as the referee read them: the fingerprint then touches no plug-in code.
@@ -121,7 +124,7 @@ def play_refereed(game: Game, time_limit_s: float, record_dir: Path | None = Non
                 except OSError as err:  # a file the side named that cannot be read (/proc/self/mem): its fault
                     if line["outcome"] != "forfeit":
                         line.update(
-                            outcome="forfeit", winner=_other(side), error=f"{name} ({side}): {_unread(err, files)}"
+                            outcome="forfeit", winner=other_side(side), error=f"{name} ({side}): {_unread(err, files)}"
                         )
                     break
             else:
@@ -182,10 +185,6 @@ def loaded_fingerprint(spec: str) -> dict[str, str]:
     if not isinstance(answer.get("fingerprint"), dict):
         raise PluginError(str(answer.get("error", f"{spec}: its worker gave no fingerprint")))
     return answer["fingerprint"]
-
-
-def _other(side: str) -> str:
-    return SIDES[1 - SIDES.index(side)]
 
 
 def write_game(result: GameResult, scenario: str, path: Path) -> Path:
@@ -305,19 +304,14 @@ class _Worker:
         if not kill:
             self.send(None)
             self.process.join(timeout=5)
-        self._kill()
-        self.process.join()
-        self.conn.close()
-
-    def _kill(self) -> None:
-        """The worker's process group (itself, and whatever its plug-ins forked), then the worker itself
-        in case it was killed before it made its group."""
-        try:
+        # The worker's process group (itself, and whatever its plug-ins forked), then the worker itself in
+        # case it was killed before it made its group.
+        with suppress(ProcessLookupError, PermissionError):
             os.killpg(self.process.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
         if self.process.is_alive():
             self.process.kill()
+        self.process.join()
+        self.conn.close()
 
 
 def _forfeit(game: Game, lost: WorkerLost) -> dict:
@@ -325,7 +319,7 @@ def _forfeit(game: Game, lost: WorkerLost) -> dict:
     return {
         **game.named(),
         "outcome": "forfeit",
-        "winner": _other(lost.side),
+        "winner": other_side(lost.side),
         "steps": None,
         "error": capped(f"{getattr(game, lost.side)} ({lost.side}): {lost.why}"),
     }
@@ -400,17 +394,9 @@ def _well_formed(line) -> bool:
         return False
     if set(line) == {"red", "blue", "scenario", "seed", "fatal"}:
         return isinstance(line["fatal"], str)
-    fingerprints = line.get("fingerprints")
     return (
-        is_result(line)
-        and (
-            fingerprints is None
-            or (
-                isinstance(fingerprints, dict)
-                and set(fingerprints) == {*SIDES, "scenario"}
-                and all(isinstance(v, str) for v in fingerprints.values())
-            )
-        )
+        is_result(line)  # its fingerprints, if any, texts; here one for each side and the scenario
+        and (line.get("fingerprints") is None or set(line["fingerprints"]) == {*SIDES, "scenario"})
         and isinstance(line.get("recording", ""), str)
         and isinstance(line.get("error", ""), (str, type(None)))
     )
@@ -445,10 +431,6 @@ def _once_more(game: Game, why: str, failed: set) -> None:
             "the games played so far are kept"
         )
     failed.add(game)
-
-
-def game_name(line: dict) -> str:
-    return f"{line['red']} (red) vs {line['blue']} (blue) on {line['scenario']}, seed {line['seed']}"
 
 
 def play_ray(

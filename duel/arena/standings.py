@@ -1,27 +1,20 @@
 """Standings of a tournament from its results lines: score, Bradley–Terry Elo with a bootstrap
 interval, the outcome breakdown and the head-to-head matrix.
 
-The games are held as integer arrays (:class:`Games`: agent, scenario, seed
-and outcome codes, red's points), made once from the lines, and every count
-is taken from them with numpy.
+The games are held as integer arrays (:class:`Games`: agent, scenario, seed and outcome codes, red's points), made
+once from the lines, and every count is taken from them with numpy.
 
-The Elo is a Bradley–Terry fit over every game (a draw counts half a win to
-each side) plus a prior, by the algorithm of ``choix.ilsr_pairwise_dense``
-(its regularisation ``ALPHA`` too; :func:`bradley_terry_batch`), scaled to Elo points (400 / ln 10 per unit of
-log-strength) and centred on the field's mean. The prior
-(:data:`PRIOR_GAMES`) is a sixth of a game in each of the three results
-(red wins, draw, blue wins) of each colour of every pairing that was played:
-one game a pairing, half a point each way. Its 95% interval is the 2.5–97.5%
-percentile range of 1,000 refits under the Bayesian bootstrap of the games
-(Rubin 1981: each game weighed by an Exp(1) draw), drawn per cell: the games
-of one (red, blue, red's result) cell weigh Gamma(count + prior) together,
-the same draw as their Exp(1) weights summed, with the prior's. Without the
-prior every resample of a sweep is the sweep, and the interval collapses
-onto the estimate. Each refit works on a k × k matrix, as many at once as
-:data:`REFIT_ENTRIES` holds (:func:`bradley_terry_batch`, choix's iteration
-in numpy), so that memory stays bounded however many agents there are (at
-most :data:`MAX_AGENTS`). Its coverage,
-simulated: docs/results.md, "Coverage".
+The Elo is a Bradley–Terry fit over every game (a draw counts half a win to each side) plus a prior, by the
+algorithm of ``choix.ilsr_pairwise_dense`` (its regularisation ``ALPHA`` too; :func:`bradley_terry_batch`), scaled
+to Elo points (400 / ln 10 per unit of log-strength) and centred on the field's mean. The prior
+(:data:`PRIOR_GAMES`) is a sixth of a game in each of the three results (red wins, draw, blue wins) of each colour
+of every pairing that was played: one game a pairing, half a point each way. Its 95% interval is the 2.5–97.5%
+percentile range of 1,000 refits under the Bayesian bootstrap of the games (Rubin 1981: each game weighed by an
+Exp(1) draw), drawn per cell: the games of one (red, blue, red's result) cell weigh Gamma(count + prior) together,
+the same draw as their Exp(1) weights summed, with the prior's. Without the prior every resample of a sweep is the
+sweep, and the interval collapses onto the estimate. Each refit works on a k × k matrix, as many at once as
+:data:`REFIT_ENTRIES` holds (:func:`bradley_terry_batch`, choix's iteration in numpy), so that memory stays bounded
+however many agents there are (at most :data:`MAX_AGENTS`). Its coverage, simulated: docs/results.md, "Coverage".
 """
 
 from __future__ import annotations
@@ -30,6 +23,7 @@ import math
 import os
 import re
 import sys
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Literal
@@ -49,7 +43,7 @@ from pydantic import (
 
 from duel import bounds
 from duel.arena.fingerprint import short
-from duel.arena.paired import elo_text, summary
+from duel.arena.paired import elo_text, five, summary
 from duel.errors import DuelError
 from duel.io.files import write_json
 from duel.io.read import (
@@ -117,9 +111,7 @@ class Standing:
     """Per opponent, the paired statistics (:func:`paired_against`)."""
 
     def as_dict(self) -> dict:
-        record = asdict(self)
-        record["elo_ci95"] = list(self.elo_ci95)
-        return record
+        return {**asdict(self), "elo_ci95": list(self.elo_ci95)}
 
 
 class _Codes:
@@ -312,15 +304,45 @@ def _stale(names: tuple[str, str, str], played_by: dict | None, marks: dict | No
     return any(e is not None and played_by.get(k) != e for k, e in zip(("red", "blue", "scenario"), expected))
 
 
-def _rest_of_line(file) -> int | None:
-    """The bytes up to and with the next newline, read and dropped a block at a time; None at the end
-    of the file without one."""
-    count = 0
-    while block := file.readline(_CHUNK):
-        count += len(block)
-        if block.endswith(b"\n"):
-            return count
-    return None
+def _whole_lines(path: Path, skipped: list[int]) -> Iterator[tuple[bytes, int, int]]:
+    """A results file's whole lines a few megabytes at a time: (lines, the number of the line before them, the
+    bytes to keep: up to their end). A line longer than any result is dropped unread as it is read, its number
+    put in ``skipped``; a torn last line (a kill mid-write) is left out, so that appending goes on cleanly."""
+    number, total, rest, dropping = 0, 0, b"", False
+    with open_stream(path, RESULTS_FILE) as file:
+        while block := file.read(_CHUNK):
+            total += len(block)
+            if dropping:
+                cut = block.find(b"\n")
+                if cut < 0:
+                    continue
+                number += 1
+                skipped.append(number)
+                block, dropping = block[cut + 1 :], False
+            data = rest + block
+            end = data.rfind(b"\n") + 1
+            whole, rest = data[:end], data[end:]
+            yield whole, number, total - len(rest)
+            number += whole.count(b"\n")
+            if len(rest) > RESULTS_LINE.max_bytes:
+                rest, dropping = b"", True
+
+
+def _parse_lines(whole: bytes, number: int, marks: dict | None, records: list[dict], skipped: list[int]) -> int:
+    """Add to ``records`` the results among the lines of ``whole`` (the first one after line ``number``) that
+    are not stale by ``marks``, and to ``skipped`` the numbers of those that are not results; returns how many
+    were stale."""
+    stale = 0
+    for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
+        record = parse_result(line + b"\n")
+        if record is None:
+            if line.strip() or len(line) >= RESULTS_LINE.max_bytes:
+                skipped.append(offset)
+        elif _stale(game_key(record)[:3], record.get("fingerprints"), marks):
+            stale += 1
+        else:
+            records.append(record)
+    return stale
 
 
 def parse_results_file(path: Path, report: bool = True, marks: dict | None = None) -> tuple[list[dict], int]:
@@ -330,32 +352,12 @@ def parse_results_file(path: Path, report: bool = True, marks: dict | None = Non
     is skipped, and a line whose own fingerprints differ from ``marks`` (:func:`marks_of`) is not counted; each
     is reported in one line on stderr; the lines after them still count.
     """
-    records, whole, skipped, stale = [], 0, [], 0
-    with open_stream(path, RESULTS_FILE) as lines:
-        number = 0
-        while line := lines.readline(RESULTS_LINE.max_bytes + 1):
-            number += 1
-            if len(line) > RESULTS_LINE.max_bytes:  # never held whole: the rest is dropped as it is read
-                rest = 0 if line.endswith(b"\n") else _rest_of_line(lines)
-                if rest is None:
-                    break
-                whole += len(line) + rest
-                skipped.append(number)
-                continue
-            if not line.endswith(b"\n"):
-                break  # torn by a kill mid-write: cut off, so that appending goes on cleanly
-            whole += len(line)
-            record = parse_result(line)
-            if record is None:
-                if line.strip():
-                    skipped.append(number)
-            elif _stale(game_key(record)[:3], record.get("fingerprints"), marks):
-                stale += 1
-            else:
-                records.append(record)
+    records, skipped, stale, kept = [], [], 0, 0
+    for whole, number, kept in _whole_lines(path, skipped):
+        stale += _parse_lines(whole, number, marks, records, skipped)
     if report:
         _report(path, skipped, stale)
-    return records, whole
+    return records, kept
 
 
 def _report(path: Path, skipped: list[int], stale: int) -> None:
@@ -428,13 +430,12 @@ class TournamentRecord(_Record):
     fingerprints: Annotated[_Fingerprints | None, WrapValidator(_damaged_reads_as_changed)] = None
 
 
-class _Pentanomial(_Record):
-    LL: Count
-    LD: Count
-    DD: Count
-    WL: Count
-    WD: Count
-    WW: Count
+def _counts(name: str, columns) -> type[_Record]:
+    """A record of a count per column."""
+    return create_model(name, __base__=_Record, **{column: (Count, ...) for column in columns})
+
+
+_Pentanomial = _counts("_Pentanomial", PENTANOMIAL)
 
 
 class _Paired(_Record):
@@ -460,9 +461,7 @@ class _Against(_Paired):
     per_scenario: dict[Name, _Paired]
 
 
-_Outcomes = create_model(
-    "_Outcomes", __base__=_Record, **{column: (Count, ...) for column in (*OUTCOME_COLUMNS, "forfeits_lost")}
-)
+_Outcomes = _counts("_Outcomes", (*OUTCOME_COLUMNS, "forfeits_lost"))
 
 
 class _StandingRecord(_Record):
@@ -507,37 +506,19 @@ def read_config(out: Path) -> dict:
 
 
 def read_games(out: Path | str, report: bool = True) -> Games:
-    """The games of ``out/results.jsonl`` as :class:`Games`: the same games as
-    :func:`duel.arena.tournament.read_results` (every valid line its tournament's fingerprints own, each game
-    once, its first line; a torn last line cut off; the lines skipped said on stderr in the same words),
-    without a dict per line.
+    """The games of ``out/results.jsonl`` as :class:`Games`: those of :func:`read_results` (the same lines kept,
+    skipped and said on stderr), without a dict per line.
 
     Lines as duel writes them are read by one regular expression a few megabytes at a time, each distinct
     text of their names, ending and rest of the line checked once (the rest as JSON that names none of the
-    fields read; the ending by ``read_results``'s own test; the fingerprints in the rest against the
-    tournament's, per distinct names); a block holding any other line is read line by line, as
-    ``read_results`` does.
+    fields read; the ending by ``is_result``; the fingerprints in the rest against the tournament's, per
+    distinct names); a block holding any other line is read line by line, as ``read_results`` does.
     """
     path = results_path(out)
     reader = _GamesReader(recorded_marks(out))
-    number, rest, dropping = 0, b"", False
-    with open_stream(path, RESULTS_FILE) as lines:
-        while block := lines.read(_CHUNK):
-            if dropping:  # the rest of a line longer than any result: dropped unread, up to its end
-                cut = block.find(b"\n")
-                if cut < 0:
-                    continue
-                number += 1
-                reader.skipped.append(number)
-                block, dropping = block[cut + 1 :], False
-            data = rest + block
-            end = data.rfind(b"\n") + 1
-            whole, rest = data[:end], data[end:]
-            if whole:
-                number += reader.add(whole, number)
-            if len(rest) > RESULTS_LINE.max_bytes:
-                rest, dropping = b"", True
-    # What is left in ``rest`` (or is being dropped) is a line torn by a kill mid-write: cut off.
+    for whole, number, _ in _whole_lines(path, reader.skipped):
+        if whole:
+            reader.add(whole, number)
     if report:
         _report(path, reader.skipped, reader.stale)
     return reader.games(path)
@@ -558,17 +539,15 @@ class _GamesReader:
         self.endings: dict[bytes, tuple[int, int] | None] = {}
         self.tails: dict[bytes, tuple[bool, dict | None]] = {}
 
-    def add(self, whole: bytes, number: int) -> int:
-        """Read the lines of ``whole`` (whole lines, the first one after line ``number``); returns their count."""
-        count = whole.count(b"\n")
+    def add(self, whole: bytes, number: int) -> None:
+        """Read the lines of ``whole`` (whole lines, the first one after line ``number``)."""
         try:
             whole.decode("utf-8")
             found = _LINE.findall(whole) if _longest_line(whole) <= RESULTS_LINE.max_bytes else []
         except UnicodeDecodeError:
             found = []
-        if len(found) != count or not self.fast(found):
+        if len(found) != whole.count(b"\n") or not self.fast(found):
             self.slow(whole, number)
-        return count
 
     def rest_of(self, tail: bytes) -> tuple[bool, dict | None]:
         """Whether the rest of a line is a result's (JSON naming none of the fields read), and its fingerprints."""
@@ -619,16 +598,8 @@ class _GamesReader:
 
     def slow(self, whole: bytes, number: int) -> None:
         """Keep the results among the lines of ``whole`` one by one, as :func:`parse_results_file` does."""
-        records = []
-        for offset, line in enumerate(whole.split(b"\n")[:-1], number + 1):
-            record = parse_result(line + b"\n")
-            if record is None:
-                if line.strip() or len(line) >= RESULTS_LINE.max_bytes:
-                    self.skipped.append(offset)
-            elif _stale(game_key(record)[:3], record.get("fingerprints"), self.owned):
-                self.stale += 1
-            else:
-                records.append(record)
+        records: list[dict] = []
+        self.stale += _parse_lines(whole, number, self.owned, records, self.skipped)
         if records:
             self._keep(*_coded(records, *self.codes))
 
@@ -642,7 +613,7 @@ class _GamesReader:
             np.concatenate(c) if c else np.zeros(0, dtype=np.int64) for c in self.columns
         )
         rateable(len(np.union1d(red, blue)), f"{path}: its games name")
-        first = _first_of_each(red, blue, scenario, seed)
+        first = np.sort(_unique(red, blue, scenario, seed)[0])  # each game's first line
         return Games._of(*self.codes, *(c[first] for c in (red, blue, points, outcome, scenario, seed)))
 
 
@@ -675,23 +646,21 @@ def _combined(*codes: np.ndarray) -> np.ndarray | None:
     return key
 
 
-def _first_of_each(*codes: np.ndarray) -> np.ndarray:
-    """The indices, in order, of the first entry of each distinct tuple of codes (a game's key)."""
+def _unique(*codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The index of the first entry of each distinct tuple of codes, the tuples in order, and how often each
+    occurs."""
     key = _combined(*codes)
     if key is None:
-        _, first = np.unique(np.stack(codes, axis=1), axis=0, return_index=True)
+        _, first, number = np.unique(np.stack(codes, axis=1), axis=0, return_index=True, return_counts=True)
     else:
-        _, first = np.unique(key, return_index=True)
-    return np.sort(first)
+        _, first, number = np.unique(key, return_index=True, return_counts=True)
+    return first, number
 
 
 def win_matrix(results, agents: list[str]) -> np.ndarray:
     """wins[i, j]: games agent i won against agent j, a draw counting half to each."""
-    return _win_matrix(_games(results).in_order(agents))
-
-
-def _win_matrix(games: Games) -> np.ndarray:
-    k = len(games.agents)
+    games = _games(results).in_order(agents)
+    k = len(agents)
     cell = games.red * k + games.blue
     half = games.points / 2.0
     wins = np.bincount(cell, weights=half, minlength=k * k) + np.bincount(
@@ -794,17 +763,11 @@ def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[S
     low, high = np.percentile(bootstrap_elo(games, np.random.default_rng(seed)), [2.5, 97.5], axis=0)
     sides = np.concatenate([games.red, games.blue])
     mine = np.concatenate([games.points, 2 - games.points])  # each side's half-points
-    played = np.bincount(sides, minlength=k)
-    won = np.bincount(sides[mine == 2], minlength=k)
-    drawn = np.bincount(sides[mine == 1], minlength=k)
-    ended = np.bincount(
-        sides * len(games.outcomes) + np.concatenate([games.outcome, games.outcome]), minlength=k * len(games.outcomes)
-    ).reshape(k, len(games.outcomes))
+    played, won, drawn = (np.bincount(of, minlength=k).tolist() for of in (sides, sides[mine == 2], sides[mine == 1]))
+    ends, kinds = np.concatenate([games.outcome, games.outcome]), len(games.outcomes)
+    ended = np.bincount(sides * kinds + ends, minlength=k * kinds).reshape(k, kinds)
     column = {label: i for i, label in enumerate(games.outcomes)}
-    forfeit = column.get("forfeit", -1)
-    forfeits_lost = np.bincount(
-        sides[(mine == 0) & (np.concatenate([games.outcome, games.outcome]) == forfeit)], minlength=k
-    )
+    forfeits_lost = np.bincount(sides[(mine == 0) & (ends == column.get("forfeit", -1))], minlength=k)
     against = _paired(games)
     table = []
     for i, agent in enumerate(agents):
@@ -813,21 +776,10 @@ def standings(results, agents: list[str] | None = None, seed: int = 0) -> list[S
             for name, labels in OUTCOME_COLUMNS.items()
         }
         outcomes["forfeits_lost"] = int(forfeits_lost[i])
-        n = int(played[i])
-        table.append(
-            Standing(
-                agent,
-                n,
-                int(won[i]),
-                int(drawn[i]),
-                n - int(won[i]) - int(drawn[i]),
-                (won[i] + drawn[i] / 2) / n if n else math.nan,
-                float(elo[i]),
-                (float(low[i]), float(high[i])),
-                outcomes,
-                against[i],
-            )
-        )
+        n, w, d = played[i], won[i], drawn[i]
+        score = (w + d / 2) / n if n else math.nan
+        interval = (float(low[i]), float(high[i]))
+        table.append(Standing(agent, n, w, d, n - w - d, score, float(elo[i]), interval, outcomes, against[i]))
     return sorted(table, key=lambda s: -s.elo)
 
 
@@ -864,10 +816,7 @@ def pentanomials(games: Games) -> dict[tuple[int, int, int], list[int]]:
 
 def _distinct(*codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The distinct tuples of codes (rows, in order) and how often each occurs."""
-    key = _combined(*codes)
-    if key is None:
-        return np.unique(np.stack(codes, axis=1), axis=0, return_counts=True)
-    _, first, number = np.unique(key, return_index=True, return_counts=True)
+    first, number = _unique(*codes)
     return np.stack([column[first] for column in codes], axis=1).reshape(-1, len(codes)), number
 
 
@@ -919,27 +868,19 @@ def format_pairs(table: list[Standing], markdown: bool = False) -> str:
             if (other, standing.agent) in seen or not stats["pairs"]:
                 continue
             seen.add((standing.agent, other))
-            p = stats["pentanomial"]
             low, high = stats["elo_ci95"]
             # A sweep's far end is the prior's, not the games': they bound the difference on one side only.
-            low = None if low is None or stats["sweep"] == "lost" else low
-            high = None if high is None or stats["sweep"] == "won" else high
-            interval = f"[{'-inf' if low is None else f'{low:+.0f}'}, {'+inf' if high is None else f'{high:+.0f}'}]"
-            rows.append(
-                [
-                    printable(f"{standing.agent} vs {other}"),
-                    str(stats["pairs"]),
-                    str(p["LL"]),
-                    str(p["LD"]),
-                    str(p["DD"] + p["WL"]),
-                    str(p["WD"]),
-                    str(p["WW"]),
-                    elo_text(stats, interval=False),
-                    interval,
-                    f"{stats['los']:.1%}",
-                ]
-            )
+            low = None if stats["sweep"] == "lost" else low
+            high = None if stats["sweep"] == "won" else high
+            counts = [str(stats["pairs"]), *map(str, five(stats["pentanomial"]))]
+            elo = [elo_text(stats, interval=False), _interval(low, high), f"{stats['los']:.1%}"]
+            rows.append([printable(f"{standing.agent} vs {other}"), *counts, *elo])
     return _grid(head, rows, markdown)
+
+
+def _interval(low: float | None, high: float | None) -> str:
+    """``[low, high]`` in whole Elo, an end that is None unbounded."""
+    return f"[{'-inf' if low is None else f'{low:+.0f}'}, {'+inf' if high is None else f'{high:+.0f}'}]"
 
 
 def head_to_head(results, agents: list[str]) -> np.ndarray:
@@ -958,18 +899,8 @@ def format_table(table: list[Standing], results, markdown: bool = False) -> str:
     agents = [s.agent for s in table]
     head = ["#", "agent", "games", "score", "elo (logistic)", "elo 95%", "W", "D", "L", *OUTCOME_COLUMNS]
     rows = [
-        [
-            str(rank),
-            printable(s.agent),
-            str(s.games),
-            f"{s.score:.1%}",
-            f"{s.elo:+.0f}",
-            f"[{s.elo_ci95[0]:+.0f}, {s.elo_ci95[1]:+.0f}]",
-            str(s.wins),
-            str(s.draws),
-            str(s.losses),
-            *(str(s.outcomes[c]) for c in OUTCOME_COLUMNS),
-        ]
+        [str(rank), printable(s.agent), str(s.games), f"{s.score:.1%}", f"{s.elo:+.0f}", _interval(*s.elo_ci95)]
+        + [str(n) for n in (s.wins, s.draws, s.losses, *(s.outcomes[c] for c in OUTCOME_COLUMNS))]
         for rank, s in enumerate(table, 1)
     ]
     # Over every agent that played, then the table's: a standings.json edited since may lack some of them.

@@ -1,21 +1,17 @@
 """Red-vs-blue tournaments: a colour-swapped round robin over plug-ins, played in worker processes.
 
-Every unordered pair of agents plays, on every scenario, the same ``games``
-seeded starts, each twice with the colours swapped (the scenarios are not
-symmetric, so this is what makes a pair fair). Game seeds derive from the
-tournament's seed alone, so the results are the same whatever the number of
-workers or backend.
+Every unordered pair of agents plays, on every scenario, the same ``games`` seeded starts, each twice with the
+colours swapped (the scenarios are not symmetric, so this is what makes a pair fair). Game seeds derive from the
+tournament's seed alone, so the results are the same whatever the number of workers or backend.
 
-Each finished game is appended at once to ``DIR/results.jsonl`` (one JSON line:
-``red``, ``blue``, ``scenario``, ``seed``, ``outcome``, ``winner``, ``steps``,
-``error``). Running the same tournament into the same folder plays only the
-games still missing; another tournament's folder is refused.
+Each finished game is appended at once to ``DIR/results.jsonl`` (one JSON line: ``red``, ``blue``, ``scenario``,
+``seed``, ``outcome``, ``winner``, ``steps``, ``error``). Running the same tournament into the same folder plays
+only the games still missing; another tournament's folder is refused.
 
-Faults are the game's, not the tournament's: a side whose ``act`` raises,
-returns a wrong shape or a non-finite action, or takes longer than the decision
-time limit forfeits that game (``outcome: "forfeit"``, the other side wins, the
-error kept). A worker that dies or hangs forfeits its game for the side that
-was deciding, and is replaced.
+Faults are the game's, not the tournament's: a side whose ``act`` raises, returns a wrong shape or a non-finite
+action, or takes longer than the decision time limit forfeits that game (``outcome: "forfeit"``, the other side
+wins, the error kept). A worker that dies or hangs forfeits its game for the side that was deciding, and is
+replaced.
 """
 
 from __future__ import annotations
@@ -34,8 +30,9 @@ from itertools import combinations
 from pathlib import Path
 
 from duel import bounds
-from duel.arena.fingerprint import changes, scenario_fingerprint, short
-from duel.arena.pool import Game, game_name, loaded_fingerprint, play_local, play_ray
+from duel.arena.fingerprint import changes, scenario_fingerprint
+from duel.arena.play import game_name
+from duel.arena.pool import Game, loaded_fingerprint, play_local, play_ray
 from duel.arena.standings import (
     CONFIG,
     RESULTS,
@@ -54,8 +51,6 @@ from duel.plugins import parse_spec, split_name
 from duel.sim.seeds import game_seeds
 
 LOCK = ".lock"
-RESET_LIMIT_S = 120.0
-"""A worker whose side has been in ``reset`` this long (untimed: it may load a checkpoint) is killed."""
 
 
 @dataclass(frozen=True)
@@ -139,31 +134,15 @@ class Tournament:
         }
 
 
-_SHOWN = {
-    "agents": "agents",
-    "scenarios": "scenarios",
-    "seed": "seed",
-    "time_limit_s": "time limit (s)",
-    "gauntlet": "gauntlet",
-    "sprt": "SPRT",
-    "specs": "short names",
-}
-
-
-def _as_recorded(value):
-    """``value`` as ``tournament.json`` holds it once read back: its tuples lists."""
-    if isinstance(value, dict):
-        return {key: _as_recorded(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_as_recorded(item) for item in value]
-    return value
+_SHOWN = {"time_limit_s": "time limit (s)", "sprt": "SPRT", "specs": "short names"}
+"""How a refusal names a key of ``tournament.json`` that is not its own name."""
 
 
 def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
     """What this run would change in the folder's tournament (:func:`read_config`'s), one phrase each, its
     control characters escaped; empty if nothing."""
     said = []
-    for key, value in _as_recorded(tournament.identity()).items():
+    for key, value in json.loads(json.dumps(tournament.identity())).items():  # as tournament.json reads back
         if key in NEWER_KEYS and key not in recorded:
             continue  # a folder from before it was kept: resumed on trust (open_results warns)
         if recorded.get(key) != value:
@@ -204,9 +183,7 @@ def open_results(
     then the old results move to ``out/replaced-<time>/`` and every game is played again. A line torn by a
     kill mid-write is cut off, so that appending goes on cleanly.
     """
-    if out.exists() and not out.is_dir():
-        raise DuelError(f"--out {out}: is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    _make_folder(out)
     config, results = out / CONFIG, out / RESULTS
     if restart:
         _set_aside(out)  # a link is moved aside as the link, never followed
@@ -239,6 +216,12 @@ def open_results(
         finally:
             os.close(fd)
     return {game_key(r) for r in records}
+
+
+def _make_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise DuelError(f"--out {out}: is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
 
 
 def _own_file(path: Path) -> bool:
@@ -338,9 +321,7 @@ def results_lock(out: Path):
 
     The lock is the operating system's (``flock``), so a run that is killed lets go of it at once.
     """
-    if out.exists() and not out.is_dir():
-        raise DuelError(f"--out {out}: is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    _make_folder(out)
     path = out / LOCK
     # Opened, not created anew, so that a lock a killed run left is reused; never through a link planted
     # there, whose target the truncation below would empty.
@@ -366,20 +347,19 @@ def results_lock(out: Path):
 
 def _run(tournament, out, workers, backend, address, record, progress, starting, fingerprints, restart) -> list[dict]:
     done = open_results(out, tournament, fingerprints, restart)
-    agent_marks = {agent: short(fp) for agent, fp in fingerprints["agents"].items()}
-    scenario_marks = {scenario: short(fp) for scenario, fp in fingerprints["scenarios"].items()}
+    marks = marks_of(fingerprints)
     schedule = tournament.schedule()
     missing = [game for game in schedule if game.key not in done]
     if starting is not None:
         starting(len(schedule) - len(missing), len(schedule))
-    record_dir = None
-    if record:
-        record_dir = out / "games"
+    record_dir = out / "games" if record else None
+    if record_dir is not None:
         record_dir.mkdir(exist_ok=True)
-    if backend == "ray":
-        lines: Iterable[dict] = play_ray(missing, tournament.time_limit_s, address, record_dir)
-    else:
-        lines = play_local(missing, tournament.time_limit_s, workers, record_dir)
+    lines: Iterable[dict] = (
+        play_ray(missing, tournament.time_limit_s, address, record_dir)
+        if backend == "ray"
+        else play_local(missing, tournament.time_limit_s, workers, record_dir)
+    )
     finished = len(schedule) - len(missing)
     pending = {game.key for game in missing}
     # O_NOFOLLOW: a link planted since open_results looked is refused, not appended through.
@@ -391,9 +371,9 @@ def _run(tournament, out, workers, backend, address, record, progress, starting,
             if "fatal" in line:
                 raise DuelError(f"{game_name(line)}: {line['fatal']}; the games played so far are kept")
             expected = {
-                "red": agent_marks[line["red"]],
-                "blue": agent_marks[line["blue"]],
-                "scenario": scenario_marks[line["scenario"]],
+                "red": marks["agents"][line["red"]],
+                "blue": marks["agents"][line["blue"]],
+                "scenario": marks["scenarios"][line["scenario"]],
             }
             played_by = line.setdefault("fingerprints", expected)  # a line the pool wrote for a lost worker: ours
             if played_by != expected:
@@ -436,11 +416,8 @@ def highlight(results: list[dict], elo: dict[str, float]) -> dict | None:
         loser = "blue" if r["winner"] == "red" else "red"
         return capture(r) and elo[r[r["winner"]]] < elo[r[loser]]
 
-    for pool in (
-        [r for r in results if upset(r)],
-        [r for r in results if capture(r)],
-        [r for r in results if r["outcome"] != "forfeit"],
-    ):
+    for worth in (upset, capture, lambda r: r["outcome"] != "forfeit"):
+        pool = [r for r in results if worth(r)]
         if pool:
             return max(pool, key=lambda r: r["steps"] or 0)  # a line may keep null steps (is_result admits it)
     return None
@@ -453,12 +430,9 @@ def record_game(line: dict, path: Path, spec: Callable[[str], str] = str, time_l
     game = Game(line["red"], line["blue"], line["scenario"], line["seed"], spec(line["red"]), spec(line["blue"]))
     (replayed,) = play_local([replace(game, recording=str(path))], time_limit_s, 1)
     if "recording" not in replayed:  # the same seed forfeits the same way, unless a plug-in changed meanwhile
-        raise DuelError(f"{game_name(line)}: played again to record it, it {_ended(replayed)}; nothing recorded")
+        ended = f"ended {replayed.get('outcome')}" + (f" ({replayed['error']})" if replayed.get("error") else "")
+        raise DuelError(f"{game_name(line)}: played again to record it, it {ended}; nothing recorded")
     return Path(replayed["recording"])
-
-
-def _ended(line: dict) -> str:
-    return f"ended {line.get('outcome')}" + (f" ({line['error']})" if line.get("error") else "")
 
 
 __all__ = ["Tournament", "highlight", "open_results", "record_game", "run"]
