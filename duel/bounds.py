@@ -8,7 +8,6 @@ overflow the alarm that enforces it.
 
 from __future__ import annotations
 
-import math
 import numbers
 import os
 
@@ -61,18 +60,4 @@ def _whole(value) -> bool:
 
 
 def _shown(value) -> str:
-    if isinstance(value, float) and (math.isinf(value) or math.isnan(value)):
-        return str(value)
-    return f"{value:g}" if isinstance(value, float) else repr(value) if not isinstance(value, int) else str(value)
-
-
-__all__ = [
-    "MAX_BATCH",
-    "MAX_GAMES",
-    "MAX_TIME_LIMIT_S",
-    "WORKERS_PER_CORE",
-    "games",
-    "scheduled",
-    "time_limit",
-    "workers",
-]
+    return f"{value:g}" if isinstance(value, float) else str(value) if isinstance(value, int) else repr(value)

@@ -48,16 +48,13 @@ def main(argv: list[str] | None = None) -> int:
         # The reader closed the pipe (duel standings | head): stop quietly, as the shell's own tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-    except DuelError as err:
+    except (DuelError, OSError) as err:  # an OSError: a folder that cannot be written, a disk that is full...
         if getattr(args, "debug", False):
             raise
-        print(f"duel: error: {_escaped(str(err))}", file=sys.stderr)
-        return 2
-    except OSError as err:  # a folder that cannot be written, a disk that is full...
-        if getattr(args, "debug", False):
-            raise
-        where = f"{err.filename}: " if err.filename else ""
-        print(f"duel: error: {_escaped(f'{where}{err.strerror or err}')}", file=sys.stderr)
+        text = str(err)
+        if isinstance(err, OSError):
+            text = (f"{err.filename}: " if err.filename else "") + f"{err.strerror or err}"
+        print(f"duel: error: {_escaped(text)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("duel: interrupted (anything finished was saved)", file=sys.stderr)
@@ -102,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="duel", description="One-on-one UAV pursuit-evasion in 3D.", parents=[common])
     parser.add_argument("--version", action="version", version=f"duel {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, about, handler, arguments in COMMANDS:
+    for name, about, handler, *arguments in COMMANDS:
         _add(sub.add_parser(name, parents=[common], help=about), arguments).set_defaults(func=handler)
     # Commands of installed packages (training lives in agents/), as plug-ins like the agents.
     for entry in entry_points(group="duel.commands"):
@@ -265,11 +262,9 @@ def _run_until_done(command: list[str]) -> int:
                 os.killpg(viewer.pid, ending)
             except ProcessLookupError:
                 break
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 viewer.wait(timeout=5)
                 break
-            except subprocess.TimeoutExpired:
-                continue
 
 
 def cmd_eval(args) -> int:
@@ -298,22 +293,18 @@ def cmd_eval(args) -> int:
                 results.append(evaluate(red, blue, scenario, *games))
         finally:
             progress.close()
+    dicts = [r.as_dict() for r in results]
     if args.plot is not None:
         from duel.io.plots import evaluation_plot
 
-        evaluation_plot([r.as_dict() for r in results], args.plot)
+        evaluation_plot(dicts, args.plot)
     if args.json:
-        dicts = [r.as_dict() for r in results]
         print(json.dumps(dicts[0] if len(dicts) == 1 else {"evaluations": dicts}))
         return 0
     for result in results:
         low, high = result.ci95
-        print(
-            _escaped(
-                f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games, "
-                f"seed {args.seed}"
-            )
-        )
+        game = f"{result.red} (red) vs {result.blue} (blue) on {result.scenario}, {result.episodes} games"
+        print(_escaped(f"{game}, seed {args.seed}"))
         print(
             f"red success rate {result.success_rate:.1%}  (95% CI {low:.1%}-{high:.1%}), "
             f"mean length {result.mean_steps:.0f} steps"
@@ -349,30 +340,21 @@ def cmd_tournament(args) -> int:
     among = None if args.highlight in (None, True) else args.highlight  # --highlight AGENT: among its games
     if among is not None and among not in tournament.agents:
         raise DuelError(f"--highlight {among}: not among the agents ({', '.join(tournament.agents)})")
-    report = _TournamentProgress(len(tournament.schedule()))
+    report = _TournamentProgress()
     try:
         with _plugin_output_to_stderr(args.json):  # run() loads every agent here before the games
-            results = run(
-                tournament,
-                args.out,
-                args.workers,
-                args.backend,
-                args.address,
-                args.record,
-                report,
-                starting=report.start,
-                restart=args.restart,
-            )
+            where = (args.out, args.workers, args.backend, args.address, args.record, report)
+            results = run(tournament, *where, starting=report.start, restart=args.restart)
     finally:
         report.close()
     from duel.arena.standings import format_table, read_standings
     from duel.io.read import printable
 
     standing = read_standings(args.out)  # run() wrote them
-    text, table = f"{len(results)} games\n" + format_table(standing, results), [s.as_dict() for s in standing]
+    table = [s.as_dict() for s in standing]
     summary = {"games": len(results), "standings": table, "highlight": None}
     if not args.json:
-        print(text)
+        print(f"{len(results)} games\n" + format_table(standing, results))
     if args.highlight:
         from duel.arena.tournament import highlight, record_game
 
@@ -413,19 +395,8 @@ def cmd_match(args) -> int:
             print(f"match: {_match_line(state, sprt)}", file=sys.stderr, flush=True)
 
     with _plugin_output_to_stderr(args.json):
-        state = play_match(
-            args.a,
-            args.b,
-            args.scenario,
-            sprt,
-            args.max_games,
-            args.out,
-            args.seed,
-            args.workers,
-            bounds.time_limit(args.time_limit),
-            report=show,
-            restart=args.restart,
-        )
+        games = (args.max_games, args.out, args.seed, args.workers, bounds.time_limit(args.time_limit))
+        state = play_match(args.a, args.b, args.scenario, sprt, *games, report=show, restart=args.restart)
     verdict = {
         "H1": f"H1 accepted: {a} is ahead by elo1 = {sprt.elo1:g} {sprt.unit} or more",
         "H0": f"H0 accepted: {a} is not ahead by more than elo0 = {sprt.elo0:g} {sprt.unit}",
@@ -436,12 +407,8 @@ def cmd_match(args) -> int:
         about = {"sprt": state.decision, "games": state.games, "llr": state.llr, "bounds": list(sprt.bounds)}
         print(json.dumps({**about, "hypotheses": hypotheses, **state.stats}))
     else:
-        print(
-            printable(
-                f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {_match_line(state, sprt)}, "
-                f"pentanomial {state.stats['pentanomial']}"
-            )
-        )
+        said = f"{a} vs {b} on {args.scenario} (SPRT {sprt.describe()}): {verdict}; {_match_line(state, sprt)}"
+        print(printable(f"{said}, pentanomial {state.stats['pentanomial']}"))
     if args.plot is not None:
         from duel.arena.match import history
         from duel.arena.standings import read_results
@@ -455,103 +422,97 @@ def cmd_match(args) -> int:
 
 
 def _match_line(state, sprt) -> str:
-    """Where a match stands: its games, its LLR between the SPRT's bounds, the Elo so far."""
-    lower, upper = sprt.bounds
-    return f"{state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {_elo_text(state.stats)}"
-
-
-def _elo_text(stats: dict) -> str:
-    """The pair model's estimate with its unit (logistic Elo; normalized Elo, the SPRT's default unit, beside
-    it); a sweep as its one-sided bound."""
+    """Where a match stands: its games, its LLR between the SPRT's bounds, and the pair model's Elo estimate with
+    its unit (logistic Elo; normalized Elo, the SPRT's default unit, beside it; a sweep as its one-sided bound)."""
     from duel.arena.paired import elo_text
 
+    lower, upper = sprt.bounds
+    stats = state.stats
     if not stats["pairs"]:
-        return "Elo undefined (no complete pair yet)"
-    nelo = "" if stats["sweep"] else f", {stats['nelo']:+.0f} normalized Elo"
-    return f"Elo {elo_text(stats)} (logistic){nelo}, LOS {stats['los']:.1%}"
+        elo = "Elo undefined (no complete pair yet)"
+    else:
+        nelo = "" if stats["sweep"] else f", {stats['nelo']:+.0f} normalized Elo"
+        elo = f"Elo {elo_text(stats)} (logistic){nelo}, LOS {stats['los']:.1%}"
+    return f"{state.games} games, LLR {state.llr:+.2f} ({lower:.2f}, {upper:.2f}), {elo}"
 
 
 def cmd_standings(args) -> int:
-    from duel.arena.standings import CONFIG, read_config, read_games
+    from duel.arena.standings import CONFIG, field, format_table, read_config, read_games, save_standings, standings
 
     _check_plot(args.plot)
     results = read_games(args.out)  # arrays, not a dict a line: a million lines fit in memory and seconds
     agents = read_config(args.out)["agents"] if os.path.lexists(args.out / CONFIG) else None  # odd files: one line
     if not results:
         raise DuelError(f"{args.out}: no games played yet")
-    text, table = _write_standings(args.out, agents, results, args.markdown, required=False)
+    try:
+        standing = save_standings(args.out, agents, results)
+    except OSError as err:  # a read-only folder: the table is printed all the same
+        print(f"duel: {args.out}: standings.json not written ({err.strerror})", file=sys.stderr)
+        standing = standings(results, field(results, agents))
+    table = [s.as_dict() for s in standing]
     if args.plot is not None:
         from duel.arena.standings import win_matrix
         from duel.io.plots import standings_plot
 
         wins = win_matrix(results, [row["agent"] for row in table])
         standings_plot(table, wins, wins + wins.T, args.plot, f"{args.out}: {len(results)} games")
-    print(json.dumps({"games": len(results), "standings": table}) if args.json else text)
-    if args.plot is not None and not args.json:
-        print(f"plot: {args.plot}")
+    if args.json:
+        print(json.dumps({"games": len(results), "standings": table}))
+    else:
+        print(f"{len(results)} games\n" + format_table(standing, results, args.markdown))
+        if args.plot is not None:
+            print(f"plot: {args.plot}")
     return 0
 
 
-def _write_standings(
-    out: Path, agents, results: list[dict], markdown: bool = False, required: bool = True
-) -> tuple[str, list[dict]]:
-    """The standings as a table to print and as the rows of ``out/standings.json``, which is written too
-    (where ``out`` is read-only and the file is not ``required``, the table is only printed)."""
-    from duel.arena.standings import field, format_table, save_standings, standings
-
-    try:
-        table = save_standings(out, agents, results)
-    except OSError as err:
-        if required:
-            raise DuelError(f"{out}: cannot write standings.json ({err.strerror})") from None
-        print(f"duel: {out}: standings.json not written ({err.strerror})", file=sys.stderr)
-        table = standings(results, field(results, agents))
-    return f"{len(results)} games\n" + format_table(table, results, markdown), [s.as_dict() for s in table]
-
-
-class _GameProgress:
+class _Progress:
     """A live bar on a terminal; a plain line per tenth of the games otherwise (a log, a pipe, CI)."""
 
-    def __init__(self, total: int, what: str):
-        self.total, self.what, self.done, self.started = total, what, 0, time.perf_counter()
-        self.bar = None
+    bar = None
+
+    def _open(self, total: int, what: str, already: int = 0) -> None:
+        self.started = time.perf_counter()
         if sys.stderr.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="game", desc=what, file=sys.stderr)
+            self.bar = tqdm(total=total, initial=already, unit="game", desc=what, file=sys.stderr)
 
-    def __call__(self, _result) -> None:
-        self.done += 1
-        if self.bar is not None:
-            self.bar.update()
-        elif self.done == self.total or self.done % max(1, self.total // 10) == 0:
-            rate = self.done / max(time.perf_counter() - self.started, 1e-9)
-            print(
-                f"eval: {self.done}/{self.total} games, {rate:.1f} games/s ({self.what})", file=sys.stderr, flush=True
-            )
+    def _rate(self, played: int) -> float:
+        return played / max(time.perf_counter() - self.started, 1e-9)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
 
 
-class _TournamentProgress:
-    """A live bar on a terminal (games, games/s, leader); a plain line per tenth of the games otherwise."""
+class _GameProgress(_Progress):
+    def __init__(self, total: int, what: str):
+        self.total, self.what, self.done = total, what, 0
+        self._open(total, what)
 
-    def __init__(self, total: int):
-        self.total, self.points, self.games = total, {}, {}
-        self.started, self.played = time.perf_counter(), 0
-        self.bar = None
+    def __call__(self, _result) -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update()
+        elif self.done == self.total or self.done % max(1, self.total // 10) == 0:
+            rate = self._rate(self.done)
+            print(
+                f"eval: {self.done}/{self.total} games, {rate:.1f} games/s ({self.what})", file=sys.stderr, flush=True
+            )
+
+
+class _TournamentProgress(_Progress):
+    """With the games and the rate, the leader so far."""
+
+    def __init__(self):
+        self.points, self.games, self.played = {}, {}, 0
+        self.started = time.perf_counter()
 
     def start(self, already: int, total: int) -> None:
         """Before the first game: say what a resume keeps; the rate then counts the games played now."""
         if already:
             print(f"resuming: {already} of {total} games already played", file=sys.stderr, flush=True)
-        if sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=already, unit="game", desc="tournament", file=sys.stderr)
-        self.started = time.perf_counter()
+        self._open(total, "tournament", already)
 
     def __call__(self, line: dict, done: int, total: int) -> None:
         from duel.arena.standings import points  # as every command's modules: loaded when used (start-up)
@@ -563,16 +524,12 @@ class _TournamentProgress:
             self.games[agent] = self.games.get(agent, 0) + 1
         leader = max(self.points, key=lambda a: self.points[a] / self.games[a])
         lead = f"{leader} {self.points[leader] / self.games[leader]:.0%}"
-        rate = self.played / max(time.perf_counter() - self.started, 1e-9)
+        rate = self._rate(self.played)
         if self.bar is not None:
             self.bar.n = done
             self.bar.set_postfix_str(f"{rate:.1f} games/s, leader {lead}")
         elif done == total or done % max(1, total // 10) == 0:
             print(f"tournament: {done}/{total} games, {rate:.1f} games/s, leader {lead}", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def cmd_agents(args) -> int:
@@ -645,148 +602,135 @@ COMMANDS = (
         "run",
         "play one game",
         cmd_run,
-        (
-            *_GAME,
-            _arg("--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)"),
-        ),
+        *_GAME,
+        _arg("--out", type=Path, help="write the game as a Rerun recording (.rrd) or as Tacview ACMI text (.acmi)"),
     ),
     (
         "export",
         "a recorded game (.rrd) as Tacview ACMI 2.2 text (.acmi)",
         cmd_export,
-        (_arg("recording", type=Path), _arg("out", type=Path, help="the .acmi file to write")),
+        _arg("recording", type=Path),
+        _arg("out", type=Path, help="the .acmi file to write"),
     ),
     (
         "replay",
         "open a recording in the Rerun viewer",
         cmd_replay,
-        (
-            _arg("path", type=Path),
-            _arg("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead"),
-            _arg(
-                "--port",
-                type=int,
-                help="the viewer's port (with --web: the web page's, and the data's is the next one; "
-                "default: 9090 and 9876)",
-            ),
+        _arg("path", type=Path),
+        _arg("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead"),
+        _arg(
+            "--port",
+            type=int,
+            help="the viewer's port (with --web: the web page's, and the data's is the next one; "
+            "default: 9090 and 9876)",
         ),
     ),
     (
         "eval",
         "red's success rate over many seeded games",
         cmd_eval,
-        (
-            *_GAME,
-            _arg("--episodes", type=int, default=100),
-            _WORKERS,
-            _arg(
-                "--batch",
-                type=int,
-                default=0,
-                help="play this many games at once in one process "
-                "(the same games; fastest for agents with act_batch; default: 0, one by one)",
-            ),
-            _plot("how the games ended, per scenario,", " (--scenario may name several, comma-separated)"),
+        *_GAME,
+        _arg("--episodes", type=int, default=100),
+        _WORKERS,
+        _arg(
+            "--batch",
+            type=int,
+            default=0,
+            help="play this many games at once in one process "
+            "(the same games; fastest for agents with act_batch; default: 0, one by one)",
         ),
+        _plot("how the games ended, per scenario,", " (--scenario may name several, comma-separated)"),
     ),
     (
         "tournament",
         "colour-swapped round robin between plug-ins",
         cmd_tournament,
-        (
-            _arg(
-                "--agents",
-                required=True,
-                type=split_agents,
-                help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade",
-            ),
-            _arg("--gauntlet", help="an agent that plays each of --agents, which do not play each other"),
-            _arg(
-                "--scenarios",
-                default="training,active_capture,pursued",
-                type=split_agents,
-                help="comma-separated scenarios (default: the paper's three)",
-            ),
-            _arg(
-                "--games",
-                type=int,
-                default=10,
-                help="seeded starts per pair and scenario, each played twice with the colours swapped (default: 10)",
-            ),
-            _SEED,
-            _WORKERS,
-            _arg("--out", type=Path, required=True, help="folder for results.jsonl and standings.json"),
-            _DECISION,
-            _arg("--record", action="store_true", help="also write each game's .rrd under OUT/games"),
-            _arg(
-                "--json",
-                action="store_true",
-                help="end with one JSON object on stdout: the games, the standings and the highlight's recording",
-            ),
-            _arg(
-                "--highlight",
-                nargs="?",
-                const=True,
-                default=None,
-                metavar="AGENT",
-                help="record the game most worth watching (the longest capture by the lower-rated side) as "
-                "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games",
-            ),
-            _restart("games of another tournament, or of"),
-            _arg("--backend", default="local", help="local (default) or ray"),
-            _arg("--address", help="Ray cluster address (default: start a local Ray)"),
+        _arg(
+            "--agents",
+            required=True,
+            type=split_agents,
+            help="comma-separated agent specs (at least two), e.g. pursuit,scripted,evade",
         ),
+        _arg("--gauntlet", help="an agent that plays each of --agents, which do not play each other"),
+        _arg(
+            "--scenarios",
+            default="training,active_capture,pursued",
+            type=split_agents,
+            help="comma-separated scenarios (default: the paper's three)",
+        ),
+        _arg(
+            "--games",
+            type=int,
+            default=10,
+            help="seeded starts per pair and scenario, each played twice with the colours swapped (default: 10)",
+        ),
+        _SEED,
+        _WORKERS,
+        _arg("--out", type=Path, required=True, help="folder for results.jsonl and standings.json"),
+        _DECISION,
+        _arg("--record", action="store_true", help="also write each game's .rrd under OUT/games"),
+        _arg(
+            "--json",
+            action="store_true",
+            help="end with one JSON object on stdout: the games, the standings and the highlight's recording",
+        ),
+        _arg(
+            "--highlight",
+            nargs="?",
+            const=True,
+            default=None,
+            metavar="AGENT",
+            help="record the game most worth watching (the longest capture by the lower-rated side) as "
+            "OUT/highlight.rrd; with AGENT, the one most worth watching among that agent's games",
+        ),
+        _restart("games of another tournament, or of"),
+        _arg("--backend", default="local", help="local (default) or ray"),
+        _arg("--address", help="Ray cluster address (default: start a local Ray)"),
     ),
     (
         "match",
         "two agents, colour-swapped pairs until the SPRT decides",
         cmd_match,
-        (
-            _arg("a", help="the first agent (its Elo is reported against the second)"),
-            _arg("b", help="the second agent"),
-            _SCENARIO,
-            _arg(
-                "--sprt",
-                default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
-                help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
-                "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)",
-            ),
-            _arg("--max-games", type=int, default=1000, help="stop here if undecided (default: 1000)"),
-            _SEED,
-            _arg("--workers", type=int, default=1),
-            _DECISION,
-            _arg("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)"),
-            _restart("another match's games, or games of"),
-            _arg("--json", action="store_true", help="end with one JSON object on stdout"),
-            _plot("the LLR path between its bounds and the Elo estimate over the games"),
+        _arg("a", help="the first agent (its Elo is reported against the second)"),
+        _arg("b", help="the second agent"),
+        _SCENARIO,
+        _arg(
+            "--sprt",
+            default="elo0=0,elo1=20,alpha=0.05,beta=0.05",
+            help="the test: elo0=,elo1=,alpha=,beta=[,model=normalized|logistic] "
+            "(default: elo0=0,elo1=20,alpha=0.05,beta=0.05)",
         ),
+        _arg("--max-games", type=int, default=1000, help="stop here if undecided (default: 1000)"),
+        _SEED,
+        _arg("--workers", type=int, default=1),
+        _DECISION,
+        _arg("--out", type=Path, required=True, help="folder for results.jsonl (resumed like a tournament)"),
+        _restart("another match's games, or games of"),
+        _arg("--json", action="store_true", help="end with one JSON object on stdout"),
+        _plot("the LLR path between its bounds and the Elo estimate over the games"),
     ),
     (
         "standings",
         "print a tournament's standings",
         cmd_standings,
-        (
-            _arg("out", type=Path, help="the tournament's folder"),
-            _arg("--markdown", action="store_true", help="as Markdown tables"),
-            _arg("--json", action="store_true", help="one JSON object on stdout: the games and the standings"),
-            _plot("the Elo ratings and the head-to-head scores"),
-        ),
+        _arg("out", type=Path, help="the tournament's folder"),
+        _arg("--markdown", action="store_true", help="as Markdown tables"),
+        _arg("--json", action="store_true", help="one JSON object on stdout: the games and the standings"),
+        _plot("the Elo ratings and the head-to-head scores"),
     ),
-    ("agents", "list the registered agents", cmd_agents, ()),
+    ("agents", "list the registered agents", cmd_agents),
     (
         "check",
         "play an agent against each shipped opponent and "
         "report shape, range, speed, determinism and batch problems before it enters anything",
         cmd_check,
-        (
-            _arg("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]"),
-            _arg("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)"),
-            _JSON,
-        ),
+        _arg("agent", help="the agent: NAME, module:attr, file.py:attr, a folder, optionally [key=value,...]"),
+        _arg("--games", type=int, default=2, help="seeds per opponent and colour (default: 2)"),
+        _JSON,
     ),
-    ("scenarios", "list the scenarios", cmd_scenarios, ()),
+    ("scenarios", "list the scenarios", cmd_scenarios),
 )
-"""Every command of ``duel``: its name, its help, its handler and its arguments, as ``--help`` lists them."""
+"""Every command of ``duel``: its name, its help, its handler, then its arguments, as ``--help`` lists them."""
 
 
 if __name__ == "__main__":

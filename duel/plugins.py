@@ -2,35 +2,30 @@
 
 An agent is any object with
 
-- ``act(obs, info) -> action``: ``obs`` is the side's eq. 8 13-vector
-  (:data:`duel.sim.observation.OBS_FIELDS`), ``info`` the side's info dict of
-  :class:`duel.envs.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
-- optionally ``reset(side, seed)``, called before every game with ``"red"`` or
-  ``"blue"`` and an integer seed for the agent's own randomness;
-- optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play
-  many games at once on :func:`duel.batch_env` (see :class:`BatchPlayer`, which
-  loops agents without it), and with it ``reset_games(games, seeds)``, called
-  with each game's own seed when the games start and when some of them restart
-  (an agent that keeps state per game, such as the running option of a
-  hierarchy or ``scripted``'s clock and noise, resets those games' rows);
-- optionally an ``option`` attribute (a string, or None), which recordings
-  show as the agent's decision timeline;
-- optionally a ``files`` attribute, the data files it loaded (checkpoints),
-  which tournaments fingerprint (:mod:`duel.arena.fingerprint`).
+- ``act(obs, info) -> action``: ``obs`` is the side's eq. 8 13-vector (:data:`duel.sim.observation.OBS_FIELDS`),
+  ``info`` the side's info dict of :class:`duel.envs.env.DuelEnv`; ``action`` is three numbers in [-1, 1];
+- optionally ``reset(side, seed)``, called before every game with ``"red"`` or ``"blue"`` and an integer seed for the
+  agent's own randomness;
+- optionally ``act_batch(obs (k, 13), info) -> (k, 3)``, for faces that play many games at once on
+  :func:`duel.batch_env` (see :class:`BatchPlayer`, which loops agents without it), and with it
+  ``reset_games(games, seeds)``, called with each game's own seed when the games start and when some of them restart
+  (an agent that keeps state per game, such as the running option of a hierarchy or ``scripted``'s clock and noise,
+  resets those games' rows);
+- optionally an ``option`` attribute (a string, or None), which recordings show as the agent's decision timeline;
+- optionally a ``files`` attribute, the data files it loaded (checkpoints), which tournaments fingerprint
+  (:mod:`duel.arena.fingerprint`).
 
 Agents are named as
 
-- a registered name: an entry point in the group ``duel.agents`` (the shipped
-  opponents register themselves this way, exactly as a third-party package would);
+- a registered name: an entry point in the group ``duel.agents`` (the shipped opponents register themselves this way,
+  exactly as a third-party package would);
 - ``package.module:attr``;
 - ``path/to/file.py:attr``;
-- a training's output folder (``runs/br``): the agent that flies what it holds,
-  as a ``duel.folders`` entry point says (``flat_ppo``, ``pg_option``...),
-  given ``checkpoint=`` that folder.
+- a training's output folder (``runs/br``): the agent that flies what it holds, as a ``duel.folders`` entry point says
+  (``flat_ppo``, ``pg_option``...), given ``checkpoint=`` that folder.
 
-``attr`` is a class or factory called with the keyword parameters, or a ready
-instance. Parameters can be given inline, ``scripted[noise=0.3,turn_deg=25]``,
-their values read as TOML literals (numbers, booleans, ``"strings"``, ``[lists]``).
+``attr`` is a class or factory called with the keyword parameters, or a ready instance. Parameters can be given inline,
+``scripted[noise=0.3,turn_deg=25]``, their values read as TOML literals (numbers, booleans, ``"strings"``, ``[lists]``).
 """
 
 from __future__ import annotations
@@ -80,19 +75,22 @@ class AgentSpec:
 _SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.DOTALL)
 
 
-def split_agents(text: str) -> list[str]:
+def split_agents(text: str, quotes: str = "") -> list[str]:
     """A comma-separated list of agents (or scenarios) as its items: the commas inside an agent's
-    [parameters] do not split."""
-    parts, depth, current = [], 0, ""
-    for char in text:
-        depth += {"[": 1, "]": -1}.get(char, 0)
-        if char == "," and depth == 0:
-            parts.append(current.strip())
-            current = ""
-        else:
-            current += char
-    parts.append(current.strip())
-    return [p for p in parts if p]
+    [parameters] do not split, nor, with ``quotes``, those inside a string quoted with one of them."""
+    items, depth, quote, start = [], 0, None, 0
+    for i, char in enumerate(text):
+        if quote:
+            quote = None if char == quote else quote
+        elif char in quotes:
+            quote = char
+        elif char in "[]":
+            depth += 1 if char == "[" else -1
+        elif char == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item for item in (i.strip() for i in items) if item]
 
 
 def parse_spec(text: str) -> AgentSpec:
@@ -104,31 +102,12 @@ def parse_spec(text: str) -> AgentSpec:
             "optionally followed by [key=value,...])"
         )
     params: dict[str, Any] = {}
-    for item in _split_params(match["params"] or ""):
+    for item in split_agents(match["params"] or "", quotes="\"'"):
         key, sep, value = item.partition("=")
         if not sep or not key.strip().isidentifier():
             raise PluginError(f"{text!r}: parameter {item!r} is not key=value")
         params[key.strip()] = _parse_value(value.strip())
     return AgentSpec(match["target"].strip(), params)
-
-
-def _split_params(text: str) -> list[str]:
-    """Split on commas that are outside brackets and quotes."""
-    items, depth, quote, start = [], 0, None, 0
-    for i, ch in enumerate(text):
-        if quote:
-            quote = None if ch == quote else quote
-        elif ch in "\"'":
-            quote = ch
-        elif ch == "[":
-            depth += 1
-        elif ch == "]":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            items.append(text[start:i])
-            start = i + 1
-    items.append(text[start:])
-    return [item for item in (i.strip() for i in items) if item]
 
 
 def _parse_value(text: str) -> Any:
@@ -174,9 +153,8 @@ def registered() -> dict[str, str]:
 
 
 def about(name: str, names: dict[str, str] | None = None) -> tuple[str, str]:
-    """A registered agent's first docstring line and its parameters with their defaults,
-    ``("Timed manoeuvre...", "noise=0.1, engage_deg=30.0")`` (for ``duel agents``); ``names``:
-    :func:`registered`, when the caller has it."""
+    """A registered agent's first docstring line and its parameters with their defaults (for ``duel agents``),
+    ``("Timed manoeuvre...", "noise=0.1, engage_deg=30.0")``; ``names``: :func:`registered`, when the caller has it."""
     try:
         doc, params = _listing(name, registered() if names is None else names)
     except PluginError as err:
@@ -196,9 +174,8 @@ _NO_DEFAULT = object()
 
 
 def _listing(name: str, names: dict[str, str]) -> tuple[str, list[tuple[str, Any]]]:
-    """An agent's docstring and keyword parameters, read from its source without importing it where the
-    source says them plainly (``duel agents`` must not start torch for every learned plug-in); imported
-    otherwise."""
+    """An agent's docstring and keyword parameters, read from its source without importing it where the source says them
+    plainly (``duel agents`` must not start torch for every learned plug-in); imported otherwise."""
     target = names.get(name, name)
     module_name, _, attr = target.rpartition(":")
     try:
@@ -252,9 +229,15 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
         if isinstance(node, ast.ImportFrom) and node.module and not node.level
         for alias in node.names
     }
+
+    def follow(name: str):  # a name the module defines, or imports from an absolute module
+        if name in top:
+            return _static_listing(module_name, name, depth + 1)
+        return _static_listing(*imported[name], depth + 1) if name in imported else None
+
     node = top.get(attr)
     if node is None:
-        return _static_listing(*imported[attr], depth + 1) if attr in imported else None
+        return follow(attr)
     if node.decorator_list:
         return None
     doc = ast.get_docstring(node) or ""
@@ -268,13 +251,7 @@ def _static_listing(module_name: str, attr: str, depth: int = 0):
     base = node.bases[0]
     if len(node.bases) > 1 or not isinstance(base, ast.Name):
         return None
-    inherited = (
-        _static_listing(module_name, base.id, depth + 1)
-        if base.id in top
-        else _static_listing(*imported[base.id], depth + 1)
-        if base.id in imported
-        else None
-    )
+    inherited = follow(base.id)
     return None if inherited is None else (doc or inherited[0], inherited[1])
 
 
@@ -430,17 +407,10 @@ class Player:
     def decide(self, obs: np.ndarray, info: dict, step: int) -> tuple[Any, np.ndarray | None]:
         """What ``act`` returns, and it as numbers (None when it holds something else). The conversion is
         guarded as the call is: an action's ``__array__`` or ``__len__`` is the plug-in's code too."""
-        what = f"act at step {step}"
-        action = _guarded(self.who, what, lambda: self.agent.act(obs, info))
-        return action, _guarded(self.who, f"converting what its {what} returned", numbers, action)
+        return _decided(self.who, f"act at step {step}", lambda: self.agent.act(obs, info))
 
     def act(self, obs: np.ndarray, info: dict, step: int) -> np.ndarray:
-        action, values = self.decide(obs, info, step)
-        if values is None:
-            raise PluginFault(f"{self.who} at step {step}: act returned {type(action).__name__}, not numbers")
-        action = values
-        if action.shape != (ACTION_SIZE,):
-            raise PluginFault(f"{self.who} at step {step}: act returned shape {action.shape}, expected (3,)")
+        action = _checked(f"{self.who} at step {step}", "act", *self.decide(obs, info, step), (ACTION_SIZE,))
         if first_not_finite(action) >= 0:
             raise PluginFault(f"{self.who} at step {step}: act returned a non-finite action {action.tolist()}")
         return action
@@ -471,6 +441,21 @@ def _files_of(agent) -> list[str] | None:
     if isinstance(listed, (str, bytes, os.PathLike)):
         listed = [listed]  # one path, not a string of characters
     return [os.fsdecode(item) for item in listed]
+
+
+def _decided(who: str, what: str, call) -> tuple[Any, np.ndarray | None]:
+    """What ``call`` (the plug-in's ``what``) returns, and it as numbers or None, both under the guard."""
+    returned = _guarded(who, what, call)
+    return returned, _guarded(who, f"converting what its {what} returned", numbers, returned)
+
+
+def _checked(who: str, what: str, returned, values: np.ndarray | None, shape: tuple) -> np.ndarray:
+    """``values``, what ``what`` returned as numbers, or one PluginFault line: not numbers, or not of ``shape``."""
+    if values is None:
+        raise PluginFault(f"{who}: {what} returned {type(returned).__name__}, not numbers")
+    if values.shape != shape:
+        raise PluginFault(f"{who}: {what} returned shape {values.shape}, expected {shape}")
+    return values
 
 
 def _guarded(who: str, what: str, fn, *args):
@@ -504,16 +489,15 @@ def describe_fault(err: BaseException) -> str:
 
 
 class BatchPlayer:
-    """One side of k games at once (for :func:`duel.batch_env`): the adapter that
-    loops a plug-in without ``act_batch`` over one instance per game.
+    """One side of k games at once (for :func:`duel.batch_env`): the adapter that loops a plug-in without ``act_batch``
+    over one instance per game.
 
-    An agent with ``act_batch(obs (k, 13), info) -> (k, 3)`` gets one instance for
-    all k games, reset with ``reset(side, seed)`` when they all start and, if it
-    has ``reset_games(games, seeds)``, given each game's seed then and whenever
-    a game restarts (one game's end never resets the others); ``info`` holds the batch env's
-    ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any other
-    agent gets one instance per game, each reset with its own seed when its game
-    starts, and the per-game info of :class:`duel.envs.env.DuelEnv`.
+    An agent with ``act_batch(obs (k, 13), info) -> (k, 3)`` gets one instance for all k games, reset with
+    ``reset(side, seed)`` (seeds[0]) when they all start and, if it has ``reset_games(games, seeds)``, given each
+    game's seed then and whenever a game restarts (one game's end never resets the others), so that an agent with state
+    or randomness per game plays each game as one instance would with that seed; ``info`` holds the batch env's
+    ``state`` (k, 2, 6), ``capture_timer`` (k, 2) and ``step`` (k,). Any other agent gets one instance per game, each
+    reset with its own seed when its game starts, and the per-game info of :class:`duel.envs.env.DuelEnv`.
     """
 
     def __init__(self, spec: str | AgentSpec, side: str, k: int):
@@ -525,13 +509,7 @@ class BatchPlayer:
         self.agents = [first] if self.batched else [first] + [_load(self.spec) for _ in range(k - 1)]
 
     def reset(self, seeds: list[int], games=None) -> None:
-        """Reset games ``games`` (default: all) with ``seeds``.
-
-        A batched agent is reset once, with seeds[0], when all games start, and its
-        ``reset_games`` (if any) is given every game's seed then and the restarting
-        games' seeds whenever some restart, so that an agent with state or
-        randomness per game plays each game as one instance would with that seed.
-        """
+        """Reset games ``games`` (default: all) with ``seeds``, as the class says."""
         if self.batched:
             first = self.agents[0]
             if games is None:
@@ -546,14 +524,10 @@ class BatchPlayer:
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Actions (k, 3) for this side; ``obs`` (k, 13) and ``info`` as the batch env gives them."""
         if self.batched:
-            returned = _guarded(self.who, "act_batch", lambda: self.agents[0].act_batch(obs, info))
-            actions = _guarded(self.who, "converting what its act_batch returned", numbers, returned)
-            if actions is None:
-                raise PluginFault(f"{self.who}: act_batch returned {type(returned).__name__}, not numbers")
+            returned, actions = _decided(self.who, "act_batch", lambda: self.agents[0].act_batch(obs, info))
         else:
-            actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
-        if actions.shape != (self.k, ACTION_SIZE):
-            raise PluginFault(f"{self.who}: act_batch returned shape {actions.shape}, expected {(self.k, 3)}")
+            returned = actions = np.array([self._act_one(g, obs[g], info) for g in range(self.k)], dtype=np.float64)
+        actions = _checked(self.who, "act_batch", returned, actions, (self.k, ACTION_SIZE))
         game = first_not_finite(actions)
         if game >= 0:
             raise PluginFault(f"{self.who}: non-finite action in game {game}")
@@ -564,10 +538,4 @@ class BatchPlayer:
 
         one = game_info(info["state"][g], info["capture_timer"][g], int(info["step"][g]), rules=info.get("rules"))
         who = f"{self.who} in game {g}"
-        returned = _guarded(who, "act", lambda: self.agents[g].act(obs, one))
-        action = _guarded(who, "converting what its act returned", numbers, returned)
-        if action is None:
-            raise PluginFault(f"{who}: act returned {type(returned).__name__}, not numbers")
-        if action.shape != (ACTION_SIZE,):
-            raise PluginFault(f"{who}: act returned shape {action.shape}, expected (3,)")
-        return action
+        return _checked(who, "act", *_decided(who, "act", lambda: self.agents[g].act(obs, one)), (ACTION_SIZE,))

@@ -1,13 +1,10 @@
 """Small helpers for writing agents: turn an aim into controls in [-1, 1].
 
-Controls are per-step rates (rules §2), so "fly heading h" is a proportional
-command on the heading error, saturated at one step's worth of turn.
-``heading_control``, ``pitch_control``, ``speed_control`` and ``aim_at`` take
-one observation (13,) or a batch (n, 13) alike: index it as ``obs[..., X_T]``
-and an agent's ``act`` can serve as its ``act_batch``. ``turn_to``,
-``pitch_to``, ``speed_to`` and ``aim`` are the same controls compiled for one
-game's numbers, to call from a numba loop over the games (as the shipped
-opponents do).
+Controls are per-step rates (rules §2), so "fly heading h" is a proportional command on the heading error, saturated at
+one step's worth of turn. ``heading_control``, ``pitch_control``, ``speed_control`` and ``aim_at`` take one observation
+(13,) or a batch (n, 13) alike: index it as ``obs[..., X_T]`` and an agent's ``act`` can serve as its ``act_batch``.
+``turn_to``, ``pitch_to``, ``speed_to`` and ``aim`` are the same controls compiled for one game's numbers, to call from
+a numba loop over the games (as the shipped opponents do).
 """
 
 from __future__ import annotations

@@ -1,22 +1,19 @@
 """How many threads a process's numerical work may use: one setting for numba and torch alike.
 
-numba's parallel batch step and torch's intra-op pool make every thread wait for
-the others at each call. When another process holds a core (a tournament's
-second worker, a trainer beside an evaluation), a thread left without one stalls
-the call for a scheduler slice: on a 2-core machine ``batch_env(1024)`` stepped
-5.7M env-steps/s on one thread and 170k on two with the other core busy, and 40
-batched games of ``pg_option`` spent 23.3 s in torch's ``linear`` on two
-threads against 1.3 s on one. So the default is one thread, always safe; a
-lone process on cores of its own may ask for more:
+numba's parallel batch step and torch's intra-op pool make every thread wait for the others at each call. When another
+process holds a core (a tournament's second worker, a trainer beside an evaluation), a thread left without one stalls
+the call for a scheduler slice: on a 2-core machine ``batch_env(1024)`` stepped 5.7M env-steps/s on one thread and 170k
+on two with the other core busy, and 40 batched games of ``pg_option`` spent 23.3 s in torch's ``linear`` on two threads
+against 1.3 s on one. So the default is one thread, always safe; a lone process on cores of its own may ask for more:
 
-- ``duel --threads N ...`` (any command), ``DUEL_THREADS=N`` in the environment,
-  or :func:`set_threads` for the whole process;
-- ``threads=N`` on :func:`duel.batch_env` / :func:`duel.vector_env` for one env's
-  step (numba; above one only from 256 games, where splitting pays);
+- ``duel --threads N ...`` (any command), ``DUEL_THREADS=N`` in the environment, or :func:`set_threads` for the whole
+  process;
+- ``threads=N`` on :func:`duel.batch_env` / :func:`duel.vector_env` for one env's step (numba; above one only from 256
+  games, where splitting pays);
 - every worker process (tournaments, ``duel eval --workers``) runs on one.
 
-torch is held to the same number as soon as ``agents`` (which imports it) is
-imported, and again by every :func:`set_threads`; ``duel`` itself never imports torch.
+torch is held to the same number as soon as ``agents`` (which imports it) is imported, and again by every
+:func:`set_threads`; ``duel`` itself never imports torch.
 """
 
 from __future__ import annotations
@@ -60,6 +57,3 @@ def apply_numba(k: int) -> None:
     import numba
 
     numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))
-
-
-__all__ = ["check_threads", "set_threads", "threads"]

@@ -14,17 +14,13 @@
     #0.10
     ...
 
-one frame (``#seconds``) per step of 0.1 s, and at the last one the outcome: a
-``Message`` event with the game's one-line summary, and for each aircraft the
-game ends for (captured, on the ground, collided) a ``Destroyed`` event and its
-removal (``-1``), so Tacview shows who was lost and when. Positions go from the testbed's
-metres (X north, Y up, Z east, about the scenario centre) to degrees of
-longitude and latitude about the fixed reference point :data:`REFERENCE`
-(a local flat-earth map, exact to well under a metre over the tens of
-kilometres a game spans) and metres of altitude; T holds
-longitude|latitude|altitude|roll|pitch|yaw, the two coordinates as offsets
-from the reference. The kinematic model has no roll, so roll is 0; pitch is
-θ and yaw the heading φ (from north towards east), in degrees.
+one frame (``#seconds``) per step of 0.1 s, and at the last one the outcome: a ``Message`` event with the game's
+one-line summary, and for each aircraft the game ends for (captured, on the ground, collided) a ``Destroyed`` event and
+its removal (``-1``), so Tacview shows who was lost and when. Positions go from the testbed's metres (X north, Y up, Z
+east, about the scenario centre) to degrees of longitude and latitude about the fixed reference point :data:`REFERENCE`
+(a local flat-earth map, exact to well under a metre over the tens of kilometres a game spans) and metres of altitude; T
+holds longitude|latitude|altitude|roll|pitch|yaw, the two coordinates as offsets from the reference. The kinematic model
+has no roll, so roll is 0; pitch is θ and yaw the heading φ (from north towards east), in degrees.
 """
 
 from __future__ import annotations
@@ -104,6 +100,9 @@ def write_acmi(
         "0,DataSource=duel",
     ]
     longitude, latitude = to_degrees(state[:, :, 0], state[:, :, 2])
+    introduced = {
+        s: f",Name={_escape(names[s])},Color={s.title()},Coalition={s.title()},Type=Air+FixedWing" for s in SIDES
+    }
     for step in range(len(state)):
         lines.append(f"#{step * DT:.2f}")
         for i, side in enumerate(SIDES):
@@ -112,12 +111,7 @@ def write_acmi(
                 f"{longitude[step, i]:.7f}|{latitude[step, i]:.7f}|{y:.1f}|0|{math.degrees(theta):.2f}|"
                 f"{math.degrees(phi) % 360.0:.2f}"
             )
-            extra = (
-                f",Name={_escape(names[side])},Color={side.title()},Coalition={side.title()},Type=Air+FixedWing"
-                if step == 0
-                else ""
-            )
-            lines.append(f"{_IDS[side]:x},T={t}{extra},IAS={v:.1f}")
+            lines.append(f"{_IDS[side]:x},T={t}{introduced[side] if step == 0 else ''},IAS={v:.1f}")
     if outcome is not None:
         lines.append(f"0,Event=Message|{'|'.join(f'{_IDS[s]:x}' for s in SIDES)}|{_escape(summary or outcome)}")
         for side in LOST.get(outcome, ()):
@@ -158,8 +152,7 @@ def read_recording(path: str | Path) -> tuple[np.ndarray, dict[str, str], str, s
     (``"red wins: red_capture after 212 steps"``; empty if it has none), from its ``.rrd``.
 
     A recording of anything else, even one with ``/world/red`` and ``/world/blue`` entities, raises
-    :class:`RecordingError` naming the entity and what it lacks; so do positions or attitudes that are
-    not finite."""
+    :class:`RecordingError` naming the entity and what it lacks; so do positions or attitudes that are not finite."""
     # Reading a recording needs Rerun (and its pyarrow); writing ACMI from a game does not.
     import pyarrow as pa
 
@@ -251,6 +244,3 @@ def export(rrd: str | Path, acmi: str | Path) -> Path:
     check_output(acmi, rrd)
     state, names, title, summary = read_recording(rrd)
     return write_acmi(acmi, state, names, title, outcome_of(summary), summary)
-
-
-__all__ = ["REFERENCE", "check_output", "export", "read_recording", "to_degrees", "to_metres", "write_acmi"]

@@ -146,7 +146,11 @@ def read_weights(path: str | Path, meta: Checkpoint, build: Callable[[Any], Any]
     weights = path.with_name(meta.weights.file)
     if not weights.is_file():
         raise PluginError(f"{path}: its weights file {weights.name} is missing")
-    limit = weights_limit(expected_tensors(build, meta))
+    import torch
+
+    with torch.device("meta"):  # the network described, as shapes only: no memory
+        net = build(meta)
+    limit = weights_limit(tensors_of(net.state_dict()))
     kind = dataclasses.replace(
         WEIGHTS, name=f"weights file {path.name} describes", max_bytes=min(limit, WEIGHTS.max_bytes)
     )
@@ -190,15 +194,6 @@ def tensors_of(state) -> dict | None:
     return {key: (tuple(value.shape), value.dtype) for key, value in state.items()}
 
 
-def expected_tensors(build: Callable[[Any], Any], meta: Any) -> dict:
-    """The state dict ``build(meta)`` has, built on torch's meta device: shapes only, no memory."""
-    import torch
-
-    with torch.device("meta"):
-        net = build(meta)
-    return tensors_of(net.state_dict())
-
-
 def weights_limit(tensors: dict) -> int:
     """Bytes a ``torch.save`` of these tensors may take: their data and, generously, the zip around it
     (about 400 bytes a tensor and 3 KiB in all, measured on the shipped files)."""
@@ -220,23 +215,3 @@ def torch_zip_problem(source, limit: int) -> str | None:
     if sum(r.file_size for r in records) > limit:
         return f"records of more than {limit} bytes"
     return None
-
-
-__all__ = [
-    "FORMAT",
-    "PROVENANCE",
-    "Checkpoint",
-    "Sha256",
-    "Strict",
-    "described",
-    "files",
-    "load_checkpoint",
-    "load_weights",
-    "read_description",
-    "read_weights",
-    "tensors_of",
-    "torch_zip_problem",
-    "weights_limit",
-    "write_checkpoint",
-    "write_description",
-]

@@ -22,14 +22,22 @@ def replacing_path(path: str | Path) -> Iterator[Path]:
 
     The name is fixed, not random: torch names a checkpoint's inner archive after the file it writes, and
     the same seed must give the same bytes. It is made with the user's umask, as a plain ``open`` would."""
-    path = Path(path)
+    with _temporary(Path(path)) as (tmp, fd):
+        os.close(fd)
+        yield tmp
+
+
+@contextmanager
+def _temporary(path: Path) -> Iterator[tuple[Path, int]]:
+    """``.NAME.tmp`` beside ``path`` and a descriptor open on it for writing; moved onto ``path`` when the block
+    ends, removed if it raises."""
     tmp = path.with_name(f".{path.name}.tmp")
-    os.close(_create(tmp))
+    fd = _create(tmp)
     try:
-        yield Path(tmp)
+        yield tmp, fd
         os.replace(tmp, path)  # a symlink planted at ``path`` is replaced, never written through
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -60,16 +68,9 @@ def _create(tmp: Path) -> int:
 def replacing(path: str | Path, mode: str = "w") -> Iterator:
     """``path`` opened for writing (``"w"`` text in UTF-8, ``"wb"`` bytes) under a temporary name, moved into
     place when the block ends, removed if it raises."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    fd = _create(tmp)  # written through the descriptor made here: the name is not opened a second time
-    try:
-        with open(fd, mode, encoding=None if "b" in mode else "utf-8") as file:
-            yield file
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    # Written through the descriptor made here: the name is not opened a second time.
+    with _temporary(Path(path)) as (_tmp, fd), open(fd, mode, encoding=None if "b" in mode else "utf-8") as file:
+        yield file
 
 
 def write_text(path: str | Path, text: str) -> Path:
@@ -77,9 +78,6 @@ def write_text(path: str | Path, text: str) -> Path:
     with replacing(path) as file:
         file.write(text)
     return Path(path)
-
-
-__all__ = ["replacing", "replacing_path", "write_json", "write_text"]
 
 
 def write_json(path: str | Path, data) -> Path:

@@ -1,11 +1,10 @@
 """Pictures of results: ``--plot OUT.png`` (or ``.svg``) on ``duel standings``, ``duel match`` and ``duel eval``.
 
-- :func:`standings_plot`: each agent's Elo with its 95% interval, and the head-to-head
-  score matrix (row agent's points against the column agent) as a heat map;
-- :func:`match_plot`: the SPRT's log-likelihood ratio game by game between its two
-  bounds, and the Elo estimate with its interval as the pairs come in;
-- :func:`evaluation_plot`: how the games ended, as shares with Wilson 95% intervals,
-  one group per scenario.
+- :func:`standings_plot`: each agent's Elo with its 95% interval, and the head-to-head score matrix (row agent's points
+  against the column agent) as a heat map;
+- :func:`match_plot`: the SPRT's log-likelihood ratio game by game between its two bounds, and the Elo estimate with its
+  interval as the pairs come in;
+- :func:`evaluation_plot`: how the games ended, as shares with Wilson 95% intervals, one group per scenario.
 
 Each is drawn with matplotlib (no display needed) and written atomically.
 """
@@ -50,7 +49,9 @@ def _figure(width: float, height: float):
     return Figure(figsize=(width, height), dpi=100, layout="constrained")
 
 
-def _save(figure, path: Path) -> Path:
+def _save(figure, path: Path, title: str = "") -> Path:
+    if title:
+        figure.suptitle(title)
     with replacing(path, "wb") as file:
         figure.savefig(file, format=path.suffix.lower().lstrip("."))
     return path
@@ -70,8 +71,7 @@ def standings_plot(table: list[dict], wins: np.ndarray, games: np.ndarray, path:
     elo_axes.errorbar(elo, y, xerr=[elo - low, high - elo], fmt="o", color="#333", ecolor="#888", capsize=3)
     elo_axes.set_yticks(y, agents)
     elo_axes.axvline(0, color="#bbb", lw=1)
-    elo_axes.set_xlabel("Elo (Bradley–Terry), 95% interval")
-    elo_axes.set_title("rating")
+    elo_axes.set(xlabel="Elo (Bradley–Terry), 95% interval", title="rating")
     elo_axes.grid(axis="x", alpha=0.3)
     with np.errstate(invalid="ignore", divide="ignore"):
         score = np.where(games > 0, wins / games, np.nan)
@@ -84,9 +84,7 @@ def standings_plot(table: list[dict], wins: np.ndarray, games: np.ndarray, path:
                 grid_axes.text(j, i, f"{score[i, j]:.0%}", ha="center", va="center", fontsize=8)
     grid_axes.set_title("head to head: row agent's score")
     figure.colorbar(image, ax=grid_axes, shrink=0.8, label="score (wins + draws/2)")
-    if title:
-        figure.suptitle(title)
-    return _save(figure, path)
+    return _save(figure, path, title)
 
 
 def match_plot(history: list[dict], path: str | Path, title: str = "") -> Path:
@@ -98,27 +96,20 @@ def match_plot(history: list[dict], path: str | Path, title: str = "") -> Path:
     llr_axes.plot(games, [h["llr"] for h in history], color="#333", lw=1.5, label="LLR")
     for bound, name, colour in ((history[-1]["upper"], "H1 (ahead)", "#2a7"), (history[-1]["lower"], "H0", "#c44")):
         llr_axes.axhline(bound, color=colour, ls="--", lw=1, label=f"{name} bound {bound:+.2f}")
-    llr_axes.set_xlabel("games")
-    llr_axes.set_ylabel("log-likelihood ratio")
-    llr_axes.set_title("SPRT")
+    llr_axes.set(xlabel="games", ylabel="log-likelihood ratio", title="SPRT")
     llr_axes.legend(fontsize=8)
     llr_axes.grid(alpha=0.3)
     rated = [h for h in history if h["elo"] is not None]
     if rated:
         x = [h["games"] for h in rated]
         elo_axes.plot(x, [h["elo"] for h in rated], color="#333", lw=1.5, label="estimate")
-        low = [h["elo_ci95"][0] if h["elo_ci95"][0] is not None else math.nan for h in rated]
-        high = [h["elo_ci95"][1] if h["elo_ci95"][1] is not None else math.nan for h in rated]
+        low, high = ([math.nan if h["elo_ci95"][i] is None else h["elo_ci95"][i] for h in rated] for i in (0, 1))
         elo_axes.fill_between(x, low, high, color="#999", alpha=0.3, label="95% interval")
         elo_axes.legend(fontsize=8)
     elo_axes.axhline(0, color="#bbb", lw=1)
-    elo_axes.set_xlabel("games")
-    elo_axes.set_ylabel("Elo difference (logistic)")
-    elo_axes.set_title("Elo, first agent over second")
+    elo_axes.set(xlabel="games", ylabel="Elo difference (logistic)", title="Elo, first agent over second")
     elo_axes.grid(alpha=0.3)
-    if title:
-        figure.suptitle(title)
-    return _save(figure, path)
+    return _save(figure, path, title)
 
 
 def evaluation_plot(evaluations: list[dict], path: str | Path, title: str = "") -> Path:
@@ -134,17 +125,10 @@ def evaluation_plot(evaluations: list[dict], path: str | Path, title: str = "") 
         shares = np.array([evaluation["outcomes"].get(o, 0) / total for o in outcomes])
         low, high = np.array([wilson(evaluation["outcomes"].get(o, 0), total) for o in outcomes]).T
         x = np.arange(len(outcomes)) + (s - (len(evaluations) - 1) / 2) * width
-        axes.bar(
-            x,
-            shares,
-            width,
-            yerr=[shares - low, high - shares],
-            capsize=3,
-            label=f"{evaluation['scenario']} ({total} games)",
-        )
+        label = f"{evaluation['scenario']} ({total} games)"
+        axes.bar(x, shares, width, yerr=[shares - low, high - shares], capsize=3, label=label)
     axes.set_xticks(range(len(outcomes)), outcomes, rotation=20)
-    axes.set_ylim(0, 1)
-    axes.set_ylabel("share of games (95% Wilson interval)")
+    axes.set(ylim=(0, 1), ylabel="share of games (95% Wilson interval)")
     axes.legend(fontsize=8)
     axes.grid(axis="y", alpha=0.3)
     axes.set_title(title or f"{evaluations[0]['red']} (red) vs {evaluations[0]['blue']} (blue)")

@@ -97,14 +97,11 @@ def open_stream(path: str | Path, kind: Kind) -> BinaryIO:
 def read_bytes(path: str | Path, kind: Kind) -> bytes:
     """The whole of ``path``, if it is a regular file of at most ``kind.max_bytes``; else one line."""
     path = Path(path)
-    fd = _open(path, kind)
     try:
-        with os.fdopen(os.dup(fd), "rb") as file:
+        with open_stream(path, kind) as file:
             data = file.read(kind.max_bytes + 1)
     except OSError as err:
         raise FileFault(f"{path}: cannot read: {err.strerror}") from None
-    finally:
-        os.close(fd)
     if len(data) > kind.max_bytes:
         raise FileFault(f"{path}: grew while read, too big for a {kind.name} (at most {kind.max_bytes:,} bytes)")
     return data
@@ -177,9 +174,8 @@ def read_toml(path: str | Path, kind: Kind) -> dict:
 
 
 def tensors(data: bytes) -> Any:
-    """What ``torch.save`` wrote, from bytes already read (and checked) through this module: loaded as data
-    only (``weights_only``: torch's unpickler that builds tensors and plain containers and nothing else), on
-    the CPU."""
+    """What ``torch.save`` wrote, from bytes already read (and checked) through this module: loaded as data only
+    (``weights_only``: torch's unpickler that builds tensors and plain containers and nothing else), on the CPU."""
     import torch  # here: duel runs without torch; only the learned plug-ins and the trainers read tensors
 
     return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
@@ -234,34 +230,3 @@ def printable(text: str) -> str:
 
 def _short(text: str, most: int = 80) -> str:
     return text if len(text) <= most else text[: most - 3] + "..."
-
-
-__all__ = [
-    "DESCRIPTION",
-    "LEAGUE",
-    "PROVENANCE",
-    "RECORDING",
-    "RESULTS_FILE",
-    "RESULTS_LINE",
-    "SB3_DATA",
-    "SCENARIO",
-    "STANDINGS",
-    "TOURNAMENT",
-    "VECNORMALIZE",
-    "WEIGHTS",
-    "FileFault",
-    "Kind",
-    "check_size",
-    "checked",
-    "first_problem",
-    "nesting_depth",
-    "open_stream",
-    "parse_json",
-    "printable",
-    "read_bytes",
-    "read_json",
-    "read_model",
-    "read_toml",
-    "shown",
-    "tensors",
-]

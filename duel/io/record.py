@@ -13,10 +13,9 @@ A game's :class:`duel.arena.play.Trace` becomes one ``.rrd`` holding
 | ``option/red``, ``option/blue`` | the running option of an agent that exposes one | ``step``, ``sim_time`` |
 | ``log/outcome`` | the outcome, winner and step, as a text log line | ``step``, ``sim_time`` |
 
-Everything per step is kept in arrays during the game and sent with one
-``send_columns`` per entity (tens of thousands of ``log`` calls
-would cost seconds). The file is written beside its destination and moved into
-place only once complete.
+Everything per step is kept in arrays during the game and sent with one ``send_columns`` per entity (tens of thousands
+of ``log`` calls would cost seconds). The file is written beside its destination and moved into place only once
+complete.
 """
 
 from __future__ import annotations
@@ -67,13 +66,12 @@ def blueprint() -> rrb.Blueprint:
 def save_with_blueprint(rec: rr.RecordingStream, path: str | Path) -> None:
     """``rec.save(path, default_blueprint=blueprint())``, the blueprint from chunks built once per process.
 
-    Logging a blueprint builds its Arrow columns in Python, view by view: 3 ms, a quarter of what a file
-    costs. The chunks it makes are the same every time, so they are made once (written with the public
-    ``Blueprint.save`` and read back with ``RrdReader``) and sent to each file's blueprint store. The file
-    sink must be given the blueprint as it opens: a blueprint sent later, or into a memory sink, is in the
-    file but the viewer does not take it as the default. Making that store takes two of rerun's internal
-    calls (``rerun_bindings``, pinned with rerun in requirements.lock); should they change, the public
-    ``save`` is used."""
+    Logging a blueprint builds its Arrow columns in Python, view by view: 3 ms, a quarter of what a file costs. The
+    chunks it makes are the same every time, so they are made once (written with the public ``Blueprint.save`` and read
+    back with ``RrdReader``) and sent to each file's blueprint store. The file sink must be given the blueprint as it
+    opens: a blueprint sent later, or into a memory sink, is in the file but the viewer does not take it as the default.
+    Making that store takes two of rerun's internal calls (``rerun_bindings``, pinned with rerun in requirements.lock);
+    should they change, the public ``save`` is used."""
     try:
         _save_with_cached_blueprint(rec, path)
     except (AttributeError, TypeError, ImportError):
@@ -118,8 +116,7 @@ def cone_strips(rules: Rules, segments: int = 24) -> list[np.ndarray]:
 def attitude_quaternions(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """(x, y, z, w) quaternions turning +X onto the velocity direction of eq. 4.
 
-    The rotation is a yaw of -phi about +Y (X north towards Z east) after a
-    pitch of theta about +Z.
+    The rotation is a yaw of -phi about +Y (X north towards Z east) after a pitch of theta about +Z.
     """
     s1, c1 = np.sin(-phi / 2.0), np.cos(-phi / 2.0)
     s2, c2 = np.sin(theta / 2.0), np.cos(theta / 2.0)
