@@ -33,6 +33,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import json
 import os
 import re
 import sys
@@ -78,10 +79,12 @@ _SPEC = re.compile(r"^(?P<target>[^\[\]]+?)(?:\[(?P<params>.*)\])?$", re.DOTALL)
 def split_agents(text: str, quotes: str = "") -> list[str]:
     """A comma-separated list of agents (or scenarios) as its items: the commas inside an agent's
     [parameters] do not split, nor, with ``quotes``, those inside a string quoted with one of them."""
-    items, depth, quote, start = [], 0, None, 0
+    items, depth, quote, start, escaped = [], 0, None, 0, False
     for i, char in enumerate(text):
         if quote:
-            quote = None if char == quote else quote
+            if char == quote and not escaped:
+                quote = None
+            escaped = quote == '"' and char == "\\" and not escaped  # a basic string's \" does not close it
         elif char in quotes:
             quote = char
         elif char in "[]":
@@ -120,8 +123,8 @@ def _parse_value(text: str) -> Any:
 def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
+    if isinstance(value, str):  # a TOML basic string is a JSON string, but for DEL, which TOML wants escaped
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(_toml_value(v) for v in value) + "]"
     return repr(value)

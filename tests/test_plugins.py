@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from duel_opponents.scripted import Scripted
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import duel
 from duel.arena.evaluate import evaluate
@@ -72,6 +74,14 @@ def test_inline_parameters_are_toml_literals():
     assert agent.noise == 0.25 and agent.programme.tolist() == [[10.0, 80.0, 0.0, 5.0]]
     assert str(spec) == "scripted[noise=0.25,engage_deg=45,programme=[[10,80,0,5]]]"
     assert parse_spec("evade[name=fast,flag=true]").params == {"name": "fast", "flag": True}
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=st.text(st.characters(exclude_categories=("Cs",)), max_size=12), other=st.text(max_size=4))
+def test_a_spec_printed_and_parsed_back_keeps_its_text_parameters(text, other):
+    # Provenance and results lines store specs as text: a Windows path or a quote must come back as it was.
+    spec = AgentSpec("x", {"path": text, "names": [other, text], "n": 2})
+    assert parse_spec(str(spec)) == spec
 
 
 @pytest.mark.parametrize(

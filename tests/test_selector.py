@@ -243,6 +243,10 @@ def test_chooser_games_report_every_decision_and_end():
     assert ended >= 1 and decided > 4
 
 
+SHORT_SCENE = Path(__file__).parent / "data" / "short.toml"
+"""The training scene cut to 200 steps: a trainer's test plays its whole games in seconds."""
+
+
 def _train(out, *extra):
     return subprocess.run(
         [
@@ -258,15 +262,17 @@ def _train(out, *extra):
             "--out",
             str(out),
             "--steps",
-            "96",
+            "50",
             "--games",
-            "32",
+            "16",
             "--batch-episodes",
-            "32",
+            "16",
             "--eval-every",
-            "64",
+            "25",
             "--eval-games",
             "4",
+            "--scenario",
+            str(SHORT_SCENE),
             "--opponent",
             "scripted",
             *extra,
@@ -278,21 +284,21 @@ def _train(out, *extra):
 
 def test_train_selector_writes_checkpoint_curve_and_provenance_and_resumes(tmp_path):
     out = tmp_path / "sel"
-    done = _train(out, "--steps", "64")
+    done = _train(out)
     assert done.returncode == 0, done.stderr
     provenance = json.loads((out / "provenance.json").read_text())
-    assert provenance["episodes"] >= 64 and provenance["curve"][0]["episodes"] == 50
+    assert provenance["episodes"] >= 50 and provenance["curve"][0]["episodes"] == 50
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG" and (out / "last" / "state.pt").is_file()
     assert json.loads((out / "selector.json").read_text())["kind"] == "selector"
     resumed = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume", "--steps", "192"],
+        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), "--resume", "--steps", "75"],
         capture_output=True,
         text=True,
     )
     assert resumed.returncode == 0, resumed.stderr
     provenance = json.loads((out / "provenance.json").read_text())
-    assert provenance["episodes"] >= 192 and len(provenance["commands"]) == 2
-    # the resumed run keeps its cadence: every 64 episodes (64, 128, 192), not only at its end
+    assert provenance["episodes"] >= 75 and len(provenance["commands"]) == 2
+    # the resumed run keeps its cadence: every 25 episodes (32, 64, 80: 16 games end together), not only at its end
     assert "--resume" in provenance["commands"][1] and len(provenance["evaluations"]) == 3
 
 
@@ -354,6 +360,7 @@ TINY_SELECTOR = {
     "eval_every": 16,
     "eval_games": 4,
     "opponent": "scripted",
+    "scenario": str(SHORT_SCENE),
 }
 
 
