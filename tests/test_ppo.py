@@ -231,3 +231,13 @@ def test_visited_starts_are_states_met_in_play_in_the_options_situation():
     assert (situation(_observe_red(drawn)) == ag.index).all()
     from_bank = (drawn[:, None] == starts.bank[None]).all(axis=(2, 3)).any(axis=1)
     assert 0.4 < from_bank.mean() < 0.6  # half from the bank, half from SituationStarts
+
+
+def test_more_opponents_than_games_of_a_colour_is_refused_rather_than_never_met():
+    # Four games of either colour are two a colour: a third opponent would sit out every game.
+    config = make_config("smoke", games=4, side="either", opponent="hold,scripted,pursuit", scenario="training")
+    with pytest.raises(
+        DuelError, match="3 opponents but the learner has 2 games of a colour: raise --games to at least 6"
+    ):
+        Games(config, seed=0)
+    assert len(Games(make_config("smoke", games=6, side="either", opponent="hold,scripted,pursuit"), 0).opponents) == 6

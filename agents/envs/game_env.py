@@ -26,6 +26,7 @@ from duel_agents.options import OPTION_STEPS, get_option, load_prior, with_prior
 import duel
 from duel.arena.standings import DRAW, LOSS, WIN
 from duel.envs.batch import LearnerGames
+from duel.errors import DuelError
 from duel.plugins import BatchPlayer, split_agents
 from duel.sim.core import SIDES
 from duel.sim.observation import Q_M, Q_T, D
@@ -69,6 +70,12 @@ class Games(LearnerGames):
             opponents = [(rows, other, league.players(SIDES[other], len(rows))) for other, rows in halves]
         else:
             specs = split_agents(config.opponent)
+            fewest = min(len(games) for _, games in halves)
+            if fewest < len(specs):  # an opponent with no game would never be met, and its score never counted
+                raise DuelError(
+                    f"--opponent names {len(specs)} opponents but the learner has {fewest} games of a colour: "
+                    f"raise --games to at least {len(specs) * (2 if config.side == 'either' else 1)}"
+                )
             opponents = [
                 (rows, other, BatchPlayer(spec, SIDES[other], len(rows)))
                 for other, games in halves
