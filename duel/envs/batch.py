@@ -358,14 +358,4 @@ def _score(outcome, steps, table, outcome_out, rewards, terminated, truncated, e
 _TERMINAL_REWARDS = np.array([terminal_rewards(o) for o in Outcome])
 
 
-def batch_env(
-    n: int,
-    scenario: str | Scenario = "training",
-    seed: int | None = None,
-    step_reward: StepReward | None = None,
-    starts: StartSampler | None = None,
-    threads: int | None = None,
-    **overrides,
-) -> BatchEnv:
-    """n games at once; see :class:`BatchEnv`."""
-    return BatchEnv(n, scenario, seed=seed, step_reward=step_reward, starts=starts, threads=threads, **overrides)
+batch_env = BatchEnv  # the lower-case name PettingZoo and Gymnasium users call

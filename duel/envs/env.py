@@ -387,12 +387,4 @@ _FIRST = np.zeros(1, dtype=np.int64)
 _OUTCOMES = tuple(Outcome)  # code -> member, faster than Outcome(code) in the per-step loop
 
 
-def parallel_env(
-    scenario: str | Scenario = "training",
-    step_reward: StepReward | None = None,
-    render_mode: str | None = None,
-    rerun_path: str | None = None,
-    **overrides,
-) -> DuelEnv:
-    """The PettingZoo ParallelEnv of one duel; see :class:`DuelEnv` for its manual."""
-    return DuelEnv(scenario, step_reward=step_reward, render_mode=render_mode, rerun_path=rerun_path, **overrides)
+parallel_env = DuelEnv  # the lower-case name PettingZoo and Gymnasium users call

@@ -115,18 +115,7 @@ class SingleAgentEnv(gym.Env):
         self.game.close()
 
 
-def single_agent_env(
-    opponent: str | AgentSpec = "scripted",
-    scenario: str | Scenario = "training",
-    side: str = "red",
-    step_reward: StepReward | None = None,
-    normalize: bool = False,
-    render_mode: str | None = None,
-    rerun_path: str | None = None,
-    **overrides,
-) -> SingleAgentEnv:
-    """A Gymnasium env of one side of the game; see :class:`SingleAgentEnv` for its manual."""
-    return SingleAgentEnv(opponent, scenario, side, step_reward, normalize, render_mode, rerun_path, **overrides)
+single_agent_env = SingleAgentEnv  # the lower-case name PettingZoo and Gymnasium users call
 
 
 __all__ = ["NORMALIZE_CENTER", "NORMALIZE_SCALE", "SingleAgentEnv", "single_agent_env"]

@@ -103,18 +103,7 @@ class SingleAgentVectorEnv(gym.vector.VectorEnv):
         return self._rng.integers(2**63, size=games.size)
 
 
-def vector_env(
-    num_envs: int,
-    opponent: str | AgentSpec = "scripted",
-    scenario: str | Scenario = "training",
-    side: str = "red",
-    step_reward: StepReward | None = None,
-    normalize: bool = False,
-    threads: int | None = None,
-    **overrides,
-) -> SingleAgentVectorEnv:
-    """``num_envs`` games of one side against a plug-in, as a Gymnasium VectorEnv; see :class:`SingleAgentVectorEnv`."""
-    return SingleAgentVectorEnv(num_envs, opponent, scenario, side, step_reward, normalize, threads, **overrides)
+vector_env = SingleAgentVectorEnv  # the lower-case name PettingZoo and Gymnasium users call
 
 
 __all__ = ["SingleAgentVectorEnv", "vector_env"]
