@@ -29,13 +29,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from duel_agents.envs.selector_env import ChooserGames
 from duel_agents.options import NAMES, OBS_SIZE, REWARD_SETS
 from duel_agents.policies.selector import SelectorNet, save_selector
 from duel_agents.torch_threads import torch
 from duel_agents.train.config import TrainConfig, again, setting
-from duel_agents.train.loop import Run, at_least, choose, configure
-from duel_agents.train.opponents import League, fixed_opponents
+from duel_agents.train.league import League
+from duel_agents.train.loop import Run, at_least, choose, configure, descend
+from duel_agents.train.opponents import chooser_games, fixed_opponents
 from duel_agents.train.scores import greedy_score, option_paths
 
 from duel.threads import set_threads
@@ -118,14 +118,7 @@ class Replay:
 
     def sample(self, rng: np.random.Generator, k: int):
         i = rng.integers(min(self.count, self.size), size=k)
-        return (
-            torch.as_tensor(self.s[i]),
-            torch.as_tensor(self.g[i]),
-            torch.as_tensor(self.r[i]),
-            torch.as_tensor(self.s2[i]),
-            torch.as_tensor(self.tau[i]),
-            torch.as_tensor(self.end[i]),
-        )
+        return tuple(torch.as_tensor(column[i]) for column in (self.s, self.g, self.r, self.s2, self.tau, self.end))
 
 
 class QLearner:
@@ -154,10 +147,7 @@ class QLearner:
         s, g, r, s2, tau, end = replay.sample(self.rng, self.config.batch_size)
         with torch.no_grad():
             y = torch.where(end, r, self.config.gamma**tau * self.target(s2).max(dim=-1).values)
-        loss = torch.nn.functional.smooth_l1_loss(self.net(s).gather(1, g[:, None])[:, 0], y)
-        self.optimiser.zero_grad()
-        loss.backward()
-        self.optimiser.step()
+        descend(self.optimiser, torch.nn.functional.smooth_l1_loss(self.net(s).gather(1, g[:, None])[:, 0], y))
         self.updates += 1
         if self.updates % self.config.target_every == 0:
             self.target.load_state_dict(self.net.state_dict())
@@ -190,17 +180,7 @@ def train(
         save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes}, kind="q_values")
 
     league_run = League.of(config, out, "egreedy_option", save, 0, False, digits=9)
-    blue = league_run.players("blue", config.games) if league_run else opponents
-    games = ChooserGames(
-        chooser,
-        paths,
-        blue,
-        config.games,
-        config.scenario,
-        config.seed,
-        config.reward_set,
-        draw_return=config.draw_return,
-    )
+    games = chooser_games(config, chooser, paths, league_run, opponents)
     replay = Replay(config.buffer_size)
     last = [None] * config.games  # each game's latest decision: (seen, option, clock)
     with run:

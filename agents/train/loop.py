@@ -332,12 +332,11 @@ def configure(
     as recorded (another is one line naming the field); a :data:`~duel_agents.train.config.PLUGIN` field's as
     :func:`resumed_specs` takes it.
     """
-    check = _shared_first(check)
     if not resume:
         preset = preset or "fast"
         if preset not in presets:
             raise DuelError(f"unknown preset {preset!r}; known: {', '.join(presets)}")
-        return preset, check(replace(presets[preset], **given))
+        return preset, _checked(check, replace(presets[preset], **given))
     record = previous_record(out, trainer)
     if not (out / last).is_file():
         raise DuelError(f"--resume {out}: no {last} there, nothing to resume from")
@@ -356,30 +355,26 @@ def configure(
     plugins = tuple(name for name, kind in rules.items() if kind == PLUGIN)
     settings.update(resumed_specs(out, settings, given, plugins, words=(LEAGUE,)))
     try:  # checked as the run's start was, before the command line's own
-        check(replace(presets[started], **settings))
+        _checked(check, replace(presets[started], **settings))
     except DuelError as err:
         raise DuelError(f"{out / PROVENANCE}: config: {err}") from None
     changed = {name: value for name, value in given.items() if rules.get(name) == CHANGE}
-    return started, check(replace(presets[started], **{**settings, **changed}))
+    return started, _checked(check, replace(presets[started], **{**settings, **changed}))
 
 
-def _shared_first(check: Callable[[Any], Any]) -> Callable[[Any], Any]:
-    """``check``, after the checks of the settings every trainer shares."""
+def _checked(check: Callable[[Any], Any], config: Any) -> Any:
+    """``check(config)``, after the checks of the settings every trainer shares."""
+    at_least(config, 1, "steps", "eval_every")
+    for name in ("games", "eval_games"):  # each is one batch of games played at once
+        bounds.games(getattr(config, name), flag(name), most=bounds.MAX_BATCH)
+    if widths_problem("hidden", list(config.hidden)):  # the loader's own rule: what is saved must load
+        raise DuelError(f"--hidden {spelled(config.hidden)}: must be 1 to 8 widths of 1 to 4096")
+    check_threads(config.threads, "--threads")
+    MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
+    from duel_agents.train.league import check_settings  # league.py stands on this module
 
-    def checked(config):
-        at_least(config, 1, "steps", "eval_every")
-        for name in ("games", "eval_games"):  # each is one batch of games played at once
-            bounds.games(getattr(config, name), flag(name), most=bounds.MAX_BATCH)
-        if widths_problem("hidden", list(config.hidden)):  # the loader's own rule: what is saved must load
-            raise DuelError(f"--hidden {spelled(config.hidden)}: must be 1 to 8 widths of 1 to 4096")
-        check_threads(config.threads, "--threads")
-        MixedStarts(config.scenario.split(","))  # a bad scenario or mix: ScenarioError, one line
-        from duel_agents.train.league import check_settings  # league.py stands on this module
-
-        check_settings(config)
-        return check(config)
-
-    return checked
+    check_settings(config)
+    return check(config)
 
 
 def choose(config: Any, name: str, choices: tuple[str, ...]) -> None:
@@ -441,6 +436,13 @@ def resumed_specs(out: Path, recorded: dict, given: dict, names: tuple[str, ...]
     return chosen
 
 
+def descend(optimiser, loss) -> None:
+    """One step of ``optimiser`` down the gradient of ``loss``."""
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+
+
 def load_state(path: Path, apply: Callable[[dict], None]) -> None:
     """Give ``apply`` a trainer's saved state (plain tensors: read through the bounded reader, loaded with
     ``weights_only``), or one line naming the file: a state that does not load, or does not fit this run."""
@@ -468,21 +470,3 @@ def _trainer_of(record) -> str | None:
         return record["trainer"]
     words = str(record.get("command", "")).split()
     return words[2] if words[:2] == ["duel", "train"] and len(words) > 2 else None
-
-
-__all__ = [
-    "PROVENANCE",
-    "Provenance",
-    "Run",
-    "at_least",
-    "choose",
-    "configure",
-    "load_state",
-    "previous_record",
-    "quoted",
-    "read_record",
-    "recorded_settings",
-    "resumed_specs",
-    "settings_schema",
-    "shipped_agents",
-]

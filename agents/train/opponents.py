@@ -1,19 +1,13 @@
-"""Whom a trainer's games are played against: the ``--opponent`` plug-ins, or a league (``--opponent league``:
-:mod:`duel_agents.train.league`) kept by :class:`League` for any trainer, whatever its learner is."""
+"""Whom a trainer's games are played against: the ``--opponent`` plug-ins, or a league's fixed members
+(``--opponent league``: :class:`duel_agents.train.league.League`, for any trainer, whatever its learner is)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from pathlib import Path
-
-from duel_agents.train import league
+from duel_agents.envs.selector_env import ChooserGames
 from duel_agents.train.config import LEAGUE, TrainConfig
 
 from duel.errors import DuelError
 from duel.plugins import load_agent, parse_spec, split_agents
-
-PAYOFF_SEED = 30_000
-"""The league's payoff table's games: neither training's starts nor the evaluations' (10,000)."""
 
 
 def split_opponents(text: str) -> list[str]:
@@ -39,52 +33,11 @@ def fixed_opponents(config: TrainConfig) -> list[str]:
     return checked_opponents(config.opponent, "--opponent")
 
 
-class League:
-    """A trainer's league: the pool (a resumed run's read back from ``OUT/league.json``), a snapshot of the
-    learner put into it every ``league_snapshot_every`` counts (env steps or episodes), and the payoff table at
-    each evaluation. ``plugin`` flies a snapshot's folder; ``save`` writes the learner into one; ``count``: the
-    run's count now (its draws are seeded from the run's seed plus it, so that a resumed run draws afresh)."""
-
-    def __init__(
-        self,
-        config: TrainConfig,
-        out: Path,
-        plugin: str,
-        save: Callable[[Path], None],
-        count: int,
-        resume: bool,
-        digits: int = 12,
-    ):
-        self.config, self.out, self.plugin, self.save, self.last, self.digits = config, out, plugin, save, count, digits
-        self.pool = league.Pool(
-            fixed_opponents(config), config.league_pfsp, config.league_snapshots, config.seed + count
-        )
-        saved = league.read_state(out) if resume else None
-        if saved is not None:
-            self.pool.load(saved, out / league.STATE, self.flown)
-
-    @classmethod
-    def of(cls, config: TrainConfig, *args, **kwargs) -> League | None:
-        """The run's league, or None where it plays ``--opponent``'s plug-ins."""
-        return cls(config, *args, **kwargs) if config.opponent == LEAGUE else None
-
-    def flown(self, folder: Path) -> str:
-        return league.flown_by(self.plugin, folder)
-
-    def players(self, side: str, k: int) -> league.LeagueOpponents:
-        return league.LeagueOpponents(self.pool, side, k)
-
-    def snapshot(self, count: int) -> None:
-        """A snapshot of the learner into the pool, if one is due at ``count``."""
-        every = self.config.league_snapshot_every
-        if every and count // every > self.last // every:
-            self.last = count
-            folder = self.out / "league" / f"{count:0{self.digits}d}"
-            folder.mkdir(parents=True, exist_ok=True)
-            self.save(folder)
-            self.pool.add_snapshot(self.flown(folder), folder.name)
-            league.write_state(self.out, self.pool, None, count)
-
-    def report(self, run, learner: Path, scenes: list[str], count: int) -> None:
-        """The payoff table of the learner saved in ``learner`` against the pool now."""
-        league.report(run, self.pool, self.flown(learner), scenes, self.config, PAYOFF_SEED, count)
+def chooser_games(config: TrainConfig, chooser, paths: list[str], league_run, opponents, episodes=0) -> ChooserGames:
+    """A chooser trainer's games, against the league's players or the fixed ``opponents``; a resumed run
+    (``episodes`` played) restarts the games that were in play at its checkpoint, from a seed of its own."""
+    blue = league_run.players("blue", config.games) if league_run else opponents
+    seed = config.seed + 7919 * episodes
+    return ChooserGames(
+        chooser, paths, blue, config.games, config.scenario, seed, config.reward_set, episodes, config.draw_return
+    )

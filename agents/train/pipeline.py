@@ -103,16 +103,11 @@ class PipelineRecord(BaseModel):
     git_commit: Text = ""
 
 
-def _stage_record(folder: Path) -> dict | None:
-    """A stage's provenance, checked, or None where the stage has none yet."""
-    return read_record(folder / PROVENANCE) if (folder / PROVENANCE).exists() else None
-
-
 def _done(folder: Path, steps: int | None, config_class: type, count: str = "env_steps") -> bool:
     """Whether the stage in ``folder`` trained its ``steps`` (else its recorded settings' own)."""
-    record = _stage_record(folder)
-    if record is None:
+    if not (folder / PROVENANCE).exists():
         return False
+    record = read_record(folder / PROVENANCE)
     return record.get(count, 0) >= (steps or recorded_settings(record, config_class, folder).get("steps", 0))
 
 

@@ -40,8 +40,9 @@ from duel_agents.policies.ppo_agent import PPONet, load_policy, save_policy
 from duel_agents.torch_threads import torch
 from duel_agents.train import league
 from duel_agents.train.config import LEAGUE, PLUGIN, TrainConfig, again, flag, setting
+from duel_agents.train.league import League
 from duel_agents.train.loop import Run, at_least, choose, configure, load_state
-from duel_agents.train.opponents import League, checked_opponents, fixed_opponents, split_opponents
+from duel_agents.train.opponents import checked_opponents, fixed_opponents, split_opponents
 from duel_agents.train.scores import EVAL_SEED, summary, task_score
 
 import duel
@@ -129,21 +130,15 @@ PRESETS = {
         steps=131_072, games=256, rollout=32, eval_every=65_536, eval_games=20, eval_scenarios="training"
     ),
 }
-SIDE_CHOICES = ("red", "blue", "either", "both")
-SHAPINGS = ("none", "angle", "angle_range")
-OPTION_STARTS = ("situation", "visited")
 
 
 def checked(config: PPOConfig) -> PPOConfig:
     """``config``, or one line naming its first setting that cannot run (after those every trainer shares)."""
-    for name, choices in (
-        ("side", SIDE_CHOICES),
-        ("select_by", ("worst", "mean")),
-        ("task", (GAME, *NAMES)),
-        ("option_starts", OPTION_STARTS),
-        ("shaping", SHAPINGS),
-    ):
-        choose(config, name, choices)
+    choose(config, "side", ("red", "blue", "either", "both"))
+    choose(config, "select_by", ("worst", "mean"))
+    choose(config, "task", (GAME, *NAMES))
+    choose(config, "option_starts", ("situation", "visited"))
+    choose(config, "shaping", ("none", "angle", "angle_range"))
     if config.task != GAME and config.side != "red":
         raise DuelError(
             f"--task {config.task}: an option is learnt as red (its starts are red's situation), "
@@ -358,6 +353,3 @@ def update(net: PPONet, optimiser, config: PPOConfig, x, u, old_logp, advantage,
         "losses/entropy": entropy.item(),
         "charts/std": net.log_std.exp().mean().item(),
     }
-
-
-__all__ = ["PRESETS", "PPOConfig", "score", "train"]

@@ -88,35 +88,10 @@ class OptionConfig(TrainConfig):
     plug-in (a league trains an option with ``duel train ppo --task``)."""
 
 
-PRESETS = {
-    "paper": OptionConfig(
-        games=1,
-        batch_size=64,
-        train_freq=1,
-        gradient_steps=1,
-        learning_rate=3e-4,
-        steps=200_000,
-        eval_every=20_000,
-    ),
-    "fast": OptionConfig(
-        games=32,
-        batch_size=256,
-        train_freq=1,
-        gradient_steps=4,
-        learning_rate=1e-3,
-        steps=300_000,
-        eval_every=30_000,
-    ),
-    "flat": OptionConfig(
-        games=64,
-        batch_size=256,
-        train_freq=1,
-        gradient_steps=1,
-        learning_rate=1e-3,
-        buffer_size=1_000_000,
-        steps=3_000_000,
-        eval_every=500_000,
-    ),
+PRESETS = {  # the rest of each preset: OptionConfig's defaults
+    "paper": OptionConfig(games=1, batch_size=64, gradient_steps=1, learning_rate=3e-4),
+    "fast": OptionConfig(steps=300_000, eval_every=30_000),
+    "flat": OptionConfig(games=64, gradient_steps=1, buffer_size=1_000_000, steps=3_000_000, eval_every=500_000),
 }
 
 
@@ -188,21 +163,19 @@ MOST_REPLAY = 5_000_000
 bound a resume reads it back through (:data:`duel.io.read.WEIGHTS`)."""
 ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
 """What SB3's optimiser (Adam, without amsgrad) keeps for each parameter."""
+SAC_SETTINGS = "learning_rate buffer_size learning_starts batch_size tau gamma train_freq gradient_steps target_entropy"
+"""The settings SAC takes by their own names."""
 
 
-def _save(model: SAC, out: Path, name: str, task: str) -> None:
-    """``best``: the policy as data (``best.json`` + ``best.pt``, what the plug-ins load); ``last``: the
-    state ``--resume`` reads (:data:`STATE`), then SB3's zip and replay buffer."""
-    if name == "best":
-        export_policy(model, out / "best.json", task)
-    else:
-        # The state first: what a resume reads, so that SB3's own pickles never stand in a folder without it.
-        with replacing_path(out / STATE) as p:
-            torch.save(_state(model), p)
-        with replacing_path(out / "last.zip") as p:
-            model.save(str(p))
-        with replacing_path(out / "last_buffer.pkl") as p:
-            model.save_replay_buffer(str(p))
+def _save_last(model: SAC, out: Path) -> None:
+    """The state ``--resume`` reads (:data:`STATE`), then SB3's zip and replay buffer."""
+    # The state first: what a resume reads, so that SB3's own pickles never stand in a folder without it.
+    with replacing_path(out / STATE) as p:
+        torch.save(_state(model), p)
+    with replacing_path(out / "last.zip") as p:
+        model.save(str(p))
+    with replacing_path(out / "last_buffer.pkl") as p:
+        model.save_replay_buffer(str(p))
 
 
 def _state(model: SAC) -> dict:
@@ -368,7 +341,7 @@ def train(
     def save_last():  # on Ctrl-C / SIGTERM: the state and the provenance at the same env step
         if model is not None:
             run.advance(model.num_timesteps - run.env_steps)
-            _save(model, out, "last", option)
+            _save_last(model, out)
 
     run = Run(
         "option",
@@ -403,7 +376,7 @@ def train(
             model.logger.record("eval/task_success", score["success_rate"])
             model.logger.dump(model.num_timesteps)
             run.record["gradient_steps"] = int(model._n_updates)
-            run.evaluated(score, save_best=lambda: _save(model, out, "best", option))
+            run.evaluated(score, save_best=lambda: export_policy(model, out / "best.json", option))
     return run.record
 
 
@@ -425,16 +398,8 @@ def _new_model(env, config: OptionConfig, seed: int, prior: str | None) -> SAC:
     model = SAC(
         "MlpPolicy",
         env,
-        learning_rate=config.learning_rate,
-        buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts,
-        batch_size=config.batch_size,
-        tau=config.tau,
-        gamma=config.gamma,
-        train_freq=config.train_freq,
-        gradient_steps=config.gradient_steps,
+        **{name: getattr(config, name) for name in SAC_SETTINGS.split()},
         ent_coef=config.entropy,
-        target_entropy=config.target_entropy,
         seed=seed,
         device="cpu",
         policy_kwargs={
@@ -445,6 +410,3 @@ def _new_model(env, config: OptionConfig, seed: int, prior: str | None) -> SAC:
     )
     model.option_prior = prior  # saved with the model: duel_agents.policies.option_agent.OptionPolicy reads it
     return model
-
-
-__all__ = ["PRESETS", "OptionConfig", "train"]

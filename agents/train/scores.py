@@ -12,7 +12,7 @@ from duel_agents.envs.option_env import OptionGames
 from duel_agents.options import NAMES, Controller
 from duel_agents.policies.option_agent import default_checkpoint, option_file
 
-from duel.arena.evaluate import evaluate
+from duel.arena.evaluate import evaluate, wilson
 from duel.errors import DuelError
 from duel.plugins import BatchPlayer
 
@@ -72,15 +72,12 @@ def task_score(
     :data:`QUICK_STEPS` steps, too soon for any policy to have changed them
     (an opponent turns its nose 10 degrees a step).
     """
-    from scipy.stats import binomtest
-
     played = play_task(option, policy, episodes, seed, opponent)
     success = played["success"]
     quick = played["failure"] & (played["steps"] <= QUICK_STEPS)
-    ci = binomtest(int(success.sum()), episodes).proportion_ci(0.95, method="wilson")
     return {
         "success_rate": float(success.mean()),
-        "ci95": [float(ci.low), float(ci.high)],
+        "ci95": list(wilson(int(success.sum()), episodes)),
         "episodes": episodes,
         "successes": int(success.sum()),
         "quick_failures": np.flatnonzero(quick).tolist(),
@@ -122,17 +119,10 @@ def greedy_score(
     ``success_rate`` counts captures, except against the ``held`` opponents (those no red can beat), where a
     draw counts half: there the best reachable is holding them.
     """
-    per_opponent = {}
+    me, per_opponent = f"{plugin}[checkpoint={json.dumps(str(folder))}]", {}
     for spec in opponents:
         for name in scenario.split(","):
-            result = evaluate(
-                f"{plugin}[checkpoint={json.dumps(str(folder))}]",
-                spec,
-                name,
-                games,
-                seed=EVAL_SEED,
-                batch=min(games, 100),
-            )
+            result = evaluate(me, spec, name, games, seed=EVAL_SEED, batch=min(games, 100))
             key = spec if "," not in scenario else f"{spec} on {name}"
             score = result.score("red")
             per_opponent[key] = {

@@ -1,6 +1,6 @@
 """Train the PG-option selector by policy gradient: ``duel train selector --preset fast --seed 0 --out DIR``.
 
-Read it top to bottom: the settings (one dataclass, two presets), the return
+Read it top to bottom: the settings (one dataclass, its presets), the return
 of an episode (eq. 9), the loss (eq. 15), then :func:`train`, one loop over
 batched game steps.
 
@@ -45,18 +45,18 @@ into place; Ctrl-C and SIGTERM save and exit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from duel_agents.envs.selector_env import ChooserGames
 from duel_agents.options import NAMES, REWARD_SETS
 from duel_agents.policies.option_agent import check_option_file, option_file
 from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
 from duel_agents.torch_threads import torch
 from duel_agents.train.config import TrainConfig, again, setting
-from duel_agents.train.loop import MOST, Run, at_least, choose, configure, load_state
-from duel_agents.train.opponents import League, fixed_opponents
+from duel_agents.train.league import League
+from duel_agents.train.loop import MOST, Run, at_least, choose, configure, descend, load_state
+from duel_agents.train.opponents import chooser_games, fixed_opponents
 from duel_agents.train.scores import greedy_score, option_paths
 
 from duel.arena.fingerprint import file_sha256
@@ -122,41 +122,26 @@ class SelectorConfig(TrainConfig):
     )
 
 
+FAST = SelectorConfig(
+    steps=6_400,
+    batch_episodes=64,
+    learning_rate=3e-3,
+    baseline=True,
+    entropy=0.01,
+    draw_return=-1.5,
+    opponent="scripted,pursuit,evade",
+    eval_every=640,
+)
 PRESETS = {
     "paper": SelectorConfig(),
-    "fast": SelectorConfig(
-        steps=6_400,
-        batch_episodes=64,
-        learning_rate=3e-3,
-        baseline=True,
-        entropy=0.01,
-        draw_return=-1.5,
-        opponent="scripted,pursuit,evade",
-        eval_every=640,
-    ),
-    "ppo": SelectorConfig(
-        steps=6_400,
-        algo="ppo",
-        batch_episodes=64,
-        learning_rate=1e-3,
-        entropy=0.01,
-        decision_discount=0.999,
-        draw_return=-1.5,
-        opponent="scripted,pursuit,evade",
-        eval_every=640,
-    ),
+    "fast": FAST,
+    "ppo": replace(FAST, algo="ppo", learning_rate=1e-3, baseline=False, decision_discount=0.999),
     # The league's selector: fast's update, against the league (scripted, pursuit, evade and its own snapshots)
     # on the paper scenes and the wide starts.
-    "league": SelectorConfig(
-        steps=6_400,
-        batch_episodes=64,
-        learning_rate=3e-3,
-        baseline=True,
-        entropy=0.01,
-        draw_return=-1.5,
+    "league": replace(
+        FAST,
         opponent="league",
         scenario="training,active_capture,pursued,open",
-        eval_every=640,
         eval_games=100,
         league_snapshot_every=1_600,
     ),
@@ -201,13 +186,8 @@ def plot_curve(curve: list[dict], path: Path, title: str) -> None:
     ax.plot([p["episodes"] for p in curve], [p["success_rate"] for p in curve], lw=1.2, label="this run")
     episodes, level = PAPER_CURVE
     ax.axhline(level, color="grey", ls="--", lw=1)
-    ax.plot(
-        [episodes],
-        [level],
-        "o",
-        color="black",
-        label=f"paper, Figure 8: about {level:.0%} after about {episodes:,} episodes",
-    )
+    paper = f"paper, Figure 8: about {level:.0%} after about {episodes:,} episodes"
+    ax.plot([episodes], [level], "o", color="black", label=paper)
     ax.set(xlabel="training episodes", ylabel=f"success rate (per {CURVE_EVERY} episodes)", ylim=(0, 1.02), title=title)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
@@ -253,17 +233,8 @@ def train(
         load_state(out / LAST, learner.load)
     snapshot = lambda folder: save_selector(learner.net, folder, paths)
     league_run = League.of(config, out, "pg_option", snapshot, learner.episodes, resume, digits=9)
-    # A resumed run restarts the games that were in play at its checkpoint, from a seed of its own.
-    games = ChooserGames(
-        SampledChooser(learner.net, learner.generator),
-        paths,
-        league_run.players("blue", config.games) if league_run else opponents,
-        config.games,
-        config.scenario,
-        seed=config.seed + 7919 * learner.episodes,
-        reward_set=config.reward_set,
-        first_episode=learner.episodes,
-        draw_return=config.draw_return,
+    games = chooser_games(
+        config, SampledChooser(learner.net, learner.generator), paths, league_run, opponents, learner.episodes
     )
     episodes = EpisodeLog(config, run.record["curve"], run.writer)
     with run:
@@ -412,18 +383,13 @@ class Reinforce(Learner):
     def step(self, batch, seen: torch.Tensor, chosen: torch.Tensor, returns: torch.Tensor, writer) -> None:
         if self.critic is not None:
             predicted = self.critic(seen)[:, 0]
-            critic_loss = torch.nn.functional.mse_loss(predicted, returns)
-            self.critic_optimiser.zero_grad()
-            critic_loss.backward()
-            self.critic_optimiser.step()
+            descend(self.critic_optimiser, torch.nn.functional.mse_loss(predicted, returns))
             advantage = returns - predicted.detach()
         else:
             baseline = float(np.mean(self.recent[-1000:])) if self.config.baseline else 0.0
             advantage = torch.as_tensor([r - baseline for _, values in batch for r in values], dtype=torch.float32)
         loss, entropy = reinforce_loss(self.net, seen, chosen, advantage, len(batch), self.config.entropy)
-        self.optimiser.zero_grad()
-        loss.backward()
-        self.optimiser.step()
+        descend(self.optimiser, loss)
         writer.add_scalar("train/entropy", entropy, self.episodes)
         writer.add_scalar("train/mean_return", float(np.mean(self.recent[-len(batch) :])), self.episodes)
 
@@ -443,13 +409,9 @@ class OptionPPO(Learner):
             clipped = ratio.clamp(1 - self.config.ppo_clip, 1 + self.config.ppo_clip)
             entropy = -(log_probs.exp() * log_probs).sum(dim=-1).mean()
             loss = torch.max(-advantage * ratio, -advantage * clipped).mean() - self.config.entropy * entropy
-            self.optimiser.zero_grad()
-            loss.backward()
-            self.optimiser.step()
+            descend(self.optimiser, loss)
             value_loss = torch.nn.functional.mse_loss(self.critic(seen)[:, 0], returns)
-            self.critic_optimiser.zero_grad()
-            value_loss.backward()
-            self.critic_optimiser.step()
+            descend(self.critic_optimiser, value_loss)
         writer.add_scalar("train/entropy", float(entropy.detach()), self.episodes)
         writer.add_scalar("train/value_loss", float(value_loss.detach()), self.episodes)
 
@@ -497,6 +459,3 @@ class EpisodeLog:
     def take(self) -> list[tuple[list, list]]:
         batch, self.batch = self.batch, []
         return batch
-
-
-__all__ = ["PRESETS", "SelectorConfig", "reinforce_loss", "train"]
