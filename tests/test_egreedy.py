@@ -2,6 +2,7 @@
 refuses bad counts."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +10,8 @@ from duel_agents.train.egreedy import train
 
 import duel
 from duel.errors import DuelError
+
+SHORT_SCENE = Path(__file__).parent / "data" / "short.toml"
 
 
 def test_a_tiny_run_trains_saves_and_the_plugin_flies_it(tmp_path):
@@ -57,3 +60,33 @@ def test_counts_below_one_are_one_line_before_anything_is_written(setting, said,
     with pytest.raises(DuelError, match=said):
         train(out=tmp_path / "eg", progress=False, **{setting: 0})
     assert not (tmp_path / "eg").exists()
+
+
+def test_ctrl_c_keeps_the_learner_and_the_episodes_it_had_seen(tmp_path, monkeypatch):
+    from duel_agents.train import egreedy
+
+    made = egreedy.chooser_games
+
+    def cut_at_step_450(*args):  # the 16 games of the 200-step scene end together: 32 episodes by then
+        games, stepped = made(*args), []
+        step = games.step
+
+        def stepping():
+            stepped.append(1)
+            if len(stepped) > 450:
+                raise KeyboardInterrupt
+            return step()
+
+        games.step = stepping
+        return games
+
+    monkeypatch.setattr(egreedy, "chooser_games", cut_at_step_450)
+    out = tmp_path / "eg"
+    settings = dict(games=16, epsilon_episodes=16, batch_size=32, buffer_size=2000, eval_every=1000, eval_games=2)
+    with pytest.raises(KeyboardInterrupt):
+        train(seed=0, out=out, progress=False, steps=10_000, scenario=str(SHORT_SCENE), **settings)
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["interrupted_at_env_steps"] == 450 * 16 and not provenance["evaluations"]
+    assert provenance["episodes"] == 32 and provenance["gradient_steps"] > 0  # what it learnt before the Ctrl-C
+    saved = json.loads((out / "last" / "selector.json").read_text())
+    assert saved["provenance"]["trained_episodes"] == 32

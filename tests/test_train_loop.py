@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from duel_agents.train.config import setting
@@ -65,3 +66,22 @@ def test_egreedy_trains_on_the_loop(tmp_path):
         record["commands"][0].startswith("duel train egreedy --preset fast --out")
         and "--seed 0" in record["commands"][0]
     )
+
+
+def test_a_second_ctrl_c_during_a_save_leaves_the_last_whole_state(tmp_path, monkeypatch):
+    import torch
+    from duel_agents.train.loop import load_state, save_state
+
+    path = tmp_path / "last.pt"
+    save_state({"step": torch.tensor(1)}, path)
+
+    def torn(state, file):  # half a file written, then the interrupt
+        Path(file).write_bytes(b"PK\x03\x04 half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", torn)
+    with pytest.raises(KeyboardInterrupt):
+        save_state({"step": torch.tensor(2)}, path)
+    kept = []
+    load_state(path, kept.append)
+    assert kept[0]["step"].item() == 1 and [p.name for p in tmp_path.iterdir()] == ["last.pt"]

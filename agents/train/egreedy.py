@@ -179,6 +179,11 @@ def train(
     def save(folder: Path) -> None:
         save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes}, kind="q_values")
 
+    def save_last() -> None:  # also what Ctrl-C keeps: the learner as it stands and the episodes it has seen
+        save(out / "last")
+        run.record.update(episodes=learner.episodes, gradient_steps=learner.updates)
+
+    run.save_last = save_last
     league_run = League.of(config, out, "egreedy_option", save, 0, False, digits=9)
     games = chooser_games(config, chooser, paths, league_run, opponents)
     replay = Replay(config.buffer_size)
@@ -194,11 +199,10 @@ def train(
             if league_run:
                 league_run.snapshot(learner.episodes)
             if run.due(config.eval_every, learner.episodes, config.steps):
-                save(out / "last")
+                save_last()
                 if league_run:
                     league_run.report(run, out / "last", config.scenario.split(","), learner.episodes)
                 score = greedy_score(out / "last", opponents, config.scenario, config.eval_games, "egreedy_option")
-                run.record.update(episodes=learner.episodes, gradient_steps=learner.updates)
                 run.evaluated(
                     {"episodes": learner.episodes, "epsilon": chooser.epsilon, **score}, save_best=lambda: save(out)
                 )

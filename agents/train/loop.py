@@ -41,7 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, StrictBool, create_mo
 from duel import bounds
 from duel.errors import DuelError
 from duel.io import read
-from duel.io.files import write_json
+from duel.io.files import replacing_path, write_json
 from duel.plugins import ENTRY_POINT_GROUP, split_agents
 from duel.sim.scenario import MixedStarts
 from duel.threads import check_threads
@@ -441,6 +441,15 @@ def descend(optimiser, loss) -> None:
     optimiser.zero_grad()
     loss.backward()
     optimiser.step()
+
+
+def save_state(state: dict, path: Path) -> None:
+    """A trainer's state (plain tensors) to ``path`` under a temporary name: a second Ctrl-C in the middle of
+    the save leaves the last whole one."""
+    from duel_agents.torch_threads import torch
+
+    with replacing_path(path) as temporary:
+        torch.save(state, temporary)
 
 
 def load_state(path: Path, apply: Callable[[dict], None]) -> None:

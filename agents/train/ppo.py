@@ -41,7 +41,7 @@ from duel_agents.torch_threads import torch
 from duel_agents.train import league
 from duel_agents.train.config import LEAGUE, PLUGIN, TrainConfig, again, flag, setting
 from duel_agents.train.league import League
-from duel_agents.train.loop import Run, at_least, choose, configure, load_state
+from duel_agents.train.loop import Run, at_least, choose, configure, load_state, save_state
 from duel_agents.train.opponents import checked_opponents, fixed_opponents, split_opponents
 from duel_agents.train.scores import EVAL_SEED, summary, task_score
 
@@ -202,7 +202,7 @@ def train(
         given=settings,
         total_steps=config.steps,
         progress=progress,
-        save_last=lambda: torch.save({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / LAST),
+        save_last=lambda: save_state({"net": net.state_dict(), "optimiser": optimiser.state_dict()}, out / LAST),
         score_key="worst_then_mean" if config.select_by == "worst" else "score",
     )
     kept = "worst cell" if config.select_by == "worst" else "mean"

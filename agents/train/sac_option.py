@@ -41,7 +41,7 @@ from duel_agents.policies.option_agent import OptionPolicy
 from duel_agents.policies.policy_file import export_policy
 from duel_agents.torch_threads import torch
 from duel_agents.train.config import LEAGUE, TrainConfig, again, flag, setting
-from duel_agents.train.loop import MOST, Run, at_least, choose, configure, load_state, quoted
+from duel_agents.train.loop import MOST, Run, at_least, choose, configure, load_state, quoted, save_state
 from duel_agents.train.opponents import checked_opponents
 from duel_agents.train.scores import plugin_policy, task_score
 from stable_baselines3 import SAC
@@ -170,8 +170,7 @@ SAC_SETTINGS = "learning_rate buffer_size learning_starts batch_size tau gamma t
 def _save_last(model: SAC, out: Path) -> None:
     """The state ``--resume`` reads (:data:`STATE`), then SB3's zip and replay buffer."""
     # The state first: what a resume reads, so that SB3's own pickles never stand in a folder without it.
-    with replacing_path(out / STATE) as p:
-        torch.save(_state(model), p)
+    save_state(_state(model), out / STATE)
     with replacing_path(out / "last.zip") as p:
         model.save(str(p))
     with replacing_path(out / "last_buffer.pkl") as p:

@@ -55,7 +55,7 @@ from duel_agents.policies.selector import SelectorNet, load_selector, save_selec
 from duel_agents.torch_threads import torch
 from duel_agents.train.config import TrainConfig, again, setting
 from duel_agents.train.league import League
-from duel_agents.train.loop import MOST, Run, at_least, choose, configure, descend, load_state
+from duel_agents.train.loop import MOST, Run, at_least, choose, configure, descend, load_state, save_state
 from duel_agents.train.opponents import chooser_games, fixed_opponents
 from duel_agents.train.scores import greedy_score, option_paths
 
@@ -423,9 +423,7 @@ def save_selector_state(learner: Learner, folder: Path, paths: list[str], with_s
     """The selector (and with ``with_state`` everything a resume needs) into ``folder``."""
     save_selector(learner.net, folder, paths, {"trained_episodes": learner.episodes})
     if with_state:
-        state = learner.state()
-        with replacing_path(folder / "state.pt") as p:
-            torch.save(state, p)
+        save_state(learner.state(), folder / "state.pt")
 
 
 class EpisodeLog:
