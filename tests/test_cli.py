@@ -207,27 +207,30 @@ def test_debug_shows_the_traceback():
     assert proc.returncode != 0 and "Traceback" in proc.stderr
 
 
-def test_a_plugin_failing_mid_game_leaves_no_recording(tmp_path):
+def test_a_plugin_failing_mid_game_leaves_no_recording(tmp_path, capsys):
     bad = tmp_path / "bad.py"
     bad.write_text("class Bad:\n    def act(self, obs, info):\n        return [0.0, float('nan'), 0.0]\n")
     out = tmp_path / "game.rrd"
-    proc = duel_cmd("run", "--red", f"{bad}:Bad", "--blue", "hold", "--out", str(out))
-    assert proc.returncode == 2 and "Bad (red) at step 1: act returned a non-finite action" in proc.stderr
+    assert main(["run", "--red", f"{bad}:Bad", "--blue", "hold", "--out", str(out)]) == 2
+    assert "Bad (red) at step 1: act returned a non-finite action" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == [bad]
 
 
-def test_replay_runs_the_viewer_on_localhost(tmp_path):
+def test_replay_runs_the_viewer_on_localhost(tmp_path, capsys, monkeypatch):
     rrd = tmp_path / "game.rrd"
     assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
     argv_file = tmp_path / "argv.txt"
     viewer = tmp_path / "viewer.sh"
     viewer.write_text(f'#!/bin/sh\necho "$@" > {argv_file}\n')
     viewer.chmod(0o755)
-    proc = duel_cmd("replay", str(rrd), env={"RERUN_CLI_PATH": str(viewer), "DISPLAY": ":99"})
-    assert proc.returncode == 0, proc.stderr
+    monkeypatch.setenv("RERUN_CLI_PATH", str(viewer))
+    monkeypatch.setenv("DISPLAY", ":99")
+    assert main(["replay", str(rrd)]) == 0
     assert argv_file.read_text().split() == [str(rrd), "--bind", "127.0.0.1"]
-    proc = duel_cmd("replay", str(rrd), "--web", env={"RERUN_CLI_PATH": str(viewer), "DISPLAY": ""})
-    assert proc.returncode == 0, proc.stderr
+    monkeypatch.setenv("DISPLAY", "")
+    capsys.readouterr()
+    assert main(["replay", str(rrd), "--web"]) == 0
+    out = capsys.readouterr().out
     assert argv_file.read_text().split() == [
         str(rrd),
         "--bind",
@@ -238,10 +241,8 @@ def test_replay_runs_the_viewer_on_localhost(tmp_path):
         "--port",
         "9876",
     ]
-    assert proc.stdout.startswith(
-        "the viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy"
-    )
-    assert "ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876" in proc.stdout
+    assert out.startswith("the viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy")
+    assert "ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876" in out
 
 
 def test_replay_without_a_display_says_so_at_once_and_suggests_web(tmp_path):
@@ -360,14 +361,21 @@ def test_json_output_is_one_object_even_when_a_plugin_prints(args):
         (["run", "--red", "hold", "--blue", "hold", "--time-limit", "0"], "--time-limit 0: must be more than 0"),
     ],
 )
-def test_run_and_eval_are_refereed_and_a_fault_is_one_line(args, message):
-    proc = duel_cmd(*args)
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("duel: error: ") and message in proc.stderr
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+def test_run_and_eval_are_refereed_and_a_fault_is_one_line(args, message, capsys, monkeypatch):
+    # In this process, as the bad input above (the worker, not this process, meets the fault); a hang is
+    # seen 2 s past the limit here rather than 5, which only the plug-ins that hang wait out.
+    from duel.arena import pool
+
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(pool, "HANG_GRACE_S", 2.0)
+    code = main(args)
+    out, err = capsys.readouterr()
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("duel: error: ") and message in err
+    assert "Traceback" not in err and out == ""
 
 
-def test_replay_refuses_damaged_and_foreign_recordings(tmp_path):
+def test_replay_refuses_damaged_and_foreign_recordings(tmp_path, capsys):
     rrd = tmp_path / "game.rrd"
     assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
     data = rrd.read_bytes()
@@ -378,19 +386,21 @@ def test_replay_refuses_damaged_and_foreign_recordings(tmp_path):
     }
     for name, (content, message) in cases.items():
         (tmp_path / name).write_bytes(content)
-        proc = duel_cmd("replay", str(tmp_path / name), "--web")
-        assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, (name, proc.stderr)
+        capsys.readouterr()
+        code = main(["replay", str(tmp_path / name), "--web"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and message in err, (name, err)
     import rerun as rr
 
     foreign = tmp_path / "foreign.rrd"
     with rr.RecordingStream("other") as rec:
         rec.save(str(foreign))
         rec.log("points", rr.Points3D([[0, 0, 0]]))
-    proc = duel_cmd("replay", str(foreign), "--web")
-    assert proc.returncode == 2 and "not of a duel game" in proc.stderr
+    assert main(["replay", str(foreign), "--web"]) == 2
+    assert "not of a duel game" in capsys.readouterr().err
 
 
-def test_replay_refuses_a_busy_port_and_ends_its_viewer_with_it(tmp_path):
+def test_replay_refuses_a_busy_port_and_ends_its_viewer_with_it(tmp_path, capsys):
     import signal
     import socket
     import time
@@ -401,8 +411,9 @@ def test_replay_refuses_a_busy_port_and_ends_its_viewer_with_it(tmp_path):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        proc = duel_cmd("replay", str(rrd), "--web", "--port", str(port))
-    assert proc.returncode == 2 and f"port {port} on 127.0.0.1 is in use" in proc.stderr
+        capsys.readouterr()
+        code = main(["replay", str(rrd), "--web", "--port", str(port)])
+    assert code == 2 and f"port {port} on 127.0.0.1 is in use" in capsys.readouterr().err
     pid_file = tmp_path / "viewer.pid"
     viewer = tmp_path / "viewer.sh"
     viewer.write_text(f"#!/bin/sh\necho $$ > {pid_file}\nexec sleep 60\n")
@@ -424,11 +435,13 @@ def test_replay_refuses_a_busy_port_and_ends_its_viewer_with_it(tmp_path):
     assert not stat.exists() or stat.read_text().split(") ")[1][0] == "Z"  # the viewer ended with the command
 
 
-def test_eval_reports_progress_in_plain_lines_off_a_terminal():
-    proc = duel_cmd("eval", "--red", "pursuit", "--blue", "hold", "--scenario", "pursued", "--episodes", "10", "--json")
-    lines = [line for line in proc.stderr.splitlines() if line.startswith("eval: ")]
-    assert proc.returncode == 0 and len(lines) == 10 and lines[-1].startswith("eval: 10/10 games, ")
-    assert json.loads(proc.stdout)["episodes"] == 10
+def test_eval_reports_progress_in_plain_lines_off_a_terminal(capsys):
+    # capsys's streams are no terminal, as a pipe is not
+    code = main(["eval", "--red", "pursuit", "--blue", "hold", "--scenario", "pursued", "--episodes", "10", "--json"])
+    out, err = capsys.readouterr()
+    lines = [line for line in err.splitlines() if line.startswith("eval: ")]
+    assert code == 0 and len(lines) == 10 and lines[-1].startswith("eval: 10/10 games, ")
+    assert json.loads(out)["episodes"] == 10
 
 
 @pytest.mark.parametrize(
@@ -608,6 +621,15 @@ def test_plots_of_standings_matches_and_evaluations_are_drawn(tmp_path, capsys):
     assert svg.startswith("<?xml") and svg.count("<path") > 10 and "SPRT" in svg
 
 
+@pytest.fixture(scope="module")
+def played(tmp_path_factory) -> Path:
+    """A tournament's folder, played once for the tests that only read a copy of it."""
+    out = tmp_path_factory.mktemp("played") / "t"
+    args = ["tournament", "--agents", "hold,random", "--scenarios", "training", "--games", "1", "--out", str(out)]
+    assert main(args) == 0
+    return out
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -616,12 +638,12 @@ def test_plots_of_standings_matches_and_evaluations_are_drawn(tmp_path, capsys):
         (["eval", "--red", "hold", "--blue", "hold", "--plot", "notes.txt/e.png"], "notes.txt is a file, not a folder"),
     ],
 )
-def test_a_plot_that_cannot_be_written_is_one_line_before_any_game(argv, message, tmp_path, capsys, monkeypatch):
-    out = tmp_path / "t"
-    assert (
-        main(["tournament", "--agents", "hold,random", "--scenarios", "training", "--games", "1", "--out", str(out)])
-        == 0
-    )
+def test_a_plot_that_cannot_be_written_is_one_line_before_any_game(
+    argv, message, played, tmp_path, capsys, monkeypatch
+):
+    import shutil
+
+    out = Path(shutil.copytree(played, tmp_path / "t"))
     (tmp_path / "notes.txt").write_text("")
     monkeypatch.chdir(tmp_path)
     capsys.readouterr()
@@ -683,37 +705,34 @@ def test_check_finds_range_determinism_batch_and_shape_problems_and_passes_a_goo
     assert err.startswith("duel: error: unknown agent 'nosuch'") and err.count("\n") == 1
 
 
-def test_a_recording_named_like_an_option_reaches_the_viewer_as_a_file(tmp_path):
+def test_a_recording_named_like_an_option_reaches_the_viewer_as_a_file(tmp_path, monkeypatch):
     rrd = tmp_path / "game.rrd"
     assert main(["run", "--red", "pursuit", "--blue", "hold", "--out", str(rrd)]) == 0
     (tmp_path / "--version").write_bytes(rrd.read_bytes())
     argv_file, viewer = tmp_path / "argv.txt", tmp_path / "viewer.sh"
     viewer.write_text(f'#!/bin/sh\necho "$@" > {argv_file}\n')
     viewer.chmod(0o755)
-    proc = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "replay", "--", "--version"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env={**os.environ, "RERUN_CLI_PATH": str(viewer), "DISPLAY": ":99"},
-        timeout=120,
-    )
-    assert proc.returncode == 0, proc.stderr
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("RERUN_CLI_PATH", str(viewer))
+    monkeypatch.setenv("DISPLAY", ":99")
+    assert main(["replay", "--", "--version"]) == 0
     assert argv_file.read_text().split()[0] == str(tmp_path / "--version")
 
 
-def test_names_from_a_scenario_or_a_plugin_reach_the_terminal_escaped(tmp_path):
+def test_names_from_a_scenario_or_a_plugin_reach_the_terminal_escaped(tmp_path, capsys):
     scenario = tmp_path / "ansi.toml"
     text = (ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text()
     scenario.write_text(text.replace('name = "pursued"', 'name = "\\u001b]0;pwned\\u0007evil\\r"') + "")
     assert "pwned" in scenario.read_text()
-    proc = duel_cmd("run", "--red", "hold", "--blue", "evade", "--scenario", str(scenario))
-    assert proc.returncode == 0 and "\\x1b]0;pwned\\x07evil\\r" in proc.stdout, proc.stdout + proc.stderr
-    assert "\x1b" not in proc.stdout and "\r" not in proc.stdout
+    code = main(["run", "--red", "hold", "--blue", "evade", "--scenario", str(scenario)])
+    out, err = capsys.readouterr()
+    assert code == 0 and "\\x1b]0;pwned\\x07evil\\r" in out, out + err
+    assert "\x1b" not in out and "\r" not in out
     plugin = tmp_path / "evil.py"
     plugin.write_text(
         "class Evil:\n    def act(self, obs, info):\n        return type('\\x1b]0;pwned\\x07EVIL', (), {})()\n"
     )
-    proc = duel_cmd("run", "--red", f"{plugin}:Evil", "--blue", "hold", "--scenario", str(scenario))
-    assert proc.returncode == 2 and "\\x1b]0;pwned\\x07EVIL, not numbers" in proc.stderr, proc.stderr
-    assert "\x1b" not in proc.stderr and proc.stderr.count("\n") == 1
+    assert main(["run", "--red", f"{plugin}:Evil", "--blue", "hold", "--scenario", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "\\x1b]0;pwned\\x07EVIL, not numbers" in err, err
+    assert "\x1b" not in err and err.count("\n") == 1

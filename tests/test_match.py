@@ -4,8 +4,6 @@ import itertools
 import json
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ import pytest
 from duel.arena.paired import SPRT, elo_text, pentanomial, summary
 from duel.arena.standings import standings
 from duel.arena.tournament import Tournament, run
+from duel.cli import main
 from duel.errors import DuelError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -197,13 +196,24 @@ def test_bad_sprt_bounds_are_one_line(text, message):
         SPRT.parse(text)
 
 
-def duel_cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "duel.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=600
-    )
+class Ran:
+    """What ``duel`` said and returned, run in this process (a fresh interpreter costs seconds of imports)."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
 
 
-def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path):
+@pytest.fixture
+def duel_cli(capsys):
+    def cli(*args) -> Ran:
+        capsys.readouterr()
+        code = main(list(args))
+        return Ran(code, *capsys.readouterr())
+
+    return cli
+
+
+def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path, duel_cli):
     proc = duel_cli(
         "match",
         "pursuit",
@@ -257,7 +267,7 @@ def test_a_match_stops_when_decided_resumes_and_reports_json(tmp_path):
     assert len((tmp_path / "results.jsonl").read_text().splitlines()) == len(lines)
 
 
-def test_an_undecided_match_stops_at_max_games(tmp_path):
+def test_an_undecided_match_stops_at_max_games(tmp_path, duel_cli):
     proc = duel_cli(
         "match", "hold", "hold[]", "--scenario", "training", "--max-games", "4", "--out", str(tmp_path), "--json"
     )
@@ -273,7 +283,7 @@ def test_an_undecided_match_stops_at_max_games(tmp_path):
     assert duel_cli("match", "hold", "random", "--max-games", "3", "--out", str(tmp_path)).returncode == 2
 
 
-def test_a_gauntlet_plays_one_agent_against_the_others_only(tmp_path):
+def test_a_gauntlet_plays_one_agent_against_the_others_only(tmp_path, duel_cli):
     tournament = Tournament(("pursuit", "hold", "random"), ("pursued",), games=1, gauntlet="pursuit")
     results = run(tournament, tmp_path)
     assert len(results) == 4 and all("pursuit" in (r["red"], r["blue"]) for r in results)

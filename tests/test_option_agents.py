@@ -18,10 +18,19 @@ from duel_agents.policies.policy_file import load_policy_file
 from duel_agents.train.sac_option import task_score
 
 import duel
+from duel.cli import main
 from duel.errors import DuelError, PluginError
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = [name for name in NAMES if default_checkpoint(name).is_file()]
+
+
+def duel_main(args: list[str]) -> int:
+    """``duel`` in this process (a fresh interpreter costs seconds of imports): its exit code, argparse's too."""
+    try:
+        return main(args)
+    except SystemExit as end:
+        return end.code
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -43,7 +52,7 @@ def test_option_plugin_plays_a_recorded_game_with_its_option_on_the_timeline(nam
     assert result.trace.options["red"] == [name] * (result.steps + 1)
 
 
-def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
+def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path, capsys):
     with pytest.raises(PluginError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "none.zip")
     bad = tmp_path / "bad.zip"
@@ -57,13 +66,10 @@ def test_missing_corrupt_and_mismatched_checkpoints_are_one_line(tmp_path):
     SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=0, device="cpu").save(str(wrong))
     with pytest.raises(PluginError, match=r"observation shape \(3,\) and action shape \(1,\) do not match"):
         load_checkpoint(wrong)
-    proc = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "train", "export-policy", str(wrong), "QP"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "do not match" in proc.stderr
+    capsys.readouterr()
+    assert duel_main(["train", "export-policy", str(wrong), "QP"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "do not match" in err
 
 
 class _Payload:
@@ -76,7 +82,7 @@ class _Payload:
         return (Path.write_text, (Path(self.marker), "pwned"))
 
 
-def test_a_checkpoint_that_carries_code_never_runs_it(tmp_path):
+def test_a_checkpoint_that_carries_code_never_runs_it(tmp_path, capsys):
     import pickle
     import zipfile
 
@@ -84,14 +90,10 @@ def test_a_checkpoint_that_carries_code_never_runs_it(tmp_path):
     crafted = tmp_path / "best.zip"  # SB3's format: a zip whose "data" unpickles
     with zipfile.ZipFile(crafted, "w") as archive:
         archive.writestr("data", pickle.dumps(_Payload(marker)))
-    proc = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "run", "--red", f"option-QP[checkpoint={crafted}]", "--blue", "hold"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "an SB3 training checkpoint, which unpickles" in proc.stderr and not marker.exists()
+    assert duel_main(["run", "--red", f"option-QP[checkpoint={crafted}]", "--blue", "hold"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "an SB3 training checkpoint, which unpickles" in err and not marker.exists()
     # A policy file whose weights are a pickle with a payload: torch's weights-only loader refuses it.
     policy = tmp_path / "policy"
     shutil.copytree(default_checkpoint("QP").parent, policy, ignore=shutil.ignore_patterns("*.zip", "tb"))
@@ -180,12 +182,13 @@ def test_a_training_writes_its_best_policy_as_data_that_flies_as_the_model(tmp_p
         (["train", "option", "QP", "--demo-steps", "64", "--demonstrator", "nosuch", "--out", "x"], "nosuch"),
     ],
 )
-def test_training_refuses_unknown_names(args, message, tmp_path):
+def test_training_refuses_unknown_names(args, message, tmp_path, capsys):
     args = [a if a != "x" else str(tmp_path / "out") for a in args]
-    proc = subprocess.run([sys.executable, "-m", "duel.cli", *args], capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 2 and message in proc.stderr and not (tmp_path / "out").exists()
+    assert duel_main(args) == 2
+    assert message in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # 6,000 SAC steps: learning takes that long (the resume itself is checked fast below)
 def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
     from duel_agents.envs.option_env import OptionVecEnv
     from duel_agents.policies.option_agent import OptionPolicy
@@ -220,6 +223,33 @@ def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
         train("QP", out=tmp_path, steps=9_000, resume=True, reward_set="corrected", progress=False)
     after, before = mean_q_m(OptionPolicy.of_model(trained)), mean_q_m(OptionPolicy.of_model(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
+
+
+def test_a_resume_goes_on_with_the_run_s_own_settings_and_refuses_another_reward_set(tmp_path):
+    """What the slow learning run checks of its resume, on a tiny run: the same settings, flags and refusal."""
+    from duel_agents.train.sac_option import train
+
+    tiny = dict(games=4, learning_starts=16, eval_games=2)
+    first = train(
+        "QP",
+        "fast",
+        seed=0,
+        out=tmp_path,
+        steps=64,
+        eval_every=64,
+        prior="none",
+        reward_set="paper",
+        progress=False,
+        **tiny,
+    )
+    provenance = train("QP", "fast", seed=0, out=tmp_path, steps=128, eval_every=64, resume=True, progress=False)
+    assert first["env_steps"] >= 64 and provenance["env_steps"] >= 128
+    assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
+    assert len(provenance["evaluations"]) == 2 and provenance["resumed_at_env_steps"] == [first["env_steps"]]
+    assert provenance["config"]["prior"] == "none" and "--prior none" in provenance["command"]
+    assert provenance["config"]["reward_set"] == "paper"
+    with pytest.raises(DuelError, match="was trained with --reward-set paper; --resume goes on with the same"):
+        train("QP", out=tmp_path, steps=192, resume=True, reward_set="corrected", progress=False)
 
 
 def test_ctrl_c_saves_and_exits(tmp_path):

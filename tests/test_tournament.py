@@ -15,11 +15,13 @@ import pytest
 
 from duel.arena.standings import RESULTS, bradley_terry_elo, standings, win_matrix
 from duel.arena.tournament import Tournament, run
+from duel.cli import main
 from duel.errors import DuelError
 from duel.plugins import split_agents
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULTY = Path(__file__).resolve().parent / "plugins" / "faulty.py"
+SHORT = str(ROOT / "tests" / "data" / "short.toml")  # the training scene cut to 200 steps
 SMALL = Tournament(("hold", "pursuit", "random"), ("pursued",), games=2, seed=5)
 
 
@@ -47,25 +49,12 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
 
 
 def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
-    command = [
-        sys.executable,
-        "-m",
-        "duel.cli",
-        "tournament",
-        "--agents",
-        "pursuit,scripted,evade",
-        "--scenarios",
-        "training",
-        "--games",
-        "8",
-        "--seed",
-        "1",
-        "--workers",
-        "2",
-        "--out",
-        str(tmp_path),
-    ]
-    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = ["tournament", "--agents", "pursuit,scripted,evade", "--scenarios", SHORT, "--games", "4", "--seed", "1"]
+    args += ["--workers", "2", "--out", str(tmp_path)]
+    # Only the run that is killed needs a process of its own; the resume runs here.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "duel.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     results = tmp_path / RESULTS
     deadline = time.time() + 120
     while (not results.exists() or results.read_text().count("\n") < 5) and time.time() < deadline:
@@ -73,47 +62,33 @@ def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
     proc.send_signal(signal.SIGKILL)  # no chance to tidy up: the worst case
     proc.wait()
     played = results.read_text().count("\n")
-    assert 5 <= played < 48
+    assert 5 <= played < 24
     with results.open("a") as file:
         file.write('{"red": "pursuit", "blu')  # a line torn by the kill
-    finished = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    assert finished.returncode == 0, finished.stderr
+    assert main(args) == 0
     lines = [json.loads(line) for line in results.read_text().splitlines()]
-    assert len(lines) == 48 and len({(r["red"], r["blue"], r["seed"]) for r in lines}) == 48
-    clean = run(Tournament(("pursuit", "scripted", "evade"), ("training",), 8, seed=1), tmp_path / "clean", 2)
+    assert len(lines) == 24 and len({(r["red"], r["blue"], r["seed"]) for r in lines}) == 24
+    clean = run(Tournament(("pursuit", "scripted", "evade"), (SHORT,), 4, seed=1), tmp_path / "clean", 2)
     assert keyed(lines) == keyed(clean)
     standing = json.loads((tmp_path / "standings.json").read_text())
     assert {s["agent"] for s in standing} == {"pursuit", "scripted", "evade"}
     assert all({"wins", "draws", "losses", "elo", "elo_ci95"} <= set(s) for s in standing)
 
 
-def test_a_folder_of_another_tournament_is_refused(tmp_path):
+def test_a_folder_of_another_tournament_is_refused(tmp_path, capsys):
     run(SMALL, tmp_path)
-    other = [
-        sys.executable,
-        "-m",
-        "duel.cli",
-        "tournament",
-        "--agents",
-        "hold,pursuit",
-        "--scenarios",
-        "pursued",
-        "--games",
-        "2",
-        "--seed",
-        "5",
-        "--out",
-        str(tmp_path),
-    ]
-    proc = subprocess.run(other, cwd=ROOT, capture_output=True, text=True)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    other = ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "2", "--seed", "5"]
+    capsys.readouterr()
+    assert main([*other, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
     assert (
         "played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios pursued "
-        "there, pursued now" not in proc.stderr
+        "there, pursued now" not in err
     )  # only what differs is named
-    assert "(agents hold,pursuit,random there, hold,pursuit now; seed 5 there, 5 now" not in proc.stderr
-    assert "another tournament (agents hold,pursuit,random there, hold,pursuit now)" in proc.stderr
-    assert "--restart" in proc.stderr
+    assert "(agents hold,pursuit,random there, hold,pursuit now; seed 5 there, 5 now" not in err
+    assert "another tournament (agents hold,pursuit,random there, hold,pursuit now)" in err
+    assert "--restart" in err
     with pytest.raises(DuelError, match="seed 5 there, 6 now"):
         run(Tournament(SMALL.agents, SMALL.scenarios, 2, seed=6), tmp_path)
     with pytest.raises(DuelError, match=r"time limit \(s\) 1.0 there, 3.0 now"):
@@ -138,9 +113,12 @@ def test_a_folder_of_another_tournament_is_refused(tmp_path):
         ("Unprintable", "act at step 3 raised _Unprintable: (its message cannot be shown: str() raised)"),
     ],
 )
-def test_a_faulty_plugin_forfeits_its_games_and_the_tournament_goes_on(fault, error, tmp_path):
+def test_a_faulty_plugin_forfeits_its_games_and_the_tournament_goes_on(fault, error, tmp_path, monkeypatch):
+    from duel.arena import pool
+
+    monkeypatch.setattr(pool, "HANG_GRACE_S", 2.0)  # a hang is seen 2 s past the limit rather than 5
     faulty = f"{FAULTY}:{fault}"
-    tournament = Tournament((faulty, "hold", "pursuit"), ("training",), games=1, seed=2, time_limit_s=0.3)
+    tournament = Tournament((faulty, "hold", "pursuit"), (SHORT,), games=1, seed=2, time_limit_s=0.3)
     results = run(tournament, tmp_path, workers=2)
     assert len(results) == 6
     for r in results:
@@ -195,105 +173,41 @@ def test_the_highlight_is_the_longest_upset_capture():
     assert highlight(games[:1], {"A": 100.0, "B": -100.0})["steps"] == 100
 
 
-def test_record_writes_every_game_and_highlight_replays_one(tmp_path):
+def test_record_writes_every_game_and_highlight_replays_one(tmp_path, capsys):
     from duel.io.record import check_recording
 
     tournament = Tournament(("hold", "pursuit"), ("pursued",), games=1, seed=3)
     results = run(tournament, tmp_path, workers=2, record=True)
     assert len(results) == 2 and all(check_recording(Path(r["recording"])) for r in results)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "duel.cli",
-            "tournament",
-            "--agents",
-            "hold,pursuit",
-            "--scenarios",
-            "pursued",
-            "--games",
-            "1",
-            "--seed",
-            "3",
-            "--out",
-            str(tmp_path),
-            "--highlight",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0 and "duel replay" in proc.stdout and check_recording(tmp_path / "highlight.rrd")
+    capsys.readouterr()
+    args = ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "1", "--seed", "3"]
+    assert main([*args, "--out", str(tmp_path), "--highlight"]) == 0
+    assert "duel replay" in capsys.readouterr().out and check_recording(tmp_path / "highlight.rrd")
 
 
-def test_the_command_reports_progress_in_plain_lines_and_prints_the_standings(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "duel.cli",
-            "tournament",
-            "--agents",
-            "hold,pursuit[close_m=1500.0]",
-            "--scenarios",
-            "pursued",
-            "--games",
-            "1",
-            "--out",
-            str(tmp_path),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "tournament: 2/2 games" in proc.stderr and "leader pursuit[close_m=1500.0]" in proc.stderr
-    assert proc.stdout.startswith("2 games") and "score of row vs column" in proc.stdout
-    again = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--markdown"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert again.returncode == 0 and "| 1 | pursuit[close_m=1500.0] | 2 |" in again.stdout
+def test_the_command_reports_progress_in_plain_lines_and_prints_the_standings(tmp_path, capsys):
+    # In this process: capsys's streams are no terminal, as a pipe is not.
+    args = ["tournament", "--agents", "hold,pursuit[close_m=1500.0]", "--scenarios", "pursued", "--games", "1"]
+    code = main([*args, "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "tournament: 2/2 games" in err and "leader pursuit[close_m=1500.0]" in err
+    assert out.startswith("2 games") and "score of row vs column" in out
+    assert main(["standings", str(tmp_path), "--markdown"]) == 0
+    assert "| 1 | pursuit[close_m=1500.0] | 2 |" in capsys.readouterr().out
 
 
-def test_tournament_and_standings_end_with_one_json_object_when_asked(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "duel.cli",
-            "tournament",
-            "--agents",
-            "hold,pursuit",
-            "--scenarios",
-            "pursued",
-            "--games",
-            "1",
-            "--out",
-            str(tmp_path),
-            "--json",
-            "--highlight",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout)  # the whole of stdout: the table and the hint go unprinted
+def test_tournament_and_standings_end_with_one_json_object_when_asked(tmp_path, capsys):
+    args = ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "1"]
+    code = main([*args, "--out", str(tmp_path), "--json", "--highlight"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    summary = json.loads(out)  # the whole of stdout: the table and the hint go unprinted
     assert summary["games"] == 2 and [s["agent"] for s in summary["standings"]] == ["pursuit", "hold"]
     assert summary["standings"] == json.loads((tmp_path / "standings.json").read_text())
     assert Path(summary["highlight"]["recording"]).is_file()
-    again = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path), "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert again.returncode == 0 and json.loads(again.stdout) == {"games": 2, "standings": summary["standings"]}
+    assert main(["standings", str(tmp_path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"games": 2, "standings": summary["standings"]}
 
 
 def test_agent_lists_split_outside_brackets_only():
@@ -314,38 +228,22 @@ def test_a_slow_reset_is_not_a_fault(tmp_path):
     assert len(results) == 2 and all(r["outcome"] != "forfeit" for r in results)
 
 
-def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(tmp_path):
+def test_names_are_kept_as_the_schedule_spells_them_so_a_resume_replays_nothing(tmp_path, capsys):
     scenario = tmp_path / "mine.toml"
     scenario.write_text((ROOT / "duel" / "sim" / "scenarios" / "pursued.toml").read_text())
     out = tmp_path / "out"
-    command = [
-        sys.executable,
-        "-m",
-        "duel.cli",
-        "tournament",
-        "--agents",
-        "hold,scripted[noise=3e-1]",
-        "--scenarios",
-        str(scenario),
-        "--games",
-        "1",
-        "--out",
-        str(out),
-        "--record",
-    ]
-    first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    assert first.returncode == 0, first.stderr
+    command = ["tournament", "--agents", "hold,scripted[noise=3e-1]", "--scenarios", str(scenario), "--games", "1"]
+    command += ["--out", str(out), "--record"]
+    assert main(command) == 0
     lines = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
     assert len(lines) == 2 and {r["scenario"] for r in lines} == {str(scenario)}
     assert {r["red"] for r in lines} == {"hold", "scripted[noise=0.3]"}
     assert all(r["outcome"] != "forfeit" and Path(r["recording"]).is_file() for r in lines)
-    again = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    assert again.returncode == 0, again.stderr
+    assert main(command) == 0
     assert (out / RESULTS).read_text().count("\n") == 2
-    standing = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "standings", str(out)], cwd=ROOT, capture_output=True, text=True
-    )
-    assert standing.returncode == 0 and standing.stdout.startswith("2 games"), standing.stderr
+    capsys.readouterr()
+    assert main(["standings", str(out)]) == 0
+    assert capsys.readouterr().out.startswith("2 games")
     with pytest.raises(DuelError, match="listed twice"):
         Tournament(("scripted[noise=0.3]", "scripted[noise=3e-1]"), ("training",), 1)
 
@@ -399,11 +297,9 @@ def test_damaged_results_lines_are_skipped_reported_and_never_replay_a_game(tmp_
     assert keyed(resumed) == keyed(clean)
     assert (tmp_path / RESULTS).read_bytes().count(b"\n") == len(damaged) + 2  # only the 2 lost games replayed
     (tmp_path / "tournament.json").write_text("{ not json")
-    proc = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
-    )
-    (error,) = proc.stderr.splitlines()  # the damaged description, read first: its fingerprints own the lines
-    assert proc.returncode == 2 and "tournament.json: not a tournament description (not valid JSON" in error
+    assert main(["standings", str(tmp_path)]) == 2
+    (error,) = capsys.readouterr().err.splitlines()  # the damaged description, read first: it owns the lines
+    assert "tournament.json: not a tournament description (not valid JSON" in error
 
 
 def test_duplicate_lines_count_once_in_the_standings(tmp_path):
@@ -416,24 +312,16 @@ def test_duplicate_lines_count_once_in_the_standings(tmp_path):
     assert len(read_results(tmp_path)) == 2
 
 
-def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path):
-    command = [
-        sys.executable,
-        "-m",
-        "duel.cli",
-        "tournament",
-        "--agents",
-        "pursuit,scripted,evade",
-        "--scenarios",
-        "training",
-        "--games",
-        "8",
-        "--workers",
-        "2",
-        "--out",
-        str(tmp_path),
-    ]
-    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path, capsys):
+    args = ["tournament", "--agents", "pursuit,scripted,evade", "--scenarios", SHORT, "--games", "4"]
+    args += ["--workers", "2", "--out", str(tmp_path)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "duel.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     results = tmp_path / RESULTS
     deadline = time.time() + 120
     while (not results.exists() or results.read_text().count("\n") < 5) and time.time() < deadline:
@@ -441,47 +329,29 @@ def test_sigterm_stops_a_tournament_tidily_and_it_resumes(tmp_path):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
-    finished = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    assert finished.returncode == 0 and "Traceback" not in finished.stderr
-    assert len({(r["red"], r["blue"], r["seed"]) for r in map(json.loads, results.read_text().splitlines())}) == 48
+    assert main(args) == 0 and "Traceback" not in capsys.readouterr().err
+    assert len({(r["red"], r["blue"], r["seed"]) for r in map(json.loads, results.read_text().splitlines())}) == 24
 
 
-def test_standings_print_where_standings_json_cannot_be_written(tmp_path):
+def test_standings_print_where_standings_json_cannot_be_written(tmp_path, capsys):
     run(Tournament(("hold", "pursuit"), ("pursued",), games=1), tmp_path)
     (tmp_path / "standings.json").unlink(missing_ok=True)
     (tmp_path / ".standings.json.tmp").mkdir()  # writing it fails, as in a read-only folder (even for root)
-    proc = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "standings", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
-    )
-    assert proc.returncode == 0 and proc.stdout.startswith("2 games"), proc.stderr
-    assert "standings.json not written" in proc.stderr and not (tmp_path / "standings.json").exists()
+    capsys.readouterr()
+    code = main(["standings", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 0 and out.startswith("2 games"), err
+    assert "standings.json not written" in err and not (tmp_path / "standings.json").exists()
 
 
-def test_a_resumed_tournament_says_what_it_keeps_and_rates_only_the_games_played_now(tmp_path):
-    command = [
-        sys.executable,
-        "-m",
-        "duel.cli",
-        "tournament",
-        "--agents",
-        "hold,pursuit",
-        "--scenarios",
-        "pursued",
-        "--games",
-        "1",
-        "--out",
-        str(tmp_path),
-    ]
-    first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    assert first.returncode == 0 and "resuming" not in first.stderr
-    more = subprocess.run(
-        command[:-4] + ["--games", "3", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
-    )
-    assert more.returncode == 0 and "resuming: 2 of 6 games already played" in more.stderr, more.stderr
+def test_a_resumed_tournament_says_what_it_keeps_and_rates_only_the_games_played_now(tmp_path, capsys):
+    command = ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--out", str(tmp_path)]
+    assert main([*command, "--games", "1"]) == 0 and "resuming" not in capsys.readouterr().err
+    code = main([*command, "--games", "3"])
+    more = capsys.readouterr().err
+    assert code == 0 and "resuming: 2 of 6 games already played" in more, more
     rates = [
-        float(line.split(" games, ")[1].split()[0])
-        for line in more.stderr.splitlines()
-        if line.startswith("tournament:")
+        float(line.split(" games, ")[1].split()[0]) for line in more.splitlines() if line.startswith("tournament:")
     ]
     assert rates and max(rates) < 1000  # games per second of this run, not of a clock started at its first game
 
@@ -639,6 +509,7 @@ def test_a_match_checks_its_folder_even_when_it_already_holds_enough_games(tmp_p
     assert play_match("pursuit", "hold", "pursued", sprt, 4, tmp_path) == first  # the same match: resumed as it was
 
 
+@pytest.mark.slow  # each of its four runs loads torch afresh in a worker of its own: 20 s, none of it games
 def test_a_model_retrained_to_the_same_path_never_inherits_the_old_ones_games(tmp_path):
     import torch
     from duel_agents.policies.ppo_agent import load_policy, save_policy
@@ -704,8 +575,6 @@ def test_a_data_file_changed_during_the_run_stops_it_before_that_game_counts(tmp
 
 
 def test_agents_given_short_names_go_by_them_in_results_tables_and_resumes(tmp_path, capsys):
-    from duel.cli import main
-
     out = tmp_path / "t"
     agents = "chase=pursuit,calm=scripted[noise=0.0],hold"
     assert (
@@ -756,16 +625,12 @@ def test_agents_given_short_names_go_by_them_in_results_tables_and_resumes(tmp_p
     ],
 )
 def test_bad_short_names_are_one_line_and_nothing_is_written(agents, message, tmp_path, capsys):
-    from duel.cli import main
-
     assert main(["tournament", "--agents", agents, "--games", "1", "--out", str(tmp_path / "t")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and not (tmp_path / "t").exists()
 
 
 def test_run_from_python_writes_the_standings_the_command_prints(tmp_path, capsys):
-    from duel.cli import main
-
     results = run(Tournament(("pursuit", "hold"), ("training",), 2), tmp_path / "py")
     written = json.loads((tmp_path / "py" / "standings.json").read_text())
     assert [row["agent"] for row in written] == ["pursuit", "hold"] and sum(r["games"] for r in written) == 8
