@@ -19,6 +19,7 @@ from duel_agents.train.selector import reinforce_loss
 
 import duel
 from duel.arena.evaluate import evaluate, play_batch, play_many
+from duel.cli import main
 from duel.errors import PluginError
 from duel.plugins import BatchPlayer
 from duel.sim.seeds import game_seeds
@@ -319,34 +320,18 @@ def test_the_same_seed_trains_the_same_selector(tmp_path):
         (["--resume"], "nothing to resume from"),
     ],
 )
-def test_train_selector_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
+def test_train_selector_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message, capsys):
     out = tmp_path / "sel"
-    done = subprocess.run(
-        [sys.executable, "-m", "duel.cli", "train", "selector", "--out", str(out), *args],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert main(["train", "selector", "--out", str(out), *args]) == 2
+    said = capsys.readouterr().err
+    assert message in said and len(said.strip().splitlines()) == 1
     assert not out.exists()
 
 
-def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path):
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "duel.cli",
-            "run",
-            "--red",
-            f'pg_option[checkpoint="{tmp_path}/x"]',
-            "--blue",
-            "scripted",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 2 and "no such selector folder" in done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1
+def test_pg_option_with_a_missing_checkpoint_is_one_line(tmp_path, capsys):
+    assert main(["run", "--red", f'pg_option[checkpoint="{tmp_path}/x"]', "--blue", "scripted"]) == 2
+    said = capsys.readouterr().err
+    assert "no such selector folder" in said and len(said.strip().splitlines()) == 1
 
 
 TINY_OPTIONS = {
