@@ -14,6 +14,7 @@ import json
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from duel_agents.option_names import NAMES
 
@@ -40,11 +41,14 @@ TASK = {"type": str.upper, "choices": (*NAMES, "FLAT")}
 
 
 def cmd_exploit(args) -> int:
+    """One best response (``--seed``, ``--prior``), or with ``--seeds`` (or several priors) a population."""
     from duel_agents.train.exploit import exploit
 
     from duel.threads import threads
 
     sizes = {k: v for k, v in (("games", args.train_games), ("rollout", args.rollout), ("prior", args.prior)) if v}
+    if args.seeds is not None or "," in (args.prior or ""):
+        return _population(args, {**sizes, "threads": threads()})
     result = exploit(
         args.agent, args.steps, args.seed, args.out, args.games, progress=not args.json, threads=threads(), **sizes
     )
@@ -61,6 +65,36 @@ def cmd_exploit(args) -> int:
     )
     print(
         f"watch it: duel run --red 'flat_ppo[checkpoint=\"{args.out}\"]' --blue '{result['agent']}' --out exploit.rrd"
+    )
+    return 0
+
+
+def _population(args, settings: dict) -> int:
+    """``duel exploit --seeds K --prior A,B``: a table of the runs, then the maximum (or one JSON object)."""
+    from duel_agents.train.exploit import population
+
+    settings.update(priors=settings.pop("prior", "pursuit"), seed=args.seed, out=args.out, measured=args.games)
+    settings.update(progress=not args.json, workers=args.workers, backend=args.backend, address=args.address)
+    result = population(args.agent, args.steps, 1 if args.seeds is None else args.seeds, **settings)
+    if args.json:
+        print(json.dumps({key: value for key, value in result.items() if key != "command"}))
+        return 0
+    print(f"best responses to {result['agent']}, {result['steps']:,} env steps each, {result['games']} games each:")
+    print(f"{'run':<16} {'score':>6}  95% CI       won/drawn/lost")
+    for run in result["runs"]:
+        name = f"{run['prior']}-{run['seed']}"
+        if "error" in run:
+            print(f"{name:<16} failed: {run['error']}")
+            continue
+        (low, high), outcomes = run["ci95"], run["outcomes"]
+        counts = f"{outcomes['wins']}/{outcomes['draws']}/{outcomes['losses']}"
+        print(f"{name:<16} {run['score']:>6.3f}  {low:.3f}-{high:.3f}  {counts}")
+    (low, high), failed = result["ci95"], result["failed"]
+    over = f"of the {result['finished']} that finished, {failed} failed" if failed else f"of {result['finished']}"
+    print(
+        f"exploitability {result['score']:.3f} (the best run, {Path(result['best']).name}, {over}; "
+        f"95% CI {low:.3f}-{high:.3f}, Bonferroni: each run at {result['confidence']:.2%}); "
+        f"{result['wall_time_s']:.0f} s"
     )
     return 0
 
@@ -111,15 +145,23 @@ COMMANDS = {
         args=(
             arg("agent", "the agent to exploit: any plug-in spec (pg_option, sb3[path=...], file.py:Class)"),
             arg("--steps", "env steps of training (default: 20,000,000)", type=int, default=20_000_000),
-            arg("--seed", type=int, default=0),
+            arg("--seed", "the best response's seed; with --seeds, the first of them (default: 0)", type=int,
+                default=0),
+            arg("--seeds", "train a population: K best responses for each --prior (seeds --seed to --seed + K - 1), "
+                "and report the best one's score as the exploitability", type=int, metavar="K"),
             arg("--out", "a new folder: the best response (flat_ppo[checkpoint=OUT]), its provenance, TensorBoard "
-                "logs and exploit.json", required=True),
+                "logs and exploit.json; a population's: one such folder per run, OUT/PRIOR-SEED, and the "
+                "population's exploit.json", required=True),
             arg("--games", "games of the final measure, over both colours and the four scenes, on starts training "
                 "never saw (default: 512)", type=int, default=512),
             arg("--train-games", "games played at once in training (default: 1,024)", type=int),
             arg("--rollout", "steps of every game between updates (default: 64)", type=int),
             arg("--prior", "what the best response corrects: pursuit (the default, flat_ppo's recipe), evade, hold, "
-                "or none (a policy from nothing)"),
+                "or none (a policy from nothing); comma-separated, a population's priors"),
+            arg("--workers", "a population's runs at once, each on a core (default: the cores)", type=int),
+            arg("--backend", "a population's runs in local workers (default) or as Ray tasks (ray)",
+                default="local"),
+            arg("--address", "with --backend ray: the Ray cluster's address (default: start a local Ray)"),
             arg("--json", "end with one JSON object on stdout", action="store_true"),
         ),
     ),
