@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from duel.arena import pool
 from duel.arena.standings import RESULTS, bradley_terry_elo, standings, win_matrix
 from duel.arena.tournament import Tournament, run
 from duel.cli import main
@@ -22,7 +23,7 @@ from duel.plugins import split_agents
 ROOT = Path(__file__).resolve().parent.parent
 FAULTY = Path(__file__).resolve().parent / "plugins" / "faulty.py"
 SHORT = str(ROOT / "tests" / "data" / "short.toml")  # the training scene cut to 200 steps
-SMALL = Tournament(("hold", "pursuit", "random"), ("pursued",), games=2, seed=5)
+SMALL = Tournament(("hold", "pursuit", "random"), (SHORT,), games=2, seed=5)
 
 
 def keyed(results):
@@ -77,14 +78,14 @@ def test_an_interrupted_tournament_resumes_without_duplicates(tmp_path):
 
 def test_a_folder_of_another_tournament_is_refused(tmp_path, capsys):
     run(SMALL, tmp_path)
-    other = ["tournament", "--agents", "hold,pursuit", "--scenarios", "pursued", "--games", "2", "--seed", "5"]
+    other = ["tournament", "--agents", "hold,pursuit", "--scenarios", SHORT, "--games", "2", "--seed", "5"]
     capsys.readouterr()
     assert main([*other, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert (
-        "played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios pursued "
-        "there, pursued now" not in err
+        "played by another tournament (agents hold,pursuit,random there, hold,pursuit now; scenarios "
+        f"{SHORT} there, {SHORT} now" not in err
     )  # only what differs is named
     assert "(agents hold,pursuit,random there, hold,pursuit now; seed 5 there, 5 now" not in err
     assert "another tournament (agents hold,pursuit,random there, hold,pursuit now)" in err
@@ -114,8 +115,6 @@ def test_a_folder_of_another_tournament_is_refused(tmp_path, capsys):
     ],
 )
 def test_a_faulty_plugin_forfeits_its_games_and_the_tournament_goes_on(fault, error, tmp_path, monkeypatch):
-    from duel.arena import pool
-
     monkeypatch.setattr(pool, "HANG_GRACE_S", 2.0)  # a hang is seen 2 s past the limit rather than 5
     faulty = f"{FAULTY}:{fault}"
     tournament = Tournament((faulty, "hold", "pursuit"), (SHORT,), games=1, seed=2, time_limit_s=0.3)
@@ -222,8 +221,9 @@ def test_agent_lists_split_outside_brackets_only():
         Tournament(("hold", "hold"), ("pursued",), 1)
 
 
-def test_a_slow_reset_is_not_a_fault(tmp_path):
-    slow = f"{FAULTY}:SlowReset"
+def test_a_slow_reset_is_not_a_fault(tmp_path, monkeypatch):
+    monkeypatch.setattr(pool, "HANG_GRACE_S", 2.0)  # a decision that long would be a hang: 0.3 s + 2 s
+    slow = f"{FAULTY}:SlowReset[seconds=2.6]"
     results = run(Tournament((slow, "hold"), ("pursued",), games=1, seed=2, time_limit_s=0.3), tmp_path, workers=2)
     assert len(results) == 2 and all(r["outcome"] != "forfeit" for r in results)
 

@@ -71,8 +71,11 @@ class DiesLoading:
 class SlowReset:
     """Takes longer to reset than a decision may take, as loading a checkpoint can: not a fault."""
 
+    def __init__(self, seconds: float = 5.6):  # past a 0.3 s decision limit and the 5 s grace of a hang
+        self.seconds = seconds
+
     def reset(self, side, seed):
-        time.sleep(5.6)
+        time.sleep(self.seconds)
 
     def act(self, obs, info):
         return np.zeros(3)
