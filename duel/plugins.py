@@ -30,6 +30,7 @@ Agents are named as
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import importlib.util
 import inspect
@@ -316,9 +317,15 @@ def _resolve(target: str) -> Any:
         target = names[target]
     module_name, sep, attr = target.rpartition(":")
     if not sep:
+        if Path(target).is_file():
+            raise PluginError(f"{target}: a file; name the agent in it as {target}:ClassName")
+        if "/" in target or target.startswith("."):  # a path, by its look: a training's output folder
+            raise PluginError(f"{target}: no such folder (an agent is a folder, a name, module:attr or file.py:attr)")
+        near = difflib.get_close_matches(target, names, n=1)
+        guess = f" (did you mean {near[0]!r}?)" if near else ""
         known = ", ".join(sorted(names)) or "none"
         raise PluginError(
-            f"unknown agent {target!r}; registered: {known}; or name one as module:attr or path/to/file.py:attr"
+            f"unknown agent {target!r}{guess}; registered: {known}; or name one as module:attr or path/to/file.py:attr"
         )
     if module_name.endswith(".py"):
         module = _import_file(Path(module_name))

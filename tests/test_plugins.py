@@ -1,5 +1,7 @@
 """Plug-ins: loading by registered name, module:attr and file, parameters, and misbehaviour."""
 
+import re
+
 import numpy as np
 import pytest
 from duel_opponents.scripted import Scripted
@@ -92,6 +94,9 @@ def test_a_spec_printed_and_parsed_back_keeps_its_text_parameters(text, other):
             "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
             "option-QP, option-SC, pg_option, pg_option_paper, pursuit, random, rule_option, sb3, scripted",
         ),
+        ("pursuti", "unknown agent 'pursuti' (did you mean 'pursuit'?); registered: egreedy_option, evade, "),
+        ("runs/nothere", "runs/nothere: no such folder (an agent is a folder, a name, module:attr or file.py:attr)"),
+        ("examples/weave.py", "examples/weave.py: a file; name the agent in it as examples/weave.py:ClassName"),
         ("duel_opponents.nosuch:X", "no module named 'duel_opponents.nosuch'"),
         ("duel_opponents.scripted:Nosuch", "module duel_opponents.scripted has no attribute 'Nosuch'"),
         ("missing/file.py:X", "missing/file.py: no such file"),
@@ -100,7 +105,7 @@ def test_a_spec_printed_and_parsed_back_keeps_its_text_parameters(text, other):
     ],
 )
 def test_loading_errors_name_the_culprit(spec, message):
-    with pytest.raises(PluginError, match=message.replace("[", r"\[").replace("(", r"\(")):
+    with pytest.raises(PluginError, match=re.escape(message)):
         load_agent(spec)
 
 
