@@ -188,39 +188,30 @@ def test_training_refuses_unknown_names(args, message, tmp_path, capsys):
     assert message in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
-@pytest.mark.slow  # 6,000 SAC steps: learning takes that long (the resume itself is checked fast below)
-def test_a_short_training_run_beats_its_untrained_start_and_resumes(tmp_path):
+@pytest.mark.slow  # 6,000 SAC steps: learning takes that long (the resume is checked fast below)
+def test_a_short_training_run_beats_its_untrained_start(tmp_path):
     from duel_agents.envs.option_env import OptionVecEnv
     from duel_agents.policies.option_agent import OptionPolicy
     from duel_agents.train.sac_option import train
     from stable_baselines3 import SAC
 
     # Without its pursuit prior, so that what is measured is what SAC learned.
-    first = train(
+    provenance = train(
         "QP",
         "fast",
         seed=0,
         out=tmp_path,
-        steps=3_000,
+        steps=6_000,
         eval_every=3_000,
         prior="none",
         reward_set="paper",
         progress=False,
     )
-    provenance = train("QP", "fast", seed=0, out=tmp_path, steps=6_000, eval_every=3_000, resume=True, progress=False)
-    assert first["env_steps"] >= 3_000 and provenance["env_steps"] >= 6_000
-    assert [e["env_steps"] for e in provenance["evaluations"]][:1] == [first["env_steps"]]
-    assert len(provenance["evaluations"]) == 2 and provenance["resumed_at_env_steps"] == [first["env_steps"]]
+    assert provenance["env_steps"] >= 6_000 and len(provenance["evaluations"]) == 2
     trained = SAC.load(str(tmp_path / "last.zip"), device="cpu")
     untrained = SAC(
         "MlpPolicy", OptionVecEnv("QP", 2, opponent="hold"), seed=0, device="cpu", policy_kwargs=trained.policy_kwargs
     )
-    assert provenance["config"]["prior"] == "none" and "--prior none" in provenance["command"]
-    assert provenance["config"]["reward_set"] == "paper"  # the resume went on with the run's own settings
-    from duel.errors import DuelError
-
-    with pytest.raises(DuelError, match="was trained with --reward-set paper; --resume goes on with the same"):
-        train("QP", out=tmp_path, steps=9_000, resume=True, reward_set="corrected", progress=False)
     after, before = mean_q_m(OptionPolicy.of_model(trained)), mean_q_m(OptionPolicy.of_model(untrained))
     assert after < before - 10  # degrees: the trained pursuer keeps its nose nearer the opponent
 
