@@ -287,7 +287,7 @@ def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
         try:
             agent = target(**merged)
         except TypeError as err:
-            raise PluginError(f"{spec.target}: bad parameters {merged}: {err}") from None
+            raise PluginError(f"{spec.target}: bad parameters {merged}: {err}{_takes(target, merged)}") from None
         except (DuelError, *PASS_THROUGH):  # a checkpoint that fails its checks is the run's error, as a bad spec is
             raise
         except BaseException as err:  # noqa: BLE001 - a plug-in's constructor is foreign code
@@ -299,6 +299,24 @@ def load_agent(spec: str | AgentSpec, **params: Any) -> Agent:
     if not callable(getattr(agent, "act", None)):
         raise PluginError(f"{spec.target}: has no act(obs, info) method")
     return agent
+
+
+def _takes(target: Any, given: dict) -> str:
+    """What a line refusing ``given`` adds: the parameters ``target`` takes, and the nearest to one it does not."""
+    try:
+        parameters = inspect.signature(target).parameters.values()
+    except (TypeError, ValueError):  # a builtin or a C extension may show none
+        return ""
+    names = [p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    shown = [p.name if p.default is p.empty else f"{p.name}={_brief(p.default)}" for p in parameters if p.name in names]
+    strangers = [key for key in given if key not in names]
+    near = difflib.get_close_matches(strangers[0], names, n=1) if strangers else []
+    return f"; it takes {', '.join(shown) or 'no parameters'}" + (f" (did you mean {near[0]!r}?)" if near else "")
+
+
+def _brief(value: Any) -> str:
+    shown = repr(value)
+    return shown if len(shown) <= 24 else "..."  # a default table is not the point of a one-line refusal
 
 
 def _folder_agent(folder: Path) -> tuple[str, Path]:

@@ -101,6 +101,11 @@ def test_a_spec_printed_and_parsed_back_keeps_its_text_parameters(text, other):
         ("duel_opponents.scripted:Nosuch", "module duel_opponents.scripted has no attribute 'Nosuch'"),
         ("missing/file.py:X", "missing/file.py: no such file"),
         ("scripted[wings=2]", "bad parameters {'wings': 2}"),
+        (
+            "examples/weave.py:Weave[amplitude=40]",
+            "'amplitude'; it takes amplitude_deg=30.0, period_s=8.0 (did you mean 'amplitude_deg'?)",
+        ),
+        ("scripted[wings=2]", "; it takes programme=..., noise=0.1, engage_deg=30.0, engage_range=None, seed=None"),
         ("scripted[noise]", "parameter 'noise' is not key=value"),
     ],
 )
