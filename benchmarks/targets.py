@@ -1,6 +1,7 @@
 """A controller against the targets of a shipped pg_option, on seeds no training used.
 
     .venv/bin/python benchmarks/targets.py AGENT [AGENT ...] [--games 500] [--starts 100] [--results FILE]
+    .venv/bin/python benchmarks/targets.py AGENT [AGENT ...] --shares-only [--results FILE]
 
 For each AGENT (any plug-in spec):
 1. red against ``scripted``: captures over ``--games`` seeded games in each of
@@ -10,7 +11,9 @@ For each AGENT (any plug-in spec):
 2. colour-swapped against ``pursuit``: each of ``--starts`` starts per paper
    scene played with AGENT red, then blue (seed 2028); its wins, draws, losses
    and score; target <= 1% losses;
-3. for a hierarchy, the share of the steps each option flew against ``scripted``.
+3. for a hierarchy, the share of the steps each option flew in 100 games per scene (AGENT red; seed 2026)
+   against each of ``scripted``, ``pursuit`` and ``evade`` (``--shares-only``: this alone, into
+   benchmarks/results/option_shares.json).
 
 The exploitability and the matches have their own commands (``benchmarks/exploit.py``, ``duel match``).
 Writes benchmarks/results/targets.json (or ``--results``).
@@ -72,9 +75,12 @@ def against_pursuit(agent: str, starts: int) -> dict:
     return cells
 
 
+SHARES_AGAINST = ("scripted", "pursuit", "evade")
+
+
 def option_shares(agent: str, opponent: str = "scripted", games: int = 100) -> dict | None:
     """For a hierarchy, the share of steps each option flew in ``games`` games per scene against ``opponent``
-    (red); None for any other agent."""
+    (AGENT red); None for any other agent."""
     import numpy as np
 
     import duel
@@ -105,8 +111,16 @@ def main() -> None:
     parser.add_argument("agents", nargs="+")
     parser.add_argument("--games", type=int, default=500)
     parser.add_argument("--starts", type=int, default=100)
-    parser.add_argument("--results", default=str(RESULTS / "targets.json"))
+    parser.add_argument("--results")
+    parser.add_argument("--shares-only", action="store_true", help="only the options' shares of the steps")
     args = parser.parse_args()
+    if args.shares_only:
+        shares = {agent: {o: option_shares(agent, o) for o in SHARES_AGAINST} for agent in args.agents}
+        for agent, against in shares.items():
+            for opponent, scenes in against.items():
+                print(f"{agent} vs {opponent}: {json.dumps(scenes)}", flush=True)
+        Path(args.results or RESULTS / "option_shares.json").write_text(json.dumps(shares, indent=2) + "\n")
+        return
     results = {}
     for agent in args.agents:
         started = time.perf_counter()
@@ -114,14 +128,14 @@ def main() -> None:
             "scripted": against_scripted(agent, args.games),
             "pursuit": against_pursuit(agent, args.starts),
         }
-        results[agent]["option_shares_vs_scripted"] = option_shares(agent)
+        results[agent]["option_shares"] = {o: option_shares(agent, o) for o in SHARES_AGAINST}
         results[agent]["wall_time_s"] = round(time.perf_counter() - started, 1)
         scripted = ", ".join(f"{s} {c['rate']:.1%}" for s, c in results[agent]["scripted"].items())
         pursuit = ", ".join(f"{s} {c['won']}W {c['drawn']}D {c['lost']}L" for s, c in results[agent]["pursuit"].items())
         print(
             f"{agent}: scripted captured {scripted}; pursuit {pursuit} ({results[agent]['wall_time_s']} s)", flush=True
         )
-    Path(args.results).write_text(json.dumps(results, indent=2) + "\n")
+    Path(args.results or RESULTS / "targets.json").write_text(json.dumps(results, indent=2) + "\n")
 
 
 if __name__ == "__main__":
