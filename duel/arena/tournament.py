@@ -138,11 +138,20 @@ _SHOWN = {"time_limit_s": "time limit (s)", "sprt": "SPRT", "specs": "short name
 """How a refusal names a key of ``tournament.json`` that is not its own name."""
 
 
+def _as_recorded(value):
+    """``value`` as ``tournament.json`` holds it once read back: its tuples lists."""
+    if isinstance(value, dict):
+        return {key: _as_recorded(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_as_recorded(item) for item in value]
+    return value
+
+
 def _differences(recorded: dict, tournament: Tournament, fingerprints: dict | None) -> list[str]:
     """What this run would change in the folder's tournament (:func:`read_config`'s), one phrase each, its
     control characters escaped; empty if nothing."""
     said = []
-    for key, value in json.loads(json.dumps(tournament.identity())).items():  # as tournament.json reads back
+    for key, value in _as_recorded(tournament.identity()).items():
         if key in NEWER_KEYS and key not in recorded:
             continue  # a folder from before it was kept: resumed on trust (open_results warns)
         if recorded.get(key) != value:
