@@ -8,10 +8,11 @@ For each AGENT (any plug-in spec):
    training, active_capture, pursued and open (the starts of ``duel eval --seed
    2026``), with Wilson 95% intervals; target >= 99% in each paper scene and
    >= 97% on open;
-2. colour-swapped against ``pursuit``: each of ``--starts`` starts per paper
+2. red against ``evade`` on open: captures over ``--games`` games (the same starts); target >= 95%;
+3. colour-swapped against ``pursuit``: each of ``--starts`` starts per paper
    scene played with AGENT red, then blue (seed 2028); its wins, draws, losses
    and score; target <= 1% losses;
-3. for a hierarchy, the share of the steps each option flew in 100 games per scene (AGENT red; seed 2026)
+4. for a hierarchy, the share of the steps each option flew in 100 games per scene (AGENT red; seed 2026)
    against each of ``scripted``, ``pursuit`` and ``evade`` (``--shares-only``: this alone, into
    benchmarks/results/option_shares.json).
 
@@ -37,12 +38,12 @@ PAPER = ("training", "active_capture", "pursued")
 SCRIPTED_SEED, PURSUIT_SEED = 2026, 2028
 
 
-def against_scripted(agent: str, games: int) -> dict:
+def against_scripted(agent: str, games: int, opponent: str = "scripted", scenes=SCENES) -> dict:
     cells = {}
-    for scene in SCENES:
+    for scene in scenes:
         played = [
             r.outcome
-            for r in play_batch(agent, "scripted", scene, game_seeds(SCRIPTED_SEED, games), parallel=min(games, 500))
+            for r in play_batch(agent, opponent, scene, game_seeds(SCRIPTED_SEED, games), parallel=min(games, 500))
         ]
         captures = played.count("red_capture")
         cells[scene] = {
@@ -126,14 +127,18 @@ def main() -> None:
         started = time.perf_counter()
         results[agent] = {
             "scripted": against_scripted(agent, args.games),
+            "evade": against_scripted(agent, args.games, "evade", ("open",)),
             "pursuit": against_pursuit(agent, args.starts),
         }
         results[agent]["option_shares"] = {o: option_shares(agent, o) for o in SHARES_AGAINST}
         results[agent]["wall_time_s"] = round(time.perf_counter() - started, 1)
         scripted = ", ".join(f"{s} {c['rate']:.1%}" for s, c in results[agent]["scripted"].items())
         pursuit = ", ".join(f"{s} {c['won']}W {c['drawn']}D {c['lost']}L" for s, c in results[agent]["pursuit"].items())
+        evade = results[agent]["evade"]["open"]["rate"]
         print(
-            f"{agent}: scripted captured {scripted}; pursuit {pursuit} ({results[agent]['wall_time_s']} s)", flush=True
+            f"{agent}: scripted captured {scripted}; evade on open {evade:.1%}; pursuit {pursuit} "
+            f"({results[agent]['wall_time_s']} s)",
+            flush=True,
         )
     Path(args.results or RESULTS / "targets.json").write_text(json.dumps(results, indent=2) + "\n")
 

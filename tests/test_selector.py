@@ -386,7 +386,7 @@ def test_a_pipeline_cut_halfway_through_an_option_resumes_it_and_trains_the_rest
 
 
 @pytest.mark.slow  # six trainings end to end: the suite's longest test
-def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
+def test_the_league5_pipeline_trains_a_flat_option_four_ppo_options_then_a_selector_over_five(tmp_path):
     from duel_agents.options import WITH_FLAT
     from duel_agents.train.pipeline import run_pipeline
 
@@ -413,7 +413,7 @@ def test_the_league_pipeline_trains_a_flat_option_four_ppo_options_then_a_select
         "scenario": "training",
     }
     record = run_pipeline(
-        "league",
+        "league5",
         0,
         tmp_path / "run",
         option_settings={name: small for name in NAMES},
@@ -452,19 +452,20 @@ def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scr
 
 def test_shipped_selectors_provenance_names_their_commands_and_options():
     from duel_agents.options import WITH_FLAT
-    from duel_agents.policies.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
+    from duel_agents.policies.selector import FIVE_SELECTOR, PAPER_SELECTOR
 
     provenance = json.loads((PAPER_SELECTOR / "provenance.json").read_text())
     assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
     assert provenance["best"]["episodes"] <= provenance["episodes"]
     _, paths = load_selector(PAPER_SELECTOR)
     assert paths == [str(PAPER_SELECTOR / ".." / name / "best.json") for name in NAMES]
-    pipeline = json.loads((DEFAULT_SELECTOR.parent / "provenance.json").read_text())
+    pipeline = json.loads((FIVE_SELECTOR.parent / "provenance.json").read_text())
+    # pg_option5 was trained when today's --preset league5 was called league (CHANGELOG)
     assert pipeline["command"] == "duel train pg-option --preset league --seed 0 --out runs/pg_league5"
     assert [stage["stage"] for stage in pipeline["stages"]] == ["FLAT", *NAMES, "selector"]
     assert pipeline["wall_time_s"] <= 30 * 60
-    _, paths = load_selector(DEFAULT_SELECTOR)
-    assert paths == [str(DEFAULT_SELECTOR / ".." / name / "policy.json") for name in WITH_FLAT]
+    _, paths = load_selector(FIVE_SELECTOR)
+    assert paths == [str(FIVE_SELECTOR / ".." / name / "policy.json") for name in WITH_FLAT]
 
 
 def test_shipped_egreedy_option_still_scores():

@@ -17,7 +17,7 @@ from duel_agents.policies.selector import SelectorCheckpoint
 from duel.io.checkpoint import described
 from duel.io.read import DESCRIPTION, read_json
 
-DESCRIPTIONS = ("selector.json", "selector/selector.json", "policy.json", "best.json")
+DESCRIPTIONS = ("selector.json", "hierarchy/selector.json", "selector/selector.json", "policy.json", "best.json")
 FLOWN_BY = {"logits": "pg_option", "q_values": "egreedy_option", "ppo": "flat_ppo"}
 
 

@@ -10,6 +10,7 @@ option, so every recorded game shows it on the option timeline.
 
 from __future__ import annotations
 
+import hashlib
 from functools import lru_cache
 from pathlib import Path
 
@@ -19,8 +20,9 @@ from duel_agents.policies.policy_file import OBSERVATION_SIZES, check_policy_fil
 from duel_agents.torch_threads import torch
 from stable_baselines3 import SAC
 
-from duel.errors import PluginError
+from duel.errors import DuelError, PluginError
 from duel.io.checkpoint import files
+from duel.io.read import DESCRIPTION, read_bytes
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
@@ -92,10 +94,19 @@ class OptionPolicy:
 option_file, check_option_file = policy_path, check_policy_file  # the names the trainers know them by
 
 
+def load_policy(path: str | Path, schema=None) -> OptionPolicy:
+    """The option policy of a checkpoint (the description or its folder, of ``schema``), as data: a SAC actor or
+    a PPO network flown as an option. Loaded once per process for each content of the description, which names
+    its weights' SHA-256: a training that saves new weights under the same name is flown with them."""
+    try:
+        described = read_bytes(policy_path(path), DESCRIPTION)
+    except DuelError:
+        described = b""  # the loader names the fault
+    return _load_policy(str(path), schema, hashlib.sha256(described).hexdigest())
+
+
 @lru_cache(maxsize=16)
-def load_policy(path: str, schema=None) -> OptionPolicy:
-    """The option policy of a checkpoint (the description or its folder, of ``schema``), loaded once per process
-    (``load_policy.__wrapped__``: afresh), as data: a SAC actor or a PPO network flown as an option."""
+def _load_policy(path: str, schema, _content: str) -> OptionPolicy:
     net, meta = load_policy_file(path, schema)
     actor = net.play if meta.network == "ppo" else net
     return OptionPolicy(actor, meta.sizes.observation, meta.prior, files(policy_path(path), meta))

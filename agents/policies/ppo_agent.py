@@ -30,7 +30,7 @@ from duel.io.checkpoint import write_checkpoint
 CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "PPO"
 
 
-def _mlp(width: int, hidden: tuple[int, ...], out: int, last_gain: float) -> nn.Sequential:
+def mlp(width: int, hidden: tuple[int, ...], out: int, last_gain: float) -> nn.Sequential:
     layers = []
     for size in hidden:
         layers += [_init(nn.Linear(width, size), 2**0.5), nn.Tanh()]
@@ -55,9 +55,9 @@ class PPONet(nn.Module):
         self.register_buffer("mean", torch.zeros(size))
         self.register_buffer("var", torch.ones(size))
         self.register_buffer("count", torch.tensor(1e-4))
-        self.actor = _mlp(size, self.hidden, 3, 0.01)
+        self.actor = mlp(size, self.hidden, 3, 0.01)
         self.log_std = nn.Parameter(torch.zeros(3))
-        self.critic = _mlp(size, self.hidden, 1, 1.0)
+        self.critic = mlp(size, self.hidden, 1, 1.0)
 
     def normalised(self, seen: torch.Tensor, update: bool = False) -> torch.Tensor:
         features = self.features(seen)
@@ -100,6 +100,5 @@ class FlatPPO(option_agent.PolicyAgent):
 
     def __init__(self, checkpoint: str | None = None):
         checkpoint = str(checkpoint or CHECKPOINT)
-        # Read afresh (a few ms), not cached: a training's evaluations must fly its latest weights.
-        super().__init__(checkpoint, option_agent.load_policy.__wrapped__(checkpoint, PPOCheckpoint))
+        super().__init__(checkpoint, option_agent.load_policy(checkpoint, PPOCheckpoint))
         self.prior = self.policy.prior

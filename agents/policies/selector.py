@@ -17,12 +17,12 @@ when the running option has terminated (:class:`duel_agents.policies.hierarchy.H
 description's path, relative to the selector's folder or absolute, and its SHA-256, in the order of its
 outputs), so that a selector is never flown on options it did not learn to choose between.
 
-Plug-ins: ``pg_option`` flies the selector of ``duel train pg-option --preset
-league`` (``agents/checkpoints/league/selector``) over its five options (the
-four and FLAT, all PPO, trained in a league); ``pg_option_paper`` the paper
-preset's (``agents/checkpoints/selector``, REINFORCE against ``scripted``) over
-the four SAC options; ``pg_option[checkpoint=DIR]`` another selector folder,
-with the options it names.
+Plug-ins: ``pg_option`` flies the hierarchy of ``duel train pg-option --preset
+league`` (``agents/checkpoints/pg_option/hierarchy``): the four PPO options and the selector trained together
+on the outcome; ``pg_option5`` the selector of ``--preset league5`` (``agents/checkpoints/league/selector``)
+over five fixed options (the four and FLAT, all PPO, trained in a league); ``pg_option_paper`` the paper
+preset's (``agents/checkpoints/selector``, REINFORCE against ``scripted``) over the four SAC options;
+``pg_option[checkpoint=DIR]`` another selector folder, with the options it names.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from duel_agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, option_names
+from duel_agents.options import NAMES, OBS_SIZE, OPTION_SETS, STATES, WITH_FLAT, option_names
 from duel_agents.policies.features import OptionFeatures
 from duel_agents.policies.hierarchy import Hierarchy
 from duel_agents.policies.option_agent import CHECKPOINTS
@@ -56,8 +56,10 @@ from duel.io.checkpoint import (
 )
 from duel.io.read import DESCRIPTION, read_bytes, shown
 
-DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
-"""``pg_option``: the selector of ``duel train pg-option --preset league``, over its five options."""
+DEFAULT_SELECTOR = CHECKPOINTS / "pg_option" / "hierarchy"
+"""``pg_option``: the hierarchy of ``duel train pg-option --preset league``, options and selector trained together."""
+FIVE_SELECTOR = CHECKPOINTS / "league" / "selector"
+"""``pg_option5``: the selector of ``duel train pg-option --preset league5``, over its five fixed options."""
 PAPER_SELECTOR = CHECKPOINTS / "selector"
 """The paper preset's selector (REINFORCE against scripted, over the SAC options): ``pg_option_paper``."""
 NETWORKS = {"policy": "logits", "q_values": "q_values"}
@@ -68,7 +70,13 @@ HOLDS = {"logits": "a policy-gradient selector (train selector)", "q_values": "a
 class SelectorNet(nn.Module):
     """Option observation (k, 15) -> logits (k, 4) (or ``outputs`` numbers: 1 for a value baseline)."""
 
-    def __init__(self, hidden: tuple[int, ...] = (64, 64), state: str = "heading", outputs: int = len(NAMES)):
+    def __init__(
+        self,
+        hidden: tuple[int, ...] = (64, 64),
+        state: str = "heading",
+        outputs: int = len(NAMES),
+        without: tuple[str, ...] = (),
+    ):
         super().__init__()
         from duel_agents.envs.option_env import observation_space  # the env's module imports the policies' own
 
@@ -79,10 +87,14 @@ class SelectorNet(nn.Module):
             width = size
         layers.append(nn.Linear(width, outputs))
         self.body = nn.Sequential(*layers)
-        self.hidden, self.state = tuple(hidden), state
+        self.hidden, self.state, self.without = tuple(hidden), state, tuple(without)
+        # Not a weight: the file's "without" sets it, so an ablated selector's weights load as any other's.
+        removed = [name in without for name in option_names(outputs)] if without else [False] * outputs
+        self.register_buffer("removed", torch.tensor(removed), persistent=False)
 
     def forward(self, seen: torch.Tensor) -> torch.Tensor:
-        return self.body(self.features(seen))
+        """Logits; an option the selector is trained ``without`` gets -1e9 (never chosen, no NaN in entropies)."""
+        return self.body(self.features(seen)).masked_fill(self.removed, -1e9)
 
 
 def save_selector(
@@ -110,6 +122,7 @@ def save_selector(
         "features": net.state,
         "sizes": {"observation": OBS_SIZE, "action": net.body[-1].out_features, "hidden": list(net.hidden)},
         "options": options,
+        **({"without": list(net.without)} if net.without else {}),
     }
     write_checkpoint(folder / "selector.json", SelectorCheckpoint, fields, net.state_dict(), extra)
 
@@ -153,7 +166,7 @@ def selector_files(folder: str | Path) -> list[Path]:
 
 
 def _net(meta: SelectorCheckpoint) -> SelectorNet:
-    return SelectorNet(tuple(meta.sizes.hidden), meta.features, outputs=meta.sizes.action)
+    return SelectorNet(tuple(meta.sizes.hidden), meta.features, outputs=meta.sizes.action, without=tuple(meta.without))
 
 
 def _path(path: str) -> str:
@@ -176,9 +189,15 @@ class SelectorCheckpoint(Checkpoint):
     network: Literal[tuple(HOLDS)]
     features: Literal[STATES]
     options: dict[str, OptionEntry]
+    without: list[Literal[tuple(WITH_FLAT)]] = []
+    """Options the selector was trained never to choose (an ablation): it never does."""
 
     @model_validator(mode="after")
     def _fits(self):
+        if not set(self.without) < set(self.options):
+            raise ValueError(
+                f"without {shown(self.without)}: it must leave one of its options {shown(list(self.options))}"
+            )
         if tuple(self.options) not in OPTION_SETS:
             raise ValueError(
                 f"the selector chooses between {shown(list(self.options))}, this version's options are "
@@ -214,7 +233,8 @@ PLAY_MODES = ("sample", "greedy")
 
 
 class PGOption(Hierarchy):
-    """PG-option: the policy-gradient selector choosing between learned options, trained in a league.
+    """PG-option: the policy-gradient selector and the four options it chooses between, trained together on the
+    game's outcome in a league.
 
     ``play``: ``greedy`` (the default, as the trainers evaluate) takes the most probable option;
     ``sample`` draws each from the selector's softmax, with a generator seeded at reset (one game per
@@ -234,6 +254,14 @@ class PGOption(Hierarchy):
         super().reset(side, seed)
         if self.choose.rng is not None:
             self.choose.rng = np.random.default_rng(seed)
+
+
+class PGOption5(PGOption):
+    """The five-option baseline: the league's selector over the four options and FLAT, a whole-game policy,
+    the options trained on their own tasks and fixed while the selector learnt."""
+
+    def __init__(self, checkpoint: str | None = None, play: str = "greedy"):
+        super().__init__(checkpoint or FIVE_SELECTOR, play)
 
 
 class PGOptionPaper(PGOption):

@@ -183,15 +183,22 @@ COMMANDS = {
         resume=False,
     ),
     "ppo": Command("a flat policy with PPO on the batch core (flat_ppo)", "duel_agents.train.ppo", "PPOConfig"),
+    "hierarchy": Command(
+        "the options and the selector together, on the game's outcome (PPO over options, option-critic style)",
+        "duel_agents.train.hierarchy",
+        "HierarchyConfig",
+    ),
     "pg-option": Command(
         "the whole PG-option pipeline from nothing: the four options (SAC, or PPO with --preset league), "
-        "then the selector",
+        "then the selector (league: the options and the selector together, on the outcome)",
         run=cmd_pg_option,
         args=(
-            arg("--preset", "fast (default), paper, or league (the options by PPO, then the selector, each against "
-                "a league of the fixed opponents and its own snapshots)", default="fast"),
+            arg("--preset", "fast (default), paper, league (the options by PPO in a league of the fixed opponents "
+                "and their own snapshots, then options and selector together: pg_option) or league5 (a fifth, "
+                "whole-game option, the four, then the selector over the five: pg_option5)", default="fast"),
             arg("--seed", type=int, default=0),
-            arg("--out", "folder: OUT/AG ... OUT/QP, then the selector in OUT/selector", required=True),
+            arg("--out", "folder: OUT/AG ... OUT/QP, then the selector in OUT/selector (league: the hierarchy in "
+                "OUT/hierarchy)", required=True),
             arg("--resume", "go on with the run in OUT", action="store_true"),
         ),
     ),

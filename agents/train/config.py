@@ -76,9 +76,10 @@ class TrainConfig:
     league_workers: int = setting(2, "with --league-backend local: worker processes")
 
 
-def again(name: str, default: Any, help: str | None = None, was: str | None = None) -> Any:
-    """A :class:`TrainConfig` field with this trainer's own default (and doc, and older name)."""
-    base = TrainConfig.__dataclass_fields__[name].metadata
+def again(name: str, default: Any, help: str | None = None, was: str | None = None, of: type | None = None) -> Any:
+    """A field of :class:`TrainConfig` (or of the settings class ``of``) with this trainer's own default (and doc,
+    and older name)."""
+    base = (of or TrainConfig).__dataclass_fields__[name].metadata
     return setting(default, help or base["help"], base["resume"], was or base["was"])
 
 

@@ -6,18 +6,22 @@ settings the shipped option was trained with; stage 2 trains the selector on
 them (:mod:`duel_agents.train.selector`) with the settings of the shipped
 selector's first stage (``SELECTOR_STAGES``).
 
-``league``: stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
-``flat_ppo``'s recipe on both cores (``FLAT_STAGE``); stage 1 the four options
-with PPO (``duel train ppo --task``), each a correction to pure pursuit
-against a league of ``scripted``, ``pursuit``, ``evade`` and its own
-snapshots, from starts in its situation, half of them met in play
-(``LEAGUE_OPTION``); stage 2 the selector over the five against the same
-league on the paper scenes and ``open`` (``duel train selector --preset league``).
+``league`` (the shipped ``pg_option``): stage 1 trains the four options with PPO (``duel train ppo --task``),
+each a correction to pure pursuit against a league of ``scripted``, ``pursuit``, ``evade`` and its own
+snapshots, from starts in its situation, half of them met in play (``LEAGUE_OPTION``); stage 2 trains the
+options and the selector together on the game's outcome, from those options and a selector that imitates the
+expert rules (``duel train hierarchy --preset fast``, ``HIERARCHY_STAGE``, on both cores).
+
+``league5`` (the ``pg_option5`` baseline): stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
+``flat_ppo``'s recipe on both cores (``FLAT_STAGE``); stage 1 the four options as ``league`` does; stage 2 the
+selector over the five against the same league on the paper scenes and ``open`` (``duel train selector
+--preset league``), the options fixed.
 
 | folder | what |
 |---|---|
 | ``DIR/AG`` ... ``DIR/QP`` (and ``DIR/FLAT``) | each option's checkpoints and provenance |
 | ``DIR/selector`` | the selector (``pg_option[checkpoint=DIR/selector]``, or ``DIR`` itself, flies it) |
+| ``DIR/hierarchy`` | ``league``: the options and selector trained together (``pg_option[checkpoint=DIR/hierarchy]``, or ``DIR``) |
 | ``DIR/provenance.json`` | every stage's command in order, with its wall time |
 
 Run the same command again with ``--resume`` to go on after an interruption:
@@ -56,10 +60,18 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
     "paper": {name: {} for name in NAMES},
     "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
 }
+OPTION_STAGES["league5"] = OPTION_STAGES["league"]
 """Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
 FLAT_STAGE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
-"""The ``league`` preset's fifth option: ``duel train ppo --preset flat_ppo`` for half the shipped policy's
+"""The ``league5`` preset's fifth option: ``duel train ppo --preset flat_ppo`` for half the shipped policy's
 steps (its best evaluation came at 32M)."""
+HIERARCHY_STAGE = {"threads": 2}
+"""The ``league`` preset's last stage: ``duel train hierarchy --preset fast`` on the stage's options, on both
+cores. Its fixed opponents (``scripted`` twice, ``pursuit``), not the hierarchy trainer's league preset: in a
+league, PFSP plays the members the learner draws with, and the training scene against ``scripted`` stayed
+where the options' rules had it (docs/pg_option.md)."""
+LEAGUES = ("league", "league5")
+"""The presets whose options are PPO's, trained in a league."""
 LEAGUE_OPTION = {
     "prior": "pursuit",
     "init_log_std": -1.0,
@@ -77,7 +89,7 @@ LEAGUE_OPTION = {
 """The ``league`` preset's options: each learnt with PPO (``duel train ppo --task``) as a correction to pure
 pursuit, against the league of the fixed opponents and its own snapshots (drawn by ``var``: a member it always
 beats, or never can, teaches an option nothing), from starts in its situation, half of them met in play."""
-SELECTOR_STAGES: dict[str, dict] = {"fast": {"opponent": "scripted"}, "paper": {}, "league": {}}
+SELECTOR_STAGES: dict[str, dict] = {"fast": {"opponent": "scripted"}, "paper": {}, "league5": {}}
 """Per preset, the selector's settings on top of its preset: for ``fast``, those of the shipped first stage
 (``agents/checkpoints/selector_training``): against ``scripted`` alone, which the mix of the preset's
 default did not beat (docs/pg_option.md)."""
@@ -126,7 +138,7 @@ def _train_option(job: tuple) -> dict:
     name, preset, seed, folder, settings = job
     set_threads(1)  # one core per option: the two run side by side
     started, folder = time.perf_counter(), Path(folder)
-    if preset == "league":
+    if preset in LEAGUES:
         given = {**LEAGUE_OPTION, "task": name, **settings}
         record = ppo.train(None, seed, folder, (folder / ppo.LAST).is_file(), False, **given)
         return _stage(name, record, started, best_task_success=record["best"]["score"])
@@ -136,7 +148,7 @@ def _train_option(job: tuple) -> dict:
 
 
 def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
-    """The ``league`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
+    """The ``league5`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
     (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
     if not _done(folder, settings["steps"], ppo.PPOConfig):
         started = time.perf_counter()
@@ -157,6 +169,18 @@ def _train_selector(out: Path, preset: str, seed: int, settings: dict) -> dict |
     return _stage("selector", done, started, best_success=done["best"]["success_rate"])
 
 
+def _train_hierarchy(out: Path, seed: int, settings: dict) -> dict | None:
+    """The ``league`` preset's last stage: the options in ``out`` and a selector trained together, unless done."""
+    from duel_agents.train import hierarchy
+
+    folder = out / "hierarchy"
+    if _done(folder, settings.get("steps"), hierarchy.HierarchyConfig):
+        return None
+    started, resume = time.perf_counter(), (folder / hierarchy.LAST).is_file()
+    done = hierarchy.train("fast", seed, folder, resume, False, **({} if resume else {"options": str(out)}), **settings)
+    return _stage("hierarchy", done, started, best_score=done["best"]["score"])
+
+
 def run_pipeline(
     preset: str = "fast",
     seed: int = 0,
@@ -166,10 +190,11 @@ def run_pipeline(
     selector_settings: dict | None = None,
     flat_settings: dict | None = None,
 ) -> dict:
-    """Train the options, then the selector; returns the pipeline's provenance.
+    """Train the options, then the selector (or with ``league``, the hierarchy); returns the pipeline's provenance.
 
-    ``option_settings`` (per option), ``selector_settings`` and ``flat_settings`` (the ``league`` preset's
-    fifth option) replace the preset's settings of a stage (a short run in the tests, say).
+    ``option_settings`` (per option), ``selector_settings`` (``league``: the hierarchy stage's) and
+    ``flat_settings`` (the ``league5`` preset's fifth option) replace the preset's settings of a stage (a short
+    run in the tests, say).
     """
     if preset not in OPTION_STAGES:
         raise DuelError(f"unknown preset {preset!r}; known: {', '.join(OPTION_STAGES)}")
@@ -185,11 +210,11 @@ def run_pipeline(
         record["git_commit"] = git_commit()
         write_json(out / PROVENANCE, record)
 
-    settings = selector_settings or SELECTOR_STAGES[preset]
-    if preset == "league":  # the fifth option first: a whole-game policy
+    settings = selector_settings or SELECTOR_STAGES.get(preset) or HIERARCHY_STAGE
+    if preset == "league5":  # the fifth option first: a whole-game policy
         flat = _train_flat(out / "FLAT", seed, flat_settings or FLAT_STAGE, record, write)
         settings = {**settings, "flat_option": str(flat)}
-    config_class = ppo.PPOConfig if preset == "league" else sac_option.OptionConfig
+    config_class = ppo.PPOConfig if preset in LEAGUES else sac_option.OptionConfig
     jobs = [
         (name, preset, seed, str(out / name), stage)
         for name, stage in (option_settings or OPTION_STAGES[preset]).items()
@@ -200,7 +225,10 @@ def run_pipeline(
             for result in pool.map(_train_option, jobs):
                 record["stages"].append(result)
                 write()
-    stage = _train_selector(out, preset, seed, settings)
+    if preset == "league":
+        stage = _train_hierarchy(out, seed, settings)
+    else:
+        stage = _train_selector(out, "league" if preset == "league5" else preset, seed, settings)
     record["stages"] += [stage] if stage else []
     write()
     return record

@@ -265,12 +265,12 @@ class Rollout:
         return self.x.flatten(0, 1), self.u.flatten(0, 1), self.logp.flatten(), flat, (advantage + self.value).flatten()
 
 
-def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED) -> dict:
-    """The saved policy's deterministic play on held-out starts (:func:`~duel_agents.train.scores.summary` of
+def score(policy: Path, config: PPOConfig, seed: int = EVAL_SEED, plugin: str = "flat_ppo") -> dict:
+    """The saved policy's (flown by ``plugin``) deterministic play on held-out starts (:func:`~duel_agents.train.scores.summary` of
     its cells): as red against every evaluation opponent in every evaluation scenario, and as blue against
     each, a cell's score wins + draws / 2 over its games; or with ``--task``, the option's task success
     against each evaluation opponent, on starts in its situation."""
-    me, cells = league.flown_by("flat_ppo", policy), {}
+    me, cells = league.flown_by(plugin, policy), {}
     for opponent in split_opponents(config.eval_opponents):
         if config.task != GAME:
             done = task_score(config.task, me, config.eval_games, seed, opponent)

@@ -49,7 +49,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from duel_agents.options import NAMES, REWARD_SETS
+from duel_agents.options import NAMES, REWARD_SETS, WITH_FLAT
 from duel_agents.policies.option_agent import check_option_file, option_file
 from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
 from duel_agents.torch_threads import torch
@@ -114,6 +114,9 @@ class SelectorConfig(TrainConfig):
         "",
         "a whole-game policy (a PPO or SAC policy, or its folder) flown as a fifth "
         "option, FLAT, which runs until the game ends or for 500 steps",
+    )
+    without: str = setting(
+        "", "options the selector never chooses, comma-separated: an ablation (what the run loses without them)"
     )
     held: str = setting(
         "pursuit",
@@ -207,7 +210,16 @@ def checked(config: SelectorConfig) -> SelectorConfig:
     if config.steps < config.batch_episodes:
         raise DuelError(f"--steps {config.steps}: less than one update ({config.batch_episodes} episodes)")
     fixed_opponents(config)  # a league's fixed members are its evaluation's opponents
+    names = WITH_FLAT if config.flat_option else NAMES
+    unknown = [name for name in removed(config) if name not in names]
+    if unknown or len(set(removed(config))) >= len(names):
+        raise DuelError(f"--without {config.without}: name some of {', '.join(names)}, leaving one at least to choose")
     return config
+
+
+def removed(config: SelectorConfig) -> tuple[str, ...]:
+    """The options of ``--without``."""
+    return tuple(name.strip().upper() for name in config.without.split(",") if name.strip())
 
 
 def train(
@@ -329,7 +341,7 @@ class Learner:
 
     def __init__(self, config: SelectorConfig, seed: int, start_from: SelectorNet | None, options: int = len(NAMES)):
         self.config = config
-        self.net = SelectorNet(config.hidden, outputs=options)
+        self.net = SelectorNet(config.hidden, outputs=options, without=removed(config))
         if start_from is not None:
             self.net.load_state_dict(start_from.state_dict())
         self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
