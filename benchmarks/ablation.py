@@ -4,7 +4,8 @@
         [--workers 2] [--results FILE]
 
 For the hierarchy's options (held fixed), five selectors are trained with one recipe and seed
-(``duel train selector --preset fast --options DIR --scenario training,active_capture,pursued,open``): one over all
+(``duel train selector --preset fast --options DIR --scenario training,active_capture,pursued,open
+--eval-every 1600 --eval-games 100``: REINFORCE, 6,400 episodes against ``scripted``, ``pursuit`` and ``evade``): one over all
 four (the control) and one ``--without`` each option. Each is then scored on the same games: against the pool of
 benchmarks/versus_flat.py (``scripted``, ``evade``, ``random``, ``hold``, ``Weave``) from the same starts per scene,
 as red and as blue, and colour-swapped against ``pursuit`` in the paper scenes. A removed option that costs nothing
@@ -30,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "ablation.json"
 RUNS = ROOT / "runs" / "ablation"
 RECIPE = ["--preset", "fast", "--seed", "0", "--scenario", "training,active_capture,pursued,open"]
+RECIPE += ["--eval-every", "1600", "--eval-games", "100"]
 
 
 def retrain(name: str, options: str) -> float:

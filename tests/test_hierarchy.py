@@ -173,3 +173,14 @@ def test_an_option_saved_again_under_the_same_name_is_flown_with_its_new_weights
         net.actor[-1].bias += 1.0
     save_policy(net, path, "pursuit", task="QP")
     assert not torch.allclose(first, load_option(str(path)).actor(seen))
+
+
+def test_a_league_run_puts_snapshots_of_the_hierarchy_in_its_pool_flown_as_pg_option(tmp_path):
+    out = tmp_path / "h"
+    league = dict(opponent="league", league_members="scripted", league_snapshot_every=2048, league_payoff_games=1)
+    train("smoke", 0, out, progress=False, **{**TINY, **league})
+    state = json.loads((out / "league.json").read_text())
+    assert state["snapshots"] and sum(m["spec"].startswith("pg_option[") for m in state["members"]) == 1
+    snapshot = out / "league" / state["snapshots"][0]
+    assert PGOption(str(snapshot)).options.paths == [str(snapshot / n / "policy.json") for n in NAMES]
+    assert state["payoff"] and "scripted" in state["payoff"][-1]["table"]

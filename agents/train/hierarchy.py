@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from duel_agents.envs.game_env import GAME, Games
 from duel_agents.options import NAMES, OPTION_STEPS, RULES, option_ends, situation
-from duel_agents.policies.option_agent import option_file
+from duel_agents.policies.option_agent import CHECKPOINTS, option_file
 from duel_agents.policies.ppo_agent import PPONet, load_policy, mlp, save_policy
 from duel_agents.policies.selector import SelectorNet, load_selector, save_selector
 from duel_agents.torch_threads import torch
@@ -80,7 +80,7 @@ class HierarchyConfig(PPO):
     eval_opponents: str = again("eval_opponents", "scripted,pursuit,evade", of=PPO)
     select_by: str = again("select_by", "mean", of=PPO)  # the worst cell is pursuit's draw, whatever was learnt
     options: str = setting(
-        "agents/checkpoints/league", "folder of the PPO options the hierarchy starts from (AG/ QE/ SC/ QP/)"
+        "", "folder of the PPO options the hierarchy starts from (AG/ QE/ SC/ QP/; default: pg_option5's four)"
     )
     option_init: str = setting("", "a PPO policy (or its folder) copied into all four options instead")
     selector_init: str = setting(
@@ -366,7 +366,7 @@ def _start(config: HierarchyConfig) -> tuple[list[PPONet], SelectorNet]:
     else:
         options, priors = [], []
         for name in NAMES:
-            path = option_file(Path(config.options) / name)
+            path = option_file(Path(config.options or CHECKPOINTS / "league") / name)
             try:
                 net, meta = load_policy(path)
             except DuelError as err:
