@@ -74,6 +74,11 @@ class TrainConfig:
         "(this process, batched), local (the tournament's worker pool) or ray",
     )
     league_workers: int = setting(2, "with --league-backend local: worker processes")
+    league_exploit_steps: int = setting(
+        0,
+        "with --opponent league: env steps of a best response (duel exploit's) trained against the learner at "
+        "every evaluation, its score the run's exploitability curve (league.json, TensorBoard; 0: none)",
+    )
 
 
 def again(name: str, default: Any, help: str | None = None, was: str | None = None, of: type | None = None) -> Any:

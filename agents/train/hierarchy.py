@@ -92,6 +92,11 @@ class HierarchyConfig(PPO):
     option_reward: float = setting(
         0.0, "weight of the running option's own per-step task reward (rules 6, corrected) added as shaping"
     )
+    critic_warmup: int = setting(
+        2_000_000,
+        "env steps at the start in which only the critic learns, the options and the selector held: a new "
+        "critic's advantages are noise, and trained options updated on them forget what they knew",
+    )
 
 
 FAST = HierarchyConfig()
@@ -99,7 +104,14 @@ PRESETS = {
     "fast": FAST,
     "league": replace(FAST, opponent="league", league_pfsp="hard", league_snapshots=4),
     "smoke": replace(
-        FAST, steps=65_536, games=128, rollout=32, eval_every=65_536, eval_games=10, eval_scenarios="training"
+        FAST,
+        steps=65_536,
+        games=128,
+        rollout=32,
+        eval_every=65_536,
+        eval_games=10,
+        eval_scenarios="training",
+        critic_warmup=2048,
     ),
 }
 
@@ -109,8 +121,8 @@ def checked(config: HierarchyConfig) -> HierarchyConfig:
     if config.side == "both":
         raise DuelError("--side both: the hierarchy learns against others, not in self-play")
     ppo.checked(replace(config, task=GAME, init=""))
-    if config.selector_entropy < 0 or config.option_reward < 0:
-        raise DuelError("--selector-entropy and --option-reward: at least 0")
+    if config.selector_entropy < 0 or config.option_reward < 0 or config.critic_warmup < 0:
+        raise DuelError("--selector-entropy, --option-reward and --critic-warmup: at least 0")
     _start(config)
     return config
 
@@ -212,7 +224,8 @@ def train(
             for group in learner.optimiser.param_groups:
                 group["lr"] = config.learning_rate * (1.0 - run.env_steps / config.steps)
             rollout.collect(learner, games)
-            stats = {**update(learner, config, rollout), **games.take_tally(), **rollout.shares()}
+            held = run.env_steps < config.critic_warmup
+            stats = {**update(learner, config, rollout, held), **games.take_tally(), **rollout.shares()}
             run.advance(config.games * config.rollout, **stats, **{"charts/steps_per_s": run.steps_per_s()})
             if league_run:
                 league_run.snapshot(run.env_steps)
@@ -306,9 +319,10 @@ def _task_rewards(running: np.ndarray, after: np.ndarray) -> np.ndarray:
     return reward
 
 
-def update(learner: Learner, config: HierarchyConfig, rollout: Rollout) -> dict:
+def update(learner: Learner, config: HierarchyConfig, rollout: Rollout, critic_only: bool = False) -> dict:
     """PPO's epochs over one rollout: each option on the steps it flew, the selector on its decisions, the
-    critic on the λ-returns. The last minibatch's losses, for TensorBoard."""
+    critic on the λ-returns (with ``critic_only``, the critic alone). The last minibatch's losses, for
+    TensorBoard."""
     flat = lambda a: a.flatten(0, 1)
     x, q_x, seen, u, logp = flat(rollout.x), flat(rollout.q_x), flat(rollout.seen), flat(rollout.u), flat(rollout.logp)
     option, decided, choice_logp = flat(rollout.option), flat(rollout.decided), flat(rollout.choice_logp)
@@ -341,7 +355,8 @@ def update(learner: Learner, config: HierarchyConfig, rollout: Rollout) -> dict:
                 entropy = -(log_probs.exp() * log_probs).sum(1).mean()
             q = learner.critic(q_x[mb]).gather(1, option[mb][:, None])[:, 0]
             value_loss = 0.5 * ((q - returns[mb]) ** 2).mean()
-            loss = option_loss + choice_loss - config.selector_entropy * entropy + config.value_coef * value_loss
+            loss = option_loss + choice_loss - config.selector_entropy * entropy
+            loss = config.value_coef * value_loss + (0.0 if critic_only else loss)
             learner.optimiser.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(learner.params, config.max_grad_norm)

@@ -21,7 +21,10 @@ each member, per scene and colour, on held-out starts) to ``OUT/league.json``
 and TensorBoard (``league/...``); its games are played in this process,
 batched (``league_backend = batch``), or on the tournament's worker pool
 (``local``, ``league_workers`` processes, or ``ray``), one refereed game at a
-time, as a tournament plays them. ``league.json`` also holds the pool and each
+time, as a tournament plays them. With ``league_exploit_steps`` > 0, each evaluation also trains a best response to the learner (``duel
+exploit``'s recipe and measure, that many env steps, in ``OUT/exploit/<count>``) and records its score and
+interval beside the payoff table and as ``league/exploitability``: the run's exploitability curve (Timbers et
+al., 2022). ``league.json`` also holds the pool and each
 member's recent score, and a resumed run goes on with them: read back as data (:class:`LeagueState`, every
 score a fraction, every count bounded), its specs never loaded.
 """
@@ -55,6 +58,8 @@ WINDOW = 256
 """Games over which a member's recent score is averaged (an exponential average of this reach)."""
 BACKENDS = ("batch", "local", "ray")
 STATE = "league.json"
+EXPLOIT_GAMES = 128
+"""Games of the measure of each best response along a league run (``league_exploit_steps``)."""
 PAYOFF_SEED = 30_000
 """The league's payoff table's games: neither training's starts nor the evaluations' (10,000)."""
 TIME_LIMIT_S = 1.0
@@ -73,10 +78,19 @@ class Member(BaseModel):
     probability: Fraction
 
 
+class Exploitability(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    score: Fraction
+    ci95: Annotated[list[Fraction], Field(min_length=2, max_length=2)]
+    steps: Count
+    games: Count
+
+
 class PayoffTable(BaseModel):
     model_config = ConfigDict(extra="forbid")
     at: Count
     table: dict[Text, dict[Text, dict[Literal["red", "blue"], Fraction]]]
+    exploitability: Exploitability | None = None
 
 
 class LeagueState(BaseModel):
@@ -100,6 +114,7 @@ def check_settings(config: TrainConfig) -> None:
         raise DuelError(f"--league-backend {config.league_backend!r}: choose {', '.join(BACKENDS)}")
     at_least(config, 0, "league_snapshot_every")
     at_least(config, 1, "league_snapshots", "league_payoff_games")
+    at_least(config, 0, "league_exploit_steps")
     bounds.workers(config.league_workers, "--league-workers")
     if not config.league_members.strip(", "):
         raise DuelError("--league-members: a league needs one fixed member at least (its snapshots come later)")
@@ -367,17 +382,30 @@ class League:
             for scene, colours in table[member].items():
                 for colour, value in colours.items():
                     run.writer.add_scalar(f"league/{name}/{scene}/{colour}", value, count)
-        write_state(run.out, self.pool, table, count)
+        exploited = self.exploitability(me, count) if config.league_exploit_steps else None
+        if exploited:
+            run.writer.add_scalar("league/exploitability", exploited["score"], count)
+        write_state(run.out, self.pool, table, count, exploited)
+
+    def exploitability(self, me: str, count: int) -> dict:
+        """A best response to the learner ``me`` now (``duel exploit``'s recipe, ``league_exploit_steps`` env
+        steps, in OUT/exploit/<count>): its score over :data:`EXPLOIT_GAMES` games, with its interval."""
+        from duel_agents.train.exploit import exploit  # it trains with PPO, whose trainer imports this module
+
+        steps, config = self.config.league_exploit_steps, self.config
+        folder = self.out / "exploit" / f"{count:0{self.digits}d}"
+        result = exploit(me, steps, config.seed, folder, EXPLOIT_GAMES, progress=False, threads=config.threads)
+        return {"score": result["score"], "ci95": result["ci95"], "steps": result["steps"], "games": result["games"]}
 
 
-def write_state(out: Path, pool: Pool, table: dict | None, count: int) -> None:
+def write_state(out: Path, pool: Pool, table: dict | None, count: int, exploited: dict | None = None) -> None:
     """``league.json``: the pool now and every payoff table so far (``count``: the trainer's env steps or
-    episodes)."""
+    episodes), each with the learner's exploitability then where one was measured."""
     state = {"at": count, **pool.as_dict()}
     previous = read_state(out)
     state["payoff"] = previous.get("payoff", []) if previous else []
     if table is not None:
-        state["payoff"].append({"at": count, "table": table})
+        state["payoff"].append({"at": count, "table": table, **({"exploitability": exploited} if exploited else {})})
     write_json(out / STATE, state)
 
 
