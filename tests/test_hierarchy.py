@@ -178,9 +178,14 @@ def test_an_option_saved_again_under_the_same_name_is_flown_with_its_new_weights
 def test_a_league_run_puts_snapshots_of_the_hierarchy_in_its_pool_flown_as_pg_option(tmp_path):
     out = tmp_path / "h"
     league = dict(opponent="league", league_members="scripted", league_snapshot_every=2048, league_payoff_games=1)
+    league.update(league_exploit_steps=65_536)  # one update of duel exploit's best response at the evaluation
     train("smoke", 0, out, progress=False, **{**TINY, **league})
     state = json.loads((out / "league.json").read_text())
-    assert state["snapshots"] and sum(m["spec"].startswith("pg_option[") for m in state["members"]) == 1
+    assert len(state["snapshots"]) == sum(m["spec"].startswith("pg_option[") for m in state["members"]) == 2
     snapshot = out / "league" / state["snapshots"][0]
     assert PGOption(str(snapshot)).options.paths == [str(snapshot / n / "policy.json") for n in NAMES]
     assert state["payoff"] and "scripted" in state["payoff"][-1]["table"]
+    exploited = state["payoff"][-1]["exploitability"]  # the curve's one point, as exploit.json measured it
+    measured = json.loads((out / "exploit" / f"{4096:012d}" / "exploit.json").read_text())
+    assert exploited == {k: measured[k] for k in ("score", "ci95", "steps", "games")} and exploited["games"] == 128
+    assert measured["agent"] == f'pg_option[checkpoint="{out / "last"}"]' 

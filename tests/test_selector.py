@@ -439,15 +439,16 @@ def test_the_paper_presets_pg_option_captures_scripted_in_the_training_scene():
     assert result.success_rate >= 0.95
 
 
-def test_the_shipped_pg_option_holds_pursuit_from_either_colour_and_captures_scripted():
-    # The league-trained pg_option (docs/pg_option.md: 0 of 600 colour-swapped games won by pursuit but one,
-    # 99.6% and 100% of 500 scripted games in active_capture and pursued); the paper preset's loses 93% to pursuit.
+@pytest.mark.parametrize("agent", ["pg_option", "pg_option5"])
+def test_the_league_trained_pg_options_hold_pursuit_from_either_colour_and_capture_scripted(agent):
+    # docs/pg_option.md: each loses at most 1 of 600 colour-swapped games to pursuit, and captures 99.6% or more
+    # of 500 scripted games in active_capture; the paper preset's loses 93% to pursuit.
     seeds = game_seeds(7, 25)
-    held = [r.winner != "blue" for r in play_batch("pg_option", "pursuit", "training", seeds, parallel=25)] + [
-        r.winner != "red" for r in play_batch("pursuit", "pg_option", "training", seeds, parallel=25)
+    held = [r.winner != "blue" for r in play_batch(agent, "pursuit", "training", seeds, parallel=25)] + [
+        r.winner != "red" for r in play_batch("pursuit", agent, "training", seeds, parallel=25)
     ]
     assert sum(held) >= 0.95 * 50
-    assert evaluate("pg_option", "scripted", "active_capture", episodes=50, seed=0, batch=50).success_rate >= 0.95
+    assert evaluate(agent, "scripted", "active_capture", episodes=50, seed=0, batch=50).success_rate >= 0.95
 
 
 def test_shipped_selectors_provenance_names_their_commands_and_options():

@@ -281,7 +281,9 @@ class Rollout:
             for index, net in enumerate(learner.options):
                 rows = torch.nonzero(option == index)[:, 0]
                 if rows.numel():
-                    self.x[t, rows] = x = net.normalised(seen_t[rows], update=True)
+                    # An option's statistics stay as it was trained: updated on the states of its situation
+                    # alone, they would move its actor's inputs (a FLAT copy fell from 91% to 39% in 4M steps).
+                    self.x[t, rows] = x = net.normalised(seen_t[rows])
                     dist = net.distribution(x)
                     self.u[t, rows] = u = dist.sample()
                     self.logp[t, rows] = dist.log_prob(u).sum(1)
