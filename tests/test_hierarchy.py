@@ -189,3 +189,37 @@ def test_a_league_run_puts_snapshots_of_the_hierarchy_in_its_pool_flown_as_pg_op
     measured = json.loads((out / "exploit" / f"{4096:012d}" / "exploit.json").read_text())
     assert exploited == {k: measured[k] for k in ("score", "ci95", "steps", "games")} and exploited["games"] == 128
     assert measured["agent"] == f'pg_option[checkpoint="{out / "last"}"]' 
+
+
+def test_a_rollout_keeps_each_options_input_statistics_and_updates_the_critics():
+    """The options were trained on their statistics: updated on the states of their situation alone, they would
+    move each actor's inputs (a copied whole-game policy fell from 91% to 39% captures that way)."""
+    config = make_config("smoke", **TINY)
+    learner = Learner(config)
+    games = hierarchy.Games(config, seed=4)
+    before = [(net.mean.clone(), net.var.clone(), net.count.clone()) for net in learner.options]
+    critic = learner.critic.base.count.clone()
+    rollout = Rollout(config, len(games.sides))
+    rollout.collect(learner, games)
+    assert all(
+        torch.equal(m, net.mean) and torch.equal(v, net.var) and torch.equal(c, net.count)
+        for (m, v, c), net in zip(before, learner.options)
+    )
+    assert learner.critic.base.count > critic
+    assert rollout.decided[0].all() and (rollout.option >= 0).all()  # every game chose at its first step
+
+
+def test_options_copied_from_one_policy_start_with_its_value_as_every_options_q(tmp_path):
+    from duel_agents.policies.ppo_agent import PPONet, save_policy
+
+    flat = PPONet()
+    with torch.no_grad():
+        flat.mean.normal_(), flat.var.uniform_(0.5, 2.0), flat.critic[-1].bias.fill_(0.7)
+    save_policy(flat, tmp_path / "policy.json", "pursuit")
+    learner = Learner(make_config("smoke", **TINY, option_init=str(tmp_path)))
+    seen = torch.as_tensor(np.random.default_rng(1).normal(size=(6, 15)).astype(np.float32))
+    x = learner.critic.base.normalised(seen)
+    assert torch.allclose(x, flat.normalised(seen))
+    q = learner.critic(x)
+    assert torch.allclose(q, flat.value(x)[:, None].expand(6, len(NAMES)), atol=1e-6)
+    assert all(torch.equal(net.actor[0].weight, flat.actor[0].weight) for net in learner.options)

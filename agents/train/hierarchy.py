@@ -142,6 +142,20 @@ class OptionValues(torch.nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(x)
 
+    @torch.no_grad()
+    def start_from(self, net: PPONet) -> None:
+        """Every head from the whole-game policy ``net``'s critic and statistics: where all options are copies
+        of that policy, Q(s, w) is its V(s) for every w, and the first advantages mean what they say."""
+        if tuple(net.hidden) != tuple(self.base.hidden):
+            raise DuelError(f"--option-init: its hidden layers {net.hidden} are not this run's {self.base.hidden}")
+        for name in ("mean", "var", "count"):
+            getattr(self.base, name).copy_(getattr(net, name))
+        for mine, theirs in zip(self.head[:-1], net.critic[:-1]):
+            if isinstance(mine, torch.nn.Linear):
+                mine.weight.copy_(theirs.weight), mine.bias.copy_(theirs.bias)
+        self.head[-1].weight.copy_(net.critic[-1].weight.expand_as(self.head[-1].weight))
+        self.head[-1].bias.copy_(net.critic[-1].bias.expand_as(self.head[-1].bias))
+
 
 class Learner:
     """The four options, the selector and the critic, one optimiser over them all."""
@@ -152,6 +166,8 @@ class Learner:
         for net in self.options:
             net.log_std.data.fill_(config.init_log_std)
         self.critic = OptionValues(config.hidden, len(NAMES))
+        if config.option_init:
+            self.critic.start_from(self.options[0])
         parts = [*self.options, self.selector, self.critic.head]
         self.params = [p for part in parts for p in part.parameters()]
         self.optimiser = torch.optim.Adam(self.params, lr=config.learning_rate, eps=1e-5)

@@ -6,16 +6,16 @@ settings the shipped option was trained with; stage 2 trains the selector on
 them (:mod:`duel_agents.train.selector`) with the settings of the shipped
 selector's first stage (``SELECTOR_STAGES``).
 
-``league`` (the shipped ``pg_option``): stage 1 trains the four options with PPO (``duel train ppo --task``),
-each a correction to pure pursuit against a league of ``scripted``, ``pursuit``, ``evade`` and its own
-snapshots, from starts in its situation, half of them met in play (``LEAGUE_OPTION``); stage 2 trains the
-options and the selector together on the game's outcome, from those options and a selector that imitates the
-expert rules (``duel train hierarchy --preset fast``, ``HIERARCHY_STAGE``, on both cores).
+``league`` (the shipped ``pg_option``): stage 0 trains FLAT, a whole-game PPO policy by ``flat_ppo``'s recipe
+on both cores (``FLAT_STAGE``); stage 2 trains the four options, each starting as a copy of FLAT, and the
+selector, starting from the expert rules, together on the game's outcome (``duel train hierarchy --preset
+fast``, ``HIERARCHY_STAGE``, on both cores).
 
-``league5`` (the ``pg_option5`` baseline): stage 0 trains a fifth option, FLAT, a whole-game PPO policy by
-``flat_ppo``'s recipe on both cores (``FLAT_STAGE``); stage 1 the four options as ``league`` does; stage 2 the
-selector over the five against the same league on the paper scenes and ``open`` (``duel train selector
---preset league``), the options fixed.
+``league5`` (the ``pg_option5`` baseline): stage 0 trains FLAT, the fifth option, as ``league`` does; stage 1
+the four options with PPO (``duel train ppo --task``), each a correction to pure pursuit against a league of
+``scripted``, ``pursuit``, ``evade`` and its own snapshots, from starts in its situation, half of them met in
+play (``LEAGUE_OPTION``); stage 2 the selector over the five against the same league on the paper scenes and
+``open`` (``duel train selector --preset league``), the options fixed.
 
 | folder | what |
 |---|---|
@@ -58,18 +58,19 @@ OPTION_STAGES: dict[str, dict[str, dict]] = {
         "QP": {"state": "heading", "steps": 180_000, "eval_every": 60_000, "demo_steps": 30_000},
     },
     "paper": {name: {} for name in NAMES},
-    "league": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
+    "league5": {name: {"steps": 8_000_000, "eval_every": 4_000_000} for name in NAMES},
+    "league": {},  # the hierarchy's four options start as copies of FLAT
 }
-OPTION_STAGES["league5"] = OPTION_STAGES["league"]
 """Per preset, each option's settings: for ``fast``, those of the shipped checkpoints (their provenance)."""
 FLAT_STAGE = {"steps": 32_000_000, "eval_every": 16_000_000, "threads": 2}
-"""The ``league5`` preset's fifth option: ``duel train ppo --preset flat_ppo`` for half the shipped policy's
-steps (its best evaluation came at 32M)."""
+"""The league presets' whole-game policy (``league5``'s fifth option, ``league``'s options' start): ``duel train
+ppo --preset flat_ppo`` for half the shipped policy's steps (its best evaluation came at 32M)."""
 HIERARCHY_STAGE = {"threads": 2}
-"""The ``league`` preset's last stage: ``duel train hierarchy --preset fast`` on the stage's options, on both
-cores. Its fixed opponents (``scripted`` twice, ``pursuit``), not the hierarchy trainer's league preset: in a
-league, PFSP plays the members the learner draws with, and the training scene against ``scripted`` stayed
-where the options' rules had it (docs/pg_option.md)."""
+"""The ``league`` preset's last stage: ``duel train hierarchy --preset fast --option-init OUT/FLAT``, on both
+cores: the four options start as copies of FLAT (and the critic's every head as FLAT's value). Options trained
+on their own tasks start at 37% of the training scene against ``scripted``, and three runs of four from them
+stayed there; fixed opponents (``scripted`` twice, ``pursuit``) rather than the trainer's league preset, whose
+PFSP plays the members the learner draws with (docs/pg_option.md)."""
 LEAGUES = ("league", "league5")
 """The presets whose options are PPO's, trained in a league."""
 LEAGUE_OPTION = {
@@ -148,8 +149,8 @@ def _train_option(job: tuple) -> dict:
 
 
 def _train_flat(folder: Path, seed: int, settings: dict, record: dict, write) -> Path:
-    """The ``league5`` preset's first stage: the fifth option, FLAT, one PPO policy for the whole game
-    (``flat_ppo``'s recipe, on both cores); kept if done, resumed if cut."""
+    """The league presets' first stage: FLAT, one PPO policy for the whole game (``flat_ppo``'s recipe, on both
+    cores); kept if done, resumed if cut."""
     if not _done(folder, settings["steps"], ppo.PPOConfig):
         started = time.perf_counter()
         done = ppo.train("flat_ppo", seed, folder, (folder / ppo.LAST).is_file(), False, **settings)
@@ -170,14 +171,14 @@ def _train_selector(out: Path, preset: str, seed: int, settings: dict) -> dict |
 
 
 def _train_hierarchy(out: Path, seed: int, settings: dict) -> dict | None:
-    """The ``league`` preset's last stage: the options in ``out`` and a selector trained together, unless done."""
+    """The ``league`` preset's last stage: the options and the selector trained together, unless done."""
     from duel_agents.train import hierarchy
 
     folder = out / "hierarchy"
     if _done(folder, settings.get("steps"), hierarchy.HierarchyConfig):
         return None
     started, resume = time.perf_counter(), (folder / hierarchy.LAST).is_file()
-    done = hierarchy.train("fast", seed, folder, resume, False, **({} if resume else {"options": str(out)}), **settings)
+    done = hierarchy.train("fast", seed, folder, resume, False, **settings)
     return _stage("hierarchy", done, started, best_score=done["best"]["score"])
 
 
@@ -211,9 +212,9 @@ def run_pipeline(
         write_json(out / PROVENANCE, record)
 
     settings = selector_settings or SELECTOR_STAGES.get(preset) or HIERARCHY_STAGE
-    if preset == "league5":  # the fifth option first: a whole-game policy
+    if preset in LEAGUES:  # a whole-game policy first: the fifth option, or every option's start
         flat = _train_flat(out / "FLAT", seed, flat_settings or FLAT_STAGE, record, write)
-        settings = {**settings, "flat_option": str(flat)}
+        settings = {**settings, ("flat_option" if preset == "league5" else "option_init"): str(flat)}
     config_class = ppo.PPOConfig if preset in LEAGUES else sac_option.OptionConfig
     jobs = [
         (name, preset, seed, str(out / name), stage)
