@@ -141,20 +141,21 @@ def test_an_ablation_that_names_no_option_or_every_option_is_refused(tmp_path, c
     assert "--without" in capsys.readouterr().err and not (tmp_path / "s").exists()
 
 
-def test_the_league_pipeline_trains_four_ppo_options_then_the_hierarchy_on_them(tmp_path):
+def test_the_league_pipeline_trains_flat_then_the_hierarchy_from_copies_of_it(tmp_path):
     from duel_agents.train.pipeline import run_pipeline
 
-    small = dict(steps=4096, games=64, rollout=16, minibatches=4, eval_every=4096, eval_games=2)
-    small.update(league_snapshot_every=0, league_payoff_games=1, scenario=SHORT)
-    joint = {**TINY, "opponent": "scripted,pursuit"}
-    record = run_pipeline(
-        "league", 0, tmp_path / "run", option_settings={n: small for n in NAMES}, selector_settings=joint
-    )
-    assert [stage["stage"] for stage in record["stages"]] == [*NAMES, "hierarchy"]
+    flat = dict(steps=4096, games=64, rollout=16, minibatches=4, eval_every=4096, eval_games=2, threads=1)
+    flat.update(scenario=SHORT, eval_scenarios=SHORT)
+    joint = {**TINY, "opponent": "scripted,pursuit", "threads": 1}
+    record = run_pipeline("league", 0, tmp_path / "run", selector_settings=joint, flat_settings=flat)
+    assert [stage["stage"] for stage in record["stages"]] == ["FLAT", "hierarchy"]
     command = record["stages"][-1]["commands"][0]
-    assert command.startswith("duel train hierarchy --preset fast") and f"--options {tmp_path / 'run'}" in command
-    started = json.loads((tmp_path / "run" / "hierarchy" / "provenance.json").read_text())
-    assert started["config"]["options"] == str(tmp_path / "run")
+    assert (
+        command.startswith("duel train hierarchy --preset fast")
+        and f"--option-init {tmp_path / 'run' / 'FLAT'}" in command
+    )
+    flat_net = json.loads((tmp_path / "run" / "FLAT" / "policy.json").read_text())
+    assert flat_net["network"] == "ppo" and (tmp_path / "run" / "hierarchy" / "selector.json").is_file()
     assert evaluate(str(tmp_path / "run"), "pursuit", SHORT, episodes=2, batch=2).episodes == 2  # the folder flies
 
 
@@ -188,7 +189,7 @@ def test_a_league_run_puts_snapshots_of_the_hierarchy_in_its_pool_flown_as_pg_op
     exploited = state["payoff"][-1]["exploitability"]  # the curve's one point, as exploit.json measured it
     measured = json.loads((out / "exploit" / f"{4096:012d}" / "exploit.json").read_text())
     assert exploited == {k: measured[k] for k in ("score", "ci95", "steps", "games")} and exploited["games"] == 128
-    assert measured["agent"] == f'pg_option[checkpoint="{out / "last"}"]' 
+    assert measured["agent"] == f'pg_option[checkpoint="{out / "last"}"]'
 
 
 def test_a_rollout_keeps_each_options_input_statistics_and_updates_the_critics():
