@@ -1,6 +1,6 @@
 """Does each option earn its keep? The selector retrained with each option removed in turn, scored on the same games.
 
-    .venv/bin/python benchmarks/ablation.py [--options agents/checkpoints/pg_option/hierarchy] [--games 100]
+    .venv/bin/python benchmarks/ablation.py [--options agents/checkpoints/joint/hierarchy] [--games 100]
         [--workers 2] [--results FILE]
 
 For the hierarchy's options (held fixed), five selectors are trained with one recipe and seed
@@ -55,7 +55,7 @@ def scored(name: str, games: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--options", default=str(ROOT / "agents" / "checkpoints" / "pg_option" / "hierarchy"))
+    parser.add_argument("--options", default=str(ROOT / "agents" / "checkpoints" / "joint" / "hierarchy"))
     parser.add_argument("--games", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--results")

@@ -82,7 +82,7 @@ def test_agents_and_scenarios_list_one_line_each(capsys):
         "option-QP",
         "option-SC",
         "pg_option",
-        "pg_option5",
+        "pg_option_joint",
         "pg_option_paper",
         "pursuit",
         "random",

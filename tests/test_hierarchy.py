@@ -224,3 +224,25 @@ def test_options_copied_from_one_policy_start_with_its_value_as_every_options_q(
     q = learner.critic(x)
     assert torch.allclose(q, flat.value(x)[:, None].expand(6, len(NAMES)), atol=1e-6)
     assert all(torch.equal(net.actor[0].weight, flat.actor[0].weight) for net in learner.options)
+
+
+def test_the_shipped_pg_option_joint_was_made_by_the_league_pipeline_and_still_scores():
+    from duel_agents.policies.selector import JOINT_SELECTOR as DEFAULT_SELECTOR
+
+    pipeline = json.loads((DEFAULT_SELECTOR.parent / "provenance.json").read_text())
+    assert pipeline["command"] == "duel train pg-option --preset league --seed 0 --out runs/pg"
+    assert [stage["stage"] for stage in pipeline["stages"]] == ["FLAT", "hierarchy"]
+    joint = pipeline["stages"][1]["commands"][0]
+    assert (
+        joint.startswith("duel train hierarchy --preset fast --out runs/pg/hierarchy")
+        and "--option-init runs/pg/FLAT" in joint
+    )
+    assert pipeline["wall_time_s"] <= 45 * 60  # the pipeline from nothing on this 2-core machine
+    record = json.loads((DEFAULT_SELECTOR / "provenance.json").read_text())
+    described = json.loads((DEFAULT_SELECTOR / "selector.json").read_text())
+    assert described["provenance"]["env_steps"] == record["best"]["env_steps"] and "without" not in described
+    # 100 of these 100 starts captured, the first of benchmarks/results/targets_joint.json's 500
+    result = evaluate("pg_option_joint", "scripted", "training", episodes=100, seed=2026, batch=100)
+    assert result.outcomes["red_capture"] >= 97
+    as_blue = evaluate("pursuit", "pg_option_joint", "pursued", episodes=40, seed=5, batch=40)
+    assert as_blue.outcomes["red_capture"] + as_blue.outcomes["blue_ground"] <= 2  # it does not lose to pursuit

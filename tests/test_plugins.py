@@ -92,7 +92,7 @@ def test_a_spec_printed_and_parsed_back_keeps_its_text_parameters(text, other):
         (
             "nosuch",
             "unknown agent 'nosuch'; registered: egreedy_option, evade, flat_ppo, flat_sac, hold, option-AG, option-QE, "
-            "option-QP, option-SC, pg_option, pg_option5, pg_option_paper, pursuit, random, rule_option, sb3, scripted",
+            "option-QP, option-SC, pg_option, pg_option_joint, pg_option_paper, pursuit, random, rule_option, sb3, scripted",
         ),
         ("pursuti", "unknown agent 'pursuti' (did you mean 'pursuit'?); registered: egreedy_option, evade, "),
         ("runs/nothere", "runs/nothere: no such folder (an agent is a folder, a name, module:attr or file.py:attr)"),

@@ -439,7 +439,7 @@ def test_the_paper_presets_pg_option_captures_scripted_in_the_training_scene():
     assert result.success_rate >= 0.95
 
 
-@pytest.mark.parametrize("agent", ["pg_option", "pg_option5"])
+@pytest.mark.parametrize("agent", ["pg_option", "pg_option_joint"])
 def test_the_league_trained_pg_options_hold_pursuit_from_either_colour_and_capture_scripted(agent):
     # docs/pg_option.md: each loses at most 1 of 600 colour-swapped games to pursuit, and captures 99.6% or more
     # of 500 scripted games in active_capture; the paper preset's loses 93% to pursuit.
@@ -453,20 +453,20 @@ def test_the_league_trained_pg_options_hold_pursuit_from_either_colour_and_captu
 
 def test_shipped_selectors_provenance_names_their_commands_and_options():
     from duel_agents.options import WITH_FLAT
-    from duel_agents.policies.selector import FIVE_SELECTOR, PAPER_SELECTOR
+    from duel_agents.policies.selector import DEFAULT_SELECTOR, PAPER_SELECTOR
 
     provenance = json.loads((PAPER_SELECTOR / "provenance.json").read_text())
     assert provenance["commands"][0].startswith("duel train selector") and "--init" in provenance["commands"][0]
     assert provenance["best"]["episodes"] <= provenance["episodes"]
     _, paths = load_selector(PAPER_SELECTOR)
     assert paths == [str(PAPER_SELECTOR / ".." / name / "best.json") for name in NAMES]
-    pipeline = json.loads((FIVE_SELECTOR.parent / "provenance.json").read_text())
-    # pg_option5 was trained when today's --preset league5 was called league (CHANGELOG)
+    pipeline = json.loads((DEFAULT_SELECTOR.parent / "provenance.json").read_text())
+    # trained when today's --preset league5 was called league (CHANGELOG)
     assert pipeline["command"] == "duel train pg-option --preset league --seed 0 --out runs/pg_league5"
     assert [stage["stage"] for stage in pipeline["stages"]] == ["FLAT", *NAMES, "selector"]
     assert pipeline["wall_time_s"] <= 30 * 60
-    _, paths = load_selector(FIVE_SELECTOR)
-    assert paths == [str(FIVE_SELECTOR / ".." / name / "policy.json") for name in WITH_FLAT]
+    _, paths = load_selector(DEFAULT_SELECTOR)
+    assert paths == [str(DEFAULT_SELECTOR / ".." / name / "policy.json") for name in WITH_FLAT]
 
 
 def test_shipped_egreedy_option_still_scores():

@@ -17,11 +17,11 @@ when the running option has terminated (:class:`duel_agents.policies.hierarchy.H
 description's path, relative to the selector's folder or absolute, and its SHA-256, in the order of its
 outputs), so that a selector is never flown on options it did not learn to choose between.
 
-Plug-ins: ``pg_option`` flies the hierarchy of ``duel train pg-option --preset
-league`` (``agents/checkpoints/pg_option/hierarchy``): the four PPO options and the selector trained together
-on the outcome; ``pg_option5`` the selector of ``--preset league5`` (``agents/checkpoints/league/selector``)
-over five fixed options (the four and FLAT, all PPO, trained in a league); ``pg_option_paper`` the paper
-preset's (``agents/checkpoints/selector``, REINFORCE against ``scripted``) over the four SAC options;
+Plug-ins: ``pg_option`` flies the selector of ``duel train pg-option --preset league5``
+(``agents/checkpoints/league/selector``) over five fixed options (the four and FLAT, all PPO, trained in a
+league); ``pg_option_joint`` the hierarchy of ``--preset league`` (``agents/checkpoints/joint/hierarchy``): the
+four options and the selector trained together on the outcome; ``pg_option_paper`` the paper preset's
+(``agents/checkpoints/selector``, REINFORCE against ``scripted``) over the four SAC options;
 ``pg_option[checkpoint=DIR]`` another selector folder, with the options it names.
 """
 
@@ -56,10 +56,11 @@ from duel.io.checkpoint import (
 )
 from duel.io.read import DESCRIPTION, read_bytes, shown
 
-DEFAULT_SELECTOR = CHECKPOINTS / "pg_option" / "hierarchy"
-"""``pg_option``: the hierarchy of ``duel train pg-option --preset league``, options and selector trained together."""
-FIVE_SELECTOR = CHECKPOINTS / "league" / "selector"
-"""``pg_option5``: the selector of ``duel train pg-option --preset league5``, over its five fixed options."""
+DEFAULT_SELECTOR = CHECKPOINTS / "league" / "selector"
+"""``pg_option``: the selector of ``duel train pg-option --preset league5``, over its five fixed options."""
+JOINT_SELECTOR = CHECKPOINTS / "joint" / "hierarchy"
+"""``pg_option_joint``: the hierarchy of ``duel train pg-option --preset league``, options and selector trained
+together."""
 PAPER_SELECTOR = CHECKPOINTS / "selector"
 """The paper preset's selector (REINFORCE against scripted, over the SAC options): ``pg_option_paper``."""
 NETWORKS = {"policy": "logits", "q_values": "q_values"}
@@ -233,8 +234,7 @@ PLAY_MODES = ("sample", "greedy")
 
 
 class PGOption(Hierarchy):
-    """PG-option: the policy-gradient selector and the four options it chooses between, trained together on the
-    game's outcome in a league.
+    """PG-option: the policy-gradient selector choosing between learned options, trained in a league.
 
     ``play``: ``greedy`` (the default, as the trainers evaluate) takes the most probable option;
     ``sample`` draws each from the selector's softmax, with a generator seeded at reset (one game per
@@ -256,12 +256,11 @@ class PGOption(Hierarchy):
             self.choose.rng = np.random.default_rng(seed)
 
 
-class PGOption5(PGOption):
-    """The five-option baseline: the league's selector over the four options and FLAT, a whole-game policy,
-    the options trained on their own tasks and fixed while the selector learnt."""
+class PGOptionJoint(PGOption):
+    """The four options and the selector trained together on the outcome: ahead on scripted, exploitable (0.87)."""
 
     def __init__(self, checkpoint: str | None = None, play: str = "greedy"):
-        super().__init__(checkpoint or FIVE_SELECTOR, play)
+        super().__init__(checkpoint or JOINT_SELECTOR, play)
 
 
 class PGOptionPaper(PGOption):

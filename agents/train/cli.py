@@ -193,9 +193,10 @@ COMMANDS = {
         "then the selector (league: the options and the selector together, on the outcome)",
         run=cmd_pg_option,
         args=(
-            arg("--preset", "fast (default), paper, league (the options by PPO in a league of the fixed opponents "
-                "and their own snapshots, then options and selector together: pg_option) or league5 (a fifth, "
-                "whole-game option, the four, then the selector over the five: pg_option5)", default="fast"),
+            arg("--preset", "fast (default), paper, league5 (a whole-game option, the four by PPO in a league, then "
+                "the selector over the five: the shipped pg_option) or league (a whole-game policy, then the four "
+                "options as copies of it and the selector trained together on the outcome: pg_option_joint)",
+                default="fast"),
             arg("--seed", type=int, default=0),
             arg("--out", "folder: OUT/AG ... OUT/QP, then the selector in OUT/selector (league: the hierarchy in "
                 "OUT/hierarchy)", required=True),

@@ -80,7 +80,7 @@ class HierarchyConfig(PPO):
     eval_opponents: str = again("eval_opponents", "scripted,pursuit,evade", of=PPO)
     select_by: str = again("select_by", "mean", of=PPO)  # the worst cell is pursuit's draw, whatever was learnt
     options: str = setting(
-        "", "folder of the PPO options the hierarchy starts from (AG/ QE/ SC/ QP/; default: pg_option5's four)"
+        "", "folder of the PPO options the hierarchy starts from (AG/ QE/ SC/ QP/; default: pg_option's four)"
     )
     option_init: str = setting("", "a PPO policy (or its folder) copied into all four options instead")
     selector_init: str = setting(

@@ -6,12 +6,12 @@ settings the shipped option was trained with; stage 2 trains the selector on
 them (:mod:`duel_agents.train.selector`) with the settings of the shipped
 selector's first stage (``SELECTOR_STAGES``).
 
-``league`` (the shipped ``pg_option``): stage 0 trains FLAT, a whole-game PPO policy by ``flat_ppo``'s recipe
+``league`` (``pg_option_joint``): stage 0 trains FLAT, a whole-game PPO policy by ``flat_ppo``'s recipe
 on both cores (``FLAT_STAGE``); stage 2 trains the four options, each starting as a copy of FLAT, and the
 selector, starting from the expert rules, together on the game's outcome (``duel train hierarchy --preset
 fast``, ``HIERARCHY_STAGE``, on both cores).
 
-``league5`` (the ``pg_option5`` baseline): stage 0 trains FLAT, the fifth option, as ``league`` does; stage 1
+``league5`` (the shipped ``pg_option``): stage 0 trains FLAT, the fifth option, as ``league`` does; stage 1
 the four options with PPO (``duel train ppo --task``), each a correction to pure pursuit against a league of
 ``scripted``, ``pursuit``, ``evade`` and its own snapshots, from starts in its situation, half of them met in
 play (``LEAGUE_OPTION``); stage 2 the selector over the five against the same league on the paper scenes and
