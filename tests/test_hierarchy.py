@@ -246,3 +246,14 @@ def test_the_shipped_pg_option_joint_was_made_by_the_league_pipeline_and_still_s
     assert result.outcomes["red_capture"] >= 97
     as_blue = evaluate("pursuit", "pg_option_joint", "pursued", episodes=40, seed=5, batch=40)
     assert as_blue.outcomes["red_capture"] + as_blue.outcomes["blue_ground"] <= 2  # it does not lose to pursuit
+
+
+def test_the_option_reward_is_the_running_options_own_task_reward_and_nothing_between_options():
+    from duel.sim.rewards import CORRECTED, terms
+
+    after = np.zeros((3, 13))
+    after[:, D], after[:, Q_T] = 2500.0, [0.2, 1.0, 2.5]
+    running = np.array([NAMES.index("QP"), NAMES.index("QE"), -1])
+    reward = hierarchy._task_rewards(running, after)
+    assert reward[0] == CORRECTED["QP"](terms(after))[0] and reward[1] == CORRECTED["QE"](terms(after))[1]
+    assert reward[2] == 0.0 and reward[0] != reward[1]
