@@ -227,9 +227,9 @@ def test_options_copied_from_one_policy_start_with_its_value_as_every_options_q(
 
 
 def test_the_shipped_pg_option_joint_was_made_by_the_league_pipeline_and_still_scores():
-    from duel_agents.policies.selector import JOINT_SELECTOR as DEFAULT_SELECTOR
+    from duel_agents.policies.selector import JOINT_SELECTOR
 
-    pipeline = json.loads((DEFAULT_SELECTOR.parent / "provenance.json").read_text())
+    pipeline = json.loads((JOINT_SELECTOR.parent / "provenance.json").read_text())
     assert pipeline["command"] == "duel train pg-option --preset league --seed 0 --out runs/pg"
     assert [stage["stage"] for stage in pipeline["stages"]] == ["FLAT", "hierarchy"]
     joint = pipeline["stages"][1]["commands"][0]
@@ -238,8 +238,8 @@ def test_the_shipped_pg_option_joint_was_made_by_the_league_pipeline_and_still_s
         and "--option-init runs/pg/FLAT" in joint
     )
     assert pipeline["wall_time_s"] <= 45 * 60  # the pipeline from nothing on this 2-core machine
-    record = json.loads((DEFAULT_SELECTOR / "provenance.json").read_text())
-    described = json.loads((DEFAULT_SELECTOR / "selector.json").read_text())
+    record = json.loads((JOINT_SELECTOR / "provenance.json").read_text())
+    described = json.loads((JOINT_SELECTOR / "selector.json").read_text())
     assert described["provenance"]["env_steps"] == record["best"]["env_steps"] and "without" not in described
     # 100 of these 100 starts captured, the first of benchmarks/results/targets_joint.json's 500
     result = evaluate("pg_option_joint", "scripted", "training", episodes=100, seed=2026, batch=100)
